@@ -1,0 +1,145 @@
+//! The bake as a visible sequence of passes: unwrap → texels → direct → RSM → gather → dilate.
+//! Each pass reads plain data from the previous ones; timings are recorded per pass.
+
+use std::time::Instant;
+
+use glam::Vec3;
+
+use crate::bvh::SceneBvh;
+use crate::direct;
+use crate::error::Result;
+use crate::gather::{self, GatherParams, Gatherer, cpu::CpuGatherer};
+use crate::post::{self, Page};
+use crate::progress::Progress;
+use crate::rsm::{Rsm, RsmRenderer, cpu::CpuRsmRenderer, faces_for_light};
+use crate::scene::Scene;
+use crate::settings::BakeSettings;
+use crate::texels::{self, Texels};
+use crate::unwrap::{self, Atlas};
+
+/// A finished bake in memory.
+pub struct Baked {
+    pub scene: Scene,
+    pub atlas: Atlas,
+    pub texels: Texels,
+    pub rsms: Vec<Rsm>,
+    /// Per light, direct irradiance of every texel sample.
+    pub direct_per_light: Vec<Vec<Vec3>>,
+    /// Per texel sample.
+    pub direct: Vec<Vec3>,
+    pub indirect: Vec<Vec3>,
+    pub pages: Vec<Page>,
+    pub timings: Vec<(String, f64)>,
+    pub gather_samples: u64,
+    /// Backends that ran the RSM and gather passes.
+    pub backends: (&'static str, &'static str),
+    pub warnings: Vec<String>,
+}
+
+struct Timer(Vec<(String, f64)>, Instant);
+
+impl Timer {
+    fn lap(&mut self, stage: &str) {
+        let now = Instant::now();
+        self.0
+            .push((stage.to_string(), (now - self.1).as_secs_f64()));
+        self.1 = now;
+    }
+}
+
+/// Runs every pass on `scene`.
+pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result<Baked> {
+    settings.validate()?;
+    let mut timer = Timer(Vec::new(), Instant::now());
+    let mut warnings = scene.warnings.clone();
+
+    let bvh = SceneBvh::build(&scene);
+    timer.lap("bvh");
+
+    let atlas = unwrap::unwrap(&scene, settings)?;
+    warnings.extend(atlas.warnings.iter().cloned());
+    timer.lap("unwrap");
+
+    let texels = texels::rasterize(&scene, &atlas, settings.supersample);
+    if texels.conflicts > 0 {
+        warnings.push(format!(
+            "{} texels are shared by more than one chart",
+            texels.conflicts
+        ));
+    }
+    timer.lap("texels");
+
+    let samples = texels.sample_count() as u64;
+    let bar = progress.bar("direct", samples * scene.lights.len() as u64);
+    let direct_per_light = direct::bake_direct(&scene.lights, &bvh, &texels, &|n| bar.inc(n));
+    bar.finish_and_clear();
+    let mut direct = vec![Vec3::ZERO; texels.sample_count()];
+    for per in &direct_per_light {
+        for (d, e) in direct.iter_mut().zip(per) {
+            *d += *e;
+        }
+    }
+    timer.lap("direct");
+
+    let renderer = CpuRsmRenderer { bvh: &bvh };
+    let mut rsms = Vec::new();
+    for (l, light) in scene.lights.iter().enumerate() {
+        if light.is_black() {
+            continue;
+        }
+        let faces = faces_for_light(light, &scene.bounds, settings.rsm_size);
+        rsms.push(renderer.render(&scene, l, light, &faces)?);
+    }
+    timer.lap("rsm");
+
+    let params = GatherParams {
+        method: settings.method,
+        samples: settings.samples,
+        radius: settings.sample_radius,
+        seed: settings.seed,
+    };
+    let gatherer = CpuGatherer;
+    let gather_samples = gather::sample_budget(&texels, &rsms, settings.samples);
+    let bar = progress.bar("indirect", samples);
+    let indirect = gatherer.gather(&texels, &rsms, &params, &|n| bar.inc(n))?;
+    bar.finish_and_clear();
+    timer.lap("gather");
+
+    let pages = build_pages(&texels, &direct, &indirect, atlas.padding);
+    timer.lap("post");
+
+    Ok(Baked {
+        scene,
+        atlas,
+        texels,
+        rsms,
+        direct_per_light,
+        direct,
+        indirect,
+        pages,
+        timings: timer.0,
+        gather_samples,
+        backends: (renderer.name(), gatherer.name()),
+        warnings,
+    })
+}
+
+/// Resolves samples into texels, lays them onto pages and dilates them into the padding.
+pub fn build_pages(texels: &Texels, direct: &[Vec3], indirect: &[Vec3], padding: u32) -> Vec<Page> {
+    let d = texels.resolve(direct);
+    let ind = texels.resolve(indirect);
+    let mut pages: Vec<Page> = (0..texels.page_count)
+        .map(|_| Page::new(texels.width, texels.height))
+        .collect();
+    for i in 0..texels.texel_count() {
+        let page = &mut pages[texels.page[i] as usize];
+        let px = texels.pixel[i] as usize;
+        page.direct[px] = d[i];
+        page.indirect[px] = ind[i];
+        page.coverage[px] = 1.0;
+    }
+    for page in &mut pages {
+        post::dilate(page, padding);
+    }
+    pages
+}

@@ -1,0 +1,259 @@
+//! Gathering on the CPU.
+//!
+//! `rsm`: the paper's polar pattern. Sample i sits at (s, t) + r_max·ξ₁·(sin 2πξ₂, cos 2πξ₂)
+//! around the receiver's projection (s, t), weighted by the unbiased
+//! E ≈ (2π·r_max²/(N·a_pix))·Σ ξ₁,i·g(p_i) (PHYSICS.md). The N points (ξ₁, ξ₂) are a fixed R2
+//! low-discrepancy pattern, shifted per receiver by a Cranley–Patterson rotation hashed from
+//! (seed, light, texel), so every receiver's estimate is unbiased and thread-independent.
+//!
+//! Where the disc is centred: on a single-face RSM (spot, directional) at the receiver's
+//! projection, or at the image centre when the receiver is behind a spot light. On a cube
+//! (point light), a receiver samples all six faces: a face whose half-space contains the
+//! receiver (d·forward > 0, d from the light to the receiver) centres the disc on the
+//! receiver's projection onto that face, which may fall outside it near edges; the other faces,
+//! which have no projection of the receiver, centre the disc on the face centre. Faces with no
+//! flux are skipped.
+//!
+//! `rsm-full`: every pixel of every face, no sampling.
+
+use std::f32::consts::{PI, TAU};
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use super::{GatherParams, Gatherer};
+use crate::error::Result;
+use crate::rsm::{Rsm, RsmImage};
+use crate::sampling::{Stream, purpose, r2};
+use crate::settings::Method;
+use crate::texels::Texels;
+
+/// An RSM pixel packed for the gather loop: flux pre-divided by π.
+#[derive(Clone, Copy, Debug, Default)]
+struct Emitter {
+    position: Vec3,
+    normal: Vec3,
+    flux_over_pi: Vec3,
+    d_min2: f32,
+}
+
+/// One RSM face prepared for gathering.
+pub struct PreparedFace {
+    face: crate::rsm::RsmFace,
+    size: u32,
+    emitters: Vec<Emitter>,
+    /// Indices of emitters with flux, for `rsm-full`.
+    lit: Vec<u32>,
+}
+
+pub struct PreparedRsm {
+    faces: Vec<PreparedFace>,
+    cube: bool,
+}
+
+impl PreparedRsm {
+    pub fn new(rsm: &Rsm) -> Self {
+        let faces = rsm
+            .faces
+            .iter()
+            .filter(|f| f.has_flux())
+            .map(prepare_face)
+            .collect();
+        PreparedRsm {
+            faces,
+            cube: rsm.faces.len() == 6,
+        }
+    }
+}
+
+fn prepare_face(img: &RsmImage) -> PreparedFace {
+    let emitters: Vec<Emitter> = img
+        .pixels
+        .iter()
+        .map(|p| Emitter {
+            position: p.position,
+            normal: p.normal,
+            flux_over_pi: p.flux / PI,
+            d_min2: p.footprint,
+        })
+        .collect();
+    let lit = (0..emitters.len() as u32)
+        .filter(|&i| emitters[i as usize].flux_over_pi.max_element() > 0.0)
+        .collect();
+    PreparedFace {
+        face: img.face,
+        size: img.face.size,
+        emitters,
+        lit,
+    }
+}
+
+/// One pixel's term g(p) (PHYSICS.md) at receiver (x, n).
+#[inline(always)]
+fn term(e: &Emitter, x: Vec3, n: Vec3) -> Vec3 {
+    let d = x - e.position;
+    let cos_p = e.normal.dot(d);
+    let cos_r = -n.dot(d);
+    if cos_p <= 0.0 || cos_r <= 0.0 {
+        return Vec3::ZERO;
+    }
+    let r2 = d.length_squared().max(e.d_min2);
+    e.flux_over_pi * (cos_p * cos_r / (r2 * r2))
+}
+
+/// The fixed polar pattern: (ξ₁, cos 2πξ₂, sin 2πξ₂) per sample.
+pub struct Pattern {
+    xi1: Vec<f32>,
+    dir: Vec<Vec2>,
+}
+
+impl Pattern {
+    pub fn new(n: u32) -> Self {
+        let (xi1, dir) = (0..n)
+            .map(|i| {
+                let (a, b) = r2(i);
+                let (s, c) = (TAU * b).sin_cos();
+                (a, Vec2::new(s, c))
+            })
+            .unzip();
+        Pattern { xi1, dir }
+    }
+}
+
+/// Where the polar disc of `face` is centred for receiver `x`, in pixels.
+fn disc_centre(face: &PreparedFace, cube: bool, x: Vec3) -> Vec2 {
+    let centre = Vec2::splat(face.size as f32 * 0.5);
+    let f = &face.face;
+    if cube && (x - f.origin).dot(f.forward) <= 0.0 {
+        return centre;
+    }
+    f.project(x).unwrap_or(centre)
+}
+
+/// Polar-sampled irradiance at one receiver from one face.
+#[inline]
+fn polar_face(
+    face: &PreparedFace,
+    cube: bool,
+    pattern: &Pattern,
+    rot: (f32, Vec2),
+    radius: f32,
+    x: Vec3,
+    n: Vec3,
+) -> Vec3 {
+    let size = face.size as i32;
+    let r_pix = radius * face.size as f32;
+    let c = disc_centre(face, cube, x);
+    let (shift, rotation) = rot;
+    let mut sum = Vec3::ZERO;
+    for (xi, d) in pattern.xi1.iter().zip(&pattern.dir) {
+        let mut xi1 = *xi + shift;
+        if xi1 >= 1.0 {
+            xi1 -= 1.0;
+        }
+        // Rotate the pattern direction by the receiver's angle shift.
+        let dir = Vec2::new(
+            d.x * rotation.y + d.y * rotation.x,
+            d.y * rotation.y - d.x * rotation.x,
+        );
+        let p = c + (r_pix * xi1) * dir;
+        let (px, py) = (p.x.floor() as i32, p.y.floor() as i32);
+        if px < 0 || py < 0 || px >= size || py >= size {
+            continue;
+        }
+        let e = &face.emitters[(py * size + px) as usize];
+        sum += xi1 * term(e, x, n);
+    }
+    // a_pix = 1 in pixel units.
+    sum * (TAU * r_pix * r_pix / pattern.xi1.len() as f32)
+}
+
+/// Indirect irradiance at one receiver (x, n) from one light's RSM. `item` keys the random
+/// rotation, so that every receiver has its own.
+pub fn irradiance_at(
+    rsm: &PreparedRsm,
+    pattern: &Pattern,
+    params: &GatherParams,
+    light: u32,
+    item: u32,
+    x: Vec3,
+    n: Vec3,
+) -> Vec3 {
+    let mut e = Vec3::ZERO;
+    match params.method {
+        Method::RsmFull => {
+            for f in &rsm.faces {
+                for &i in &f.lit {
+                    e += term(&f.emitters[i as usize], x, n);
+                }
+            }
+        }
+        Method::Rsm => {
+            let stream = Stream::new(params.seed, purpose::GATHER_ROTATION, light, item);
+            for (k, f) in rsm.faces.iter().enumerate() {
+                let shift = stream.get(k as u32, 0);
+                let angle = TAU * stream.get(k as u32, 1);
+                let rot = (shift, Vec2::new(angle.sin(), angle.cos()));
+                e += polar_face(f, rsm.cube, pattern, rot, params.radius, x, n);
+            }
+        }
+    }
+    e
+}
+
+pub struct CpuGatherer;
+
+impl Gatherer for CpuGatherer {
+    fn name(&self) -> &'static str {
+        "cpu"
+    }
+
+    fn gather(
+        &self,
+        texels: &Texels,
+        rsms: &[Rsm],
+        params: &GatherParams,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Result<Vec<Vec3>> {
+        let prepared: Vec<PreparedRsm> = rsms.iter().map(PreparedRsm::new).collect();
+        let pattern = Pattern::new(params.samples);
+        let eps = texels.epsilon;
+        let chunk = 1024;
+        let out: Vec<Vec3> = (0..texels.sample_count())
+            .into_par_iter()
+            .chunks(chunk)
+            .flat_map_iter(|idx| {
+                let res: Vec<Vec3> = idx
+                    .iter()
+                    .map(|&s| {
+                        let (x, n, ng) = (
+                            texels.position[s],
+                            texels.normal[s],
+                            texels.geometric_normal[s],
+                        );
+                        let mut e = Vec3::ZERO;
+                        for (rsm, p) in rsms.iter().zip(&prepared) {
+                            let l = rsm.light as u32;
+                            e += irradiance_at(p, &pattern, params, l, 2 * s as u32, x, n);
+                            if texels.double_sided[s] {
+                                e += irradiance_at(
+                                    p,
+                                    &pattern,
+                                    params,
+                                    l,
+                                    2 * s as u32 + 1,
+                                    x - 2.0 * eps * ng,
+                                    -n,
+                                );
+                            }
+                        }
+                        e
+                    })
+                    .collect();
+                progress(idx.len() as u64);
+                res
+            })
+            .collect();
+        Ok(out)
+    }
+}

@@ -1,0 +1,47 @@
+//! One-bounce indirect irradiance from RSMs (PHYSICS.md, "One-bounce indirect irradiance"):
+//! every RSM pixel is a small diffuse emitter,
+//!   E(x, n) = Σ_p (Φ_p/π)·[n_p·(x − x_p)]₊·[n·(x_p − x)]₊ / max(‖x − x_p‖², d_min²)²,
+//! with V = 1 (the classic RSM method) and d_min² the pixel's footprint A⊥.
+//! `Gatherer` is the interface a backend implements; `cpu` is the reference implementation.
+
+pub mod cpu;
+
+use glam::Vec3;
+
+use crate::error::Result;
+use crate::rsm::Rsm;
+use crate::settings::Method;
+use crate::texels::Texels;
+
+#[derive(Clone, Copy, Debug)]
+pub struct GatherParams {
+    pub method: Method,
+    /// N, samples per texel and RSM face.
+    pub samples: u32,
+    /// r_max as a fraction of the RSM width.
+    pub radius: f32,
+    pub seed: u64,
+}
+
+/// A backend that gathers indirect irradiance for texel samples.
+pub trait Gatherer {
+    fn name(&self) -> &'static str;
+    /// Indirect irradiance of every texel sample from every RSM, summed over lights.
+    fn gather(
+        &self,
+        texels: &Texels,
+        rsms: &[Rsm],
+        params: &GatherParams,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> Result<Vec<Vec3>>;
+}
+
+/// Gather samples a bake evaluates: texel samples × sides × active RSM faces × N.
+pub fn sample_budget(texels: &Texels, rsms: &[Rsm], samples: u32) -> u64 {
+    let sides: u64 = texels.double_sided.iter().map(|&d| 1 + d as u64).sum();
+    let faces: u64 = rsms
+        .iter()
+        .map(|r| r.faces.iter().filter(|f| f.has_flux()).count() as u64)
+        .sum();
+    sides * faces * samples as u64
+}

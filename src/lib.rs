@@ -1,0 +1,28 @@
+//! lightbake: a headless lightmap baker. glTF in; EXR lightmaps, a patched glTF and a manifest
+//! out. The passes, in order: `scene` (load) → `unwrap` → `texels` → `direct` → `rsm` →
+//! `gather` → `post` → `output`; `bake` runs them, `cli` is the command line on top.
+
+pub mod bake;
+pub mod bench;
+pub mod bvh;
+pub mod cli;
+pub mod direct;
+pub mod error;
+pub mod gather;
+pub mod light;
+pub mod output;
+pub mod post;
+pub mod progress;
+pub mod rsm;
+pub mod sampling;
+pub mod scene;
+pub mod settings;
+pub mod texels;
+pub mod unwrap;
+
+pub use error::{BakeError, Result};
+pub use settings::BakeSettings;
+
+/// The built-in default scene (scenes/cornell_point/CornellPoint.glb), see its ORIGIN.md.
+pub const DEFAULT_SCENE: &[u8] = include_bytes!("../scenes/cornell_point/CornellPoint.glb");
+pub const DEFAULT_SCENE_NAME: &str = "CornellPoint.glb";

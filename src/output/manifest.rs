@@ -1,0 +1,111 @@
+//! bake.json: what was baked, from what, how, and what came out. `check` compares a scene
+//! against it without baking, and CI diffs its statistics.
+
+use glam::Vec3;
+use serde_json::{Value, json};
+
+use super::gltf::PageRef;
+use crate::bake::Baked;
+use crate::settings::BakeSettings;
+
+fn stats(values: impl Iterator<Item = Vec3>) -> Value {
+    let (mut lo, mut hi, mut sum, mut n) = (
+        Vec3::splat(f32::INFINITY),
+        Vec3::splat(f32::NEG_INFINITY),
+        [0.0f64; 3],
+        0u64,
+    );
+    for v in values {
+        lo = lo.min(v);
+        hi = hi.max(v);
+        for k in 0..3 {
+            sum[k] += v[k] as f64;
+        }
+        n += 1;
+    }
+    if n == 0 {
+        return json!(null);
+    }
+    let mean: Vec<f64> = sum.iter().map(|s| s / n as f64).collect();
+    json!({"min": lo.to_array(), "mean": mean, "max": hi.to_array()})
+}
+
+pub fn build(
+    baked: &Baked,
+    settings: &BakeSettings,
+    outputs: &[(String, String)],
+    pages: &[PageRef],
+) -> Value {
+    let t = &baked.texels;
+    let covered = || {
+        baked.pages.iter().flat_map(|p| {
+            (0..p.coverage.len())
+                .filter(move |&i| p.coverage[i] > 0.0)
+                .map(move |i| (p, i))
+        })
+    };
+    let lights: Vec<Value> = baked
+        .scene
+        .lights
+        .iter()
+        .enumerate()
+        .map(|(l, light)| {
+            let direct = &baked.direct_per_light[l];
+            let lit = direct.iter().filter(|e| e.max_element() > 0.0).count();
+            let rsm = baked.rsms.iter().find(|r| r.light == l).map(|r| {
+                let pixels: usize = r
+                    .faces
+                    .iter()
+                    .map(|f| f.pixels.iter().filter(|p| !p.is_empty()).count())
+                    .sum();
+                json!({
+                    "faces": r.faces.len(),
+                    "faces_with_flux": r.faces.iter().filter(|f| f.has_flux()).count(),
+                    "size": r.faces.first().map(|f| f.face.size),
+                    "pixels_on_geometry": pixels,
+                    "landed_flux_lm": r.landed_flux().to_array(),
+                    "reflected_flux_lm": r.reflected_flux().to_array(),
+                })
+            });
+            json!({
+                "index": l,
+                "light": light,
+                "skipped": light.is_black(),
+                "direct": {"samples_lit": lit, "irradiance_lux": stats(direct.iter().copied())},
+                "rsm": rsm,
+            })
+        })
+        .collect();
+    json!({
+        "tool": {"name": "lightbake", "version": env!("CARGO_PKG_VERSION")},
+        "settings": settings,
+        "seed": settings.seed,
+        "scene": {
+            "path": baked.scene.path.display().to_string(),
+            "stem": baked.scene.stem,
+            "instances": baked.scene.instances.len(),
+            "triangles": baked.scene.triangle_count(),
+            "lights": baked.scene.lights.len(),
+        },
+        "inputs": baked.scene.sources,
+        "atlas": baked.atlas,
+        "backend": {"rsm": baked.backends.0, "gather": baked.backends.1, "direct": "cpu"},
+        "timings_ms": baked.timings.iter().map(|(k, v)| (k.clone(), json!(v * 1e3))).collect::<serde_json::Map<_, _>>(),
+        "texels": {
+            "covered": t.texel_count(),
+            "samples": t.sample_count(),
+            "conflicts": t.conflicts,
+            "supersample": settings.supersample,
+            "gather_samples": baked.gather_samples,
+        },
+        "lights": lights,
+        "channels": {
+            "combined": stats(covered().map(|(p, i)| p.combined(i))),
+            "direct": stats(covered().map(|(p, i)| p.direct[i])),
+            "indirect": stats(covered().map(|(p, i)| p.indirect[i])),
+        },
+        "pages": pages.iter().map(|p| json!({"exr": p.exr, "png": p.png, "png_intensity": p.intensity})).collect::<Vec<_>>(),
+        "outputs": outputs.iter().map(|(p, h)| json!({"path": p, "sha256": h})).collect::<Vec<_>>(),
+        "warnings": baked.warnings,
+    })
+}

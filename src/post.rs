@@ -1,0 +1,93 @@
+//! Post-processing passes on lightmap pages. Dilation spreads covered texels into the padding, so
+//! bilinear filtering and mipmapping at chart borders never read empty texels.
+
+use glam::Vec3;
+
+/// A lightmap page: per-texel irradiance layers and coverage.
+#[derive(Clone, Debug)]
+pub struct Page {
+    pub width: u32,
+    pub height: u32,
+    pub direct: Vec<Vec3>,
+    pub indirect: Vec<Vec3>,
+    /// 1 where a texel lies on geometry, 0 in padding or empty space.
+    pub coverage: Vec<f32>,
+}
+
+impl Page {
+    pub fn new(width: u32, height: u32) -> Self {
+        let n = (width * height) as usize;
+        Page {
+            width,
+            height,
+            direct: vec![Vec3::ZERO; n],
+            indirect: vec![Vec3::ZERO; n],
+            coverage: vec![0.0; n],
+        }
+    }
+
+    pub fn combined(&self, i: usize) -> Vec3 {
+        self.direct[i] + self.indirect[i]
+    }
+}
+
+/// Dilates covered texels outwards by `iterations` rings: each empty texel next to filled ones
+/// (8-neighbourhood) takes their mean. Coverage stays 0 on dilated texels.
+pub fn dilate(page: &mut Page, iterations: u32) {
+    let (w, h) = (page.width as i64, page.height as i64);
+    let mut filled: Vec<bool> = page.coverage.iter().map(|&c| c > 0.0).collect();
+    for _ in 0..iterations {
+        let mut updates = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                let i = (y * w + x) as usize;
+                if filled[i] {
+                    continue;
+                }
+                let (mut d, mut ind, mut n) = (Vec3::ZERO, Vec3::ZERO, 0u32);
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        let (nx, ny) = (x + dx, y + dy);
+                        if (dx, dy) == (0, 0) || nx < 0 || ny < 0 || nx >= w || ny >= h {
+                            continue;
+                        }
+                        let j = (ny * w + nx) as usize;
+                        if filled[j] {
+                            d += page.direct[j];
+                            ind += page.indirect[j];
+                            n += 1;
+                        }
+                    }
+                }
+                if n > 0 {
+                    updates.push((i, d / n as f32, ind / n as f32));
+                }
+            }
+        }
+        if updates.is_empty() {
+            break;
+        }
+        for (i, d, ind) in updates {
+            page.direct[i] = d;
+            page.indirect[i] = ind;
+            filled[i] = true;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dilation_fills_rings_and_keeps_coverage() {
+        let mut p = Page::new(7, 7);
+        p.coverage[3 * 7 + 3] = 1.0;
+        p.direct[3 * 7 + 3] = Vec3::splat(2.0);
+        dilate(&mut p, 2);
+        assert_eq!(p.direct[3 * 7 + 5], Vec3::splat(2.0));
+        assert_eq!(p.direct[1 * 7 + 1], Vec3::splat(2.0));
+        assert_eq!(p.direct[0], Vec3::ZERO, "third ring stays empty");
+        assert_eq!(p.coverage.iter().filter(|&&c| c > 0.0).count(), 1);
+    }
+}

@@ -1,0 +1,96 @@
+//! Counter-based random numbers: every value is a hash of (seed, stream, index, dimension), so a
+//! result never depends on thread count, tiling or evaluation order, and a GPU port can reproduce
+//! it with the same integer hash.
+
+/// PCG-style 32-bit output permutation (the "pcg_hash" of Jarzynski & Olano 2020).
+#[inline]
+fn pcg(v: u32) -> u32 {
+    let state = v.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
+    let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277_803_737);
+    (word >> 22) ^ word
+}
+
+/// Hash of a key made of four 32-bit words.
+#[inline]
+pub fn hash4(a: u32, b: u32, c: u32, d: u32) -> u32 {
+    let mut h = pcg(a);
+    h = pcg(h ^ b);
+    h = pcg(h ^ c);
+    pcg(h ^ d)
+}
+
+/// A uniform float in [0, 1) from the top 24 bits of a hash.
+#[inline]
+pub fn to_unit(h: u32) -> f32 {
+    (h >> 8) as f32 * (1.0 / 16_777_216.0)
+}
+
+/// Folds a 64-bit seed into the 32-bit key space.
+#[inline]
+pub fn seed32(seed: u64) -> u32 {
+    (seed as u32) ^ pcg((seed >> 32) as u32)
+}
+
+/// The random stream of one (purpose, light, item) triple: `get(i, dim)` is deterministic.
+#[derive(Clone, Copy, Debug)]
+pub struct Stream {
+    key: u32,
+}
+
+impl Stream {
+    pub fn new(seed: u64, purpose: u32, light: u32, item: u32) -> Self {
+        Stream {
+            key: hash4(seed32(seed), purpose, light, item),
+        }
+    }
+
+    #[inline]
+    pub fn get(&self, index: u32, dim: u32) -> f32 {
+        to_unit(hash4(self.key, index, dim, 0x9e37_79b9))
+    }
+}
+
+/// Purposes keep streams of different passes independent.
+pub mod purpose {
+    pub const GATHER_PATTERN: u32 = 1;
+    pub const GATHER_ROTATION: u32 = 2;
+}
+
+/// The R2 low-discrepancy sequence (Roberts 2018): well-stratified 2D points for sample patterns.
+#[inline]
+pub fn r2(i: u32) -> (f32, f32) {
+    const A1: f64 = 0.754_877_666_246_692_8;
+    const A2: f64 = 0.569_840_290_998_053_3;
+    let i = i as f64;
+    ((0.5 + A1 * i).fract() as f32, (0.5 + A2 * i).fract() as f32)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unit_values_are_uniform_in_bins() {
+        let s = Stream::new(7, 1, 0, 42);
+        let mut bins = [0u32; 16];
+        let n = 160_000;
+        for i in 0..n {
+            let x = s.get(i, 0);
+            assert!((0.0..1.0).contains(&x));
+            bins[(x * 16.0) as usize] += 1;
+        }
+        // Each bin expects 10000 with σ ≈ 97; 5σ bounds.
+        for b in bins {
+            assert!((b as i32 - 10_000).abs() < 500, "bin count {b}");
+        }
+    }
+
+    #[test]
+    fn streams_differ_by_key() {
+        let a = Stream::new(0, 1, 0, 0).get(0, 0);
+        let b = Stream::new(0, 1, 0, 1).get(0, 0);
+        let c = Stream::new(1, 1, 0, 0).get(0, 0);
+        assert_ne!(a, b);
+        assert_ne!(a, c);
+    }
+}

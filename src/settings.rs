@@ -1,0 +1,127 @@
+//! Every bake setting in one struct. It is written into bake.json, so a bake can be repeated and
+//! checked for staleness from the manifest alone.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{BakeError, Result};
+
+/// Where lightmap UVs come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum UvMode {
+    /// Unwrap every mesh instance with uvunwrap.
+    Generate,
+    /// Use the scene's TEXCOORD_1 as it is.
+    Keep,
+    /// Take TEXCOORD_1 islands as charts and repack them at uniform texel density.
+    Repack,
+}
+
+/// The indirect estimator.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// The paper's polar sample pattern over the RSM, no visibility.
+    Rsm,
+    /// Every RSM pixel, no visibility: the value `rsm` converges to.
+    RsmFull,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BakeSettings {
+    /// Atlas page size in texels (width; pages may be cropped in height when one page suffices).
+    pub resolution: u32,
+    /// Texels per metre; `None` derives the highest density that fits one page.
+    pub texel_density: Option<f32>,
+    /// Empty texels around each chart.
+    pub padding: u32,
+    /// Where lightmap UVs come from.
+    pub uv: UvMode,
+    /// k for k×k samples per texel.
+    pub supersample: u32,
+    /// Gather samples per texel, per RSM face.
+    pub samples: u32,
+    /// RSM size in pixels per side (per cube face for point lights).
+    pub rsm_size: u32,
+    /// r_max of the polar pattern, as a fraction of the RSM width.
+    pub sample_radius: f32,
+    /// Indirect estimator.
+    pub method: Method,
+    /// Seed of every random number.
+    pub seed: u64,
+    /// Write f32 EXRs instead of half floats.
+    pub exr_float: bool,
+    /// glTF scene index; `None` is the document's default scene.
+    pub scene_index: Option<usize>,
+}
+
+impl Default for BakeSettings {
+    fn default() -> Self {
+        BakeSettings {
+            resolution: 512,
+            texel_density: None,
+            padding: 2,
+            uv: UvMode::Generate,
+            supersample: 1,
+            samples: 400,
+            rsm_size: 256,
+            sample_radius: 0.5,
+            method: Method::Rsm,
+            seed: 0,
+            exr_float: false,
+            scene_index: None,
+        }
+    }
+}
+
+impl BakeSettings {
+    /// Rejects settings no bake can honour, before any work starts.
+    pub fn validate(&self) -> Result<()> {
+        if !(8..=16384).contains(&self.resolution) {
+            return Err(BakeError::setting(format!(
+                "--resolution {} is outside 8..=16384",
+                self.resolution
+            )));
+        }
+        if self.padding == 0 {
+            return Err(BakeError::setting(
+                "--padding 0 leaves no room for dilation; bilinear filtering needs at least 1",
+            ));
+        }
+        if 2 * self.padding + 1 >= self.resolution {
+            return Err(BakeError::setting(format!(
+                "--padding {} does not fit a {}-texel page",
+                self.padding, self.resolution
+            )));
+        }
+        if let Some(d) = self.texel_density {
+            if !(d.is_finite() && d > 0.0) {
+                return Err(BakeError::setting(format!(
+                    "--texel-density {d} must be a positive number"
+                )));
+            }
+        }
+        if !(1..=8).contains(&self.supersample) {
+            return Err(BakeError::setting(format!(
+                "--supersample {} is outside 1..=8",
+                self.supersample
+            )));
+        }
+        if self.samples == 0 {
+            return Err(BakeError::setting("--samples must be at least 1"));
+        }
+        if !(4..=8192).contains(&self.rsm_size) {
+            return Err(BakeError::setting(format!(
+                "--rsm-size {} is outside 4..=8192",
+                self.rsm_size
+            )));
+        }
+        if !(self.sample_radius.is_finite() && self.sample_radius > 0.0) {
+            return Err(BakeError::setting(format!(
+                "--sample-radius {} must be a positive fraction of the RSM width",
+                self.sample_radius
+            )));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,224 @@
+//! `Atlas` + `Scene` → `Texels`: the surface samples the light transport runs on.
+//! Coverage is conservative: every texel a chart's triangles touch is covered, so the texels
+//! bilinear filtering reads at chart borders hold real surface values. A texel whose centre lies
+//! off its triangle is sampled at the closest point of that triangle.
+
+pub mod raster;
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use crate::scene::Scene;
+use crate::unwrap::Atlas;
+
+/// Covered texels and their surface samples, as struct-of-arrays.
+#[derive(Clone, Debug, Default)]
+pub struct Texels {
+    pub width: u32,
+    pub height: u32,
+    pub page_count: u32,
+    /// Per covered texel: page, and pixel index y·width + x on that page.
+    pub page: Vec<u32>,
+    pub pixel: Vec<u32>,
+    pub instance: Vec<u32>,
+    pub triangle: Vec<u32>,
+    pub chart: Vec<u32>,
+    /// Per covered texel: its samples are `first_sample[i]..first_sample[i + 1]`.
+    pub first_sample: Vec<u32>,
+    /// Per sample: world position lifted off the surface by `epsilon` along the front face,
+    /// shading normal, geometric normal, albedo and two-sidedness.
+    pub position: Vec<Vec3>,
+    pub normal: Vec<Vec3>,
+    pub geometric_normal: Vec<Vec3>,
+    pub albedo: Vec<Vec3>,
+    pub double_sided: Vec<bool>,
+    pub sample_texel: Vec<u32>,
+    /// Texels touched by more than one chart or instance (should be 0 with generated UVs).
+    pub conflicts: u32,
+    pub epsilon: f32,
+}
+
+impl Texels {
+    pub fn texel_count(&self) -> usize {
+        self.page.len()
+    }
+
+    pub fn sample_count(&self) -> usize {
+        self.position.len()
+    }
+
+    /// Averages per-sample values into per-texel values.
+    pub fn resolve(&self, samples: &[Vec3]) -> Vec<Vec3> {
+        (0..self.texel_count())
+            .into_par_iter()
+            .map(|i| {
+                let (a, b) = (
+                    self.first_sample[i] as usize,
+                    self.first_sample[i + 1] as usize,
+                );
+                let sum: Vec3 = samples[a..b].iter().copied().sum();
+                sum / (b - a).max(1) as f32
+            })
+            .collect()
+    }
+}
+
+/// One (texel, triangle) overlap found by the rasterizer.
+#[derive(Clone, Copy)]
+struct Claim {
+    key: u64,
+    dist2: f32,
+    instance: u32,
+    triangle: u32,
+}
+
+/// Rasterizes every instance's charts into texels, with `k × k` samples per texel.
+pub fn rasterize(scene: &Scene, atlas: &Atlas, supersample: u32) -> Texels {
+    let (w, h) = (atlas.width, atlas.height);
+    let page_texels = w as u64 * h as u64;
+    let claims_per_instance: Vec<Vec<Claim>> = (0..scene.instances.len())
+        .into_par_iter()
+        .map(|i| {
+            let ia = &atlas.instances[i];
+            let mut out = Vec::new();
+            for t in 0..ia.triangles.len() {
+                let tri = atlas.texel_triangle(i, t);
+                raster::for_each_texel(tri, w, h, |x, y| {
+                    let centre = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                    out.push(Claim {
+                        key: ia.page as u64 * page_texels + (y * w + x) as u64,
+                        dist2: raster::distance_squared(centre, tri),
+                        instance: i as u32,
+                        triangle: t as u32,
+                    });
+                });
+            }
+            out
+        })
+        .collect();
+    let mut claims: Vec<Claim> = claims_per_instance.into_iter().flatten().collect();
+    // Deterministic order: by texel, then nearest triangle first, then instance and triangle.
+    claims.par_sort_unstable_by(|a, b| {
+        a.key
+            .cmp(&b.key)
+            .then(a.dist2.total_cmp(&b.dist2))
+            .then(a.instance.cmp(&b.instance))
+            .then(a.triangle.cmp(&b.triangle))
+    });
+
+    // Group boundaries.
+    let mut groups: Vec<(usize, usize)> = Vec::new();
+    let mut start = 0;
+    for k in 1..=claims.len() {
+        if k == claims.len() || claims[k].key != claims[start].key {
+            groups.push((start, k));
+            start = k;
+        }
+    }
+
+    let epsilon = scene.surface_epsilon();
+    let k = supersample.max(1);
+    struct TexelOut {
+        key: u64,
+        instance: u32,
+        triangle: u32,
+        chart: u32,
+        conflict: bool,
+        samples: Vec<(Vec3, Vec3, Vec3, Vec3, bool)>,
+    }
+    let outs: Vec<TexelOut> = groups
+        .par_iter()
+        .map(|&(a, b)| {
+            let cands = &claims[a..b];
+            let owner = cands[0];
+            let chart_of = |c: &Claim| {
+                atlas.instances[c.instance as usize].triangle_chart[c.triangle as usize]
+            };
+            let owner_chart = chart_of(&owner);
+            let conflict = cands
+                .iter()
+                .any(|c| c.instance != owner.instance || chart_of(c) != owner_chart);
+            let key = owner.key;
+            let pixel = (key % page_texels) as u32;
+            let (x, y) = ((pixel % w) as f32, (pixel / w) as f32);
+            let mut samples = Vec::with_capacity((k * k) as usize);
+            let sample_at = |c: &Claim, bary_gltf: Vec3| {
+                // Unwrapping keeps triangle order, and xref maps the output vertices of atlas
+                // triangle t onto the glTF-order vertices of instance triangle t.
+                let inst = &scene.instances[c.instance as usize];
+                let w_inst = inst.bary_from_gltf_order(bary_gltf);
+                let s = inst.surface(&scene.materials, c.triangle as usize, w_inst);
+                (
+                    s.position + epsilon * s.geometric_normal,
+                    s.normal,
+                    s.geometric_normal,
+                    s.albedo,
+                    s.double_sided,
+                )
+            };
+            for sy in 0..k {
+                for sx in 0..k {
+                    let p = Vec2::new(
+                        x + (sx as f32 + 0.5) / k as f32,
+                        y + (sy as f32 + 0.5) / k as f32,
+                    );
+                    // Only candidates of the owning chart, so a texel never mixes surfaces.
+                    let hit = cands
+                        .iter()
+                        .filter(|c| c.instance == owner.instance && chart_of(c) == owner_chart)
+                        .find_map(|c| {
+                            let tri =
+                                atlas.texel_triangle(c.instance as usize, c.triangle as usize);
+                            raster::barycentric(p, tri)
+                                .filter(|w| raster::inside(*w))
+                                .map(|w| (c, w.max(Vec3::ZERO) / w.max(Vec3::ZERO).element_sum()))
+                        });
+                    if let Some((c, w)) = hit {
+                        samples.push(sample_at(c, w));
+                    }
+                }
+            }
+            if samples.is_empty() {
+                let tri = atlas.texel_triangle(owner.instance as usize, owner.triangle as usize);
+                let w = raster::closest_barycentric(Vec2::new(x + 0.5, y + 0.5), tri);
+                samples.push(sample_at(&owner, w));
+            }
+            TexelOut {
+                key,
+                instance: owner.instance,
+                triangle: owner.triangle,
+                chart: owner_chart,
+                conflict,
+                samples,
+            }
+        })
+        .collect();
+
+    let mut t = Texels {
+        width: w,
+        height: h,
+        page_count: atlas.page_count,
+        epsilon,
+        ..Default::default()
+    };
+    for o in outs {
+        t.page.push((o.key / page_texels) as u32);
+        t.pixel.push((o.key % page_texels) as u32);
+        t.instance.push(o.instance);
+        t.triangle.push(o.triangle);
+        t.chart.push(o.chart);
+        t.conflicts += o.conflict as u32;
+        t.first_sample.push(t.position.len() as u32);
+        let texel = t.page.len() as u32 - 1;
+        for (p, n, g, a, d) in o.samples {
+            t.position.push(p);
+            t.normal.push(n);
+            t.geometric_normal.push(g);
+            t.albedo.push(a);
+            t.double_sided.push(d);
+            t.sample_texel.push(texel);
+        }
+    }
+    t.first_sample.push(t.position.len() as u32);
+    t
+}
