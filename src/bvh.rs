@@ -76,7 +76,7 @@ impl SceneBvh {
         let ray = Ray::new(origin.into(), dir.into(), 0.0, t_max);
         !self
             .bvh
-            .ray_traverse_miss(ray, |r, id| self.triangles[id].intersect(r))
+            .ray_traverse_miss(ray, |r, id| intersect(&self.triangles[id], r))
     }
 
     /// The closest hit along origin + t·dir, t in [0, t_max].
@@ -85,7 +85,7 @@ impl SceneBvh {
         let mut hit = RayHit::none();
         if !self
             .bvh
-            .ray_traverse(ray, &mut hit, |r, id| self.triangles[id].intersect(r))
+            .ray_traverse(ray, &mut hit, |r, id| intersect(&self.triangles[id], r))
         {
             return None;
         }
@@ -103,6 +103,38 @@ impl SceneBvh {
     }
 }
 
+/// Möller–Trumbore with closed edges: a ray through the edge two triangles share hits both, so
+/// RSM rays and shadow rays never slip through the diagonal of a quad (obvhs' own test rejects
+/// some exact edge hits).
+#[inline]
+fn intersect(tri: &Triangle, ray: &Ray) -> f32 {
+    const EDGE: f32 = 1e-6;
+    let e1 = tri.v1 - tri.v0;
+    let e2 = tri.v2 - tri.v0;
+    let pvec = ray.direction.cross(e2);
+    let det = e1.dot(pvec);
+    if det.abs() < f32::MIN_POSITIVE {
+        return f32::INFINITY;
+    }
+    let inv = 1.0 / det;
+    let tvec = ray.origin - tri.v0;
+    let u = tvec.dot(pvec) * inv;
+    if !(-EDGE..=1.0 + EDGE).contains(&u) {
+        return f32::INFINITY;
+    }
+    let qvec = tvec.cross(e1);
+    let v = ray.direction.dot(qvec) * inv;
+    if v < -EDGE || u + v > 1.0 + EDGE {
+        return f32::INFINITY;
+    }
+    let t = e2.dot(qvec) * inv;
+    if t >= ray.tmin && t <= ray.tmax {
+        t
+    } else {
+        f32::INFINITY
+    }
+}
+
 /// Barycentrics of `p` projected onto triangle (a, b, c), clamped into the triangle.
 fn barycentric(p: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> Vec3 {
     let (e0, e1, ep) = (b - a, c - a, p - a);
@@ -115,4 +147,39 @@ fn barycentric(p: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> Vec3 {
     let v = ((d11 * d20 - d01 * d21) / denom).clamp(0.0, 1.0);
     let w = ((d00 * d21 - d01 * d20) / denom).clamp(0.0, 1.0 - v);
     Vec3::new(1.0 - v - w, v, w)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rays_through_a_shared_edge_hit() {
+        let tris = [
+            Triangle {
+                v0: Vec3A::new(-1.0, 0.0, -1.0),
+                v1: Vec3A::new(1.0, 0.0, -1.0),
+                v2: Vec3A::new(1.0, 0.0, 1.0),
+            },
+            Triangle {
+                v0: Vec3A::new(-1.0, 0.0, -1.0),
+                v1: Vec3A::new(1.0, 0.0, 1.0),
+                v2: Vec3A::new(-1.0, 0.0, 1.0),
+            },
+        ];
+        for k in 0..32 {
+            let c = -1.0 + (k as f32 + 0.5) / 16.0;
+            let ray = Ray::new(
+                Vec3A::new(c, 2.0, c),
+                Vec3A::new(0.0, -1.0, -5.96e-8),
+                0.0,
+                f32::INFINITY,
+            );
+            let direct = tris
+                .iter()
+                .map(|t| intersect(t, &ray))
+                .fold(f32::INFINITY, f32::min);
+            assert!(direct.is_finite(), "ray {k} misses both triangles");
+        }
+    }
 }

@@ -247,7 +247,13 @@ impl SceneBuilder {
                 }
             }
             let pv = push_view(&mut bin, bytemuck::cast_slice(&data.positions), 34962);
-            accessors.push(json!({"bufferView": pv, "componentType": 5126, "count": data.positions.len(), "type": "VEC3", "min": min, "max": max}));
+            let mut acc = json!({"bufferView": pv, "componentType": 5126, "count": data.positions.len(), "type": "VEC3"});
+            // Bad-input tests write NaN positions; JSON cannot hold NaN bounds.
+            if min.iter().chain(&max).all(|v| v.is_finite()) {
+                acc["min"] = json!(min);
+                acc["max"] = json!(max);
+            }
+            accessors.push(acc);
             let mut attributes = json!({"POSITION": accessors.len() - 1});
             if let Some(n) = &data.normals {
                 let nv = push_view(&mut bin, bytemuck::cast_slice(n), 34962);

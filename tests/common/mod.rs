@@ -1,0 +1,126 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use glam::{Vec2, Vec3};
+use lightbake::BakeSettings;
+use lightbake::bake::{Baked, bake};
+use lightbake::progress::Progress;
+use lightbake::scene::synth::SceneBuilder;
+use lightbake::scene::{Scene, load, load_slice};
+
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn scene_path(rel: &str) -> PathBuf {
+    repo().join("scenes").join(rel)
+}
+
+pub fn load_builder(b: &SceneBuilder, name: &str) -> Scene {
+    load_slice(Path::new(name), &b.to_glb(), None).expect("synthetic scene loads")
+}
+
+pub fn load_file(rel: &str) -> Scene {
+    load(&scene_path(rel), None).expect("scene loads")
+}
+
+pub fn quick_settings() -> BakeSettings {
+    BakeSettings {
+        resolution: 128,
+        samples: 32,
+        rsm_size: 64,
+        ..BakeSettings::default()
+    }
+}
+
+pub fn bake_scene(scene: Scene, settings: &BakeSettings) -> Baked {
+    bake(scene, settings, Progress::hidden()).expect("bake succeeds")
+}
+
+pub fn lightbake() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_lightbake"));
+    c.env("XDG_RUNTIME_DIR", "/tmp");
+    c
+}
+
+/// Runs the CLI and returns (exit code, stdout, stderr).
+pub fn run(args: &[&str], cwd: Option<&Path>, env: &[(&str, &str)]) -> (i32, String, String) {
+    let mut c = lightbake();
+    c.args(args);
+    if let Some(d) = cwd {
+        c.current_dir(d);
+    }
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let out = c.output().expect("lightbake runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A triangle of a baked glTF read back through the gltf crate, in world space.
+pub struct BakedTriangle {
+    pub node: usize,
+    pub mesh: usize,
+    pub positions: [Vec3; 3],
+    pub uv1: [Vec2; 3],
+    pub material: Option<usize>,
+}
+
+pub fn read_baked_triangles(gltf_path: &Path) -> (gltf::Document, Vec<BakedTriangle>) {
+    let (doc, buffers, _images) = gltf::import(gltf_path).expect("output glTF imports");
+    let mut tris = Vec::new();
+    let scene = doc.default_scene().or_else(|| doc.scenes().next()).unwrap();
+    let mut stack: Vec<(gltf::Node, glam::Mat4)> =
+        scene.nodes().map(|n| (n, glam::Mat4::IDENTITY)).collect();
+    while let Some((node, parent)) = stack.pop() {
+        let world = parent * glam::Mat4::from_cols_array_2d(&node.transform().matrix());
+        if let Some(mesh) = node.mesh() {
+            for prim in mesh.primitives() {
+                if prim.mode() != gltf::mesh::Mode::Triangles {
+                    continue;
+                }
+                let r = prim.reader(|b| Some(&buffers[b.index()]));
+                let pos: Vec<Vec3> = r
+                    .read_positions()
+                    .unwrap()
+                    .map(|p| world.transform_point3(Vec3::from(p)))
+                    .collect();
+                let uv: Vec<Vec2> = r
+                    .read_tex_coords(1)
+                    .expect("TEXCOORD_1")
+                    .into_f32()
+                    .map(Vec2::from)
+                    .collect();
+                let idx: Vec<u32> = match r.read_indices() {
+                    Some(i) => i.into_u32().collect(),
+                    None => (0..pos.len() as u32).collect(),
+                };
+                for t in idx.chunks_exact(3) {
+                    let k = [t[0] as usize, t[1] as usize, t[2] as usize];
+                    tris.push(BakedTriangle {
+                        node: node.index(),
+                        mesh: mesh.index(),
+                        positions: k.map(|i| pos[i]),
+                        uv1: k.map(|i| uv[i]),
+                        material: prim.material().index(),
+                    });
+                }
+            }
+        }
+        for c in node.children() {
+            stack.push((c, world));
+        }
+    }
+    (doc, tris)
+}
+
+pub fn rel_err(a: f32, b: f32) -> f32 {
+    (a - b).abs() / b.abs().max(1e-30)
+}

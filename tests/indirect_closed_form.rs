@@ -1,0 +1,174 @@
+//! RSM indirect irradiance against the closed forms of PHYSICS.md: a point light over a plane,
+//! a directional light over a square and over a coaxial disc. Receivers are points in space
+//! (not geometry), so they do not shadow the reflector.
+
+mod common;
+
+use glam::Vec3;
+use lightbake::bvh::SceneBvh;
+use lightbake::gather::GatherParams;
+use lightbake::gather::cpu::{Pattern, PreparedRsm, irradiance_at};
+use lightbake::rsm::cpu::CpuRsmRenderer;
+use lightbake::rsm::{Rsm, RsmRenderer, faces_for_light};
+use lightbake::scene::Scene;
+use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+use lightbake::settings::Method;
+
+fn render(scene: &Scene, size: u32) -> Rsm {
+    let bvh = SceneBvh::build(scene);
+    let light = &scene.lights[0];
+    let faces = faces_for_light(light, &scene.bounds, size);
+    CpuRsmRenderer { bvh: &bvh }
+        .render(scene, 0, light, &faces)
+        .unwrap()
+}
+
+fn gather(rsm: &Rsm, method: Method, samples: u32, radius: f32, x: Vec3, n: Vec3) -> f32 {
+    let params = GatherParams {
+        method,
+        samples,
+        radius,
+        seed: 1,
+    };
+    let prepared = PreparedRsm::new(rsm);
+    let pattern = Pattern::new(samples);
+    irradiance_at(&prepared, &pattern, &params, 0, 0, x, n).x
+}
+
+/// PHYSICS.md: E₁ = ρI[(2H² + h²)√(H² − h²) − 3H²h·arccos(h/H)] / (H² − h²)^{5/2}.
+fn point_over_plane(rho: f64, i: f64, h: f64, big_h: f64) -> f64 {
+    let d = big_h * big_h - h * h;
+    rho * i
+        * ((2.0 * big_h * big_h + h * h) * d.sqrt() - 3.0 * big_h * big_h * h * (h / big_h).acos())
+        / d.powf(2.5)
+}
+
+fn point_plane_scene() -> Scene {
+    let mut b = SceneBuilder::new();
+    let white = b.material("white", Vec3::ONE, false);
+    b.object(
+        "plane",
+        MeshData::quad(
+            Vec3::ZERO,
+            Vec3::new(0.0, 0.0, 10.0),
+            Vec3::new(10.0, 0.0, 0.0),
+        ),
+        white,
+    );
+    b.light(SynthLight::Point {
+        position: Vec3::new(0.0, 1.0, 0.0),
+        intensity: 1.0,
+        color: Vec3::ONE,
+        range: None,
+    });
+    common::load_builder(&b, "point_plane.glb")
+}
+
+fn directional_scene(mesh: MeshData, albedo: f32) -> Scene {
+    let mut b = SceneBuilder::new();
+    let m = b.material("reflector", Vec3::splat(albedo), false);
+    b.object("reflector", mesh, m);
+    b.light(SynthLight::Directional {
+        direction: Vec3::NEG_Y,
+        illuminance: 1.0,
+        color: Vec3::ONE,
+    });
+    common::load_builder(&b, "directional.glb")
+}
+
+#[test]
+fn closed_form_reference_values_match_physics_md() {
+    // The oracle itself against the values PHYSICS.md prints.
+    assert!((point_over_plane(1.0, 1.0, 1.0, 1.5) - 0.270173).abs() < 1e-6);
+    assert!((point_over_plane(1.0, 1.0, 1.0, 2.0) - 0.193867).abs() < 1e-6);
+}
+
+#[test]
+fn point_light_over_plane_all_pixels_and_sampled() {
+    let scene = point_plane_scene();
+    let rsm = render(&scene, 256);
+    for big_h in [1.5f32, 2.0] {
+        let exact = point_over_plane(1.0, 1.0, 1.0, big_h as f64) as f32;
+        let x = Vec3::new(0.0, big_h, 0.0);
+        let full = gather(&rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
+        assert!(
+            common::rel_err(full, exact) < 0.005,
+            "H={big_h}: all-pixel sum {full} vs {exact}"
+        );
+        // r_max = 0.71 of the face width covers a whole face from its centre.
+        let sampled = gather(&rsm, Method::Rsm, 40_000, 0.71, x, Vec3::NEG_Y);
+        assert!(
+            common::rel_err(sampled, exact) < 0.02,
+            "H={big_h}: sampled {sampled} vs {exact}"
+        );
+    }
+}
+
+#[test]
+fn directional_light_over_square() {
+    let scene = directional_scene(
+        MeshData::quad(
+            Vec3::ZERO,
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.0, 0.0),
+        ),
+        0.5,
+    );
+    let rsm = render(&scene, 256);
+    let exact = 0.277063;
+    let x = Vec3::new(0.0, 1.0, 0.0);
+    let full = gather(&rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
+    assert!(
+        common::rel_err(full, exact) < 0.005,
+        "all-pixel sum {full} vs {exact}"
+    );
+    let sampled = gather(&rsm, Method::Rsm, 40_000, 0.75, x, Vec3::NEG_Y);
+    assert!(
+        common::rel_err(sampled, exact) < 0.02,
+        "sampled {sampled} vs {exact}"
+    );
+}
+
+#[test]
+fn coaxial_disc_polar_estimator_gives_0_800() {
+    // Uniform disc of radius 2 at height 1 below the receiver, ρ = E⊥ = 1: E₁ = R²/(R² + H²) = 0.8.
+    let scene = directional_scene(MeshData::disc(2.0, 0.0, 512, true), 1.0);
+    let rsm = render(&scene, 512);
+    let x = Vec3::new(0.0, 1.0, 0.0);
+    let full = gather(&rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
+    assert!((full - 0.8).abs() < 0.004, "all-pixel sum {full}");
+    // The orthographic RSM spans the disc's diameter, so r_max = 0.5 of its width is the disc.
+    let polar = gather(&rsm, Method::Rsm, 100_000, 0.5, x, Vec3::NEG_Y);
+    assert!(
+        (polar - 0.800).abs() < 0.0016,
+        "polar estimator {polar}, expected 0.800"
+    );
+}
+
+#[test]
+fn near_field_clamp_bias_is_small_away_from_contact_and_bounded_at_contact() {
+    let scene = point_plane_scene();
+    let rsm = render(&scene, 256);
+    let mut unclamped = rsm.clone();
+    for f in &mut unclamped.faces {
+        for p in &mut f.pixels {
+            p.footprint = 0.0;
+        }
+    }
+    let x = Vec3::new(0.0, 1.5, 0.0);
+    let a = gather(&rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
+    let b = gather(&unclamped, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
+    assert!(
+        common::rel_err(a, b) < 1e-4,
+        "clamp bias at H = 1.5: {a} vs {b}"
+    );
+    // A receiver 0.5 mm above the reflector, well inside d_min: unclamped terms blow up, the
+    // clamp keeps E finite and below the reflector's radiosity bound B = ρ·I/h² = 1 (it
+    // darkens contact regions instead; README "Known limitations").
+    let contact = Vec3::new(0.0, 0.0005, 0.0);
+    let clamped = gather(&rsm, Method::RsmFull, 1, 0.0, contact, Vec3::NEG_Y);
+    assert!(
+        clamped.is_finite() && clamped <= 1.0,
+        "clamped contact value {clamped}"
+    );
+}
