@@ -2,6 +2,5 @@
 //! Run: cargo run --example make_default_scene
 fn main() {
     let glb = lightbake::scene::synth::default_scene().to_glb();
-    std::fs::write("scenes/cornell_point/CornellPoint.glb", glb)
-        .expect("write scenes/cornell_point/CornellPoint.glb");
+    std::fs::write("scenes/cornell_point/CornellPoint.glb", glb).expect("write scenes/cornell_point/CornellPoint.glb");
 }

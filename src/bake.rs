@@ -41,8 +41,7 @@ struct Timer(Vec<(String, f64)>, Instant);
 impl Timer {
     fn lap(&mut self, stage: &str) {
         let now = Instant::now();
-        self.0
-            .push((stage.to_string(), (now - self.1).as_secs_f64()));
+        self.0.push((stage.to_string(), (now - self.1).as_secs_f64()));
         self.1 = now;
     }
 }
@@ -62,10 +61,7 @@ pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result
 
     let texels = texels::rasterize(&scene, &atlas, settings.supersample);
     if texels.conflicts > 0 {
-        warnings.push(format!(
-            "{} texels are shared by more than one chart",
-            texels.conflicts
-        ));
+        warnings.push(format!("{} texels are shared by more than one chart", texels.conflicts));
     }
     timer.lap("texels");
 

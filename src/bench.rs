@@ -40,18 +40,9 @@ pub fn run(args: &BenchArgs, quiet: bool) -> Result<()> {
     );
     println!("{:<8} {:>10} {:>16}", "pass", "ms", "texels/s");
     for (stage, t) in &best {
-        println!(
-            "{:<8} {:>10.2} {:>16.0}",
-            stage,
-            t * 1e3,
-            texels / t.max(1e-9)
-        );
+        println!("{:<8} {:>10.2} {:>16.0}", stage, t * 1e3, texels / t.max(1e-9));
     }
-    let gather_t = best
-        .iter()
-        .find(|(s, _)| s == "gather")
-        .map(|(_, t)| *t)
-        .unwrap_or(0.0);
+    let gather_t = best.iter().find(|(s, _)| s == "gather").map(|(_, t)| *t).unwrap_or(0.0);
     println!(
         "gather: {} samples ({} per texel and face), {:.1} M samples/s",
         baked.gather_samples,

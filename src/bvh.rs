@@ -45,27 +45,11 @@ impl SceneBvh {
                 owners.push((i as u32, t as u32));
             }
         }
-        let bvh = build_cwbvh_from_tris(
-            &tris,
-            BvhBuildParams::medium_build(),
-            &mut Duration::default(),
-        );
+        let bvh = build_cwbvh_from_tris(&tris, BvhBuildParams::medium_build(), &mut Duration::default());
         // Reorder once so leaves index triangles directly.
-        let triangles: Vec<Triangle> = bvh
-            .primitive_indices
-            .iter()
-            .map(|&i| tris[i as usize])
-            .collect();
-        let owners = bvh
-            .primitive_indices
-            .iter()
-            .map(|&i| owners[i as usize])
-            .collect();
-        SceneBvh {
-            bvh,
-            triangles,
-            owners,
-        }
+        let triangles: Vec<Triangle> = bvh.primitive_indices.iter().map(|&i| tris[i as usize]).collect();
+        let owners = bvh.primitive_indices.iter().map(|&i| owners[i as usize]).collect();
+        SceneBvh { bvh, triangles, owners }
     }
 
     /// True when anything lies on the segment origin + t·dir, t in (0, t_max).
@@ -175,10 +159,7 @@ mod tests {
                 0.0,
                 f32::INFINITY,
             );
-            let direct = tris
-                .iter()
-                .map(|t| intersect(t, &ray))
-                .fold(f32::INFINITY, f32::min);
+            let direct = tris.iter().map(|t| intersect(t, &ray)).fold(f32::INFINITY, f32::min);
             assert!(direct.is_finite(), "ray {k} misses both triangles");
         }
     }

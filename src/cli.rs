@@ -159,9 +159,7 @@ fn warn_all(warnings: &[String], quiet: bool) {
 
 fn run_bake(args: &BakeArgs, quiet: bool) -> Result<()> {
     args.quality.install_threads()?;
-    let settings = args
-        .quality
-        .settings(args.scene.scene_index, args.exr_float);
+    let settings = args.quality.settings(args.scene.scene_index, args.exr_float);
     settings.validate()?;
     let scene = load_scene(&args.scene)?;
     let baked = crate::bake::bake(scene, &settings, Progress { enabled: !quiet })?;

@@ -49,11 +49,7 @@ pub fn irradiance_one_side(light: &Light, bvh: &SceneBvh, x: Vec3, n: Vec3, ng: 
 /// Irradiance stored by a texel sample: the front side, plus the back side for double-sided
 /// materials (engines read one lightmap for both faces).
 pub fn irradiance(light: &Light, bvh: &SceneBvh, texels: &Texels, s: usize, epsilon: f32) -> Vec3 {
-    let (x, n, ng) = (
-        texels.position[s],
-        texels.normal[s],
-        texels.geometric_normal[s],
-    );
+    let (x, n, ng) = (texels.position[s], texels.normal[s], texels.geometric_normal[s]);
     let mut e = irradiance_one_side(light, bvh, x, n, ng);
     if texels.double_sided[s] {
         e += irradiance_one_side(light, bvh, x - 2.0 * epsilon * ng, -n, -ng);
@@ -62,12 +58,7 @@ pub fn irradiance(light: &Light, bvh: &SceneBvh, texels: &Texels, s: usize, epsi
 }
 
 /// Direct irradiance of every sample, summed over lights, and each light's share.
-pub fn bake_direct(
-    lights: &[Light],
-    bvh: &SceneBvh,
-    texels: &Texels,
-    progress: &dyn Fn(u64),
-) -> Vec<Vec<Vec3>> {
+pub fn bake_direct(lights: &[Light], bvh: &SceneBvh, texels: &Texels, progress: &dyn Fn(u64)) -> Vec<Vec<Vec3>> {
     lights
         .iter()
         .map(|light| {

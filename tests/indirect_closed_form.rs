@@ -18,9 +18,7 @@ fn render(scene: &Scene, size: u32) -> Rsm {
     let bvh = SceneBvh::build(scene);
     let light = &scene.lights[0];
     let faces = faces_for_light(light, &scene.bounds, size);
-    CpuRsmRenderer { bvh: &bvh }
-        .render(scene, 0, light, &faces)
-        .unwrap()
+    CpuRsmRenderer { bvh: &bvh }.render(scene, 0, light, &faces).unwrap()
 }
 
 fn gather(rsm: &Rsm, method: Method, samples: u32, radius: f32, x: Vec3, n: Vec3) -> f32 {
@@ -38,9 +36,7 @@ fn gather(rsm: &Rsm, method: Method, samples: u32, radius: f32, x: Vec3, n: Vec3
 /// PHYSICS.md: E₁ = ρI[(2H² + h²)√(H² − h²) − 3H²h·arccos(h/H)] / (H² − h²)^{5/2}.
 fn point_over_plane(rho: f64, i: f64, h: f64, big_h: f64) -> f64 {
     let d = big_h * big_h - h * h;
-    rho * i
-        * ((2.0 * big_h * big_h + h * h) * d.sqrt() - 3.0 * big_h * big_h * h * (h / big_h).acos())
-        / d.powf(2.5)
+    rho * i * ((2.0 * big_h * big_h + h * h) * d.sqrt() - 3.0 * big_h * big_h * h * (h / big_h).acos()) / d.powf(2.5)
 }
 
 fn point_plane_scene() -> Scene {
@@ -48,11 +44,7 @@ fn point_plane_scene() -> Scene {
     let white = b.material("white", Vec3::ONE, false);
     b.object(
         "plane",
-        MeshData::quad(
-            Vec3::ZERO,
-            Vec3::new(0.0, 0.0, 10.0),
-            Vec3::new(10.0, 0.0, 0.0),
-        ),
+        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 10.0), Vec3::new(10.0, 0.0, 0.0)),
         white,
     );
     b.light(SynthLight::Point {
@@ -107,26 +99,16 @@ fn point_light_over_plane_all_pixels_and_sampled() {
 #[test]
 fn directional_light_over_square() {
     let scene = directional_scene(
-        MeshData::quad(
-            Vec3::ZERO,
-            Vec3::new(0.0, 0.0, 1.0),
-            Vec3::new(1.0, 0.0, 0.0),
-        ),
+        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 0.0)),
         0.5,
     );
     let rsm = render(&scene, 256);
     let exact = 0.277063;
     let x = Vec3::new(0.0, 1.0, 0.0);
     let full = gather(&rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
-    assert!(
-        common::rel_err(full, exact) < 0.005,
-        "all-pixel sum {full} vs {exact}"
-    );
+    assert!(common::rel_err(full, exact) < 0.005, "all-pixel sum {full} vs {exact}");
     let sampled = gather(&rsm, Method::Rsm, 40_000, 0.75, x, Vec3::NEG_Y);
-    assert!(
-        common::rel_err(sampled, exact) < 0.02,
-        "sampled {sampled} vs {exact}"
-    );
+    assert!(common::rel_err(sampled, exact) < 0.02, "sampled {sampled} vs {exact}");
 }
 
 #[test]
@@ -158,17 +140,11 @@ fn near_field_clamp_bias_is_small_away_from_contact_and_bounded_at_contact() {
     let x = Vec3::new(0.0, 1.5, 0.0);
     let a = gather(&rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
     let b = gather(&unclamped, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
-    assert!(
-        common::rel_err(a, b) < 1e-4,
-        "clamp bias at H = 1.5: {a} vs {b}"
-    );
+    assert!(common::rel_err(a, b) < 1e-4, "clamp bias at H = 1.5: {a} vs {b}");
     // A receiver 0.5 mm above the reflector, well inside d_min: unclamped terms blow up, the
     // clamp keeps E finite and below the reflector's radiosity bound B = ρ·I/h² = 1 (it
     // darkens contact regions instead; README "Known limitations").
     let contact = Vec3::new(0.0, 0.0005, 0.0);
     let clamped = gather(&rsm, Method::RsmFull, 1, 0.0, contact, Vec3::NEG_Y);
-    assert!(
-        clamped.is_finite() && clamped <= 1.0,
-        "clamped contact value {clamped}"
-    );
+    assert!(clamped.is_finite() && clamped <= 1.0, "clamped contact value {clamped}");
 }

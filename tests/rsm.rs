@@ -14,9 +14,7 @@ fn render(scene: &Scene, size: u32) -> Rsm {
     let bvh = SceneBvh::build(scene);
     let light = &scene.lights[0];
     let faces = faces_for_light(light, &scene.bounds, size);
-    CpuRsmRenderer { bvh: &bvh }
-        .render(scene, 0, light, &faces)
-        .unwrap()
+    CpuRsmRenderer { bvh: &bvh }.render(scene, 0, light, &faces).unwrap()
 }
 
 fn closed_box(light: SynthLight) -> Scene {
@@ -48,17 +46,9 @@ fn cube_rsm_solid_angles_sum_to_four_pi_and_all_flux_lands_in_a_closed_box() {
         .flat_map(|f| &f.pixels)
         .map(|p| p.solid_angle as f64)
         .sum();
-    assert!(
-        (omega - 4.0 * std::f64::consts::PI).abs() < 1e-4,
-        "Σ Δω = {omega}"
-    );
+    assert!((omega - 4.0 * std::f64::consts::PI).abs() < 1e-4, "Σ Δω = {omega}");
     // Every pixel sees a wall, and the walls reflect half of what lands.
-    assert!(
-        rsm.faces
-            .iter()
-            .flat_map(|f| &f.pixels)
-            .all(|p| !p.is_empty())
-    );
+    assert!(rsm.faces.iter().flat_map(|f| &f.pixels).all(|p| !p.is_empty()));
     let landed = rsm.landed_flux().x as f64;
     let emitted = 4.0 * std::f64::consts::PI * i as f64;
     assert!(
@@ -74,11 +64,7 @@ fn directional_rsm_lands_illuminance_times_area() {
     let m = b.material("m", Vec3::splat(0.3), false);
     b.object(
         "square",
-        MeshData::quad(
-            Vec3::ZERO,
-            Vec3::new(0.0, 0.0, 1.0),
-            Vec3::new(1.0, 0.0, 0.0),
-        ),
+        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 0.0)),
         m,
     );
     b.light(SynthLight::Directional {
@@ -90,10 +76,7 @@ fn directional_rsm_lands_illuminance_times_area() {
     let rsm = render(&scene, 256);
     // The fitted view is 0.01% wider than the square; every pixel centre lands on it.
     let landed = rsm.landed_flux().x;
-    assert!(
-        common::rel_err(landed, 2.5 * 4.0) < 1e-3,
-        "Σ Φ/ρ = {landed}"
-    );
+    assert!(common::rel_err(landed, 2.5 * 4.0) < 1e-3, "Σ Φ/ρ = {landed}");
 }
 
 #[test]
@@ -103,11 +86,7 @@ fn spot_rsm_lands_the_cone_integral() {
     let m = b.material("m", Vec3::splat(0.8), false);
     b.object(
         "floor",
-        MeshData::quad(
-            Vec3::ZERO,
-            Vec3::new(0.0, 0.0, 4.0),
-            Vec3::new(4.0, 0.0, 0.0),
-        ),
+        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 4.0), Vec3::new(4.0, 0.0, 0.0)),
         m,
     );
     b.light(SynthLight::Spot {
@@ -148,11 +127,7 @@ fn back_faces_of_single_sided_surfaces_reflect_nothing() {
     // The plane faces down, away from the light above it.
     b.object(
         "ceiling",
-        MeshData::quad(
-            Vec3::ZERO,
-            Vec3::new(1.0, 0.0, 0.0),
-            Vec3::new(0.0, 0.0, 1.0),
-        ),
+        MeshData::quad(Vec3::ZERO, Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 0.0, 1.0)),
         m,
     );
     b.light(SynthLight::Directional {

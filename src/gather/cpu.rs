@@ -53,12 +53,7 @@ pub struct PreparedRsm {
 
 impl PreparedRsm {
     pub fn new(rsm: &Rsm) -> Self {
-        let faces = rsm
-            .faces
-            .iter()
-            .filter(|f| f.has_flux())
-            .map(prepare_face)
-            .collect();
+        let faces = rsm.faces.iter().filter(|f| f.has_flux()).map(prepare_face).collect();
         PreparedRsm {
             faces,
             cube: rsm.faces.len() == 6,
@@ -152,10 +147,7 @@ fn polar_face(
             xi1 -= 1.0;
         }
         // Rotate the pattern direction by the receiver's angle shift.
-        let dir = Vec2::new(
-            d.x * rotation.y + d.y * rotation.x,
-            d.y * rotation.y - d.x * rotation.x,
-        );
+        let dir = Vec2::new(d.x * rotation.y + d.y * rotation.x, d.y * rotation.y - d.x * rotation.x);
         let p = c + (r_pix * xi1) * dir;
         let (px, py) = (p.x.floor() as i32, p.y.floor() as i32);
         if px < 0 || py < 0 || px >= size || py >= size {
@@ -226,25 +218,13 @@ impl Gatherer for CpuGatherer {
                 let res: Vec<Vec3> = idx
                     .iter()
                     .map(|&s| {
-                        let (x, n, ng) = (
-                            texels.position[s],
-                            texels.normal[s],
-                            texels.geometric_normal[s],
-                        );
+                        let (x, n, ng) = (texels.position[s], texels.normal[s], texels.geometric_normal[s]);
                         let mut e = Vec3::ZERO;
                         for (rsm, p) in rsms.iter().zip(&prepared) {
                             let l = rsm.light as u32;
                             e += irradiance_at(p, &pattern, params, l, 2 * s as u32, x, n);
                             if texels.double_sided[s] {
-                                e += irradiance_at(
-                                    p,
-                                    &pattern,
-                                    params,
-                                    l,
-                                    2 * s as u32 + 1,
-                                    x - 2.0 * eps * ng,
-                                    -n,
-                                );
+                                e += irradiance_at(p, &pattern, params, l, 2 * s as u32 + 1, x - 2.0 * eps * ng, -n);
                             }
                         }
                         e

@@ -31,9 +31,7 @@ pub struct PatchedGltf {
 
 /// The top-level array `key`, created when missing (or null).
 fn array_mut<'a>(doc: &'a mut Value, key: &str) -> &'a mut Vec<Value> {
-    let obj = doc
-        .as_object_mut()
-        .expect("a glTF document is a JSON object");
+    let obj = doc.as_object_mut().expect("a glTF document is a JSON object");
     let slot = obj.entry(key).or_insert_with(|| json!([]));
     if !slot.is_array() {
         *slot = json!([]);
@@ -78,12 +76,11 @@ impl Reader<'_> {
         let buffer = v["buffer"]
             .as_u64()
             .ok_or_else(|| bad(self.scene, format!("buffer view {view} has no buffer")))?;
-        let data = self.scene.buffers.get(buffer as usize).ok_or_else(|| {
-            bad(
-                self.scene,
-                format!("buffer view {view} names missing buffer {buffer}"),
-            )
-        })?;
+        let data = self
+            .scene
+            .buffers
+            .get(buffer as usize)
+            .ok_or_else(|| bad(self.scene, format!("buffer view {view} names missing buffer {buffer}")))?;
         let off = v["byteOffset"].as_u64().unwrap_or(0) as usize;
         let len = v["byteLength"].as_u64().unwrap_or(0) as usize;
         let stride = v["byteStride"].as_u64().unwrap_or(0) as usize;
@@ -97,8 +94,7 @@ impl Reader<'_> {
     fn elements(&self, a: usize) -> Result<(Vec<u8>, usize)> {
         let acc = &self.doc["accessors"][a];
         let ct = acc["componentType"].as_u64().unwrap_or(0);
-        let cs = component_size(ct)
-            .ok_or_else(|| bad(self.scene, format!("accessor {a}: bad componentType")))?;
+        let cs = component_size(ct).ok_or_else(|| bad(self.scene, format!("accessor {a}: bad componentType")))?;
         let tc = type_count(acc["type"].as_str().unwrap_or(""))
             .ok_or_else(|| bad(self.scene, format!("accessor {a}: bad type")))?;
         let elem = cs * tc;
@@ -110,9 +106,9 @@ impl Reader<'_> {
             let off = acc["byteOffset"].as_u64().unwrap_or(0) as usize;
             for i in 0..count {
                 let s = off + i * stride;
-                let src = bytes.get(s..s + elem).ok_or_else(|| {
-                    bad(self.scene, format!("accessor {a} exceeds its buffer view"))
-                })?;
+                let src = bytes
+                    .get(s..s + elem)
+                    .ok_or_else(|| bad(self.scene, format!("accessor {a} exceeds its buffer view")))?;
                 out[i * elem..(i + 1) * elem].copy_from_slice(src);
             }
         }
@@ -128,12 +124,7 @@ impl Reader<'_> {
             for k in 0..n {
                 let raw = ib
                     .get(ioff + k * ics..ioff + (k + 1) * ics)
-                    .ok_or_else(|| {
-                        bad(
-                            self.scene,
-                            format!("accessor {a}: sparse indices exceed their view"),
-                        )
-                    })?;
+                    .ok_or_else(|| bad(self.scene, format!("accessor {a}: sparse indices exceed their view")))?;
                 let idx = match ics {
                     1 => raw[0] as usize,
                     2 => u16::from_le_bytes([raw[0], raw[1]]) as usize,
@@ -141,12 +132,7 @@ impl Reader<'_> {
                 };
                 let src = vb
                     .get(voff + k * elem..voff + (k + 1) * elem)
-                    .ok_or_else(|| {
-                        bad(
-                            self.scene,
-                            format!("accessor {a}: sparse values exceed their view"),
-                        )
-                    })?;
+                    .ok_or_else(|| bad(self.scene, format!("accessor {a}: sparse values exceed their view")))?;
                 if idx < count {
                     out[idx * elem..(idx + 1) * elem].copy_from_slice(src);
                 }
@@ -193,7 +179,8 @@ impl BinWriter {
         self.align(4);
         let offset = self.bin.len();
         self.bin.extend_from_slice(bytemuck::cast_slice(indices));
-        self.views.push(json!({"buffer": 0, "byteOffset": offset, "byteLength": indices.len() * 4, "target": 34963}));
+        self.views
+            .push(json!({"buffer": 0, "byteOffset": offset, "byteLength": indices.len() * 4, "target": 34963}));
         self.view_base + self.views.len() - 1
     }
 
@@ -211,10 +198,7 @@ fn remap_accessor(r: &Reader, w: &mut BinWriter, a: usize, picks: &[u32]) -> Res
     for &p in picks {
         let p = p as usize;
         if p >= count {
-            return Err(bad(
-                r.scene,
-                format!("accessor {a}: vertex {p} out of range"),
-            ));
+            return Err(bad(r.scene, format!("accessor {a}: vertex {p} out of range")));
         }
         out.extend_from_slice(&data[p * elem..(p + 1) * elem]);
     }
@@ -258,7 +242,36 @@ fn float_accessor(w: &mut BinWriter, uv: &[[f32; 2]]) -> usize {
             hi[k] = hi[k].max(u[k]);
         }
     }
-    w.accessor(json!({"bufferView": view, "componentType": 5126, "count": uv.len(), "type": "VEC2", "min": lo, "max": hi}))
+    w.accessor(
+        json!({"bufferView": view, "componentType": 5126, "count": uv.len(), "type": "VEC2", "min": lo, "max": hi}),
+    )
+}
+
+/// TEXCOORD_n → TEXCOORD_{n+1} for n ≥ 1, freeing TEXCOORD_1 for the lightmap.
+fn shifted_semantic(sem: &str) -> String {
+    match sem.strip_prefix("TEXCOORD_").and_then(|n| n.parse::<u32>().ok()) {
+        Some(n) if n >= 1 => format!("TEXCOORD_{}", n + 1),
+        _ => sem.to_string(),
+    }
+}
+
+/// Renumbers every `texCoord` ≥ 1 in a material (texture infos and KHR_texture_transform).
+fn shift_tex_coords(v: &mut Value) {
+    match v {
+        Value::Object(map) => {
+            for (k, x) in map.iter_mut() {
+                if k == "texCoord" {
+                    if let Some(n) = x.as_u64().filter(|&n| n >= 1) {
+                        *x = json!(n + 1);
+                    }
+                } else {
+                    shift_tex_coords(x);
+                }
+            }
+        }
+        Value::Array(a) => a.iter_mut().for_each(shift_tex_coords),
+        _ => {}
+    }
 }
 
 /// Builds the patched document. `pages` describes each lightmap page; `stem` names the .bin.
@@ -275,29 +288,20 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
         bin: Vec::new(),
         views: Vec::new(),
         accessors: Vec::new(),
-        view_base: doc
-            .get("bufferViews")
-            .and_then(Value::as_array)
-            .map_or(0, |a| a.len()),
-        accessor_base: doc
-            .get("accessors")
-            .and_then(Value::as_array)
-            .map_or(0, |a| a.len()),
+        view_base: doc.get("bufferViews").and_then(Value::as_array).map_or(0, |a| a.len()),
+        accessor_base: doc.get("accessors").and_then(Value::as_array).map_or(0, |a| a.len()),
     };
     let mut buffer_base = Vec::new();
     for (i, data) in scene.buffers.iter().enumerate() {
         w.align(16);
         buffer_base.push(w.bin.len());
-        let declared = doc["buffers"][i]["byteLength"]
-            .as_u64()
-            .unwrap_or(data.len() as u64) as usize;
+        let declared = doc["buffers"][i]["byteLength"].as_u64().unwrap_or(data.len() as u64) as usize;
         w.bin.extend_from_slice(&data[..declared.min(data.len())]);
     }
     if let Some(views) = doc.get_mut("bufferViews").and_then(Value::as_array_mut) {
         for v in views {
             let b = v["buffer"].as_u64().unwrap_or(0) as usize;
-            let off = v["byteOffset"].as_u64().unwrap_or(0) as usize
-                + buffer_base.get(b).copied().unwrap_or(0);
+            let off = v["byteOffset"].as_u64().unwrap_or(0) as usize + buffer_base.get(b).copied().unwrap_or(0);
             v["buffer"] = json!(0);
             v["byteOffset"] = json!(off);
         }
@@ -316,14 +320,9 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
             if uri.starts_with("data:") {
                 continue;
             }
-            let decoded = urlencoding::decode(&uri)
-                .map(|c| c.into_owned())
-                .unwrap_or(uri.clone());
+            let decoded = urlencoding::decode(&uri).map(|c| c.into_owned()).unwrap_or(uri.clone());
             let rel = Path::new(&decoded);
-            let safe = rel.is_relative()
-                && rel
-                    .components()
-                    .all(|c| matches!(c, std::path::Component::Normal(_)));
+            let safe = rel.is_relative() && rel.components().all(|c| matches!(c, std::path::Component::Normal(_)));
             let dest = if safe {
                 decoded.clone()
             } else {
@@ -357,13 +356,12 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
     }
 
     // 4. Materials per (material, page): the first page a material meets patches it in place.
+    // New lightmap UVs take TEXCOORD_1, so existing TEXCOORD_n (n ≥ 1) move up one slot, and the
+    // materials' texture references follow them.
+    let shift_texcoords = atlas.instances.iter().any(|i| i.remapped);
     let mut material_for: HashMap<(Option<usize>, u32), usize> = HashMap::new();
-    let mut patched_once: Vec<bool> = vec![
-        false;
-        doc.get("materials")
-            .and_then(Value::as_array)
-            .map_or(0, |a| a.len())
-    ];
+    let mut patched_once: Vec<bool> =
+        vec![false; doc.get("materials").and_then(Value::as_array).map_or(0, |a| a.len())];
     let mut material_index = |doc: &mut Value, src: Option<usize>, page: u32| -> usize {
         if let Some(&m) = material_for.get(&(src, page)) {
             return m;
@@ -372,7 +370,11 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
             Some(m) => doc["materials"][m].clone(),
             None => json!({"name": "lightbake default"}),
         };
-        let lm = json!({"index": page_texture[page as usize], "texCoord": 1, "intensity": pages[page as usize].intensity});
+        if shift_texcoords {
+            shift_tex_coords(&mut mat);
+        }
+        let lm =
+            json!({"index": page_texture[page as usize], "texCoord": 1, "intensity": pages[page as usize].intensity});
         if !mat["extensions"].is_object() {
             mat["extensions"] = json!({});
         }
@@ -420,53 +422,42 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
                         indices.push(l);
                     }
                 }
-                let picks: Vec<u32> = order
-                    .iter()
-                    .map(|&o| ia.xref[o as usize] - pr.first_vertex)
-                    .collect();
+                let picks: Vec<u32> = order.iter().map(|&o| ia.xref[o as usize] - pr.first_vertex).collect();
                 let mut attrs = serde_json::Map::new();
                 if let Some(src_attrs) = src_prim["attributes"].as_object() {
                     for (sem, acc) in src_attrs {
-                        if sem == "TEXCOORD_1" {
-                            continue;
-                        }
-                        let a = acc.as_u64().ok_or_else(|| {
-                            bad(
-                                scene,
-                                format!("mesh {} has a bad {sem} accessor", inst.mesh),
-                            )
-                        })?;
+                        let a = acc
+                            .as_u64()
+                            .ok_or_else(|| bad(scene, format!("mesh {} has a bad {sem} accessor", inst.mesh)))?;
                         attrs.insert(
-                            sem.clone(),
+                            shifted_semantic(sem),
                             json!(remap_accessor(&r, &mut w, a as usize, &picks)?),
                         );
                     }
                 }
-                let uv1: Vec<[f32; 2]> = order
-                    .iter()
-                    .map(|&o| ia.uv[o as usize].to_array())
-                    .collect();
-                attrs.insert("TEXCOORD_1".into(), json!(float_accessor(&mut w, &uv1)));
+                let uv1: Vec<[f32; 2]> = order.iter().map(|&o| ia.uv[o as usize].to_array()).collect();
+                let uv1_accessor = float_accessor(&mut w, &uv1);
+                attrs.insert("TEXCOORD_1".into(), json!(uv1_accessor));
+                // TEXCOORD_n must be contiguous from 0; with no TEXCOORD_0, the lightmap UVs
+                // serve for both.
+                attrs.entry("TEXCOORD_0").or_insert(json!(uv1_accessor));
                 prim["attributes"] = Value::Object(attrs);
                 if let Some(targets) = src_prim["targets"].as_array() {
                     let mut new_targets = Vec::new();
                     for t in targets {
                         let mut nt = serde_json::Map::new();
                         for (sem, acc) in t.as_object().into_iter().flatten() {
-                            let a = acc
-                                .as_u64()
-                                .ok_or_else(|| bad(scene, "bad morph target accessor"))?;
-                            nt.insert(
-                                sem.clone(),
-                                json!(remap_accessor(&r, &mut w, a as usize, &picks)?),
-                            );
+                            let a = acc.as_u64().ok_or_else(|| bad(scene, "bad morph target accessor"))?;
+                            nt.insert(sem.clone(), json!(remap_accessor(&r, &mut w, a as usize, &picks)?));
                         }
                         new_targets.push(Value::Object(nt));
                     }
                     prim["targets"] = json!(new_targets);
                 }
                 let iv = w.index_view(&indices);
-                let ia_idx = w.accessor(json!({"bufferView": iv, "componentType": 5125, "count": indices.len(), "type": "SCALAR"}));
+                let ia_idx = w.accessor(
+                    json!({"bufferView": iv, "componentType": 5125, "count": indices.len(), "type": "SCALAR"}),
+                );
                 prim["indices"] = json!(ia_idx);
             }
             let src_material = src_prim["material"].as_u64().map(|m| m as usize);
@@ -492,9 +483,7 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
     w.align(4);
     array_mut(&mut doc, "bufferViews").extend(w.views.drain(..));
     array_mut(&mut doc, "accessors").extend(w.accessors.drain(..));
-    let obj = doc
-        .as_object_mut()
-        .expect("a glTF document is a JSON object");
+    let obj = doc.as_object_mut().expect("a glTF document is a JSON object");
     obj.insert(
         "buffers".into(),
         json!([{"byteLength": w.bin.len(), "uri": format!("{stem}.bin")}]),
@@ -505,19 +494,14 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
             arr.push(json!("MOZ_lightmap"));
         }
     }
-    let mut asset = obj
-        .get("asset")
-        .cloned()
-        .unwrap_or(json!({"version": "2.0"}));
+    let mut asset = obj.get("asset").cloned().unwrap_or(json!({"version": "2.0"}));
     let generator = asset["generator"]
         .as_str()
         .map(|g| format!("{g}; baked by lightbake {}", env!("CARGO_PKG_VERSION")));
-    asset["generator"] =
-        json!(generator.unwrap_or_else(|| format!("lightbake {}", env!("CARGO_PKG_VERSION"))));
+    asset["generator"] = json!(generator.unwrap_or_else(|| format!("lightbake {}", env!("CARGO_PKG_VERSION"))));
     obj.insert("asset".into(), asset);
 
-    let json = serde_json::to_vec_pretty(&doc)
-        .map_err(|e| BakeError::Internal(format!("glTF serialisation: {e}")))?;
+    let json = serde_json::to_vec_pretty(&doc).map_err(|e| BakeError::Internal(format!("glTF serialisation: {e}")))?;
     Ok(PatchedGltf {
         json,
         bin: w.bin,

@@ -30,12 +30,7 @@ fn stats(values: impl Iterator<Item = Vec3>) -> Value {
     json!({"min": lo.to_array(), "mean": mean, "max": hi.to_array()})
 }
 
-pub fn build(
-    baked: &Baked,
-    settings: &BakeSettings,
-    outputs: &[(String, String)],
-    pages: &[PageRef],
-) -> Value {
+pub fn build(baked: &Baked, settings: &BakeSettings, outputs: &[(String, String)], pages: &[PageRef]) -> Value {
     let t = &baked.texels;
     let covered = || {
         baked.pages.iter().flat_map(|p| {

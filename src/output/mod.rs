@@ -50,8 +50,7 @@ pub fn write(baked: &Baked, settings: &BakeSettings, out_dir: &Path) -> Result<(
         if let Some(parent) = dst.parent() {
             std::fs::create_dir_all(parent).map_err(|e| BakeError::output(parent, e))?;
         }
-        std::fs::copy(src, &dst)
-            .map_err(|e| BakeError::input(src, format!("cannot copy image: {e}")))?;
+        std::fs::copy(src, &dst).map_err(|e| BakeError::input(src, format!("cannot copy image: {e}")))?;
         outputs.push(rel.clone());
     }
     let mut hashed = Vec::new();
@@ -62,8 +61,7 @@ pub fn write(baked: &Baked, settings: &BakeSettings, out_dir: &Path) -> Result<(
     }
     let manifest = manifest::build(baked, settings, &hashed, &page_refs);
     let path = staging.path("bake.json");
-    let text =
-        serde_json::to_vec_pretty(&manifest).map_err(|e| BakeError::Internal(e.to_string()))?;
+    let text = serde_json::to_vec_pretty(&manifest).map_err(|e| BakeError::Internal(e.to_string()))?;
     std::fs::write(&path, text).map_err(|e| BakeError::output(&path, e))?;
     staging.commit()
 }

@@ -20,17 +20,8 @@ impl RsmRenderer for CpuRsmRenderer<'_> {
         "cpu"
     }
 
-    fn render(
-        &self,
-        scene: &Scene,
-        light_index: usize,
-        light: &Light,
-        faces: &[RsmFace],
-    ) -> Result<Rsm> {
-        let faces = faces
-            .iter()
-            .map(|f| render_face(self.bvh, scene, light, f))
-            .collect();
+    fn render(&self, scene: &Scene, light_index: usize, light: &Light, faces: &[RsmFace]) -> Result<Rsm> {
+        let faces = faces.iter().map(|f| render_face(self.bvh, scene, light, f)).collect();
         Ok(Rsm {
             light: light_index,
             faces,
@@ -93,8 +84,5 @@ fn render_face(bvh: &SceneBvh, scene: &Scene, light: &Light, face: &RsmFace) -> 
             }
         })
         .collect();
-    RsmImage {
-        face: *face,
-        pixels,
-    }
+    RsmImage { face: *face, pixels }
 }

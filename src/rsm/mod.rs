@@ -70,11 +70,7 @@ impl Rsm {
 
     /// Σ Φ_p: the flux the first bounce sends out.
     pub fn reflected_flux(&self) -> Vec3 {
-        self.faces
-            .iter()
-            .flat_map(|f| &f.pixels)
-            .map(|p| p.flux)
-            .sum()
+        self.faces.iter().flat_map(|f| &f.pixels).map(|p| p.flux).sum()
     }
 }
 
@@ -82,11 +78,5 @@ impl Rsm {
 pub trait RsmRenderer {
     fn name(&self) -> &'static str;
     /// Renders `light` (index `light_index` in the scene) into `faces`.
-    fn render(
-        &self,
-        scene: &Scene,
-        light_index: usize,
-        light: &Light,
-        faces: &[RsmFace],
-    ) -> Result<Rsm>;
+    fn render(&self, scene: &Scene, light_index: usize, light: &Light, faces: &[RsmFace]) -> Result<Rsm>;
 }

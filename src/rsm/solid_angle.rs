@@ -7,8 +7,7 @@ fn area_element(x: f64, y: f64) -> f64 {
 
 /// Solid angle of the rectangle [x0, x1] × [y0, y1] on the plane z = 1.
 pub fn rect_solid_angle(x0: f64, x1: f64, y0: f64, y1: f64) -> f64 {
-    (area_element(x0, y0) - area_element(x0, y1) - area_element(x1, y0) + area_element(x1, y1))
-        .abs()
+    (area_element(x0, y0) - area_element(x0, y1) - area_element(x1, y0) + area_element(x1, y1)).abs()
 }
 
 /// Solid angle of pixel (i, j) of an `n × n` perspective image with half-width `tan_half`.
@@ -28,11 +27,7 @@ mod tests {
         let face: f64 = (0..n)
             .flat_map(|j| (0..n).map(move |i| pixel_solid_angle(i, j, n, 1.0)))
             .sum();
-        assert!(
-            (6.0 * face - 4.0 * std::f64::consts::PI).abs() < 1e-9,
-            "{}",
-            6.0 * face
-        );
+        assert!((6.0 * face - 4.0 * std::f64::consts::PI).abs() < 1e-9, "{}", 6.0 * face);
     }
 
     #[test]

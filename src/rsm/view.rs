@@ -49,10 +49,7 @@ impl RsmFace {
                 let d = self.forward + ab.x * self.right + ab.y * self.up;
                 (self.origin, d.normalize())
             }
-            Projection::Orthographic { .. } => (
-                self.origin + ab.x * self.right + ab.y * self.up,
-                self.forward,
-            ),
+            Projection::Orthographic { .. } => (self.origin + ab.x * self.right + ab.y * self.up, self.forward),
         }
     }
 
@@ -66,15 +63,9 @@ impl RsmFace {
                 if z <= 1e-12 * d.length() {
                     return None;
                 }
-                (
-                    d.dot(self.right) / (z * tan_half),
-                    d.dot(self.up) / (z * tan_half),
-                )
+                (d.dot(self.right) / (z * tan_half), d.dot(self.up) / (z * tan_half))
             }
-            Projection::Orthographic { half_extent } => (
-                d.dot(self.right) / half_extent,
-                d.dot(self.up) / half_extent,
-            ),
+            Projection::Orthographic { half_extent } => (d.dot(self.right) / half_extent, d.dot(self.up) / half_extent),
         };
         let n = self.size as f32;
         Some(Vec2::new((a + 1.0) * 0.5 * n, (1.0 - b) * 0.5 * n))
@@ -115,9 +106,7 @@ pub const MAX_PERSPECTIVE_HALF_ANGLE: f32 = std::f32::consts::FRAC_PI_3;
 /// The RSM faces of `light` for a scene with `bounds`.
 pub fn faces_for_light(light: &Light, bounds: &Bounds, size: u32) -> Vec<RsmFace> {
     match light.kind {
-        LightKind::Spot {
-            outer_cone_angle, ..
-        } if outer_cone_angle <= MAX_PERSPECTIVE_HALF_ANGLE => {
+        LightKind::Spot { outer_cone_angle, .. } if outer_cone_angle <= MAX_PERSPECTIVE_HALF_ANGLE => {
             let forward = light.direction;
             let (right, up) = basis(forward);
             vec![RsmFace {
@@ -157,11 +146,7 @@ pub fn faces_for_light(light: &Light, bounds: &Bounds, size: u32) -> Vec<RsmFace
 
 /// A right-handed (right, up) pair perpendicular to `forward`, with up as close to +Y as it can be.
 fn basis(forward: Vec3) -> (Vec3, Vec3) {
-    let helper = if forward.y.abs() < 0.999 {
-        Vec3::Y
-    } else {
-        Vec3::Z
-    };
+    let helper = if forward.y.abs() < 0.999 { Vec3::Y } else { Vec3::Z };
     let right = forward.cross(helper).normalize();
     let up = right.cross(forward);
     (right, up)

@@ -22,8 +22,7 @@ pub fn sha256_hex(bytes: &[u8]) -> String {
 
 /// Loads a .gltf or .glb file.
 pub fn load(path: &Path, scene_index: Option<usize>) -> Result<Scene> {
-    let bytes =
-        std::fs::read(path).map_err(|e| BakeError::input(path, format!("cannot read: {e}")))?;
+    let bytes = std::fs::read(path).map_err(|e| BakeError::input(path, format!("cannot read: {e}")))?;
     let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
     load_bytes(path, &bytes, Some(&base), scene_index)
 }
@@ -33,12 +32,7 @@ pub fn load_slice(label: &Path, bytes: &[u8], scene_index: Option<usize>) -> Res
     load_bytes(label, bytes, None, scene_index)
 }
 
-fn load_bytes(
-    path: &Path,
-    bytes: &[u8],
-    base: Option<&Path>,
-    scene_index: Option<usize>,
-) -> Result<Scene> {
+fn load_bytes(path: &Path, bytes: &[u8], base: Option<&Path>, scene_index: Option<usize>) -> Result<Scene> {
     let err = |m: String| BakeError::input(path, m);
     let gltf = Gltf::from_slice(bytes).map_err(|e| err(describe_gltf_error(&e)))?;
     let Gltf { document, blob } = gltf;
@@ -84,9 +78,7 @@ fn load_bytes(
         sources.push(SourceFile {
             role: format!("image {}", image.index()),
             path: match image.source() {
-                gltf::image::Source::Uri { uri, .. } if !uri.starts_with("data:") => {
-                    uri.to_string()
-                }
+                gltf::image::Source::Uri { uri, .. } if !uri.starts_with("data:") => uri.to_string(),
                 _ => "embedded".to_string(),
             },
             sha256: sha256_hex(&data),
@@ -107,12 +99,10 @@ fn load_bytes(
     });
 
     let scene = match scene_index {
-        Some(i) => document.scenes().nth(i).ok_or_else(|| {
-            err(format!(
-                "has no scene {i} (it has {})",
-                document.scenes().len()
-            ))
-        })?,
+        Some(i) => document
+            .scenes()
+            .nth(i)
+            .ok_or_else(|| err(format!("has no scene {i} (it has {})", document.scenes().len())))?,
         None => document
             .default_scene()
             .or_else(|| document.scenes().next())
@@ -132,10 +122,7 @@ fn load_bytes(
         let local = Mat4::from_cols_array_2d(&node.transform().matrix());
         let world = parent * local;
         if !world.is_finite() {
-            return Err(err(format!(
-                "node {} has a non-finite transform",
-                node.index()
-            )));
+            return Err(err(format!("node {} has a non-finite transform", node.index())));
         }
         if let Some(mesh) = node.mesh() {
             if let Some(inst) = loader.instance(&node, &mesh, world, default_material)? {
@@ -159,10 +146,7 @@ fn load_bytes(
         return Err(err("the scene has no triangle geometry to bake".into()));
     }
     if lights.is_empty() {
-        let emissive = materials
-            .iter()
-            .filter(|m| m.emissive.max_element() > 0.0)
-            .count();
+        let emissive = materials.iter().filter(|m| m.emissive.max_element() > 0.0).count();
         let hint = if emissive > 0 {
             format!(
                 "; it has {emissive} emissive material(s), but emissive surfaces are not baked as lights yet (add a KHR_lights_punctual light)"
@@ -170,9 +154,7 @@ fn load_bytes(
         } else {
             String::new()
         };
-        return Err(err(format!(
-            "the scene has no KHR_lights_punctual light{hint}"
-        )));
+        return Err(err(format!("the scene has no KHR_lights_punctual light{hint}")));
     }
 
     let stem = path
@@ -181,8 +163,19 @@ fn load_bytes(
         .filter(|s| !s.is_empty())
         .unwrap_or_else(|| "scene".into());
     let warnings = loader.warnings;
-    let document_json = serde_json::to_value(document.as_json())
-        .map_err(|e| BakeError::Internal(format!("cannot re-serialise the glTF document: {e}")))?;
+    // The output is patched from the input's own JSON, not from gltf-json's typed round trip:
+    // that one rewrites some extensions (KHR_texture_transform gains `"texCoord": null`, which
+    // glTF-Validator rejects).
+    let json_bytes: Vec<u8> = if bytes.starts_with(b"glTF") {
+        gltf::Glb::from_slice(bytes)
+            .map_err(|e| err(format!("malformed GLB: {e}")))?
+            .json
+            .into_owned()
+    } else {
+        bytes.to_vec()
+    };
+    let document_json: serde_json::Value =
+        serde_json::from_slice(&json_bytes).map_err(|e| err(format!("malformed glTF JSON: {e}")))?;
     Ok(Scene {
         document: document_json,
         buffers: buffers.into_iter().map(|b| b.0).collect(),
@@ -232,11 +225,7 @@ fn describe_gltf_error(e: &gltf::Error) -> String {
 
 /// Checks every accessor's byte range against its buffer view and buffer, so that reading never
 /// goes out of bounds on a truncated or lying file.
-fn validate_accessors(
-    path: &Path,
-    doc: &gltf::Document,
-    buffers: &[gltf::buffer::Data],
-) -> Result<()> {
+fn validate_accessors(path: &Path, doc: &gltf::Document, buffers: &[gltf::buffer::Data]) -> Result<()> {
     let check_view = |view: &gltf::buffer::View, what: &str| -> Result<()> {
         let len = buffers[view.buffer().index()].len();
         let end = view.offset().checked_add(view.length());
@@ -261,8 +250,7 @@ fn validate_accessors(
             check_view(&view, &what)?;
             let stride = view.stride().unwrap_or(elem);
             if a.count() > 0 {
-                let need =
-                    (a.count() as u128 - 1) * stride as u128 + elem as u128 + a.offset() as u128;
+                let need = (a.count() as u128 - 1) * stride as u128 + elem as u128 + a.offset() as u128;
                 if need > view.length() as u128 {
                     return Err(BakeError::input(
                         path,
@@ -278,10 +266,7 @@ fn validate_accessors(
         }
         if let Some(sparse) = a.sparse() {
             if sparse.count() > a.count() {
-                return Err(BakeError::input(
-                    path,
-                    format!("{what}: sparse count exceeds count"),
-                ));
+                return Err(BakeError::input(path, format!("{what}: sparse count exceeds count")));
             }
             for (view, off, size) in [
                 (
@@ -324,31 +309,28 @@ impl Loader<'_> {
                 let data = &self.buffers[view.buffer().index()];
                 let end = view.offset() + view.length();
                 if end > data.len() {
-                    return Err(
-                        self.err(format!("image {} lies outside its buffer", image.index()))
-                    );
+                    return Err(self.err(format!("image {} lies outside its buffer", image.index())));
                 }
                 Ok(data[view.offset()..end].to_vec())
             }
             gltf::image::Source::Uri { uri, .. } => {
                 if let Some(rest) = uri.strip_prefix("data:") {
                     let b64 = rest.split_once(";base64,").map(|(_, d)| d).ok_or_else(|| {
-                        self.err(format!(
-                            "image {} has a data URI that is not base64",
-                            image.index()
-                        ))
+                        self.err(format!("image {} has a data URI that is not base64", image.index()))
                     })?;
                     base64::engine::general_purpose::STANDARD
                         .decode(b64)
                         .map_err(|e| self.err(format!("image {}: bad base64: {e}", image.index())))
                 } else {
                     let base = self.base.ok_or_else(|| {
-                        self.err(format!("image {} refers to external file {uri}, but the scene has no directory", image.index()))
+                        self.err(format!(
+                            "image {} refers to external file {uri}, but the scene has no directory",
+                            image.index()
+                        ))
                     })?;
                     let file: PathBuf = base.join(percent_decode(uri));
-                    std::fs::read(&file).map_err(|e| {
-                        BakeError::input(&file, format!("cannot read image {}: {e}", image.index()))
-                    })
+                    std::fs::read(&file)
+                        .map_err(|e| BakeError::input(&file, format!("cannot read image {}: {e}", image.index())))
                 }
             }
         }
@@ -429,10 +411,8 @@ impl Loader<'_> {
         let linear = Mat3::from_mat4(world);
         let det = linear.determinant();
         if det.abs() < 1e-30 || !det.is_finite() {
-            self.warnings.push(format!(
-                "node {} has a singular transform; skipped",
-                node.index()
-            ));
+            self.warnings
+                .push(format!("node {} has a singular transform; skipped", node.index()));
             return Ok(None);
         }
         let normal_matrix = linear.inverse().transpose();
@@ -467,10 +447,7 @@ impl Loader<'_> {
                 .read_positions()
                 .ok_or_else(|| self.err(format!("{what} has no POSITION data")))?
                 .collect();
-            if let Some(v) = positions
-                .iter()
-                .position(|p| !p.iter().all(|c| c.is_finite()))
-            {
+            if let Some(v) = positions.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
                 return Err(self.err(format!("{what}: POSITION {v} is not finite")));
             }
             let n = positions.len();
@@ -478,16 +455,12 @@ impl Loader<'_> {
             if normals.as_ref().is_some_and(|v| v.len() != n) {
                 return Err(self.err(format!("{what}: NORMAL count differs from POSITION count")));
             }
-            let uv0: Option<Vec<[f32; 2]>> =
-                reader.read_tex_coords(0).map(|r| r.into_f32().collect());
-            let uv1: Option<Vec<[f32; 2]>> =
-                reader.read_tex_coords(1).map(|r| r.into_f32().collect());
+            let uv0: Option<Vec<[f32; 2]>> = reader.read_tex_coords(0).map(|r| r.into_f32().collect());
+            let uv1: Option<Vec<[f32; 2]>> = reader.read_tex_coords(1).map(|r| r.into_f32().collect());
             for (uv, name) in [(&uv0, "TEXCOORD_0"), (&uv1, "TEXCOORD_1")] {
                 if let Some(u) = uv {
                     if u.len() != n {
-                        return Err(
-                            self.err(format!("{what}: {name} count differs from POSITION count"))
-                        );
+                        return Err(self.err(format!("{what}: {name} count differs from POSITION count")));
                     }
                     if u.iter().any(|c| !c[0].is_finite() || !c[1].is_finite()) {
                         return Err(self.err(format!("{what}: {name} holds a non-finite value")));
@@ -499,23 +472,17 @@ impl Loader<'_> {
                 None => (0..n as u32).collect(),
             };
             if indices.len() % 3 != 0 {
-                return Err(self.err(format!(
-                    "{what}: {} indices is not a multiple of 3",
-                    indices.len()
-                )));
+                return Err(self.err(format!("{what}: {} indices is not a multiple of 3", indices.len())));
             }
             if let Some(&bad) = indices.iter().find(|&&i| i as usize >= n) {
-                return Err(self.err(format!(
-                    "{what}: index {bad} is out of range for {n} vertices"
-                )));
+                return Err(self.err(format!("{what}: index {bad} is out of range for {n} vertices")));
             }
             let first_vertex = inst.positions.len() as u32;
             let first_triangle = inst.triangles.len() as u32;
             let material = prim.material().index().unwrap_or(default_material);
             for (k, p) in positions.iter().enumerate() {
                 inst.local_positions.push(*p);
-                inst.positions
-                    .push((world * Vec3::from(*p).extend(1.0)).xyz());
+                inst.positions.push((world * Vec3::from(*p).extend(1.0)).xyz());
                 let nrm = normals
                     .as_ref()
                     .map(|v| (normal_matrix * Vec3::from(v[k])).normalize_or_zero())
@@ -529,13 +496,8 @@ impl Loader<'_> {
                 (slot, _) => *slot = None,
             }
             for t in indices.chunks_exact(3) {
-                let (a, b, c) = (
-                    t[0] + first_vertex,
-                    t[1] + first_vertex,
-                    t[2] + first_vertex,
-                );
-                inst.triangles
-                    .push(if mirrored { [a, c, b] } else { [a, b, c] });
+                let (a, b, c) = (t[0] + first_vertex, t[1] + first_vertex, t[2] + first_vertex);
+                inst.triangles.push(if mirrored { [a, c, b] } else { [a, b, c] });
                 inst.triangle_material.push(material as u32);
             }
             inst.primitives.push(PrimitiveRange {

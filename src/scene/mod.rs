@@ -146,11 +146,7 @@ impl Instance {
 
     /// Converts barycentrics given in glTF index order into `triangles` order.
     pub fn bary_from_gltf_order(&self, w: Vec3) -> Vec3 {
-        if self.mirrored {
-            Vec3::new(w.x, w.z, w.y)
-        } else {
-            w
-        }
+        if self.mirrored { Vec3::new(w.x, w.z, w.y) } else { w }
     }
 
     pub fn triangle_positions(&self, t: usize) -> [Vec3; 3] {
@@ -230,8 +226,7 @@ pub struct Scene {
     pub bounds: Bounds,
     pub sources: Vec<SourceFile>,
     pub warnings: Vec<String>,
-    /// The input document as JSON (round-tripped through gltf-json, which keeps extensions and
-    /// extras) and its buffers, for writing the patched copy.
+    /// The input document's JSON, untouched, and its buffers, for writing the patched copy.
     pub document: serde_json::Value,
     pub buffers: Vec<Vec<u8>>,
     /// Directory external URIs are relative to (`None` for in-memory scenes).

@@ -17,12 +17,7 @@ impl MeshData {
     /// Axis-aligned quad in the plane through `center` spanned by `u` and `v`, facing u × v.
     pub fn quad(center: Vec3, u: Vec3, v: Vec3) -> Self {
         let n = u.cross(v).normalize();
-        let p = [
-            center - u - v,
-            center + u - v,
-            center + u + v,
-            center - u + v,
-        ];
+        let p = [center - u - v, center + u - v, center + u + v, center - u + v];
         MeshData {
             positions: p.iter().map(|x| x.to_array()).collect(),
             normals: Some(vec![n.to_array(); 4]),
@@ -66,8 +61,7 @@ impl MeshData {
         };
         for k in 0..segments {
             let a = std::f32::consts::TAU * k as f32 / segments as f32;
-            m.positions
-                .push([radius * a.cos(), height, radius * a.sin()]);
+            m.positions.push([radius * a.cos(), height, radius * a.sin()]);
             let n0 = m.normals.as_ref().unwrap()[0];
             m.normals.as_mut().unwrap().push(n0);
             let (b, c) = (1 + k, 1 + (k + 1) % segments);
@@ -100,11 +94,7 @@ impl MeshData {
             ..Default::default()
         };
         for (n, a, b) in faces {
-            let (u, v) = if inward {
-                (b * h, a * h)
-            } else {
-                (a * h, b * h)
-            };
+            let (u, v) = if inward { (b * h, a * h) } else { (a * h, b * h) };
             let q = MeshData::quad(c + n * h, u, v);
             let base = m.positions.len() as u32;
             m.positions.extend(q.positions);
@@ -127,9 +117,7 @@ impl MeshData {
     pub fn unindexed(mut self) -> Self {
         if let Some(idx) = self.indices.take() {
             self.positions = idx.iter().map(|&i| self.positions[i as usize]).collect();
-            self.normals = self
-                .normals
-                .map(|n| idx.iter().map(|&i| n[i as usize]).collect());
+            self.normals = self.normals.map(|n| idx.iter().map(|&i| n[i as usize]).collect());
         }
         self
     }
@@ -247,7 +235,8 @@ impl SceneBuilder {
                 }
             }
             let pv = push_view(&mut bin, bytemuck::cast_slice(&data.positions), 34962);
-            let mut acc = json!({"bufferView": pv, "componentType": 5126, "count": data.positions.len(), "type": "VEC3"});
+            let mut acc =
+                json!({"bufferView": pv, "componentType": 5126, "count": data.positions.len(), "type": "VEC3"});
             // Bad-input tests write NaN positions; JSON cannot hold NaN bounds.
             if min.iter().chain(&max).all(|v| v.is_finite()) {
                 acc["min"] = json!(min);
@@ -288,8 +277,7 @@ impl SceneBuilder {
                     color,
                     range,
                 } => {
-                    let mut v =
-                        json!({"type": "point", "intensity": intensity, "color": color.to_array()});
+                    let mut v = json!({"type": "point", "intensity": intensity, "color": color.to_array()});
                     if let Some(r) = range {
                         v["range"] = json!(r);
                     }
@@ -378,20 +366,13 @@ impl SceneBuilder {
     }
 
     /// A .gltf with its buffer in `<stem>.bin` beside it; returns the .gltf path.
-    pub fn write_gltf(
-        &self,
-        dir: &std::path::Path,
-        stem: &str,
-    ) -> std::io::Result<std::path::PathBuf> {
+    pub fn write_gltf(&self, dir: &std::path::Path, stem: &str) -> std::io::Result<std::path::PathBuf> {
         let (mut doc, bin) = self.build();
         doc["buffers"][0]["uri"] = json!(format!("{stem}.bin"));
         std::fs::create_dir_all(dir)?;
         std::fs::write(dir.join(format!("{stem}.bin")), bin)?;
         let path = dir.join(format!("{stem}.gltf"));
-        std::fs::write(
-            &path,
-            serde_json::to_vec_pretty(&doc).expect("JSON of plain values"),
-        )?;
+        std::fs::write(&path, serde_json::to_vec_pretty(&doc).expect("JSON of plain values"))?;
         Ok(path)
     }
 }
@@ -421,29 +402,17 @@ pub fn default_scene() -> SceneBuilder {
     );
     b.object(
         "back",
-        MeshData::quad(
-            Vec3::new(0.0, s, -s),
-            Vec3::new(s, 0.0, 0.0),
-            Vec3::new(0.0, s, 0.0),
-        ),
+        MeshData::quad(Vec3::new(0.0, s, -s), Vec3::new(s, 0.0, 0.0), Vec3::new(0.0, s, 0.0)),
         white,
     );
     b.object(
         "left",
-        MeshData::quad(
-            Vec3::new(-s, s, 0.0),
-            Vec3::new(0.0, s, 0.0),
-            Vec3::new(0.0, 0.0, s),
-        ),
+        MeshData::quad(Vec3::new(-s, s, 0.0), Vec3::new(0.0, s, 0.0), Vec3::new(0.0, 0.0, s)),
         red,
     );
     b.object(
         "right",
-        MeshData::quad(
-            Vec3::new(s, s, 0.0),
-            Vec3::new(0.0, 0.0, s),
-            Vec3::new(0.0, s, 0.0),
-        ),
+        MeshData::quad(Vec3::new(s, s, 0.0), Vec3::new(0.0, 0.0, s), Vec3::new(0.0, s, 0.0)),
         green,
     );
     let tall = b.mesh(

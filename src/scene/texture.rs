@@ -122,13 +122,7 @@ mod tests {
 
     #[test]
     fn bilinear_midpoint_is_average() {
-        let t = Texture::from_srgb8(
-            2,
-            1,
-            &[0, 0, 0, 255, 255, 255],
-            Wrap::ClampToEdge,
-            Wrap::ClampToEdge,
-        );
+        let t = Texture::from_srgb8(2, 1, &[0, 0, 0, 255, 255, 255], Wrap::ClampToEdge, Wrap::ClampToEdge);
         let v = t.sample(Vec2::new(0.5, 0.5));
         assert!((v.x - 0.5).abs() < 1e-6);
     }

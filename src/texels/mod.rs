@@ -52,10 +52,7 @@ impl Texels {
         (0..self.texel_count())
             .into_par_iter()
             .map(|i| {
-                let (a, b) = (
-                    self.first_sample[i] as usize,
-                    self.first_sample[i + 1] as usize,
-                );
+                let (a, b) = (self.first_sample[i] as usize, self.first_sample[i + 1] as usize);
                 let sum: Vec3 = samples[a..b].iter().copied().sum();
                 sum / (b - a).max(1) as f32
             })
@@ -131,9 +128,7 @@ pub fn rasterize(scene: &Scene, atlas: &Atlas, supersample: u32) -> Texels {
         .map(|&(a, b)| {
             let cands = &claims[a..b];
             let owner = cands[0];
-            let chart_of = |c: &Claim| {
-                atlas.instances[c.instance as usize].triangle_chart[c.triangle as usize]
-            };
+            let chart_of = |c: &Claim| atlas.instances[c.instance as usize].triangle_chart[c.triangle as usize];
             let owner_chart = chart_of(&owner);
             let conflict = cands
                 .iter()
@@ -158,17 +153,13 @@ pub fn rasterize(scene: &Scene, atlas: &Atlas, supersample: u32) -> Texels {
             };
             for sy in 0..k {
                 for sx in 0..k {
-                    let p = Vec2::new(
-                        x + (sx as f32 + 0.5) / k as f32,
-                        y + (sy as f32 + 0.5) / k as f32,
-                    );
+                    let p = Vec2::new(x + (sx as f32 + 0.5) / k as f32, y + (sy as f32 + 0.5) / k as f32);
                     // Only candidates of the owning chart, so a texel never mixes surfaces.
                     let hit = cands
                         .iter()
                         .filter(|c| c.instance == owner.instance && chart_of(c) == owner_chart)
                         .find_map(|c| {
-                            let tri =
-                                atlas.texel_triangle(c.instance as usize, c.triangle as usize);
+                            let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
                             raster::barycentric(p, tri)
                                 .filter(|w| raster::inside(*w))
                                 .map(|w| (c, w.max(Vec3::ZERO) / w.max(Vec3::ZERO).element_sum()))

@@ -67,8 +67,7 @@ pub fn square_overlaps(x: f32, y: f32, t: [Vec2; 3]) -> bool {
     let (lo, hi) = (Vec2::new(x, y), Vec2::new(x + 1.0, y + 1.0));
     let tmin = t[0].min(t[1]).min(t[2]);
     let tmax = t[0].max(t[1]).max(t[2]);
-    if tmax.x <= lo.x + EPS || tmin.x >= hi.x - EPS || tmax.y <= lo.y + EPS || tmin.y >= hi.y - EPS
-    {
+    if tmax.x <= lo.x + EPS || tmin.x >= hi.x - EPS || tmax.y <= lo.y + EPS || tmin.y >= hi.y - EPS {
         return false;
     }
     let corners = [lo, Vec2::new(hi.x, lo.y), hi, Vec2::new(lo.x, hi.y)];
@@ -122,11 +121,7 @@ mod tests {
     #[test]
     fn right_triangle_coverage_is_conservative_and_tight() {
         // Covers the lower-left half of a 4×4 block.
-        let t = [
-            Vec2::new(0.0, 0.0),
-            Vec2::new(4.0, 0.0),
-            Vec2::new(0.0, 4.0),
-        ];
+        let t = [Vec2::new(0.0, 0.0), Vec2::new(4.0, 0.0), Vec2::new(0.0, 4.0)];
         let mut hits = Vec::new();
         for_each_texel(t, 8, 8, |x, y| hits.push((x, y)));
         // Texels with x + y <= 3 overlap the open triangle; (0,4) only touches along an edge.
@@ -139,11 +134,7 @@ mod tests {
 
     #[test]
     fn closest_point_of_outside_point_lies_on_edge() {
-        let t = [
-            Vec2::new(0.0, 0.0),
-            Vec2::new(2.0, 0.0),
-            Vec2::new(0.0, 2.0),
-        ];
+        let t = [Vec2::new(0.0, 0.0), Vec2::new(2.0, 0.0), Vec2::new(0.0, 2.0)];
         let w = closest_barycentric(Vec2::new(2.0, 2.0), t);
         let p = w.x * t[0] + w.y * t[1] + w.z * t[2];
         assert!((p - Vec2::new(1.0, 1.0)).length() < 1e-6);

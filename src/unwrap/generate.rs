@@ -25,9 +25,7 @@ pub fn generate(scene: &Scene, settings: &BakeSettings, repack: bool) -> Result<
         .iter()
         .map(|(_, insts)| {
             let inst = &scene.instances[insts[0]];
-            (0..inst.triangles.len())
-                .flat_map(|t| inst.gltf_triangle(t))
-                .collect()
+            (0..inst.triangles.len()).flat_map(|t| inst.gltf_triangle(t)).collect()
         })
         .collect();
     let scales: Vec<Vec<f32>> = groups
@@ -95,27 +93,14 @@ pub fn generate(scene: &Scene, settings: &BakeSettings, repack: bool) -> Result<
             .filter_map(|v| v.chart)
             .max()
             .map_or(0, |c| c + 1);
-        let layout_min = mesh_out
-            .vertices
-            .iter()
-            .filter_map(|v| v.chart)
-            .min()
-            .unwrap_or(0);
+        let layout_min = mesh_out.vertices.iter().filter_map(|v| v.chart).min().unwrap_or(0);
         for (k, &i) in insts.iter().enumerate() {
             let rect = mesh_out.instances[k];
             let lo = Vec2::from(rect.min);
             let span = Vec2::from(rect.max) - lo;
-            let uv = mesh_out
-                .vertices
-                .iter()
-                .map(|v| lo + Vec2::from(v.uv) * span)
-                .collect();
+            let uv = mesh_out.vertices.iter().map(|v| lo + Vec2::from(v.uv) * span).collect();
             let xref = mesh_out.vertices.iter().map(|v| v.xref).collect();
-            let triangles: Vec<[u32; 3]> = mesh_out
-                .indices
-                .chunks_exact(3)
-                .map(|t| [t[0], t[1], t[2]])
-                .collect();
+            let triangles: Vec<[u32; 3]> = mesh_out.indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect();
             let triangle_chart = triangles
                 .iter()
                 .map(|t| {

@@ -27,18 +27,13 @@ pub fn keep(scene: &Scene, settings: &BakeSettings) -> Result<Atlas> {
                 ),
             )
         })?;
-        if uv1
-            .iter()
-            .any(|u| u.x < 0.0 || u.y < 0.0 || u.x > 1.0 || u.y > 1.0)
-        {
+        if uv1.iter().any(|u| u.x < 0.0 || u.y < 0.0 || u.x > 1.0 || u.y > 1.0) {
             warnings.push(format!(
                 "node {} {:?}: TEXCOORD_1 leaves [0, 1]; texels outside the page are not baked",
                 inst.node, inst.node_name
             ));
         }
-        let triangles: Vec<[u32; 3]> = (0..inst.triangles.len())
-            .map(|t| inst.gltf_triangle(t))
-            .collect();
+        let triangles: Vec<[u32; 3]> = (0..inst.triangles.len()).map(|t| inst.gltf_triangle(t)).collect();
         // Texels this instance claims, with how many of its triangles contain each centre.
         let mut claimed = vec![0u8; (w * h) as usize];
         for (t, tri) in triangles.iter().enumerate() {
@@ -53,8 +48,7 @@ pub fn keep(scene: &Scene, settings: &BakeSettings) -> Result<Atlas> {
             raster::for_each_texel(tuv, w, h, |x, y| {
                 let k = (y * w + x) as usize;
                 let centre = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-                let strictly_inside =
-                    raster::barycentric(centre, tuv).is_some_and(|b| b.min_element() > 1e-4);
+                let strictly_inside = raster::barycentric(centre, tuv).is_some_and(|b| b.min_element() > 1e-4);
                 if strictly_inside {
                     claimed[k] = claimed[k].saturating_add(2);
                 } else if claimed[k] == 0 {

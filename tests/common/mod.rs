@@ -77,8 +77,7 @@ pub fn read_baked_triangles(gltf_path: &Path) -> (gltf::Document, Vec<BakedTrian
     let (doc, buffers, _images) = gltf::import(gltf_path).expect("output glTF imports");
     let mut tris = Vec::new();
     let scene = doc.default_scene().or_else(|| doc.scenes().next()).unwrap();
-    let mut stack: Vec<(gltf::Node, glam::Mat4)> =
-        scene.nodes().map(|n| (n, glam::Mat4::IDENTITY)).collect();
+    let mut stack: Vec<(gltf::Node, glam::Mat4)> = scene.nodes().map(|n| (n, glam::Mat4::IDENTITY)).collect();
     while let Some((node, parent)) = stack.pop() {
         let world = parent * glam::Mat4::from_cols_array_2d(&node.transform().matrix());
         if let Some(mesh) = node.mesh() {

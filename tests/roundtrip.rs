@@ -1,0 +1,314 @@
+//! The patched glTF: it loads, every baked primitive has TEXCOORD_1 in [0, 1], triangles and
+//! world positions match the input, and the input's extensions and extras survive. Khronos
+//! glTF-Validator checks it when available (CI sets LIGHTBAKE_GLTF_VALIDATOR).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use glam::{Mat4, Quat, Vec3};
+use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+use serde_json::{Value, json};
+
+/// A scene with the awkward cases: an instanced mesh, a mirrored node, a non-indexed mesh
+/// without normals, and extras and an unknown extension to preserve.
+fn awkward_scene(dir: &Path) -> PathBuf {
+    let mut b = SceneBuilder::new();
+    let white = b.material("white", Vec3::splat(0.7), false);
+    let red = b.material("red", Vec3::new(0.7, 0.1, 0.1), true);
+    b.object(
+        "floor",
+        MeshData::grid(Vec3::ZERO, Vec3::new(0.0, 0.0, 3.0), Vec3::new(3.0, 0.0, 0.0), 4),
+        white,
+    );
+    let cube = b.mesh(MeshData::cuboid(Vec3::splat(-0.3), Vec3::splat(0.3), false), red);
+    b.node("cube a", cube, Mat4::from_translation(Vec3::new(-1.0, 0.3, 0.0)));
+    b.node(
+        "cube b (mirrored)",
+        cube,
+        Mat4::from_scale_rotation_translation(
+            Vec3::new(-1.0, 1.5, 1.0),
+            Quat::from_rotation_y(0.4),
+            Vec3::new(1.0, 0.45, 0.5),
+        ),
+    );
+    let wedge = MeshData::quad(
+        Vec3::new(0.0, 0.5, -1.5),
+        Vec3::new(0.5, 0.0, 0.0),
+        Vec3::new(0.0, 0.5, 0.0),
+    )
+    .unindexed()
+    .without_normals();
+    b.object("wedge", wedge, white);
+    b.light(SynthLight::Spot {
+        position: Vec3::new(0.0, 3.0, 0.0),
+        direction: Vec3::NEG_Y,
+        intensity: 50.0,
+        color: Vec3::ONE,
+        inner: 0.5,
+        outer: 0.9,
+        range: Some(20.0),
+    });
+    b.root_extras = Some(json!({"extras": {"pipeline": "lightbake-test"}}));
+    let path = b.write_gltf(dir, "awkward").unwrap();
+    let mut doc: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    doc["nodes"][0]["extras"] = json!({"tag": "floor-node"});
+    doc["meshes"][1]["extras"] = json!({"tag": "cube-mesh"});
+    doc["materials"][1]["extensions"] = json!({"EXT_lightbake_test": {"keep": [1, 2, 3]}});
+    doc["materials"][1]["extras"] = json!({"tag": "red-material"});
+    doc["extensionsUsed"]
+        .as_array_mut()
+        .unwrap()
+        .push(json!("EXT_lightbake_test"));
+    std::fs::write(&path, serde_json::to_vec_pretty(&doc).unwrap()).unwrap();
+    path
+}
+
+fn bake(scene: &Path, out: &Path, extra: &[&str]) {
+    let mut args = vec![
+        "bake",
+        scene.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--resolution",
+        "128",
+        "--samples",
+        "8",
+        "--rsm-size",
+        "32",
+        "-q",
+    ];
+    args.extend_from_slice(extra);
+    let (code, _, err) = common::run(&args, None, &[]);
+    assert_eq!(code, 0, "bake of {} failed: {err}", scene.display());
+}
+
+fn input_triangles(path: &Path) -> Vec<(usize, [Vec3; 3])> {
+    let (doc, buffers, _) = gltf::import(path).unwrap();
+    let mut out = Vec::new();
+    let mut stack: Vec<(gltf::Node, Mat4)> = doc
+        .default_scene()
+        .unwrap()
+        .nodes()
+        .map(|n| (n, Mat4::IDENTITY))
+        .collect();
+    while let Some((node, parent)) = stack.pop() {
+        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+        if let Some(mesh) = node.mesh() {
+            for prim in mesh.primitives() {
+                let r = prim.reader(|b| Some(&buffers[b.index()]));
+                let pos: Vec<Vec3> = r
+                    .read_positions()
+                    .unwrap()
+                    .map(|p| world.transform_point3(Vec3::from(p)))
+                    .collect();
+                let idx: Vec<u32> = match r.read_indices() {
+                    Some(i) => i.into_u32().collect(),
+                    None => (0..pos.len() as u32).collect(),
+                };
+                for t in idx.chunks_exact(3) {
+                    out.push((
+                        node.index(),
+                        [pos[t[0] as usize], pos[t[1] as usize], pos[t[2] as usize]],
+                    ));
+                }
+            }
+        }
+        for c in node.children() {
+            stack.push((c, world));
+        }
+    }
+    out
+}
+
+/// Asserts the structural round-trip properties and returns the output document's JSON.
+fn check_round_trip(input: &Path, out_gltf: &Path) -> Value {
+    let (_, tris) = common::read_baked_triangles(out_gltf);
+    let before = input_triangles(input);
+    assert_eq!(tris.len(), before.len(), "triangle count");
+    for (t, (node, p)) in tris.iter().zip(&before) {
+        assert_eq!(t.node, *node);
+        for k in 0..3 {
+            assert!(
+                (t.positions[k] - p[k]).length() <= 1e-5 * (1.0 + p[k].length()),
+                "node {node}: {} vs {}",
+                t.positions[k],
+                p[k]
+            );
+            assert!(
+                t.uv1[k].min_element() >= 0.0 && t.uv1[k].max_element() <= 1.0,
+                "TEXCOORD_1 {} out of [0,1]",
+                t.uv1[k]
+            );
+        }
+        assert!(
+            t.material.is_some(),
+            "every baked primitive references a lightmapped material"
+        );
+    }
+    let out: Value = serde_json::from_slice(&std::fs::read(out_gltf).unwrap()).unwrap();
+    let mut used: Vec<usize> = tris.iter().filter_map(|t| t.material).collect();
+    used.sort_unstable();
+    used.dedup();
+    for &m in &used {
+        let m = &out["materials"][m];
+        let lm = &m["extensions"]["MOZ_lightmap"];
+        assert!(
+            lm["index"].is_u64() && lm["texCoord"] == 1 && lm["intensity"].as_f64().unwrap() > 0.0,
+            "MOZ_lightmap on {m}"
+        );
+    }
+    assert!(
+        out["extensionsUsed"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|e| e == "MOZ_lightmap")
+    );
+    // Every lightmap image names its EXR for HDR consumers, and both files exist.
+    let dir = out_gltf.parent().unwrap();
+    for img in out["images"].as_array().unwrap() {
+        if let Some(exr) = img["extras"]["lightbake"]["exr"].as_str() {
+            assert!(dir.join(exr).is_file());
+            assert!(dir.join(img["uri"].as_str().unwrap()).is_file());
+        }
+    }
+    out
+}
+
+#[test]
+fn awkward_scene_round_trips_with_extras_and_extensions() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = awkward_scene(&dir.path().join("in"));
+    let out_dir = dir.path().join("out");
+    bake(&input, &out_dir, &[]);
+    let out = check_round_trip(&input, &out_dir.join("awkward.gltf"));
+    assert_eq!(out["extras"]["pipeline"], "lightbake-test");
+    assert_eq!(out["nodes"][0]["extras"]["tag"], "floor-node");
+    assert_eq!(out["meshes"][1]["extras"]["tag"], "cube-mesh");
+    assert_eq!(
+        out["materials"][1]["extensions"]["EXT_lightbake_test"]["keep"],
+        json!([1, 2, 3])
+    );
+    assert_eq!(out["materials"][1]["extras"]["tag"], "red-material");
+    assert!(
+        out["extensionsUsed"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|e| e == "EXT_lightbake_test")
+    );
+    assert!(out["extensions"]["KHR_lights_punctual"]["lights"].is_array());
+    // The two instances of the cube draw different meshes, so each has its own TEXCOORD_1.
+    assert_ne!(out["nodes"][1]["mesh"], out["nodes"][2]["mesh"]);
+    validate(&out_dir.join("awkward.gltf"));
+}
+
+#[test]
+fn real_scenes_round_trip() {
+    let dir = tempfile::tempdir().unwrap();
+    let chair = common::scene_path("mixed_lighting_chair_bevy/MixedLightingExample.gltf");
+    let out_dir = dir.path().join("chair");
+    bake(&chair, &out_dir, &[]);
+    let out = check_round_trip(&chair, &out_dir.join("MixedLightingExample.gltf"));
+    let input: Value = serde_json::from_slice(&std::fs::read(&chair).unwrap()).unwrap();
+    assert_eq!(out["extensionsRequired"], input["extensionsRequired"]);
+    for (i, m) in input["materials"].as_array().unwrap().iter().enumerate() {
+        for (k, v) in m["extensions"].as_object().into_iter().flatten() {
+            assert_eq!(&out["materials"][i]["extensions"][k], v, "material {i} extension {k}");
+        }
+        assert_eq!(out["materials"][i]["pbrMetallicRoughness"], m["pbrMetallicRoughness"]);
+    }
+    // The chair's own TEXCOORD_1 (read by its occlusion textures) moved to TEXCOORD_2, and the
+    // texture references followed it.
+    let fabric = out["meshes"][2]["primitives"][0]["attributes"].as_object().unwrap();
+    assert!(fabric.contains_key("TEXCOORD_2"));
+    assert_eq!(out["materials"][2]["occlusionTexture"]["texCoord"], 2);
+    // External textures travel with the output.
+    for img in input["images"].as_array().unwrap() {
+        assert!(out_dir.join(img["uri"].as_str().unwrap()).is_file());
+    }
+    validate(&out_dir.join("MixedLightingExample.gltf"));
+
+    let default_out = dir.path().join("default");
+    let (code, _, err) = common::run(
+        &[
+            "bake",
+            "-o",
+            default_out.to_str().unwrap(),
+            "--resolution",
+            "128",
+            "--samples",
+            "8",
+            "-q",
+        ],
+        None,
+        &[],
+    );
+    assert_eq!(code, 0, "{err}");
+    let glb_dir = dir.path().join("default_in");
+    std::fs::create_dir_all(&glb_dir).unwrap();
+    std::fs::write(glb_dir.join("CornellPoint.glb"), lightbake::DEFAULT_SCENE).unwrap();
+    check_round_trip(
+        &glb_dir.join("CornellPoint.glb"),
+        &default_out.join("CornellPoint.gltf"),
+    );
+    validate(&default_out.join("CornellPoint.gltf"));
+}
+
+#[test]
+fn kept_uvs_round_trip_and_per_object_layouts_get_their_own_pages() {
+    // The chair scene's TEXCOORD_1 gives each object its own 0..1 layout, as Bevy bakes them.
+    let dir = tempfile::tempdir().unwrap();
+    let chair = common::scene_path("mixed_lighting_chair_bevy/MixedLightingExample.gltf");
+    let out_dir = dir.path().join("keep");
+    bake(&chair, &out_dir, &["--uv", "keep"]);
+    let out = check_round_trip(&chair, &out_dir.join("MixedLightingExample.gltf"));
+    let manifest: Value = serde_json::from_slice(&std::fs::read(out_dir.join("bake.json")).unwrap()).unwrap();
+    let pages = manifest["atlas"]["page_count"].as_u64().unwrap();
+    assert!(
+        pages >= 2,
+        "overlapping per-object layouts were split over pages ({pages})"
+    );
+    assert_eq!(
+        out["images"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|i| i["extras"]["lightbake"].is_object())
+            .count() as u64,
+        pages
+    );
+    validate(&out_dir.join("MixedLightingExample.gltf"));
+}
+
+/// Runs Khronos glTF-Validator when LIGHTBAKE_GLTF_VALIDATOR names a directory with the npm
+/// package installed. CI sets LIGHTBAKE_REQUIRE_VALIDATOR=1, so there a missing validator fails.
+fn validate(gltf: &Path) {
+    let Ok(root) = std::env::var("LIGHTBAKE_GLTF_VALIDATOR") else {
+        assert!(
+            std::env::var("LIGHTBAKE_REQUIRE_VALIDATOR").is_err(),
+            "LIGHTBAKE_REQUIRE_VALIDATOR is set but LIGHTBAKE_GLTF_VALIDATOR is not"
+        );
+        eprintln!(
+            "skipping glTF-Validator: set LIGHTBAKE_GLTF_VALIDATOR to a directory with `npm install gltf-validator`"
+        );
+        return;
+    };
+    let script = common::repo().join("tests/support/validate_gltf.mjs");
+    let out = std::process::Command::new("node")
+        .arg(script)
+        .arg(gltf)
+        .env("LIGHTBAKE_GLTF_VALIDATOR", root)
+        .output()
+        .expect("node runs");
+    let report = String::from_utf8_lossy(&out.stdout);
+    let parsed: Value = serde_json::from_str(report.trim())
+        .unwrap_or_else(|_| panic!("validator output: {report} {}", String::from_utf8_lossy(&out.stderr)));
+    assert_eq!(
+        parsed["errors"],
+        0,
+        "glTF-Validator errors for {}: {report}",
+        gltf.display()
+    );
+}
