@@ -1,0 +1,169 @@
+//! Atlas properties: no texel is claimed by two charts or instances, charts keep at least the
+//! requested padding between them and from the page edges, and several pages are used when one
+//! is not enough.
+
+mod common;
+
+use glam::{Mat4, Vec3};
+use lightbake::BakeSettings;
+use lightbake::scene::Scene;
+use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+use lightbake::texels::{self, Texels};
+use lightbake::unwrap;
+
+/// Chart id of every texel of every page, failing if two claims meet on one texel.
+fn chart_map(t: &Texels) -> Vec<Vec<u32>> {
+    let mut pages = vec![vec![u32::MAX; (t.width * t.height) as usize]; t.page_count as usize];
+    for i in 0..t.texel_count() {
+        let slot = &mut pages[t.page[i] as usize][t.pixel[i] as usize];
+        assert_eq!(
+            *slot,
+            u32::MAX,
+            "texel {} on page {} claimed twice",
+            t.pixel[i],
+            t.page[i]
+        );
+        *slot = t.chart[i];
+    }
+    pages
+}
+
+fn check_padding(scene: &Scene, settings: &BakeSettings) -> (u32, u32) {
+    let atlas = unwrap::unwrap(scene, settings).unwrap();
+    let t = texels::rasterize(scene, &atlas, 1);
+    assert_eq!(t.conflicts, 0, "texels shared by charts or instances");
+    let p = settings.padding as i64;
+    let (w, h) = (t.width as i64, t.height as i64);
+    for page in chart_map(&t) {
+        for y in 0..h {
+            for x in 0..w {
+                let c = page[(y * w + x) as usize];
+                if c == u32::MAX {
+                    continue;
+                }
+                // `padding` empty texels to each page edge.
+                assert!(
+                    x >= p && y >= p && x < w - p && y < h - p,
+                    "chart {c} at ({x},{y}) is within {p} of the edge"
+                );
+                // uvunwrap's guarantee: charts at least 2·padding texels apart (Chebyshev), so a
+                // dilation by `padding` from each side meets at most in the middle texel.
+                for dy in 1 - 2 * p..2 * p {
+                    for dx in 1 - 2 * p..2 * p {
+                        let (nx, ny) = (x + dx, y + dy);
+                        if nx < 0 || ny < 0 || nx >= w || ny >= h {
+                            continue;
+                        }
+                        let o = page[(ny * w + nx) as usize];
+                        assert!(
+                            o == u32::MAX || o == c,
+                            "charts {c} and {o} are {} texels apart at ({x},{y})",
+                            dx.abs().max(dy.abs())
+                        );
+                    }
+                }
+            }
+        }
+    }
+    (atlas.page_count, atlas.chart_count)
+}
+
+#[test]
+fn default_scene_charts_are_disjoint_and_padded() {
+    let scene = lightbake::cli::load_scene(&lightbake::cli::SceneArgs {
+        scene: None,
+        scene_index: None,
+    })
+    .unwrap();
+    for padding in [2, 4] {
+        let settings = BakeSettings {
+            resolution: 256,
+            padding,
+            ..BakeSettings::default()
+        };
+        let (_, charts) = check_padding(&scene, &settings);
+        assert!(charts >= 7);
+    }
+}
+
+#[test]
+fn curved_chair_with_many_charts_is_padded() {
+    let scene = common::load_file("mixed_lighting_chair_bevy/MixedLightingExample.gltf");
+    let settings = BakeSettings {
+        resolution: 512,
+        padding: 2,
+        ..BakeSettings::default()
+    };
+    let (_, charts) = check_padding(&scene, &settings);
+    assert!(charts > 50, "{charts} charts");
+}
+
+#[test]
+fn fixed_density_spills_onto_several_pages() {
+    let mut b = SceneBuilder::new();
+    let m = b.material("m", Vec3::splat(0.5), false);
+    let cube = b.mesh(MeshData::cuboid(Vec3::splat(-0.5), Vec3::splat(0.5), false), m);
+    for k in 0..6 {
+        b.node(
+            &format!("cube{k}"),
+            cube,
+            Mat4::from_translation(Vec3::new(2.0 * k as f32, 0.5, 0.0)),
+        );
+    }
+    b.light(SynthLight::Directional {
+        direction: Vec3::new(0.3, -1.0, 0.2),
+        illuminance: 1.0,
+        color: Vec3::ONE,
+    });
+    let scene = common::load_builder(&b, "cubes.glb");
+    // Each cube has 6 m² of surface: at 25 texels/m its layout takes ~4000 texels of a 128² page
+    // with padding, so six cubes cannot share one page.
+    let settings = BakeSettings {
+        resolution: 128,
+        texel_density: Some(25.0),
+        padding: 2,
+        ..BakeSettings::default()
+    };
+    let (pages, _) = check_padding(&scene, &settings);
+    assert!(pages >= 2, "{pages} pages");
+    // Each instance lies on one page (MOZ_lightmap references one texture per material).
+    let atlas = unwrap::unwrap(&scene, &settings).unwrap();
+    assert!(atlas.instances.iter().all(|i| i.page < atlas.page_count));
+}
+
+#[test]
+fn supersampling_averages_samples_inside_the_texel() {
+    let scene = lightbake::cli::load_scene(&lightbake::cli::SceneArgs {
+        scene: None,
+        scene_index: None,
+    })
+    .unwrap();
+    let settings = BakeSettings {
+        resolution: 128,
+        ..BakeSettings::default()
+    };
+    let atlas = unwrap::unwrap(&scene, &settings).unwrap();
+    let one = texels::rasterize(&scene, &atlas, 1);
+    let four = texels::rasterize(&scene, &atlas, 4);
+    assert_eq!(
+        one.texel_count(),
+        four.texel_count(),
+        "supersampling does not change coverage"
+    );
+    let interior = (0..four.texel_count())
+        .filter(|&i| four.first_sample[i + 1] - four.first_sample[i] == 16)
+        .count();
+    assert!(interior > four.texel_count() / 2, "most texels get all 16 samples");
+    // Every sample lies within the texel's footprint: within √2 texels of world size of its centre.
+    let texel_size = 1.0 / atlas.texels_per_metre;
+    for i in 0..four.texel_count() {
+        let c = one.position[one.first_sample[i] as usize];
+        for s in four.first_sample[i]..four.first_sample[i + 1] {
+            let d = (four.position[s as usize] - c).length();
+            assert!(
+                d <= 1.5 * texel_size,
+                "sample {d} m from texel centre (texel {texel_size} m)"
+            );
+        }
+    }
+}

@@ -1,0 +1,241 @@
+//! The command line: the default bake, --help, bad input (exit 2, one line naming the file, no
+//! output left behind, previous output untouched) and determinism across thread counts.
+
+mod common;
+
+use std::path::Path;
+
+use glam::Vec3;
+use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+
+const QUICK: &[&str] = &["--resolution", "96", "--samples", "16", "--rsm-size", "32", "-q"];
+
+fn lit_plane() -> SceneBuilder {
+    let mut b = SceneBuilder::new();
+    let m = b.material("m", Vec3::splat(0.5), false);
+    b.object(
+        "plane",
+        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 0.0)),
+        m,
+    );
+    b.light(SynthLight::Point {
+        position: Vec3::new(0.0, 1.0, 0.0),
+        intensity: 1.0,
+        color: Vec3::ONE,
+        range: None,
+    });
+    b
+}
+
+#[test]
+fn bake_without_arguments_bakes_the_default_scene_into_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut args = vec!["bake"];
+    args.extend_from_slice(QUICK);
+    let (code, _, err) = common::run(&args, Some(dir.path()), &[]);
+    assert_eq!(code, 0, "{err}");
+    let out = dir.path().join("out");
+    for f in [
+        "CornellPoint.gltf",
+        "CornellPoint.bin",
+        "bake.json",
+        "lightmaps/CornellPoint-0.exr",
+        "lightmaps/CornellPoint-0.png",
+    ] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    let manifest: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("bake.json")).unwrap()).unwrap();
+    assert_eq!(manifest["tool"]["version"], env!("CARGO_PKG_VERSION"));
+    assert_eq!(manifest["settings"]["samples"], 16);
+    assert_eq!(manifest["inputs"][0]["sha256"].as_str().unwrap().len(), 64);
+    let combined = &manifest["channels"]["combined"];
+    assert!(combined["max"][0].as_f64().unwrap() > combined["mean"][0].as_f64().unwrap());
+    assert!(
+        manifest["channels"]["indirect"]["mean"][0].as_f64().unwrap() > 0.0,
+        "the bounce adds light"
+    );
+    // Nothing but `out` is left in the working directory (no staging directories).
+    let entries: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(entries, vec![std::ffi::OsString::from("out")]);
+}
+
+#[test]
+fn help_documents_every_flag() {
+    let (code, out, _) = common::run(&["bake", "--help"], None, &[]);
+    assert_eq!(code, 0);
+    for flag in [
+        "--out",
+        "--resolution",
+        "--texel-density",
+        "--padding",
+        "--samples",
+        "--rsm-size",
+        "--seed",
+        "--uv",
+        "--exr-float",
+        "--sample-radius",
+        "--supersample",
+        "--scene-index",
+        "--method",
+        "--threads",
+        "--quiet",
+    ] {
+        let lines: Vec<&str> = out.lines().collect();
+        let k = lines
+            .iter()
+            .position(|l| l.trim_start().starts_with(flag) || l.contains(&format!(", {flag}")))
+            .unwrap_or_else(|| panic!("{flag} missing from --help"));
+        // clap puts the description after the flag, or on the next line when it is long.
+        let rest = lines[k].split_once(flag).map(|(_, r)| r.trim()).unwrap_or("");
+        let described = rest
+            .split_whitespace()
+            .any(|w| w.chars().next().is_some_and(|c| c.is_uppercase()))
+            || lines
+                .get(k + 1)
+                .is_some_and(|n| !n.trim().is_empty() && !n.trim_start().starts_with('-'));
+        assert!(described, "{flag} has no description: {}", lines[k]);
+    }
+}
+
+fn assert_one_line_error(code: i32, err: &str, names: &str) {
+    assert_eq!(code, 2, "exit code, stderr: {err}");
+    let lines: Vec<&str> = err.lines().collect();
+    assert_eq!(lines.len(), 1, "one line, got: {err}");
+    assert!(
+        lines[0].starts_with("error: ") && lines[0].contains(names),
+        "names {names}: {err}"
+    );
+    assert!(!err.contains("panicked"));
+}
+
+/// Bakes `bad` into a directory holding a previous good bake and checks it fails cleanly.
+fn check_bad_input(bad: &Path, names: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let good = lit_plane().write_gltf(&dir.path().join("good"), "good").unwrap();
+    let out = dir.path().join("out");
+    let mut args = vec!["bake", good.to_str().unwrap(), "-o", out.to_str().unwrap()];
+    args.extend_from_slice(QUICK);
+    assert_eq!(common::run(&args, None, &[]).0, 0);
+    let before = std::fs::read(out.join("bake.json")).unwrap();
+
+    let mut args = vec!["bake", bad.to_str().unwrap(), "-o", out.to_str().unwrap()];
+    args.extend_from_slice(QUICK);
+    let (code, _, err) = common::run(&args, None, &[]);
+    assert_one_line_error(code, &err, names);
+    assert_eq!(
+        std::fs::read(out.join("bake.json")).unwrap(),
+        before,
+        "previous output untouched"
+    );
+    assert!(out.join("good.gltf").is_file());
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(leftovers.is_empty(), "staging directories left behind: {leftovers:?}");
+
+    // Into a fresh directory, nothing is created at all.
+    let fresh = dir.path().join("fresh");
+    let mut args = vec!["bake", bad.to_str().unwrap(), "-o", fresh.to_str().unwrap()];
+    args.extend_from_slice(QUICK);
+    assert_eq!(common::run(&args, None, &[]).0, 2);
+    assert!(!fresh.exists(), "no output directory after a failed bake");
+}
+
+#[test]
+fn truncated_glb_is_rejected() {
+    let dir = tempfile::tempdir().unwrap();
+    let glb = lit_plane().to_glb();
+    let path = dir.path().join("truncated.glb");
+    std::fs::write(&path, &glb[..glb.len() / 2]).unwrap();
+    check_bad_input(&path, "truncated.glb");
+}
+
+#[test]
+fn missing_bin_is_rejected() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = lit_plane().write_gltf(dir.path(), "nobin").unwrap();
+    std::fs::remove_file(dir.path().join("nobin.bin")).unwrap();
+    check_bad_input(&path, "nobin.gltf");
+}
+
+#[test]
+fn nan_position_is_rejected() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut b = SceneBuilder::new();
+    let m = b.material("m", Vec3::ONE, false);
+    let mut q = MeshData::quad(Vec3::ZERO, Vec3::X, Vec3::Z);
+    q.positions[2][1] = f32::NAN;
+    b.object("nan", q, m);
+    b.light(SynthLight::Point {
+        position: Vec3::Y,
+        intensity: 1.0,
+        color: Vec3::ONE,
+        range: None,
+    });
+    let path = b.write_gltf(dir.path(), "nan").unwrap();
+    check_bad_input(&path, "nan.gltf");
+}
+
+#[test]
+fn scene_without_light_is_rejected_and_mentions_emissive_surfaces() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut b = SceneBuilder::new();
+    let m = b.material_json(serde_json::json!({"name": "panel", "emissiveFactor": [1.0, 1.0, 1.0]}));
+    b.object("panel", MeshData::quad(Vec3::ZERO, Vec3::X, Vec3::Z), m);
+    let path = b.write_gltf(dir.path(), "dark").unwrap();
+    check_bad_input(&path, "dark.gltf");
+    let (_, _, err) = common::run(
+        &[
+            "bake",
+            path.to_str().unwrap(),
+            "-o",
+            dir.path().join("o").to_str().unwrap(),
+        ],
+        None,
+        &[],
+    );
+    assert!(
+        err.contains("no KHR_lights_punctual light") && err.contains("emissive"),
+        "{err}"
+    );
+}
+
+#[test]
+fn impossible_settings_exit_2() {
+    for args in [
+        vec!["bake", "--resolution", "0"],
+        vec!["bake", "--padding", "0"],
+        vec!["bake", "--samples", "0"],
+        vec!["bake", "--sample-radius=-1"],
+    ] {
+        let (code, _, err) = common::run(&args, None, &[]);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{args:?}: {err}");
+    }
+    let (code, _, _) = common::run(&["bake", "--no-such-flag"], None, &[]);
+    assert_eq!(code, 2);
+}
+
+#[test]
+fn output_is_bit_identical_across_thread_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut exrs = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.path().join(format!("t{threads}"));
+        let mut args = vec!["bake", "-o", out.to_str().unwrap(), "--supersample", "2"];
+        args.extend_from_slice(QUICK);
+        let (code, _, err) = common::run(&args, None, &[("RAYON_NUM_THREADS", threads)]);
+        assert_eq!(code, 0, "{err}");
+        exrs.push((
+            std::fs::read(out.join("lightmaps/CornellPoint-0.exr")).unwrap(),
+            std::fs::read(out.join("CornellPoint.bin")).unwrap(),
+        ));
+    }
+    assert!(exrs[0].0 == exrs[1].0, "EXR differs between 1 and 2 threads");
+    assert!(exrs[0].1 == exrs[1].1, "glTF buffer differs between 1 and 2 threads");
+}
