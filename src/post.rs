@@ -86,7 +86,7 @@ mod tests {
         p.direct[3 * 7 + 3] = Vec3::splat(2.0);
         dilate(&mut p, 2);
         assert_eq!(p.direct[3 * 7 + 5], Vec3::splat(2.0));
-        assert_eq!(p.direct[1 * 7 + 1], Vec3::splat(2.0));
+        assert_eq!(p.direct[7 + 1], Vec3::splat(2.0));
         assert_eq!(p.direct[0], Vec3::ZERO, "third ring stays empty");
         assert_eq!(p.coverage.iter().filter(|&&c| c > 0.0).count(), 1);
     }

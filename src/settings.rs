@@ -94,12 +94,12 @@ impl BakeSettings {
                 self.padding, self.resolution
             )));
         }
-        if let Some(d) = self.texel_density {
-            if !(d.is_finite() && d > 0.0) {
-                return Err(BakeError::setting(format!(
-                    "--texel-density {d} must be a positive number"
-                )));
-            }
+        if let Some(d) = self.texel_density
+            && !(d.is_finite() && d > 0.0)
+        {
+            return Err(BakeError::setting(format!(
+                "--texel-density {d} must be a positive number"
+            )));
         }
         if !(1..=8).contains(&self.supersample) {
             return Err(BakeError::setting(format!(

@@ -128,17 +128,14 @@ fn check_round_trip(input: &Path, out_gltf: &Path) -> Value {
     assert_eq!(tris.len(), before.len(), "triangle count");
     for (t, (node, p)) in tris.iter().zip(&before) {
         assert_eq!(t.node, *node);
-        for k in 0..3 {
+        for ((got, want), uv) in t.positions.iter().zip(p).zip(&t.uv1) {
             assert!(
-                (t.positions[k] - p[k]).length() <= 1e-5 * (1.0 + p[k].length()),
-                "node {node}: {} vs {}",
-                t.positions[k],
-                p[k]
+                (*got - *want).length() <= 1e-5 * (1.0 + want.length()),
+                "node {node}: {got} vs {want}"
             );
             assert!(
-                t.uv1[k].min_element() >= 0.0 && t.uv1[k].max_element() <= 1.0,
-                "TEXCOORD_1 {} out of [0,1]",
-                t.uv1[k]
+                uv.min_element() >= 0.0 && uv.max_element() <= 1.0,
+                "TEXCOORD_1 {uv} out of [0,1]"
             );
         }
         assert!(

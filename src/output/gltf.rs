@@ -153,7 +153,7 @@ struct BinWriter {
 
 impl BinWriter {
     fn align(&mut self, a: usize) {
-        while self.bin.len() % a != 0 {
+        while !self.bin.len().is_multiple_of(a) {
             self.bin.push(0);
         }
     }
@@ -481,18 +481,18 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
 
     // 6. Append the new views and accessors, the single buffer, and declare the extension.
     w.align(4);
-    array_mut(&mut doc, "bufferViews").extend(w.views.drain(..));
-    array_mut(&mut doc, "accessors").extend(w.accessors.drain(..));
+    array_mut(&mut doc, "bufferViews").append(&mut w.views);
+    array_mut(&mut doc, "accessors").append(&mut w.accessors);
     let obj = doc.as_object_mut().expect("a glTF document is a JSON object");
     obj.insert(
         "buffers".into(),
         json!([{"byteLength": w.bin.len(), "uri": format!("{stem}.bin")}]),
     );
     let used = obj.entry("extensionsUsed").or_insert_with(|| json!([]));
-    if let Some(arr) = used.as_array_mut() {
-        if !arr.iter().any(|e| e == "MOZ_lightmap") {
-            arr.push(json!("MOZ_lightmap"));
-        }
+    if let Some(arr) = used.as_array_mut()
+        && !arr.iter().any(|e| e == "MOZ_lightmap")
+    {
+        arr.push(json!("MOZ_lightmap"));
     }
     let mut asset = obj.get("asset").cloned().unwrap_or(json!({"version": "2.0"}));
     let generator = asset["generator"]

@@ -124,10 +124,10 @@ fn load_bytes(path: &Path, bytes: &[u8], base: Option<&Path>, scene_index: Optio
         if !world.is_finite() {
             return Err(err(format!("node {} has a non-finite transform", node.index())));
         }
-        if let Some(mesh) = node.mesh() {
-            if let Some(inst) = loader.instance(&node, &mesh, world, default_material)? {
-                instances.push(inst);
-            }
+        if let Some(mesh) = node.mesh()
+            && let Some(inst) = loader.instance(&node, &mesh, world, default_material)?
+        {
+            instances.push(inst);
         }
         if let Some(light) = node.light() {
             lights.push(make_light(&light, world));
@@ -471,7 +471,7 @@ impl Loader<'_> {
                 Some(r) => r.into_u32().collect(),
                 None => (0..n as u32).collect(),
             };
-            if indices.len() % 3 != 0 {
+            if !indices.len().is_multiple_of(3) {
                 return Err(self.err(format!("{what}: {} indices is not a multiple of 3", indices.len())));
             }
             if let Some(&bad) = indices.iter().find(|&&i| i as usize >= n) {

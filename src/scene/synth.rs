@@ -218,7 +218,7 @@ impl SceneBuilder {
         let mut accessors = Vec::new();
         let mut meshes = Vec::new();
         let mut push_view = |bin: &mut Vec<u8>, bytes: &[u8], target: u32| -> usize {
-            while bin.len() % 4 != 0 {
+            while !bin.len().is_multiple_of(4) {
                 bin.push(0);
             }
             views.push(json!({"buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len(), "target": target}));
@@ -318,7 +318,7 @@ impl SceneBuilder {
                 "extensions": {"KHR_lights_punctual": {"light": k}},
             }));
         }
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
         let mut doc = json!({

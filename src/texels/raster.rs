@@ -27,10 +27,10 @@ pub fn inside(w: Vec3) -> bool {
 
 /// Closest point of triangle `t` to `p`, as barycentrics.
 pub fn closest_barycentric(p: Vec2, t: [Vec2; 3]) -> Vec3 {
-    if let Some(w) = barycentric(p, t) {
-        if inside(w) {
-            return w;
-        }
+    if let Some(w) = barycentric(p, t)
+        && inside(w)
+    {
+        return w;
     }
     let mut best = (f32::INFINITY, Vec3::new(1.0, 0.0, 0.0));
     for k in 0..3 {
