@@ -8,7 +8,7 @@ use glam::Vec3;
 use crate::bvh::SceneBvh;
 use crate::direct;
 use crate::error::Result;
-use crate::gather::{self, GatherParams, Gatherer, cpu::CpuGatherer};
+use crate::gather::{GatherParams, Gatherer, cpu::CpuGatherer};
 use crate::post::{self, Page};
 use crate::progress::Progress;
 use crate::rsm::{Rsm, RsmRenderer, cpu::CpuRsmRenderer, faces_for_light};
@@ -95,9 +95,9 @@ pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result
         seed: settings.seed,
     };
     let gatherer = CpuGatherer;
-    let gather_samples = gather::sample_budget(&texels, &rsms, settings.samples);
     let bar = progress.bar("indirect", samples);
-    let indirect = gatherer.gather(&texels, &rsms, &params, &|n| bar.inc(n))?;
+    let gathered = gatherer.gather(&texels, &rsms, &params, &|n| bar.inc(n))?;
+    let (indirect, gather_samples) = (gathered.irradiance, gathered.samples);
     bar.finish_and_clear();
     timer.lap("gather");
 

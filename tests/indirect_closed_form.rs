@@ -30,7 +30,7 @@ fn gather(rsm: &Rsm, method: Method, samples: u32, radius: f32, x: Vec3, n: Vec3
     };
     let prepared = PreparedRsm::new(rsm);
     let pattern = Pattern::new(samples);
-    irradiance_at(&prepared, &pattern, &params, 0, 0, x, n).x
+    irradiance_at(&prepared, &pattern, &params, 0, 0, x, n, &mut 0).x
 }
 
 /// PHYSICS.md: E₁ = ρI[(2H² + h²)√(H² − h²) − 3H²h·arccos(h/H)] / (H² − h²)^{5/2}.

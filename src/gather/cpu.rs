@@ -12,7 +12,8 @@
 //! receiver (d·forward > 0, d from the light to the receiver) centres the disc on the
 //! receiver's projection onto that face, which may fall outside it near edges; the other faces,
 //! which have no projection of the receiver, centre the disc on the face centre. Faces with no
-//! flux are skipped.
+//! flux are skipped, and so are faces whose lit pixels all lie behind the receiver's tangent
+//! plane (every term there is zero).
 //!
 //! `rsm-full`: every pixel of every face, no sampling.
 
@@ -21,14 +22,15 @@ use std::f32::consts::{PI, TAU};
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
-use super::{GatherParams, Gatherer};
+use super::{GatherOutput, GatherParams, Gatherer};
 use crate::error::Result;
 use crate::rsm::{Rsm, RsmImage};
 use crate::sampling::{Stream, purpose, r2};
 use crate::settings::Method;
 use crate::texels::Texels;
 
-/// An RSM pixel packed for the gather loop: flux pre-divided by π.
+/// An RSM pixel laid out for the gather loop: flux pre-divided by π. (A 32-byte variant with
+/// an octahedral normal measured slower: the decode costs more than the bytes it saves.)
 #[derive(Clone, Copy, Debug, Default)]
 struct Emitter {
     position: Vec3,
@@ -44,6 +46,18 @@ pub struct PreparedFace {
     emitters: Vec<Emitter>,
     /// Indices of emitters with flux, for `rsm-full`.
     lit: Vec<u32>,
+    /// Bounds of the lit emitters.
+    lo: Vec3,
+    hi: Vec3,
+}
+
+impl PreparedFace {
+    /// True when no lit emitter lies in front of receiver (x, n), so every term would be zero.
+    fn behind(&self, x: Vec3, n: Vec3) -> bool {
+        // The corner of the bounds farthest along n.
+        let c = Vec3::select(n.cmpgt(Vec3::ZERO), self.hi, self.lo);
+        n.dot(c - x) <= 0.0
+    }
 }
 
 pub struct PreparedRsm {
@@ -72,14 +86,21 @@ fn prepare_face(img: &RsmImage) -> PreparedFace {
             d_min2: p.footprint,
         })
         .collect();
-    let lit = (0..emitters.len() as u32)
-        .filter(|&i| emitters[i as usize].flux_over_pi.max_element() > 0.0)
+    let lit: Vec<u32> = (0..emitters.len() as u32)
+        .filter(|&i| img.pixels[i as usize].flux.max_element() > 0.0)
         .collect();
+    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    for &i in &lit {
+        lo = lo.min(emitters[i as usize].position);
+        hi = hi.max(emitters[i as usize].position);
+    }
     PreparedFace {
         face: img.face,
         size: img.face.size,
         emitters,
         lit,
+        lo,
+        hi,
     }
 }
 
@@ -87,9 +108,12 @@ fn prepare_face(img: &RsmImage) -> PreparedFace {
 #[inline(always)]
 fn term(e: &Emitter, x: Vec3, n: Vec3) -> Vec3 {
     let d = x - e.position;
-    let cos_p = e.normal.dot(d);
     let cos_r = -n.dot(d);
-    if cos_p <= 0.0 || cos_r <= 0.0 {
+    if cos_r <= 0.0 {
+        return Vec3::ZERO;
+    }
+    let cos_p = e.normal.dot(d);
+    if cos_p <= 0.0 {
         return Vec3::ZERO;
     }
     let r2 = d.length_squared().max(e.d_min2);
@@ -161,7 +185,9 @@ fn polar_face(
 }
 
 /// Indirect irradiance at one receiver (x, n) from one light's RSM. `item` keys the random
-/// rotation, so that every receiver has its own.
+/// rotation, so that every receiver has its own. Adds the RSM samples it evaluated to
+/// `evaluated`.
+#[allow(clippy::too_many_arguments)]
 pub fn irradiance_at(
     rsm: &PreparedRsm,
     pattern: &Pattern,
@@ -170,23 +196,29 @@ pub fn irradiance_at(
     item: u32,
     x: Vec3,
     n: Vec3,
+    evaluated: &mut u64,
 ) -> Vec3 {
     let mut e = Vec3::ZERO;
     match params.method {
         Method::RsmFull => {
-            for f in &rsm.faces {
+            for f in rsm.faces.iter().filter(|f| !f.behind(x, n)) {
                 for &i in &f.lit {
                     e += term(&f.emitters[i as usize], x, n);
                 }
+                *evaluated += f.lit.len() as u64;
             }
         }
         Method::Rsm => {
             let stream = Stream::new(params.seed, purpose::GATHER_ROTATION, light, item);
             for (k, f) in rsm.faces.iter().enumerate() {
+                if f.behind(x, n) {
+                    continue;
+                }
                 let shift = stream.get(k as u32, 0);
                 let angle = TAU * stream.get(k as u32, 1);
                 let rot = (shift, Vec2::new(angle.sin(), angle.cos()));
                 e += polar_face(f, rsm.cube, pattern, rot, params.radius, x, n);
+                *evaluated += pattern.xi1.len() as u64;
             }
         }
     }
@@ -206,34 +238,37 @@ impl Gatherer for CpuGatherer {
         rsms: &[Rsm],
         params: &GatherParams,
         progress: &(dyn Fn(u64) + Sync),
-    ) -> Result<Vec<Vec3>> {
+    ) -> Result<GatherOutput> {
         let prepared: Vec<PreparedRsm> = rsms.iter().map(PreparedRsm::new).collect();
         let pattern = Pattern::new(params.samples);
         let eps = texels.epsilon;
-        let chunk = 1024;
-        let out: Vec<Vec3> = (0..texels.sample_count())
-            .into_par_iter()
-            .chunks(chunk)
-            .flat_map_iter(|idx| {
+        let all: Vec<usize> = (0..texels.sample_count()).collect();
+        let per_chunk: Vec<(Vec<Vec3>, u64)> = all
+            .par_chunks(1024)
+            .map(|idx| {
+                let mut evaluated = 0u64;
                 let res: Vec<Vec3> = idx
                     .iter()
                     .map(|&s| {
                         let (x, n, ng) = (texels.position[s], texels.normal[s], texels.geometric_normal[s]);
                         let mut e = Vec3::ZERO;
                         for (rsm, p) in rsms.iter().zip(&prepared) {
-                            let l = rsm.light as u32;
-                            e += irradiance_at(p, &pattern, params, l, 2 * s as u32, x, n);
+                            let (l, item) = (rsm.light as u32, 2 * s as u32);
+                            e += irradiance_at(p, &pattern, params, l, item, x, n, &mut evaluated);
                             if texels.double_sided[s] {
-                                e += irradiance_at(p, &pattern, params, l, 2 * s as u32 + 1, x - 2.0 * eps * ng, -n);
+                                let back = x - 2.0 * eps * ng;
+                                e += irradiance_at(p, &pattern, params, l, item + 1, back, -n, &mut evaluated);
                             }
                         }
                         e
                     })
                     .collect();
                 progress(idx.len() as u64);
-                res
+                (res, evaluated)
             })
             .collect();
-        Ok(out)
+        let samples = per_chunk.iter().map(|(_, n)| n).sum();
+        let irradiance = per_chunk.into_iter().flat_map(|(v, _)| v).collect();
+        Ok(GatherOutput { irradiance, samples })
     }
 }

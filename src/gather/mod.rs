@@ -23,6 +23,13 @@ pub struct GatherParams {
     pub seed: u64,
 }
 
+/// Indirect irradiance per texel sample, and how many RSM samples were evaluated for it.
+#[derive(Clone, Debug, Default)]
+pub struct GatherOutput {
+    pub irradiance: Vec<Vec3>,
+    pub samples: u64,
+}
+
 /// A backend that gathers indirect irradiance for texel samples.
 pub trait Gatherer {
     fn name(&self) -> &'static str;
@@ -33,15 +40,5 @@ pub trait Gatherer {
         rsms: &[Rsm],
         params: &GatherParams,
         progress: &(dyn Fn(u64) + Sync),
-    ) -> Result<Vec<Vec3>>;
-}
-
-/// Gather samples a bake evaluates: texel samples × sides × active RSM faces × N.
-pub fn sample_budget(texels: &Texels, rsms: &[Rsm], samples: u32) -> u64 {
-    let sides: u64 = texels.double_sided.iter().map(|&d| 1 + d as u64).sum();
-    let faces: u64 = rsms
-        .iter()
-        .map(|r| r.faces.iter().filter(|f| f.has_flux()).count() as u64)
-        .sum();
-    sides * faces * samples as u64
+    ) -> Result<GatherOutput>;
 }
