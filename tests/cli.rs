@@ -239,3 +239,72 @@ fn output_is_bit_identical_across_thread_counts() {
     assert!(exrs[0].0 == exrs[1].0, "EXR differs between 1 and 2 threads");
     assert!(exrs[0].1 == exrs[1].1, "glTF buffer differs between 1 and 2 threads");
 }
+
+#[test]
+fn kept_uvs_warn_about_overlap_and_spread_instances_over_pages() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut b = SceneBuilder::new();
+    let m = b.material("m", Vec3::splat(0.5), false);
+    // Both triangles of the quad map onto the same UV triangle.
+    let folded = MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 0.0)).with_uv1(vec![
+        [0.1, 0.1],
+        [0.9, 0.1],
+        [0.9, 0.9],
+        [0.9, 0.1],
+    ]);
+    b.object("folded", folded, m);
+    let tidy = MeshData::quad(
+        Vec3::new(0.0, 0.5, -1.0),
+        Vec3::new(0.5, 0.0, 0.0),
+        Vec3::new(0.0, 0.5, 0.0),
+    )
+    .with_uv1(vec![[0.1, 0.1], [0.9, 0.1], [0.9, 0.9], [0.1, 0.9]]);
+    let tidy = b.mesh(tidy, m);
+    b.node("tidy a", tidy, glam::Mat4::IDENTITY);
+    b.node("tidy b", tidy, glam::Mat4::from_translation(Vec3::new(0.0, 0.0, 0.3)));
+    b.light(SynthLight::Point {
+        position: Vec3::new(0.0, 2.0, 0.0),
+        intensity: 5.0,
+        color: Vec3::ONE,
+        range: None,
+    });
+    let path = b.write_gltf(dir.path(), "kept").unwrap();
+    let out = dir.path().join("out");
+    let args = [
+        "bake",
+        path.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--uv",
+        "keep",
+        "--resolution",
+        "64",
+        "--samples",
+        "8",
+    ];
+    let (code, _, err) = common::run(&args, None, &[]);
+    assert_eq!(code, 0, "{err}");
+    let overlap = err
+        .lines()
+        .find(|l| l.starts_with("warning:") && l.contains("\"folded\"") && l.contains("overlap"));
+    assert!(overlap.is_some(), "no overlap warning in: {err}");
+    // The shared UV triangle covers 0.8²/2 of a 64² page: 1311 texel centres, less its rim.
+    let count: u32 = overlap
+        .unwrap()
+        .split("overlap on ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((1245..=1311).contains(&count), "{count} overlapping texels");
+    assert!(
+        !err.contains("\"tidy a\"") || !err.contains("overlap on"),
+        "the tidy instance does not overlap itself"
+    );
+    let manifest: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("bake.json")).unwrap()).unwrap();
+    assert_eq!(
+        manifest["atlas"]["page_count"], 3,
+        "instances sharing TEXCOORD_1 go onto separate pages"
+    );
+}

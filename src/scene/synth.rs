@@ -11,6 +11,8 @@ pub struct MeshData {
     pub normals: Option<Vec<[f32; 3]>>,
     /// `None` writes a non-indexed primitive.
     pub indices: Option<Vec<u32>>,
+    /// Optional TEXCOORD_1 (lightmap UVs to keep).
+    pub uv1: Option<Vec<[f32; 2]>>,
 }
 
 impl MeshData {
@@ -22,6 +24,7 @@ impl MeshData {
             positions: p.iter().map(|x| x.to_array()).collect(),
             normals: Some(vec![n.to_array(); 4]),
             indices: Some(vec![0, 1, 2, 0, 2, 3]),
+            uv1: None,
         }
     }
 
@@ -58,6 +61,7 @@ impl MeshData {
             positions: vec![[0.0, height, 0.0]],
             normals: Some(vec![[0.0, if up { 1.0 } else { -1.0 }, 0.0]]),
             indices: Some(Vec::new()),
+            uv1: None,
         };
         for k in 0..segments {
             let a = std::f32::consts::TAU * k as f32 / segments as f32;
@@ -118,7 +122,14 @@ impl MeshData {
         if let Some(idx) = self.indices.take() {
             self.positions = idx.iter().map(|&i| self.positions[i as usize]).collect();
             self.normals = self.normals.map(|n| idx.iter().map(|&i| n[i as usize]).collect());
+            self.uv1 = self.uv1.map(|u| idx.iter().map(|&i| u[i as usize]).collect());
         }
+        self
+    }
+
+    /// Sets TEXCOORD_1.
+    pub fn with_uv1(mut self, uv1: Vec<[f32; 2]>) -> Self {
+        self.uv1 = Some(uv1);
         self
     }
 }
@@ -248,6 +259,14 @@ impl SceneBuilder {
                 let nv = push_view(&mut bin, bytemuck::cast_slice(n), 34962);
                 accessors.push(json!({"bufferView": nv, "componentType": 5126, "count": n.len(), "type": "VEC3"}));
                 attributes["NORMAL"] = json!(accessors.len() - 1);
+            }
+            if let Some(uv) = &data.uv1 {
+                // TEXCOORD_1 needs a TEXCOORD_0; the same UVs serve.
+                let uv_view = push_view(&mut bin, bytemuck::cast_slice(uv), 34962);
+                accessors
+                    .push(json!({"bufferView": uv_view, "componentType": 5126, "count": uv.len(), "type": "VEC2"}));
+                attributes["TEXCOORD_0"] = json!(accessors.len() - 1);
+                attributes["TEXCOORD_1"] = json!(accessors.len() - 1);
             }
             let mut prim = json!({"attributes": attributes, "material": material, "mode": 4});
             if let Some(idx) = &data.indices {
