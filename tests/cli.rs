@@ -288,7 +288,8 @@ fn kept_uvs_warn_about_overlap_and_spread_instances_over_pages() {
         .lines()
         .find(|l| l.starts_with("warning:") && l.contains("\"folded\"") && l.contains("overlap"));
     assert!(overlap.is_some(), "no overlap warning in: {err}");
-    // The shared UV triangle covers 0.8²/2 of a 64² page: 1311 texel centres, less its rim.
+    // Texel centres strictly inside the shared UV triangle (6.4, 6.4)–(57.6, 6.4)–(57.6, 57.6) on
+    // a 64² page: column x = 6.5 + k holds k centres below the diagonal, k = 1..=51, 1326 in all.
     let count: u32 = overlap
         .unwrap()
         .split("overlap on ")
@@ -297,7 +298,7 @@ fn kept_uvs_warn_about_overlap_and_spread_instances_over_pages() {
         .unwrap()
         .parse()
         .unwrap();
-    assert!((1245..=1311).contains(&count), "{count} overlapping texels");
+    assert_eq!(count, 1326, "overlapping texels");
     assert!(
         !err.contains("\"tidy a\"") || !err.contains("overlap on"),
         "the tidy instance does not overlap itself"
