@@ -1,0 +1,237 @@
+//! Scene loading: transforms (mirroring included), generated normals, textured albedo with wrap
+//! modes and sRGB decoding, light placement, scene selection, skipped primitives, and that back
+//! faces of single-sided materials receive nothing.
+
+mod common;
+
+use std::path::Path;
+
+use base64::Engine;
+use glam::{Mat4, Vec2, Vec3};
+use lightbake::BakeSettings;
+use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+use lightbake::scene::{load, load_slice};
+use serde_json::{Value, json};
+
+fn floor_under_light(transform: Mat4, double_sided: bool, mesh: MeshData) -> SceneBuilder {
+    let mut b = SceneBuilder::new();
+    let m = b.material("m", Vec3::splat(0.5), double_sided);
+    let id = b.mesh(mesh, m);
+    b.node("floor", id, transform);
+    b.light(SynthLight::Point {
+        position: Vec3::new(0.0, 2.0, 0.0),
+        intensity: 8.0,
+        color: Vec3::ONE,
+        range: None,
+    });
+    b
+}
+
+fn up_quad() -> MeshData {
+    MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 0.0))
+}
+
+/// Mean direct irradiance over the bake's texel samples, with the analytic E = I·h/d³ at each.
+fn direct_vs_analytic(b: &SceneBuilder) -> (f32, f32) {
+    let baked = common::bake_scene(common::load_builder(b, "t.glb"), &common::quick_settings());
+    let n = baked.texels.sample_count();
+    let got: f32 = baked.direct.iter().map(|e| e.x).sum::<f32>() / n as f32;
+    let want: f32 = baked
+        .texels
+        .position
+        .iter()
+        .map(|p| {
+            let d = Vec3::new(0.0, 2.0, 0.0) - *p;
+            8.0 * d.y.max(0.0) / d.length().powi(3)
+        })
+        .sum::<f32>()
+        / n as f32;
+    (got, want)
+}
+
+#[test]
+fn mirrored_node_keeps_its_front_face() {
+    // Mirroring in x flips the triangle winding; the loader must flip it back or the single-sided
+    // floor would face down and stay dark.
+    let mirrored = floor_under_light(Mat4::from_scale(Vec3::new(-1.0, 1.0, 2.0)), false, up_quad());
+    let (got, want) = direct_vs_analytic(&mirrored);
+    assert!(want > 0.5 && common::rel_err(got, want) < 1e-3, "{got} vs {want}");
+    let scene = common::load_builder(&mirrored, "m.glb");
+    assert!(scene.instances[0].mirrored);
+    assert!(scene.instances[0].geometric_normal(0).y > 0.99);
+}
+
+#[test]
+fn missing_normals_are_generated_flat_and_unindexed_meshes_load() {
+    let b = floor_under_light(Mat4::IDENTITY, false, up_quad().unindexed().without_normals());
+    let scene = common::load_builder(&b, "n.glb");
+    assert_eq!(scene.instances[0].triangles.len(), 2);
+    let s = scene.instances[0].surface(&scene.materials, 1, Vec3::splat(1.0 / 3.0));
+    assert!((s.normal - Vec3::Y).length() < 1e-6, "flat normal {}", s.normal);
+    let (got, want) = direct_vs_analytic(&b);
+    assert!(common::rel_err(got, want) < 1e-3, "{got} vs {want}");
+}
+
+#[test]
+fn back_faces_of_single_sided_materials_receive_nothing() {
+    // The quad faces down, away from the light above it.
+    let down = MeshData::quad(Vec3::ZERO, Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 0.0, 1.0));
+    let single = common::bake_scene(
+        common::load_builder(&floor_under_light(Mat4::IDENTITY, false, down.clone()), "s.glb"),
+        &common::quick_settings(),
+    );
+    assert!(single.direct.iter().all(|e| *e == Vec3::ZERO));
+    let double = common::bake_scene(
+        common::load_builder(&floor_under_light(Mat4::IDENTITY, true, down), "d.glb"),
+        &common::quick_settings(),
+    );
+    let lit = double.direct.iter().filter(|e| e.x > 0.0).count();
+    assert_eq!(lit, double.direct.len(), "a double-sided surface is lit from its back");
+}
+
+/// A 2×1 PNG: a dark red texel then a light blue one (sRGB 8-bit).
+fn png_data_uri() -> String {
+    let img = image::RgbImage::from_raw(2, 1, vec![100, 0, 0, 0, 128, 255]).unwrap();
+    let mut bytes = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+        .unwrap();
+    format!(
+        "data:image/png;base64,{}",
+        base64::engine::general_purpose::STANDARD.encode(bytes)
+    )
+}
+
+fn srgb(c: f32) -> f32 {
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+#[test]
+fn base_colour_texture_is_sampled_with_wrap_modes_and_srgb_decoding() {
+    for (wrap, outside) in [(10497, 0usize), (33071, 1usize)] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut b = floor_under_light(Mat4::IDENTITY, false, up_quad());
+        b.material_json(json!({"name": "unused"}));
+        let path = b.write_gltf(dir.path(), "tex").unwrap();
+        let mut doc: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+        doc["images"] = json!([{"uri": png_data_uri()}]);
+        doc["samplers"] = json!([{"magFilter": 9728, "wrapS": wrap, "wrapT": wrap}]);
+        doc["textures"] = json!([{"source": 0, "sampler": 0}]);
+        doc["materials"][0]["pbrMetallicRoughness"]["baseColorFactor"] = json!([0.5, 1.0, 1.0, 1.0]);
+        doc["materials"][0]["pbrMetallicRoughness"]["baseColorTexture"] = json!({"index": 0});
+        std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+        let scene = load(&path, None).unwrap();
+        let m = &scene.materials[0];
+        let texels = [
+            Vec3::new(srgb(100.0 / 255.0), 0.0, 0.0),
+            Vec3::new(0.0, srgb(128.0 / 255.0), 1.0),
+        ];
+        let factor = Vec3::new(0.5, 1.0, 1.0);
+        // Texel centres: u = 0.25 and 0.75.
+        assert!((m.albedo([Vec2::new(0.25, 0.5); 2]) - factor * texels[0]).length() < 1e-5);
+        assert!((m.albedo([Vec2::new(0.75, 0.5); 2]) - factor * texels[1]).length() < 1e-5);
+        // u = 1.25: texel 0 again under REPEAT, the last texel under CLAMP_TO_EDGE.
+        let got = m.albedo([Vec2::new(1.25, 0.5); 2]);
+        assert!((got - factor * texels[outside]).length() < 1e-5, "wrap {wrap}: {got}");
+        // The image is hashed into the manifest's inputs.
+        assert!(
+            scene
+                .sources
+                .iter()
+                .any(|s| s.role == "image 0" && s.sha256.len() == 64)
+        );
+    }
+}
+
+#[test]
+fn lights_follow_their_nodes_and_scene_index_selects_a_scene() {
+    let mut b = SceneBuilder::new();
+    let m = b.material("m", Vec3::ONE, false);
+    b.object("floor", up_quad(), m);
+    b.light(SynthLight::Spot {
+        position: Vec3::new(1.0, 3.0, -2.0),
+        direction: Vec3::new(0.0, -1.0, 1.0).normalize(),
+        intensity: 5.0,
+        color: Vec3::new(1.0, 0.5, 0.25),
+        inner: 0.1,
+        outer: 0.4,
+        range: Some(9.0),
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let path = b.write_gltf(dir.path(), "two").unwrap();
+    let mut doc: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    // A second scene with the floor only: no light there.
+    doc["scenes"].as_array_mut().unwrap().push(json!({"nodes": [0]}));
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let scene = load(&path, None).unwrap();
+    let l = &scene.lights[0];
+    assert!((l.position - Vec3::new(1.0, 3.0, -2.0)).length() < 1e-5);
+    assert!((l.direction - Vec3::new(0.0, -1.0, 1.0).normalize()).length() < 1e-5);
+    assert_eq!(l.color, [1.0, 0.5, 0.25]);
+    assert_eq!(l.range, Some(9.0));
+    let err = load(&path, Some(1)).unwrap_err().to_string();
+    assert!(
+        err.contains("two.gltf") && err.contains("no KHR_lights_punctual light"),
+        "{err}"
+    );
+    let err = load(&path, Some(5)).unwrap_err().to_string();
+    assert!(err.contains("has no scene 5"), "{err}");
+}
+
+#[test]
+fn non_triangle_primitives_are_skipped_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let b = floor_under_light(Mat4::IDENTITY, false, up_quad());
+    let path = b.write_gltf(dir.path(), "lines").unwrap();
+    let mut doc: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let mut lines = doc["meshes"][0]["primitives"][0].clone();
+    lines["mode"] = json!(1);
+    doc["meshes"][0]["primitives"].as_array_mut().unwrap().push(lines);
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let scene = load(&path, None).unwrap();
+    assert_eq!(scene.instances[0].triangles.len(), 2);
+    assert!(
+        scene
+            .warnings
+            .iter()
+            .any(|w| w.contains("primitive 1") && w.contains("skipped")),
+        "{:?}",
+        scene.warnings
+    );
+    // The baked output keeps the skipped primitive untouched.
+    let out = dir.path().join("out");
+    let baked = common::bake_scene(
+        scene,
+        &BakeSettings {
+            resolution: 64,
+            samples: 4,
+            rsm_size: 16,
+            ..BakeSettings::default()
+        },
+    );
+    lightbake::output::write(
+        &baked,
+        &BakeSettings {
+            resolution: 64,
+            samples: 4,
+            rsm_size: 16,
+            ..BakeSettings::default()
+        },
+        &out,
+    )
+    .unwrap();
+    let written: Value = serde_json::from_slice(&std::fs::read(out.join("lines.gltf")).unwrap()).unwrap();
+    assert_eq!(written["meshes"][0]["primitives"][1]["mode"], 1);
+    assert!(written["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"].is_u64());
+}
+
+#[test]
+fn built_in_scene_loads_from_memory() {
+    let scene = load_slice(Path::new("CornellPoint.glb"), lightbake::DEFAULT_SCENE, None).unwrap();
+    assert_eq!(scene.lights.len(), 1);
+    assert_eq!(scene.instances.len(), 7);
+    assert!((scene.bounds.max.y - 2.0).abs() < 1e-6);
+}
