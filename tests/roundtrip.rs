@@ -83,51 +83,15 @@ fn bake(scene: &Path, out: &Path, extra: &[&str]) {
     assert_eq!(code, 0, "bake of {} failed: {err}", scene.display());
 }
 
-fn input_triangles(path: &Path) -> Vec<(usize, [Vec3; 3])> {
-    let (doc, buffers, _) = gltf::import(path).unwrap();
-    let mut out = Vec::new();
-    let mut stack: Vec<(gltf::Node, Mat4)> = doc
-        .default_scene()
-        .unwrap()
-        .nodes()
-        .map(|n| (n, Mat4::IDENTITY))
-        .collect();
-    while let Some((node, parent)) = stack.pop() {
-        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
-        if let Some(mesh) = node.mesh() {
-            for prim in mesh.primitives() {
-                let r = prim.reader(|b| Some(&buffers[b.index()]));
-                let pos: Vec<Vec3> = r
-                    .read_positions()
-                    .unwrap()
-                    .map(|p| world.transform_point3(Vec3::from(p)))
-                    .collect();
-                let idx: Vec<u32> = match r.read_indices() {
-                    Some(i) => i.into_u32().collect(),
-                    None => (0..pos.len() as u32).collect(),
-                };
-                for t in idx.chunks_exact(3) {
-                    out.push((
-                        node.index(),
-                        [pos[t[0] as usize], pos[t[1] as usize], pos[t[2] as usize]],
-                    ));
-                }
-            }
-        }
-        for c in node.children() {
-            stack.push((c, world));
-        }
-    }
-    out
-}
-
 /// Asserts the structural round-trip properties and returns the output document's JSON.
 fn check_round_trip(input: &Path, out_gltf: &Path) -> Value {
     let (_, tris) = common::read_baked_triangles(out_gltf);
-    let before = input_triangles(input);
+    let (_, before) = common::read_baked_triangles(input);
     assert_eq!(tris.len(), before.len(), "triangle count");
-    for (t, (node, p)) in tris.iter().zip(&before) {
-        assert_eq!(t.node, *node);
+    for (t, b) in tris.iter().zip(&before) {
+        let (node, p) = (b.node, &b.positions);
+        assert!(t.has_uv1, "node {node} has no TEXCOORD_1");
+        assert_eq!(t.node, node);
         for ((got, want), uv) in t.positions.iter().zip(p).zip(&t.uv1) {
             assert!(
                 (*got - *want).length() <= 1e-5 * (1.0 + want.length()),

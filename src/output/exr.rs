@@ -85,30 +85,3 @@ pub fn read_page(path: &Path) -> Result<Page> {
     page.coverage = find("A").ok_or_else(|| BakeError::input(path, "EXR has no channel A"))?;
     Ok(page)
 }
-
-/// Reads the combined R, G, B channels as stored (half-float rounding of the sum included).
-pub fn read_combined(path: &Path) -> Result<(u32, u32, Vec<Vec3>)> {
-    let image = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .first_valid_layer()
-        .all_attributes()
-        .from_file(path)
-        .map_err(|e| BakeError::input(path, format!("cannot read EXR: {e}")))?;
-    let layer = &image.layer_data;
-    let n = layer.size.area();
-    let mut out = vec![Vec3::ZERO; n];
-    for (k, c) in ["R", "G", "B"].iter().enumerate() {
-        let ch = layer
-            .channel_data
-            .list
-            .iter()
-            .find(|ch| ch.name.to_string() == *c)
-            .ok_or_else(|| BakeError::input(path, format!("EXR has no channel {c}")))?;
-        for (d, s) in out.iter_mut().zip(ch.sample_data.values_as_f32()) {
-            d[k] = s;
-        }
-    }
-    Ok((layer.size.width() as u32, layer.size.height() as u32, out))
-}

@@ -67,12 +67,15 @@ pub fn run(args: &[&str], cwd: Option<&Path>, env: &[(&str, &str)]) -> (i32, Str
 /// A triangle of a baked glTF read back through the gltf crate, in world space.
 pub struct BakedTriangle {
     pub node: usize,
+    pub has_uv1: bool,
     pub mesh: usize,
     pub positions: [Vec3; 3],
     pub uv1: [Vec2; 3],
     pub material: Option<usize>,
 }
 
+/// Every triangle of the default scene in world space, in traversal order. TEXCOORD_1 is zero
+/// where a primitive has none.
 pub fn read_baked_triangles(gltf_path: &Path) -> (gltf::Document, Vec<BakedTriangle>) {
     let (doc, buffers, _images) = gltf::import(gltf_path).expect("output glTF imports");
     let mut tris = Vec::new();
@@ -91,12 +94,10 @@ pub fn read_baked_triangles(gltf_path: &Path) -> (gltf::Document, Vec<BakedTrian
                     .unwrap()
                     .map(|p| world.transform_point3(Vec3::from(p)))
                     .collect();
-                let uv: Vec<Vec2> = r
-                    .read_tex_coords(1)
-                    .expect("TEXCOORD_1")
-                    .into_f32()
-                    .map(Vec2::from)
-                    .collect();
+                let uv: Vec<Vec2> = match r.read_tex_coords(1) {
+                    Some(t) => t.into_f32().map(Vec2::from).collect(),
+                    None => vec![Vec2::ZERO; pos.len()],
+                };
                 let idx: Vec<u32> = match r.read_indices() {
                     Some(i) => i.into_u32().collect(),
                     None => (0..pos.len() as u32).collect(),
@@ -105,6 +106,7 @@ pub fn read_baked_triangles(gltf_path: &Path) -> (gltf::Document, Vec<BakedTrian
                     let k = [t[0] as usize, t[1] as usize, t[2] as usize];
                     tris.push(BakedTriangle {
                         node: node.index(),
+                        has_uv1: r.read_tex_coords(1).is_some(),
                         mesh: mesh.index(),
                         positions: k.map(|i| pos[i]),
                         uv1: k.map(|i| uv[i]),
