@@ -94,13 +94,17 @@ pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result
         radius: settings.sample_radius,
         seed: settings.seed,
     };
-    let gatherer = CpuGatherer;
+    let gatherer = CpuGatherer {
+        scene: &scene,
+        bvh: &bvh,
+    };
     let bar = progress.bar("indirect", samples);
     let gathered = gatherer.gather(&texels, &rsms, &params, &|n| bar.inc(n))?;
     let (indirect, gather_samples) = (gathered.irradiance, gathered.samples);
     bar.finish_and_clear();
     timer.lap("gather");
 
+    let backends = (renderer.name(), gatherer.name());
     let pages = build_pages(&texels, &direct, &indirect, atlas.padding);
     timer.lap("post");
 
@@ -115,7 +119,7 @@ pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result
         pages,
         timings: timer.0,
         gather_samples,
-        backends: (renderer.name(), gatherer.name()),
+        backends,
         warnings,
     })
 }

@@ -69,7 +69,9 @@ pub struct QualityArgs {
     /// r_max of the polar sample pattern, as a fraction of the RSM width.
     #[arg(long, default_value_t = 0.5)]
     pub sample_radius: f32,
-    /// Indirect estimator: `rsm` samples the paper's polar pattern, `rsm-full` sums every pixel.
+    /// Indirect estimator: `rsm` samples the paper's polar pattern, `rsm-full` sums every RSM pixel
+    /// (both without visibility), `vpl` adds shadow rays to flux-sampled pixels, `reference`
+    /// path-traces one bounce (the ground truth).
     #[arg(long, value_enum, default_value_t = Method::Rsm)]
     pub method: Method,
     /// Seed of every random number; the same seed gives the same bake.

@@ -54,6 +54,8 @@ impl Stream {
 pub mod purpose {
     pub const GATHER_PATTERN: u32 = 1;
     pub const GATHER_ROTATION: u32 = 2;
+    pub const VPL_SELECT: u32 = 3;
+    pub const REFERENCE_DIRECTION: u32 = 4;
 }
 
 /// The R2 low-discrepancy sequence (Roberts 2018): well-stratified 2D points for sample patterns.

@@ -25,6 +25,10 @@ pub enum Method {
     Rsm,
     /// Every RSM pixel, no visibility: the value `rsm` converges to.
     RsmFull,
+    /// RSM pixels as virtual point lights, importance-sampled by flux, with shadow rays.
+    Vpl,
+    /// Path-traced one bounce: the ground truth.
+    Reference,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

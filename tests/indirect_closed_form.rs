@@ -7,7 +7,7 @@ mod common;
 use glam::Vec3;
 use lightbake::bvh::SceneBvh;
 use lightbake::gather::GatherParams;
-use lightbake::gather::cpu::{Pattern, PreparedRsm, irradiance_at};
+use lightbake::gather::cpu::CpuGatherer;
 use lightbake::rsm::cpu::CpuRsmRenderer;
 use lightbake::rsm::{Rsm, RsmRenderer, faces_for_light};
 use lightbake::scene::Scene;
@@ -21,16 +21,15 @@ fn render(scene: &Scene, size: u32) -> Rsm {
     CpuRsmRenderer { bvh: &bvh }.render(scene, 0, light, &faces).unwrap()
 }
 
-fn gather(rsm: &Rsm, method: Method, samples: u32, radius: f32, x: Vec3, n: Vec3) -> f32 {
+fn gather(scene: &Scene, rsm: &Rsm, method: Method, samples: u32, radius: f32, x: Vec3, n: Vec3) -> f32 {
     let params = GatherParams {
         method,
         samples,
         radius,
         seed: 1,
     };
-    let prepared = PreparedRsm::new(rsm);
-    let pattern = Pattern::new(samples);
-    irradiance_at(&prepared, &pattern, &params, 0, 0, x, n, &mut 0).x
+    let bvh = SceneBvh::build(scene);
+    CpuGatherer { scene, bvh: &bvh }.at_points(std::slice::from_ref(rsm), &params, &[(x, n)])[0].x
 }
 
 /// PHYSICS.md: E₁ = ρI[(2H² + h²)√(H² − h²) − 3H²h·arccos(h/H)] / (H² − h²)^{5/2}.
@@ -68,6 +67,28 @@ fn directional_scene(mesh: MeshData, albedo: f32) -> Scene {
     common::load_builder(&b, "directional.glb")
 }
 
+/// With nothing between reflector and receiver, the visibility-aware methods must agree with
+/// the closed form too: `vpl` over every pixel within 0.5% (as `rsm-full`), `vpl` with 20 000
+/// flux-sampled VPLs within 2%, and the path-traced `reference` with 40 000 paths within 1%.
+fn check_visibility_methods(scene: &Scene, rsm: &Rsm, x: Vec3, exact: f32, what: &str) {
+    let all = gather(scene, rsm, Method::Vpl, u32::MAX, 0.0, x, Vec3::NEG_Y);
+    assert!(
+        common::rel_err(all, exact) < 0.005,
+        "{what}: vpl over all pixels {all} vs {exact}"
+    );
+    let sampled = gather(scene, rsm, Method::Vpl, 20_000, 0.0, x, Vec3::NEG_Y);
+    assert!(
+        common::rel_err(sampled, exact) < 0.02,
+        "{what}: vpl sampled {sampled} vs {exact}"
+    );
+    let reference = gather(scene, rsm, Method::Reference, 40_000, 0.0, x, Vec3::NEG_Y);
+    assert!(
+        common::rel_err(reference, exact) < 0.01,
+        "{what}: reference {reference} vs {exact}"
+    );
+    eprintln!("{what}: vpl-all {all} vpl {sampled} reference {reference} exact {exact}");
+}
+
 #[test]
 fn closed_form_reference_values_match_physics_md() {
     // The oracle itself against the values PHYSICS.md prints.
@@ -82,17 +103,18 @@ fn point_light_over_plane_all_pixels_and_sampled() {
     for big_h in [1.5f32, 2.0] {
         let exact = point_over_plane(1.0, 1.0, 1.0, big_h as f64) as f32;
         let x = Vec3::new(0.0, big_h, 0.0);
-        let full = gather(&rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
+        let full = gather(&scene, &rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
         assert!(
             common::rel_err(full, exact) < 0.005,
             "H={big_h}: all-pixel sum {full} vs {exact}"
         );
         // r_max = 0.71 of the face width covers a whole face from its centre.
-        let sampled = gather(&rsm, Method::Rsm, 40_000, 0.71, x, Vec3::NEG_Y);
+        let sampled = gather(&scene, &rsm, Method::Rsm, 40_000, 0.71, x, Vec3::NEG_Y);
         assert!(
             common::rel_err(sampled, exact) < 0.02,
             "H={big_h}: sampled {sampled} vs {exact}"
         );
+        check_visibility_methods(&scene, &rsm, x, exact, &format!("point over plane, H={big_h}"));
     }
 }
 
@@ -105,10 +127,11 @@ fn directional_light_over_square() {
     let rsm = render(&scene, 256);
     let exact = 0.277063;
     let x = Vec3::new(0.0, 1.0, 0.0);
-    let full = gather(&rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
+    let full = gather(&scene, &rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
     assert!(common::rel_err(full, exact) < 0.005, "all-pixel sum {full} vs {exact}");
-    let sampled = gather(&rsm, Method::Rsm, 40_000, 0.75, x, Vec3::NEG_Y);
+    let sampled = gather(&scene, &rsm, Method::Rsm, 40_000, 0.75, x, Vec3::NEG_Y);
     assert!(common::rel_err(sampled, exact) < 0.02, "sampled {sampled} vs {exact}");
+    check_visibility_methods(&scene, &rsm, x, exact, "directional over square");
 }
 
 #[test]
@@ -117,14 +140,15 @@ fn coaxial_disc_polar_estimator_gives_0_800() {
     let scene = directional_scene(MeshData::disc(2.0, 0.0, 512, true), 1.0);
     let rsm = render(&scene, 512);
     let x = Vec3::new(0.0, 1.0, 0.0);
-    let full = gather(&rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
+    let full = gather(&scene, &rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
     assert!((full - 0.8).abs() < 0.004, "all-pixel sum {full}");
     // The orthographic RSM spans the disc's diameter, so r_max = 0.5 of its width is the disc.
-    let polar = gather(&rsm, Method::Rsm, 100_000, 0.5, x, Vec3::NEG_Y);
+    let polar = gather(&scene, &rsm, Method::Rsm, 100_000, 0.5, x, Vec3::NEG_Y);
     assert!(
         (polar - 0.800).abs() < 0.0016,
         "polar estimator {polar}, expected 0.800"
     );
+    check_visibility_methods(&scene, &rsm, x, 0.8, "coaxial disc");
 }
 
 #[test]
@@ -138,13 +162,13 @@ fn near_field_clamp_bias_is_small_away_from_contact_and_bounded_at_contact() {
         }
     }
     let x = Vec3::new(0.0, 1.5, 0.0);
-    let a = gather(&rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
-    let b = gather(&unclamped, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
+    let a = gather(&scene, &rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
+    let b = gather(&scene, &unclamped, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
     assert!(common::rel_err(a, b) < 1e-4, "clamp bias at H = 1.5: {a} vs {b}");
     // A receiver 0.5 mm above the reflector, well inside d_min: unclamped terms blow up, the
     // clamp keeps E finite and below the reflector's radiosity bound B = ρ·I/h² = 1 (it
     // darkens contact regions instead; README "Known limitations").
     let contact = Vec3::new(0.0, 0.0005, 0.0);
-    let clamped = gather(&rsm, Method::RsmFull, 1, 0.0, contact, Vec3::NEG_Y);
+    let clamped = gather(&scene, &rsm, Method::RsmFull, 1, 0.0, contact, Vec3::NEG_Y);
     assert!(clamped.is_finite() && clamped <= 1.0, "clamped contact value {clamped}");
 }

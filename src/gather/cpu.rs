@@ -1,233 +1,79 @@
-//! Gathering on the CPU.
-//!
-//! `rsm`: the paper's polar pattern. Sample i sits at (s, t) + r_max·ξ₁·(sin 2πξ₂, cos 2πξ₂)
-//! around the receiver's projection (s, t), weighted by the unbiased
-//! E ≈ (2π·r_max²/(N·a_pix))·Σ ξ₁,i·g(p_i) (PHYSICS.md). The N points (ξ₁, ξ₂) are a fixed R2
-//! low-discrepancy pattern, shifted per receiver by a Cranley–Patterson rotation hashed from
-//! (seed, light, texel), so every receiver's estimate is unbiased and thread-independent.
-//!
-//! Where the disc is centred: on a single-face RSM (spot, directional) at the receiver's
-//! projection, or at the image centre when the receiver is behind a spot light. On a cube
-//! (point light), a receiver samples all six faces: a face whose half-space contains the
-//! receiver (d·forward > 0, d from the light to the receiver) centres the disc on the
-//! receiver's projection onto that face, which may fall outside it near edges; the other faces,
-//! which have no projection of the receiver, centre the disc on the face centre. Faces with no
-//! flux are skipped, and so are faces whose lit pixels all lie behind the receiver's tangent
-//! plane (every term there is zero).
-//!
-//! `rsm-full`: every pixel of every face, no sampling.
+//! The CPU gatherer: every texel sample (both faces of double-sided ones) through the chosen
+//! estimator, in parallel over fixed chunks of samples, so results do not depend on threads.
 
-use std::f32::consts::{PI, TAU};
-
-use glam::{Vec2, Vec3};
+use glam::Vec3;
 use rayon::prelude::*;
 
-use super::{GatherOutput, GatherParams, Gatherer};
+use super::{GatherOutput, GatherParams, Gatherer, reference, rsm, vpl};
+use crate::bvh::SceneBvh;
 use crate::error::Result;
-use crate::rsm::{Rsm, RsmImage};
-use crate::sampling::{Stream, purpose, r2};
+use crate::rsm::Rsm;
+use crate::scene::Scene;
 use crate::settings::Method;
 use crate::texels::Texels;
 
-/// An RSM pixel laid out for the gather loop: flux pre-divided by π. (A 32-byte variant with
-/// an octahedral normal measured slower: the decode costs more than the bytes it saves.)
-#[derive(Clone, Copy, Debug, Default)]
-struct Emitter {
-    position: Vec3,
-    normal: Vec3,
-    flux_over_pi: Vec3,
-    d_min2: f32,
+pub struct CpuGatherer<'a> {
+    pub scene: &'a Scene,
+    pub bvh: &'a SceneBvh,
 }
 
-/// One RSM face prepared for gathering.
-pub struct PreparedFace {
-    face: crate::rsm::RsmFace,
-    size: u32,
-    emitters: Vec<Emitter>,
-    /// Indices of emitters with flux, for `rsm-full`.
-    lit: Vec<u32>,
-    /// Bounds of the lit emitters.
-    lo: Vec3,
-    hi: Vec3,
+/// An estimator ready to evaluate receivers.
+enum Prepared {
+    Rsm(Vec<(u32, rsm::PreparedRsm)>, rsm::Pattern),
+    Vpl(Vec<(u32, vpl::VplSet)>),
+    Reference,
 }
 
-impl PreparedFace {
-    /// True when no lit emitter lies in front of receiver (x, n), so every term would be zero.
-    fn behind(&self, x: Vec3, n: Vec3) -> bool {
-        // The corner of the bounds farthest along n.
-        let c = Vec3::select(n.cmpgt(Vec3::ZERO), self.hi, self.lo);
-        n.dot(c - x) <= 0.0
-    }
-}
-
-pub struct PreparedRsm {
-    faces: Vec<PreparedFace>,
-    cube: bool,
-}
-
-impl PreparedRsm {
-    pub fn new(rsm: &Rsm) -> Self {
-        let faces = rsm.faces.iter().filter(|f| f.has_flux()).map(prepare_face).collect();
-        PreparedRsm {
-            faces,
-            cube: rsm.faces.len() == 6,
+impl CpuGatherer<'_> {
+    fn prepare(&self, rsms: &[Rsm], params: &GatherParams) -> Prepared {
+        match params.method {
+            Method::Rsm | Method::RsmFull => Prepared::Rsm(
+                rsms.iter()
+                    .map(|r| (r.light as u32, rsm::PreparedRsm::new(r)))
+                    .collect(),
+                rsm::Pattern::new(params.samples),
+            ),
+            Method::Vpl => Prepared::Vpl(rsms.iter().map(|r| (r.light as u32, vpl::VplSet::new(r))).collect()),
+            Method::Reference => Prepared::Reference,
         }
     }
-}
 
-fn prepare_face(img: &RsmImage) -> PreparedFace {
-    let emitters: Vec<Emitter> = img
-        .pixels
-        .iter()
-        .map(|p| Emitter {
-            position: p.position,
-            normal: p.normal,
-            flux_over_pi: p.flux / PI,
-            d_min2: p.footprint,
-        })
-        .collect();
-    let lit: Vec<u32> = (0..emitters.len() as u32)
-        .filter(|&i| img.pixels[i as usize].flux.max_element() > 0.0)
-        .collect();
-    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-    for &i in &lit {
-        lo = lo.min(emitters[i as usize].position);
-        hi = hi.max(emitters[i as usize].position);
-    }
-    PreparedFace {
-        face: img.face,
-        size: img.face.size,
-        emitters,
-        lit,
-        lo,
-        hi,
-    }
-}
-
-/// One pixel's term g(p) (PHYSICS.md) at receiver (x, n).
-#[inline(always)]
-fn term(e: &Emitter, x: Vec3, n: Vec3) -> Vec3 {
-    let d = x - e.position;
-    let cos_r = -n.dot(d);
-    if cos_r <= 0.0 {
-        return Vec3::ZERO;
-    }
-    let cos_p = e.normal.dot(d);
-    if cos_p <= 0.0 {
-        return Vec3::ZERO;
-    }
-    let r2 = d.length_squared().max(e.d_min2);
-    e.flux_over_pi * (cos_p * cos_r / (r2 * r2))
-}
-
-/// The fixed polar pattern: (ξ₁, cos 2πξ₂, sin 2πξ₂) per sample.
-pub struct Pattern {
-    xi1: Vec<f32>,
-    dir: Vec<Vec2>,
-}
-
-impl Pattern {
-    pub fn new(n: u32) -> Self {
-        let (xi1, dir) = (0..n)
-            .map(|i| {
-                let (a, b) = r2(i);
-                let (s, c) = (TAU * b).sin_cos();
-                (a, Vec2::new(s, c))
-            })
-            .unzip();
-        Pattern { xi1, dir }
-    }
-}
-
-/// Where the polar disc of `face` is centred for receiver `x`, in pixels.
-fn disc_centre(face: &PreparedFace, cube: bool, x: Vec3) -> Vec2 {
-    let centre = Vec2::splat(face.size as f32 * 0.5);
-    let f = &face.face;
-    if cube && (x - f.origin).dot(f.forward) <= 0.0 {
-        return centre;
-    }
-    f.project(x).unwrap_or(centre)
-}
-
-/// Polar-sampled irradiance at one receiver from one face.
-#[inline]
-fn polar_face(
-    face: &PreparedFace,
-    cube: bool,
-    pattern: &Pattern,
-    rot: (f32, Vec2),
-    radius: f32,
-    x: Vec3,
-    n: Vec3,
-) -> Vec3 {
-    let size = face.size as i32;
-    let r_pix = radius * face.size as f32;
-    let c = disc_centre(face, cube, x);
-    let (shift, rotation) = rot;
-    let mut sum = Vec3::ZERO;
-    for (xi, d) in pattern.xi1.iter().zip(&pattern.dir) {
-        let mut xi1 = *xi + shift;
-        if xi1 >= 1.0 {
-            xi1 -= 1.0;
-        }
-        // Rotate the pattern direction by the receiver's angle shift.
-        let dir = Vec2::new(d.x * rotation.y + d.y * rotation.x, d.y * rotation.y - d.x * rotation.x);
-        let p = c + (r_pix * xi1) * dir;
-        let (px, py) = (p.x.floor() as i32, p.y.floor() as i32);
-        if px < 0 || py < 0 || px >= size || py >= size {
-            continue;
-        }
-        let e = &face.emitters[(py * size + px) as usize];
-        sum += xi1 * term(e, x, n);
-    }
-    // a_pix = 1 in pixel units.
-    sum * (TAU * r_pix * r_pix / pattern.xi1.len() as f32)
-}
-
-/// Indirect irradiance at one receiver (x, n) from one light's RSM. `item` keys the random
-/// rotation, so that every receiver has its own. Adds the RSM samples it evaluated to
-/// `evaluated`.
-#[allow(clippy::too_many_arguments)]
-pub fn irradiance_at(
-    rsm: &PreparedRsm,
-    pattern: &Pattern,
-    params: &GatherParams,
-    light: u32,
-    item: u32,
-    x: Vec3,
-    n: Vec3,
-    evaluated: &mut u64,
-) -> Vec3 {
-    let mut e = Vec3::ZERO;
-    match params.method {
-        Method::RsmFull => {
-            for f in rsm.faces.iter().filter(|f| !f.behind(x, n)) {
-                for &i in &f.lit {
-                    e += term(&f.emitters[i as usize], x, n);
-                }
-                *evaluated += f.lit.len() as u64;
-            }
-        }
-        Method::Rsm => {
-            let stream = Stream::new(params.seed, purpose::GATHER_ROTATION, light, item);
-            for (k, f) in rsm.faces.iter().enumerate() {
-                if f.behind(x, n) {
-                    continue;
-                }
-                let shift = stream.get(k as u32, 0);
-                let angle = TAU * stream.get(k as u32, 1);
-                let rot = (shift, Vec2::new(angle.sin(), angle.cos()));
-                e += polar_face(f, rsm.cube, pattern, rot, params.radius, x, n);
-                *evaluated += pattern.xi1.len() as u64;
-            }
+    /// Indirect irradiance at one receiver; `item` keys its random numbers.
+    fn receiver(
+        &self,
+        prep: &Prepared,
+        params: &GatherParams,
+        item: u32,
+        x: Vec3,
+        n: Vec3,
+        evaluated: &mut u64,
+    ) -> Vec3 {
+        let eps = self.scene.surface_epsilon();
+        match prep {
+            Prepared::Rsm(rsms, pattern) => rsms
+                .iter()
+                .map(|(l, r)| rsm::irradiance_at(r, pattern, params, *l, item, x, n, evaluated))
+                .sum(),
+            Prepared::Vpl(sets) => sets
+                .iter()
+                .map(|(l, s)| vpl::irradiance_at(s, self.bvh, params, *l, item, x, n, eps, evaluated))
+                .sum(),
+            Prepared::Reference => reference::irradiance_at(self.scene, self.bvh, params, item, x, n, evaluated),
         }
     }
-    e
+
+    /// Indirect irradiance at arbitrary receivers (points with normals), e.g. for tests.
+    pub fn at_points(&self, rsms: &[Rsm], params: &GatherParams, receivers: &[(Vec3, Vec3)]) -> Vec<Vec3> {
+        let prep = self.prepare(rsms, params);
+        receivers
+            .par_iter()
+            .enumerate()
+            .map(|(i, (x, n))| self.receiver(&prep, params, i as u32, *x, *n, &mut 0))
+            .collect()
+    }
 }
 
-pub struct CpuGatherer;
-
-impl Gatherer for CpuGatherer {
+impl Gatherer for CpuGatherer<'_> {
     fn name(&self) -> &'static str {
         "cpu"
     }
@@ -239,26 +85,22 @@ impl Gatherer for CpuGatherer {
         params: &GatherParams,
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<GatherOutput> {
-        let prepared: Vec<PreparedRsm> = rsms.iter().map(PreparedRsm::new).collect();
-        let pattern = Pattern::new(params.samples);
+        let prep = self.prepare(rsms, params);
         let eps = texels.epsilon;
         let all: Vec<usize> = (0..texels.sample_count()).collect();
         let per_chunk: Vec<(Vec<Vec3>, u64)> = all
-            .par_chunks(1024)
+            .par_chunks(256)
             .map(|idx| {
                 let mut evaluated = 0u64;
                 let res: Vec<Vec3> = idx
                     .iter()
                     .map(|&s| {
                         let (x, n, ng) = (texels.position[s], texels.normal[s], texels.geometric_normal[s]);
-                        let mut e = Vec3::ZERO;
-                        for (rsm, p) in rsms.iter().zip(&prepared) {
-                            let (l, item) = (rsm.light as u32, 2 * s as u32);
-                            e += irradiance_at(p, &pattern, params, l, item, x, n, &mut evaluated);
-                            if texels.double_sided[s] {
-                                let back = x - 2.0 * eps * ng;
-                                e += irradiance_at(p, &pattern, params, l, item + 1, back, -n, &mut evaluated);
-                            }
+                        let item = 2 * s as u32;
+                        let mut e = self.receiver(&prep, params, item, x, n, &mut evaluated);
+                        if texels.double_sided[s] {
+                            let back = x - 2.0 * eps * ng;
+                            e += self.receiver(&prep, params, item + 1, back, -n, &mut evaluated);
                         }
                         e
                     })

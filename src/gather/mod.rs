@@ -1,10 +1,15 @@
 //! One-bounce indirect irradiance from RSMs (PHYSICS.md, "One-bounce indirect irradiance"):
 //! every RSM pixel is a small diffuse emitter,
 //!   E(x, n) = Σ_p (Φ_p/π)·[n_p·(x − x_p)]₊·[n·(x_p − x)]₊ / max(‖x − x_p‖², d_min²)²,
-//! with V = 1 (the classic RSM method) and d_min² the pixel's footprint A⊥.
-//! `Gatherer` is the interface a backend implements; `cpu` is the reference implementation.
+//! with V = 1 for the RSM methods (`rsm`: the paper's polar pattern, `rsm-full`: every pixel),
+//! V from shadow rays for `vpl`, and d_min² the pixel's footprint A⊥. `reference` is the
+//! path-traced one-bounce ground truth. `Gatherer` is the interface a backend implements;
+//! `cpu` runs every method.
 
 pub mod cpu;
+pub mod reference;
+pub mod rsm;
+pub mod vpl;
 
 use glam::Vec3;
 

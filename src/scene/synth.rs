@@ -400,6 +400,11 @@ impl SceneBuilder {
 /// red left and green right wall, open front) with two white boxes, lit by a point light under
 /// the ceiling.
 pub fn default_scene() -> SceneBuilder {
+    cornell_box(Vec3::new(0.0, 1.8, 0.0), 40.0)
+}
+
+/// The default scene's room with a point light of `intensity` candela at `light`.
+pub fn cornell_box(light: Vec3, intensity: f32) -> SceneBuilder {
     let mut b = SceneBuilder::new();
     let white = b.material("white", Vec3::splat(0.73), false);
     let red = b.material("red", Vec3::new(0.63, 0.065, 0.05), false);
@@ -453,8 +458,35 @@ pub fn default_scene() -> SceneBuilder {
         Mat4::from_rotation_translation(Quat::from_rotation_y(-0.3), Vec3::new(0.35, 0.0, 0.35)),
     );
     b.light(SynthLight::Point {
-        position: Vec3::new(0.0, 1.8, 0.0),
-        intensity: 40.0,
+        position: light,
+        intensity,
+        color: Vec3::ONE,
+        range: None,
+    });
+    b
+}
+
+/// The leak scene: two closed 2 m rooms side by side that share a 2 cm wall, with a point light
+/// in the left room only. Without visibility, light bounced in the left room leaks into the
+/// right one; with it, the right room stays dark.
+pub fn two_rooms() -> SceneBuilder {
+    let mut b = SceneBuilder::new();
+    let white = b.material("white", Vec3::splat(0.7), false);
+    let wall = b.material("wall", Vec3::splat(0.7), false);
+    // One room box spanning both rooms, faces inward; the floor and ceiling are shared.
+    b.object(
+        "rooms",
+        MeshData::cuboid(Vec3::new(-2.0, 0.0, -1.0), Vec3::new(2.0, 2.0, 1.0), true),
+        white,
+    );
+    b.object(
+        "dividing wall",
+        MeshData::cuboid(Vec3::new(-0.01, 0.0, -1.0), Vec3::new(0.01, 2.0, 1.0), false),
+        wall,
+    );
+    b.light(SynthLight::Point {
+        position: Vec3::new(-1.0, 1.2, 0.0),
+        intensity: 10.0,
         color: Vec3::ONE,
         range: None,
     });

@@ -1,0 +1,225 @@
+//! The RSM estimators, without visibility.
+//!
+//! `rsm`: the paper's polar pattern. Sample i sits at (s, t) + r_max·ξ₁·(sin 2πξ₂, cos 2πξ₂)
+//! around the receiver's projection (s, t), weighted by the unbiased
+//! E ≈ (2π·r_max²/(N·a_pix))·Σ ξ₁,i·g(p_i) (PHYSICS.md). The N points (ξ₁, ξ₂) are a fixed R2
+//! low-discrepancy pattern, shifted per receiver by a Cranley–Patterson rotation hashed from
+//! (seed, light, texel), so every receiver's estimate is unbiased and thread-independent.
+//!
+//! Where the disc is centred: on a single-face RSM (spot, directional) at the receiver's
+//! projection, or at the image centre when the receiver is behind a spot light. On a cube
+//! (point light), a receiver samples all six faces: a face whose half-space contains the
+//! receiver (d·forward > 0, d from the light to the receiver) centres the disc on the
+//! receiver's projection onto that face, which may fall outside it near edges; the other faces,
+//! which have no projection of the receiver, centre the disc on the face centre. Faces with no
+//! flux are skipped, and so are faces whose lit pixels all lie behind the receiver's tangent
+//! plane (every term there is zero).
+//!
+//! `rsm-full`: every pixel of every face, no sampling.
+
+use std::f32::consts::{PI, TAU};
+
+use glam::{Vec2, Vec3};
+
+use super::GatherParams;
+use crate::rsm::{Rsm, RsmImage};
+use crate::sampling::{Stream, purpose, r2};
+use crate::settings::Method;
+
+/// An RSM pixel laid out for the gather loop: flux pre-divided by π. (A 32-byte variant with
+/// an octahedral normal measured slower: the decode costs more than the bytes it saves.)
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Emitter {
+    pub position: Vec3,
+    pub normal: Vec3,
+    pub flux_over_pi: Vec3,
+    pub d_min2: f32,
+}
+
+impl Emitter {
+    pub fn from_pixel(p: &crate::rsm::RsmPixel) -> Self {
+        Emitter {
+            position: p.position,
+            normal: p.normal,
+            flux_over_pi: p.flux / PI,
+            d_min2: p.footprint,
+        }
+    }
+}
+
+/// One RSM face prepared for gathering.
+pub struct PreparedFace {
+    face: crate::rsm::RsmFace,
+    size: u32,
+    emitters: Vec<Emitter>,
+    /// Indices of emitters with flux, for `rsm-full`.
+    lit: Vec<u32>,
+    /// Bounds of the lit emitters.
+    lo: Vec3,
+    hi: Vec3,
+}
+
+impl PreparedFace {
+    /// True when no lit emitter lies in front of receiver (x, n), so every term would be zero.
+    fn behind(&self, x: Vec3, n: Vec3) -> bool {
+        // The corner of the bounds farthest along n.
+        let c = Vec3::select(n.cmpgt(Vec3::ZERO), self.hi, self.lo);
+        n.dot(c - x) <= 0.0
+    }
+}
+
+pub struct PreparedRsm {
+    faces: Vec<PreparedFace>,
+    cube: bool,
+}
+
+impl PreparedRsm {
+    pub fn new(rsm: &Rsm) -> Self {
+        let faces = rsm.faces.iter().filter(|f| f.has_flux()).map(prepare_face).collect();
+        PreparedRsm {
+            faces,
+            cube: rsm.faces.len() == 6,
+        }
+    }
+}
+
+fn prepare_face(img: &RsmImage) -> PreparedFace {
+    let emitters: Vec<Emitter> = img.pixels.iter().map(Emitter::from_pixel).collect();
+    let lit: Vec<u32> = (0..emitters.len() as u32)
+        .filter(|&i| img.pixels[i as usize].flux.max_element() > 0.0)
+        .collect();
+    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    for &i in &lit {
+        lo = lo.min(emitters[i as usize].position);
+        hi = hi.max(emitters[i as usize].position);
+    }
+    PreparedFace {
+        face: img.face,
+        size: img.face.size,
+        emitters,
+        lit,
+        lo,
+        hi,
+    }
+}
+
+/// One pixel's term g(p) (PHYSICS.md) at receiver (x, n).
+#[inline(always)]
+pub(super) fn term(e: &Emitter, x: Vec3, n: Vec3) -> Vec3 {
+    let d = x - e.position;
+    let cos_r = -n.dot(d);
+    if cos_r <= 0.0 {
+        return Vec3::ZERO;
+    }
+    let cos_p = e.normal.dot(d);
+    if cos_p <= 0.0 {
+        return Vec3::ZERO;
+    }
+    let r2 = d.length_squared().max(e.d_min2);
+    e.flux_over_pi * (cos_p * cos_r / (r2 * r2))
+}
+
+/// The fixed polar pattern: (ξ₁, cos 2πξ₂, sin 2πξ₂) per sample.
+pub struct Pattern {
+    xi1: Vec<f32>,
+    dir: Vec<Vec2>,
+}
+
+impl Pattern {
+    pub fn new(n: u32) -> Self {
+        let (xi1, dir) = (0..n)
+            .map(|i| {
+                let (a, b) = r2(i);
+                let (s, c) = (TAU * b).sin_cos();
+                (a, Vec2::new(s, c))
+            })
+            .unzip();
+        Pattern { xi1, dir }
+    }
+}
+
+/// Where the polar disc of `face` is centred for receiver `x`, in pixels.
+fn disc_centre(face: &PreparedFace, cube: bool, x: Vec3) -> Vec2 {
+    let centre = Vec2::splat(face.size as f32 * 0.5);
+    let f = &face.face;
+    if cube && (x - f.origin).dot(f.forward) <= 0.0 {
+        return centre;
+    }
+    f.project(x).unwrap_or(centre)
+}
+
+/// Polar-sampled irradiance at one receiver from one face.
+#[inline]
+fn polar_face(
+    face: &PreparedFace,
+    cube: bool,
+    pattern: &Pattern,
+    rot: (f32, Vec2),
+    radius: f32,
+    x: Vec3,
+    n: Vec3,
+) -> Vec3 {
+    let size = face.size as i32;
+    let r_pix = radius * face.size as f32;
+    let c = disc_centre(face, cube, x);
+    let (shift, rotation) = rot;
+    let mut sum = Vec3::ZERO;
+    for (xi, d) in pattern.xi1.iter().zip(&pattern.dir) {
+        let mut xi1 = *xi + shift;
+        if xi1 >= 1.0 {
+            xi1 -= 1.0;
+        }
+        // Rotate the pattern direction by the receiver's angle shift.
+        let dir = Vec2::new(d.x * rotation.y + d.y * rotation.x, d.y * rotation.y - d.x * rotation.x);
+        let p = c + (r_pix * xi1) * dir;
+        let (px, py) = (p.x.floor() as i32, p.y.floor() as i32);
+        if px < 0 || py < 0 || px >= size || py >= size {
+            continue;
+        }
+        let e = &face.emitters[(py * size + px) as usize];
+        sum += xi1 * term(e, x, n);
+    }
+    // a_pix = 1 in pixel units.
+    sum * (TAU * r_pix * r_pix / pattern.xi1.len() as f32)
+}
+
+/// Indirect irradiance at one receiver (x, n) from one light's RSM. `item` keys the random
+/// rotation, so that every receiver has its own. Adds the RSM samples it evaluated to
+/// `evaluated`.
+#[allow(clippy::too_many_arguments)]
+pub fn irradiance_at(
+    rsm: &PreparedRsm,
+    pattern: &Pattern,
+    params: &GatherParams,
+    light: u32,
+    item: u32,
+    x: Vec3,
+    n: Vec3,
+    evaluated: &mut u64,
+) -> Vec3 {
+    let mut e = Vec3::ZERO;
+    match params.method {
+        Method::RsmFull => {
+            for f in rsm.faces.iter().filter(|f| !f.behind(x, n)) {
+                for &i in &f.lit {
+                    e += term(&f.emitters[i as usize], x, n);
+                }
+                *evaluated += f.lit.len() as u64;
+            }
+        }
+        _ => {
+            let stream = Stream::new(params.seed, purpose::GATHER_ROTATION, light, item);
+            for (k, f) in rsm.faces.iter().enumerate() {
+                if f.behind(x, n) {
+                    continue;
+                }
+                let shift = stream.get(k as u32, 0);
+                let angle = TAU * stream.get(k as u32, 1);
+                let rot = (shift, Vec2::new(angle.sin(), angle.cos()));
+                e += polar_face(f, rsm.cube, pattern, rot, params.radius, x, n);
+                *evaluated += pattern.xi1.len() as u64;
+            }
+        }
+    }
+    e
+}

@@ -1,0 +1,113 @@
+//! `vpl`: RSM pixels as virtual point lights with visibility (instant radiosity, PHYSICS.md
+//! "Adding visibility"). Each receiver draws N pixels with probability q_p ∝ luminance(Φ_p),
+//! stratified over the cumulative distribution, weights each by 1/(N·q_p), and traces a BVH
+//! shadow ray to it. The geometry term carries the same d_min² clamp as the RSM methods. When N
+//! is at least the number of lit pixels, every pixel is used once instead (no sampling noise).
+
+use glam::Vec3;
+
+use super::GatherParams;
+use super::rsm::{Emitter, term};
+use crate::bvh::SceneBvh;
+use crate::rsm::Rsm;
+use crate::sampling::{Stream, purpose};
+
+fn luminance(c: Vec3) -> f32 {
+    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+}
+
+/// The lit pixels of one light, with their sampling distribution.
+pub struct VplSet {
+    vpls: Vec<Emitter>,
+    /// Cumulative luminance, normalised to end at 1.
+    cdf: Vec<f32>,
+    /// q_p of each VPL.
+    pdf: Vec<f32>,
+}
+
+impl VplSet {
+    pub fn new(rsm: &Rsm) -> Self {
+        let vpls: Vec<Emitter> = rsm
+            .faces
+            .iter()
+            .flat_map(|f| &f.pixels)
+            .filter(|p| luminance(p.flux) > 0.0)
+            .map(Emitter::from_pixel)
+            .collect();
+        let total: f64 = vpls.iter().map(|v| luminance(v.flux_over_pi) as f64).sum();
+        let mut acc = 0.0f64;
+        let mut cdf = Vec::with_capacity(vpls.len());
+        let mut pdf = Vec::with_capacity(vpls.len());
+        for v in &vpls {
+            let q = luminance(v.flux_over_pi) as f64 / total;
+            acc += q;
+            cdf.push(acc as f32);
+            pdf.push(q as f32);
+        }
+        if let Some(last) = cdf.last_mut() {
+            *last = 1.0;
+        }
+        VplSet { vpls, cdf, pdf }
+    }
+
+    pub fn len(&self) -> usize {
+        self.vpls.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.vpls.is_empty()
+    }
+
+    fn pick(&self, u: f32) -> usize {
+        self.cdf.partition_point(|&c| c <= u).min(self.vpls.len() - 1)
+    }
+}
+
+/// g(p)·V(x, x_p) for one VPL.
+#[inline]
+fn visible_term(bvh: &SceneBvh, v: &Emitter, x: Vec3, n: Vec3, epsilon: f32) -> Vec3 {
+    let g = term(v, x, n);
+    if g == Vec3::ZERO {
+        return g;
+    }
+    let to = v.position - x;
+    let d = to.length();
+    // Stop short of the VPL's own surface.
+    if bvh.occluded(x, to / d, d - 2.0 * epsilon) {
+        Vec3::ZERO
+    } else {
+        g
+    }
+}
+
+/// Indirect irradiance at receiver (x, n) from one light's VPLs.
+#[allow(clippy::too_many_arguments)]
+pub fn irradiance_at(
+    set: &VplSet,
+    bvh: &SceneBvh,
+    params: &GatherParams,
+    light: u32,
+    item: u32,
+    x: Vec3,
+    n: Vec3,
+    epsilon: f32,
+    evaluated: &mut u64,
+) -> Vec3 {
+    if set.is_empty() {
+        return Vec3::ZERO;
+    }
+    let n_samples = params.samples as usize;
+    if n_samples >= set.len() {
+        *evaluated += set.len() as u64;
+        return set.vpls.iter().map(|v| visible_term(bvh, v, x, n, epsilon)).sum();
+    }
+    let stream = Stream::new(params.seed, purpose::VPL_SELECT, light, item);
+    let mut e = Vec3::ZERO;
+    for i in 0..n_samples {
+        let u = (i as f32 + stream.get(i as u32, 0)) / n_samples as f32;
+        let k = set.pick(u);
+        e += visible_term(bvh, &set.vpls[k], x, n, epsilon) / set.pdf[k];
+    }
+    *evaluated += n_samples as u64;
+    e / n_samples as f32
+}

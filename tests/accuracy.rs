@@ -1,0 +1,144 @@
+//! Accuracy of the indirect estimators against each other: leaks through a wall, agreement
+//! without occluders, agreement with the path-traced reference, and the reference's 1/√N
+//! convergence.
+
+mod common;
+
+use glam::Vec3;
+use lightbake::BakeSettings;
+use lightbake::bake::Baked;
+use lightbake::scene::synth::{self, MeshData, SceneBuilder, SynthLight};
+use lightbake::settings::Method;
+
+fn bake_with(b: &SceneBuilder, method: Method, samples: u32, resolution: u32, rsm_size: u32, seed: u64) -> Baked {
+    let settings = BakeSettings {
+        resolution,
+        samples,
+        rsm_size,
+        method,
+        seed,
+        sample_radius: 0.71,
+        ..BakeSettings::default()
+    };
+    common::bake_scene(common::load_builder(b, "scene.glb"), &settings)
+}
+
+/// sqrt(Σ|a − r|² / Σ|r|²) over texel samples.
+fn relative_rmse(a: &[Vec3], r: &[Vec3]) -> f32 {
+    let num: f64 = a.iter().zip(r).map(|(a, r)| (*a - *r).length_squared() as f64).sum();
+    let den: f64 = r.iter().map(|r| r.length_squared() as f64).sum();
+    (num / den).sqrt() as f32
+}
+
+/// Mean indirect irradiance (red channel) of the samples left and right of the dividing wall.
+fn room_means(b: &Baked) -> (f32, f32) {
+    let (mut l, mut nl, mut r, mut nr) = (0.0, 0, 0.0, 0);
+    for (p, e) in b.texels.position.iter().zip(&b.indirect) {
+        if p.x < -0.011 {
+            l += e.x;
+            nl += 1;
+        } else if p.x > 0.011 {
+            r += e.x;
+            nr += 1;
+        }
+    }
+    (l / nl as f32, r / nr as f32)
+}
+
+#[test]
+fn rsm_leaks_through_a_thin_wall_and_visibility_methods_do_not() {
+    let scene = synth::two_rooms();
+    let (lit, dark) = room_means(&bake_with(&scene, Method::Rsm, 256, 96, 64, 0));
+    assert!(
+        lit > 0.0 && dark > 0.05 * lit,
+        "rsm should leak: lit room {lit}, dark room {dark}"
+    );
+    for (method, samples) in [(Method::Vpl, 128), (Method::Reference, 256)] {
+        let (lit_m, dark_m) = room_means(&bake_with(&scene, method, samples, 96, 64, 0));
+        assert!(lit_m > 0.0, "{method:?}: lit room {lit_m}");
+        assert!(
+            dark_m <= 0.01 * lit_m,
+            "{method:?}: dark room {dark_m} vs lit room {lit_m}"
+        );
+    }
+}
+
+#[test]
+fn without_occluders_vpl_equals_rsm_full() {
+    // An L of floor and wall under a slanted directional light: every reflector sees every
+    // receiver directly.
+    let mut b = SceneBuilder::new();
+    let m = b.material("m", Vec3::new(0.8, 0.6, 0.4), false);
+    b.object(
+        "floor",
+        MeshData::quad(
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(1.0, 0.0, 0.0),
+        ),
+        m,
+    );
+    b.object(
+        "wall",
+        MeshData::quad(
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ),
+        m,
+    );
+    b.light(SynthLight::Directional {
+        direction: Vec3::new(0.2, -1.0, -0.6).normalize(),
+        illuminance: 3.0,
+        color: Vec3::ONE,
+    });
+    let full = bake_with(&b, Method::RsmFull, 1, 40, 48, 0);
+    let vpl = bake_with(&b, Method::Vpl, u32::MAX, 40, 48, 0);
+    let e = relative_rmse(&vpl.indirect, &full.indirect);
+    assert!(full.indirect.iter().any(|e| e.x > 0.0));
+    assert!(e < 0.01, "vpl (all pixels) vs rsm-full: relative RMSE {e}");
+}
+
+/// The default scene's room with the light in mid-air, away from the ceiling, so that the
+/// reference's variance is not dominated by a hot spot a few centimetres from the light.
+fn cornell() -> SceneBuilder {
+    synth::cornell_box(Vec3::new(0.0, 1.2, 0.4), 10.0)
+}
+
+#[test]
+fn vpl_matches_the_reference_in_a_cornell_box() {
+    // VPL at its high-sample limit (every pixel of 6 × 64² faces, each with a shadow ray) against
+    // 16 384 paths per texel. rsm-full, without visibility, is far off: the boxes occlude.
+    let scene = cornell();
+    let reference = bake_with(&scene, Method::Reference, 16_384, 48, 16, 1);
+    let vpl = bake_with(&scene, Method::Vpl, u32::MAX, 48, 64, 2);
+    let e = relative_rmse(&vpl.indirect, &reference.indirect);
+    assert!(e < 0.03, "vpl vs reference: relative RMSE {e}");
+    let full = bake_with(&scene, Method::RsmFull, 1, 48, 64, 2);
+    let e_full = relative_rmse(&full.indirect, &reference.indirect);
+    assert!(
+        e_full > 0.1,
+        "rsm-full ignores the boxes' occlusion, yet its error is only {e_full}"
+    );
+}
+
+#[test]
+fn reference_converges_as_one_over_sqrt_n() {
+    // Against 16 384 paths, whose own noise is included: the expected ratio for N = 16 → 64 is
+    // √((1/16 + 1/16384)/(1/64 + 1/16384)) = 1.996.
+    let scene = cornell();
+    let truth = bake_with(&scene, Method::Reference, 16_384, 32, 16, 7);
+    let e16 = relative_rmse(
+        &bake_with(&scene, Method::Reference, 16, 32, 16, 1).indirect,
+        &truth.indirect,
+    );
+    let e64 = relative_rmse(
+        &bake_with(&scene, Method::Reference, 64, 32, 16, 2).indirect,
+        &truth.indirect,
+    );
+    let ratio = e16 / e64;
+    assert!(
+        (1.6..=2.4).contains(&ratio),
+        "error ratio N=16 → 64: {e16} / {e64} = {ratio}"
+    );
+}
