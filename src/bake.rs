@@ -13,7 +13,7 @@ use crate::post::{self, Page};
 use crate::progress::Progress;
 use crate::rsm::{Rsm, RsmRenderer, cpu::CpuRsmRenderer, faces_for_light};
 use crate::scene::Scene;
-use crate::settings::BakeSettings;
+use crate::settings::{BakeSettings, Method};
 use crate::texels::{self, Texels};
 use crate::unwrap::{self, Atlas};
 
@@ -78,22 +78,15 @@ pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result
     timer.lap("direct");
 
     let renderer = CpuRsmRenderer { bvh: &bvh };
-    let mut rsms = Vec::new();
-    for (l, light) in scene.lights.iter().enumerate() {
-        if light.is_black() {
-            continue;
-        }
-        let faces = faces_for_light(light, &scene.bounds, settings.rsm_size);
-        rsms.push(renderer.render(&scene, l, light, &faces)?);
-    }
+    // The reference path tracer needs no RSM.
+    let rsms = if settings.method == Method::Reference {
+        Vec::new()
+    } else {
+        render_rsms(&renderer, &scene, settings.rsm_size)?
+    };
     timer.lap("rsm");
 
-    let params = GatherParams {
-        method: settings.method,
-        samples: settings.samples,
-        radius: settings.sample_radius,
-        seed: settings.seed,
-    };
+    let params = gather_params(settings);
     let gatherer = CpuGatherer {
         scene: &scene,
         bvh: &bvh,
@@ -122,6 +115,27 @@ pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result
         backends,
         warnings,
     })
+}
+
+/// One RSM per light that emits anything.
+pub fn render_rsms(renderer: &dyn RsmRenderer, scene: &Scene, size: u32) -> Result<Vec<Rsm>> {
+    let mut rsms = Vec::new();
+    for (l, light) in scene.lights.iter().enumerate() {
+        if !light.is_black() {
+            let faces = faces_for_light(light, &scene.bounds, size);
+            rsms.push(renderer.render(scene, l, light, &faces)?);
+        }
+    }
+    Ok(rsms)
+}
+
+pub fn gather_params(settings: &BakeSettings) -> GatherParams {
+    GatherParams {
+        method: settings.method,
+        samples: settings.samples,
+        radius: settings.sample_radius,
+        seed: settings.seed,
+    }
 }
 
 /// Resolves samples into texels, lays them onto pages and dilates them into the padding.

@@ -32,6 +32,8 @@ pub enum Command {
     Bake(BakeArgs),
     /// Time every pass of a bake and report texels/s and gather samples/s (writes nothing).
     Bench(BenchArgs),
+    /// Chart cost against error for every indirect estimator, against a converged reference.
+    Chart(ChartArgs),
 }
 
 #[derive(Args, Debug, Clone)]
@@ -105,6 +107,33 @@ pub struct BenchArgs {
     /// Bakes to run; the fastest run of each pass is reported.
     #[arg(long, default_value_t = 3)]
     pub repeat: u32,
+}
+
+#[derive(Args, Debug)]
+pub struct ChartArgs {
+    #[command(flatten)]
+    pub scene: SceneArgs,
+    /// Output directory for chart.csv, chart.json, chart.svg and chart.png.
+    #[arg(short, long, default_value = "chart")]
+    pub out: PathBuf,
+    /// Atlas page size in texels.
+    #[arg(long, default_value_t = 128)]
+    pub resolution: u32,
+    /// Paths per texel of the converged reference.
+    #[arg(long, default_value_t = 4096)]
+    pub reference_samples: u32,
+    /// Sample counts to chart (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "16,64,256,1024")]
+    pub samples_ladder: Vec<u32>,
+    /// RSM sizes to chart (comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "32,64,128")]
+    pub rsm_ladder: Vec<u32>,
+    /// r_max of the polar pattern, as a fraction of the RSM width.
+    #[arg(long, default_value_t = 0.5)]
+    pub sample_radius: f32,
+    /// Seed of every random number.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
 }
 
 impl QualityArgs {
@@ -182,6 +211,28 @@ fn run_bake(args: &BakeArgs, quiet: bool) -> Result<()> {
     Ok(())
 }
 
+fn run_chart(args: &ChartArgs, quiet: bool) -> Result<()> {
+    let scene = load_scene(&args.scene)?;
+    let opts = crate::chart::ChartOptions {
+        base: BakeSettings {
+            resolution: args.resolution,
+            sample_radius: args.sample_radius,
+            seed: args.seed,
+            scene_index: args.scene.scene_index,
+            ..BakeSettings::default()
+        },
+        reference_samples: args.reference_samples,
+        sample_ladder: args.samples_ladder.clone(),
+        rsm_ladder: args.rsm_ladder.clone(),
+    };
+    let chart = crate::chart::run(&scene, &opts, Progress { enabled: !quiet })?;
+    crate::chart::write(&chart, &args.out)?;
+    if !quiet {
+        eprintln!("charted {} points → {}", chart.points.len(), args.out.display());
+    }
+    Ok(())
+}
+
 /// Runs the CLI and returns the process exit code.
 pub fn run() -> i32 {
     let cli = match Cli::try_parse() {
@@ -198,6 +249,7 @@ pub fn run() -> i32 {
             .quality
             .install_threads()
             .and_then(|_| crate::bench::run(args, cli.quiet)),
+        Command::Chart(args) => run_chart(args, cli.quiet),
     };
     match result {
         Ok(()) => 0,

@@ -5,6 +5,7 @@
 pub mod bake;
 pub mod bench;
 pub mod bvh;
+pub mod chart;
 pub mod cli;
 pub mod direct;
 pub mod error;

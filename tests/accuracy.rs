@@ -142,3 +142,83 @@ fn reference_converges_as_one_over_sqrt_n() {
         "error ratio N=16 → 64: {e16} / {e64} = {ratio}"
     );
 }
+
+#[test]
+fn chart_writes_four_consistent_files_with_a_zero_error_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene_dir = dir.path().join("scene");
+    let scene = synth::two_rooms().write_gltf(&scene_dir, "rooms").unwrap();
+    let out = dir.path().join("chart");
+    let (code, _, err) = common::run(
+        &[
+            "chart",
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--resolution",
+            "32",
+            "--reference-samples",
+            "256",
+            "--samples-ladder",
+            "8,32",
+            "--rsm-ladder",
+            "16,32",
+            "-q",
+        ],
+        None,
+        &[],
+    );
+    assert_eq!(code, 0, "{err}");
+    for f in ["chart.csv", "chart.json", "chart.svg", "chart.png"] {
+        assert!(std::fs::metadata(out.join(f)).unwrap().len() > 100, "{f} is empty");
+    }
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("chart.json")).unwrap()).unwrap();
+    let points = json["points"].as_array().unwrap();
+    // Ladder: per RSM size 2 rsm + 1 rsm-full + 2 vpl, then 2 reference; plus the reference.
+    assert_eq!(points.len(), 1 + 2 * 5 + 2);
+    let csv = std::fs::read_to_string(out.join("chart.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), points.len());
+    for (row, p) in rows.iter().zip(points) {
+        let cols: Vec<&str> = row.split(',').collect();
+        assert_eq!(cols[0], p["method"].as_str().unwrap());
+        assert_eq!(cols[1].parse::<u64>().unwrap(), p["samples"].as_u64().unwrap());
+        for (k, key) in [
+            (3, "seconds"),
+            (4, "rel_rmse_indirect"),
+            (5, "rel_rmse_combined"),
+            (6, "max_abs_error_lux"),
+        ] {
+            let a: f64 = cols[k].parse().unwrap();
+            let b = p[key].as_f64().unwrap();
+            assert!((a - b).abs() <= 1e-12 * b.abs().max(1.0), "{key}: csv {a} vs json {b}");
+        }
+    }
+    let reference = &points[0];
+    assert_eq!(reference["method"], "reference");
+    assert_eq!(reference["samples"], 256);
+    assert_eq!(reference["rel_rmse_indirect"], 0.0);
+    assert_eq!(reference["max_abs_error_lux"], 0.0);
+    assert_eq!(json["reference_seconds"], reference["seconds"]);
+    // Every other point has a real error, and rsm (which leaks) is worse than vpl here.
+    let err_of = |m: &str| {
+        points
+            .iter()
+            .filter(|p| p["method"] == m)
+            .map(|p| p["rel_rmse_indirect"].as_f64().unwrap())
+            .fold(f64::INFINITY, f64::min)
+    };
+    assert!(
+        points[1..]
+            .iter()
+            .all(|p| p["rel_rmse_indirect"].as_f64().unwrap() > 0.0)
+    );
+    assert!(
+        err_of("rsm") > err_of("vpl"),
+        "rsm {} vs vpl {}",
+        err_of("rsm"),
+        err_of("vpl")
+    );
+    let svg = std::fs::read_to_string(out.join("chart.svg")).unwrap();
+    assert!(svg.contains("rsm-full") && svg.contains("reference"));
+}

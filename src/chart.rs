@@ -1,0 +1,325 @@
+//! `lightbake chart`: cost against error for every indirect estimator. One converged `reference`
+//! bake is the ground truth; each method then runs over a ladder of sample counts and RSM sizes
+//! on the same texels, and every point records the wall time of its indirect pass (RSM render +
+//! gather) and its error against the reference over covered texels:
+//! relative RMSE = √(Σ|a − r|² / Σ|r|²) of the indirect and of the combined irradiance, and
+//! the largest absolute indirect error in lux.
+
+use std::path::Path;
+use std::time::Instant;
+
+use glam::Vec3;
+use plotters::prelude::*;
+use serde::Serialize;
+
+use crate::bake::{gather_params, render_rsms};
+use crate::bvh::SceneBvh;
+use crate::direct;
+use crate::error::{BakeError, Result};
+use crate::gather::Gatherer;
+use crate::gather::cpu::CpuGatherer;
+use crate::output::staging::Staging;
+use crate::progress::Progress;
+use crate::rsm::cpu::CpuRsmRenderer;
+use crate::scene::Scene;
+use crate::settings::{BakeSettings, Method};
+use crate::texels;
+use crate::unwrap;
+
+/// What to chart.
+#[derive(Clone, Debug)]
+pub struct ChartOptions {
+    /// Settings shared by every point (resolution, padding, radius, seed).
+    pub base: BakeSettings,
+    /// Paths per texel of the converged reference.
+    pub reference_samples: u32,
+    pub sample_ladder: Vec<u32>,
+    pub rsm_ladder: Vec<u32>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ChartPoint {
+    pub method: Method,
+    /// Samples per texel (and RSM face); 0 where the method does not sample (`rsm-full`).
+    pub samples: u32,
+    /// RSM size; 0 for `reference`.
+    pub rsm_size: u32,
+    pub seconds: f64,
+    pub rel_rmse_indirect: f64,
+    pub rel_rmse_combined: f64,
+    pub max_abs_error_lux: f64,
+    /// RSM samples (or paths) evaluated.
+    pub evaluated: u64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Chart {
+    pub scene: String,
+    pub texels: usize,
+    pub reference_samples: u32,
+    pub reference_seconds: f64,
+    pub points: Vec<ChartPoint>,
+}
+
+fn errors(a: &[Vec3], r: &[Vec3], direct: &[Vec3]) -> (f64, f64, f64) {
+    // Direct light is the same in both, so the combined error is the indirect one over a larger
+    // denominator.
+    let (mut num, mut den, mut den_c, mut max) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for ((a, r), d) in a.iter().zip(r).zip(direct) {
+        num += (*a - *r).length_squared() as f64;
+        den += r.length_squared() as f64;
+        den_c += (*r + *d).length_squared() as f64;
+        max = max.max((*a - *r).abs().max_element() as f64);
+    }
+    let ratio = |n: f64, d: f64| if d > 0.0 { (n / d).sqrt() } else { 0.0 };
+    (ratio(num, den), ratio(num, den_c), max)
+}
+
+/// The (method, samples, RSM size) points of the ladder.
+fn ladder(opts: &ChartOptions) -> Vec<(Method, u32, u32)> {
+    let mut pts = Vec::new();
+    for &r in &opts.rsm_ladder {
+        for &n in &opts.sample_ladder {
+            pts.push((Method::Rsm, n, r));
+        }
+        pts.push((Method::RsmFull, 0, r));
+        for &n in &opts.sample_ladder {
+            pts.push((Method::Vpl, n, r));
+        }
+    }
+    for &n in &opts.sample_ladder {
+        pts.push((Method::Reference, n, 0));
+    }
+    pts
+}
+
+/// Bakes the reference, then every ladder point, on `scene`.
+pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Chart> {
+    opts.base.validate()?;
+    if opts.sample_ladder.is_empty() || opts.rsm_ladder.is_empty() || opts.reference_samples == 0 {
+        return Err(BakeError::setting(
+            "the chart needs sample counts, RSM sizes and reference samples",
+        ));
+    }
+    let bvh = SceneBvh::build(scene);
+    let atlas = unwrap::unwrap(scene, &opts.base)?;
+    let texels = texels::rasterize(scene, &atlas, opts.base.supersample);
+    let direct_per_light = direct::bake_direct(&scene.lights, &bvh, &texels, &|_| {});
+    let mut direct_samples = vec![Vec3::ZERO; texels.sample_count()];
+    for per in &direct_per_light {
+        for (d, e) in direct_samples.iter_mut().zip(per) {
+            *d += *e;
+        }
+    }
+    let direct = texels.resolve(&direct_samples);
+    let renderer = CpuRsmRenderer { bvh: &bvh };
+    let gatherer = CpuGatherer { scene, bvh: &bvh };
+    let indirect = |settings: &BakeSettings| -> Result<(Vec<Vec3>, f64, u64)> {
+        let start = Instant::now();
+        let rsms = if settings.method == Method::Reference {
+            Vec::new()
+        } else {
+            render_rsms(&renderer, scene, settings.rsm_size)?
+        };
+        let out = gatherer.gather(&texels, &rsms, &gather_params(settings), &|_| {})?;
+        let seconds = start.elapsed().as_secs_f64();
+        Ok((texels.resolve(&out.irradiance), seconds, out.samples))
+    };
+
+    let points = ladder(opts);
+    let bar = progress.bar("chart", points.len() as u64 + 1);
+    let reference_settings = BakeSettings {
+        method: Method::Reference,
+        samples: opts.reference_samples,
+        // A seed of its own, so no ladder point shares its random numbers.
+        seed: opts.base.seed ^ 0x5eed_5eed,
+        ..opts.base.clone()
+    };
+    let (reference, reference_seconds, reference_paths) = indirect(&reference_settings)?;
+    bar.inc(1);
+    let mut out = vec![ChartPoint {
+        method: Method::Reference,
+        samples: opts.reference_samples,
+        rsm_size: 0,
+        seconds: reference_seconds,
+        rel_rmse_indirect: 0.0,
+        rel_rmse_combined: 0.0,
+        max_abs_error_lux: 0.0,
+        evaluated: reference_paths,
+    }];
+    for (method, samples, rsm_size) in points {
+        let settings = BakeSettings {
+            method,
+            samples: if method == Method::RsmFull { 1 } else { samples },
+            rsm_size: if rsm_size == 0 { opts.base.rsm_size } else { rsm_size },
+            ..opts.base.clone()
+        };
+        let (e, seconds, evaluated) = indirect(&settings)?;
+        let (rel_rmse_indirect, rel_rmse_combined, max_abs_error_lux) = errors(&e, &reference, &direct);
+        out.push(ChartPoint {
+            method,
+            samples,
+            rsm_size,
+            seconds,
+            rel_rmse_indirect,
+            rel_rmse_combined,
+            max_abs_error_lux,
+            evaluated,
+        });
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(Chart {
+        scene: scene.stem.clone(),
+        texels: texels.texel_count(),
+        reference_samples: opts.reference_samples,
+        reference_seconds,
+        points: out,
+    })
+}
+
+fn method_name(m: Method) -> &'static str {
+    match m {
+        Method::Rsm => "rsm",
+        Method::RsmFull => "rsm-full",
+        Method::Vpl => "vpl",
+        Method::Reference => "reference",
+    }
+}
+
+fn csv(chart: &Chart) -> String {
+    let mut s = String::from(
+        "method,samples,rsm_size,seconds,rel_rmse_indirect,rel_rmse_combined,max_abs_error_lux,evaluated\n",
+    );
+    for p in &chart.points {
+        s += &format!(
+            "{},{},{},{:e},{:e},{:e},{:e},{}\n",
+            method_name(p.method),
+            p.samples,
+            p.rsm_size,
+            p.seconds,
+            p.rel_rmse_indirect,
+            p.rel_rmse_combined,
+            p.max_abs_error_lux,
+            p.evaluated
+        );
+    }
+    s
+}
+
+const COLORS: [(Method, RGBColor); 4] = [
+    (Method::Rsm, RGBColor(31, 119, 180)),
+    (Method::RsmFull, RGBColor(255, 127, 14)),
+    (Method::Vpl, RGBColor(44, 160, 44)),
+    (Method::Reference, RGBColor(214, 39, 40)),
+];
+
+fn draw<DB: DrawingBackend>(
+    chart: &Chart,
+    root: DrawingArea<DB, plotters::coord::Shift>,
+) -> std::result::Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| x.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let pts: Vec<&ChartPoint> = chart.points.iter().filter(|p| p.rel_rmse_indirect > 0.0).collect();
+    let tmin = pts
+        .iter()
+        .map(|p| p.seconds)
+        .fold(chart.reference_seconds, f64::min)
+        .max(1e-6)
+        / 1.5;
+    let tmax = pts.iter().map(|p| p.seconds).fold(chart.reference_seconds, f64::max) * 1.5;
+    let emin = pts.iter().map(|p| p.rel_rmse_indirect).fold(1.0, f64::min).max(1e-6) / 1.5;
+    let emax = pts.iter().map(|p| p.rel_rmse_indirect).fold(1e-3, f64::max) * 1.5;
+    let mut c = ChartBuilder::on(&root)
+        .caption(
+            format!("{}: indirect error against cost ({} texels)", chart.scene, chart.texels),
+            ("sans-serif", 22),
+        )
+        .margin(16)
+        .x_label_area_size(44)
+        .y_label_area_size(64)
+        .build_cartesian_2d((tmin..tmax).log_scale(), (emin..emax).log_scale())
+        .map_err(e)?;
+    c.configure_mesh()
+        .x_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick(*v))
+        .x_desc("seconds for RSM + gather (log)")
+        .y_desc("relative RMSE of indirect vs reference (log)")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(e)?;
+    for (method, color) in COLORS {
+        let mine: Vec<&&ChartPoint> = pts.iter().filter(|p| p.method == method).collect();
+        if mine.is_empty() {
+            continue;
+        }
+        // One line per RSM size, in ladder order.
+        let mut sizes: Vec<u32> = mine.iter().map(|p| p.rsm_size).collect();
+        sizes.dedup();
+        for (k, size) in sizes.iter().enumerate() {
+            let line: Vec<(f64, f64)> = mine
+                .iter()
+                .filter(|p| p.rsm_size == *size)
+                .map(|p| (p.seconds.max(tmin), p.rel_rmse_indirect))
+                .collect();
+            let series = c
+                .draw_series(LineSeries::new(line.clone(), color.stroke_width(2)))
+                .map_err(e)?;
+            if k == 0 {
+                series
+                    .label(method_name(method))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            }
+            c.draw_series(line.iter().map(|&p| Circle::new(p, 4, color.filled())))
+                .map_err(e)?;
+        }
+    }
+    // The converged reference's cost: its error is zero by definition.
+    let t = chart.reference_seconds;
+    c.draw_series(LineSeries::new(vec![(t, emin), (t, emax)], BLACK.stroke_width(1)))
+        .map_err(e)?
+        .label(format!("reference, {} paths: {:.2} s", chart.reference_samples, t))
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK));
+    c.configure_series_labels()
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// A log-axis tick label without float noise (0.7000000001 → 0.7).
+fn tick(v: f64) -> String {
+    let s = format!("{:.4}", v);
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s.is_empty() { "0".into() } else { s.to_string() }
+}
+
+fn register_font() {
+    // The bitmap backend renders text with ab_glyph, which needs the font bytes; DejaVu Sans is
+    // embedded so the chart draws the same on any machine.
+    let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+}
+
+/// Writes chart.csv, chart.json, chart.svg and chart.png into `dir` (atomically).
+pub fn write(chart: &Chart, dir: &Path) -> Result<()> {
+    register_font();
+    let staging = Staging::new(dir)?;
+    let write = |name: &str, bytes: &[u8]| -> Result<()> {
+        let p = staging.path(name);
+        std::fs::write(&p, bytes).map_err(|e| BakeError::output(&p, e))
+    };
+    write("chart.csv", csv(chart).as_bytes())?;
+    let json = serde_json::to_vec_pretty(chart).map_err(|e| BakeError::Internal(e.to_string()))?;
+    write("chart.json", &json)?;
+    let svg = staging.path("chart.svg");
+    draw(chart, SVGBackend::new(&svg, (960, 640)).into_drawing_area()).map_err(|e| BakeError::output(&svg, e))?;
+    let png = staging.path("chart.png");
+    draw(chart, BitMapBackend::new(&png, (960, 640)).into_drawing_area()).map_err(|e| BakeError::output(&png, e))?;
+    staging.commit()
+}
