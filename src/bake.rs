@@ -59,7 +59,8 @@ pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result
     warnings.extend(atlas.warnings.iter().cloned());
     timer.lap("unwrap");
 
-    let texels = texels::rasterize(&scene, &atlas, settings.supersample);
+    let mut texels = texels::rasterize(&scene, &atlas, settings.supersample);
+    direct::seal_closed_faces(&scene, &bvh, &mut texels, settings.seed);
     if texels.conflicts > 0 {
         warnings.push(format!("{} texels are shared by more than one chart", texels.conflicts));
     }

@@ -103,7 +103,8 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
     }
     let bvh = SceneBvh::build(scene);
     let atlas = unwrap::unwrap(scene, &opts.base)?;
-    let texels = texels::rasterize(scene, &atlas, opts.base.supersample);
+    let mut texels = texels::rasterize(scene, &atlas, opts.base.supersample);
+    direct::seal_closed_faces(scene, &bvh, &mut texels, opts.base.seed);
     let direct_per_light = direct::bake_direct(&scene.lights, &bvh, &texels, &|_| {});
     let mut direct_samples = vec![Vec3::ZERO; texels.sample_count()];
     for per in &direct_per_light {

@@ -5,9 +5,14 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
+use glam::Vec2;
+
 use crate::bvh::SceneBvh;
+use crate::gather::reference::cosine_direction;
 use crate::light::Light;
-use crate::texels::Texels;
+use crate::sampling::{Stream, purpose};
+use crate::scene::Scene;
+use crate::texels::{BACK, FRONT, Texels};
 
 /// Irradiance from `light` on the front side of a surface at `x` (already lifted off the
 /// surface) with shading normal `n` and geometric normal `ng`.
@@ -46,15 +51,79 @@ pub fn irradiance_one_side(light: &Light, bvh: &SceneBvh, x: Vec3, n: Vec3, ng: 
     intensity * (cos * window / d2)
 }
 
-/// Irradiance stored by a texel sample: the front side, plus the back side for double-sided
-/// materials (engines read one lightmap for both faces).
+/// Irradiance stored by a texel sample: the sum over its receiving faces (the front, and the
+/// back for double-sided materials: engines read one lightmap for both faces).
 pub fn irradiance(light: &Light, bvh: &SceneBvh, texels: &Texels, s: usize, epsilon: f32) -> Vec3 {
+    face_points(texels, s, epsilon)
+        .map(|(x, n, ng)| irradiance_one_side(light, bvh, x, n, ng))
+        .sum()
+}
+
+/// The receiving faces of sample `s` as (lifted position, shading normal, geometric normal).
+pub fn face_points(texels: &Texels, s: usize, epsilon: f32) -> impl Iterator<Item = (Vec3, Vec3, Vec3)> {
     let (x, n, ng) = (texels.position[s], texels.normal[s], texels.geometric_normal[s]);
-    let mut e = irradiance_one_side(light, bvh, x, n, ng);
-    if texels.double_sided[s] {
-        e += irradiance_one_side(light, bvh, x - 2.0 * epsilon * ng, -n, -ng);
-    }
-    e
+    let faces = texels.faces[s];
+    let front = (faces & FRONT != 0).then_some((x, n, ng));
+    let back = (faces & BACK != 0).then_some((x - 2.0 * epsilon * ng, -n, -ng));
+    front.into_iter().chain(back)
+}
+
+/// Probe rays per face in `seal_closed_faces`.
+const PROBES: u32 = 16;
+
+/// Clears the faces of double-sided samples that can receive no light: no direct light, and none
+/// of 16 probe rays from the face reaches a surface side that is directly lit. The inside of a
+/// closed double-sided object (the chair scene's sphere) is such a face; without this, the RSM
+/// methods, which have no visibility, would gather light through the object's own shell.
+pub fn seal_closed_faces(scene: &Scene, bvh: &SceneBvh, texels: &mut Texels, seed: u64) {
+    let eps = texels.epsilon;
+    let lit = |x: Vec3, n: Vec3, ng: Vec3| {
+        scene
+            .lights
+            .iter()
+            .any(|l| irradiance_one_side(l, bvh, x, n, ng) != Vec3::ZERO)
+    };
+    let open = |x: Vec3, n: Vec3, ng: Vec3, key: u32| -> bool {
+        if lit(x, n, ng) {
+            return true;
+        }
+        let stream = Stream::new(seed, purpose::FACE_PROBE, 0, key);
+        (0..PROBES).any(|i| {
+            let dir = cosine_direction(ng, Vec2::new(stream.get(i, 0), stream.get(i, 1)));
+            let Some(hit) = bvh.closest(x, dir, f32::INFINITY) else {
+                return false;
+            };
+            let inst = &scene.instances[hit.instance as usize];
+            let y = inst.surface(&scene.materials, hit.triangle as usize, hit.barycentrics);
+            let facing = if y.geometric_normal.dot(dir) < 0.0 {
+                1.0
+            } else if y.double_sided {
+                -1.0
+            } else {
+                return false;
+            };
+            let (ny, ngy) = (facing * y.normal, facing * y.geometric_normal);
+            lit(x + hit.t * dir + eps * ngy, ny, ngy)
+        })
+    };
+    let sealed: Vec<u8> = (0..texels.sample_count())
+        .into_par_iter()
+        .map(|s| {
+            if !texels.double_sided[s] {
+                return texels.faces[s];
+            }
+            let (x, n, ng) = (texels.position[s], texels.normal[s], texels.geometric_normal[s]);
+            let mut faces = 0;
+            if open(x, n, ng, 2 * s as u32) {
+                faces |= FRONT;
+            }
+            if open(x - 2.0 * eps * ng, -n, -ng, 2 * s as u32 + 1) {
+                faces |= BACK;
+            }
+            faces
+        })
+        .collect();
+    texels.faces = sealed;
 }
 
 /// Direct irradiance of every sample, summed over lights, and each light's share.

@@ -56,6 +56,7 @@ pub mod purpose {
     pub const GATHER_ROTATION: u32 = 2;
     pub const VPL_SELECT: u32 = 3;
     pub const REFERENCE_DIRECTION: u32 = 4;
+    pub const FACE_PROBE: u32 = 5;
 }
 
 /// The R2 low-discrepancy sequence (Roberts 2018): well-stratified 2D points for sample patterns.

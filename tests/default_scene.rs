@@ -17,3 +17,18 @@ fn embedded_default_scene_matches_its_generator() {
     );
     assert_eq!(std::fs::read(&path).unwrap(), generated);
 }
+
+#[test]
+fn committed_leak_scene_matches_its_generator() {
+    let generated = lightbake::scene::synth::two_rooms().to_glb();
+    let path = common::scene_path("two_rooms/TwoRooms.glb");
+    if std::env::var("LIGHTBAKE_REGENERATE").is_ok() {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, &generated).unwrap();
+    }
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        generated,
+        "scenes/two_rooms/TwoRooms.glb is stale: regenerate it"
+    );
+}

@@ -95,12 +95,9 @@ impl Gatherer for CpuGatherer<'_> {
                 let res: Vec<Vec3> = idx
                     .iter()
                     .map(|&s| {
-                        let (x, n, ng) = (texels.position[s], texels.normal[s], texels.geometric_normal[s]);
-                        let item = 2 * s as u32;
-                        let mut e = self.receiver(&prep, params, item, x, n, &mut evaluated);
-                        if texels.double_sided[s] {
-                            let back = x - 2.0 * eps * ng;
-                            e += self.receiver(&prep, params, item + 1, back, -n, &mut evaluated);
+                        let mut e = Vec3::ZERO;
+                        for (k, (x, n, _)) in crate::direct::face_points(texels, s, eps).enumerate() {
+                            e += self.receiver(&prep, params, 2 * s as u32 + k as u32, x, n, &mut evaluated);
                         }
                         e
                     })

@@ -13,7 +13,7 @@ use crate::sampling::{Stream, purpose};
 use crate::scene::Scene;
 
 /// Cosine-weighted direction around `n` for a unit-square point.
-fn cosine_direction(n: Vec3, u: Vec2) -> Vec3 {
+pub fn cosine_direction(n: Vec3, u: Vec2) -> Vec3 {
     let r = u.x.sqrt();
     let (s, c) = (std::f32::consts::TAU * u.y).sin_cos();
     let (t, b) = n.any_orthonormal_pair();

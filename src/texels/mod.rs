@@ -11,6 +11,11 @@ use rayon::prelude::*;
 use crate::scene::Scene;
 use crate::unwrap::Atlas;
 
+/// Bit of `Texels::faces` for the front face.
+pub const FRONT: u8 = 1;
+/// Bit of `Texels::faces` for the back face.
+pub const BACK: u8 = 2;
+
 /// Covered texels and their surface samples, as struct-of-arrays.
 #[derive(Clone, Debug, Default)]
 pub struct Texels {
@@ -32,6 +37,9 @@ pub struct Texels {
     pub geometric_normal: Vec<Vec3>,
     pub albedo: Vec<Vec3>,
     pub double_sided: Vec<bool>,
+    /// Faces of each sample that receive light: bit 0 the front, bit 1 the back (double-sided
+    /// materials only). `direct::seal_closed_faces` clears faces that cannot see any lit surface.
+    pub faces: Vec<u8>,
     pub sample_texel: Vec<u32>,
     /// Texels touched by more than one chart or instance (should be 0 with generated UVs).
     pub conflicts: u32,
@@ -207,6 +215,7 @@ pub fn rasterize(scene: &Scene, atlas: &Atlas, supersample: u32) -> Texels {
             t.geometric_normal.push(g);
             t.albedo.push(a);
             t.double_sided.push(d);
+            t.faces.push(if d { FRONT | BACK } else { FRONT });
             t.sample_texel.push(texel);
         }
     }
