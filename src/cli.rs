@@ -34,6 +34,12 @@ pub enum Command {
     Bench(BenchArgs),
     /// Chart cost against error for every indirect estimator, against a converged reference.
     Chart(ChartArgs),
+    /// Compare two EXR lightmaps or two bake directories (exit 0 within tolerance, 1 drift, 2 error).
+    Diff(DiffArgs),
+    /// Tell whether a bake is stale, from its bake.json (exit 0 up to date, 1 stale, 2 error).
+    Check(CheckArgs),
+    /// Render a baked glTF lit by its lightmaps to a PNG.
+    Preview(PreviewArgs),
 }
 
 #[derive(Args, Debug, Clone)]
@@ -136,6 +142,76 @@ pub struct ChartArgs {
     pub seed: u64,
 }
 
+#[derive(Args, Debug)]
+pub struct PreviewArgs {
+    /// A glTF written by `lightbake bake`.
+    pub gltf: PathBuf,
+    /// Output PNG.
+    #[arg(short, long, default_value = "preview.png")]
+    pub out: PathBuf,
+    /// A glTF camera by name or index, or `auto` to frame the scene's bounds.
+    #[arg(long, default_value = "auto")]
+    pub camera: crate::preview::CameraChoice,
+    /// Image size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "960x540", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Exposure in EV (display = sRGB(clamp(value·2^EV))), or `auto` (99th percentile → white).
+    #[arg(long, default_value = "auto")]
+    pub exposure: crate::preview::Exposure,
+    /// What to show: lit (ρ·E/π), irradiance, direct, indirect, atlas (the pages, chart outlines) or checker (texel density).
+    #[arg(long, value_enum, default_value_t = crate::preview::View::Lit)]
+    pub view: crate::preview::View,
+}
+
+fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("{s:?} is not WIDTHxHEIGHT"))?;
+    let p = |v: &str| v.trim().parse::<u32>().map_err(|_| format!("{v:?} is not a size"));
+    Ok((p(w)?, p(h)?))
+}
+
+#[derive(Args, Debug)]
+pub struct DiffArgs {
+    /// The reference: an EXR file or a bake directory.
+    pub a: PathBuf,
+    /// The candidate: an EXR file or a bake directory.
+    pub b: PathBuf,
+    /// Tolerance per channel: a texel drifts when |a − b| > abs + rel·|a|.
+    #[arg(long, default_value = "rel=0.001,abs=0.001")]
+    pub tolerance: crate::diff::Tolerance,
+    /// Write a heatmap of the differences (one PNG per page: NAME-<page>.png when several).
+    #[arg(long)]
+    pub heatmap: Option<PathBuf>,
+    /// Print the metrics as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct CheckArgs {
+    /// A bake directory (holding bake.json).
+    pub dir: PathBuf,
+    /// The scene to check against (default: the one bake.json names).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Bake again into a temporary directory and diff the result against DIR.
+    #[arg(long)]
+    pub rebake: bool,
+    /// Tolerance for --rebake, as for `diff`.
+    #[arg(long, default_value = "rel=0.001,abs=0.001")]
+    pub tolerance: crate::diff::Tolerance,
+    /// glTF scene index the bake should use.
+    #[arg(long)]
+    pub scene_index: Option<usize>,
+    /// The bake settings to check against: pass the flags the bake used.
+    #[command(flatten)]
+    pub quality: QualityArgs,
+    /// As for `bake`.
+    #[arg(long)]
+    pub exr_float: bool,
+}
+
 impl QualityArgs {
     pub fn settings(&self, scene_index: Option<usize>, exr_float: bool) -> BakeSettings {
         BakeSettings {
@@ -233,6 +309,101 @@ fn run_chart(args: &ChartArgs, quiet: bool) -> Result<()> {
     Ok(())
 }
 
+/// Exit code of a command that answers yes (0) or no (1), or fails (2 or 3).
+fn finish(r: Result<bool>) -> i32 {
+    match r {
+        Ok(true) => 0,
+        Ok(false) => 1,
+        Err(e) => {
+            eprintln!("error: {e}");
+            e.exit_code()
+        }
+    }
+}
+
+fn run_preview(args: &PreviewArgs, quiet: bool) -> Result<()> {
+    let opts = crate::preview::PreviewOptions {
+        camera: args.camera.clone(),
+        width: args.size.0,
+        height: args.size.1,
+        exposure: args.exposure,
+        view: args.view,
+    };
+    let preview = crate::preview::render(&args.gltf, &opts)?;
+    crate::preview::write(&preview, &args.out)?;
+    if !quiet {
+        eprintln!(
+            "{}×{} preview at EV {:.2} → {}",
+            preview.width,
+            preview.height,
+            preview.ev,
+            args.out.display()
+        );
+    }
+    Ok(())
+}
+
+/// Heatmap path for page `k` of `n`.
+fn heatmap_path(base: &Path, k: usize, n: usize) -> PathBuf {
+    if n == 1 {
+        return base.to_path_buf();
+    }
+    let stem = base
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    base.with_file_name(format!("{stem}-{k}.png"))
+}
+
+fn report_diff(report: &crate::diff::DiffReport, json: bool) {
+    if json {
+        println!("{}", serde_json::to_string_pretty(report).unwrap_or_default());
+    } else {
+        print!("{}", crate::diff::format_report(report));
+    }
+}
+
+/// True when within tolerance.
+fn run_diff(args: &DiffArgs) -> Result<bool> {
+    let (report, pages) = crate::diff::diff(&args.a, &args.b, &args.tolerance)?;
+    if let Some(h) = &args.heatmap {
+        for (k, (a, b)) in pages.iter().enumerate() {
+            crate::diff::write_heatmap(&heatmap_path(h, k, pages.len()), a, b)?;
+        }
+    }
+    report_diff(&report, args.json);
+    Ok(!report.drift)
+}
+
+/// True when up to date (or, with --rebake, within tolerance).
+fn run_check(args: &CheckArgs, quiet: bool) -> Result<bool> {
+    let manifest = crate::check::read_manifest(&args.dir)?;
+    let scene_path = crate::check::scene_of(&manifest, args.scene.as_deref())?;
+    let settings = args.quality.settings(args.scene_index, args.exr_float);
+    settings.validate()?;
+    let scene = crate::check::load(scene_path.as_deref(), args.scene_index)?;
+    let report = crate::check::check(&manifest, &scene, &settings);
+    if report.up_to_date() {
+        println!("up-to-date");
+    } else {
+        println!("stale");
+        for c in &report.changes {
+            println!("  {c}");
+        }
+    }
+    if !args.rebake {
+        return Ok(report.up_to_date());
+    }
+    let tmp = std::env::temp_dir().join(format!("lightbake-rebake-{}", std::process::id()));
+    let baked = crate::bake::bake(scene, &settings, Progress { enabled: !quiet })?;
+    crate::output::write(&baked, &settings, &tmp)?;
+    let result = crate::diff::diff(&args.dir, &tmp, &args.tolerance);
+    let _ = std::fs::remove_dir_all(&tmp);
+    let (diff, _) = result?;
+    report_diff(&diff, false);
+    Ok(!diff.drift)
+}
+
 /// Runs the CLI and returns the process exit code.
 pub fn run() -> i32 {
     let cli = match Cli::try_parse() {
@@ -250,6 +421,9 @@ pub fn run() -> i32 {
             .install_threads()
             .and_then(|_| crate::bench::run(args, cli.quiet)),
         Command::Chart(args) => run_chart(args, cli.quiet),
+        Command::Diff(args) => return finish(run_diff(args)),
+        Command::Preview(args) => run_preview(args, cli.quiet),
+        Command::Check(args) => return finish(run_check(args, cli.quiet)),
     };
     match result {
         Ok(()) => 0,

@@ -241,11 +241,31 @@ fn closed_double_sided_objects_do_not_receive_on_their_inside() {
     let mut b = SceneBuilder::new();
     let floor = b.material("floor", Vec3::splat(0.8), false);
     let shell = b.material("shell", Vec3::splat(0.5), true);
-    b.object("floor", MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 3.0), Vec3::new(3.0, 0.0, 0.0)), floor);
-    b.object("closed box", MeshData::cuboid(Vec3::new(-1.5, 0.2, -0.3), Vec3::new(-0.9, 0.8, 0.3), false), shell);
+    b.object(
+        "floor",
+        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 3.0), Vec3::new(3.0, 0.0, 0.0)),
+        floor,
+    );
+    b.object(
+        "closed box",
+        MeshData::cuboid(Vec3::new(-1.5, 0.2, -0.3), Vec3::new(-0.9, 0.8, 0.3), false),
+        shell,
+    );
     // A thin double-sided panel: light reaches its top, and its underside sees the lit floor.
-    b.object("panel", MeshData::quad(Vec3::new(1.0, 0.5, 0.0), Vec3::new(0.0, 0.0, 0.3), Vec3::new(0.3, 0.0, 0.0)), shell);
-    b.light(SynthLight::Directional { direction: Vec3::new(0.3, -1.0, 0.1).normalize(), illuminance: 100.0, color: Vec3::ONE });
+    b.object(
+        "panel",
+        MeshData::quad(
+            Vec3::new(1.0, 0.5, 0.0),
+            Vec3::new(0.0, 0.0, 0.3),
+            Vec3::new(0.3, 0.0, 0.0),
+        ),
+        shell,
+    );
+    b.light(SynthLight::Directional {
+        direction: Vec3::new(0.3, -1.0, 0.1).normalize(),
+        illuminance: 100.0,
+        color: Vec3::ONE,
+    });
     let baked = common::bake_scene(common::load_builder(&b, "closed.glb"), &common::quick_settings());
     let t = &baked.texels;
     let of = |name: &str| {
@@ -254,8 +274,14 @@ fn closed_double_sided_objects_do_not_receive_on_their_inside() {
     };
     use lightbake::texels::{BACK, FRONT};
     assert!(of("floor").all(|s| t.faces[s] == FRONT), "single-sided: front only");
-    assert!(of("closed box").all(|s| t.faces[s] & BACK == 0), "the inside of the closed box is sealed");
+    assert!(
+        of("closed box").all(|s| t.faces[s] & BACK == 0),
+        "the inside of the closed box is sealed"
+    );
     assert!(of("closed box").any(|s| t.faces[s] & FRONT != 0));
     let panel: Vec<usize> = of("panel").collect();
-    assert!(panel.iter().all(|&s| t.faces[s] == FRONT | BACK), "both faces of the open panel receive");
+    assert!(
+        panel.iter().all(|&s| t.faces[s] == FRONT | BACK),
+        "both faces of the open panel receive"
+    );
 }

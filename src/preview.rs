@@ -1,0 +1,395 @@
+//! `lightbake preview BAKED.gltf -o preview.png`: renders a baked scene the way an engine shows
+//! it, from the files the bake wrote (the patched glTF and its EXR pages), never from bake
+//! state. Primary rays go through the obvhs BVH; each hit looks its lightmap up bilinearly at
+//! TEXCOORD_1 (clamped at the page edge).
+//!
+//! Views: `lit` shows diffuse radiance L = ρ·E/π; `irradiance`, `direct` and `indirect` show E
+//! of that layer; `checker` shows the lightmap texel grid on the surfaces (texel density);
+//! `atlas` shows the pages themselves, side by side, with chart outlines in magenta.
+//! Tone mapping: display = sRGB(clamp(v · 2^EV, 0, 1)) per channel, v the view's value.
+//! `--exposure auto` picks EV so that the 99th percentile of v (largest channel, over pixels
+//! that hit geometry) maps to 1.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use glam::{Mat4, Vec2, Vec3, Vec4Swizzles};
+use serde_json::Value;
+
+use crate::bvh::SceneBvh;
+use crate::error::{BakeError, Result};
+use crate::output::exr::read_page;
+use crate::post::Page;
+use crate::scene::texture::linear_to_srgb;
+use crate::scene::{self, Scene};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum View {
+    Lit,
+    Irradiance,
+    Direct,
+    Indirect,
+    Atlas,
+    Checker,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum CameraChoice {
+    Auto,
+    Index(usize),
+    Name(String),
+}
+
+impl std::str::FromStr for CameraChoice {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        Ok(match s {
+            "auto" => CameraChoice::Auto,
+            _ => match s.parse::<usize>() {
+                Ok(i) => CameraChoice::Index(i),
+                Err(_) => CameraChoice::Name(s.to_string()),
+            },
+        })
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Exposure {
+    Auto,
+    Ev(f32),
+}
+
+impl std::str::FromStr for Exposure {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        if s == "auto" {
+            return Ok(Exposure::Auto);
+        }
+        s.parse::<f32>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .map(Exposure::Ev)
+            .ok_or_else(|| format!("{s:?} is neither `auto` nor an EV number"))
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct PreviewOptions {
+    pub camera: CameraChoice,
+    pub width: u32,
+    pub height: u32,
+    pub exposure: Exposure,
+    pub view: View,
+}
+
+/// A pinhole or orthographic camera in world space.
+#[derive(Clone, Copy, Debug)]
+pub struct Camera {
+    pub world: Mat4,
+    /// Vertical field of view for perspective cameras.
+    pub yfov: Option<f32>,
+    /// Half extents for orthographic cameras.
+    pub mag: Vec2,
+}
+
+impl Camera {
+    fn ray(&self, px: f32, py: f32, w: u32, h: u32) -> (Vec3, Vec3) {
+        let a = 2.0 * px / w as f32 - 1.0;
+        let b = 1.0 - 2.0 * py / h as f32;
+        let aspect = w as f32 / h as f32;
+        let origin = self.world.w_axis.xyz();
+        let (right, up, back) = (
+            self.world.x_axis.xyz().normalize(),
+            self.world.y_axis.xyz().normalize(),
+            self.world.z_axis.xyz().normalize(),
+        );
+        match self.yfov {
+            Some(fov) => {
+                let t = (0.5 * fov).tan();
+                ((origin), (a * t * aspect * right + b * t * up - back).normalize())
+            }
+            None => (origin + a * self.mag.x * right + b * self.mag.y * up, -back),
+        }
+    }
+}
+
+/// The rendered image, its linear values and which instance each pixel shows.
+pub struct Preview {
+    pub width: u32,
+    pub height: u32,
+    pub linear: Vec<Vec3>,
+    /// Scene instance hit by each pixel (`u32::MAX` for none; unused by the atlas view).
+    pub instance: Vec<u32>,
+    pub ev: f32,
+    pub image: image::RgbImage,
+}
+
+/// The lightmap page (EXR) each material uses, from MOZ_lightmap and the image's extras.
+fn material_pages(doc: &Value, base: &Path) -> Vec<Option<PathBuf>> {
+    let materials = doc["materials"].as_array().cloned().unwrap_or_default();
+    materials
+        .iter()
+        .map(|m| {
+            let tex = m["extensions"]["MOZ_lightmap"]["index"].as_u64()?;
+            let img = doc["textures"][tex as usize]["source"].as_u64()?;
+            let exr = doc["images"][img as usize]["extras"]["lightbake"]["exr"].as_str()?;
+            Some(base.join(exr))
+        })
+        .collect()
+}
+
+/// The cameras of the document's default scene, with world transforms and names.
+fn cameras(path: &Path) -> Result<Vec<(String, Camera)>> {
+    let gltf = gltf::Gltf::open(path).map_err(|e| BakeError::input(path, format!("cannot read cameras: {e}")))?;
+    let mut out: Vec<(String, (Camera, usize))> = Vec::new();
+    let Some(scene) = gltf.document.default_scene().or_else(|| gltf.document.scenes().next()) else {
+        return Ok(Vec::new());
+    };
+    let mut stack: Vec<(gltf::Node, Mat4)> = scene.nodes().map(|n| (n, Mat4::IDENTITY)).collect();
+    while let Some((node, parent)) = stack.pop() {
+        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+        if let Some(c) = node.camera() {
+            let cam = match c.projection() {
+                gltf::camera::Projection::Perspective(p) => Camera {
+                    world,
+                    yfov: Some(p.yfov()),
+                    mag: Vec2::ZERO,
+                },
+                gltf::camera::Projection::Orthographic(o) => Camera {
+                    world,
+                    yfov: None,
+                    mag: Vec2::new(o.xmag(), o.ymag()),
+                },
+            };
+            out.push((c.name().or(node.name()).unwrap_or("").to_string(), (cam, c.index())));
+        }
+        stack.extend(node.children().map(|c| (c, world)));
+    }
+    out.sort_by_key(|(_, (_, i))| *i);
+    Ok(out.into_iter().map(|(n, (c, _))| (n, c)).collect())
+}
+
+/// A camera framing the scene bounds from the front, above and to the right (+Z, +Y, +X),
+/// far enough that the bounding sphere fits the view.
+pub fn auto_camera(scene: &Scene, aspect: f32) -> Camera {
+    let c = scene.bounds.center();
+    let r = (0.5 * scene.bounds.diagonal()).max(1e-3);
+    let yfov = 50f32.to_radians();
+    let half = (0.5 * yfov).min((aspect * (0.5 * yfov).tan()).atan());
+    let dir = Vec3::new(-0.35, -0.3, -1.0).normalize();
+    let eye = c - dir * (r / half.sin());
+    // Camera-to-world: right, up, back (the camera looks down −Z), position.
+    let right = dir.cross(Vec3::Y).normalize();
+    let up = right.cross(dir);
+    let world = Mat4::from_cols(right.extend(0.0), up.extend(0.0), (-dir).extend(0.0), eye.extend(1.0));
+    Camera {
+        world,
+        yfov: Some(yfov),
+        mag: Vec2::ZERO,
+    }
+}
+
+fn bilinear(page: &Page, layer: impl Fn(&Page, usize) -> Vec3, uv: Vec2) -> Vec3 {
+    let (w, h) = (page.width as i64, page.height as i64);
+    let x = uv.x * w as f32 - 0.5;
+    let y = uv.y * h as f32 - 0.5;
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let at = |xi: i64, yi: i64| layer(page, (yi.clamp(0, h - 1) * w + xi.clamp(0, w - 1)) as usize);
+    let (x0, y0) = (x0 as i64, y0 as i64);
+    at(x0, y0)
+        .lerp(at(x0 + 1, y0), fx)
+        .lerp(at(x0, y0 + 1).lerp(at(x0 + 1, y0 + 1), fx), fy)
+}
+
+fn tone_map(linear: &[Vec3], hits: &[bool], exposure: Exposure) -> (f32, Vec<[u8; 3]>) {
+    let ev = match exposure {
+        Exposure::Ev(ev) => ev,
+        Exposure::Auto => {
+            let mut v: Vec<f32> = linear
+                .iter()
+                .zip(hits)
+                .filter(|(_, h)| **h)
+                .map(|(c, _)| c.max_element())
+                .collect();
+            v.sort_by(f32::total_cmp);
+            let p99 = v
+                .get(((v.len() as f32 * 0.99) as usize).min(v.len().saturating_sub(1)))
+                .copied()
+                .unwrap_or(1.0);
+            if p99 > 0.0 { -p99.log2() } else { 0.0 }
+        }
+    };
+    let k = 2f32.powf(ev);
+    let px = linear
+        .iter()
+        .map(|c| {
+            let q = |x: f32| (linear_to_srgb((x * k).clamp(0.0, 1.0)) * 255.0).round() as u8;
+            [q(c.x), q(c.y), q(c.z)]
+        })
+        .collect();
+    (ev, px)
+}
+
+fn atlas_view(pages: &[&Page], exposure: Exposure) -> Preview {
+    let width: u32 = pages.iter().map(|p| p.width).sum();
+    let height = pages.iter().map(|p| p.height).max().unwrap_or(1);
+    let mut linear = vec![Vec3::ZERO; (width * height) as usize];
+    let mut hits = vec![false; linear.len()];
+    let mut outline = vec![false; linear.len()];
+    let mut x0 = 0;
+    for p in pages {
+        for y in 0..p.height {
+            for x in 0..p.width {
+                let i = (y * p.width + x) as usize;
+                let o = (y * width + x0 + x) as usize;
+                linear[o] = p.combined(i);
+                hits[o] = p.coverage[i] > 0.0;
+                let cov = |dx: i64, dy: i64| {
+                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                    nx >= 0
+                        && ny >= 0
+                        && nx < p.width as i64
+                        && ny < p.height as i64
+                        && p.coverage[(ny * p.width as i64 + nx) as usize] > 0.0
+                };
+                outline[o] = hits[o] && !(cov(1, 0) && cov(-1, 0) && cov(0, 1) && cov(0, -1));
+            }
+        }
+        x0 += p.width;
+    }
+    let (ev, px) = tone_map(&linear, &hits, exposure);
+    let mut image = image::RgbImage::new(width, height);
+    for (i, p) in image.pixels_mut().enumerate() {
+        *p = image::Rgb(if outline[i] { [255, 0, 255] } else { px[i] });
+    }
+    Preview {
+        width,
+        height,
+        instance: vec![u32::MAX; linear.len()],
+        linear,
+        ev,
+        image,
+    }
+}
+
+/// Renders `gltf_path` (a glTF written by `lightbake bake`).
+pub fn render(gltf_path: &Path, opts: &PreviewOptions) -> Result<Preview> {
+    if opts.width == 0 || opts.height == 0 || opts.width > 16384 || opts.height > 16384 {
+        return Err(BakeError::setting(format!(
+            "--size {}x{} is not a usable image size",
+            opts.width, opts.height
+        )));
+    }
+    let scene = scene::load(gltf_path, None)?;
+    let base = gltf_path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let pages_of = material_pages(&scene.document, &base);
+    let mut pages: HashMap<PathBuf, Page> = HashMap::new();
+    for p in pages_of.iter().flatten() {
+        if !pages.contains_key(p) {
+            pages.insert(p.clone(), read_page(p)?);
+        }
+    }
+    if opts.view == View::Atlas {
+        let mut names: Vec<&PathBuf> = pages.keys().collect();
+        names.sort();
+        return Ok(atlas_view(
+            &names.iter().map(|n| &pages[*n]).collect::<Vec<_>>(),
+            opts.exposure,
+        ));
+    }
+    for inst in &scene.instances {
+        if inst.uv1.is_none() {
+            return Err(BakeError::input(
+                gltf_path,
+                format!(
+                    "node {} {:?} has no TEXCOORD_1: is this a baked glTF?",
+                    inst.node, inst.node_name
+                ),
+            ));
+        }
+        for pr in &inst.primitives {
+            if pages_of.get(pr.material).is_none_or(|p| p.is_none()) {
+                return Err(BakeError::input(
+                    gltf_path,
+                    format!("material {} has no MOZ_lightmap with an EXR page", pr.material),
+                ));
+            }
+        }
+    }
+    let camera = match &opts.camera {
+        CameraChoice::Auto => auto_camera(&scene, opts.width as f32 / opts.height as f32),
+        CameraChoice::Index(i) => cameras(gltf_path)?
+            .get(*i)
+            .map(|c| c.1)
+            .ok_or_else(|| BakeError::input(gltf_path, format!("has no camera {i}")))?,
+        CameraChoice::Name(n) => cameras(gltf_path)?
+            .into_iter()
+            .find(|c| &c.0 == n)
+            .map(|c| c.1)
+            .ok_or_else(|| BakeError::input(gltf_path, format!("has no camera named {n:?}")))?,
+    };
+    let bvh = SceneBvh::build(&scene);
+    let (w, h) = (opts.width, opts.height);
+    use rayon::prelude::*;
+    let shaded: Vec<(Vec3, u32)> = (0..w * h)
+        .into_par_iter()
+        .map(|k| {
+            let (origin, dir) = camera.ray((k % w) as f32 + 0.5, (k / w) as f32 + 0.5, w, h);
+            let Some(hit) = bvh.closest(origin, dir, f32::INFINITY) else {
+                return (Vec3::ZERO, u32::MAX);
+            };
+            let inst = &scene.instances[hit.instance as usize];
+            let t = hit.triangle as usize;
+            let s = inst.surface(&scene.materials, t, hit.barycentrics);
+            let [a, b, c] = inst.triangles[t];
+            let uv1 = inst.uv1.as_ref().expect("checked above");
+            let w3 = hit.barycentrics;
+            let uv = w3.x * uv1[a as usize] + w3.y * uv1[b as usize] + w3.z * uv1[c as usize];
+            let material = inst.triangle_material[t] as usize;
+            let page = &pages[pages_of[material].as_ref().expect("checked above")];
+            let v = match opts.view {
+                View::Lit => s.albedo * bilinear(page, |p, i| p.combined(i), uv) / std::f32::consts::PI,
+                View::Irradiance => bilinear(page, |p, i| p.combined(i), uv),
+                View::Direct => bilinear(page, |p, i| p.direct[i], uv),
+                View::Indirect => bilinear(page, |p, i| p.indirect[i], uv),
+                View::Checker => {
+                    let cell = (uv.x * page.width as f32).floor() as i64 + (uv.y * page.height as f32).floor() as i64;
+                    Vec3::splat(if cell.rem_euclid(2) == 0 { 0.25 } else { 0.8 })
+                }
+                View::Atlas => unreachable!("handled above"),
+            };
+            (v, hit.instance)
+        })
+        .collect();
+    let linear: Vec<Vec3> = shaded.iter().map(|s| s.0).collect();
+    let instance: Vec<u32> = shaded.iter().map(|s| s.1).collect();
+    let hits: Vec<bool> = instance.iter().map(|&i| i != u32::MAX).collect();
+    let exposure = if opts.view == View::Checker {
+        Exposure::Ev(0.0)
+    } else {
+        opts.exposure
+    };
+    let (ev, px) = tone_map(&linear, &hits, exposure);
+    let mut image = image::RgbImage::new(w, h);
+    for (p, c) in image.pixels_mut().zip(&px) {
+        *p = image::Rgb(*c);
+    }
+    Ok(Preview {
+        width: w,
+        height: h,
+        linear,
+        instance,
+        ev,
+        image,
+    })
+}
+
+pub fn write(preview: &Preview, path: &Path) -> Result<()> {
+    let tmp = path.with_extension("png.tmp");
+    preview
+        .image
+        .save_with_format(&tmp, image::ImageFormat::Png)
+        .and_then(|_| std::fs::rename(&tmp, path).map_err(image::ImageError::IoError))
+        .map_err(|e| BakeError::output(path, format!("cannot write preview: {e}")))
+}
