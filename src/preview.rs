@@ -118,8 +118,8 @@ pub struct Preview {
     pub width: u32,
     pub height: u32,
     pub linear: Vec<Vec3>,
-    /// Scene instance hit by each pixel (`u32::MAX` for none; unused by the atlas view).
-    pub instance: Vec<u32>,
+    /// glTF node hit by each pixel (`u32::MAX` for none, and everywhere in the atlas view).
+    pub node: Vec<u32>,
     pub ev: f32,
     pub image: image::RgbImage,
 }
@@ -266,7 +266,7 @@ fn atlas_view(pages: &[&Page], exposure: Exposure) -> Preview {
     Preview {
         width,
         height,
-        instance: vec![u32::MAX; linear.len()],
+        node: vec![u32::MAX; linear.len()],
         linear,
         ev,
         image,
@@ -359,12 +359,12 @@ pub fn render(gltf_path: &Path, opts: &PreviewOptions) -> Result<Preview> {
                 }
                 View::Atlas => unreachable!("handled above"),
             };
-            (v, hit.instance)
+            (v, inst.node as u32)
         })
         .collect();
     let linear: Vec<Vec3> = shaded.iter().map(|s| s.0).collect();
-    let instance: Vec<u32> = shaded.iter().map(|s| s.1).collect();
-    let hits: Vec<bool> = instance.iter().map(|&i| i != u32::MAX).collect();
+    let node: Vec<u32> = shaded.iter().map(|s| s.1).collect();
+    let hits: Vec<bool> = node.iter().map(|&i| i != u32::MAX).collect();
     let exposure = if opts.view == View::Checker {
         Exposure::Ev(0.0)
     } else {
@@ -379,7 +379,7 @@ pub fn render(gltf_path: &Path, opts: &PreviewOptions) -> Result<Preview> {
         width: w,
         height: h,
         linear,
-        instance,
+        node,
         ev,
         image,
     })

@@ -9,86 +9,9 @@ use std::path::Path;
 use glam::{Vec2, Vec3};
 use lightbake::output::exr::read_page;
 
-struct AnalyticLight {
-    position: Vec3,
-    direction: Vec3,
-    color: Vec3,
-    intensity: f32,
-    cone: Option<(f32, f32)>,
-    range: Option<f32>,
-}
-
-/// Lights straight from the glTF JSON, independently of the baker's loader.
-fn lights_of(path: &Path) -> Vec<AnalyticLight> {
-    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
-    let defs = doc["extensions"]["KHR_lights_punctual"]["lights"].as_array().unwrap();
-    let mut out = Vec::new();
-    for node in doc["nodes"].as_array().unwrap() {
-        let Some(l) = node["extensions"]["KHR_lights_punctual"]["light"].as_u64() else {
-            continue;
-        };
-        let def = &defs[l as usize];
-        let t = node["translation"].as_array().map(|a| {
-            Vec3::new(
-                a[0].as_f64().unwrap() as f32,
-                a[1].as_f64().unwrap() as f32,
-                a[2].as_f64().unwrap() as f32,
-            )
-        });
-        let r = node["rotation"].as_array().map(|a| {
-            glam::Quat::from_xyzw(
-                a[0].as_f64().unwrap() as f32,
-                a[1].as_f64().unwrap() as f32,
-                a[2].as_f64().unwrap() as f32,
-                a[3].as_f64().unwrap() as f32,
-            )
-        });
-        let c = def["color"].as_array().unwrap();
-        out.push(AnalyticLight {
-            position: t.unwrap_or(Vec3::ZERO),
-            direction: r.unwrap_or(glam::Quat::IDENTITY) * Vec3::NEG_Z,
-            color: Vec3::new(
-                c[0].as_f64().unwrap() as f32,
-                c[1].as_f64().unwrap() as f32,
-                c[2].as_f64().unwrap() as f32,
-            ),
-            intensity: def["intensity"].as_f64().unwrap() as f32,
-            cone: def.get("spot").map(|s| {
-                (
-                    s["innerConeAngle"].as_f64().unwrap_or(0.0) as f32,
-                    s["outerConeAngle"].as_f64().unwrap() as f32,
-                )
-            }),
-            range: def["range"].as_f64().map(|r| r as f32),
-        });
-    }
-    out
-}
-
-/// PHYSICS.md, direct irradiance, for an unoccluded upward-facing plane.
-fn analytic(lights: &[AnalyticLight], x: Vec3, n: Vec3) -> Vec3 {
-    let mut e = Vec3::ZERO;
-    for l in lights {
-        let to = l.position - x;
-        let d = to.length();
-        let w = to / d;
-        let cos = n.dot(w).max(0.0);
-        let mut f = l.intensity * cos / (d * d);
-        if let Some((inner, outer)) = l.cone {
-            let t = (((-w).dot(l.direction) - outer.cos()) / (inner.cos() - outer.cos())).clamp(0.0, 1.0);
-            f *= t * t;
-        }
-        if let Some(r) = l.range {
-            f *= (1.0 - (d / r).powi(4)).clamp(0.0, 1.0);
-        }
-        e += l.color * f;
-    }
-    e
-}
-
 fn check_scene(rel: &str) {
     let scene = common::scene_path(rel);
-    let lights = lights_of(&scene);
+    let lights = common::analytic_lights(&scene);
     assert_eq!(lights.len(), 3);
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
@@ -135,7 +58,7 @@ fn check_scene(rel: &str) {
             }) else {
                 continue;
             };
-            let want = analytic(&lights, p, n);
+            let want = common::analytic_irradiance(&lights, p, n);
             let got = page.direct[y * w + x];
             for k in 0..3 {
                 // Relative where the channel is lit, absolute (against the peak) where it is not.

@@ -125,3 +125,80 @@ pub fn read_baked_triangles(gltf_path: &Path) -> (gltf::Document, Vec<BakedTrian
 pub fn rel_err(a: f32, b: f32) -> f32 {
     (a - b).abs() / b.abs().max(1e-30)
 }
+
+pub struct AnalyticLight {
+    position: Vec3,
+    direction: Vec3,
+    color: Vec3,
+    intensity: f32,
+    cone: Option<(f32, f32)>,
+    range: Option<f32>,
+}
+
+/// Lights straight from the glTF JSON, independently of the baker's loader.
+pub fn analytic_lights(path: &Path) -> Vec<AnalyticLight> {
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap();
+    let defs = doc["extensions"]["KHR_lights_punctual"]["lights"].as_array().unwrap();
+    let mut out = Vec::new();
+    for node in doc["nodes"].as_array().unwrap() {
+        let Some(l) = node["extensions"]["KHR_lights_punctual"]["light"].as_u64() else {
+            continue;
+        };
+        let def = &defs[l as usize];
+        let t = node["translation"].as_array().map(|a| {
+            Vec3::new(
+                a[0].as_f64().unwrap() as f32,
+                a[1].as_f64().unwrap() as f32,
+                a[2].as_f64().unwrap() as f32,
+            )
+        });
+        let r = node["rotation"].as_array().map(|a| {
+            glam::Quat::from_xyzw(
+                a[0].as_f64().unwrap() as f32,
+                a[1].as_f64().unwrap() as f32,
+                a[2].as_f64().unwrap() as f32,
+                a[3].as_f64().unwrap() as f32,
+            )
+        });
+        let c = def["color"].as_array().unwrap();
+        out.push(AnalyticLight {
+            position: t.unwrap_or(Vec3::ZERO),
+            direction: r.unwrap_or(glam::Quat::IDENTITY) * Vec3::NEG_Z,
+            color: Vec3::new(
+                c[0].as_f64().unwrap() as f32,
+                c[1].as_f64().unwrap() as f32,
+                c[2].as_f64().unwrap() as f32,
+            ),
+            intensity: def["intensity"].as_f64().unwrap() as f32,
+            cone: def.get("spot").map(|s| {
+                (
+                    s["innerConeAngle"].as_f64().unwrap_or(0.0) as f32,
+                    s["outerConeAngle"].as_f64().unwrap() as f32,
+                )
+            }),
+            range: def["range"].as_f64().map(|r| r as f32),
+        });
+    }
+    out
+}
+
+/// PHYSICS.md, direct irradiance, for an unoccluded upward-facing plane.
+pub fn analytic_irradiance(lights: &[AnalyticLight], x: Vec3, n: Vec3) -> Vec3 {
+    let mut e = Vec3::ZERO;
+    for l in lights {
+        let to = l.position - x;
+        let d = to.length();
+        let w = to / d;
+        let cos = n.dot(w).max(0.0);
+        let mut f = l.intensity * cos / (d * d);
+        if let Some((inner, outer)) = l.cone {
+            let t = (((-w).dot(l.direction) - outer.cos()) / (inner.cos() - outer.cos())).clamp(0.0, 1.0);
+            f *= t * t;
+        }
+        if let Some(r) = l.range {
+            f *= (1.0 - (d / r).powi(4)).clamp(0.0, 1.0);
+        }
+        e += l.color * f;
+    }
+    e
+}
