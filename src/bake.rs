@@ -67,8 +67,8 @@ pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result
     timer.lap("texels");
 
     let samples = texels.sample_count() as u64;
-    let bar = progress.bar("direct", samples * scene.lights.len() as u64);
-    let direct_per_light = direct::bake_direct(&scene.lights, &bvh, &texels, &|n| bar.inc(n));
+    let bar = progress.bar("direct", samples * (scene.lights.len() + scene.emitters.len()) as u64);
+    let direct_per_light = direct::bake_direct(&scene, &bvh, &texels, settings.seed, &|n| bar.inc(n));
     bar.finish_and_clear();
     let mut direct = vec![Vec3::ZERO; texels.sample_count()];
     for per in &direct_per_light {
@@ -83,7 +83,7 @@ pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result
     let rsms = if settings.method == Method::Reference {
         Vec::new()
     } else {
-        render_rsms(&renderer, &scene, settings.rsm_size)?
+        render_rsms(&renderer, &scene, &texels, settings.rsm_size)?
     };
     timer.lap("rsm");
 
@@ -118,8 +118,8 @@ pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result
     })
 }
 
-/// One RSM per light that emits anything.
-pub fn render_rsms(renderer: &dyn RsmRenderer, scene: &Scene, size: u32) -> Result<Vec<Rsm>> {
+/// One RSM per punctual light that emits anything, then one per virtual light on each emitter.
+pub fn render_rsms(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels, size: u32) -> Result<Vec<Rsm>> {
     let mut rsms = Vec::new();
     for (l, light) in scene.lights.iter().enumerate() {
         if !light.is_black() {
@@ -127,7 +127,32 @@ pub fn render_rsms(renderer: &dyn RsmRenderer, scene: &Scene, size: u32) -> Resu
             rsms.push(renderer.render(scene, l, light, &faces)?);
         }
     }
+    let mut id = scene.lights.len() + scene.emitters.len();
+    for light in emitter_lights(scene, texels) {
+        let faces = faces_for_light(&light, &scene.bounds, size);
+        rsms.push(renderer.render(scene, id, &light, &faces)?);
+        id += 1;
+    }
     Ok(rsms)
+}
+
+/// Every emitter's virtual lights, counted from the emitter's size against its mean distance
+/// to the texel samples.
+pub fn emitter_lights(scene: &Scene, texels: &Texels) -> Vec<crate::light::Light> {
+    let step = (texels.sample_count() / 4096).max(1);
+    scene
+        .emitters
+        .iter()
+        .flat_map(|em| {
+            let (sum, n) = texels
+                .position
+                .iter()
+                .step_by(step)
+                .fold((0.0f64, 0usize), |(s, n), p| (s + (*p - em.centroid).length() as f64, n + 1));
+            let mean = if n > 0 { (sum / n as f64) as f32 } else { scene.bounds.diagonal() };
+            em.virtual_lights(scene, em.virtual_light_count(mean), 2.0 * scene.surface_epsilon())
+        })
+        .collect()
 }
 
 pub fn gather_params(settings: &BakeSettings) -> GatherParams {

@@ -105,7 +105,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
     let atlas = unwrap::unwrap(scene, &opts.base)?;
     let mut texels = texels::rasterize(scene, &atlas, opts.base.supersample);
     direct::seal_closed_faces(scene, &bvh, &mut texels, opts.base.seed);
-    let direct_per_light = direct::bake_direct(&scene.lights, &bvh, &texels, &|_| {});
+    let direct_per_light = direct::bake_direct(scene, &bvh, &texels, opts.base.seed, &|_| {});
     let mut direct_samples = vec![Vec3::ZERO; texels.sample_count()];
     for per in &direct_per_light {
         for (d, e) in direct_samples.iter_mut().zip(per) {
@@ -120,7 +120,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
         let rsms = if settings.method == Method::Reference {
             Vec::new()
         } else {
-            render_rsms(&renderer, scene, settings.rsm_size)?
+            render_rsms(&renderer, scene, &texels, settings.rsm_size)?
         };
         let out = gatherer.gather(&texels, &rsms, &gather_params(settings), &|_| {})?;
         let seconds = start.elapsed().as_secs_f64();

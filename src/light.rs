@@ -13,6 +13,9 @@ pub enum LightKind {
         outer_cone_angle: f32,
     },
     Directional,
+    /// A Lambertian emitter element (a virtual light on an emissive surface): intensity
+    /// I·cosθ about `direction`, on both sides when `two_sided`.
+    Cosine { two_sided: bool },
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -71,9 +74,17 @@ impl Light {
         }
     }
 
-    /// Radiant intensity I·c·cone (candela, RGB) toward unit direction `to_point`.
+    /// Radiant intensity I·c·cone (candela, RGB) toward unit direction `to_point`; I·c·cosθ for
+    /// a cosine emitter.
     pub fn intensity_toward(&self, to_point: Vec3) -> Vec3 {
-        self.color() * (self.intensity * self.cone_factor(to_point))
+        let factor = match self.kind {
+            LightKind::Cosine { two_sided } => {
+                let c = self.direction.dot(to_point);
+                if two_sided { c.abs() } else { c.max(0.0) }
+            }
+            _ => self.cone_factor(to_point),
+        };
+        self.color() * (self.intensity * factor)
     }
 
     pub fn is_directional(&self) -> bool {

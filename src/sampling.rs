@@ -57,6 +57,8 @@ pub mod purpose {
     pub const VPL_SELECT: u32 = 3;
     pub const REFERENCE_DIRECTION: u32 = 4;
     pub const FACE_PROBE: u32 = 5;
+    pub const AREA_DIRECT: u32 = 6;
+    pub const EMITTER_VPL: u32 = 7;
 }
 
 /// The R2 low-discrepancy sequence (Roberts 2018): well-stratified 2D points for sample patterns.

@@ -182,10 +182,10 @@ fn nan_position_is_rejected() {
 }
 
 #[test]
-fn scene_without_light_is_rejected_and_mentions_emissive_surfaces() {
+fn scene_without_any_light_is_rejected() {
     let dir = tempfile::tempdir().unwrap();
     let mut b = SceneBuilder::new();
-    let m = b.material_json(serde_json::json!({"name": "panel", "emissiveFactor": [1.0, 1.0, 1.0]}));
+    let m = b.material_json(serde_json::json!({"name": "panel", "emissiveFactor": [0.0, 0.0, 0.0]}));
     b.object("panel", MeshData::quad(Vec3::ZERO, Vec3::X, Vec3::Z), m);
     let path = b.write_gltf(dir.path(), "dark").unwrap();
     check_bad_input(&path, "dark.gltf");
@@ -200,7 +200,7 @@ fn scene_without_light_is_rejected_and_mentions_emissive_surfaces() {
         &[],
     );
     assert!(
-        err.contains("no KHR_lights_punctual light") && err.contains("emissive"),
+        err.contains("no KHR_lights_punctual light and no emissive surface"),
         "{err}"
     );
 }

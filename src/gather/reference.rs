@@ -8,7 +8,7 @@ use glam::{Vec2, Vec3};
 
 use super::GatherParams;
 use crate::bvh::SceneBvh;
-use crate::direct::irradiance_one_side;
+use crate::direct::{area, irradiance_one_side};
 use crate::sampling::{Stream, purpose};
 use crate::scene::Scene;
 
@@ -48,11 +48,13 @@ pub fn irradiance_at(
             (false, false) => continue,
         };
         let y = x + hit.t * dir + eps * ngy;
-        let direct: Vec3 = scene
-            .lights
-            .iter()
-            .map(|l| irradiance_one_side(l, bvh, y, ny, ngy))
-            .sum();
+        let mut direct: Vec3 = scene.lights.iter().map(|l| irradiance_one_side(l, bvh, y, ny, ngy)).sum();
+        for (e, em) in scene.emitters.iter().enumerate() {
+            // 2×2 stratified emitter samples per path: unbiased, and the paths average them.
+            let key = crate::sampling::hash4(item, i, 0x0a5e, 0);
+            let light = (scene.lights.len() + e) as u32;
+            direct += area::irradiance_one_side(scene, bvh, em, light, key, params.seed, y, ny, ngy, Some(2));
+        }
         e += s.albedo * direct;
     }
     *evaluated += params.samples as u64;

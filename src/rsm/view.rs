@@ -121,6 +121,26 @@ pub fn faces_for_light(light: &Light, bounds: &Bounds, size: u32) -> Vec<RsmFace
             }]
         }
         LightKind::Spot { .. } | LightKind::Point => cube_faces(light.position, size),
+        LightKind::Cosine { two_sided } => {
+            // A cube turned to the emitter's normal; one-sided emitters skip the face behind.
+            let n = light.direction;
+            let (t, b) = basis(n);
+            let mut faces = Vec::new();
+            for (forward, up) in [(n, b), (t, n), (-t, n), (b, n), (-b, n), (-n, b)] {
+                if forward == -n && !two_sided {
+                    continue;
+                }
+                faces.push(RsmFace {
+                    origin: light.position,
+                    forward,
+                    right: forward.cross(up),
+                    up,
+                    projection: Projection::Perspective { tan_half: 1.0 },
+                    size,
+                });
+            }
+            faces
+        }
         LightKind::Directional => {
             let forward = light.direction;
             let (right, up) = basis(forward);

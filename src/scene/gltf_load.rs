@@ -11,6 +11,7 @@ use gltf::Gltf;
 use sha2::{Digest, Sha256};
 
 use super::texture::{Texture, Wrap};
+use super::emitter::Emitter;
 use super::{Bounds, Instance, Material, MaterialTexture, PrimitiveRange, Scene, SourceFile};
 use crate::error::{BakeError, Result};
 use crate::light::{Light, LightKind};
@@ -96,6 +97,7 @@ fn load_bytes(path: &Path, bytes: &[u8], base: Option<&Path>, scene_index: Optio
         base_color_texture: None,
         double_sided: false,
         emissive: Vec3::ZERO,
+        emissive_texture: None,
     });
 
     let scene = match scene_index {
@@ -145,16 +147,13 @@ fn load_bytes(path: &Path, bytes: &[u8], base: Option<&Path>, scene_index: Optio
     if instances.is_empty() || bounds.is_empty() {
         return Err(err("the scene has no triangle geometry to bake".into()));
     }
-    if lights.is_empty() {
-        let emissive = materials.iter().filter(|m| m.emissive.max_element() > 0.0).count();
-        let hint = if emissive > 0 {
-            format!(
-                "; it has {emissive} emissive material(s), but emissive surfaces are not baked as lights yet (add a KHR_lights_punctual light)"
-            )
-        } else {
-            String::new()
-        };
-        return Err(err(format!("the scene has no KHR_lights_punctual light{hint}")));
+    let emitters: Vec<Emitter> = instances
+        .iter()
+        .enumerate()
+        .flat_map(|(i, inst)| Emitter::of_instance(i as u32, inst, &materials))
+        .collect();
+    if lights.is_empty() && emitters.is_empty() {
+        return Err(err("the scene has no light: no KHR_lights_punctual light and no emissive surface".into()));
     }
 
     let stem = path
@@ -185,6 +184,7 @@ fn load_bytes(path: &Path, bytes: &[u8], base: Option<&Path>, scene_index: Optio
         instances,
         materials,
         lights,
+        emitters,
         bounds,
         sources,
         warnings,
@@ -391,6 +391,14 @@ impl Loader<'_> {
                 })
             }
         };
+        let emissive_texture = match m.emissive_texture() {
+            None => None,
+            Some(info) => Some(MaterialTexture {
+                texture: self.texture(&info)?,
+                tex_coord: info.tex_coord().min(1),
+                transform: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+            }),
+        };
         let strength = m.emissive_strength().unwrap_or(1.0);
         Ok(Material {
             name: m.name().unwrap_or("").to_string(),
@@ -398,6 +406,7 @@ impl Loader<'_> {
             base_color_texture,
             double_sided: m.double_sided(),
             emissive: Vec3::from(m.emissive_factor()) * strength,
+            emissive_texture,
         })
     }
 

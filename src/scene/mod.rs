@@ -1,6 +1,7 @@
 //! The scene as the baker sees it: mesh instances with world-space triangles, materials, lights
 //! and the hashes of every input file. `gltf_load` is the only code that reads glTF.
 
+pub mod emitter;
 mod gltf_load;
 pub mod synth;
 pub mod texture;
@@ -71,6 +72,8 @@ pub struct Material {
     pub double_sided: bool,
     /// emissiveFactor × emissive strength (before any emissive texture).
     pub emissive: Vec3,
+    /// Emissive texture (linear, decoded from sRGB).
+    pub emissive_texture: Option<MaterialTexture>,
 }
 
 #[derive(Clone, Debug)]
@@ -81,18 +84,23 @@ pub struct MaterialTexture {
     pub transform: [[f32; 3]; 2],
 }
 
+impl MaterialTexture {
+    /// The texture at a point with texture coordinates `uv` (TEXCOORD_0, TEXCOORD_1).
+    pub fn sample(&self, uv: [Vec2; 2]) -> Vec3 {
+        let src = uv[self.tex_coord.min(1) as usize];
+        let m = &self.transform;
+        let u = m[0][0] * src.x + m[0][1] * src.y + m[0][2];
+        let v = m[1][0] * src.x + m[1][1] * src.y + m[1][2];
+        self.texture.sample(Vec2::new(u, v))
+    }
+}
+
 impl Material {
     /// Albedo ρ at a surface point with texture coordinates `uv` (TEXCOORD_0, TEXCOORD_1).
     pub fn albedo(&self, uv: [Vec2; 2]) -> Vec3 {
         match &self.base_color_texture {
             None => self.base_color,
-            Some(t) => {
-                let src = uv[t.tex_coord.min(1) as usize];
-                let m = &t.transform;
-                let u = m[0][0] * src.x + m[0][1] * src.y + m[0][2];
-                let v = m[1][0] * src.x + m[1][1] * src.y + m[1][2];
-                self.base_color * t.texture.sample(Vec2::new(u, v))
-            }
+            Some(t) => self.base_color * t.sample(uv),
         }
     }
 }
@@ -223,6 +231,8 @@ pub struct Scene {
     pub instances: Vec<Instance>,
     pub materials: Vec<Material>,
     pub lights: Vec<Light>,
+    /// Emissive surfaces.
+    pub emitters: Vec<emitter::Emitter>,
     pub bounds: Bounds,
     pub sources: Vec<SourceFile>,
     pub warnings: Vec<String>,

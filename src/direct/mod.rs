@@ -1,9 +1,12 @@
-//! Direct irradiance at texel samples from punctual lights, with BVH shadow rays.
+//! Direct irradiance at texel samples from punctual lights (here) and emissive surfaces
+//! (`area`), with BVH shadow rays.
 //! PHYSICS.md, "Direct irradiance": E = I·c·[n·l]₊·V·W(d)/d² (point, spot × cone t²) and
 //! E = E⊥·c·[n·(−dir)]₊·V (directional).
 
 use glam::Vec3;
 use rayon::prelude::*;
+
+pub mod area;
 
 use glam::Vec2;
 
@@ -78,10 +81,8 @@ const PROBES: u32 = 16;
 pub fn seal_closed_faces(scene: &Scene, bvh: &SceneBvh, texels: &mut Texels, seed: u64) {
     let eps = texels.epsilon;
     let lit = |x: Vec3, n: Vec3, ng: Vec3| {
-        scene
-            .lights
-            .iter()
-            .any(|l| irradiance_one_side(l, bvh, x, n, ng) != Vec3::ZERO)
+        scene.lights.iter().any(|l| irradiance_one_side(l, bvh, x, n, ng) != Vec3::ZERO)
+            || scene.emitters.iter().any(|e| area::reaches(scene, bvh, e, x, n, ng))
     };
     let open = |x: Vec3, n: Vec3, ng: Vec3, key: u32| -> bool {
         if lit(x, n, ng) {
@@ -127,8 +128,9 @@ pub fn seal_closed_faces(scene: &Scene, bvh: &SceneBvh, texels: &mut Texels, see
 }
 
 /// Direct irradiance of every sample, summed over lights, and each light's share.
-pub fn bake_direct(lights: &[Light], bvh: &SceneBvh, texels: &Texels, progress: &dyn Fn(u64)) -> Vec<Vec<Vec3>> {
-    lights
+pub fn bake_direct(scene: &Scene, bvh: &SceneBvh, texels: &Texels, seed: u64, progress: &dyn Fn(u64)) -> Vec<Vec<Vec3>> {
+    let mut out: Vec<Vec<Vec3>> = scene
+        .lights
         .iter()
         .map(|light| {
             let out: Vec<Vec3> = (0..texels.sample_count())
@@ -139,5 +141,21 @@ pub fn bake_direct(lights: &[Light], bvh: &SceneBvh, texels: &Texels, progress: 
             progress(texels.sample_count() as u64);
             out
         })
-        .collect()
+        .collect();
+    for (e, em) in scene.emitters.iter().enumerate() {
+        let light = (scene.lights.len() + e) as u32;
+        let per: Vec<Vec3> = (0..texels.sample_count())
+            .into_par_iter()
+            .with_min_len(64)
+            .map(|s| {
+                face_points(texels, s, texels.epsilon)
+                    .enumerate()
+                    .map(|(k, (x, n, ng))| area::irradiance_one_side(scene, bvh, em, light, 2 * s as u32 + k as u32, seed, x, n, ng, None))
+                    .sum()
+            })
+            .collect();
+        progress(texels.sample_count() as u64);
+        out.push(per);
+    }
+    out
 }

@@ -1,0 +1,163 @@
+//! Emissive surfaces as area lights. A material emits radiance
+//! L_e = emissiveFactor × emissiveTexture × KHR_materials_emissive_strength (nits, RGB); every
+//! instance's triangles of one emissive material form one `Emitter`. Emitters are one-sided
+//! (emitting on the front face) unless the material is double-sided.
+
+use glam::{Vec2, Vec3};
+
+use super::{Instance, Material, Scene};
+use crate::light::{Light, LightKind};
+use crate::sampling::r2;
+
+#[derive(Clone, Debug)]
+pub struct Emitter {
+    pub instance: u32,
+    pub material: u32,
+    pub name: String,
+    pub triangles: Vec<u32>,
+    /// Cumulative triangle areas, normalised to end at 1.
+    cdf: Vec<f32>,
+    pub area: f32,
+    /// Area-weighted centroid.
+    pub centroid: Vec3,
+    pub two_sided: bool,
+}
+
+/// A point on an emitter.
+#[derive(Clone, Copy, Debug)]
+pub struct EmitterPoint {
+    pub position: Vec3,
+    /// Front-face (geometric) normal.
+    pub normal: Vec3,
+    /// Emitted radiance at the point.
+    pub radiance: Vec3,
+}
+
+impl Emitter {
+    /// The emitters of one instance.
+    pub fn of_instance(index: u32, inst: &Instance, materials: &[Material]) -> Vec<Emitter> {
+        let mut out = Vec::new();
+        for (m, mat) in materials.iter().enumerate() {
+            if mat.emissive.max_element() <= 0.0 {
+                continue;
+            }
+            let triangles: Vec<u32> = (0..inst.triangles.len() as u32)
+                .filter(|&t| inst.triangle_material[t as usize] == m as u32)
+                .collect();
+            let areas: Vec<f64> = triangles
+                .iter()
+                .map(|&t| {
+                    let [a, b, c] = inst.triangle_positions(t as usize);
+                    0.5 * (b - a).cross(c - a).length() as f64
+                })
+                .collect();
+            let total: f64 = areas.iter().sum();
+            let centroid = triangles
+                .iter()
+                .zip(&areas)
+                .map(|(&t, &a)| {
+                    let [p, q, r] = inst.triangle_positions(t as usize);
+                    (p + q + r) / 3.0 * (a / total.max(1e-300)) as f32
+                })
+                .sum();
+            if triangles.is_empty() || total <= 0.0 {
+                continue;
+            }
+            let mut acc = 0.0;
+            let mut cdf: Vec<f32> = areas
+                .iter()
+                .map(|a| {
+                    acc += a / total;
+                    acc as f32
+                })
+                .collect();
+            *cdf.last_mut().expect("non-empty") = 1.0;
+            out.push(Emitter {
+                instance: index,
+                material: m as u32,
+                name: format!("{} / {}", inst.node_name, mat.name),
+                triangles,
+                cdf,
+                area: total as f32,
+                centroid,
+                two_sided: mat.double_sided,
+            });
+        }
+        out
+    }
+
+    /// Emitted flux: π·L·A per emitting side (PHYSICS: a Lambertian surface of radiance L).
+    pub fn flux(&self, radiance: Vec3) -> Vec3 {
+        radiance * (std::f32::consts::PI * self.area * if self.two_sided { 2.0 } else { 1.0 })
+    }
+
+    /// The point at unit-square coordinates `u`, area-uniform over the emitter: u.x picks the
+    /// triangle through the area CDF and, rescaled within it, the point with u.y.
+    pub fn point(&self, inst: &Instance, materials: &[Material], u: Vec2) -> EmitterPoint {
+        let k = self.cdf.partition_point(|&c| c <= u.x).min(self.triangles.len() - 1);
+        let lo = if k == 0 { 0.0 } else { self.cdf[k - 1] };
+        let s = ((u.x - lo) / (self.cdf[k] - lo).max(1e-12)).clamp(0.0, 1.0);
+        // Uniform triangle sampling (Osada et al.): √s folds the square onto the triangle.
+        let r = s.sqrt();
+        let w = Vec3::new(1.0 - r, r * (1.0 - u.y), r * u.y);
+        let t = self.triangles[k] as usize;
+        let p = inst.surface(materials, t, w);
+        let material = &materials[self.material as usize];
+        EmitterPoint {
+            position: p.position,
+            normal: p.geometric_normal,
+            radiance: material.emission_at(inst, t, w),
+        }
+    }
+}
+
+impl Material {
+    /// Emitted radiance on triangle `t` of `inst` at barycentrics `w`.
+    pub fn emission_at(&self, inst: &Instance, t: usize, w: Vec3) -> Vec3 {
+        match &self.emissive_texture {
+            None => self.emissive,
+            Some(tex) => {
+                let [a, b, c] = inst.triangles[t];
+                let uv0 = w.x * inst.uv0[a as usize] + w.y * inst.uv0[b as usize] + w.z * inst.uv0[c as usize];
+                let uv1 = inst.uv1.as_ref().map(|u| w.x * u[a as usize] + w.y * u[b as usize] + w.z * u[c as usize]).unwrap_or(uv0);
+                self.emissive * tex.sample([uv0, uv1])
+            }
+        }
+    }
+}
+
+impl Emitter {
+    /// How many virtual lights the emitter gets: M = clamp(⌈(2·√A / d)²⌉, 1, 64) for receivers
+    /// at mean distance d, so a small panel gets one and a large or near one several.
+    pub fn virtual_light_count(&self, mean_distance: f32) -> u32 {
+        let ratio = 2.0 * self.area.sqrt() / mean_distance.max(1e-30);
+        ((ratio * ratio).ceil() as u32).clamp(1, 64)
+    }
+
+    /// The emitter as `count` cosine emitters at stratified, area-uniform points, each holding
+    /// A/count of the area: intensity L·(A/count)·cosθ, so their flux sums to π·L·A. A
+    /// two-sided emitter gets a second, mirrored set for its back. They sit `lift` off the
+    /// surface so their RSM rays leave it.
+    pub fn virtual_lights(&self, scene: &Scene, count: u32, lift: f32) -> Vec<Light> {
+        let inst = &scene.instances[self.instance as usize];
+        let sides: &[f32] = if self.two_sided { &[1.0, -1.0] } else { &[1.0] };
+        let mut out = Vec::new();
+        for &side in sides {
+            for k in 0..count {
+                let (a, b) = if count == 1 { (0.5, 0.5) } else { r2(k) };
+                let p = self.point(inst, &scene.materials, Vec2::new(a, b));
+                let n = side * p.normal;
+                out.push(Light {
+                    name: format!("{} VPL {k}{}", self.name, if side < 0.0 { " (back)" } else { "" }),
+                    kind: LightKind::Cosine { two_sided: false },
+                    position: p.position + lift * n,
+                    direction: n,
+                    color: p.radiance.to_array(),
+                    intensity: self.area / count as f32,
+                    range: None,
+                });
+            }
+        }
+        out
+    }
+}
