@@ -128,29 +128,41 @@ pub fn render_rsms(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels, s
         }
     }
     let mut id = scene.lights.len() + scene.emitters.len();
-    for light in emitter_lights(scene, texels) {
-        let faces = faces_for_light(&light, &scene.bounds, size);
-        rsms.push(renderer.render(scene, id, &light, &faces)?);
+    for (light, share) in emitter_lights(scene, texels) {
+        // M virtual lights split the gather samples of one light; each RSM keeps size·M^(−1/4)
+        // per side (√M times the pixels in all), since much coarser faces darken contacts
+        // through the near-field clamp (measured: −9% on the floor of the panel test).
+        let vpl_size = ((size as f32 * share.sqrt().sqrt()).round() as u32).max(16);
+        let faces = faces_for_light(&light, &scene.bounds, vpl_size);
+        let mut rsm = renderer.render(scene, id, &light, &faces)?;
+        rsm.share = share;
+        rsms.push(rsm);
         id += 1;
     }
     Ok(rsms)
 }
 
-/// Every emitter's virtual lights, counted from the emitter's size against its mean distance
-/// to the texel samples.
-pub fn emitter_lights(scene: &Scene, texels: &Texels) -> Vec<crate::light::Light> {
+/// Every emitter's virtual lights, counted from the emitter's size against the distance of its
+/// nearer receivers (the 10th percentile of the distances to the texel samples).
+/// Each comes with its share 1/M of its emitter's budget.
+pub fn emitter_lights(scene: &Scene, texels: &Texels) -> Vec<(crate::light::Light, f32)> {
     let step = (texels.sample_count() / 4096).max(1);
     scene
         .emitters
         .iter()
         .flat_map(|em| {
-            let (sum, n) = texels
+            let mut d: Vec<f32> = texels
                 .position
                 .iter()
                 .step_by(step)
-                .fold((0.0f64, 0usize), |(s, n), p| (s + (*p - em.centroid).length() as f64, n + 1));
-            let mean = if n > 0 { (sum / n as f64) as f32 } else { scene.bounds.diagonal() };
-            em.virtual_lights(scene, em.virtual_light_count(mean), 2.0 * scene.surface_epsilon())
+                .map(|p| (*p - em.centroid).length())
+                .collect();
+            d.sort_by(f32::total_cmp);
+            let near = d.get(d.len() / 10).copied().unwrap_or_else(|| scene.bounds.diagonal());
+            let m = em.virtual_light_count(near);
+            em.virtual_lights(scene, m, 2.0 * scene.surface_epsilon())
+                .into_iter()
+                .map(move |l| (l, 1.0 / m as f32))
         })
         .collect()
 }

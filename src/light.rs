@@ -15,7 +15,9 @@ pub enum LightKind {
     Directional,
     /// A Lambertian emitter element (a virtual light on an emissive surface): intensity
     /// I·cosθ about `direction`, on both sides when `two_sided`.
-    Cosine { two_sided: bool },
+    Cosine {
+        two_sided: bool,
+    },
 }
 
 #[derive(Clone, Debug, Serialize)]

@@ -64,7 +64,10 @@ pub fn irradiance_one_side(
     for j in 0..k {
         for i in 0..k {
             let c = j * k + i;
-            let u = Vec2::new((i as f32 + stream.get(c, 0)) / k as f32, (j as f32 + stream.get(c, 1)) / k as f32);
+            let u = Vec2::new(
+                (i as f32 + stream.get(c, 0)) / k as f32,
+                (j as f32 + stream.get(c, 1)) / k as f32,
+            );
             sum += contribution(scene, bvh, em, u, x, n, ng, eps);
         }
     }

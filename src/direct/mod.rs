@@ -81,7 +81,10 @@ const PROBES: u32 = 16;
 pub fn seal_closed_faces(scene: &Scene, bvh: &SceneBvh, texels: &mut Texels, seed: u64) {
     let eps = texels.epsilon;
     let lit = |x: Vec3, n: Vec3, ng: Vec3| {
-        scene.lights.iter().any(|l| irradiance_one_side(l, bvh, x, n, ng) != Vec3::ZERO)
+        scene
+            .lights
+            .iter()
+            .any(|l| irradiance_one_side(l, bvh, x, n, ng) != Vec3::ZERO)
             || scene.emitters.iter().any(|e| area::reaches(scene, bvh, e, x, n, ng))
     };
     let open = |x: Vec3, n: Vec3, ng: Vec3, key: u32| -> bool {
@@ -128,7 +131,13 @@ pub fn seal_closed_faces(scene: &Scene, bvh: &SceneBvh, texels: &mut Texels, see
 }
 
 /// Direct irradiance of every sample, summed over lights, and each light's share.
-pub fn bake_direct(scene: &Scene, bvh: &SceneBvh, texels: &Texels, seed: u64, progress: &dyn Fn(u64)) -> Vec<Vec<Vec3>> {
+pub fn bake_direct(
+    scene: &Scene,
+    bvh: &SceneBvh,
+    texels: &Texels,
+    seed: u64,
+    progress: &dyn Fn(u64),
+) -> Vec<Vec<Vec3>> {
     let mut out: Vec<Vec<Vec3>> = scene
         .lights
         .iter()
@@ -150,7 +159,9 @@ pub fn bake_direct(scene: &Scene, bvh: &SceneBvh, texels: &Texels, seed: u64, pr
             .map(|s| {
                 face_points(texels, s, texels.epsilon)
                     .enumerate()
-                    .map(|(k, (x, n, ng))| area::irradiance_one_side(scene, bvh, em, light, 2 * s as u32 + k as u32, seed, x, n, ng, None))
+                    .map(|(k, (x, n, ng))| {
+                        area::irradiance_one_side(scene, bvh, em, light, 2 * s as u32 + k as u32, seed, x, n, ng, None)
+                    })
                     .sum()
             })
             .collect();

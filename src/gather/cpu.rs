@@ -19,7 +19,7 @@ pub struct CpuGatherer<'a> {
 
 /// An estimator ready to evaluate receivers.
 enum Prepared {
-    Rsm(Vec<(u32, rsm::PreparedRsm)>, rsm::Pattern),
+    Rsm(Vec<(u32, rsm::PreparedRsm)>),
     Vpl(Vec<(u32, vpl::VplSet)>),
     Reference,
 }
@@ -29,9 +29,8 @@ impl CpuGatherer<'_> {
         match params.method {
             Method::Rsm | Method::RsmFull => Prepared::Rsm(
                 rsms.iter()
-                    .map(|r| (r.light as u32, rsm::PreparedRsm::new(r)))
+                    .map(|r| (r.light as u32, rsm::PreparedRsm::new(r, params.samples)))
                     .collect(),
-                rsm::Pattern::new(params.samples),
             ),
             Method::Vpl => Prepared::Vpl(rsms.iter().map(|r| (r.light as u32, vpl::VplSet::new(r))).collect()),
             Method::Reference => Prepared::Reference,
@@ -50,9 +49,9 @@ impl CpuGatherer<'_> {
     ) -> Vec3 {
         let eps = self.scene.surface_epsilon();
         match prep {
-            Prepared::Rsm(rsms, pattern) => rsms
+            Prepared::Rsm(rsms) => rsms
                 .iter()
-                .map(|(l, r)| rsm::irradiance_at(r, pattern, params, *l, item, x, n, evaluated))
+                .map(|(l, r)| rsm::irradiance_at(r, params, *l, item, x, n, evaluated))
                 .sum(),
             Prepared::Vpl(sets) => sets
                 .iter()

@@ -48,7 +48,11 @@ pub fn irradiance_at(
             (false, false) => continue,
         };
         let y = x + hit.t * dir + eps * ngy;
-        let mut direct: Vec3 = scene.lights.iter().map(|l| irradiance_one_side(l, bvh, y, ny, ngy)).sum();
+        let mut direct: Vec3 = scene
+            .lights
+            .iter()
+            .map(|l| irradiance_one_side(l, bvh, y, ny, ngy))
+            .sum();
         for (e, em) in scene.emitters.iter().enumerate() {
             // 2×2 stratified emitter samples per path: unbiased, and the paths average them.
             let key = crate::sampling::hash4(item, i, 0x0a5e, 0);

@@ -71,14 +71,20 @@ impl PreparedFace {
 pub struct PreparedRsm {
     faces: Vec<PreparedFace>,
     cube: bool,
+    /// The polar pattern, with this RSM's share of the N samples (at least 16).
+    pattern: Pattern,
 }
 
 impl PreparedRsm {
-    pub fn new(rsm: &Rsm) -> Self {
+    pub fn new(rsm: &Rsm, samples: u32) -> Self {
         let faces = rsm.faces.iter().filter(|f| f.has_flux()).map(prepare_face).collect();
+        let n = ((samples as f32 * rsm.share).round() as u32)
+            .max(16)
+            .min(samples.max(1));
         PreparedRsm {
             faces,
-            cube: rsm.faces.len() == 6,
+            cube: rsm.faces.len() > 1,
+            pattern: Pattern::new(n),
         }
     }
 }
@@ -189,7 +195,6 @@ fn polar_face(
 #[allow(clippy::too_many_arguments)]
 pub fn irradiance_at(
     rsm: &PreparedRsm,
-    pattern: &Pattern,
     params: &GatherParams,
     light: u32,
     item: u32,
@@ -216,8 +221,8 @@ pub fn irradiance_at(
                 let shift = stream.get(k as u32, 0);
                 let angle = TAU * stream.get(k as u32, 1);
                 let rot = (shift, Vec2::new(angle.sin(), angle.cos()));
-                e += polar_face(f, rsm.cube, pattern, rot, params.radius, x, n);
-                *evaluated += pattern.xi1.len() as u64;
+                e += polar_face(f, rsm.cube, &rsm.pattern, rot, params.radius, x, n);
+                *evaluated += rsm.pattern.xi1.len() as u64;
             }
         }
     }

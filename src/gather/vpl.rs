@@ -18,6 +18,8 @@ fn luminance(c: Vec3) -> f32 {
 
 /// The lit pixels of one light, with their sampling distribution.
 pub struct VplSet {
+    /// This set's share of the N samples (see `Rsm::share`).
+    share: f32,
     vpls: Vec<Emitter>,
     /// Cumulative luminance, normalised to end at 1.
     cdf: Vec<f32>,
@@ -47,7 +49,12 @@ impl VplSet {
         if let Some(last) = cdf.last_mut() {
             *last = 1.0;
         }
-        VplSet { vpls, cdf, pdf }
+        VplSet {
+            share: rsm.share,
+            vpls,
+            cdf,
+            pdf,
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -96,7 +103,13 @@ pub fn irradiance_at(
     if set.is_empty() {
         return Vec3::ZERO;
     }
-    let n_samples = params.samples as usize;
+    let n_samples = if params.samples == u32::MAX {
+        usize::MAX
+    } else {
+        ((params.samples as f32 * set.share).round() as usize)
+            .max(16)
+            .min(params.samples as usize)
+    };
     if n_samples >= set.len() {
         *evaluated += set.len() as u64;
         return set.vpls.iter().map(|v| visible_term(bvh, v, x, n, epsilon)).sum();

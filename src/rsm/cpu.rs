@@ -25,6 +25,7 @@ impl RsmRenderer for CpuRsmRenderer<'_> {
         Ok(Rsm {
             light: light_index,
             faces,
+            share: 1.0,
         })
     }
 }

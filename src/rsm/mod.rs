@@ -55,6 +55,9 @@ impl RsmImage {
 pub struct Rsm {
     pub light: usize,
     pub faces: Vec<RsmImage>,
+    /// This RSM's share of the gather budget: 1 for a light, 1/M for each of an emitter's M
+    /// virtual lights, so an emitter costs what one light costs.
+    pub share: f32,
 }
 
 impl Rsm {

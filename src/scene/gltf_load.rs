@@ -10,8 +10,8 @@ use glam::{Mat3, Mat4, Vec2, Vec3, Vec4Swizzles};
 use gltf::Gltf;
 use sha2::{Digest, Sha256};
 
-use super::texture::{Texture, Wrap};
 use super::emitter::Emitter;
+use super::texture::{Texture, Wrap};
 use super::{Bounds, Instance, Material, MaterialTexture, PrimitiveRange, Scene, SourceFile};
 use crate::error::{BakeError, Result};
 use crate::light::{Light, LightKind};
@@ -153,7 +153,9 @@ fn load_bytes(path: &Path, bytes: &[u8], base: Option<&Path>, scene_index: Optio
         .flat_map(|(i, inst)| Emitter::of_instance(i as u32, inst, &materials))
         .collect();
     if lights.is_empty() && emitters.is_empty() {
-        return Err(err("the scene has no light: no KHR_lights_punctual light and no emissive surface".into()));
+        return Err(err(
+            "the scene has no light: no KHR_lights_punctual light and no emissive surface".into(),
+        ));
     }
 
     let stem = path

@@ -1,0 +1,253 @@
+//! Emissive surfaces as lights: direct irradiance against the closed-form view factor, flux
+//! conservation of the virtual lights, RSM indirect against the reference, and the Cornell box
+//! floor against brute-force quadrature over the emitter.
+
+mod common;
+
+use glam::{Vec2, Vec3};
+use lightbake::BakeSettings;
+use lightbake::bake::emitter_lights;
+use lightbake::bvh::SceneBvh;
+use lightbake::scene::synth::{MeshData, SceneBuilder};
+use lightbake::settings::Method;
+use serde_json::json;
+
+/// A single-sided emissive square of side 2a at height h, facing down, over a floor.
+fn panel_over_floor(a: f32, h: f32, radiance: f32, double_sided: bool) -> SceneBuilder {
+    let mut b = SceneBuilder::new();
+    let floor = b.material("floor", Vec3::splat(0.5), false);
+    let panel = b.material_json(json!({
+        "name": "panel", "doubleSided": double_sided,
+        "pbrMetallicRoughness": {"baseColorFactor": [0.8, 0.8, 0.8, 1.0]},
+        "emissiveFactor": [1.0, 1.0, 1.0],
+        "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": radiance}},
+    }));
+    b.object(
+        "floor",
+        MeshData::grid(Vec3::ZERO, Vec3::new(0.0, 0.0, 2.0), Vec3::new(2.0, 0.0, 0.0), 8),
+        floor,
+    );
+    // u × v = −Y: the panel faces the floor.
+    b.object(
+        "panel",
+        MeshData::quad(Vec3::new(0.0, h, 0.0), Vec3::new(a, 0.0, 0.0), Vec3::new(0.0, 0.0, a)),
+        panel,
+    );
+    b
+}
+
+/// PHYSICS.md: view factor from a point to an a×b rectangle over its corner at height H.
+fn corner_factor(a: f64, b: f64, h: f64) -> f64 {
+    let (x, y) = (a / h, b / h);
+    (x / (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan()
+        + y / (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan())
+        / (2.0 * std::f64::consts::PI)
+}
+
+#[test]
+fn direct_from_a_small_square_matches_the_view_factor_on_axis() {
+    let (a, h, l) = (0.1f32, 1.0f32, 50.0f32);
+    let scene = common::load_builder(&panel_over_floor(a, h, l, false), "panel.glb");
+    assert_eq!(scene.emitters.len(), 1);
+    assert!((scene.emitters[0].area - 4.0 * a * a).abs() < 1e-6);
+    // E = π·L·4·F(a, a, h) for a receiver under the centre.
+    let exact = std::f64::consts::PI * l as f64 * 4.0 * corner_factor(a as f64, a as f64, h as f64);
+    let baked = common::bake_scene(
+        scene,
+        &BakeSettings {
+            resolution: 128,
+            samples: 8,
+            rsm_size: 16,
+            ..BakeSettings::default()
+        },
+    );
+    let floor_inst = baked
+        .scene
+        .instances
+        .iter()
+        .position(|i| i.node_name == "floor")
+        .unwrap() as u32;
+    let (s, _) = (0..baked.texels.sample_count())
+        .filter(|&s| baked.texels.instance[baked.texels.sample_texel[s] as usize] == floor_inst)
+        .map(|s| {
+            (
+                s,
+                Vec2::new(baked.texels.position[s].x, baked.texels.position[s].z).length(),
+            )
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap();
+    let got = baked.direct[s].x as f64;
+    assert!(
+        (got / exact - 1.0).abs() < 0.01,
+        "on-axis direct {got} vs view factor {exact}"
+    );
+    // The panel's own lightmap holds what it receives (bounce from the floor), not its emission.
+    let panel_inst = baked
+        .scene
+        .instances
+        .iter()
+        .position(|i| i.node_name == "panel")
+        .unwrap() as u32;
+    let panel_direct: f32 = (0..baked.texels.sample_count())
+        .filter(|&s| baked.texels.instance[baked.texels.sample_texel[s] as usize] == panel_inst)
+        .map(|s| baked.direct[s].x)
+        .sum();
+    assert_eq!(panel_direct, 0.0);
+}
+
+#[test]
+fn virtual_lights_conserve_the_emitted_flux() {
+    for (double_sided, sides) in [(false, 1.0f64), (true, 2.0)] {
+        let (a, l) = (0.6f32, 7.0f32);
+        let scene = common::load_builder(&panel_over_floor(a, 0.3, l, double_sided), "flux.glb");
+        let baked = common::bake_scene(
+            scene,
+            &BakeSettings {
+                resolution: 64,
+                samples: 4,
+                rsm_size: 16,
+                ..BakeSettings::default()
+            },
+        );
+        let vpls = emitter_lights(&baked.scene, &baked.texels);
+        // A 1.2 m panel 0.3 m from the floor is large for its receivers: several virtual lights.
+        assert!(vpls.len() as f64 / sides >= 4.0, "{} virtual lights", vpls.len());
+        let flux: f64 = vpls
+            .iter()
+            .map(|(v, _)| std::f64::consts::PI * (v.intensity * v.color[0]) as f64)
+            .sum();
+        let shares: f32 = vpls.iter().map(|(_, s)| s).sum();
+        assert!(
+            (shares as f64 - sides).abs() < 1e-4,
+            "virtual lights share one light's budget per side"
+        );
+        let exact = sides * std::f64::consts::PI * l as f64 * (4.0 * a * a) as f64;
+        assert!(
+            (flux / exact - 1.0).abs() < 1e-3,
+            "virtual lights carry {flux} lm, the panel emits {exact}"
+        );
+    }
+    // A small, distant panel gets a single virtual light.
+    let scene = common::load_builder(&panel_over_floor(0.02, 1.5, 10.0, false), "small.glb");
+    let baked = common::bake_scene(
+        scene,
+        &BakeSettings {
+            resolution: 64,
+            samples: 4,
+            rsm_size: 16,
+            ..BakeSettings::default()
+        },
+    );
+    assert_eq!(emitter_lights(&baked.scene, &baked.texels).len(), 1);
+}
+
+#[test]
+fn rsm_indirect_from_a_panel_matches_the_reference_without_occluders() {
+    // Floor and one wall under a panel: nothing stands between any two surfaces.
+    let mut b = panel_over_floor(0.3, 1.2, 30.0, false);
+    let m = b.material("wall", Vec3::new(0.7, 0.5, 0.3), false);
+    b.object(
+        "wall",
+        MeshData::quad(
+            Vec3::new(0.0, 1.0, -2.0),
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ),
+        m,
+    );
+    let scene = || common::load_builder(&b, "l.glb");
+    let settings = |method, samples, rsm_size| BakeSettings {
+        resolution: 48,
+        samples,
+        rsm_size,
+        method,
+        seed: 3,
+        ..BakeSettings::default()
+    };
+    let reference = common::bake_scene(scene(), &settings(Method::Reference, 4096, 16));
+    let full = common::bake_scene(scene(), &settings(Method::RsmFull, 1, 128));
+    let (num, den) = full
+        .indirect
+        .iter()
+        .zip(&reference.indirect)
+        .fold((0.0f64, 0.0f64), |(n, d), (a, r)| {
+            (n + (*a - *r).length_squared() as f64, d + r.length_squared() as f64)
+        });
+    let e = (num / den).sqrt();
+    assert!(den > 0.0);
+    assert!(
+        e < 0.03,
+        "rsm-full from the panel's virtual lights vs reference: relative RMSE {e}"
+    );
+}
+
+#[test]
+fn cornell_box_floor_direct_matches_quadrature_over_the_emitter() {
+    let scene = common::load_file("cornell_box_bevy/CornellBox.glb");
+    assert_eq!(scene.emitters.len(), 1, "the light quad");
+    assert!(scene.lights.is_empty());
+    let baked = common::bake_scene(
+        scene,
+        &BakeSettings {
+            resolution: 96,
+            samples: 8,
+            rsm_size: 16,
+            ..BakeSettings::default()
+        },
+    );
+    let em = &baked.scene.emitters[0];
+    let bvh = SceneBvh::build(&baked.scene);
+    let eps = baked.scene.surface_epsilon();
+    // Floor samples: the lowest y, facing up.
+    let floor_y = baked.texels.position.iter().map(|p| p.y).fold(f32::INFINITY, f32::min);
+    let floor: Vec<usize> = (0..baked.texels.sample_count())
+        .filter(|&s| baked.texels.position[s].y < floor_y + 1.0 && baked.texels.normal[s].y > 0.99)
+        .step_by(7)
+        .collect();
+    assert!(floor.len() > 50);
+    // Independent estimator: midpoint quadrature on a 40×40 grid of every emitter triangle.
+    let inst = &baked.scene.instances[em.instance as usize];
+    let material = &baked.scene.materials[em.material as usize];
+    let mut points = Vec::new();
+    let g = 40;
+    for &t in &em.triangles {
+        let [a, b, c] = inst.triangle_positions(t as usize);
+        let area = 0.5 * (b - a).cross(c - a).length();
+        let n = (b - a).cross(c - a).normalize();
+        for i in 0..g {
+            for j in 0..g - i {
+                // Upright sub-triangles of the g×g subdivision, at their centroids.
+                let (u, v) = ((i as f32 + 1.0 / 3.0) / g as f32, (j as f32 + 1.0 / 3.0) / g as f32);
+                points.push((a + u * (b - a) + v * (c - a), n, area / (g * g) as f32, u, v));
+                if i + j + 1 < g {
+                    let (u2, v2) = ((i as f32 + 2.0 / 3.0) / g as f32, (j as f32 + 2.0 / 3.0) / g as f32);
+                    points.push((a + u2 * (b - a) + v2 * (c - a), n, area / (g * g) as f32, u2, v2));
+                }
+            }
+        }
+    }
+    let radiance = material.emissive;
+    let (mut sum_baked, mut sum_quad) = (0.0f64, 0.0f64);
+    for &s in &floor {
+        let (x, n) = (baked.texels.position[s], baked.texels.normal[s]);
+        let mut e = Vec3::ZERO;
+        for &(y, ny, da, _, _) in &points {
+            let d = y - x;
+            let r2 = d.length_squared();
+            let w = d / r2.sqrt();
+            let cos_x = n.dot(w);
+            let cos_y = if em.two_sided { ny.dot(w).abs() } else { -ny.dot(w) };
+            if cos_x > 0.0 && cos_y > 0.0 && !bvh.occluded(x, w, r2.sqrt() - 2.0 * eps) {
+                e += radiance * (cos_x * cos_y * da / r2);
+            }
+        }
+        sum_quad += e.x as f64;
+        sum_baked += baked.direct[s].x as f64;
+    }
+    let ratio = sum_baked / sum_quad;
+    assert!(
+        (ratio - 1.0).abs() < 0.01,
+        "floor direct: baked {sum_baked} vs quadrature {sum_quad} (ratio {ratio})"
+    );
+}
