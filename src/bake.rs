@@ -127,8 +127,8 @@ pub fn render_rsms(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels, s
             rsms.push(renderer.render(scene, l, light, &faces)?);
         }
     }
-    let mut id = scene.lights.len() + scene.emitters.len();
-    for (light, share) in emitter_lights(scene, texels) {
+    let first_id = scene.lights.len() + scene.emitters.len();
+    for (id, (light, share)) in (first_id..).zip(emitter_lights(scene, texels)) {
         // M virtual lights split the gather samples of one light; each RSM keeps size·M^(−1/4)
         // per side (√M times the pixels in all), since much coarser faces darken contacts
         // through the near-field clamp (measured: −9% on the floor of the panel test).
@@ -137,7 +137,6 @@ pub fn render_rsms(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels, s
         let mut rsm = renderer.render(scene, id, &light, &faces)?;
         rsm.share = share;
         rsms.push(rsm);
-        id += 1;
     }
     Ok(rsms)
 }
