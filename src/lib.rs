@@ -27,6 +27,7 @@ pub mod unwrap;
 pub use error::{BakeError, Result};
 pub use settings::BakeSettings;
 
-/// The built-in default scene (scenes/cornell_point/CornellPoint.glb), see its ORIGIN.md.
-pub const DEFAULT_SCENE: &[u8] = include_bytes!("../scenes/cornell_point/CornellPoint.glb");
-pub const DEFAULT_SCENE_NAME: &str = "CornellPoint.glb";
+/// The built-in default scene: Bevy's Cornell box, lit by its emissive ceiling panel
+/// (scenes/cornell_box_bevy/CornellBox.glb, see its ORIGIN.md).
+pub const DEFAULT_SCENE: &[u8] = include_bytes!("../scenes/cornell_box_bevy/CornellBox.glb");
+pub const DEFAULT_SCENE_NAME: &str = "CornellBox.glb";

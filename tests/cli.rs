@@ -36,11 +36,11 @@ fn bake_without_arguments_bakes_the_default_scene_into_out() {
     assert_eq!(code, 0, "{err}");
     let out = dir.path().join("out");
     for f in [
-        "CornellPoint.gltf",
-        "CornellPoint.bin",
+        "CornellBox.gltf",
+        "CornellBox.bin",
         "bake.json",
-        "lightmaps/CornellPoint-0.exr",
-        "lightmaps/CornellPoint-0.png",
+        "lightmaps/CornellBox-0.exr",
+        "lightmaps/CornellBox-0.png",
     ] {
         assert!(out.join(f).is_file(), "missing {f}");
     }
@@ -232,8 +232,8 @@ fn output_is_bit_identical_across_thread_counts() {
         let (code, _, err) = common::run(&args, None, &[("RAYON_NUM_THREADS", threads)]);
         assert_eq!(code, 0, "{err}");
         exrs.push((
-            std::fs::read(out.join("lightmaps/CornellPoint-0.exr")).unwrap(),
-            std::fs::read(out.join("CornellPoint.bin")).unwrap(),
+            std::fs::read(out.join("lightmaps/CornellBox-0.exr")).unwrap(),
+            std::fs::read(out.join("CornellBox.bin")).unwrap(),
         ));
     }
     assert!(exrs[0].0 == exrs[1].0, "EXR differs between 1 and 2 threads");

@@ -1,21 +1,20 @@
-//! The built-in default scene file is exactly what `synth::default_scene()` writes, so the
-//! embedded glb and its description in code cannot drift apart.
-//! `LIGHTBAKE_REGENERATE=1 cargo test --test default_scene` rewrites it.
+//! The project's own scenes are exactly what their generators in `synth` write, so the files
+//! and their descriptions in code cannot drift apart.
+//! `LIGHTBAKE_REGENERATE=1 cargo test --test default_scene` rewrites them.
 
 mod common;
 
 #[test]
-fn embedded_default_scene_matches_its_generator() {
-    let generated = lightbake::scene::synth::default_scene().to_glb();
+fn committed_point_lit_room_matches_its_generator() {
+    let generated = lightbake::scene::synth::point_lit_room().to_glb();
     let path = common::scene_path("cornell_point/CornellPoint.glb");
     if std::env::var("LIGHTBAKE_REGENERATE").is_ok() {
         std::fs::write(&path, &generated).unwrap();
     }
     assert!(
-        generated == lightbake::DEFAULT_SCENE,
+        std::fs::read(&path).unwrap() == generated,
         "scenes/cornell_point/CornellPoint.glb is stale: regenerate it"
     );
-    assert_eq!(std::fs::read(&path).unwrap(), generated);
 }
 
 #[test]

@@ -21,13 +21,9 @@ fn quick() -> BakeSettings {
     }
 }
 
-/// Bakes the built-in scene into `dir/out` through the library; returns the bake.
+/// Bakes the point-lit Cornell room (scenes/cornell_point) into `dir/out` through the library.
 fn bake_default(dir: &Path) -> lightbake::bake::Baked {
-    let scene = lightbake::cli::load_scene(&lightbake::cli::SceneArgs {
-        scene: None,
-        scene_index: None,
-    })
-    .unwrap();
+    let scene = common::load_file("cornell_point/CornellPoint.glb");
     let baked = common::bake_scene(scene, &quick());
     lightbake::output::write(&baked, &quick(), &dir.join("out")).unwrap();
     baked

@@ -209,12 +209,9 @@ fn real_scenes_round_trip() {
     assert_eq!(code, 0, "{err}");
     let glb_dir = dir.path().join("default_in");
     std::fs::create_dir_all(&glb_dir).unwrap();
-    std::fs::write(glb_dir.join("CornellPoint.glb"), lightbake::DEFAULT_SCENE).unwrap();
-    check_round_trip(
-        &glb_dir.join("CornellPoint.glb"),
-        &default_out.join("CornellPoint.gltf"),
-    );
-    validate(&default_out.join("CornellPoint.gltf"));
+    std::fs::write(glb_dir.join("CornellBox.glb"), lightbake::DEFAULT_SCENE).unwrap();
+    check_round_trip(&glb_dir.join("CornellBox.glb"), &default_out.join("CornellBox.gltf"));
+    validate(&default_out.join("CornellBox.gltf"));
 }
 
 #[test]
@@ -272,4 +269,43 @@ fn validate(gltf: &Path) {
         "glTF-Validator errors for {}: {report}",
         gltf.display()
     );
+}
+
+#[test]
+fn default_cornell_box_bakes_with_kept_and_generated_uvs() {
+    // Bevy's Cornell box: millimetres, emissive strength 100, one 0..1 TEXCOORD_1 layout per
+    // object, so keeping them needs one page per object.
+    let dir = tempfile::tempdir().unwrap();
+    let glb_dir = dir.path().join("in");
+    std::fs::create_dir_all(&glb_dir).unwrap();
+    let input = glb_dir.join("CornellBox.glb");
+    std::fs::write(&input, lightbake::DEFAULT_SCENE).unwrap();
+    for (uv, pages) in [("keep", 4u64), ("generate", 1)] {
+        let out = dir.path().join(uv);
+        let (code, _, err) = common::run(
+            &[
+                "bake",
+                "-o",
+                out.to_str().unwrap(),
+                "--uv",
+                uv,
+                "--resolution",
+                "96",
+                "--samples",
+                "8",
+                "--rsm-size",
+                "32",
+                "-q",
+            ],
+            None,
+            &[],
+        );
+        assert_eq!(code, 0, "{uv}: {err}");
+        check_round_trip(&input, &out.join("CornellBox.gltf"));
+        let manifest: Value = serde_json::from_slice(&std::fs::read(out.join("bake.json")).unwrap()).unwrap();
+        assert_eq!(manifest["atlas"]["page_count"], pages, "{uv}");
+        let mean = manifest["channels"]["combined"]["mean"][0].as_f64().unwrap();
+        assert!(mean > 1.0, "{uv}: the emissive panel lights the box (mean {mean})");
+        validate(&out.join("CornellBox.gltf"));
+    }
 }

@@ -230,10 +230,22 @@ fn non_triangle_primitives_are_skipped_with_a_warning() {
 
 #[test]
 fn built_in_scene_loads_from_memory() {
-    let scene = load_slice(Path::new("CornellPoint.glb"), lightbake::DEFAULT_SCENE, None).unwrap();
-    assert_eq!(scene.lights.len(), 1);
-    assert_eq!(scene.instances.len(), 7);
-    assert!((scene.bounds.max.y - 2.0).abs() < 1e-6);
+    let scene = load_slice(Path::new("CornellBox.glb"), lightbake::DEFAULT_SCENE, None).unwrap();
+    // Bevy's Cornell box in millimetres: no punctual light, one emissive panel of 130 × 105 mm
+    // with emissive strength 100.
+    assert!(scene.lights.is_empty());
+    assert_eq!(scene.emitters.len(), 1);
+    assert!(
+        (scene.emitters[0].area - 130.0 * 105.0).abs() < 1.0,
+        "{}",
+        scene.emitters[0].area
+    );
+    assert_eq!(
+        scene.materials[scene.emitters[0].material as usize].emissive,
+        Vec3::splat(100.0)
+    );
+    assert_eq!(scene.instances.len(), 4);
+    assert!(scene.bounds.max.y > 500.0);
 }
 
 #[test]

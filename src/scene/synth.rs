@@ -396,10 +396,10 @@ impl SceneBuilder {
     }
 }
 
-/// The built-in default scene: a 2 m Cornell-box-like room (white floor, ceiling and back wall,
+/// The point-lit room of scenes/cornell_point: a 2 m Cornell-box-like room (white floor, ceiling and back wall,
 /// red left and green right wall, open front) with two white boxes, lit by a point light under
 /// the ceiling.
-pub fn default_scene() -> SceneBuilder {
+pub fn point_lit_room() -> SceneBuilder {
     cornell_box(Vec3::new(0.0, 1.8, 0.0), 40.0)
 }
 
