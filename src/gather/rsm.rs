@@ -71,16 +71,14 @@ impl PreparedFace {
 pub struct PreparedRsm {
     faces: Vec<PreparedFace>,
     cube: bool,
-    /// The polar pattern, with this RSM's share of the N samples (at least 16).
+    /// The polar pattern, with this RSM's share of the N samples (at least 1).
     pattern: Pattern,
 }
 
 impl PreparedRsm {
     pub fn new(rsm: &Rsm, samples: u32) -> Self {
         let faces = rsm.faces.iter().filter(|f| f.has_flux()).map(prepare_face).collect();
-        let n = ((samples as f32 * rsm.share).round() as u32)
-            .max(16)
-            .min(samples.max(1));
+        let n = ((samples as f32 * rsm.share).round() as u32).clamp(1, samples.max(1));
         PreparedRsm {
             faces,
             cube: rsm.faces.len() > 1,

@@ -106,9 +106,7 @@ pub fn irradiance_at(
     let n_samples = if params.samples == u32::MAX {
         usize::MAX
     } else {
-        ((params.samples as f32 * set.share).round() as usize)
-            .max(16)
-            .min(params.samples as usize)
+        ((params.samples as f32 * set.share).round() as usize).clamp(1, (params.samples as usize).max(1))
     };
     if n_samples >= set.len() {
         *evaluated += set.len() as u64;
