@@ -61,14 +61,8 @@ fn direct_from_a_small_square_matches_the_view_factor_on_axis() {
             ..BakeSettings::default()
         },
     );
-    let floor_inst = baked
-        .scene
-        .instances
-        .iter()
-        .position(|i| i.node_name == "floor")
-        .unwrap() as u32;
-    let (s, _) = (0..baked.texels.sample_count())
-        .filter(|&s| baked.texels.instance[baked.texels.sample_texel[s] as usize] == floor_inst)
+    let (s, _) = common::samples_of(&baked, "floor")
+        .into_iter()
         .map(|s| {
             (
                 s,
@@ -83,15 +77,9 @@ fn direct_from_a_small_square_matches_the_view_factor_on_axis() {
         "on-axis direct {got} vs view factor {exact}"
     );
     // The panel's own lightmap holds what it receives (bounce from the floor), not its emission.
-    let panel_inst = baked
-        .scene
-        .instances
+    let panel_direct: f32 = common::samples_of(&baked, "panel")
         .iter()
-        .position(|i| i.node_name == "panel")
-        .unwrap() as u32;
-    let panel_direct: f32 = (0..baked.texels.sample_count())
-        .filter(|&s| baked.texels.instance[baked.texels.sample_texel[s] as usize] == panel_inst)
-        .map(|s| baked.direct[s].x)
+        .map(|&s| baked.direct[s].x)
         .sum();
     assert_eq!(panel_direct, 0.0);
 }

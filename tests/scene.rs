@@ -280,10 +280,7 @@ fn closed_double_sided_objects_do_not_receive_on_their_inside() {
     });
     let baked = common::bake_scene(common::load_builder(&b, "closed.glb"), &common::quick_settings());
     let t = &baked.texels;
-    let of = |name: &str| {
-        let inst = baked.scene.instances.iter().position(|i| i.node_name == name).unwrap() as u32;
-        (0..t.sample_count()).filter(move |&s| t.instance[t.sample_texel[s] as usize] == inst)
-    };
+    let of = |name: &str| common::samples_of(&baked, name).into_iter();
     use lightbake::texels::{BACK, FRONT};
     assert!(of("floor").all(|s| t.faces[s] == FRONT), "single-sided: front only");
     assert!(
@@ -291,7 +288,7 @@ fn closed_double_sided_objects_do_not_receive_on_their_inside() {
         "the inside of the closed box is sealed"
     );
     assert!(of("closed box").any(|s| t.faces[s] & FRONT != 0));
-    let panel: Vec<usize> = of("panel").collect();
+    let panel = common::samples_of(&baked, "panel");
     assert!(
         panel.iter().all(|&s| t.faces[s] == FRONT | BACK),
         "both faces of the open panel receive"

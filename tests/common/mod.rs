@@ -202,3 +202,17 @@ pub fn analytic_irradiance(lights: &[AnalyticLight], x: Vec3, n: Vec3) -> Vec3 {
     }
     e
 }
+
+/// The texel samples of the instance drawn by the node named `node_name`.
+pub fn samples_of(baked: &Baked, node_name: &str) -> Vec<usize> {
+    let inst = baked
+        .scene
+        .instances
+        .iter()
+        .position(|i| i.node_name == node_name)
+        .expect("node exists") as u32;
+    let t = &baked.texels;
+    (0..t.sample_count())
+        .filter(|&s| t.instance[t.sample_texel[s] as usize] == inst)
+        .collect()
+}
