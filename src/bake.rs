@@ -7,7 +7,7 @@ use glam::Vec3;
 
 use crate::bvh::SceneBvh;
 use crate::direct;
-use crate::error::Result;
+use crate::error::{BakeError, Result};
 use crate::gather::{GatherParams, Gatherer, cpu::CpuGatherer};
 use crate::post::{self, Page};
 use crate::progress::Progress;
@@ -52,7 +52,15 @@ pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result
     let mut timer = Timer(Vec::new(), Instant::now());
     let mut warnings = scene.warnings.clone();
 
-    let bvh = SceneBvh::build(&scene);
+    let bvh = crate::error::guard(
+        || Ok(SceneBvh::build(&scene)),
+        |msg| {
+            BakeError::input(
+                &scene.path,
+                format!("cannot build the ray-tracing BVH (obvhs failed: {msg})"),
+            )
+        },
+    )?;
     timer.lap("bvh");
 
     let atlas = unwrap::unwrap(&scene, settings)?;

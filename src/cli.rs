@@ -404,8 +404,20 @@ fn run_check(args: &CheckArgs, quiet: bool) -> Result<bool> {
     Ok(!diff.drift)
 }
 
-/// Runs the CLI and returns the process exit code.
+/// Runs the CLI and returns the process exit code. A panic anywhere is a bug: it is reported as
+/// one line, `error: internal error: …`, with exit code 3, instead of a backtrace.
 pub fn run() -> i32 {
+    std::panic::set_hook(Box::new(|_| {}));
+    match std::panic::catch_unwind(run_command) {
+        Ok(code) => code,
+        Err(payload) => {
+            eprintln!("error: internal error: {}", crate::error::panic_message(&*payload));
+            3
+        }
+    }
+}
+
+fn run_command() -> i32 {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {

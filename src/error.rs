@@ -48,3 +48,18 @@ impl BakeError {
 }
 
 pub type Result<T> = std::result::Result<T, BakeError>;
+
+/// The message of a caught panic.
+pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<String>()
+        .cloned()
+        .or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string()))
+        .unwrap_or_else(|| "unknown failure".into())
+}
+
+/// Runs a dependency's entry point, turning a panic inside it into `on_panic(message)`: some
+/// malformed scenes (absurd size ratios, degenerate charts) make uvunwrap or obvhs panic.
+pub fn guard<T>(f: impl FnOnce() -> Result<T>, on_panic: impl FnOnce(String) -> BakeError) -> Result<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|p| Err(on_panic(panic_message(&*p))))
+}

@@ -34,9 +34,22 @@ pub fn load_slice(label: &Path, bytes: &[u8], scene_index: Option<usize>) -> Res
 }
 
 fn load_bytes(path: &Path, bytes: &[u8], base: Option<&Path>, scene_index: Option<usize>) -> Result<Scene> {
+    // The gltf crate panics on some malformed documents (an attribute naming a missing
+    // accessor, a stride shorter than its element): those become input errors too.
+    crate::error::guard(
+        || load_document(path, bytes, base, scene_index),
+        |msg| BakeError::input(path, format!("malformed glTF (the glTF reader failed: {msg})")),
+    )
+}
+
+fn load_document(path: &Path, bytes: &[u8], base: Option<&Path>, scene_index: Option<usize>) -> Result<Scene> {
     let err = |m: String| BakeError::input(path, m);
     let gltf = Gltf::from_slice(bytes).map_err(|e| err(describe_gltf_error(&e)))?;
     let Gltf { document, blob } = gltf;
+    let version = &document.as_json().asset.version;
+    if !version.starts_with("2.") {
+        return Err(err(format!("is glTF {version}; lightbake reads glTF 2.0")));
+    }
     for ext in document.extensions_required() {
         if !SUPPORTED_REQUIRED.contains(&ext) {
             return Err(err(format!(
@@ -144,6 +157,16 @@ fn load_bytes(path: &Path, bytes: &[u8], base: Option<&Path>, scene_index: Optio
             bounds.grow(p);
         }
     }
+    // Beyond this, areas and squared distances overflow f32 and unwrapping breaks down.
+    if let Some(inst) = instances
+        .iter()
+        .find(|i| i.positions.iter().any(|p| p.abs().max_element() > MAX_COORDINATE))
+    {
+        return Err(err(format!(
+            "node {} {:?} has a vertex more than {MAX_COORDINATE:e} m from the origin; that is not a scene lightbake can bake",
+            inst.node, inst.node_name
+        )));
+    }
     if instances.is_empty() || bounds.is_empty() {
         return Err(err("the scene has no triangle geometry to bake".into()));
     }
@@ -192,6 +215,9 @@ fn load_bytes(path: &Path, bytes: &[u8], base: Option<&Path>, scene_index: Optio
         warnings,
     })
 }
+
+/// Largest world coordinate accepted, in metres (a hundred thousand kilometres).
+const MAX_COORDINATE: f32 = 1e8;
 
 /// Extensions that may be required: ones we read, or ones that do not change diffuse transport.
 const SUPPORTED_REQUIRED: &[&str] = &[
@@ -251,6 +277,15 @@ fn validate_accessors(path: &Path, doc: &gltf::Document, buffers: &[gltf::buffer
         if let Some(view) = a.view() {
             check_view(&view, &what)?;
             let stride = view.stride().unwrap_or(elem);
+            if stride < elem {
+                return Err(BakeError::input(
+                    path,
+                    format!(
+                        "{what}: byteStride {stride} of buffer view {} is shorter than its {elem}-byte elements",
+                        view.index()
+                    ),
+                ));
+            }
             if a.count() > 0 {
                 let need = (a.count() as u128 - 1) * stride as u128 + elem as u128 + a.offset() as u128;
                 if need > view.length() as u128 {

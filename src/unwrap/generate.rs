@@ -75,7 +75,11 @@ pub fn generate(scene: &Scene, settings: &BakeSettings, repack: bool) -> Result<
         padding: settings.padding,
         ..uvunwrap::Options::default()
     };
-    let out = uvunwrap::generate(&inputs, &options).map_err(|e| match e {
+    let out = crate::error::guard(
+        || Ok(uvunwrap::generate(&inputs, &options)),
+        |msg| BakeError::input(&scene.path, format!("cannot unwrap (uvunwrap failed: {msg}); check the scene's scale and degenerate geometry")),
+    )?
+    .map_err(|e| match e {
         uvunwrap::Error::ChartTooLarge { .. } => BakeError::setting(format!(
             "a chart does not fit a {0}×{0} page at the requested texel density ({e}); lower --texel-density or raise --resolution",
             settings.resolution
