@@ -222,6 +222,21 @@ impl SceneBuilder {
         self
     }
 
+    /// The same scene with every length multiplied by `s` (mesh coordinates and node
+    /// translations; light positions are the caller's, as they come with their intensities).
+    pub fn scaled(mut self, s: f32) -> Self {
+        for (mesh, _) in &mut self.meshes {
+            for p in &mut mesh.positions {
+                *p = (Vec3::from(*p) * s).to_array();
+            }
+        }
+        let (up, down) = (Mat4::from_scale(Vec3::splat(s)), Mat4::from_scale(Vec3::splat(1.0 / s)));
+        for n in &mut self.nodes {
+            n.transform = up * n.transform * down;
+        }
+        self
+    }
+
     /// Builds the JSON document and its binary buffer (no buffer URI set yet).
     fn build(&self) -> (Value, Vec<u8>) {
         let mut bin: Vec<u8> = Vec::new();
