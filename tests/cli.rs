@@ -309,3 +309,48 @@ fn kept_uvs_warn_about_overlap_and_spread_instances_over_pages() {
         "instances sharing TEXCOORD_1 go onto separate pages"
     );
 }
+
+#[test]
+fn an_interrupted_bake_leaves_the_previous_output_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let mut args = vec!["bake", "-o", out.to_str().unwrap()];
+    args.extend_from_slice(QUICK);
+    assert_eq!(common::run(&args, None, &[]).0, 0);
+    let before = std::fs::read(out.join("bake.json")).unwrap();
+    // A slow bake into the same directory, interrupted as Ctrl-C would.
+    let mut child = common::lightbake()
+        .args([
+            "bake",
+            "-o",
+            out.to_str().unwrap(),
+            "--resolution",
+            "512",
+            "--samples",
+            "4000",
+            "-q",
+        ])
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(1500));
+    let killed = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let status = child.wait().unwrap();
+    assert!(!status.success(), "the bake was interrupted");
+    assert_eq!(
+        std::fs::read(out.join("bake.json")).unwrap(),
+        before,
+        "previous output untouched"
+    );
+    // The next bake clears the interrupted one's staging directory.
+    assert_eq!(common::run(&args, None, &[]).0, 0);
+    let hidden: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .filter(|n| n.to_string_lossy().starts_with('.'))
+        .collect();
+    assert!(hidden.is_empty(), "stale staging left: {hidden:?}");
+}

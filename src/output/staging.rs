@@ -26,6 +26,7 @@ impl Staging {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| "out".into());
+        remove_stale(&parent, &name);
         let dir = parent.join(format!(".{name}.lightbake-tmp-{}", std::process::id()));
         if dir.exists() {
             std::fs::remove_dir_all(&dir).map_err(|e| BakeError::output(&dir, e))?;
@@ -74,6 +75,26 @@ impl Drop for Staging {
     fn drop(&mut self) {
         if !self.committed {
             let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+}
+
+/// Removes staging directories left by interrupted bakes of `name` whose process is gone
+/// (checked through /proc where there is one).
+fn remove_stale(parent: &Path, name: &str) {
+    let prefix = format!(".{name}.lightbake-tmp-");
+    let Ok(entries) = std::fs::read_dir(parent) else { return };
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        let Some(rest) = file.strip_prefix(&prefix) else {
+            continue;
+        };
+        let pid = rest.trim_end_matches("-old");
+        let alive = pid
+            .parse::<u32>()
+            .is_ok_and(|p| p == std::process::id() || Path::new(&format!("/proc/{p}")).exists());
+        if Path::new("/proc/self").exists() && !alive {
+            let _ = std::fs::remove_dir_all(e.path());
         }
     }
 }
