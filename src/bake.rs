@@ -48,6 +48,38 @@ impl Timer {
 
 /// Runs every pass on `scene`.
 pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result<Baked> {
+    bake_within(scene, settings, progress, None)
+}
+
+/// Bytes a bake of `scene` will hold at its peak, estimated once the atlas is known: texel
+/// samples (seven vectors each, plus the claims of the rasterizer), the pages, and every RSM
+/// (a cube per point light, 5 faces per emitter virtual light, at most 2 × 64 of them).
+pub fn estimate_memory(scene: &Scene, atlas: &Atlas, settings: &BakeSettings) -> u64 {
+    let page = atlas.width as u64 * atlas.height as u64;
+    let texels = (page as f64 * atlas.page_count as f64 * atlas.utilization.clamp(0.05, 1.0) as f64 * 1.3) as u64;
+    let samples = texels * (settings.supersample as u64).pow(2);
+    let per_sample = 7 * 12 + 16;
+    let pages = atlas.page_count as u64 * page * 7 * 4 * 2;
+    let rsm_pixel = std::mem::size_of::<crate::rsm::RsmPixel>() as u64 + 40;
+    let faces: u64 = scene.lights.len() as u64 * 6
+        + scene
+            .emitters
+            .iter()
+            .map(|e| if e.two_sided { 640 } else { 320 })
+            .sum::<u64>()
+            / 8;
+    let rsm = faces * (settings.rsm_size as u64).pow(2) * rsm_pixel;
+    samples * per_sample + texels * 32 + pages + rsm
+}
+
+/// `bake`, refusing to start the passes after unwrapping when the estimate exceeds
+/// `max_memory` bytes.
+pub fn bake_within(
+    scene: Scene,
+    settings: &BakeSettings,
+    progress: Progress,
+    max_memory: Option<u64>,
+) -> Result<Baked> {
     settings.validate()?;
     let mut timer = Timer(Vec::new(), Instant::now());
     let mut warnings = scene.warnings.clone();
@@ -66,6 +98,20 @@ pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result
     let atlas = unwrap::unwrap(&scene, settings)?;
     warnings.extend(atlas.warnings.iter().cloned());
     timer.lap("unwrap");
+    if let Some(limit) = max_memory {
+        let need = estimate_memory(&scene, &atlas, settings);
+        if need > limit {
+            return Err(BakeError::setting(format!(
+                "the bake needs about {} MiB (atlas {}×{} × {} page(s), RSMs of {}²), more than --max-memory {} MiB; lower --resolution, --supersample or --rsm-size",
+                need >> 20,
+                atlas.width,
+                atlas.height,
+                atlas.page_count,
+                settings.rsm_size,
+                limit >> 20
+            )));
+        }
+    }
 
     let mut texels = texels::rasterize(&scene, &atlas, settings.supersample);
     direct::seal_closed_faces(&scene, &bvh, &mut texels, settings.seed);

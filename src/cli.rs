@@ -102,6 +102,9 @@ pub struct BakeArgs {
     /// Write 32-bit float EXRs instead of half floats.
     #[arg(long)]
     pub exr_float: bool,
+    /// Refuse bakes estimated to need more than this many MiB (checked after unwrapping).
+    #[arg(long)]
+    pub max_memory: Option<u64>,
 }
 
 #[derive(Args, Debug)]
@@ -269,7 +272,8 @@ fn run_bake(args: &BakeArgs, quiet: bool) -> Result<()> {
     let settings = args.quality.settings(args.scene.scene_index, args.exr_float);
     settings.validate()?;
     let scene = load_scene(&args.scene)?;
-    let baked = crate::bake::bake(scene, &settings, Progress { enabled: !quiet })?;
+    let limit = args.max_memory.map(|mb| mb << 20);
+    let baked = crate::bake::bake_within(scene, &settings, Progress { enabled: !quiet }, limit)?;
     warn_all(&baked.warnings, quiet);
     crate::output::write(&baked, &settings, &args.out)?;
     if !quiet {

@@ -354,3 +354,22 @@ fn an_interrupted_bake_leaves_the_previous_output_untouched() {
         .collect();
     assert!(hidden.is_empty(), "stale staging left: {hidden:?}");
 }
+
+#[test]
+fn max_memory_refuses_a_bake_that_would_not_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let (code, _, err) = common::run(&["bake", "-o", out.to_str().unwrap(), "--max-memory", "10"], None, &[]);
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("--max-memory 10 MiB") && err.contains("needs about"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    // The estimate scales with the work: a small bake fits a small limit.
+    let mut args = vec!["bake", "-o", out.to_str().unwrap(), "--max-memory", "200"];
+    args.extend_from_slice(QUICK);
+    let (code, _, err) = common::run(&args, None, &[]);
+    assert_eq!(code, 0, "{err}");
+}
