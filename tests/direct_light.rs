@@ -15,24 +15,11 @@ fn check_scene(rel: &str) {
     assert_eq!(lights.len(), 3);
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let (code, _, err) = common::run(
-        &[
-            "bake",
-            scene.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--resolution",
-            "96",
-            "--samples",
-            "8",
-            "--rsm-size",
-            "32",
-            "-q",
-        ],
-        None,
-        &[],
+    common::bake_cli(
+        Some(&scene),
+        &out,
+        &["--resolution", "96", "--samples", "8", "--rsm-size", "32"],
     );
-    assert_eq!(code, 0, "{err}");
     let stem = Path::new(rel).file_stem().unwrap().to_str().unwrap();
     let (_, tris) = common::read_baked_triangles(&out.join(format!("{stem}.gltf")));
     let page = read_page(&out.join(format!("lightmaps/{stem}-0.exr"))).unwrap();

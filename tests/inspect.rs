@@ -58,24 +58,11 @@ fn preview_of_the_point_light_plane_matches_rho_e_over_pi() {
     let input = dir.path().join("LightsPoint.gltf");
     std::fs::write(&input, serde_json::to_vec(&doc).unwrap()).unwrap();
     let out = dir.path().join("out");
-    let (code, _, err) = common::run(
-        &[
-            "bake",
-            input.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--resolution",
-            "256",
-            "--samples",
-            "4",
-            "--rsm-size",
-            "16",
-            "-q",
-        ],
-        None,
-        &[],
+    common::bake_cli(
+        Some(&input),
+        &out,
+        &["--resolution", "256", "--samples", "4", "--rsm-size", "16"],
     );
-    assert_eq!(code, 0, "{err}");
 
     let lights = common::analytic_lights(&input);
     let (w, h) = (64u32, 48u32);

@@ -65,22 +65,9 @@ fn awkward_scene(dir: &Path) -> PathBuf {
 }
 
 fn bake(scene: &Path, out: &Path, extra: &[&str]) {
-    let mut args = vec![
-        "bake",
-        scene.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--resolution",
-        "128",
-        "--samples",
-        "8",
-        "--rsm-size",
-        "32",
-        "-q",
-    ];
-    args.extend_from_slice(extra);
-    let (code, _, err) = common::run(&args, None, &[]);
-    assert_eq!(code, 0, "bake of {} failed: {err}", scene.display());
+    let mut flags = vec!["--resolution", "128", "--samples", "8", "--rsm-size", "32"];
+    flags.extend_from_slice(extra);
+    common::bake_cli(Some(scene), out, &flags);
 }
 
 /// Asserts the structural round-trip properties and returns the output document's JSON.
@@ -192,21 +179,7 @@ fn real_scenes_round_trip() {
     validate(&out_dir.join("MixedLightingExample.gltf"));
 
     let default_out = dir.path().join("default");
-    let (code, _, err) = common::run(
-        &[
-            "bake",
-            "-o",
-            default_out.to_str().unwrap(),
-            "--resolution",
-            "128",
-            "--samples",
-            "8",
-            "-q",
-        ],
-        None,
-        &[],
-    );
-    assert_eq!(code, 0, "{err}");
+    common::bake_cli(None, &default_out, &["--resolution", "128", "--samples", "8"]);
     let glb_dir = dir.path().join("default_in");
     std::fs::create_dir_all(&glb_dir).unwrap();
     std::fs::write(glb_dir.join("CornellBox.glb"), lightbake::DEFAULT_SCENE).unwrap();

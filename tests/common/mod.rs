@@ -216,3 +216,16 @@ pub fn samples_of(baked: &Baked, node_name: &str) -> Vec<usize> {
         .filter(|&s| t.instance[t.sample_texel[s] as usize] == inst)
         .collect()
 }
+
+/// `lightbake bake [scene] -o out FLAGS -q` through the CLI; panics with stderr on failure.
+pub fn bake_cli(scene: Option<&Path>, out: &Path, flags: &[&str]) {
+    let mut args = vec!["bake".to_string()];
+    if let Some(s) = scene {
+        args.push(s.display().to_string());
+    }
+    args.extend(["-o".to_string(), out.display().to_string(), "-q".to_string()]);
+    args.extend(flags.iter().map(|f| f.to_string()));
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    let (code, _, err) = run(&refs, None, &[]);
+    assert_eq!(code, 0, "bake {args:?} failed: {err}");
+}
