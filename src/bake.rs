@@ -124,12 +124,7 @@ pub fn bake_within(
     let bar = progress.bar("direct", samples * (scene.lights.len() + scene.emitters.len()) as u64);
     let direct_per_light = direct::bake_direct(&scene, &bvh, &texels, settings.seed, &|n| bar.inc(n));
     bar.finish_and_clear();
-    let mut direct = vec![Vec3::ZERO; texels.sample_count()];
-    for per in &direct_per_light {
-        for (d, e) in direct.iter_mut().zip(per) {
-            *d += *e;
-        }
-    }
+    let direct = direct::total(&direct_per_light, texels.sample_count());
     timer.lap("direct");
 
     let renderer = CpuRsmRenderer { bvh: &bvh };

@@ -106,13 +106,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
     let mut texels = texels::rasterize(scene, &atlas, opts.base.supersample);
     direct::seal_closed_faces(scene, &bvh, &mut texels, opts.base.seed);
     let direct_per_light = direct::bake_direct(scene, &bvh, &texels, opts.base.seed, &|_| {});
-    let mut direct_samples = vec![Vec3::ZERO; texels.sample_count()];
-    for per in &direct_per_light {
-        for (d, e) in direct_samples.iter_mut().zip(per) {
-            *d += *e;
-        }
-    }
-    let direct = texels.resolve(&direct_samples);
+    let direct = texels.resolve(&direct::total(&direct_per_light, texels.sample_count()));
     let renderer = CpuRsmRenderer { bvh: &bvh };
     let gatherer = CpuGatherer { scene, bvh: &bvh };
     let indirect = |settings: &BakeSettings| -> Result<(Vec<Vec3>, f64, u64)> {

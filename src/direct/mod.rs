@@ -130,7 +130,18 @@ pub fn seal_closed_faces(scene: &Scene, bvh: &SceneBvh, texels: &mut Texels, see
     texels.faces = sealed;
 }
 
-/// Direct irradiance of every sample, summed over lights, and each light's share.
+/// The sum over lights of `bake_direct`'s per-light irradiance.
+pub fn total(per_light: &[Vec<Vec3>], samples: usize) -> Vec<Vec3> {
+    let mut total = vec![Vec3::ZERO; samples];
+    for per in per_light {
+        for (t, e) in total.iter_mut().zip(per) {
+            *t += *e;
+        }
+    }
+    total
+}
+
+/// Direct irradiance of every sample, per light: punctual lights first, then emitters.
 pub fn bake_direct(
     scene: &Scene,
     bvh: &SceneBvh,

@@ -277,10 +277,9 @@ fn shift_tex_coords(v: &mut Value) {
 /// Builds the patched document. `pages` describes each lightmap page; `stem` names the .bin.
 pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Result<PatchedGltf> {
     let mut doc = scene.document.clone();
-    let reader_doc = scene.document.clone();
     let r = Reader {
         scene,
-        doc: &reader_doc,
+        doc: &scene.document,
     };
 
     // 1. One buffer: the input buffers back to back, 16-byte aligned, views re-pointed.
