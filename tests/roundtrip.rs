@@ -277,6 +277,15 @@ fn default_cornell_box_bakes_with_kept_and_generated_uvs() {
         check_round_trip(&input, &out.join("CornellBox.gltf"));
         let manifest: Value = serde_json::from_slice(&std::fs::read(out.join("bake.json")).unwrap()).unwrap();
         assert_eq!(manifest["atlas"]["page_count"], pages, "{uv}");
+        // The manifest reports the emitter: a two-sided 130 × 105 mm panel of 100 nits sends
+        // out 2π·L·A.
+        let em = &manifest["emitters"][0];
+        let flux = em["flux_lm"][0].as_f64().unwrap();
+        assert!(
+            (flux / (2.0 * std::f64::consts::PI * 100.0 * 130.0 * 105.0) - 1.0).abs() < 1e-4,
+            "{uv}: flux {flux}"
+        );
+        assert!(manifest["emitter_virtual_lights"].as_u64().unwrap() >= 2);
         let mean = manifest["channels"]["combined"]["mean"][0].as_f64().unwrap();
         assert!(mean > 1.0, "{uv}: the emissive panel lights the box (mean {mean})");
         validate(&out.join("CornellBox.gltf"));

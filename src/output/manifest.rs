@@ -71,6 +71,33 @@ pub fn build(baked: &Baked, settings: &BakeSettings, outputs: &[(String, String)
             })
         })
         .collect();
+    let n_lights = baked.scene.lights.len();
+    let emitters: Vec<Value> = baked
+        .scene
+        .emitters
+        .iter()
+        .enumerate()
+        .map(|(e, em)| {
+            let direct = &baked.direct_per_light[n_lights + e];
+            let radiance = baked.scene.materials[em.material as usize].emissive;
+            json!({
+                "name": em.name,
+                "area": em.area,
+                "two_sided": em.two_sided,
+                "radiance": radiance.to_array(),
+                "flux_lm": em.flux(radiance).to_array(),
+                "direct": {
+                    "samples_lit": direct.iter().filter(|e| e.max_element() > 0.0).count(),
+                    "irradiance_lux": stats(direct.iter().copied()),
+                },
+            })
+        })
+        .collect();
+    let virtual_lights = baked
+        .rsms
+        .iter()
+        .filter(|r| r.light >= n_lights + baked.scene.emitters.len())
+        .count();
     json!({
         "tool": {"name": "lightbake", "version": env!("CARGO_PKG_VERSION")},
         "settings": settings,
@@ -94,6 +121,8 @@ pub fn build(baked: &Baked, settings: &BakeSettings, outputs: &[(String, String)
             "gather_samples": baked.gather_samples,
         },
         "lights": lights,
+        "emitters": emitters,
+        "emitter_virtual_lights": virtual_lights,
         "channels": {
             "combined": stats(covered().map(|(p, i)| p.combined(i))),
             "direct": stats(covered().map(|(p, i)| p.direct[i])),
