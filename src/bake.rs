@@ -8,12 +8,13 @@ use glam::Vec3;
 use crate::bvh::SceneBvh;
 use crate::direct;
 use crate::error::{BakeError, Result};
-use crate::gather::{GatherParams, Gatherer, cpu::CpuGatherer};
+use crate::gather::GatherParams;
+pub use crate::backend::{BackendReport, GpuStages};
 use crate::post::{self, Page};
 use crate::progress::Progress;
-use crate::rsm::{Rsm, RsmRenderer, cpu::CpuRsmRenderer, faces_for_light};
+use crate::rsm::{Rsm, RsmRenderer, faces_for_light};
 use crate::scene::Scene;
-use crate::settings::{BakeSettings, Method};
+use crate::settings::{Backend, BakeSettings, Method};
 use crate::texels::{self, Texels};
 use crate::unwrap::{self, Atlas};
 
@@ -31,8 +32,8 @@ pub struct Baked {
     pub pages: Vec<Page>,
     pub timings: Vec<(String, f64)>,
     pub gather_samples: u64,
-    /// Backends that ran the RSM and gather passes.
-    pub backends: (&'static str, &'static str),
+    /// The adapter, and which backend ran each stage.
+    pub backends: BackendReport,
     pub warnings: Vec<String>,
 }
 
@@ -46,9 +47,39 @@ impl Timer {
     }
 }
 
-/// Runs every pass on `scene`.
+/// How a bake runs, as opposed to what it computes (`BakeSettings`): none of this changes the
+/// result beyond the GPU's float tolerance, so none of it is compared by `check`.
+#[derive(Clone, Copy, Debug)]
+pub struct RunOptions {
+    pub progress: Progress,
+    /// Refuse bakes whose estimated peak exceeds this many bytes.
+    pub max_memory: Option<u64>,
+    pub backend: Backend,
+    /// Texel samples per GPU dispatch; `None` bounds each dispatch's work instead.
+    pub gpu_tile: Option<usize>,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions {
+            progress: Progress::hidden(),
+            max_memory: None,
+            backend: Backend::Cpu,
+            gpu_tile: None,
+        }
+    }
+}
+
+/// Runs every pass on `scene` on the CPU.
 pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result<Baked> {
-    bake_within(scene, settings, progress, None)
+    bake_with(
+        scene,
+        settings,
+        &RunOptions {
+            progress,
+            ..Default::default()
+        },
+    )
 }
 
 /// Bytes a bake of `scene` will hold at its peak, estimated once the atlas is known: texel
@@ -72,15 +103,12 @@ pub fn estimate_memory(scene: &Scene, atlas: &Atlas, settings: &BakeSettings) ->
     samples * per_sample + texels * 32 + pages + rsm
 }
 
-/// `bake`, refusing to start the passes after unwrapping when the estimate exceeds
-/// `max_memory` bytes.
-pub fn bake_within(
-    scene: Scene,
-    settings: &BakeSettings,
-    progress: Progress,
-    max_memory: Option<u64>,
-) -> Result<Baked> {
+/// `bake` with a backend, refusing to start the passes after unwrapping when the memory
+/// estimate exceeds `options.max_memory`.
+pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) -> Result<Baked> {
     settings.validate()?;
+    let progress = options.progress;
+    let max_memory = options.max_memory;
     let mut timer = Timer(Vec::new(), Instant::now());
     let mut warnings = scene.warnings.clone();
 
@@ -94,6 +122,14 @@ pub fn bake_within(
         },
     )?;
     timer.lap("bvh");
+    let mut gpu = GpuStages::open(options.backend, &scene, options.gpu_tile);
+    if let Some(reason) = gpu.unavailable() {
+        warnings.push(reason);
+    }
+    gpu.error()?;
+    if options.backend != Backend::Cpu {
+        timer.lap("gpu-init");
+    }
 
     let atlas = unwrap::unwrap(&scene, settings)?;
     warnings.extend(atlas.warnings.iter().cloned());
@@ -122,32 +158,32 @@ pub fn bake_within(
 
     let samples = texels.sample_count() as u64;
     let bar = progress.bar("direct", samples * (scene.lights.len() + scene.emitters.len()) as u64);
-    let direct_per_light = direct::bake_direct(&scene, &bvh, &texels, settings.seed, &|n| bar.inc(n));
+    let direct_per_light = gpu.direct(&scene, &bvh, &texels, settings.seed, &|n| bar.inc(n))?;
     bar.finish_and_clear();
     let direct = direct::total(&direct_per_light, texels.sample_count());
     timer.lap("direct");
 
-    let renderer = CpuRsmRenderer { bvh: &bvh };
     // The reference path tracer needs no RSM.
     let rsms = if settings.method == Method::Reference {
         Vec::new()
     } else {
-        render_rsms(&renderer, &scene, &texels, settings.rsm_size)?
+        gpu.rsms(&scene, &bvh, &texels, settings.rsm_size)?
     };
     timer.lap("rsm");
 
     let params = gather_params(settings);
-    let gatherer = CpuGatherer {
-        scene: &scene,
-        bvh: &bvh,
-    };
     let bar = progress.bar("indirect", samples);
-    let gathered = gatherer.gather(&texels, &rsms, &params, &|n| bar.inc(n))?;
+    let gathered = gpu.gather(&scene, &bvh, &texels, &rsms, &params, &|n| bar.inc(n))?;
     let (indirect, gather_samples) = (gathered.irradiance, gathered.samples);
     bar.finish_and_clear();
     timer.lap("gather");
 
-    let backends = (renderer.name(), gatherer.name());
+    warnings.extend(gpu.fallbacks.iter().cloned());
+    let backends = BackendReport {
+        adapter: gpu.ctx.as_ref().map(|(c, _)| c.summary.clone()),
+        stages: std::mem::take(&mut gpu.stages),
+        fallback: gpu.fallbacks.first().cloned(),
+    };
     let pages = build_pages(&texels, &direct, &indirect, atlas.padding);
     timer.lap("post");
 

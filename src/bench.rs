@@ -3,7 +3,6 @@
 
 use crate::cli::{BenchArgs, load_scene};
 use crate::error::Result;
-use crate::progress::Progress;
 
 pub fn run(args: &BenchArgs, quiet: bool) -> Result<()> {
     let settings = args.quality.settings(args.scene.scene_index, false);
@@ -12,7 +11,7 @@ pub fn run(args: &BenchArgs, quiet: bool) -> Result<()> {
     let mut last = None;
     for _ in 0..args.repeat.max(1) {
         let scene = load_scene(&args.scene)?;
-        let baked = crate::bake::bake(scene, &settings, Progress { enabled: false })?;
+        let baked = crate::bake::bake_with(scene, &settings, &args.run.options(true, None)?)?;
         if best.is_empty() {
             best = baked.timings.clone();
         } else {
@@ -38,6 +37,14 @@ pub fn run(args: &BenchArgs, quiet: bool) -> Result<()> {
         threads,
         args.repeat.max(1)
     );
+    if let Some(a) = &baked.backends.adapter {
+        println!("adapter: {} ({}, {})", a.name, a.backend, a.device_type);
+    }
+    let stages: Vec<String> = baked.backends.stages.iter().map(|(s, b)| format!("{s}={b}")).collect();
+    println!("backends: {}", stages.join(" "));
+    for w in &baked.warnings {
+        println!("note: {w}");
+    }
     println!("{:<8} {:>10} {:>16}", "pass", "ms", "texels/s");
     for (stage, t) in &best {
         println!("{:<8} {:>10.2} {:>16.0}", stage, t * 1e3, texels / t.max(1e-9));

@@ -10,7 +10,7 @@ use clap::{Args, Parser, Subcommand};
 use crate::error::{BakeError, Result};
 use crate::progress::Progress;
 use crate::scene::{self, Scene};
-use crate::settings::{BakeSettings, Method, UvMode};
+use crate::settings::{Backend, BakeSettings, Method, UvMode};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -105,6 +105,34 @@ pub struct BakeArgs {
     /// Refuse bakes estimated to need more than this many MiB (checked after unwrapping).
     #[arg(long)]
     pub max_memory: Option<u64>,
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+/// Where the bake runs; nothing here changes the result beyond the GPU's float tolerance.
+#[derive(Args, Debug, Clone)]
+pub struct RunArgs {
+    /// `auto` uses a GPU when one is found and says why when it bakes on the CPU instead; `gpu`
+    /// fails (exit 2) without one; `cpu` never opens a GPU.
+    #[arg(long, value_enum, default_value_t = Backend::Auto)]
+    pub backend: Backend,
+    /// Texel samples per GPU dispatch (default: sized so each dispatch does bounded work).
+    #[arg(long)]
+    pub gpu_tile: Option<usize>,
+}
+
+impl RunArgs {
+    pub fn options(&self, quiet: bool, max_memory: Option<u64>) -> Result<crate::bake::RunOptions> {
+        if self.gpu_tile == Some(0) {
+            return Err(BakeError::setting("--gpu-tile must be at least 1"));
+        }
+        Ok(crate::bake::RunOptions {
+            progress: Progress { enabled: !quiet },
+            max_memory,
+            backend: self.backend,
+            gpu_tile: self.gpu_tile,
+        })
+    }
 }
 
 #[derive(Args, Debug)]
@@ -116,6 +144,8 @@ pub struct BenchArgs {
     /// Bakes to run; the fastest run of each pass is reported.
     #[arg(long, default_value_t = 3)]
     pub repeat: u32,
+    #[command(flatten)]
+    pub run: RunArgs,
 }
 
 #[derive(Args, Debug)]
@@ -213,6 +243,9 @@ pub struct CheckArgs {
     /// As for `bake`.
     #[arg(long)]
     pub exr_float: bool,
+    /// Where --rebake bakes.
+    #[command(flatten)]
+    pub run: RunArgs,
 }
 
 impl QualityArgs {
@@ -272,8 +305,8 @@ fn run_bake(args: &BakeArgs, quiet: bool) -> Result<()> {
     let settings = args.quality.settings(args.scene.scene_index, args.exr_float);
     settings.validate()?;
     let scene = load_scene(&args.scene)?;
-    let limit = args.max_memory.map(|mb| mb << 20);
-    let baked = crate::bake::bake_within(scene, &settings, Progress { enabled: !quiet }, limit)?;
+    let options = args.run.options(quiet, args.max_memory.map(|mb| mb << 20))?;
+    let baked = crate::bake::bake_with(scene, &settings, &options)?;
     warn_all(&baked.warnings, quiet);
     crate::output::write(&baked, &settings, &args.out)?;
     if !quiet {
@@ -399,7 +432,7 @@ fn run_check(args: &CheckArgs, quiet: bool) -> Result<bool> {
         return Ok(report.up_to_date());
     }
     let tmp = std::env::temp_dir().join(format!("lightbake-rebake-{}", std::process::id()));
-    let baked = crate::bake::bake(scene, &settings, Progress { enabled: !quiet })?;
+    let baked = crate::bake::bake_with(scene, &settings, &args.run.options(quiet, None)?)?;
     crate::output::write(&baked, &settings, &tmp)?;
     let result = crate::diff::diff(&args.dir, &tmp, &args.tolerance);
     let _ = std::fs::remove_dir_all(&tmp);

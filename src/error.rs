@@ -14,6 +14,9 @@ pub enum BakeError {
     /// Writing output failed.
     #[error("{}: {message}", path.display())]
     Output { path: PathBuf, message: String },
+    /// The GPU backend was asked for and cannot do the work (no adapter, a device error).
+    #[error("GPU backend: {0}")]
+    Gpu(String),
     /// A bug: an invariant the pipeline relies on did not hold.
     #[error("internal error: {0}")]
     Internal(String),
@@ -38,10 +41,10 @@ impl BakeError {
         BakeError::Setting(message.into())
     }
 
-    /// Exit code the CLI uses: 2 for bad input or settings, 3 for output or internal failures.
+    /// Exit code the CLI uses: 2 for bad input, settings or a GPU that cannot serve `--backend gpu`, 3 for output or internal failures.
     pub fn exit_code(&self) -> i32 {
         match self {
-            BakeError::Input { .. } | BakeError::Setting(_) => 2,
+            BakeError::Input { .. } | BakeError::Setting(_) | BakeError::Gpu(_) => 2,
             BakeError::Output { .. } | BakeError::Internal(_) => 3,
         }
     }

@@ -2,6 +2,7 @@
 //! out. The passes, in order: `scene` (load) → `unwrap` → `texels` → `direct` → `rsm` →
 //! `gather` → `post` → `output`; `bake` runs them, `cli` is the command line on top.
 
+pub mod backend;
 pub mod bake;
 pub mod bench;
 pub mod bvh;
@@ -12,6 +13,7 @@ pub mod diff;
 pub mod direct;
 pub mod error;
 pub mod gather;
+pub mod gpu;
 pub mod light;
 pub mod output;
 pub mod post;

@@ -31,6 +31,19 @@ pub enum Method {
     Reference,
 }
 
+/// Which processor runs the RSM, direct and gather passes. Not a bake setting: the GPU matches
+/// the CPU within float tolerance, so `check` does not compare it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Backend {
+    /// The GPU when an adapter is found, else the CPU (with one line saying why).
+    Auto,
+    /// The GPU, or exit with code 2.
+    Gpu,
+    /// The CPU only.
+    Cpu,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BakeSettings {
     /// Atlas page size in texels (width; pages may be cropped in height when one page suffices).

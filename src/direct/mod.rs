@@ -7,6 +7,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 pub mod area;
+pub mod gpu;
 
 use glam::Vec2;
 
@@ -149,7 +150,14 @@ pub fn bake_direct(
     seed: u64,
     progress: &dyn Fn(u64),
 ) -> Vec<Vec<Vec3>> {
-    let mut out: Vec<Vec<Vec3>> = scene
+    let mut out = punctual(scene, bvh, texels, progress);
+    out.extend(emitters(scene, bvh, texels, seed, progress));
+    out
+}
+
+/// Per punctual light, the direct irradiance of every sample.
+pub fn punctual(scene: &Scene, bvh: &SceneBvh, texels: &Texels, progress: &dyn Fn(u64)) -> Vec<Vec<Vec3>> {
+    scene
         .lights
         .iter()
         .map(|light| {
@@ -161,23 +169,31 @@ pub fn bake_direct(
             progress(texels.sample_count() as u64);
             out
         })
-        .collect();
-    for (e, em) in scene.emitters.iter().enumerate() {
-        let light = (scene.lights.len() + e) as u32;
-        let per: Vec<Vec3> = (0..texels.sample_count())
-            .into_par_iter()
-            .with_min_len(64)
-            .map(|s| {
-                face_points(texels, s, texels.epsilon)
-                    .enumerate()
-                    .map(|(k, (x, n, ng))| {
-                        area::irradiance_one_side(scene, bvh, em, light, 2 * s as u32 + k as u32, seed, x, n, ng, None)
-                    })
-                    .sum()
-            })
-            .collect();
-        progress(texels.sample_count() as u64);
-        out.push(per);
-    }
-    out
+        .collect()
+}
+
+/// Per emissive surface, the direct irradiance of every sample.
+pub fn emitters(scene: &Scene, bvh: &SceneBvh, texels: &Texels, seed: u64, progress: &dyn Fn(u64)) -> Vec<Vec<Vec3>> {
+    scene
+        .emitters
+        .iter()
+        .enumerate()
+        .map(|(e, em)| {
+            let light = (scene.lights.len() + e) as u32;
+            let per: Vec<Vec3> = (0..texels.sample_count())
+                .into_par_iter()
+                .with_min_len(64)
+                .map(|s| {
+                    face_points(texels, s, texels.epsilon)
+                        .enumerate()
+                        .map(|(k, (x, n, ng))| {
+                            area::irradiance_one_side(scene, bvh, em, light, 2 * s as u32 + k as u32, seed, x, n, ng, None)
+                        })
+                        .sum()
+                })
+                .collect();
+            progress(texels.sample_count() as u64);
+            per
+        })
+        .collect()
 }

@@ -7,6 +7,7 @@
 //! `cpu` runs every method.
 
 pub mod cpu;
+pub mod gpu;
 pub mod reference;
 pub mod rsm;
 pub mod vpl;

@@ -49,14 +49,14 @@ impl Emitter {
 
 /// One RSM face prepared for gathering.
 pub struct PreparedFace {
-    face: crate::rsm::RsmFace,
-    size: u32,
-    emitters: Vec<Emitter>,
+    pub(super) face: crate::rsm::RsmFace,
+    pub(super) size: u32,
+    pub(super) emitters: Vec<Emitter>,
     /// Indices of emitters with flux, for `rsm-full`.
-    lit: Vec<u32>,
+    pub(super) lit: Vec<u32>,
     /// Bounds of the lit emitters.
-    lo: Vec3,
-    hi: Vec3,
+    pub(super) lo: Vec3,
+    pub(super) hi: Vec3,
 }
 
 impl PreparedFace {
@@ -69,10 +69,10 @@ impl PreparedFace {
 }
 
 pub struct PreparedRsm {
-    faces: Vec<PreparedFace>,
-    cube: bool,
+    pub(super) faces: Vec<PreparedFace>,
+    pub(super) cube: bool,
     /// The polar pattern, with this RSM's share of the N samples (at least 1).
-    pattern: Pattern,
+    pub(super) pattern: Pattern,
 }
 
 impl PreparedRsm {
@@ -125,8 +125,8 @@ pub(super) fn term(e: &Emitter, x: Vec3, n: Vec3) -> Vec3 {
 
 /// The fixed polar pattern: (ξ₁, cos 2πξ₂, sin 2πξ₂) per sample.
 pub struct Pattern {
-    xi1: Vec<f32>,
-    dir: Vec<Vec2>,
+    pub(super) xi1: Vec<f32>,
+    pub(super) dir: Vec<Vec2>,
 }
 
 impl Pattern {

@@ -19,12 +19,12 @@ fn luminance(c: Vec3) -> f32 {
 /// The lit pixels of one light, with their sampling distribution.
 pub struct VplSet {
     /// This set's share of the N samples (see `Rsm::share`).
-    share: f32,
-    vpls: Vec<Emitter>,
+    pub(super) share: f32,
+    pub(super) vpls: Vec<Emitter>,
     /// Cumulative luminance, normalised to end at 1.
-    cdf: Vec<f32>,
+    pub(super) cdf: Vec<f32>,
     /// q_p of each VPL.
-    pdf: Vec<f32>,
+    pub(super) pdf: Vec<f32>,
 }
 
 impl VplSet {

@@ -111,7 +111,9 @@ pub fn build(baked: &Baked, settings: &BakeSettings, outputs: &[(String, String)
         },
         "inputs": baked.scene.sources,
         "atlas": baked.atlas,
-        "backend": {"rsm": baked.backends.0, "gather": baked.backends.1, "direct": "cpu"},
+        "backend": baked.backends.stages.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
+        "adapter": baked.backends.adapter,
+        "gpu_fallback": baked.backends.fallback,
         "timings_ms": baked.timings.iter().map(|(k, v)| (k.clone(), json!(v * 1e3))).collect::<serde_json::Map<_, _>>(),
         "texels": {
             "covered": t.texel_count(),

@@ -3,6 +3,7 @@
 //! `RsmRenderer` is the interface a backend implements; `cpu` ray-casts through the BVH.
 
 pub mod cpu;
+pub mod gpu;
 pub mod solid_angle;
 pub mod view;
 

@@ -1,0 +1,86 @@
+// Shadow rays through the obvhs BVH2 (src/gpu/scene.rs uploads it), with the same closed-edge
+// Möller–Trumbore test as src/bvh.rs, so GPU and CPU shadows agree ray for ray.
+// Prepended to the passes that trace rays; they declare bindings `bvh_nodes` and `bvh_tris`.
+
+struct BvhNode {
+    lo: vec3f,
+    prim_count: u32,
+    hi: vec3f,
+    first_index: u32,
+    meta1: u32,
+    meta2: u32,
+}
+
+struct BvhTri {
+    v0: vec4f,
+    v1: vec4f,
+    v2: vec4f,
+}
+
+const BVH_STACK: u32 = 128u;
+const EDGE: f32 = 1e-6;
+const F32_MIN_POSITIVE: f32 = 1.17549435e-38;
+
+fn ray_triangle(t: BvhTri, o: vec3f, d: vec3f, t_max: f32) -> f32 {
+    let e1 = t.v1.xyz - t.v0.xyz;
+    let e2 = t.v2.xyz - t.v0.xyz;
+    let pvec = cross(d, e2);
+    let det = dot(e1, pvec);
+    if abs(det) < F32_MIN_POSITIVE {
+        return -1.0;
+    }
+    let inv = 1.0 / det;
+    let tvec = o - t.v0.xyz;
+    let u = dot(tvec, pvec) * inv;
+    if u < -EDGE || u > 1.0 + EDGE {
+        return -1.0;
+    }
+    let qvec = cross(tvec, e1);
+    let v = dot(d, qvec) * inv;
+    if v < -EDGE || u + v > 1.0 + EDGE {
+        return -1.0;
+    }
+    let hit_t = dot(e2, qvec) * inv;
+    if hit_t >= 0.0 && hit_t < t_max {
+        return hit_t;
+    }
+    return -1.0;
+}
+
+fn ray_box(lo: vec3f, hi: vec3f, o: vec3f, inv_d: vec3f, t_max: f32) -> bool {
+    let t0 = (lo - o) * inv_d;
+    let t1 = (hi - o) * inv_d;
+    let near = max(max(min(t0.x, t1.x), min(t0.y, t1.y)), min(t0.z, t1.z));
+    let far = min(min(max(t0.x, t1.x), max(t0.y, t1.y)), max(t0.z, t1.z));
+    return near <= far && far >= 0.0 && near <= t_max;
+}
+
+// True when something lies on the ray within [0, t_max).
+fn occluded(o: vec3f, d: vec3f, t_max: f32) -> bool {
+    if t_max <= 0.0 {
+        return false;
+    }
+    let inv_d = 1.0 / d;
+    var stack: array<u32, BVH_STACK>;
+    var top = 1u;
+    stack[0] = 0u;
+    while top > 0u {
+        top -= 1u;
+        let node = bvh_nodes[stack[top]];
+        if !ray_box(node.lo, node.hi, o, inv_d, t_max) {
+            continue;
+        }
+        if node.prim_count > 0u {
+            for (var k = 0u; k < node.prim_count; k++) {
+                if ray_triangle(bvh_tris[node.first_index + k], o, d, t_max) >= 0.0 {
+                    return true;
+                }
+            }
+        } else if top + 2u <= BVH_STACK {
+            stack[top] = node.first_index;
+            stack[top + 1u] = node.first_index + 1u;
+            top += 2u;
+        }
+    }
+    return false;
+}

@@ -1,0 +1,76 @@
+// Direct irradiance from one punctual light at a tile of texel samples, with BVH shadow rays
+// (PHYSICS.md, "Direct irradiance"): E = I·c·[n·l]₊·V·W(d)/d², E = E⊥·c·[n·(−dir)]₊·V.
+// Each sample stores the sum over its receiving faces, as src/direct/mod.rs does.
+
+struct Params {
+    light: Light,
+    first: u32,
+    count: u32,
+    epsilon: f32,
+    _pad: u32,
+}
+
+struct Sample {
+    // xyz position lifted off the surface; w the face bits (1 front, 2 back) as u32 bits
+    position: vec4f,
+    normal: vec4f,
+    geometric_normal: vec4f,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> samples: array<Sample>;
+@group(0) @binding(2) var<storage, read> bvh_nodes: array<BvhNode>;
+@group(0) @binding(3) var<storage, read> bvh_tris: array<BvhTri>;
+@group(0) @binding(4) var<storage, read_write> irradiance: array<vec4f>;
+
+fn one_side(l: Light, x: vec3f, n: vec3f, ng: vec3f) -> vec3f {
+    if l.kind == 2u {
+        let dir = -l.direction;
+        if dot(ng, dir) <= 0.0 {
+            return vec3f(0.0);
+        }
+        let c = dot(n, dir);
+        if c <= 0.0 || occluded(x, dir, 3.4028235e38) {
+            return vec3f(0.0);
+        }
+        return l.color * (l.intensity * c);
+    }
+    let to_light = l.position - x;
+    let d2 = dot(to_light, to_light);
+    if d2 <= 0.0 {
+        return vec3f(0.0);
+    }
+    let d = sqrt(d2);
+    let dir = to_light / d;
+    if dot(ng, dir) <= 0.0 {
+        return vec3f(0.0);
+    }
+    let c = dot(n, dir);
+    let window = range_window(l, d);
+    if c <= 0.0 || window <= 0.0 {
+        return vec3f(0.0);
+    }
+    let intensity = intensity_toward(l, -dir);
+    if all(intensity == vec3f(0.0)) || occluded(x, dir, d * (1.0 - 1e-5)) {
+        return vec3f(0.0);
+    }
+    return intensity * (c * window / d2);
+}
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) id: vec3u) {
+    if id.x >= params.count {
+        return;
+    }
+    let s = samples[params.first + id.x];
+    let faces = bitcast<u32>(s.position.w);
+    var e = vec3f(0.0);
+    if (faces & 1u) != 0u {
+        e += one_side(params.light, s.position.xyz, s.normal.xyz, s.geometric_normal.xyz);
+    }
+    if (faces & 2u) != 0u {
+        let x = s.position.xyz - 2.0 * params.epsilon * s.geometric_normal.xyz;
+        e += one_side(params.light, x, -s.normal.xyz, -s.geometric_normal.xyz);
+    }
+    irradiance[id.x] = vec4f(e, 0.0);
+}

@@ -1,0 +1,265 @@
+// One-bounce indirect irradiance at a tile of texel samples from every RSM (PHYSICS.md,
+// "One-bounce indirect irradiance"), the GPU half of src/gather/{rsm,vpl}.rs with the same
+// patterns, seeds, weights and clamps:
+//   g(p) = (Φ_p/π)·[n_p·(x − x_p)]₊·[n·(x_p − x)]₊ / max(‖x − x_p‖², A⊥)²
+// method 0 `rsm`: the polar pattern, Cranley–Patterson rotated per (light, receiver, face);
+// method 1 `rsm-full`: every lit pixel; method 2 `vpl`: flux-importance-sampled pixels with
+// BVH shadow rays.
+
+struct Params {
+    method: u32,
+    first: u32,
+    count: u32,
+    rsm_count: u32,
+    // texel lift (face points) and scene epsilon (shadow-ray shortening)
+    epsilon: f32,
+    scene_epsilon: f32,
+    seed: u32,
+    radius: f32,
+}
+
+struct Sample {
+    position: vec4f,
+    normal: vec4f,
+    geometric_normal: vec4f,
+}
+
+struct Emitter {
+    position: vec3f,
+    d_min2: f32,
+    normal: vec3f,
+    _pad0: f32,
+    flux_over_pi: vec3f,
+    _pad1: f32,
+}
+
+struct Face {
+    origin: vec3f,
+    projection: u32,
+    forward: vec3f,
+    scale: f32,
+    right: vec3f,
+    size: u32,
+    up: vec3f,
+    first_pixel: u32,
+    lo: vec3f,
+    first_lit: u32,
+    hi: vec3f,
+    lit_count: u32,
+}
+
+struct Rsm {
+    light: u32,
+    first_face: u32,
+    face_count: u32,
+    // polar pattern length, or VPL samples (≥ vpl_count: every VPL, unweighted)
+    samples: u32,
+    cube: u32,
+    first_vpl: u32,
+    vpl_count: u32,
+    // index of this entry's first face within its RSM: batches may split an RSM's faces
+    face_base: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> samples: array<Sample>;
+@group(0) @binding(2) var<storage, read> rsms: array<Rsm>;
+@group(0) @binding(3) var<storage, read> faces: array<Face>;
+@group(0) @binding(4) var<storage, read> pixels: array<Emitter>;
+@group(0) @binding(5) var<storage, read> lit: array<u32>;
+// (ξ₁, sin 2πξ₂, cos 2πξ₂, 0) of the R2 pattern, computed on the CPU
+@group(0) @binding(6) var<storage, read> pattern: array<vec4f>;
+// VPLs with their cdf in x and pdf in y
+@group(0) @binding(7) var<storage, read> vpls: array<Emitter>;
+@group(0) @binding(8) var<storage, read> vpl_cdf: array<vec2f>;
+@group(0) @binding(9) var<storage, read> bvh_nodes: array<BvhNode>;
+@group(0) @binding(10) var<storage, read> bvh_tris: array<BvhTri>;
+@group(0) @binding(11) var<storage, read_write> irradiance: array<vec4f>;
+
+const TAU: f32 = 6.28318530717958647692;
+const GATHER_ROTATION: u32 = 2u;
+const VPL_SELECT: u32 = 3u;
+
+// src/sampling.rs: pcg_hash (Jarzynski & Olano 2020) and the keyed streams built on it.
+fn pcg(v: u32) -> u32 {
+    let state = v * 747796405u + 2891336453u;
+    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
+    return (word >> 22u) ^ word;
+}
+
+fn hash4(a: u32, b: u32, c: u32, d: u32) -> u32 {
+    var h = pcg(a);
+    h = pcg(h ^ b);
+    h = pcg(h ^ c);
+    return pcg(h ^ d);
+}
+
+fn stream_key(purpose: u32, light: u32, item: u32) -> u32 {
+    return hash4(params.seed, purpose, light, item);
+}
+
+fn stream_get(key: u32, index: u32, dim: u32) -> f32 {
+    return f32(hash4(key, index, dim, 0x9e3779b9u) >> 8u) * (1.0 / 16777216.0);
+}
+
+fn term(e: Emitter, x: vec3f, n: vec3f) -> vec3f {
+    let d = x - e.position;
+    let cos_r = -dot(n, d);
+    if cos_r <= 0.0 {
+        return vec3f(0.0);
+    }
+    let cos_p = dot(e.normal, d);
+    if cos_p <= 0.0 {
+        return vec3f(0.0);
+    }
+    let r2 = max(dot(d, d), e.d_min2);
+    return e.flux_over_pi * (cos_p * cos_r / (r2 * r2));
+}
+
+fn behind(f: Face, x: vec3f, n: vec3f) -> bool {
+    let c = select(f.lo, f.hi, n > vec3f(0.0));
+    return dot(n, c - x) <= 0.0;
+}
+
+fn disc_centre(f: Face, cube: bool, x: vec3f) -> vec2f {
+    let size = f32(f.size);
+    let centre = vec2f(size * 0.5);
+    let d = x - f.origin;
+    if cube && dot(d, f.forward) <= 0.0 {
+        return centre;
+    }
+    var a: f32;
+    var b: f32;
+    if f.projection == 0u {
+        let z = dot(d, f.forward);
+        if z <= 1e-12 * length(d) {
+            return centre;
+        }
+        a = dot(d, f.right) / (z * f.scale);
+        b = dot(d, f.up) / (z * f.scale);
+    } else {
+        a = dot(d, f.right) / f.scale;
+        b = dot(d, f.up) / f.scale;
+    }
+    return vec2f((a + 1.0) * 0.5 * size, (1.0 - b) * 0.5 * size);
+}
+
+fn polar_face(f: Face, cube: bool, n_pattern: u32, shift: f32, rot: vec2f, x: vec3f, n: vec3f) -> vec3f {
+    let size = i32(f.size);
+    let r_pix = params.radius * f32(f.size);
+    let c = disc_centre(f, cube, x);
+    var sum = vec3f(0.0);
+    for (var i = 0u; i < n_pattern; i++) {
+        let pt = pattern[i];
+        var xi1 = pt.x + shift;
+        if xi1 >= 1.0 {
+            xi1 -= 1.0;
+        }
+        let dir = vec2f(pt.y * rot.y + pt.z * rot.x, pt.z * rot.y - pt.y * rot.x);
+        let p = c + (r_pix * xi1) * dir;
+        let px = i32(floor(p.x));
+        let py = i32(floor(p.y));
+        if px < 0 || py < 0 || px >= size || py >= size {
+            continue;
+        }
+        sum += xi1 * term(pixels[f.first_pixel + u32(py * size + px)], x, n);
+    }
+    return sum * (TAU * r_pix * r_pix / f32(n_pattern));
+}
+
+fn visible_term(v: Emitter, x: vec3f, n: vec3f) -> vec3f {
+    let g = term(v, x, n);
+    if all(g == vec3f(0.0)) {
+        return g;
+    }
+    let to = v.position - x;
+    let d = length(to);
+    if occluded(x, to / d, d - 2.0 * params.scene_epsilon) {
+        return vec3f(0.0);
+    }
+    return g;
+}
+
+// First VPL whose cdf exceeds u (partition_point), as src/gather/vpl.rs picks.
+fn pick(r: Rsm, u: f32) -> u32 {
+    var lo = 0u;
+    var hi = r.vpl_count;
+    while lo < hi {
+        let mid = (lo + hi) / 2u;
+        if vpl_cdf[r.first_vpl + mid].x <= u {
+            lo = mid + 1u;
+        } else {
+            hi = mid;
+        }
+    }
+    return min(lo, r.vpl_count - 1u);
+}
+
+fn from_rsm(r: Rsm, item: u32, x: vec3f, n: vec3f) -> vec3f {
+    var e = vec3f(0.0);
+    if params.method == 2u {
+        if r.vpl_count == 0u {
+            return e;
+        }
+        if r.samples >= r.vpl_count {
+            for (var k = 0u; k < r.vpl_count; k++) {
+                e += visible_term(vpls[r.first_vpl + k], x, n);
+            }
+            return e;
+        }
+        let key = stream_key(VPL_SELECT, r.light, item);
+        for (var i = 0u; i < r.samples; i++) {
+            let u = (f32(i) + stream_get(key, i, 0u)) / f32(r.samples);
+            let k = pick(r, u);
+            e += visible_term(vpls[r.first_vpl + k], x, n) / vpl_cdf[r.first_vpl + k].y;
+        }
+        return e / f32(r.samples);
+    }
+    let key = stream_key(GATHER_ROTATION, r.light, item);
+    for (var k = 0u; k < r.face_count; k++) {
+        let f = faces[r.first_face + k];
+        if behind(f, x, n) {
+            continue;
+        }
+        if params.method == 1u {
+            for (var l = 0u; l < f.lit_count; l++) {
+                e += term(pixels[lit[f.first_lit + l]], x, n);
+            }
+        } else {
+            let shift = stream_get(key, r.face_base + k, 0u);
+            let angle = TAU * stream_get(key, r.face_base + k, 1u);
+            e += polar_face(f, r.cube != 0u, r.samples, shift, vec2f(sin(angle), cos(angle)), x, n);
+        }
+    }
+    return e;
+}
+
+fn receiver(item: u32, x: vec3f, n: vec3f) -> vec3f {
+    var e = vec3f(0.0);
+    for (var r = 0u; r < params.rsm_count; r++) {
+        e += from_rsm(rsms[r], item, x, n);
+    }
+    return e;
+}
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) id: vec3u) {
+    if id.x >= params.count {
+        return;
+    }
+    let s = params.first + id.x;
+    let smp = samples[s];
+    let face_bits = bitcast<u32>(smp.position.w);
+    var e = vec3f(0.0);
+    // `item` numbers the receiving faces present, as direct::face_points enumerates them.
+    var k = 0u;
+    if (face_bits & 1u) != 0u {
+        e += receiver(2u * s + k, smp.position.xyz, smp.normal.xyz);
+        k += 1u;
+    }
+    if (face_bits & 2u) != 0u {
+        let x = smp.position.xyz - 2.0 * params.epsilon * smp.geometric_normal.xyz;
+        e += receiver(2u * s + k, x, -smp.normal.xyz);
+    }
+    irradiance[id.x] = vec4f(e, 0.0);
+}

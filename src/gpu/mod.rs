@@ -1,0 +1,368 @@
+//! The wgpu device the GPU halves of `rsm`, `direct` and `gather` run on, and the few helpers
+//! they share: uploads, read-backs and submissions checked for errors.
+//!
+//! Only the Vulkan, Metal and DX12 backends are enabled: with GL allowed, wgpu silently picks GL
+//! through EGL on machines without Vulkan. Every submission runs inside error scopes and is
+//! waited for, so a validation error, an out-of-memory error or a lost device turns into a
+//! `GpuError` the bake can fall back from, never into a wrong image.
+
+pub mod scene;
+
+use std::sync::{Arc, Mutex};
+
+use serde::Serialize;
+use wgpu::util::DeviceExt;
+
+/// Why the GPU could not do a piece of work.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct GpuError(pub String);
+
+impl std::fmt::Display for GpuError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+pub type GpuResult<T> = std::result::Result<T, GpuError>;
+
+impl GpuError {
+    /// `context: error`, with wgpu's multi-line reports folded into one line.
+    pub fn new(context: &str, e: impl std::fmt::Display) -> Self {
+        let mut parts: Vec<String> = Vec::new();
+        for line in e.to_string().lines().map(str::trim).filter(|l| !l.is_empty()) {
+            let line = line.trim_start_matches("= ").to_string();
+            if !parts.contains(&line) {
+                parts.push(line);
+            }
+        }
+        GpuError(format!("{context}: {}", parts.join("; ")))
+    }
+}
+
+/// What bake.json records about the adapter.
+#[derive(Clone, Debug, Serialize)]
+pub struct AdapterSummary {
+    pub name: String,
+    pub backend: String,
+    pub device_type: String,
+    pub driver: String,
+}
+
+/// The device and queue, with the adapter's limits.
+pub struct GpuContext {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub limits: wgpu::Limits,
+    pub summary: AdapterSummary,
+    /// Errors no scope caught (the default handler would panic) and device loss.
+    lost: Arc<Mutex<Option<String>>>,
+}
+
+/// The backends lightbake accepts.
+pub const BACKENDS: wgpu::Backends = wgpu::Backends::VULKAN
+    .union(wgpu::Backends::METAL)
+    .union(wgpu::Backends::DX12);
+
+impl GpuContext {
+    /// Opens the first high-performance adapter, or says why there is none.
+    pub fn new() -> GpuResult<Self> {
+        // Some drivers panic while probing; a panic there means "no usable adapter".
+        std::panic::catch_unwind(Self::open)
+            .unwrap_or_else(|p| Err(GpuError(crate::error::panic_message(&*p))))
+    }
+
+    fn open() -> GpuResult<Self> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = BACKENDS;
+        let instance = wgpu::Instance::new(desc);
+        let adapter = pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            // The adapter's real limits: RSM targets need more than the bucketed defaults.
+            apply_limit_buckets: false,
+        }))
+        .map_err(|e| GpuError(format!("no Vulkan, Metal or DX12 adapter ({e})")))?;
+        let info = adapter.get_info();
+        // The RSM pass writes four Rgba32Float targets: 64 bytes per sample, over the default 32.
+        let limits = adapter.limits();
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("lightbake"),
+            required_features: wgpu::Features::empty(),
+            required_limits: limits.clone(),
+            experimental_features: wgpu::ExperimentalFeatures::default(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|e| GpuError(format!("{}: cannot open the device ({e})", info.name)))?;
+        let lost = Arc::new(Mutex::new(None));
+        let sink = lost.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            sink.lock().unwrap().get_or_insert_with(|| GpuError::new("device", e).0);
+        }));
+        let sink = lost.clone();
+        device.set_device_lost_callback(move |reason, msg| {
+            sink.lock().unwrap().get_or_insert_with(|| format!("device lost ({reason:?}): {msg}"));
+        });
+        Ok(GpuContext {
+            device,
+            queue,
+            limits,
+            summary: AdapterSummary {
+                name: info.name,
+                backend: format!("{:?}", info.backend).to_lowercase(),
+                device_type: format!("{:?}", info.device_type),
+                driver: format!("{} {}", info.driver, info.driver_info).trim().to_string(),
+            },
+            lost,
+        })
+    }
+
+    /// The first error the device reported outside a scope, or its loss.
+    fn check_lost(&self) -> GpuResult<()> {
+        match self.lost.lock().unwrap().clone() {
+            Some(e) => Err(GpuError(e)),
+            None => Ok(()),
+        }
+    }
+
+    /// Runs `record` (which creates resources and encodes commands), submits what it encoded
+    /// and waits for it, turning any validation, memory or internal error into a `GpuError`.
+    pub fn submit<T>(&self, label: &str, record: impl FnOnce(&mut wgpu::CommandEncoder) -> T) -> GpuResult<T> {
+        self.check_lost()?;
+        let scopes = [
+            self.device.push_error_scope(wgpu::ErrorFilter::Validation),
+            self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory),
+            self.device.push_error_scope(wgpu::ErrorFilter::Internal),
+        ];
+        let mut encoder = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+        let out = record(&mut encoder);
+        self.queue.submit([encoder.finish()]);
+        let waited = self.device.poll(wgpu::PollType::wait_indefinitely());
+        let mut first = None;
+        for scope in scopes.into_iter().rev() {
+            if let Some(e) = pollster::block_on(scope.pop()) {
+                first.get_or_insert(e);
+            }
+        }
+        if let Some(e) = first {
+            return Err(GpuError::new(label, e));
+        }
+        waited.map_err(|e| GpuError::new(label, e))?;
+        self.check_lost()?;
+        Ok(out)
+    }
+
+    /// A storage buffer holding `data` (at least 64 bytes, so empty inputs still bind as one
+    /// element of any struct the shaders use).
+    pub fn storage(&self, label: &str, data: &[u8]) -> GpuResult<wgpu::Buffer> {
+        self.fits(label, data.len() as u64)?;
+        let mut padded;
+        let contents = if data.len() < 64 || data.len() % 4 != 0 {
+            padded = data.to_vec();
+            padded.resize(data.len().max(64).next_multiple_of(4), 0);
+            &padded[..]
+        } else {
+            data
+        };
+        Ok(self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        }))
+    }
+
+    pub fn uniform(&self, label: &str, data: &[u8]) -> wgpu::Buffer {
+        self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: data,
+            usage: wgpu::BufferUsages::UNIFORM,
+        })
+    }
+
+    /// An empty storage buffer the shaders write, readable with `read`.
+    pub fn output(&self, label: &str, size: u64) -> GpuResult<wgpu::Buffer> {
+        self.fits(label, size)?;
+        Ok(self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: size.max(16),
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        }))
+    }
+
+    /// Checks a buffer of `size` bytes against the adapter's binding and buffer limits.
+    pub fn fits(&self, label: &str, size: u64) -> GpuResult<()> {
+        let max = (self.limits.max_storage_buffer_binding_size as u64).min(self.limits.max_buffer_size);
+        if size > max {
+            return Err(GpuError(format!(
+                "{label} needs {} MiB, more than the adapter's {} MiB storage binding limit",
+                size >> 20,
+                max >> 20
+            )));
+        }
+        Ok(())
+    }
+
+    /// Copies `buffer` back to the CPU.
+    pub fn read(&self, buffer: &wgpu::Buffer, size: u64) -> GpuResult<Vec<u8>> {
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("read-back"),
+            size: size.max(4).next_multiple_of(4),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        self.submit("read-back", |enc| {
+            enc.copy_buffer_to_buffer(buffer, 0, &staging, 0, size.max(4).next_multiple_of(4))
+        })?;
+        self.map(&staging, size)
+    }
+
+    /// Maps a MAP_READ buffer and copies out its first `size` bytes.
+    pub fn map(&self, staging: &wgpu::Buffer, size: u64) -> GpuResult<Vec<u8>> {
+        let slice = staging.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| GpuError::new("read-back", e))?;
+        rx.recv()
+            .map_err(|_| GpuError("read-back: the map callback never ran".into()))?
+            .map_err(|e| GpuError::new("read-back", e))?;
+        let bytes = slice
+            .get_mapped_range()
+            .map_err(|e| GpuError::new("read-back", e))?[..size as usize]
+            .to_vec();
+        staging.unmap();
+        self.check_lost()?;
+        Ok(bytes)
+    }
+
+    /// A compute pipeline from WGSL source with its layout derived from the shader.
+    pub fn compute_pipeline(&self, label: &str, source: &str, entry: &str) -> GpuResult<wgpu::ComputePipeline> {
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(label),
+            source: wgpu::ShaderSource::Wgsl(source.into()),
+        });
+        let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(label),
+            layout: None,
+            module: &module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        match pollster::block_on(scope.pop()) {
+            Some(e) => Err(GpuError::new(label, e)),
+            None => Ok(pipeline),
+        }
+    }
+
+    /// A bind group for group 0 of `layout` with `buffers` at bindings 0, 1, ...
+    pub fn bind(&self, layout: &wgpu::BindGroupLayout, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
+        let entries: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry {
+                binding: i as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        self.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout,
+            entries: &entries,
+        })
+    }
+}
+
+/// Plain-old-data helpers for the structs the shaders read.
+pub fn bytes<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
+    bytemuck::cast_slice(v)
+}
+
+/// `[x, y, z, w]` from a vector and a fourth float.
+pub fn vec4(v: glam::Vec3, w: f32) -> [f32; 4] {
+    [v.x, v.y, v.z, w]
+}
+
+/// `Light` as shaders/light.wgsl declares it.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuLight {
+    position: [f32; 3],
+    kind: u32,
+    direction: [f32; 3],
+    intensity: f32,
+    color: [f32; 3],
+    range: f32,
+    cos_outer: f32,
+    cos_inner: f32,
+    two_sided: u32,
+    _pad: u32,
+}
+
+impl From<&crate::light::Light> for GpuLight {
+    fn from(l: &crate::light::Light) -> Self {
+        use crate::light::LightKind;
+        let (kind, cos_outer, cos_inner, two_sided) = match l.kind {
+            LightKind::Point => (0, 0.0, 0.0, false),
+            // The same f32 cosines src/light.rs computes.
+            LightKind::Spot {
+                inner_cone_angle,
+                outer_cone_angle,
+            } => (1, outer_cone_angle.cos(), inner_cone_angle.cos(), false),
+            LightKind::Directional => (2, 0.0, 0.0, false),
+            LightKind::Cosine { two_sided } => (3, 0.0, 0.0, two_sided),
+        };
+        GpuLight {
+            position: l.position.to_array(),
+            kind,
+            direction: l.direction.to_array(),
+            intensity: l.intensity,
+            color: l.color,
+            range: l.range.filter(|r| *r > 0.0).unwrap_or(0.0),
+            cos_outer,
+            cos_inner,
+            two_sided: two_sided as u32,
+            _pad: 0,
+        }
+    }
+}
+
+/// Texel samples as the compute passes read them: lifted position with the face bits in w,
+/// shading normal, geometric normal.
+pub fn texel_samples(texels: &crate::texels::Texels) -> Vec<[f32; 12]> {
+    (0..texels.sample_count())
+        .map(|s| {
+            let mut out = [0.0; 12];
+            out[..4].copy_from_slice(&vec4(texels.position[s], f32::from_bits(texels.faces[s] as u32)));
+            out[4..8].copy_from_slice(&vec4(texels.normal[s], 0.0));
+            out[8..].copy_from_slice(&vec4(texels.geometric_normal[s], 0.0));
+            out
+        })
+        .collect()
+}
+
+/// `(first, count)` ranges of at most `tile` items covering `0..total`.
+pub fn tiles(total: usize, tile: usize) -> impl Iterator<Item = (usize, usize)> {
+    let tile = tile.max(1);
+    (0..total.div_ceil(tile)).map(move |k| (k * tile, tile.min(total - k * tile)))
+}
+
+/// Workgroups of `size` invocations covering `count` items.
+pub fn groups(count: usize, size: usize) -> u32 {
+    count.div_ceil(size) as u32
+}
+
+/// Reads `count` vec4s back as Vec3s.
+pub fn read_vec3s(gpu: &GpuContext, buffer: &wgpu::Buffer, count: usize) -> GpuResult<Vec<glam::Vec3>> {
+    let raw = gpu.read(buffer, count as u64 * 16)?;
+    let v: &[[f32; 4]] = bytemuck::cast_slice(&raw);
+    Ok(v.iter().map(|p| glam::Vec3::new(p[0], p[1], p[2])).collect())
+}

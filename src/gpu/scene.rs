@@ -1,0 +1,172 @@
+//! The scene uploaded once per bake: vertices and triangles for the RSM rasterizer, materials
+//! with their base-colour textures, and an obvhs BVH2 with its triangles for shadow rays
+//! (shaders/bvh.wgsl traverses it).
+
+use std::time::Duration;
+
+use glam::Vec3;
+use obvhs::BvhBuildParams;
+use obvhs::bvh2::builder::build_bvh2_from_tris;
+use obvhs::triangle::Triangle;
+
+use super::{GpuContext, GpuResult, bytes, vec4};
+use crate::scene::{Scene, Wrap};
+
+/// A material as shaders/rsm.wgsl reads it.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GpuMaterial {
+    base_color: [f32; 3],
+    /// Index into the texture table, or −1.
+    texture: i32,
+    /// KHR_texture_transform rows.
+    row0: [f32; 4],
+    row1: [f32; 4],
+    tex_coord: u32,
+    double_sided: u32,
+    _pad: [u32; 2],
+}
+
+/// One texture's place in the texel buffer.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GpuTexture {
+    offset: u32,
+    width: u32,
+    height: u32,
+    /// wrap_s | wrap_t << 8: 0 repeat, 1 mirrored repeat, 2 clamp.
+    wrap: u32,
+}
+
+fn wrap_code(w: Wrap) -> u32 {
+    match w {
+        Wrap::Repeat => 0,
+        Wrap::MirroredRepeat => 1,
+        Wrap::ClampToEdge => 2,
+    }
+}
+
+/// Entries of the traversal stack in shaders/bvh.wgsl.
+const BVH_STACK: usize = 128;
+
+pub struct GpuScene {
+    pub triangle_count: u32,
+    /// Per vertex: position, normal, (uv0, uv1).
+    pub positions: wgpu::Buffer,
+    pub normals: wgpu::Buffer,
+    pub uvs: wgpu::Buffer,
+    /// Per triangle: three global vertex indices and the material.
+    pub triangles: wgpu::Buffer,
+    pub materials: wgpu::Buffer,
+    pub textures: wgpu::Buffer,
+    pub texels: wgpu::Buffer,
+    /// BVH2 nodes (obvhs layout, 48 bytes) and, in leaf order, each triangle's three corners.
+    pub bvh_nodes: wgpu::Buffer,
+    pub bvh_triangles: wgpu::Buffer,
+}
+
+impl GpuScene {
+    pub fn upload(gpu: &GpuContext, scene: &Scene) -> GpuResult<Self> {
+        let mut positions = Vec::new();
+        let mut normals = Vec::new();
+        let mut uvs = Vec::new();
+        let mut triangles: Vec<[u32; 4]> = Vec::new();
+        let mut tris = Vec::new();
+        for inst in &scene.instances {
+            let base = positions.len() as u32;
+            for v in 0..inst.positions.len() {
+                positions.push(vec4(inst.positions[v], 1.0));
+                normals.push(vec4(inst.normals[v], 0.0));
+                let uv0 = inst.uv0[v];
+                let uv1 = inst.uv1.as_ref().map(|u| u[v]).unwrap_or(uv0);
+                uvs.push([uv0.x, uv0.y, uv1.x, uv1.y]);
+            }
+            for (t, tri) in inst.triangles.iter().enumerate() {
+                triangles.push([base + tri[0], base + tri[1], base + tri[2], inst.triangle_material[t]]);
+                let [a, b, c] = inst.triangle_positions(t);
+                tris.push(Triangle {
+                    v0: a.into(),
+                    v1: b.into(),
+                    v2: c.into(),
+                });
+            }
+        }
+
+        let mut texture_ids: Vec<*const crate::scene::Texture> = Vec::new();
+        let mut table = Vec::new();
+        let mut texels: Vec<f32> = Vec::new();
+        let materials: Vec<GpuMaterial> = scene
+            .materials
+            .iter()
+            .map(|m| {
+                let (texture, row0, row1, tex_coord) = match &m.base_color_texture {
+                    None => (-1, [1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], 0),
+                    Some(t) => {
+                        let ptr = std::sync::Arc::as_ptr(&t.texture);
+                        let id = texture_ids.iter().position(|&p| p == ptr).unwrap_or_else(|| {
+                            texture_ids.push(ptr);
+                            table.push(GpuTexture {
+                                offset: (texels.len() / 3) as u32,
+                                width: t.texture.width,
+                                height: t.texture.height,
+                                wrap: wrap_code(t.texture.wrap_s) | wrap_code(t.texture.wrap_t) << 8,
+                            });
+                            texels.extend(t.texture.texels.iter().flat_map(|c| c.to_array()));
+                            texture_ids.len() - 1
+                        });
+                        let m = t.transform;
+                        (
+                            id as i32,
+                            [m[0][0], m[0][1], m[0][2], 0.0],
+                            [m[1][0], m[1][1], m[1][2], 0.0],
+                            t.tex_coord.min(1),
+                        )
+                    }
+                };
+                GpuMaterial {
+                    base_color: m.base_color.to_array(),
+                    texture,
+                    row0,
+                    row1,
+                    tex_coord,
+                    double_sided: m.double_sided as u32,
+                    _pad: [0; 2],
+                }
+            })
+            .collect();
+
+        let bvh = build_bvh2_from_tris(&tris, BvhBuildParams::medium_build(), &mut Duration::default());
+        if bvh.max_depth >= BVH_STACK {
+            return Err(super::GpuError(format!(
+                "the BVH is {} levels deep, more than the GPU traversal stack of {BVH_STACK}",
+                bvh.max_depth
+            )));
+        }
+        let leaf_tris: Vec<[f32; 12]> = bvh
+            .primitive_indices
+            .iter()
+            .map(|&i| {
+                let t = &tris[i as usize];
+                let (a, b, c) = (Vec3::from(t.v0), Vec3::from(t.v1), Vec3::from(t.v2));
+                let mut out = [0.0; 12];
+                out[..4].copy_from_slice(&vec4(a, 0.0));
+                out[4..8].copy_from_slice(&vec4(b, 0.0));
+                out[8..].copy_from_slice(&vec4(c, 0.0));
+                out
+            })
+            .collect();
+
+        Ok(GpuScene {
+            triangle_count: triangles.len() as u32,
+            positions: gpu.storage("vertex positions", bytes(&positions))?,
+            normals: gpu.storage("vertex normals", bytes(&normals))?,
+            uvs: gpu.storage("vertex uvs", bytes(&uvs))?,
+            triangles: gpu.storage("triangles", bytes(&triangles))?,
+            materials: gpu.storage("materials", bytes(&materials))?,
+            textures: gpu.storage("texture table", bytes(&table))?,
+            texels: gpu.storage("texture texels", bytes(&texels))?,
+            bvh_nodes: gpu.storage("BVH nodes", bytes(&bvh.nodes))?,
+            bvh_triangles: gpu.storage("BVH triangles", bytes(&leaf_tris))?,
+        })
+    }
+}

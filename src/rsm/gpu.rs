@@ -1,0 +1,349 @@
+//! RSMs rasterized on the GPU (shaders/rsm.wgsl): one render pass per face into four
+//! Rgba32Float targets and a Depth32Float buffer, with the CPU half's projection conventions so
+//! the two agree pixel for pixel. Faces larger than the adapter's texture limit (or 2048²) are
+//! drawn in square tiles.
+
+use glam::Vec3;
+
+use super::solid_angle::pixel_solid_angle;
+use super::{Projection, Rsm, RsmFace, RsmImage, RsmPixel, RsmRenderer};
+use crate::error::{BakeError, Result};
+use crate::gpu::scene::GpuScene;
+use crate::gpu::{GpuContext, GpuError, GpuLight, GpuResult, bytes};
+use crate::light::Light;
+use crate::scene::Scene;
+
+const SOURCE: &str = concat!(
+    include_str!("../../shaders/light.wgsl"),
+    include_str!("../../shaders/rsm.wgsl")
+);
+
+const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
+const TARGETS: usize = 4;
+/// Largest tile drawn at once: four targets of 2048² are 256 MiB.
+const MAX_TILE: u32 = 2048;
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct FaceUniform {
+    origin: [f32; 3],
+    projection: u32,
+    forward: [f32; 3],
+    scale: f32,
+    right: [f32; 3],
+    size: f32,
+    up: [f32; 3],
+    depth_range: f32,
+    tile_origin: [f32; 2],
+    tile_size: f32,
+    pixel_area: f32,
+    light: GpuLight,
+}
+
+pub struct GpuRsmRenderer<'a> {
+    gpu: &'a GpuContext,
+    scene: &'a GpuScene,
+    pipeline: wgpu::RenderPipeline,
+    /// Largest square tile one pass draws.
+    max_tile: u32,
+}
+
+impl<'a> GpuRsmRenderer<'a> {
+    pub fn new(gpu: &'a GpuContext, scene: &'a GpuScene) -> GpuResult<Self> {
+        let need = (TARGETS * 16) as u32;
+        if gpu.limits.max_color_attachment_bytes_per_sample < need || (gpu.limits.max_color_attachments as usize) < TARGETS {
+            return Err(GpuError(format!(
+                "the adapter allows {} colour-attachment bytes per sample; the RSM pass needs {need}",
+                gpu.limits.max_color_attachment_bytes_per_sample
+            )));
+        }
+        let device = &gpu.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("rsm"),
+            source: wgpu::ShaderSource::Wgsl(SOURCE.into()),
+        });
+        let target = Some(wgpu::ColorTargetState {
+            format: FORMAT,
+            blend: None,
+            write_mask: wgpu::ColorWrites::ALL,
+        });
+        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("rsm"),
+            layout: None,
+            vertex: wgpu::VertexState {
+                module: &module,
+                entry_point: Some("vs"),
+                compilation_options: Default::default(),
+                buffers: &[],
+            },
+            // Both faces: back faces occlude too, and double-sided ones reflect.
+            primitive: wgpu::PrimitiveState {
+                cull_mode: None,
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: wgpu::TextureFormat::Depth32Float,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Greater),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: &module,
+                entry_point: Some("fs"),
+                compilation_options: Default::default(),
+                targets: &[target.clone(), target.clone(), target.clone(), target],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::new("rsm pipeline", e));
+        }
+        let max_tile = gpu.limits.max_texture_dimension_2d.min(MAX_TILE);
+        Ok(GpuRsmRenderer {
+            gpu,
+            scene,
+            pipeline,
+            max_tile,
+        })
+    }
+
+    fn render_face(&self, scene: &Scene, light: &Light, face: &RsmFace) -> GpuResult<RsmImage> {
+        let n = face.size;
+        let (projection, scale, depth_range, omega) = match face.projection {
+            Projection::Perspective { tan_half } => {
+                let omega: Vec<f32> = (0..n * n)
+                    .map(|k| pixel_solid_angle(k % n, k / n, n, tan_half) as f32)
+                    .collect();
+                (0, tan_half, scene.bounds.diagonal().max(1e-6) * 1e-6, omega)
+            }
+            Projection::Orthographic { half_extent } => {
+                (1, half_extent, 2.02 * scene.bounds.diagonal().max(1e-6), Vec::new())
+            }
+        };
+        let omega_buf = self.gpu.storage("rsm solid angles", bytes(&omega))?;
+        let mut pixels = vec![RsmPixel::default(); (n * n) as usize];
+        let tile = n.min(self.max_tile);
+        for ty in (0..n).step_by(tile as usize) {
+            for tx in (0..n).step_by(tile as usize) {
+                let uniform = FaceUniform {
+                    origin: face.origin.to_array(),
+                    projection,
+                    forward: face.forward.to_array(),
+                    scale,
+                    right: face.right.to_array(),
+                    size: n as f32,
+                    up: face.up.to_array(),
+                    depth_range,
+                    tile_origin: [tx as f32, ty as f32],
+                    tile_size: tile as f32,
+                    pixel_area: face.ortho_pixel_area(),
+                    light: light.into(),
+                };
+                let targets = self.draw(&uniform, &omega_buf, tile)?;
+                for y in 0..tile.min(n - ty) {
+                    for x in 0..tile.min(n - tx) {
+                        let k = (y * tile + x) as usize;
+                        let (i, j) = (tx + x, ty + y);
+                        pixels[(j * n + i) as usize] = pixel(face, &omega, i, j, [
+                            targets[0][k],
+                            targets[1][k],
+                            targets[2][k],
+                            targets[3][k],
+                        ]);
+                    }
+                }
+            }
+        }
+        Ok(RsmImage { face: *face, pixels })
+    }
+
+    /// Draws one tile and reads its four targets back, row-major, `tile` × `tile`.
+    fn draw(&self, uniform: &FaceUniform, omega: &wgpu::Buffer, tile: u32) -> GpuResult<Vec<Vec<[f32; 4]>>> {
+        let gpu = self.gpu;
+        let device = &gpu.device;
+        let extent = wgpu::Extent3d {
+            width: tile,
+            height: tile,
+            depth_or_array_layers: 1,
+        };
+        let texture = |format, usage, label| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: extent,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        let row = (tile * 16).next_multiple_of(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT);
+        let s = &self.scene;
+        let ubuf = gpu.uniform("rsm face", bytes(&[*uniform]));
+        let layout = self.pipeline.get_bind_group_layout(0);
+        let bind = gpu.bind(&layout, &[
+            &ubuf,
+            &s.positions,
+            &s.normals,
+            &s.uvs,
+            &s.triangles,
+            &s.materials,
+            &s.textures,
+            &s.texels,
+            omega,
+        ]);
+        let staging: Vec<wgpu::Buffer> = gpu.submit("rsm", |enc| {
+            let colours: Vec<wgpu::Texture> = (0..TARGETS)
+                .map(|_| {
+                    texture(
+                        FORMAT,
+                        wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                        "rsm target",
+                    )
+                })
+                .collect();
+            let depth = texture(
+                wgpu::TextureFormat::Depth32Float,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+                "rsm depth",
+            );
+            let views: Vec<wgpu::TextureView> = colours.iter().map(|t| t.create_view(&Default::default())).collect();
+            let depth_view = depth.create_view(&Default::default());
+            // Empty pixels keep w = −1 in the position target.
+            let clear = [
+                wgpu::Color {
+                    r: 0.0,
+                    g: 0.0,
+                    b: 0.0,
+                    a: -1.0,
+                },
+                wgpu::Color::TRANSPARENT,
+                wgpu::Color::TRANSPARENT,
+                wgpu::Color::TRANSPARENT,
+            ];
+            let attachments: Vec<Option<wgpu::RenderPassColorAttachment>> = views
+                .iter()
+                .zip(clear)
+                .map(|(view, c)| {
+                    Some(wgpu::RenderPassColorAttachment {
+                        view,
+                        depth_slice: None,
+                        resolve_target: None,
+                        ops: wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(c),
+                            store: wgpu::StoreOp::Store,
+                        },
+                    })
+                })
+                .collect();
+            {
+                let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                    label: Some("rsm"),
+                    color_attachments: &attachments,
+                    depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                        view: &depth_view,
+                        depth_ops: Some(wgpu::Operations {
+                            load: wgpu::LoadOp::Clear(0.0),
+                            store: wgpu::StoreOp::Discard,
+                        }),
+                        stencil_ops: None,
+                    }),
+                    timestamp_writes: None,
+                    occlusion_query_set: None,
+                    multiview_mask: None,
+                });
+                pass.set_pipeline(&self.pipeline);
+                pass.set_bind_group(0, &bind, &[]);
+                pass.draw(0..3 * s.triangle_count, 0..1);
+            }
+            colours
+                .iter()
+                .map(|t| {
+                    let buf = device.create_buffer(&wgpu::BufferDescriptor {
+                        label: Some("rsm read-back"),
+                        size: row as u64 * tile as u64,
+                        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                        mapped_at_creation: false,
+                    });
+                    enc.copy_texture_to_buffer(
+                        t.as_image_copy(),
+                        wgpu::TexelCopyBufferInfo {
+                            buffer: &buf,
+                            layout: wgpu::TexelCopyBufferLayout {
+                                offset: 0,
+                                bytes_per_row: Some(row),
+                                rows_per_image: Some(tile),
+                            },
+                        },
+                        extent,
+                    );
+                    buf
+                })
+                .collect()
+        })?;
+        staging
+            .iter()
+            .map(|buf| {
+                let raw = gpu.map(buf, row as u64 * tile as u64)?;
+                Ok(raw
+                    .chunks_exact(row as usize)
+                    .flat_map(|r| bytemuck::cast_slice::<u8, [f32; 4]>(&r[..tile as usize * 16]).to_vec())
+                    .collect())
+            })
+            .collect()
+    }
+}
+
+/// An `RsmPixel` from the four targets; footprint and Δω as the CPU half derives them.
+fn pixel(face: &RsmFace, omega: &[f32], i: u32, j: u32, t: [[f32; 4]; 4]) -> RsmPixel {
+    let [pos, normal, flux, albedo] = t;
+    let solid_angle = match face.projection {
+        Projection::Perspective { .. } => omega[(j * face.size + i) as usize],
+        Projection::Orthographic { .. } => 0.0,
+    };
+    if pos[3] < 0.0 {
+        return RsmPixel {
+            depth: f32::INFINITY,
+            solid_angle,
+            ..Default::default()
+        };
+    }
+    let position = Vec3::new(pos[0], pos[1], pos[2]);
+    let footprint = match face.projection {
+        Projection::Perspective { .. } => solid_angle * (position - face.origin).length_squared(),
+        Projection::Orthographic { .. } => face.ortho_pixel_area(),
+    };
+    RsmPixel {
+        position,
+        normal: Vec3::new(normal[0], normal[1], normal[2]),
+        flux: Vec3::new(flux[0], flux[1], flux[2]),
+        albedo: Vec3::new(albedo[0], albedo[1], albedo[2]),
+        depth: pos[3],
+        footprint,
+        solid_angle,
+    }
+}
+
+impl RsmRenderer for GpuRsmRenderer<'_> {
+    fn name(&self) -> &'static str {
+        "gpu"
+    }
+
+    fn render(&self, scene: &Scene, light_index: usize, light: &Light, faces: &[RsmFace]) -> Result<Rsm> {
+        let faces = faces
+            .iter()
+            .map(|f| self.render_face(scene, light, f))
+            .collect::<GpuResult<Vec<_>>>()
+            .map_err(|e| BakeError::Gpu(e.0))?;
+        Ok(Rsm {
+            light: light_index,
+            faces,
+            share: 1.0,
+        })
+    }
+}
