@@ -57,7 +57,7 @@ impl SceneBvh {
         if t_max <= 0.0 {
             return false;
         }
-        let ray = Ray::new(origin.into(), dir.into(), 0.0, t_max);
+        let ray = Ray::new(origin.into(), positive_zeros(dir).into(), 0.0, t_max);
         !self
             .bvh
             .ray_traverse_miss(ray, |r, id| intersect(&self.triangles[id], r))
@@ -65,7 +65,7 @@ impl SceneBvh {
 
     /// The closest hit along origin + t·dir, t in [0, t_max].
     pub fn closest(&self, origin: Vec3, dir: Vec3, t_max: f32) -> Option<Hit> {
-        let ray = Ray::new(origin.into(), dir.into(), 0.0, t_max);
+        let ray = Ray::new(origin.into(), positive_zeros(dir).into(), 0.0, t_max);
         let mut hit = RayHit::none();
         if !self
             .bvh
@@ -90,6 +90,14 @@ impl SceneBvh {
 /// Möller–Trumbore with closed edges: a ray through the edge two triangles share hits both, so
 /// RSM rays and shadow rays never slip through the diagonal of a quad (obvhs' own test rejects
 /// some exact edge hits).
+/// −0.0 components become +0.0: the CWBVH traversal orders children by the direction's sign
+/// bits while the slab test uses its inverse, and a −0.0 makes the two disagree, so rays along
+/// a cube face's centre row missed walls (whole RSM rows came out empty).
+#[inline]
+fn positive_zeros(d: Vec3) -> Vec3 {
+    d + Vec3::ZERO
+}
+
 #[inline]
 fn intersect(tri: &Triangle, ray: &Ray) -> f32 {
     const EDGE: f32 = 1e-6;
@@ -136,6 +144,32 @@ fn barycentric(p: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> Vec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rays_with_negative_zero_components_hit() {
+        use crate::scene::synth::{MeshData, SceneBuilder, SynthLight};
+        let mut b = SceneBuilder::new();
+        b.light(SynthLight::Point {
+            position: Vec3::new(-150.0, 300.0, -300.0),
+            intensity: 1.0,
+            color: Vec3::ONE,
+            range: None,
+        });
+        let m = b.material("wall", Vec3::ONE, false);
+        b.object(
+            "box",
+            MeshData::cuboid(Vec3::new(-300.0, 0.0, -560.0), Vec3::new(0.0, 548.0, 0.0), true),
+            m,
+        );
+        let scene = crate::scene::load_slice(std::path::Path::new("box.glb"), &b.to_glb(), None).unwrap();
+        let bvh = SceneBvh::build(&scene);
+        let origin = Vec3::new(-219.5, 547.875, -241.7);
+        for dir in [Vec3::new(0.7226, -0.6912, -0.0), Vec3::new(-0.0, -0.6912, 0.7226)] {
+            let dir = dir.normalize();
+            assert!(bvh.closest(origin, dir, f32::INFINITY).is_some(), "{dir:?} misses");
+            assert!(bvh.occluded(origin, dir, f32::INFINITY), "{dir:?} unoccluded");
+        }
+    }
 
     #[test]
     fn rays_through_a_shared_edge_hit() {
