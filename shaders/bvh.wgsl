@@ -2,10 +2,14 @@
 // Möller–Trumbore test as src/bvh.rs, so GPU and CPU shadows agree ray for ray.
 // Prepended to the passes that trace rays; they declare bindings `bvh_nodes` and `bvh_tris`.
 
+// obvhs::bvh2::node::Bvh2Node: an Aabb of two Vec3A (16 bytes each), then the counts.
 struct BvhNode {
     lo: vec3f,
-    prim_count: u32,
+    _pad0: u32,
     hi: vec3f,
+    _pad1: u32,
+    // 0 for inner nodes, whose children are nodes first_index and first_index + 1
+    prim_count: u32,
     first_index: u32,
     meta1: u32,
     meta2: u32,
@@ -18,8 +22,14 @@ struct BvhTri {
 }
 
 const BVH_STACK: u32 = 128u;
+
+// Loop iterations this invocation has made, in every loop: llvmpipe silently ends all loops of
+// an invocation after 65 535 in all, so the passes report the count and the host reruns
+// smaller pieces of work when it comes close.
+var<private> iterations: u32 = 0u;
 const EDGE: f32 = 1e-6;
 const F32_MIN_POSITIVE: f32 = 1.17549435e-38;
+const F32_EPSILON: f32 = 1.1920929e-7;
 
 fn ray_triangle(t: BvhTri, o: vec3f, d: vec3f, t_max: f32) -> f32 {
     let e1 = t.v1.xyz - t.v0.xyz;
@@ -60,11 +70,15 @@ fn occluded(o: vec3f, d: vec3f, t_max: f32) -> bool {
     if t_max <= 0.0 {
         return false;
     }
-    let inv_d = 1.0 / d;
+    // obvhs's safe inverse: near-zero components become ±1/ε, never ±∞ (whose products with a
+    // zero distance are NaN).
+    let small = abs(d) <= vec3f(F32_EPSILON);
+    let inv_d = select(1.0 / d, select(vec3f(1.0), vec3f(-1.0), d < vec3f(0.0)) / F32_EPSILON, small);
     var stack: array<u32, BVH_STACK>;
     var top = 1u;
     stack[0] = 0u;
     while top > 0u {
+        iterations += 1u;
         top -= 1u;
         let node = bvh_nodes[stack[top]];
         if !ray_box(node.lo, node.hi, o, inv_d, t_max) {
@@ -72,6 +86,7 @@ fn occluded(o: vec3f, d: vec3f, t_max: f32) -> bool {
         }
         if node.prim_count > 0u {
             for (var k = 0u; k < node.prim_count; k++) {
+                iterations += 1u;
                 if ray_triangle(bvh_tris[node.first_index + k], o, d, t_max) >= 0.0 {
                     return true;
                 }

@@ -11,8 +11,10 @@ struct Params {
 }
 
 struct Sample {
-    // xyz position lifted off the surface; w the face bits (1 front, 2 back) as u32 bits
-    position: vec4f,
+    // lifted off the surface
+    position: vec3f,
+    // receiving faces: 1 front, 2 back
+    faces: u32,
     normal: vec4f,
     geometric_normal: vec4f,
 }
@@ -21,6 +23,7 @@ struct Sample {
 @group(0) @binding(1) var<storage, read> samples: array<Sample>;
 @group(0) @binding(2) var<storage, read> bvh_nodes: array<BvhNode>;
 @group(0) @binding(3) var<storage, read> bvh_tris: array<BvhTri>;
+// rgb: irradiance; a: loop iterations made (see bvh.wgsl)
 @group(0) @binding(4) var<storage, read_write> irradiance: array<vec4f>;
 
 fn one_side(l: Light, x: vec3f, n: vec3f, ng: vec3f) -> vec3f {
@@ -63,14 +66,14 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
         return;
     }
     let s = samples[params.first + id.x];
-    let faces = bitcast<u32>(s.position.w);
+    let faces = s.faces;
     var e = vec3f(0.0);
     if (faces & 1u) != 0u {
-        e += one_side(params.light, s.position.xyz, s.normal.xyz, s.geometric_normal.xyz);
+        e += one_side(params.light, s.position, s.normal.xyz, s.geometric_normal.xyz);
     }
     if (faces & 2u) != 0u {
-        let x = s.position.xyz - 2.0 * params.epsilon * s.geometric_normal.xyz;
+        let x = s.position - 2.0 * params.epsilon * s.geometric_normal.xyz;
         e += one_side(params.light, x, -s.normal.xyz, -s.geometric_normal.xyz);
     }
-    irradiance[id.x] = vec4f(e, 0.0);
+    irradiance[id.x] = vec4f(e, f32(iterations));
 }

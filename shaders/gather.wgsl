@@ -10,7 +10,7 @@ struct Params {
     method: u32,
     first: u32,
     count: u32,
-    rsm_count: u32,
+    entry_count: u32,
     // texel lift (face points) and scene epsilon (shadow-ray shortening)
     epsilon: f32,
     scene_epsilon: f32,
@@ -19,7 +19,10 @@ struct Params {
 }
 
 struct Sample {
-    position: vec4f,
+    // lifted off the surface
+    position: vec3f,
+    // receiving faces: 1 front, 2 back
+    faces: u32,
     normal: vec4f,
     geometric_normal: vec4f,
 }
@@ -48,22 +51,28 @@ struct Face {
     lit_count: u32,
 }
 
-struct Rsm {
+// One face (or VPL set) and one range begin..end of its pattern, lit pixels or VPLs; the host
+// cuts long loops into several entries and batches (src/gather/gpu.rs).
+struct Entry {
     light: u32,
-    first_face: u32,
-    face_count: u32,
-    // polar pattern length, or VPL samples (≥ vpl_count: every VPL, unweighted)
-    samples: u32,
+    face: u32,
+    // the face's index within its RSM: the rotation stream is keyed by it
+    face_index: u32,
     cube: u32,
+    // N of the normalisation (pattern length, VPL samples; 0: every VPL, unweighted)
+    samples: u32,
+    begin: u32,
+    end: u32,
     first_vpl: u32,
     vpl_count: u32,
-    // index of this entry's first face within its RSM: batches may split an RSM's faces
-    face_base: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> samples: array<Sample>;
-@group(0) @binding(2) var<storage, read> rsms: array<Rsm>;
+@group(0) @binding(2) var<storage, read> entries: array<Entry>;
 @group(0) @binding(3) var<storage, read> faces: array<Face>;
 @group(0) @binding(4) var<storage, read> pixels: array<Emitter>;
 @group(0) @binding(5) var<storage, read> lit: array<u32>;
@@ -74,6 +83,7 @@ struct Rsm {
 @group(0) @binding(8) var<storage, read> vpl_cdf: array<vec2f>;
 @group(0) @binding(9) var<storage, read> bvh_nodes: array<BvhNode>;
 @group(0) @binding(10) var<storage, read> bvh_tris: array<BvhTri>;
+// rgb: irradiance; a: loop iterations made (see bvh.wgsl)
 @group(0) @binding(11) var<storage, read_write> irradiance: array<vec4f>;
 
 const TAU: f32 = 6.28318530717958647692;
@@ -144,12 +154,13 @@ fn disc_centre(f: Face, cube: bool, x: vec3f) -> vec2f {
     return vec2f((a + 1.0) * 0.5 * size, (1.0 - b) * 0.5 * size);
 }
 
-fn polar_face(f: Face, cube: bool, n_pattern: u32, shift: f32, rot: vec2f, x: vec3f, n: vec3f) -> vec3f {
+fn polar_face(f: Face, r: Entry, shift: f32, rot: vec2f, x: vec3f, n: vec3f) -> vec3f {
     let size = i32(f.size);
     let r_pix = params.radius * f32(f.size);
-    let c = disc_centre(f, cube, x);
+    let c = disc_centre(f, r.cube != 0u, x);
     var sum = vec3f(0.0);
-    for (var i = 0u; i < n_pattern; i++) {
+    for (var i = r.begin; i < r.end; i++) {
+        iterations += 1u;
         let pt = pattern[i];
         var xi1 = pt.x + shift;
         if xi1 >= 1.0 {
@@ -164,7 +175,7 @@ fn polar_face(f: Face, cube: bool, n_pattern: u32, shift: f32, rot: vec2f, x: ve
         }
         sum += xi1 * term(pixels[f.first_pixel + u32(py * size + px)], x, n);
     }
-    return sum * (TAU * r_pix * r_pix / f32(n_pattern));
+    return sum * (TAU * r_pix * r_pix / f32(r.samples));
 }
 
 fn visible_term(v: Emitter, x: vec3f, n: vec3f) -> vec3f {
@@ -181,10 +192,11 @@ fn visible_term(v: Emitter, x: vec3f, n: vec3f) -> vec3f {
 }
 
 // First VPL whose cdf exceeds u (partition_point), as src/gather/vpl.rs picks.
-fn pick(r: Rsm, u: f32) -> u32 {
+fn pick(r: Entry, u: f32) -> u32 {
     var lo = 0u;
     var hi = r.vpl_count;
     while lo < hi {
+        iterations += 1u;
         let mid = (lo + hi) / 2u;
         if vpl_cdf[r.first_vpl + mid].x <= u {
             lo = mid + 1u;
@@ -195,49 +207,47 @@ fn pick(r: Rsm, u: f32) -> u32 {
     return min(lo, r.vpl_count - 1u);
 }
 
-fn from_rsm(r: Rsm, item: u32, x: vec3f, n: vec3f) -> vec3f {
+fn from_entry(r: Entry, item: u32, x: vec3f, n: vec3f) -> vec3f {
     var e = vec3f(0.0);
     if params.method == 2u {
-        if r.vpl_count == 0u {
-            return e;
-        }
-        if r.samples >= r.vpl_count {
-            for (var k = 0u; k < r.vpl_count; k++) {
+        if r.samples == 0u {
+            for (var k = r.begin; k < r.end; k++) {
+                iterations += 1u;
                 e += visible_term(vpls[r.first_vpl + k], x, n);
             }
             return e;
         }
         let key = stream_key(VPL_SELECT, r.light, item);
-        for (var i = 0u; i < r.samples; i++) {
+        for (var i = r.begin; i < r.end; i++) {
+            iterations += 1u;
             let u = (f32(i) + stream_get(key, i, 0u)) / f32(r.samples);
             let k = pick(r, u);
             e += visible_term(vpls[r.first_vpl + k], x, n) / vpl_cdf[r.first_vpl + k].y;
         }
         return e / f32(r.samples);
     }
-    let key = stream_key(GATHER_ROTATION, r.light, item);
-    for (var k = 0u; k < r.face_count; k++) {
-        let f = faces[r.first_face + k];
-        if behind(f, x, n) {
-            continue;
-        }
-        if params.method == 1u {
-            for (var l = 0u; l < f.lit_count; l++) {
-                e += term(pixels[lit[f.first_lit + l]], x, n);
-            }
-        } else {
-            let shift = stream_get(key, r.face_base + k, 0u);
-            let angle = TAU * stream_get(key, r.face_base + k, 1u);
-            e += polar_face(f, r.cube != 0u, r.samples, shift, vec2f(sin(angle), cos(angle)), x, n);
-        }
+    let f = faces[r.face];
+    if behind(f, x, n) {
+        return e;
     }
-    return e;
+    if params.method == 1u {
+        for (var l = r.begin; l < r.end; l++) {
+            iterations += 1u;
+            e += term(pixels[lit[f.first_lit + l]], x, n);
+        }
+        return e;
+    }
+    let key = stream_key(GATHER_ROTATION, r.light, item);
+    let shift = stream_get(key, r.face_index, 0u);
+    let angle = TAU * stream_get(key, r.face_index, 1u);
+    return polar_face(f, r, shift, vec2f(sin(angle), cos(angle)), x, n);
 }
 
 fn receiver(item: u32, x: vec3f, n: vec3f) -> vec3f {
     var e = vec3f(0.0);
-    for (var r = 0u; r < params.rsm_count; r++) {
-        e += from_rsm(rsms[r], item, x, n);
+    for (var r = 0u; r < params.entry_count; r++) {
+        iterations += 1u;
+        e += from_entry(entries[r], item, x, n);
     }
     return e;
 }
@@ -249,17 +259,17 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
     }
     let s = params.first + id.x;
     let smp = samples[s];
-    let face_bits = bitcast<u32>(smp.position.w);
+    let face_bits = smp.faces;
     var e = vec3f(0.0);
     // `item` numbers the receiving faces present, as direct::face_points enumerates them.
     var k = 0u;
     if (face_bits & 1u) != 0u {
-        e += receiver(2u * s + k, smp.position.xyz, smp.normal.xyz);
+        e += receiver(2u * s + k, smp.position, smp.normal.xyz);
         k += 1u;
     }
     if (face_bits & 2u) != 0u {
-        let x = smp.position.xyz - 2.0 * params.epsilon * smp.geometric_normal.xyz;
+        let x = smp.position - 2.0 * params.epsilon * smp.geometric_normal.xyz;
         e += receiver(2u * s + k, x, -smp.normal.xyz);
     }
-    irradiance[id.x] = vec4f(e, 0.0);
+    irradiance[id.x] = vec4f(e, f32(iterations));
 }

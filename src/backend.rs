@@ -53,9 +53,7 @@ impl GpuStages {
         let opened = GpuContext::new().and_then(|c| GpuScene::upload(&c, scene).map(|g| (c, g)));
         match opened {
             Ok(ctx) => s.ctx = Some(ctx),
-            Err(e) if mode == Backend::Auto => {
-                s.unavailable = Some(format!("no usable GPU ({e}); baking on the CPU"))
-            }
+            Err(e) if mode == Backend::Auto => s.unavailable = Some(format!("no usable GPU ({e}); baking on the CPU")),
             Err(e) => s.error = Some(BakeError::Gpu(format!("--backend gpu: {e}"))),
         }
         s
@@ -84,8 +82,9 @@ impl GpuStages {
         if self.mode == Backend::Gpu {
             return Err(BakeError::Gpu(format!("{stage} failed on the GPU: {msg}")));
         }
-        self.fallbacks
-            .push(format!("the GPU failed in the {stage} stage ({msg}); it and later stages ran on the CPU"));
+        self.fallbacks.push(format!(
+            "the GPU failed in the {stage} stage ({msg}); it and later stages ran on the CPU"
+        ));
         self.ctx = None;
         Ok(())
     }

@@ -5,11 +5,11 @@ use std::time::Instant;
 
 use glam::Vec3;
 
+pub use crate::backend::{BackendReport, GpuStages};
 use crate::bvh::SceneBvh;
 use crate::direct;
 use crate::error::{BakeError, Result};
 use crate::gather::GatherParams;
-pub use crate::backend::{BackendReport, GpuStages};
 use crate::post::{self, Page};
 use crate::progress::Progress;
 use crate::rsm::{Rsm, RsmRenderer, faces_for_light};

@@ -100,15 +100,225 @@ fn compare_rsms(name: &str, scene: &Scene, size: u32) {
             worst = worst.max(w);
         }
     }
-    eprintln!("{name}: {bad} of {total} RSM pixels differ, {interior} off silhouettes; worst flux difference {worst:.2e}");
+    eprintln!(
+        "{name}: {bad} of {total} RSM pixels differ, {interior} off silhouettes; worst flux difference {worst:.2e}"
+    );
     assert_eq!(interior, 0, "{name}: pixels off silhouettes disagree");
-    assert!(bad as f64 <= 2e-3 * total as f64, "{name}: {bad} of {total} pixels disagree");
+    assert!(
+        bad as f64 <= 2e-3 * total as f64,
+        "{name}: {bad} of {total} pixels disagree"
+    );
 }
 
 #[test]
 fn rsm_pixels_match_cpu_for_point_spot_directional_and_emitter_lights() {
-    compare_rsms("cornell_point", &common::load_file("cornell_point/CornellPoint.glb"), 64);
-    compare_rsms("spot", &common::load_file("lights_punctual_atteneder/LightsSpot.gltf"), 64);
-    compare_rsms("chair (textured, directional)", &common::load_file("mixed_lighting_chair_bevy/MixedLightingExample.gltf"), 64);
-    compare_rsms("default (emitter)", &common::load_file("cornell_box_bevy/CornellBox.glb"), 32);
+    compare_rsms(
+        "cornell_point",
+        &common::load_file("cornell_point/CornellPoint.glb"),
+        64,
+    );
+    compare_rsms(
+        "spot",
+        &common::load_file("lights_punctual_atteneder/LightsSpot.gltf"),
+        64,
+    );
+    compare_rsms(
+        "chair (textured, directional)",
+        &common::load_file("mixed_lighting_chair_bevy/MixedLightingExample.gltf"),
+        64,
+    );
+    compare_rsms(
+        "default (emitter)",
+        &common::load_file("cornell_box_bevy/CornellBox.glb"),
+        32,
+    );
+}
+
+fn bake_on(scene: Scene, settings: &BakeSettings, backend: Backend, tile: Option<usize>) -> Baked {
+    bake_with(
+        scene,
+        settings,
+        &RunOptions {
+            backend,
+            gpu_tile: tile,
+            ..Default::default()
+        },
+    )
+    .expect("bake succeeds")
+}
+
+/// Per-sample combined irradiance E = E_direct + E_indirect.
+fn combined(b: &Baked) -> Vec<Vec3> {
+    b.direct.iter().zip(&b.indirect).map(|(d, i)| *d + *i).collect()
+}
+
+/// Mean and 99th percentile of the per-sample relative difference, relative to the sample's
+/// value or, for nearly black samples, to 10⁻³ of the mean.
+fn relative_differences(cpu: &[Vec3], gpu: &[Vec3]) -> (f64, f64) {
+    let mean = cpu.iter().map(|c| c.max_element() as f64).sum::<f64>() / cpu.len() as f64;
+    let mut d: Vec<f64> = cpu
+        .iter()
+        .zip(gpu)
+        .map(|(c, g)| (*c - *g).abs().max_element() as f64 / (c.max_element() as f64).max(1e-3 * mean))
+        .collect();
+    d.sort_by(f64::total_cmp);
+    (
+        d.iter().sum::<f64>() / d.len() as f64,
+        d[(d.len() * 99 / 100).min(d.len() - 1)],
+    )
+}
+
+fn compare_bakes(name: &str, scene: Scene, settings: &BakeSettings) {
+    if gpu().is_none() {
+        return;
+    }
+    let cpu = bake_on(scene.clone(), settings, Backend::Cpu, None);
+    let gpu = bake_on(scene, settings, Backend::Gpu, None);
+    let stages: Vec<&str> = gpu.backends.stages.iter().map(|(_, b)| b.as_str()).collect();
+    let expected_gpu = if settings.method == Method::Reference { 2 } else { 3 };
+    assert_eq!(
+        stages.iter().filter(|b| **b == "gpu").count(),
+        expected_gpu,
+        "{name}: {stages:?}"
+    );
+    assert!(gpu.backends.adapter.is_some());
+    let (mean, p99) = relative_differences(&combined(&cpu), &combined(&gpu));
+    eprintln!(
+        "{name} ({:?}): mean relative difference {mean:.2e}, p99 {p99:.2e}",
+        settings.method
+    );
+    assert!(mean <= 1e-3, "{name}: mean relative difference {mean}");
+    assert!(p99 <= 1e-2, "{name}: 99th percentile {p99}");
+}
+
+fn small(method: Method) -> BakeSettings {
+    BakeSettings {
+        resolution: 96,
+        samples: 64,
+        rsm_size: 64,
+        method,
+        ..BakeSettings::default()
+    }
+}
+
+#[test]
+fn gpu_bakes_match_cpu_on_the_built_in_scenes() {
+    compare_bakes(
+        "default",
+        common::load_file("cornell_box_bevy/CornellBox.glb"),
+        &small(Method::Rsm),
+    );
+    let point = common::load_file("cornell_point/CornellPoint.glb");
+    for (method, rsm_size) in [(Method::Rsm, 256), (Method::RsmFull, 128)] {
+        compare_bakes(
+            "cornell_point",
+            point.clone(),
+            &BakeSettings {
+                rsm_size,
+                ..small(method)
+            },
+        );
+    }
+    compare_bakes(
+        "two_rooms",
+        common::load_file("two_rooms/TwoRooms.glb"),
+        &small(Method::Vpl),
+    );
+    compare_bakes(
+        "spot",
+        common::load_file("lights_punctual_atteneder/LightsSpot.gltf"),
+        &small(Method::Rsm),
+    );
+    compare_bakes(
+        "chair",
+        common::load_file("mixed_lighting_chair_bevy/MixedLightingExample.gltf"),
+        &small(Method::Rsm),
+    );
+}
+
+/// Receivers at points in space, as a one-sample-per-point `Texels`.
+fn point_receivers(points: &[(Vec3, Vec3)]) -> texels::Texels {
+    texels::Texels {
+        position: points.iter().map(|p| p.0).collect(),
+        normal: points.iter().map(|p| p.1).collect(),
+        geometric_normal: points.iter().map(|p| p.1).collect(),
+        faces: vec![texels::FRONT; points.len()],
+        epsilon: 1e-5,
+        ..Default::default()
+    }
+}
+
+/// PHYSICS.md: E₁ = ρI[(2H² + h²)√(H² − h²) − 3H²h·arccos(h/H)] / (H² − h²)^{5/2}.
+fn point_over_plane(h: f64, big_h: f64) -> f64 {
+    let d = big_h * big_h - h * h;
+    ((2.0 * big_h * big_h + h * h) * d.sqrt() - 3.0 * big_h * big_h * h * (h / big_h).acos()) / d.powf(2.5)
+}
+
+#[test]
+fn gpu_gather_meets_the_point_over_plane_closed_form_and_the_cpu() {
+    use lightbake::gather::{GatherParams, Gatherer, cpu::CpuGatherer, gpu::GpuGatherer};
+    use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+    let Some(gpu) = gpu() else { return };
+    let mut b = SceneBuilder::new();
+    let white = b.material("white", Vec3::ONE, false);
+    b.object(
+        "plane",
+        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 10.0), Vec3::new(10.0, 0.0, 0.0)),
+        white,
+    );
+    b.light(SynthLight::Point {
+        position: Vec3::new(0.0, 1.0, 0.0),
+        intensity: 1.0,
+        color: Vec3::ONE,
+        range: None,
+    });
+    let scene = common::load_builder(&b, "point_plane.glb");
+    let bvh = SceneBvh::build(&scene);
+    let faces = lightbake::rsm::faces_for_light(&scene.lights[0], &scene.bounds, 256);
+    let gscene = GpuScene::upload(&gpu, &scene).unwrap();
+    let renderer = GpuRsmRenderer::new(&gpu, &gscene).unwrap();
+    let rsm = lightbake::rsm::RsmRenderer::render(&renderer, &scene, 0, &scene.lights[0], &faces).unwrap();
+    let heights = [1.5f32, 2.0, 3.0];
+    let receivers: Vec<(Vec3, Vec3)> = heights.iter().map(|h| (Vec3::new(0.0, *h, 0.0), Vec3::NEG_Y)).collect();
+    let texels = point_receivers(&receivers);
+    for (method, samples, radius, tol) in [(Method::RsmFull, 1, 0.0, 0.005), (Method::Vpl, u32::MAX, 0.0, 0.005)] {
+        let params = GatherParams {
+            method,
+            samples,
+            radius,
+            seed: 1,
+        };
+        let g = GpuGatherer {
+            gpu: &gpu,
+            scene: &gscene,
+            tile: None,
+            scene_epsilon: scene.surface_epsilon(),
+        }
+        .gather(&texels, std::slice::from_ref(&rsm), &params, &|_| {})
+        .unwrap()
+        .irradiance;
+        let c = CpuGatherer {
+            scene: &scene,
+            bvh: &bvh,
+        }
+        .gather(&texels, std::slice::from_ref(&rsm), &params, &|_| {})
+        .unwrap()
+        .irradiance;
+        for (k, h) in heights.iter().enumerate() {
+            let exact = point_over_plane(1.0, *h as f64) as f32;
+            eprintln!("{method:?} H={h}: gpu {} cpu {} exact {exact}", g[k].x, c[k].x);
+            assert!(
+                common::rel_err(g[k].x, exact) < tol,
+                "{method:?} H={h}: gpu {} vs {exact}",
+                g[k].x
+            );
+            // The GPU sums 393 216 f32 terms in batches of 4096, the CPU in one run.
+            assert!(
+                common::rel_err(g[k].x, c[k].x) < 1e-4,
+                "{method:?} H={h}: gpu {} vs cpu {}",
+                g[k].x,
+                c[k].x
+            );
+        }
+    }
 }

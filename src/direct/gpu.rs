@@ -5,7 +5,7 @@
 use glam::Vec3;
 
 use crate::gpu::scene::GpuScene;
-use crate::gpu::{GpuContext, GpuLight, GpuResult, bytes, groups, read_vec3s, tiles};
+use crate::gpu::{GpuContext, GpuError, GpuLight, GpuResult, bytes, groups, tiles};
 use crate::light::Light;
 use crate::texels::Texels;
 
@@ -52,14 +52,23 @@ pub fn punctual(
                 _pad: 0,
             };
             let uniform = gpu.uniform("direct params", bytes(&[params]));
-            let bind = gpu.bind(&layout, &[&uniform, samples, &scene.bvh_nodes, &scene.bvh_triangles, &out]);
+            let bind = gpu.bind(
+                &layout,
+                &[&uniform, samples, &scene.bvh_nodes, &scene.bvh_triangles, &out],
+            );
             gpu.submit("direct", |enc| {
                 let mut pass = enc.begin_compute_pass(&Default::default());
                 pass.set_pipeline(&pipeline);
                 pass.set_bind_group(0, &bind, &[]);
                 pass.dispatch_workgroups(groups(count, 64), 1, 1);
             })?;
-            e.extend(read_vec3s(gpu, &out, count)?);
+            let raw = gpu.read(&out, count as u64 * 16)?;
+            let values: &[[f32; 4]] = bytemuck::cast_slice(&raw);
+            // A shadow ray longer than llvmpipe's loop limit would have been cut short.
+            if values.iter().any(|v| v[3] >= 60_000.0) {
+                return Err(GpuError("a shadow ray exceeded the driver's loop limit".into()));
+            }
+            e.extend(values.iter().map(|v| Vec3::new(v[0], v[1], v[2])));
             progress(count as u64);
         }
         per_light.push(e);

@@ -187,7 +187,18 @@ pub fn emitters(scene: &Scene, bvh: &SceneBvh, texels: &Texels, seed: u64, progr
                     face_points(texels, s, texels.epsilon)
                         .enumerate()
                         .map(|(k, (x, n, ng))| {
-                            area::irradiance_one_side(scene, bvh, em, light, 2 * s as u32 + k as u32, seed, x, n, ng, None)
+                            area::irradiance_one_side(
+                                scene,
+                                bvh,
+                                em,
+                                light,
+                                2 * s as u32 + k as u32,
+                                seed,
+                                x,
+                                n,
+                                ng,
+                                None,
+                            )
                         })
                         .sum()
                 })

@@ -1,14 +1,21 @@
-//! The GPU gatherer (shaders/gather.wgsl): `rsm`, `rsm-full` and `vpl` for every texel sample,
-//! dispatched in tiles of bounded work so that no single submission runs long enough to trip a
-//! driver watchdog. Every receiver's value depends only on its own index, so the tile size does
-//! not change the result. `reference` stays on the CPU.
+//! The GPU gatherer (shaders/gather.wgsl): `rsm`, `rsm-full` and `vpl` for every texel sample.
+//! `reference` stays on the CPU.
+//!
+//! Work is bounded twice. Per submission: texel samples go in tiles sized so that no dispatch
+//! runs long enough to trip a driver watchdog. Per invocation: the RSMs are cut into batches of
+//! entries, each entry one face (or VPL set) and one range of its pattern, lit pixels or VPLs,
+//! and every batch is a dispatch of its own whose results are summed. That second bound exists
+//! because llvmpipe (lavapipe) silently ends every loop of an invocation after 65 535 iterations
+//! in all; the shader counts its iterations, and a batch that comes close is split and rerun, so
+//! a long loop can never cut a sum short. Every receiver's value depends only on its own index,
+//! so neither cut changes the result beyond float rounding of the partial sums.
 
 use super::rsm::{Emitter, PreparedRsm};
 use super::vpl::VplSet;
 use super::{GatherOutput, GatherParams, Gatherer};
 use crate::error::{BakeError, Result};
 use crate::gpu::scene::GpuScene;
-use crate::gpu::{GpuContext, GpuError, GpuResult, bytes, groups, read_vec3s, tiles, vec4};
+use crate::gpu::{GpuContext, GpuError, GpuResult, bytes, groups, tiles, vec4};
 use crate::rsm::{Projection, Rsm};
 use crate::sampling::seed32;
 use crate::settings::Method;
@@ -23,13 +30,21 @@ const SOURCE: &str = concat!(
 /// milliseconds on a discrete GPU).
 pub const DEFAULT_TILE_WORK: u64 = 1 << 27;
 
+/// Loop iterations one invocation may make per dispatch: llvmpipe's shared loop limit
+/// (LP_MAX_TGSI_LOOP_ITERATIONS) less a margin.
+const ITERATION_LIMIT: f32 = 60_000.0;
+
+/// Cost of one entry item in loop iterations, first guess: a term is one, a VPL (with its
+/// shadow ray) is counted as 64 until the shader's own count says otherwise.
+const VPL_COST: u64 = 64;
+
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct Params {
     method: u32,
     first: u32,
     count: u32,
-    rsm_count: u32,
+    entry_count: u32,
     epsilon: f32,
     scene_epsilon: f32,
     seed: u32,
@@ -73,142 +88,238 @@ struct GpuFace {
     lit_count: u32,
 }
 
+/// One face (or VPL set) and one range `begin..end` of its pattern, lit pixels or VPLs.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct GpuRsm {
+struct GpuEntry {
     light: u32,
-    first_face: u32,
-    face_count: u32,
-    samples: u32,
+    face: u32,
+    /// The face's index within its RSM: the rotation stream is keyed by it.
+    face_index: u32,
     cube: u32,
+    /// N of the estimator's normalisation (pattern length, VPL samples; 0: every VPL, unweighted).
+    samples: u32,
+    begin: u32,
+    end: u32,
     first_vpl: u32,
     vpl_count: u32,
-    /// Index of this entry's first face within its RSM (the rotation stream is keyed by it).
-    face_base: u32,
+    _pad: [u32; 3],
 }
 
-/// The RSMs flattened into the buffers the shader reads, and the terms one receiver costs.
+/// Buffers of one dispatch batch.
 #[derive(Default)]
-struct Flat {
-    rsms: Vec<GpuRsm>,
+struct Batch {
+    entries: Vec<GpuEntry>,
     faces: Vec<GpuFace>,
     pixels: Vec<GpuEmitter>,
     lit: Vec<u32>,
-    pattern: Vec<[f32; 4]>,
     vpls: Vec<GpuEmitter>,
     vpl_cdf: Vec<[f32; 2]>,
-    /// RSM terms one receiver evaluates at most in this batch, and that count weighted by cost
-    /// (a shadow ray is worth about eight terms), for sizing tiles.
-    terms: u64,
+    /// Loop iterations one invocation spends on this batch, estimated.
     cost: u64,
+    /// Terms evaluated per receiver.
+    terms: u64,
+    /// Which source (face or VPL set) is already uploaded, and where.
+    uploaded: Vec<(usize, u32)>,
 }
 
-/// The RSMs flattened into batches whose buffers each fit `max_bytes`: a batch ends when the
-/// next face (or, for `vpl`, the next light's VPL set) would not fit.
-fn flatten(rsms: &[Rsm], params: &GatherParams, max_bytes: u64) -> std::result::Result<Vec<Flat>, GpuError> {
-    let max_items = (max_bytes / std::mem::size_of::<GpuEmitter>() as u64) as usize;
-    let mut batches = vec![Flat::default()];
+/// A face or VPL set that entries read, before upload.
+enum Source {
+    Face {
+        light: u32,
+        cube: bool,
+        index: u32,
+        face: GpuFace,
+        pixels: Vec<GpuEmitter>,
+        lit: Vec<u32>,
+    },
+    Vpls {
+        light: u32,
+        vpls: Vec<GpuEmitter>,
+        cdf: Vec<[f32; 2]>,
+    },
+}
+
+/// One entry before batching: its source, range, normalisation and cost per item.
+struct Unit {
+    source: usize,
+    samples: u32,
+    begin: u32,
+    end: u32,
+    item_cost: u64,
+}
+
+fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<Unit>, Vec<[f32; 4]>) {
+    let mut sources = Vec::new();
+    let mut units = Vec::new();
+    let mut pattern: Vec<[f32; 4]> = Vec::new();
     for r in rsms {
         if params.method == Method::Vpl {
             let set = VplSet::new(r);
-            if set.vpls.len() > max_items {
-                return Err(GpuError(format!(
-                    "light {} has {} VPLs, more than one storage binding holds",
-                    r.light,
-                    set.vpls.len()
-                )));
+            let count = set.vpls.len() as u32;
+            if count == 0 {
+                continue;
             }
-            if batches.last().is_some_and(|b| b.vpls.len() + set.vpls.len() > max_items) {
-                batches.push(Flat::default());
-            }
-            let flat = batches.last_mut().expect("one batch");
             let n = if params.samples == u32::MAX {
                 u32::MAX
             } else {
                 ((params.samples as f32 * set.share).round() as u32).clamp(1, params.samples.max(1))
             };
-            let count = set.vpls.len() as u32;
-            flat.rsms.push(GpuRsm {
+            sources.push(Source::Vpls {
                 light: r.light as u32,
-                samples: n,
-                first_vpl: flat.vpls.len() as u32,
-                vpl_count: count,
-                ..bytemuck::Zeroable::zeroed()
+                vpls: set.vpls.iter().map(GpuEmitter::from).collect(),
+                cdf: set.cdf.iter().zip(&set.pdf).map(|(c, p)| [*c, *p]).collect(),
             });
-            flat.vpls.extend(set.vpls.iter().map(GpuEmitter::from));
-            flat.vpl_cdf.extend(set.cdf.iter().zip(&set.pdf).map(|(c, p)| [*c, *p]));
-            flat.terms += n.min(count) as u64;
-            flat.cost += n.min(count) as u64 * 8;
+            // Every VPL once when the budget covers them all, as the CPU does.
+            let (samples, end) = if n >= count { (0, count) } else { (n, n) };
+            units.push(Unit {
+                source: sources.len() - 1,
+                samples,
+                begin: 0,
+                end,
+                item_cost: VPL_COST,
+            });
             continue;
         }
         let prep = PreparedRsm::new(r, params.samples);
-        let samples = prep.pattern.xi1.len() as u32;
-        let pattern: Vec<[f32; 4]> = prep
-            .pattern
-            .xi1
-            .iter()
-            .zip(&prep.pattern.dir)
-            .map(|(x, d)| [*x, d.x, d.y, 0.0])
-            .collect();
-        let mut open_rsm = false;
+        let n = prep.pattern.xi1.len() as u32;
+        if pattern.len() < n as usize {
+            pattern = prep
+                .pattern
+                .xi1
+                .iter()
+                .zip(&prep.pattern.dir)
+                .map(|(x, d)| [*x, d.x, d.y, 0.0])
+                .collect();
+        }
         for (k, f) in prep.faces.iter().enumerate() {
-            let pixels = f.emitters.len();
-            if pixels > max_items {
-                return Err(GpuError(format!(
-                    "an RSM face of {}² pixels is larger than one storage binding holds",
-                    f.size
-                )));
-            }
-            if batches.last().is_some_and(|b| b.pixels.len() + pixels > max_items) {
-                batches.push(Flat::default());
-                open_rsm = false;
-            }
-            let flat = batches.last_mut().expect("one batch");
-            if !open_rsm {
-                flat.rsms.push(GpuRsm {
-                    light: r.light as u32,
-                    first_face: flat.faces.len() as u32,
-                    samples,
-                    cube: prep.cube as u32,
-                    face_base: k as u32,
-                    ..bytemuck::Zeroable::zeroed()
-                });
-                open_rsm = true;
-            }
-            if flat.pattern.len() < pattern.len() {
-                flat.pattern = pattern.clone();
-            }
             let (projection, scale) = match f.face.projection {
                 Projection::Perspective { tan_half } => (0, tan_half),
                 Projection::Orthographic { half_extent } => (1, half_extent),
             };
-            let first_pixel = flat.pixels.len() as u32;
-            flat.faces.push(GpuFace {
-                origin: f.face.origin.to_array(),
-                projection,
-                forward: f.face.forward.to_array(),
-                scale,
-                right: f.face.right.to_array(),
-                size: f.size,
-                up: f.face.up.to_array(),
-                first_pixel,
-                lo: f.lo.to_array(),
-                first_lit: flat.lit.len() as u32,
-                hi: f.hi.to_array(),
-                lit_count: f.lit.len() as u32,
+            sources.push(Source::Face {
+                light: r.light as u32,
+                cube: prep.cube,
+                index: k as u32,
+                face: GpuFace {
+                    origin: f.face.origin.to_array(),
+                    projection,
+                    forward: f.face.forward.to_array(),
+                    scale,
+                    right: f.face.right.to_array(),
+                    size: f.size,
+                    up: f.face.up.to_array(),
+                    first_pixel: 0,
+                    lo: f.lo.to_array(),
+                    first_lit: 0,
+                    hi: f.hi.to_array(),
+                    lit_count: f.lit.len() as u32,
+                },
+                pixels: f.emitters.iter().map(GpuEmitter::from).collect(),
+                lit: f.lit.clone(),
             });
-            flat.rsms.last_mut().expect("open RSM").face_count += 1;
-            flat.pixels.extend(f.emitters.iter().map(GpuEmitter::from));
-            flat.lit.extend(f.lit.iter().map(|i| first_pixel + i));
-            let terms = match params.method {
-                Method::RsmFull => f.lit.len() as u64,
-                _ => samples as u64,
+            let end = if params.method == Method::RsmFull {
+                f.lit.len() as u32
+            } else {
+                n
             };
-            flat.terms += terms;
-            flat.cost += terms;
+            units.push(Unit {
+                source: sources.len() - 1,
+                samples: n,
+                begin: 0,
+                end,
+                item_cost: 1,
+            });
         }
     }
-    Ok(batches)
+    (sources, units, pattern)
+}
+
+/// Cuts units into batches of at most `budget` iterations per invocation, splitting ranges.
+fn batches(sources: &[Source], units: &[Unit], budget: u64, max_items: usize) -> GpuResult<Vec<Batch>> {
+    let mut out = vec![Batch::default()];
+    for u in units {
+        let mut begin = u.begin;
+        while begin < u.end {
+            let room = budget.saturating_sub(out.last().map_or(0, |b| b.cost));
+            let fits = (room / u.item_cost) as u32;
+            let size = source_items(&sources[u.source]);
+            if size > max_items {
+                return Err(GpuError(format!(
+                    "an RSM of {size} pixels is larger than one storage binding holds"
+                )));
+            }
+            let last = out.last().expect("one batch");
+            if fits == 0 || last.pixels.len() + last.vpls.len() + size > max_items {
+                if last.entries.is_empty() {
+                    return Err(GpuError("one RSM term exceeds the per-dispatch loop budget".into()));
+                }
+                out.push(Batch::default());
+                continue;
+            }
+            let end = u.end.min(begin + fits);
+            push_entry(out.last_mut().expect("one batch"), sources, u, begin, end);
+            begin = end;
+        }
+    }
+    out.retain(|b| !b.entries.is_empty());
+    Ok(out)
+}
+
+fn source_items(s: &Source) -> usize {
+    match s {
+        Source::Face { pixels, .. } => pixels.len(),
+        Source::Vpls { vpls, .. } => vpls.len(),
+    }
+}
+
+fn push_entry(b: &mut Batch, sources: &[Source], u: &Unit, begin: u32, end: u32) {
+    let slot = match b.uploaded.iter().find(|(s, _)| *s == u.source) {
+        Some((_, slot)) => *slot,
+        None => {
+            let slot = match &sources[u.source] {
+                Source::Face { face, pixels, lit, .. } => {
+                    let mut face = *face;
+                    face.first_pixel = b.pixels.len() as u32;
+                    face.first_lit = b.lit.len() as u32;
+                    b.lit.extend(lit.iter().map(|i| face.first_pixel + i));
+                    b.pixels.extend_from_slice(pixels);
+                    b.faces.push(face);
+                    b.faces.len() as u32 - 1
+                }
+                Source::Vpls { vpls, cdf, .. } => {
+                    let first = b.vpls.len() as u32;
+                    b.vpls.extend_from_slice(vpls);
+                    b.vpl_cdf.extend_from_slice(cdf);
+                    first
+                }
+            };
+            b.uploaded.push((u.source, slot));
+            slot
+        }
+    };
+    let mut e = GpuEntry {
+        samples: u.samples,
+        begin,
+        end,
+        ..bytemuck::Zeroable::zeroed()
+    };
+    match &sources[u.source] {
+        Source::Face { light, cube, index, .. } => {
+            e.light = *light;
+            e.face = slot;
+            e.face_index = *index;
+            e.cube = *cube as u32;
+        }
+        Source::Vpls { light, vpls, .. } => {
+            e.light = *light;
+            e.first_vpl = slot;
+            e.vpl_count = vpls.len() as u32;
+        }
+    }
+    b.entries.push(e);
+    b.cost += (end - begin) as u64 * u.item_cost + 1;
+    b.terms += (end - begin) as u64;
 }
 
 pub struct GpuGatherer<'a> {
@@ -219,42 +330,79 @@ pub struct GpuGatherer<'a> {
     pub scene_epsilon: f32,
 }
 
+/// What the dispatches of one batch found.
+enum Outcome {
+    Done,
+    /// Some invocation came within the driver's loop limit: the batch must be cut finer.
+    TooLong,
+}
+
 impl GpuGatherer<'_> {
-    /// Texel samples per submission: both faces of every sample can cost a full receiver.
-    pub fn tile_size(&self, flat_cost: u64, samples: usize) -> usize {
-        let by_work = (DEFAULT_TILE_WORK / (2 * flat_cost).max(1)).max(64) as usize;
+    /// Texel samples per submission: both faces of a sample can cost a full receiver.
+    fn tile_size(&self, cost: u64, samples: usize) -> usize {
+        let by_work = (DEFAULT_TILE_WORK / (2 * cost).max(1)).max(64) as usize;
         let by_groups = 64 * self.gpu.limits.max_compute_workgroups_per_dimension as usize;
         self.tile.unwrap_or(by_work).clamp(1, by_groups).min(samples.max(1))
     }
 
-    fn run(&self, texels: &Texels, rsms: &[Rsm], params: &GatherParams, progress: &(dyn Fn(u64) + Sync)) -> GpuResult<GatherOutput> {
+    fn run(
+        &self,
+        texels: &Texels,
+        rsms: &[Rsm],
+        params: &GatherParams,
+        progress: &(dyn Fn(u64) + Sync),
+    ) -> GpuResult<GatherOutput> {
         if params.method == Method::Reference {
             return Err(GpuError("the reference estimator runs on the CPU only".into()));
         }
         let gpu = self.gpu;
         let max_bytes = (gpu.limits.max_storage_buffer_binding_size as u64).min(gpu.limits.max_buffer_size);
-        let batches = flatten(rsms, params, max_bytes)?;
-        let n = texels.sample_count();
+        let max_items = (max_bytes / std::mem::size_of::<GpuEmitter>() as u64) as usize;
+        let (sources, units, pattern) = sources_and_units(rsms, params);
         let pipeline = gpu.compute_pipeline("gather", SOURCE, "main")?;
         let samples = gpu.storage("texel samples", bytes(&crate::gpu::texel_samples(texels)))?;
-        let mut irradiance = vec![glam::Vec3::ZERO; n];
-        let cost: u64 = batches.iter().map(|b| b.cost).max().unwrap_or(0);
-        let tile = self.tile_size(cost, n);
-        let out = gpu.output("indirect irradiance", tile as u64 * 16)?;
-        // Each batch advances the bar by its share of the samples.
-        let batch_count = batches.len().max(1) as u64;
-        for flat in &batches {
-            self.batch(&pipeline, flat, texels, &samples, &out, tile, params, &mut irradiance, &mut |c| {
-                progress(c / batch_count)
-            })?;
+        let pattern = gpu.storage("pattern", bytes(&pattern))?;
+        let n = texels.sample_count();
+        let mut budget = (ITERATION_LIMIT as u64) / 4;
+        loop {
+            let plan = batches(&sources, &units, budget, max_items)?;
+            let mut irradiance = vec![glam::Vec3::ZERO; n];
+            let mut finished = true;
+            for (k, batch) in plan.iter().enumerate() {
+                // Each batch advances the bar by its share of the samples.
+                let share =
+                    |c: u64| progress(c * (k as u64 + 1) / plan.len() as u64 - c * k as u64 / plan.len() as u64);
+                match self.batch(
+                    &pipeline,
+                    batch,
+                    texels,
+                    &samples,
+                    &pattern,
+                    params,
+                    &mut irradiance,
+                    &share,
+                )? {
+                    Outcome::Done => {}
+                    Outcome::TooLong => {
+                        finished = false;
+                        break;
+                    }
+                }
+            }
+            if finished {
+                // Terms evaluated, at most: the CPU also skips faces behind each receiver.
+                let faces_present: u64 = texels.faces.iter().map(|f| f.count_ones() as u64).sum();
+                let terms: u64 = plan.iter().map(|b| b.terms).sum();
+                return Ok(GatherOutput {
+                    irradiance,
+                    samples: faces_present * terms,
+                });
+            }
+            if budget <= 1 {
+                return Err(GpuError("a single RSM term exceeds the driver's loop limit".into()));
+            }
+            budget /= 8;
         }
-        // Terms evaluated, at most: the CPU also skips faces behind each receiver.
-        let faces_present: u64 = texels.faces.iter().map(|f| f.count_ones() as u64).sum();
-        let terms: u64 = batches.iter().map(|b| b.terms).sum();
-        Ok(GatherOutput {
-            irradiance,
-            samples: faces_present * terms,
-        })
     }
 
     /// Adds one batch's irradiance to every sample, tile by tile.
@@ -262,24 +410,24 @@ impl GpuGatherer<'_> {
     fn batch(
         &self,
         pipeline: &wgpu::ComputePipeline,
-        flat: &Flat,
+        batch: &Batch,
         texels: &Texels,
         samples: &wgpu::Buffer,
-        out: &wgpu::Buffer,
-        tile: usize,
+        pattern: &wgpu::Buffer,
         params: &GatherParams,
         irradiance: &mut [glam::Vec3],
-        progress: &mut dyn FnMut(u64),
-    ) -> GpuResult<()> {
+        progress: &dyn Fn(u64),
+    ) -> GpuResult<Outcome> {
         let gpu = self.gpu;
         let layout = pipeline.get_bind_group_layout(0);
-        let rsm_buf = gpu.storage("rsms", bytes(&flat.rsms))?;
-        let faces = gpu.storage("rsm faces", bytes(&flat.faces))?;
-        let pixels = gpu.storage("rsm pixels", bytes(&flat.pixels))?;
-        let lit = gpu.storage("lit pixels", bytes(&flat.lit))?;
-        let pattern = gpu.storage("pattern", bytes(&flat.pattern))?;
-        let vpls = gpu.storage("vpls", bytes(&flat.vpls))?;
-        let cdf = gpu.storage("vpl cdf", bytes(&flat.vpl_cdf))?;
+        let entries = gpu.storage("rsm entries", bytes(&batch.entries))?;
+        let faces = gpu.storage("rsm faces", bytes(&batch.faces))?;
+        let pixels = gpu.storage("rsm pixels", bytes(&batch.pixels))?;
+        let lit = gpu.storage("lit pixels", bytes(&batch.lit))?;
+        let vpls = gpu.storage("vpls", bytes(&batch.vpls))?;
+        let cdf = gpu.storage("vpl cdf", bytes(&batch.vpl_cdf))?;
+        let tile = self.tile_size(batch.cost, texels.sample_count());
+        let out = gpu.output("indirect irradiance", tile as u64 * 16)?;
         for (first, count) in tiles(texels.sample_count(), tile) {
             let p = Params {
                 method: match params.method {
@@ -289,39 +437,47 @@ impl GpuGatherer<'_> {
                 },
                 first: first as u32,
                 count: count as u32,
-                rsm_count: flat.rsms.len() as u32,
+                entry_count: batch.entries.len() as u32,
                 epsilon: texels.epsilon,
                 scene_epsilon: self.scene_epsilon,
                 seed: seed32(params.seed),
                 radius: params.radius,
             };
             let uniform = gpu.uniform("gather params", bytes(&[p]));
-            let bind = gpu.bind(&layout, &[
-                &uniform,
-                samples,
-                &rsm_buf,
-                &faces,
-                &pixels,
-                &lit,
-                &pattern,
-                &vpls,
-                &cdf,
-                &self.scene.bvh_nodes,
-                &self.scene.bvh_triangles,
-                out,
-            ]);
+            let bind = gpu.bind(
+                &layout,
+                &[
+                    &uniform,
+                    samples,
+                    &entries,
+                    &faces,
+                    &pixels,
+                    &lit,
+                    pattern,
+                    &vpls,
+                    &cdf,
+                    &self.scene.bvh_nodes,
+                    &self.scene.bvh_triangles,
+                    &out,
+                ],
+            );
             gpu.submit("gather", |enc| {
                 let mut pass = enc.begin_compute_pass(&Default::default());
                 pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, &bind, &[]);
                 pass.dispatch_workgroups(groups(count, 64), 1, 1);
             })?;
-            for (e, v) in irradiance[first..first + count].iter_mut().zip(read_vec3s(gpu, out, count)?) {
-                *e += v;
+            let raw = gpu.read(&out, count as u64 * 16)?;
+            let values: &[[f32; 4]] = bytemuck::cast_slice(&raw);
+            if values.iter().any(|v| v[3] >= ITERATION_LIMIT) {
+                return Ok(Outcome::TooLong);
+            }
+            for (e, v) in irradiance[first..first + count].iter_mut().zip(values) {
+                *e += glam::Vec3::new(v[0], v[1], v[2]);
             }
             progress(count as u64);
         }
-        Ok(())
+        Ok(Outcome::Done)
     }
 }
 
@@ -337,6 +493,7 @@ impl Gatherer for GpuGatherer<'_> {
         params: &GatherParams,
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<GatherOutput> {
-        self.run(texels, rsms, params, progress).map_err(|e| BakeError::Gpu(e.0))
+        self.run(texels, rsms, params, progress)
+            .map_err(|e| BakeError::Gpu(e.0))
     }
 }

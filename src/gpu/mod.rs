@@ -67,8 +67,7 @@ impl GpuContext {
     /// Opens the first high-performance adapter, or says why there is none.
     pub fn new() -> GpuResult<Self> {
         // Some drivers panic while probing; a panic there means "no usable adapter".
-        std::panic::catch_unwind(Self::open)
-            .unwrap_or_else(|p| Err(GpuError(crate::error::panic_message(&*p))))
+        std::panic::catch_unwind(Self::open).unwrap_or_else(|p| Err(GpuError(crate::error::panic_message(&*p))))
     }
 
     fn open() -> GpuResult<Self> {
@@ -102,7 +101,9 @@ impl GpuContext {
         }));
         let sink = lost.clone();
         device.set_device_lost_callback(move |reason, msg| {
-            sink.lock().unwrap().get_or_insert_with(|| format!("device lost ({reason:?}): {msg}"));
+            sink.lock()
+                .unwrap()
+                .get_or_insert_with(|| format!("device lost ({reason:?}): {msg}"));
         });
         Ok(GpuContext {
             device,
@@ -155,14 +156,14 @@ impl GpuContext {
         Ok(out)
     }
 
-    /// A storage buffer holding `data` (at least 64 bytes, so empty inputs still bind as one
+    /// A storage buffer holding `data` (at least 256 bytes, so empty inputs still bind as one
     /// element of any struct the shaders use).
     pub fn storage(&self, label: &str, data: &[u8]) -> GpuResult<wgpu::Buffer> {
         self.fits(label, data.len() as u64)?;
         let mut padded;
-        let contents = if data.len() < 64 || data.len() % 4 != 0 {
+        let contents = if data.len() < 256 || data.len() % 4 != 0 {
             padded = data.to_vec();
-            padded.resize(data.len().max(64).next_multiple_of(4), 0);
+            padded.resize(data.len().max(256).next_multiple_of(4), 0);
             &padded[..]
         } else {
             data
@@ -233,10 +234,7 @@ impl GpuContext {
         rx.recv()
             .map_err(|_| GpuError("read-back: the map callback never ran".into()))?
             .map_err(|e| GpuError::new("read-back", e))?;
-        let bytes = slice
-            .get_mapped_range()
-            .map_err(|e| GpuError::new("read-back", e))?[..size as usize]
-            .to_vec();
+        let bytes = slice.get_mapped_range().map_err(|e| GpuError::new("read-back", e))?[..size as usize].to_vec();
         staging.unmap();
         self.check_lost()?;
         Ok(bytes)
@@ -335,16 +333,23 @@ impl From<&crate::light::Light> for GpuLight {
     }
 }
 
-/// Texel samples as the compute passes read them: lifted position with the face bits in w,
-/// shading normal, geometric normal.
-pub fn texel_samples(texels: &crate::texels::Texels) -> Vec<[f32; 12]> {
+/// A texel sample as the compute passes read it.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuSample {
+    position: [f32; 3],
+    faces: u32,
+    normal: [f32; 4],
+    geometric_normal: [f32; 4],
+}
+
+pub fn texel_samples(texels: &crate::texels::Texels) -> Vec<GpuSample> {
     (0..texels.sample_count())
-        .map(|s| {
-            let mut out = [0.0; 12];
-            out[..4].copy_from_slice(&vec4(texels.position[s], f32::from_bits(texels.faces[s] as u32)));
-            out[4..8].copy_from_slice(&vec4(texels.normal[s], 0.0));
-            out[8..].copy_from_slice(&vec4(texels.geometric_normal[s], 0.0));
-            out
+        .map(|s| GpuSample {
+            position: texels.position[s].to_array(),
+            faces: texels.faces[s] as u32,
+            normal: vec4(texels.normal[s], 0.0),
+            geometric_normal: vec4(texels.geometric_normal[s], 0.0),
         })
         .collect()
 }

@@ -135,6 +135,8 @@ impl GpuScene {
             })
             .collect();
 
+        // shaders/bvh.wgsl reads nodes with this layout.
+        const _: () = assert!(std::mem::size_of::<obvhs::bvh2::node::Bvh2Node>() == 48);
         let bvh = build_bvh2_from_tris(&tris, BvhBuildParams::medium_build(), &mut Duration::default());
         if bvh.max_depth >= BVH_STACK {
             return Err(super::GpuError(format!(

@@ -51,7 +51,9 @@ pub struct GpuRsmRenderer<'a> {
 impl<'a> GpuRsmRenderer<'a> {
     pub fn new(gpu: &'a GpuContext, scene: &'a GpuScene) -> GpuResult<Self> {
         let need = (TARGETS * 16) as u32;
-        if gpu.limits.max_color_attachment_bytes_per_sample < need || (gpu.limits.max_color_attachments as usize) < TARGETS {
+        if gpu.limits.max_color_attachment_bytes_per_sample < need
+            || (gpu.limits.max_color_attachments as usize) < TARGETS
+        {
             return Err(GpuError(format!(
                 "the adapter allows {} colour-attachment bytes per sample; the RSM pass needs {need}",
                 gpu.limits.max_color_attachment_bytes_per_sample
@@ -148,12 +150,13 @@ impl<'a> GpuRsmRenderer<'a> {
                     for x in 0..tile.min(n - tx) {
                         let k = (y * tile + x) as usize;
                         let (i, j) = (tx + x, ty + y);
-                        pixels[(j * n + i) as usize] = pixel(face, &omega, i, j, [
-                            targets[0][k],
-                            targets[1][k],
-                            targets[2][k],
-                            targets[3][k],
-                        ]);
+                        pixels[(j * n + i) as usize] = pixel(
+                            face,
+                            &omega,
+                            i,
+                            j,
+                            [targets[0][k], targets[1][k], targets[2][k], targets[3][k]],
+                        );
                     }
                 }
             }
@@ -186,17 +189,20 @@ impl<'a> GpuRsmRenderer<'a> {
         let s = &self.scene;
         let ubuf = gpu.uniform("rsm face", bytes(&[*uniform]));
         let layout = self.pipeline.get_bind_group_layout(0);
-        let bind = gpu.bind(&layout, &[
-            &ubuf,
-            &s.positions,
-            &s.normals,
-            &s.uvs,
-            &s.triangles,
-            &s.materials,
-            &s.textures,
-            &s.texels,
-            omega,
-        ]);
+        let bind = gpu.bind(
+            &layout,
+            &[
+                &ubuf,
+                &s.positions,
+                &s.normals,
+                &s.uvs,
+                &s.triangles,
+                &s.materials,
+                &s.textures,
+                &s.texels,
+                omega,
+            ],
+        );
         let staging: Vec<wgpu::Buffer> = gpu.submit("rsm", |enc| {
             let colours: Vec<wgpu::Texture> = (0..TARGETS)
                 .map(|_| {
