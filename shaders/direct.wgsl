@@ -65,7 +65,8 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
     if id.x >= params.count {
         return;
     }
-    let s = samples[params.first + id.x];
+    // The tile's samples only; `first` numbers them globally.
+    let s = samples[id.x];
     let faces = s.faces;
     var e = vec3f(0.0);
     if (faces & 1u) != 0u {

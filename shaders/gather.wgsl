@@ -258,7 +258,8 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
         return;
     }
     let s = params.first + id.x;
-    let smp = samples[s];
+    // The tile's samples only; `first` numbers them globally.
+    let smp = samples[id.x];
     let face_bits = smp.faces;
     var e = vec3f(0.0);
     // `item` numbers the receiving faces present, as direct::face_points enumerates them.

@@ -100,9 +100,7 @@ impl GpuStages {
         let mut per_light = None;
         if let Some((gpu, gscene)) = &self.ctx {
             let tile = self.tile.unwrap_or(1 << 18);
-            let run = gpu
-                .storage("texel samples", crate::gpu::bytes(&crate::gpu::texel_samples(texels)))
-                .and_then(|buf| crate::direct::gpu::punctual(gpu, gscene, &scene.lights, texels, &buf, tile, progress));
+            let run = crate::direct::gpu::punctual(gpu, gscene, &scene.lights, texels, tile, progress);
             match run {
                 Ok(v) => per_light = Some(v),
                 Err(e) => self.failed("direct", BakeError::Gpu(e.0))?,

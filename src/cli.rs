@@ -114,7 +114,7 @@ pub struct BakeArgs {
 pub struct RunArgs {
     /// `auto` uses a GPU when one is found and says why when it bakes on the CPU instead; `gpu`
     /// fails (exit 2) without one; `cpu` never opens a GPU.
-    #[arg(long, value_enum, default_value_t = Backend::Auto)]
+    #[arg(long, value_enum, default_value_t = Backend::Auto, env = "LIGHTBAKE_BACKEND")]
     pub backend: Backend,
     /// Texel samples per GPU dispatch (default: sized so each dispatch does bounded work).
     #[arg(long)]

@@ -322,3 +322,155 @@ fn gpu_gather_meets_the_point_over_plane_closed_form_and_the_cpu() {
         }
     }
 }
+
+#[test]
+fn tiling_does_not_change_a_gpu_bake() {
+    if gpu().is_none() {
+        return;
+    }
+    let scene = common::load_file("cornell_point/CornellPoint.glb");
+    for method in [Method::Rsm, Method::Vpl] {
+        let settings = BakeSettings {
+            resolution: 64,
+            samples: 32,
+            rsm_size: 32,
+            method,
+            ..BakeSettings::default()
+        };
+        let whole = bake_on(scene.clone(), &settings, Backend::Gpu, None);
+        let tiled = bake_on(scene.clone(), &settings, Backend::Gpu, Some(97));
+        assert!(whole.texels.sample_count() > 97 * 10, "many tiles");
+        assert_eq!(whole.direct, tiled.direct, "{method:?}: direct");
+        assert_eq!(whole.indirect, tiled.indirect, "{method:?}: indirect");
+    }
+}
+
+/// The default RSM size: at 32² a single silhouette pixel (where rasterization and ray casting
+/// may pick different surfaces) is worth enough near-field irradiance to move a texel by 1%.
+const QUICK: &[&str] = &["--resolution", "64", "--samples", "16", "--rsm-size", "256"];
+
+fn cli_bake(out: &std::path::Path, backend: &str, env: &[(&str, &str)]) -> (i32, String) {
+    let mut args = vec![
+        "bake",
+        "scenes/cornell_point/CornellPoint.glb",
+        "-o",
+        out.to_str().unwrap(),
+        "--backend",
+        backend,
+    ];
+    args.extend_from_slice(QUICK);
+    let (code, _, err) = common::run(&args, Some(&common::repo()), env);
+    (code, err)
+}
+
+fn manifest(out: &std::path::Path) -> serde_json::Value {
+    serde_json::from_slice(&std::fs::read(out.join("bake.json")).unwrap()).unwrap()
+}
+
+fn lightmap(out: &std::path::Path) -> Vec<u8> {
+    std::fs::read(out.join("lightmaps/CornellPoint-0.exr")).unwrap()
+}
+
+#[test]
+fn without_an_adapter_auto_bakes_on_the_cpu_and_gpu_exits_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let no_driver = [("VK_ICD_FILENAMES", "/nonexistent/icd.json")];
+    let (code, err) = cli_bake(&dir.path().join("auto"), "auto", &no_driver);
+    assert_eq!(code, 0, "{err}");
+    let notes: Vec<&str> = err.lines().filter(|l| l.contains("no usable GPU")).collect();
+    assert_eq!(notes.len(), 1, "one line says why: {err}");
+    assert!(notes[0].contains("baking on the CPU"), "{err}");
+    let (code, err) = cli_bake(&dir.path().join("cpu"), "cpu", &[]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(
+        lightmap(&dir.path().join("auto")),
+        lightmap(&dir.path().join("cpu")),
+        "identical output"
+    );
+    let m = manifest(&dir.path().join("auto"));
+    assert!(m["adapter"].is_null());
+    assert_eq!(m["backend"]["gather"], "cpu");
+
+    let (code, err) = cli_bake(&dir.path().join("gpu"), "gpu", &no_driver);
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.starts_with("error: GPU backend") && err.contains("no Vulkan, Metal or DX12 adapter"),
+        "{err}"
+    );
+    assert!(!dir.path().join("gpu").exists());
+}
+
+#[test]
+fn a_gpu_bake_names_its_adapter_and_the_backend_of_every_stage() {
+    if gpu().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (code, err) = cli_bake(dir.path(), "gpu", &[]);
+    assert_eq!(code, 0, "{err}");
+    let m = manifest(dir.path());
+    for key in ["name", "backend", "device_type"] {
+        assert!(
+            m["adapter"][key].as_str().is_some_and(|s| !s.is_empty()),
+            "adapter {key}: {m}"
+        );
+    }
+    assert_eq!(m["adapter"]["backend"], "vulkan");
+    for stage in ["direct", "rsm", "gather"] {
+        assert_eq!(m["backend"][stage], "gpu", "{stage}");
+    }
+    assert!(m["gpu_fallback"].is_null());
+}
+
+/// A validation error injected into one stage: `auto` finishes that stage and the rest on the
+/// CPU, within the GPU's tolerance of a CPU bake, and says so; `gpu` stops with exit 2.
+#[test]
+fn a_gpu_failure_mid_bake_falls_back_under_auto_and_stops_under_gpu() {
+    if gpu().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let cpu_out = dir.path().join("cpu");
+    assert_eq!(cli_bake(&cpu_out, "cpu", &[]).0, 0);
+    for (stage, later) in [
+        ("direct", &["rsm", "gather"][..]),
+        ("rsm", &["gather"][..]),
+        ("gather", &[][..]),
+    ] {
+        let fault = [("LIGHTBAKE_GPU_FAULT", stage)];
+        let out = dir.path().join(stage);
+        let (code, err) = cli_bake(&out, "auto", &fault);
+        assert_eq!(code, 0, "{stage}: {err}");
+        assert!(
+            err.contains(&format!("the GPU failed in the {stage} stage")),
+            "{stage}: {err}"
+        );
+        let m = manifest(&out);
+        assert_eq!(m["backend"][stage], "cpu", "{stage}");
+        for l in later {
+            assert_eq!(m["backend"][*l], "cpu", "{stage}: later stage {l}");
+        }
+        assert!(m["gpu_fallback"].as_str().is_some_and(|s| s.contains(stage)), "{m}");
+        // The bounds: at most 1% of texels beyond 1%, and a 0.1% relative RMS.
+        let tolerance = lightbake::diff::Tolerance { rel: 0.01, abs: 1e-3 };
+        let (report, _) = lightbake::diff::diff(&cpu_out, &out, &tolerance).unwrap();
+        for page in &report.pages {
+            assert!(
+                page.percent_over <= 1.0,
+                "{stage}: {}% of texels beyond 1%",
+                page.percent_over
+            );
+            assert!(
+                page.combined.rel_rmse <= 1e-3,
+                "{stage}: relative RMSE {}",
+                page.combined.rel_rmse
+            );
+        }
+
+        let (code, err) = cli_bake(&dir.path().join(format!("{stage}-gpu")), "gpu", &fault);
+        assert_eq!(code, 2, "{stage}: {err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains(&format!("{stage} failed on the GPU")), "{err}");
+    }
+}

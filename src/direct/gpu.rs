@@ -5,7 +5,7 @@
 use glam::Vec3;
 
 use crate::gpu::scene::GpuScene;
-use crate::gpu::{GpuContext, GpuError, GpuLight, GpuResult, bytes, groups, tiles};
+use crate::gpu::{GpuContext, GpuError, GpuLight, GpuResult, bytes, groups, texel_samples, tiles};
 use crate::light::Light;
 use crate::texels::Texels;
 
@@ -31,14 +31,13 @@ pub fn punctual(
     scene: &GpuScene,
     lights: &[Light],
     texels: &Texels,
-    samples: &wgpu::Buffer,
     tile: usize,
     progress: &dyn Fn(u64),
 ) -> GpuResult<Vec<Vec<Vec3>>> {
     let pipeline = gpu.compute_pipeline("direct", SOURCE, "main")?;
     let layout = pipeline.get_bind_group_layout(0);
     let n = texels.sample_count();
-    let tile = tile.min(n.max(1));
+    let tile = tile.min(n.max(1)).min(crate::gpu::max_samples_per_binding(gpu));
     let out = gpu.output("direct irradiance", tile as u64 * 16)?;
     let mut per_light = Vec::with_capacity(lights.len());
     for light in lights {
@@ -52,9 +51,10 @@ pub fn punctual(
                 _pad: 0,
             };
             let uniform = gpu.uniform("direct params", bytes(&[params]));
+            let samples = gpu.storage("texel samples", bytes(&texel_samples(texels, first..first + count)))?;
             let bind = gpu.bind(
                 &layout,
-                &[&uniform, samples, &scene.bvh_nodes, &scene.bvh_triangles, &out],
+                &[&uniform, &samples, &scene.bvh_nodes, &scene.bvh_triangles, &out],
             );
             gpu.submit("direct", |enc| {
                 let mut pass = enc.begin_compute_pass(&Default::default());

@@ -15,7 +15,7 @@ use super::vpl::VplSet;
 use super::{GatherOutput, GatherParams, Gatherer};
 use crate::error::{BakeError, Result};
 use crate::gpu::scene::GpuScene;
-use crate::gpu::{GpuContext, GpuError, GpuResult, bytes, groups, tiles, vec4};
+use crate::gpu::{GpuContext, GpuError, GpuResult, bytes, groups, texel_samples, tiles, vec4};
 use crate::rsm::{Projection, Rsm};
 use crate::sampling::seed32;
 use crate::settings::Method;
@@ -342,7 +342,11 @@ impl GpuGatherer<'_> {
     fn tile_size(&self, cost: u64, samples: usize) -> usize {
         let by_work = (DEFAULT_TILE_WORK / (2 * cost).max(1)).max(64) as usize;
         let by_groups = 64 * self.gpu.limits.max_compute_workgroups_per_dimension as usize;
-        self.tile.unwrap_or(by_work).clamp(1, by_groups).min(samples.max(1))
+        let by_binding = crate::gpu::max_samples_per_binding(self.gpu);
+        self.tile
+            .unwrap_or(by_work)
+            .clamp(1, by_groups.min(by_binding))
+            .min(samples.max(1))
     }
 
     fn run(
@@ -356,11 +360,9 @@ impl GpuGatherer<'_> {
             return Err(GpuError("the reference estimator runs on the CPU only".into()));
         }
         let gpu = self.gpu;
-        let max_bytes = (gpu.limits.max_storage_buffer_binding_size as u64).min(gpu.limits.max_buffer_size);
-        let max_items = (max_bytes / std::mem::size_of::<GpuEmitter>() as u64) as usize;
+        let max_items = (gpu.max_binding() / std::mem::size_of::<GpuEmitter>() as u64) as usize;
         let (sources, units, pattern) = sources_and_units(rsms, params);
         let pipeline = gpu.compute_pipeline("gather", SOURCE, "main")?;
-        let samples = gpu.storage("texel samples", bytes(&crate::gpu::texel_samples(texels)))?;
         let pattern = gpu.storage("pattern", bytes(&pattern))?;
         let n = texels.sample_count();
         let mut budget = (ITERATION_LIMIT as u64) / 4;
@@ -372,16 +374,7 @@ impl GpuGatherer<'_> {
                 // Each batch advances the bar by its share of the samples.
                 let share =
                     |c: u64| progress(c * (k as u64 + 1) / plan.len() as u64 - c * k as u64 / plan.len() as u64);
-                match self.batch(
-                    &pipeline,
-                    batch,
-                    texels,
-                    &samples,
-                    &pattern,
-                    params,
-                    &mut irradiance,
-                    &share,
-                )? {
+                match self.batch(&pipeline, batch, texels, &pattern, params, &mut irradiance, &share)? {
                     Outcome::Done => {}
                     Outcome::TooLong => {
                         finished = false;
@@ -412,7 +405,6 @@ impl GpuGatherer<'_> {
         pipeline: &wgpu::ComputePipeline,
         batch: &Batch,
         texels: &Texels,
-        samples: &wgpu::Buffer,
         pattern: &wgpu::Buffer,
         params: &GatherParams,
         irradiance: &mut [glam::Vec3],
@@ -444,11 +436,12 @@ impl GpuGatherer<'_> {
                 radius: params.radius,
             };
             let uniform = gpu.uniform("gather params", bytes(&[p]));
+            let samples = gpu.storage("texel samples", bytes(&texel_samples(texels, first..first + count)))?;
             let bind = gpu.bind(
                 &layout,
                 &[
                     &uniform,
-                    samples,
+                    &samples,
                     &entries,
                     &faces,
                     &pixels,

@@ -81,7 +81,12 @@ impl GpuContext {
             // The adapter's real limits: RSM targets need more than the bucketed defaults.
             apply_limit_buckets: false,
         }))
-        .map_err(|e| GpuError(format!("no Vulkan, Metal or DX12 adapter ({e})")))?;
+        .map_err(|e| {
+            GpuError(format!(
+                "no Vulkan, Metal or DX12 adapter ({})",
+                adapter_reason(&e.to_string())
+            ))
+        })?;
         let info = adapter.get_info();
         // The RSM pass writes four Rgba32Float targets: 64 bytes per sample, over the default 32.
         let limits = adapter.limits();
@@ -140,6 +145,7 @@ impl GpuContext {
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
         let out = record(&mut encoder);
+        self.inject_fault(label, &mut encoder);
         self.queue.submit([encoder.finish()]);
         let waited = self.device.poll(wgpu::PollType::wait_indefinitely());
         let mut first = None;
@@ -156,12 +162,27 @@ impl GpuContext {
         Ok(out)
     }
 
+    /// With `LIGHTBAKE_GPU_FAULT=<label>` (for tests of the fallback), records a command that
+    /// is invalid (a clear at an unaligned offset) into every submission with that label, so the
+    /// real validation-error path runs.
+    fn inject_fault(&self, label: &str, encoder: &mut wgpu::CommandEncoder) {
+        if std::env::var("LIGHTBAKE_GPU_FAULT").is_ok_and(|f| f == label) {
+            let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("fault"),
+                size: 16,
+                usage: wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            encoder.clear_buffer(&buf, 1, None);
+        }
+    }
+
     /// A storage buffer holding `data` (at least 256 bytes, so empty inputs still bind as one
     /// element of any struct the shaders use).
     pub fn storage(&self, label: &str, data: &[u8]) -> GpuResult<wgpu::Buffer> {
         self.fits(label, data.len() as u64)?;
         let mut padded;
-        let contents = if data.len() < 256 || data.len() % 4 != 0 {
+        let contents = if data.len() < 256 || !data.len().is_multiple_of(4) {
             padded = data.to_vec();
             padded.resize(data.len().max(256).next_multiple_of(4), 0);
             &padded[..]
@@ -194,9 +215,16 @@ impl GpuContext {
         }))
     }
 
+    /// The largest storage buffer one binding may hold.
+    pub fn max_binding(&self) -> u64 {
+        self.limits
+            .max_storage_buffer_binding_size
+            .min(self.limits.max_buffer_size)
+    }
+
     /// Checks a buffer of `size` bytes against the adapter's binding and buffer limits.
     pub fn fits(&self, label: &str, size: u64) -> GpuResult<()> {
-        let max = (self.limits.max_storage_buffer_binding_size as u64).min(self.limits.max_buffer_size);
+        let max = self.max_binding();
         if size > max {
             return Err(GpuError(format!(
                 "{label} needs {} MiB, more than the adapter's {} MiB storage binding limit",
@@ -279,6 +307,16 @@ impl GpuContext {
     }
 }
 
+/// wgpu's "no adapter" message without the clauses about backends we never asked for.
+fn adapter_reason(msg: &str) -> String {
+    let clauses: Vec<&str> = msg
+        .split([';', ','])
+        .map(str::trim)
+        .filter(|c| !c.is_empty() && !c.ends_with("not requested") && !c.ends_with("not compiled in"))
+        .collect();
+    clauses.join("; ")
+}
+
 /// Plain-old-data helpers for the structs the shaders read.
 pub fn bytes<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
     bytemuck::cast_slice(v)
@@ -343,8 +381,9 @@ pub struct GpuSample {
     geometric_normal: [f32; 4],
 }
 
-pub fn texel_samples(texels: &crate::texels::Texels) -> Vec<GpuSample> {
-    (0..texels.sample_count())
+/// Samples `range` of `texels`, uploaded per tile so that no atlas outgrows a binding.
+pub fn texel_samples(texels: &crate::texels::Texels, range: std::ops::Range<usize>) -> Vec<GpuSample> {
+    range
         .map(|s| GpuSample {
             position: texels.position[s].to_array(),
             faces: texels.faces[s] as u32,
@@ -352,6 +391,11 @@ pub fn texel_samples(texels: &crate::texels::Texels) -> Vec<GpuSample> {
             geometric_normal: vec4(texels.geometric_normal[s], 0.0),
         })
         .collect()
+}
+
+/// The most texel samples one binding holds.
+pub fn max_samples_per_binding(gpu: &GpuContext) -> usize {
+    (gpu.max_binding() / std::mem::size_of::<GpuSample>() as u64) as usize
 }
 
 /// `(first, count)` ranges of at most `tile` items covering `0..total`.

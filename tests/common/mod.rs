@@ -43,6 +43,9 @@ pub fn bake_scene(scene: Scene, settings: &BakeSettings) -> Baked {
 pub fn lightbake() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_lightbake"));
     c.env("XDG_RUNTIME_DIR", "/tmp");
+    // CLI tests bake on the CPU, the oracle (tests/gpu.rs passes --backend where it matters):
+    // lavapipe compiles every shader anew in each process, seconds per bake on two cores.
+    c.env("LIGHTBAKE_BACKEND", "cpu");
     c
 }
 
