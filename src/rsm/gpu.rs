@@ -40,12 +40,17 @@ struct FaceUniform {
     light: GpuLight,
 }
 
+/// Per-pixel solid angles of one face size and field of view, with their upload.
+type SolidAngles = std::rc::Rc<(Vec<f32>, wgpu::Buffer)>;
+
 pub struct GpuRsmRenderer<'a> {
     gpu: &'a GpuContext,
     scene: &'a GpuScene,
     pipeline: wgpu::RenderPipeline,
     /// Largest square tile one pass draws.
     max_tile: u32,
+    /// Solid-angle tables by (size, tan_half bits): every cube face of a size shares one.
+    solid_angles: std::cell::RefCell<Vec<((u32, u32), SolidAngles)>>,
 }
 
 impl<'a> GpuRsmRenderer<'a> {
@@ -110,23 +115,18 @@ impl<'a> GpuRsmRenderer<'a> {
             scene,
             pipeline,
             max_tile,
+            solid_angles: Default::default(),
         })
     }
 
     fn render_face(&self, scene: &Scene, light: &Light, face: &RsmFace) -> GpuResult<RsmImage> {
         let n = face.size;
-        let (projection, scale, depth_range, omega) = match face.projection {
-            Projection::Perspective { tan_half } => {
-                let omega: Vec<f32> = (0..n * n)
-                    .map(|k| pixel_solid_angle(k % n, k / n, n, tan_half) as f32)
-                    .collect();
-                (0, tan_half, scene.bounds.diagonal().max(1e-6) * 1e-6, omega)
-            }
-            Projection::Orthographic { half_extent } => {
-                (1, half_extent, 2.02 * scene.bounds.diagonal().max(1e-6), Vec::new())
-            }
+        let (projection, scale, depth_range, tan_half) = match face.projection {
+            Projection::Perspective { tan_half } => (0, tan_half, scene.bounds.diagonal().max(1e-6) * 1e-6, tan_half),
+            Projection::Orthographic { half_extent } => (1, half_extent, 2.02 * scene.bounds.diagonal().max(1e-6), 0.0),
         };
-        let omega_buf = self.gpu.storage("rsm solid angles", bytes(&omega))?;
+        let table = self.solid_angles(n, tan_half, projection == 0)?;
+        let (omega, omega_buf) = (&table.0, &table.1);
         let mut pixels = vec![RsmPixel::default(); (n * n) as usize];
         let tile = n.min(self.max_tile);
         for ty in (0..n).step_by(tile as usize) {
@@ -145,7 +145,7 @@ impl<'a> GpuRsmRenderer<'a> {
                     pixel_area: face.ortho_pixel_area(),
                     light: light.into(),
                 };
-                let targets = self.draw(&uniform, &omega_buf, tile)?;
+                let targets = self.draw(&uniform, omega_buf, tile)?;
                 for y in 0..tile.min(n - ty) {
                     for x in 0..tile.min(n - tx) {
                         let k = (y * tile + x) as usize;
@@ -162,6 +162,23 @@ impl<'a> GpuRsmRenderer<'a> {
             }
         }
         Ok(RsmImage { face: *face, pixels })
+    }
+
+    /// The solid-angle table of an `n`² perspective face (empty for orthographic ones).
+    fn solid_angles(&self, n: u32, tan_half: f32, perspective: bool) -> GpuResult<SolidAngles> {
+        let key = (n, if perspective { tan_half.to_bits() } else { u32::MAX });
+        if let Some((_, t)) = self.solid_angles.borrow().iter().find(|(k, _)| *k == key) {
+            return Ok(t.clone());
+        }
+        let omega: Vec<f32> = if perspective {
+            (0..n * n).map(|k| pixel_solid_angle(k % n, k / n, n, tan_half) as f32).collect()
+        } else {
+            Vec::new()
+        };
+        let buf = self.gpu.storage("rsm solid angles", bytes(&omega))?;
+        let table = std::rc::Rc::new((omega, buf));
+        self.solid_angles.borrow_mut().push((key, table.clone()));
+        Ok(table)
     }
 
     /// Draws one tile and reads its four targets back, row-major, `tile` × `tile`.
