@@ -94,3 +94,31 @@ pub fn check(manifest: &Value, scene: &Scene, settings: &BakeSettings) -> CheckR
     }
     CheckReport { changes }
 }
+
+/// The backend a bake ran on, from its manifest: `gpu` when any stage ran there (older
+/// manifests, and CPU bakes, give `cpu`).
+pub fn backend_of(manifest: &Value) -> crate::settings::Backend {
+    let on_gpu = manifest["backend"]
+        .as_object()
+        .is_some_and(|m| m.values().any(|v| v == "gpu"));
+    if on_gpu {
+        crate::settings::Backend::Auto
+    } else {
+        crate::settings::Backend::Cpu
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::settings::Backend;
+
+    #[test]
+    fn rebake_backend_follows_the_manifest() {
+        let gpu = serde_json::json!({"backend": {"direct": "gpu", "rsm": "gpu", "gather": "cpu"}});
+        let cpu = serde_json::json!({"backend": {"direct": "cpu", "rsm": "cpu", "gather": "cpu"}});
+        assert_eq!(backend_of(&gpu), Backend::Auto);
+        assert_eq!(backend_of(&cpu), Backend::Cpu);
+        assert_eq!(backend_of(&serde_json::json!({})), Backend::Cpu);
+    }
+}

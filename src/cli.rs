@@ -243,9 +243,10 @@ pub struct CheckArgs {
     /// As for `bake`.
     #[arg(long)]
     pub exr_float: bool,
-    /// Where --rebake bakes.
-    #[command(flatten)]
-    pub run: RunArgs,
+    /// Where --rebake bakes (default: the backend bake.json records, so a CPU bake is
+    /// re-checked on the CPU byte for byte).
+    #[arg(long, value_enum)]
+    pub backend: Option<Backend>,
 }
 
 impl QualityArgs {
@@ -432,7 +433,13 @@ fn run_check(args: &CheckArgs, quiet: bool) -> Result<bool> {
         return Ok(report.up_to_date());
     }
     let tmp = std::env::temp_dir().join(format!("lightbake-rebake-{}", std::process::id()));
-    let baked = crate::bake::bake_with(scene, &settings, &args.run.options(quiet, None)?)?;
+    let backend = args.backend.unwrap_or_else(|| crate::check::backend_of(&manifest));
+    let options = crate::bake::RunOptions {
+        progress: Progress { enabled: !quiet },
+        backend,
+        ..Default::default()
+    };
+    let baked = crate::bake::bake_with(scene, &settings, &options)?;
     crate::output::write(&baked, &settings, &tmp)?;
     let result = crate::diff::diff(&args.dir, &tmp, &args.tolerance);
     let _ = std::fs::remove_dir_all(&tmp);

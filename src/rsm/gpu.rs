@@ -171,7 +171,9 @@ impl<'a> GpuRsmRenderer<'a> {
             return Ok(t.clone());
         }
         let omega: Vec<f32> = if perspective {
-            (0..n * n).map(|k| pixel_solid_angle(k % n, k / n, n, tan_half) as f32).collect()
+            (0..n * n)
+                .map(|k| pixel_solid_angle(k % n, k / n, n, tan_half) as f32)
+                .collect()
         } else {
             Vec::new()
         };
