@@ -152,7 +152,7 @@ impl<'a> GpuRsmRenderer<'a> {
                         let (i, j) = (tx + x, ty + y);
                         pixels[(j * n + i) as usize] = pixel(
                             face,
-                            &omega,
+                            omega,
                             i,
                             j,
                             [targets[0][k], targets[1][k], targets[2][k], targets[3][k]],
