@@ -13,7 +13,7 @@ use crate::gather::{GatherOutput, GatherParams, Gatherer, cpu::CpuGatherer, gpu:
 use crate::gpu::scene::GpuScene;
 use crate::gpu::{AdapterSummary, GpuContext};
 use crate::rsm::{Rsm, cpu::CpuRsmRenderer, gpu::GpuRsmRenderer};
-use crate::scene::Scene;
+use crate::scene::{Bounds, Scene};
 use crate::settings::{Backend, Method};
 use crate::texels::Texels;
 
@@ -70,7 +70,9 @@ impl GpuStages {
     }
 
     fn record(&mut self, stage: &str, backend: &str) {
-        self.stages.push((stage.into(), backend.into()));
+        if !self.stages.iter().any(|(s, b)| s == stage && b == backend) {
+            self.stages.push((stage.into(), backend.into()));
+        }
     }
 
     /// Handles a GPU failure in `stage`: an error under `gpu`, a move to the CPU under `auto`.
@@ -116,11 +118,19 @@ impl GpuStages {
         Ok(out)
     }
 
-    pub fn rsms(&mut self, scene: &Scene, bvh: &SceneBvh, texels: &Texels, size: u32) -> Result<Vec<Rsm>> {
+    /// RSMs at a size per light and emitter, directional faces optionally fitted to `fits`.
+    pub fn rsms(
+        &mut self,
+        scene: &Scene,
+        bvh: &SceneBvh,
+        texels: &Texels,
+        sizes: &[Option<u32>],
+        fits: &[Option<Bounds>],
+    ) -> Result<Vec<Rsm>> {
         if let Some((gpu, gscene)) = &self.ctx {
             let run = GpuRsmRenderer::new(gpu, gscene)
                 .map_err(|e| BakeError::Gpu(e.0))
-                .and_then(|r| crate::bake::render_rsms(&r, scene, texels, size));
+                .and_then(|r| crate::bake::render_planned(&r, scene, texels, sizes, fits));
             match run {
                 Ok(rsms) => {
                     self.record("rsm", "gpu");
@@ -130,7 +140,7 @@ impl GpuStages {
             }
         }
         self.record("rsm", "cpu");
-        crate::bake::render_rsms(&CpuRsmRenderer { bvh }, scene, texels, size)
+        crate::bake::render_planned(&CpuRsmRenderer { bvh }, scene, texels, sizes, fits)
     }
 
     pub fn gather(

@@ -14,7 +14,7 @@ use crate::post::{self, Page};
 use crate::progress::Progress;
 use crate::rsm::{Rsm, RsmRenderer, faces_for_light};
 use crate::scene::Scene;
-use crate::settings::{Backend, BakeSettings, Method};
+use crate::settings::{Backend, BakeSettings, Method, Quality};
 use crate::texels::{self, Texels};
 use crate::unwrap::{self, Atlas};
 
@@ -34,6 +34,8 @@ pub struct Baked {
     pub gather_samples: u64,
     /// The adapter, and which backend ran each stage.
     pub backends: BackendReport,
+    /// `--quality auto`'s choice for every light and emitter (empty otherwise).
+    pub plans: Vec<crate::quality::LightPlan>,
     pub warnings: Vec<String>,
 }
 
@@ -163,18 +165,62 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     let direct = direct::total(&direct_per_light, texels.sample_count());
     timer.lap("direct");
 
-    // The reference path tracer needs no RSM.
+    // `auto` plans every light; the reference path tracer needs no RSM.
+    let auto = settings.quality == Quality::Auto && settings.method != Method::Reference;
+    let sources = scene.lights.len() + scene.emitters.len();
+    let (mut plans, fits) = if auto {
+        crate::quality::plan_sizes(&scene, &texels, &direct_per_light, atlas.texels_per_metre, settings)
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    let sizes: Vec<Option<u32>> = if auto {
+        plans.iter().map(|p| (!p.skipped).then_some(p.rsm_size)).collect()
+    } else {
+        vec![Some(settings.rsm_size); sources]
+    };
     let rsms = if settings.method == Method::Reference {
         Vec::new()
     } else {
-        gpu.rsms(&scene, &bvh, &texels, settings.rsm_size)?
+        gpu.rsms(&scene, &bvh, &texels, &sizes, &fits)?
     };
     timer.lap("rsm");
+    if auto {
+        crate::quality::plan_methods(&mut plans, &scene, &bvh, &texels, &rsms, settings);
+        timer.lap("plan");
+    }
 
-    let params = gather_params(settings);
-    let bar = progress.bar("indirect", samples);
-    let gathered = gpu.gather(&scene, &bvh, &texels, &rsms, &params, &|n| bar.inc(n))?;
-    let (indirect, gather_samples) = (gathered.irradiance, gathered.samples);
+    // One gather per (method, samples) group: every light under fixed quality, or auto's plans.
+    let base = gather_params(settings);
+    let mut groups: Vec<(GatherParams, Vec<Rsm>)> = Vec::new();
+    if auto {
+        for r in &rsms {
+            let plan = &plans[r.source];
+            let params = GatherParams {
+                method: plan.method,
+                samples: plan.samples,
+                ..base
+            };
+            match groups
+                .iter_mut()
+                .find(|(p, _)| p.method == params.method && p.samples == params.samples)
+            {
+                Some((_, g)) => g.push(r.clone()),
+                None => groups.push((params, vec![r.clone()])),
+            }
+        }
+    } else {
+        groups.push((base, rsms.clone()));
+    }
+    let bar = progress.bar("indirect", samples * groups.len() as u64);
+    let mut indirect = vec![Vec3::ZERO; texels.sample_count()];
+    let mut gather_samples = 0;
+    for (params, group) in &groups {
+        let gathered = gpu.gather(&scene, &bvh, &texels, group, params, &|n| bar.inc(n))?;
+        for (e, g) in indirect.iter_mut().zip(&gathered.irradiance) {
+            *e += *g;
+        }
+        gather_samples += gathered.samples;
+    }
     bar.finish_and_clear();
     timer.lap("gather");
 
@@ -199,21 +245,42 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         timings: timer.0,
         gather_samples,
         backends,
+        plans,
         warnings,
     })
 }
 
 /// One RSM per punctual light that emits anything, then one per virtual light on each emitter.
 pub fn render_rsms(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels, size: u32) -> Result<Vec<Rsm>> {
+    let sizes = vec![Some(size); scene.lights.len() + scene.emitters.len()];
+    render_planned(renderer, scene, texels, &sizes, &[])
+}
+
+/// `render_rsms` with a size per light and emitter (`None`: no RSM), and for directional lights
+/// optionally the bounds to fit their orthographic face to (`fit[l]`, the lit geometry).
+pub fn render_planned(
+    renderer: &dyn RsmRenderer,
+    scene: &Scene,
+    texels: &Texels,
+    sizes: &[Option<u32>],
+    fit: &[Option<crate::scene::Bounds>],
+) -> Result<Vec<Rsm>> {
     let mut rsms = Vec::new();
     for (l, light) in scene.lights.iter().enumerate() {
+        let Some(size) = sizes[l] else { continue };
         if !light.is_black() {
-            let faces = faces_for_light(light, &scene.bounds, size);
+            let faces = match fit.get(l).copied().flatten() {
+                Some(b) => crate::rsm::view::fit_directional(light, &b, &scene.bounds, size),
+                None => faces_for_light(light, &scene.bounds, size),
+            };
             rsms.push(renderer.render(scene, l, light, &faces)?);
         }
     }
     let first_id = scene.lights.len() + scene.emitters.len();
-    for (id, (light, share)) in (first_id..).zip(emitter_lights(scene, texels)) {
+    for (id, (light, share, emitter)) in (first_id..).zip(emitter_lights(scene, texels)) {
+        let Some(size) = sizes[scene.lights.len() + emitter] else {
+            continue;
+        };
         // M virtual lights split the gather samples of one light; each RSM keeps size·M^(−1/4)
         // per side (√M times the pixels in all), since much coarser faces darken contacts
         // through the near-field clamp (measured: −9% on the floor of the panel test).
@@ -221,6 +288,7 @@ pub fn render_rsms(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels, s
         let faces = faces_for_light(&light, &scene.bounds, vpl_size);
         let mut rsm = renderer.render(scene, id, &light, &faces)?;
         rsm.share = share;
+        rsm.source = scene.lights.len() + emitter;
         rsms.push(rsm);
     }
     Ok(rsms)
@@ -228,13 +296,14 @@ pub fn render_rsms(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels, s
 
 /// Every emitter's virtual lights, counted from the emitter's size against the distance of its
 /// nearer receivers (the 10th percentile of the distances to the texel samples).
-/// Each comes with its share 1/M of its emitter's budget.
-pub fn emitter_lights(scene: &Scene, texels: &Texels) -> Vec<(crate::light::Light, f32)> {
+/// Each comes with its share 1/M of its emitter's budget and its emitter's index.
+pub fn emitter_lights(scene: &Scene, texels: &Texels) -> Vec<(crate::light::Light, f32, usize)> {
     let step = (texels.sample_count() / 4096).max(1);
     scene
         .emitters
         .iter()
-        .flat_map(|em| {
+        .enumerate()
+        .flat_map(|(e, em)| {
             let mut d: Vec<f32> = texels
                 .position
                 .iter()
@@ -246,7 +315,7 @@ pub fn emitter_lights(scene: &Scene, texels: &Texels) -> Vec<(crate::light::Ligh
             let m = em.virtual_light_count(near);
             em.virtual_lights(scene, m, 2.0 * scene.surface_epsilon())
                 .into_iter()
-                .map(move |l| (l, 1.0 / m as f32))
+                .map(move |l| (l, 1.0 / m as f32, e))
         })
         .collect()
 }

@@ -10,7 +10,7 @@ use clap::{Args, Parser, Subcommand};
 use crate::error::{BakeError, Result};
 use crate::progress::Progress;
 use crate::scene::{self, Scene};
-use crate::settings::{Backend, BakeSettings, Method, UvMode};
+use crate::settings::{Backend, BakeSettings, Method, Quality, UvMode};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -68,20 +68,28 @@ pub struct QualityArgs {
     /// k×k surface samples per texel.
     #[arg(long, default_value_t = 1)]
     pub supersample: u32,
-    /// Indirect gather samples per texel and RSM face (the paper's count is 400).
-    #[arg(long, default_value_t = 400)]
-    pub samples: u32,
-    /// RSM size in pixels per side (per cube face for point lights).
-    #[arg(long, default_value_t = 256)]
-    pub rsm_size: u32,
+    /// Preset for the sample count, RSM size and method (the explicit flags win); `auto` plans
+    /// every light to meet --target-error and records its choices in bake.json.
+    #[arg(long, value_enum, default_value_t = Quality::Medium)]
+    pub quality: Quality,
+    /// Relative error per texel `--quality auto` aims for.
+    #[arg(long, default_value_t = 0.05)]
+    pub target_error: f32,
+    /// Indirect gather samples per texel and RSM face [default from --quality: 400 at medium;
+    /// the paper's count].
+    #[arg(long)]
+    pub samples: Option<u32>,
+    /// RSM size in pixels per side, per cube face [default from --quality: 256 at medium].
+    #[arg(long)]
+    pub rsm_size: Option<u32>,
     /// r_max of the polar sample pattern, as a fraction of the RSM width.
     #[arg(long, default_value_t = 0.5)]
     pub sample_radius: f32,
     /// Indirect estimator: `rsm` samples the paper's polar pattern, `rsm-full` sums every RSM pixel
     /// (both without visibility), `vpl` adds shadow rays to flux-sampled pixels, `reference`
-    /// path-traces one bounce (the ground truth).
-    #[arg(long, value_enum, default_value_t = Method::Rsm)]
-    pub method: Method,
+    /// path-traces one bounce (the ground truth) [default from --quality: rsm at medium].
+    #[arg(long, value_enum)]
+    pub method: Option<Method>,
     /// Seed of every random number; the same seed gives the same bake.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -251,19 +259,22 @@ pub struct CheckArgs {
 
 impl QualityArgs {
     pub fn settings(&self, scene_index: Option<usize>, exr_float: bool) -> BakeSettings {
+        let (method, samples, rsm_size) = self.quality.preset();
         BakeSettings {
             resolution: self.resolution,
             texel_density: self.texel_density,
             padding: self.padding,
             uv: self.uv,
             supersample: self.supersample,
-            samples: self.samples,
-            rsm_size: self.rsm_size,
+            samples: self.samples.unwrap_or(samples),
+            rsm_size: self.rsm_size.unwrap_or(rsm_size),
             sample_radius: self.sample_radius,
-            method: self.method,
+            method: self.method.unwrap_or(method),
             seed: self.seed,
             exr_float,
             scene_index,
+            quality: self.quality,
+            target_error: self.target_error,
         }
     }
 

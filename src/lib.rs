@@ -19,6 +19,7 @@ pub mod output;
 pub mod post;
 pub mod preview;
 pub mod progress;
+pub mod quality;
 pub mod rsm;
 pub mod sampling;
 pub mod scene;

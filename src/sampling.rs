@@ -59,6 +59,7 @@ pub mod purpose {
     pub const FACE_PROBE: u32 = 5;
     pub const AREA_DIRECT: u32 = 6;
     pub const EMITTER_VPL: u32 = 7;
+    pub const LEAK_PROBE: u32 = 8;
 }
 
 /// The R2 low-discrepancy sequence (Roberts 2018): well-stratified 2D points for sample patterns.

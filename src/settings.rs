@@ -31,6 +31,32 @@ pub enum Method {
     Reference,
 }
 
+/// How much model a bake spends: fixed presets, or `auto`, which plans every light.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Quality {
+    /// `rsm`, 64 samples, 128² RSM faces: a quick look.
+    Draft,
+    /// `rsm`, 400 samples (the paper's count), 256² faces.
+    Medium,
+    /// `vpl` (shadow rays, no leaks), 4096 samples (the most `auto` ever plans), 512² faces.
+    High,
+    /// Per light: the method from a leak probe, the RSM size from the texel footprint, the
+    /// sample count from a pilot estimate of the variance, to meet `--target-error`.
+    Auto,
+}
+
+impl Quality {
+    /// The (method, samples, RSM size) a preset implies; `auto` starts from `medium`.
+    pub fn preset(self) -> (Method, u32, u32) {
+        match self {
+            Quality::Draft => (Method::Rsm, 64, 128),
+            Quality::Medium | Quality::Auto => (Method::Rsm, 400, 256),
+            Quality::High => (Method::Vpl, 4096, 512),
+        }
+    }
+}
+
 /// Which processor runs the RSM, direct and gather passes. Not a bake setting: the GPU matches
 /// the CPU within float tolerance, so `check` does not compare it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -70,6 +96,20 @@ pub struct BakeSettings {
     pub exr_float: bool,
     /// glTF scene index; `None` is the document's default scene.
     pub scene_index: Option<usize>,
+    /// The preset `samples`, `rsm_size` and `method` came from (explicit flags override it).
+    #[serde(default = "default_quality")]
+    pub quality: Quality,
+    /// Relative error per texel that `auto` plans for.
+    #[serde(default = "default_target_error")]
+    pub target_error: f32,
+}
+
+fn default_quality() -> Quality {
+    Quality::Medium
+}
+
+fn default_target_error() -> f32 {
+    0.05
 }
 
 impl Default for BakeSettings {
@@ -87,6 +127,8 @@ impl Default for BakeSettings {
             seed: 0,
             exr_float: false,
             scene_index: None,
+            quality: Quality::Medium,
+            target_error: default_target_error(),
         }
     }
 }
@@ -131,6 +173,12 @@ impl BakeSettings {
             return Err(BakeError::setting(format!(
                 "--rsm-size {} is outside 4..=8192",
                 self.rsm_size
+            )));
+        }
+        if !(self.target_error.is_finite() && self.target_error > 0.0 && self.target_error <= 1.0) {
+            return Err(BakeError::setting(format!(
+                "--target-error {} must lie in (0, 1]: a relative error per texel",
+                self.target_error
             )));
         }
         if !(self.sample_radius.is_finite() && self.sample_radius > 0.0) {

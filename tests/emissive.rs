@@ -103,9 +103,9 @@ fn virtual_lights_conserve_the_emitted_flux() {
         assert!(vpls.len() as f64 / sides >= 4.0, "{} virtual lights", vpls.len());
         let flux: f64 = vpls
             .iter()
-            .map(|(v, _)| std::f64::consts::PI * (v.intensity * v.color[0]) as f64)
+            .map(|(v, _, _)| std::f64::consts::PI * (v.intensity * v.color[0]) as f64)
             .sum();
-        let shares: f32 = vpls.iter().map(|(_, s)| s).sum();
+        let shares: f32 = vpls.iter().map(|(_, s, _)| s).sum();
         assert!(
             (shares as f64 - sides).abs() < 1e-4,
             "virtual lights share one light's budget per side"

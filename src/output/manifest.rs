@@ -114,6 +114,7 @@ pub fn build(baked: &Baked, settings: &BakeSettings, outputs: &[(String, String)
         "backend": baked.backends.stages.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         "adapter": baked.backends.adapter,
         "gpu_fallback": baked.backends.fallback,
+        "auto": if baked.plans.is_empty() { Value::Null } else { json!({"target_error": settings.target_error, "lights": baked.plans}) },
         "timings_ms": baked.timings.iter().map(|(k, v)| (k.clone(), json!(v * 1e3))).collect::<serde_json::Map<_, _>>(),
         "texels": {
             "covered": t.texel_count(),

@@ -26,6 +26,7 @@ impl RsmRenderer for CpuRsmRenderer<'_> {
             light: light_index,
             faces,
             share: 1.0,
+            source: light_index,
         })
     }
 }

@@ -369,6 +369,7 @@ impl RsmRenderer for GpuRsmRenderer<'_> {
             light: light_index,
             faces,
             share: 1.0,
+            source: light_index,
         })
     }
 }

@@ -59,6 +59,9 @@ pub struct Rsm {
     /// This RSM's share of the gather budget: 1 for a light, 1/M for each of an emitter's M
     /// virtual lights, so an emitter costs what one light costs.
     pub share: f32,
+    /// The scene light (index into `Scene::lights`) or emitter (`lights.len()` + its index)
+    /// this RSM belongs to.
+    pub source: usize,
 }
 
 impl Rsm {

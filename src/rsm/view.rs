@@ -164,6 +164,17 @@ pub fn faces_for_light(light: &Light, bounds: &Bounds, size: u32) -> Vec<RsmFace
     }
 }
 
+/// The orthographic face of directional `light` fitted to `fit` (the lit geometry), its rays
+/// starting outside the whole scene (`scene`) so nothing in front of the fitted region is missed.
+pub fn fit_directional(light: &Light, fit: &Bounds, scene: &Bounds, size: u32) -> Vec<RsmFace> {
+    let mut faces = faces_for_light(light, fit, size);
+    if let Some(f) = faces.first_mut() {
+        let c = fit.center();
+        f.origin = c - f.forward * (scene.diagonal() + (c - scene.center()).length()).max(1e-6);
+    }
+    faces
+}
+
 /// A right-handed (right, up) pair perpendicular to `forward`, with up as close to +Y as it can be.
 fn basis(forward: Vec3) -> (Vec3, Vec3) {
     let helper = if forward.y.abs() < 0.999 { Vec3::Y } else { Vec3::Z };

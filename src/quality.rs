@@ -1,0 +1,254 @@
+//! `--quality auto`: a plan per light (and per emissive surface) that spends no more than the
+//! scene needs to meet `--target-error`, recorded in bake.json with the reason for each choice.
+//!
+//! 1. **Noise floor.** A light whose largest direct irradiance is below 0.1·E of the scene's
+//!    largest cannot bounce more than that (ρ ≤ 1), so its bounce is skipped.
+//! 2. **RSM size** from the footprint of lightmap texels: the face is sized so that one RSM
+//!    pixel covers about one texel at the median distance of the light's lit receivers.
+//!    Directional faces are fitted to the lit geometry rather than the scene.
+//! 3. **Method** from a leak probe: BVH rays between flux-sampled RSM pixels and receivers,
+//!    weighted by their transfer term. Where more than 1% of the transfer is occluded, the
+//!    RSM estimators (which assume V = 1) would leak, so `vpl` is chosen; otherwise `rsm`.
+//! 4. **Samples** from a pilot: two independent 64-sample estimates at 256 receivers give the
+//!    estimator's relative variance σ² (relative RMSE over the receivers, as `--target-error`
+//!    is measured). Noise gets E/2, a quarter of the budget in quadrature, leaving (√3/2)·E for
+//!    the estimator's bias and for what 256 receivers miss of the variance's tail:
+//!    N = 64·4σ²/E² (clamped to 16..=4096).
+
+use glam::Vec3;
+use serde::Serialize;
+
+use crate::bvh::SceneBvh;
+use crate::gather::GatherParams;
+use crate::gather::cpu::CpuGatherer;
+use crate::light::LightKind;
+use crate::rsm::Rsm;
+use crate::scene::{Bounds, Scene};
+use crate::settings::{BakeSettings, Method};
+use crate::texels::Texels;
+
+/// Pilot samples per receiver, and pilot receivers.
+const PILOT_SAMPLES: u32 = 64;
+const PILOT_RECEIVERS: usize = 256;
+/// Reflector–receiver pairs the leak probe traces, and the occluded share that means a leak.
+const PROBE_PAIRS: usize = 4096;
+const LEAK_THRESHOLD: f32 = 0.01;
+
+/// What auto chose for one light or emitter, and why.
+#[derive(Clone, Debug, Serialize)]
+pub struct LightPlan {
+    /// Index into the scene's lights, then emitters (`lights.len()` + emitter).
+    pub source: usize,
+    pub name: String,
+    pub skipped: bool,
+    pub rsm_size: u32,
+    pub method: Method,
+    pub samples: u32,
+    /// Transfer-weighted share of probe rays that were occluded.
+    pub leak_occlusion: Option<f32>,
+    /// Relative error of one pilot estimate (64 samples).
+    pub pilot_relative_error: Option<f32>,
+    pub reasons: Vec<String>,
+}
+
+fn max_luminance(e: &[Vec3]) -> f32 {
+    e.iter().map(|v| v.max_element()).fold(0.0, f32::max)
+}
+
+/// Step 1 and 2: which lights to model, at which RSM size, and the lit bounds of directional
+/// lights. `direct_per_light` is per light, then per emitter.
+pub fn plan_sizes(
+    scene: &Scene,
+    texels: &Texels,
+    direct_per_light: &[Vec<Vec3>],
+    texels_per_metre: f32,
+    settings: &BakeSettings,
+) -> (Vec<LightPlan>, Vec<Option<Bounds>>) {
+    let scene_max = direct_per_light.iter().map(|e| max_luminance(e)).fold(0.0, f32::max);
+    let texel = 1.0 / texels_per_metre.max(1e-12);
+    let mut fits = vec![None; scene.lights.len()];
+    let plans = direct_per_light
+        .iter()
+        .enumerate()
+        .map(|(source, e)| {
+            let (name, origin, light) = if source < scene.lights.len() {
+                let l = &scene.lights[source];
+                (l.name.clone(), l.position, Some(l))
+            } else {
+                let em = &scene.emitters[source - scene.lights.len()];
+                (format!("emitter {}", em.name), em.centroid, None)
+            };
+            let mut plan = LightPlan {
+                source,
+                name,
+                skipped: false,
+                rsm_size: settings.rsm_size,
+                method: Method::Rsm,
+                samples: settings.samples,
+                leak_occlusion: None,
+                pilot_relative_error: None,
+                reasons: Vec::new(),
+            };
+            let peak = max_luminance(e);
+            if peak <= 0.1 * settings.target_error * scene_max {
+                plan.skipped = true;
+                plan.reasons.push(format!(
+                    "largest direct irradiance {peak:.3e} lx is below the noise floor {:.3e} lx (0.1 × target error × scene maximum): bounce skipped",
+                    0.1 * settings.target_error * scene_max
+                ));
+                return plan;
+            }
+            let lit: Vec<usize> = (0..e.len()).filter(|&s| e[s].max_element() > 0.0).collect();
+            let (size, why) = match light.map(|l| l.kind) {
+                Some(LightKind::Directional) => {
+                    let mut b = Bounds::EMPTY;
+                    for &s in &lit {
+                        b.grow(texels.position[s]);
+                    }
+                    fits[source] = Some(b);
+                    let l = light.expect("directional light");
+                    let extent = crate::rsm::view::fit_directional(l, &b, &scene.bounds, 2)
+                        .first()
+                        .map_or(1.0, |f| 2.0 * f.ortho_pixel_area().sqrt());
+                    (extent / texel, "the fitted orthographic face's width over the texel size".to_string())
+                }
+                _ => {
+                    let mut d: Vec<f32> = lit.iter().step_by((lit.len() / 4096).max(1)).map(|&s| (texels.position[s] - origin).length()).collect();
+                    d.sort_by(f32::total_cmp);
+                    let median = d.get(d.len() / 2).copied().unwrap_or(1.0);
+                    let tan_half = match light.map(|l| l.kind) {
+                        Some(LightKind::Spot { outer_cone_angle, .. })
+                            if outer_cone_angle <= crate::rsm::view::MAX_PERSPECTIVE_HALF_ANGLE =>
+                        {
+                            outer_cone_angle.tan()
+                        }
+                        _ => 1.0,
+                    };
+                    (
+                        2.0 * median * tan_half / texel,
+                        format!("one pixel per texel ({texel:.3e} m) at the median receiver distance {median:.3e} m"),
+                    )
+                }
+            };
+            plan.rsm_size = (size.ceil() as u32).clamp(32, 1024).next_multiple_of(16);
+            plan.reasons.push(format!("RSM {}²: {why}", plan.rsm_size));
+            plan
+        })
+        .collect();
+    (plans, fits)
+}
+
+/// Step 3 and 4: the method and sample count of every planned light, from its RSMs.
+pub fn plan_methods(
+    plans: &mut [LightPlan],
+    scene: &Scene,
+    bvh: &SceneBvh,
+    texels: &Texels,
+    rsms: &[Rsm],
+    settings: &BakeSettings,
+) {
+    let receivers = pilot_receivers(texels);
+    let eps = scene.surface_epsilon();
+    for plan in plans.iter_mut().filter(|p| !p.skipped) {
+        let own: Vec<Rsm> = rsms.iter().filter(|r| r.source == plan.source).cloned().collect();
+        let occluded = leak_probe(bvh, &own, texels, eps, settings.seed);
+        plan.leak_occlusion = Some(occluded);
+        if occluded > LEAK_THRESHOLD {
+            plan.method = Method::Vpl;
+            plan.reasons.push(format!(
+                "vpl: {:.1}% of the probed light transfer is occluded (over {:.0}%), which the RSM estimators would leak",
+                100.0 * occluded,
+                100.0 * LEAK_THRESHOLD
+            ));
+        } else {
+            plan.method = Method::Rsm;
+            plan.reasons.push(format!(
+                "rsm: {:.2}% of the probed light transfer is occluded (at most {:.0}%): no leak to fix",
+                100.0 * occluded,
+                100.0 * LEAK_THRESHOLD
+            ));
+        }
+        let gatherer = CpuGatherer { scene, bvh };
+        let pilot = |seed: u64| {
+            let params = GatherParams {
+                method: plan.method,
+                samples: PILOT_SAMPLES,
+                radius: settings.sample_radius,
+                seed,
+            };
+            gatherer.at_points(&own, &params, &receivers)
+        };
+        let (a, b) = (pilot(settings.seed ^ 0x5eed_0001), pilot(settings.seed ^ 0x5eed_0002));
+        let (mut diff2, mut mean2) = (0.0f64, 0.0f64);
+        for (x, y) in a.iter().zip(&b) {
+            let (x, y) = (x.max_element() as f64, y.max_element() as f64);
+            diff2 += (x - y).powi(2) / 2.0;
+            mean2 += ((x + y) / 2.0).powi(2);
+        }
+        let rel = if mean2 > 0.0 {
+            (diff2 / mean2).sqrt() as f32
+        } else {
+            0.0
+        };
+        plan.pilot_relative_error = Some(rel);
+        let target = settings.target_error;
+        let n = (PILOT_SAMPLES as f32 * 4.0 * (rel / target).powi(2)).ceil() as u32;
+        plan.samples = n.clamp(16, 4096);
+        plan.reasons.push(format!(
+            "{} samples: the {PILOT_SAMPLES}-sample pilot's relative error is {:.3}; error falls as 1/√N, and noise may take target/2 = {:.3}",
+            plan.samples,
+            rel,
+            target / 2.0
+        ));
+    }
+}
+
+/// Transfer-weighted share of occluded reflector→receiver rays, over pairs of flux-sampled RSM
+/// pixels and texel samples.
+fn leak_probe(bvh: &SceneBvh, rsms: &[Rsm], texels: &Texels, eps: f32, seed: u64) -> f32 {
+    let pixels: Vec<&crate::rsm::RsmPixel> = rsms
+        .iter()
+        .flat_map(|r| r.faces.iter().flat_map(|f| &f.pixels))
+        .filter(|p| p.flux.max_element() > 0.0)
+        .collect();
+    if pixels.is_empty() || texels.sample_count() == 0 {
+        return 0.0;
+    }
+    let total: f64 = pixels.iter().map(|p| p.flux.max_element() as f64).sum();
+    let mut cdf = Vec::with_capacity(pixels.len());
+    let mut acc = 0.0;
+    for p in &pixels {
+        acc += p.flux.max_element() as f64 / total;
+        cdf.push(acc);
+    }
+    let stream = crate::sampling::Stream::new(seed, crate::sampling::purpose::LEAK_PROBE, 0, 0);
+    let (mut all, mut blocked) = (0.0f64, 0.0f64);
+    for i in 0..PROBE_PAIRS as u32 {
+        let u = stream.get(i, 0) as f64;
+        let p = pixels[cdf.partition_point(|&c| c <= u).min(pixels.len() - 1)];
+        let s = ((stream.get(i, 1) * texels.sample_count() as f32) as usize).min(texels.sample_count() - 1);
+        let (x, n) = (texels.position[s], texels.normal[s]);
+        let d = x - p.position;
+        let (cos_p, cos_r) = (p.normal.dot(d), -n.dot(d));
+        if cos_p <= 0.0 || cos_r <= 0.0 {
+            continue;
+        }
+        let r2 = d.length_squared().max(p.footprint);
+        let g = (cos_p * cos_r / (r2 * r2)) as f64;
+        let len = d.length();
+        all += g;
+        if bvh.occluded(x, -d / len, len - 2.0 * eps) {
+            blocked += g;
+        }
+    }
+    if all > 0.0 { (blocked / all) as f32 } else { 0.0 }
+}
+
+fn pilot_receivers(texels: &Texels) -> Vec<(Vec3, Vec3)> {
+    let step = (texels.sample_count() / PILOT_RECEIVERS).max(1);
+    (0..texels.sample_count())
+        .step_by(step)
+        .filter(|&s| texels.faces[s] & crate::texels::FRONT != 0)
+        .map(|s| (texels.position[s], texels.normal[s]))
+        .collect()
+}

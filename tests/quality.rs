@@ -1,0 +1,175 @@
+//! `--quality auto`: the leak probe's method choice, and the target error met at lower cost
+//! than `high`.
+
+mod common;
+
+use glam::Vec3;
+use lightbake::BakeSettings;
+use lightbake::bake::Baked;
+use lightbake::scene::Scene;
+use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+use lightbake::settings::{Method, Quality};
+
+fn with_quality(quality: Quality, target_error: f32) -> BakeSettings {
+    let (method, samples, rsm_size) = quality.preset();
+    BakeSettings {
+        resolution: 64,
+        quality,
+        target_error,
+        method,
+        samples,
+        rsm_size,
+        ..BakeSettings::default()
+    }
+}
+
+fn open_plane() -> Scene {
+    let mut b = SceneBuilder::new();
+    let white = b.material("white", Vec3::splat(0.8), false);
+    b.object(
+        "plane",
+        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 4.0), Vec3::new(4.0, 0.0, 0.0)),
+        white,
+    );
+    b.object(
+        "tilted",
+        MeshData::quad(
+            Vec3::new(0.0, 1.0, -2.5),
+            Vec3::new(0.0, 2.0, 0.0),
+            Vec3::new(4.0, 0.0, 0.0),
+        ),
+        white,
+    );
+    b.light(SynthLight::Point {
+        position: Vec3::new(0.0, 1.5, 0.0),
+        intensity: 10.0,
+        color: Vec3::ONE,
+        range: None,
+    });
+    common::load_builder(&b, "open_plane.glb")
+}
+
+#[test]
+fn the_leak_probe_picks_vpl_behind_a_thin_wall_and_rsm_in_the_open() {
+    let auto = with_quality(Quality::Auto, 0.1);
+    let rooms = common::bake_scene(common::load_file("two_rooms/TwoRooms.glb"), &auto);
+    let plan = &rooms.plans[0];
+    eprintln!("two rooms: {plan:?}");
+    assert_eq!(plan.method, Method::Vpl, "{:?}", plan.reasons);
+    assert!(plan.leak_occlusion.unwrap() > 0.01);
+
+    let open = common::bake_scene(open_plane(), &auto);
+    let plan = &open.plans[0];
+    eprintln!("open plane: {plan:?}");
+    assert_eq!(plan.method, Method::Rsm, "{:?}", plan.reasons);
+    assert!(plan.leak_occlusion.unwrap() <= 0.01);
+}
+
+/// The relative RMSE of `a` against the true indirect irradiance, estimated from two
+/// independent references r₁, r₂: Σ|a − r̄|² overstates Σ|a − E|² by the mean's variance,
+/// estimated as Σ|r₁ − r₂|²/4, which is subtracted (the references are not converged near the
+/// default scene's panel, where two 8192-path references differ by 39% relative RMSE).
+fn error_against_truth(a: &Baked, r1: &Baked, r2: &Baked) -> f64 {
+    let t = &r1.texels;
+    let (mut num, mut noise, mut den) = (0.0f64, 0.0f64, 0.0f64);
+    for (s, ((x, y1), y2)) in a.indirect.iter().zip(&r1.indirect).zip(&r2.indirect).enumerate() {
+        let texel = t.sample_texel[s] as usize;
+        let inst = &r1.scene.instances[t.instance[texel] as usize];
+        let material = &r1.scene.materials[inst.triangle_material[t.triangle[texel] as usize] as usize];
+        if material.emissive.max_element() > 0.0 {
+            continue;
+        }
+        let mean = (*y1 + *y2) * 0.5;
+        num += (*x - mean).length_squared() as f64;
+        noise += (*y1 - *y2).length_squared() as f64 / 4.0;
+        den += mean.length_squared() as f64;
+    }
+    ((num - noise).max(0.0) / den).sqrt()
+}
+
+#[test]
+fn auto_meets_its_target_error_at_lower_cost_than_high() {
+    let target = 0.1;
+    for name in [
+        "cornell_box_bevy/CornellBox.glb",
+        "cornell_point/CornellPoint.glb",
+        "two_rooms/TwoRooms.glb",
+    ] {
+        let scene = common::load_file(name);
+        let reference = |seed| {
+            common::bake_scene(
+                scene.clone(),
+                &BakeSettings {
+                    method: Method::Reference,
+                    samples: 8192,
+                    seed,
+                    ..with_quality(Quality::Medium, target)
+                },
+            )
+        };
+        let (r1, r2) = (reference(101), reference(102));
+        let auto = common::bake_scene(scene.clone(), &with_quality(Quality::Auto, target));
+        let high = common::bake_scene(scene, &with_quality(Quality::High, target));
+        let (e_auto, e_high) = (
+            error_against_truth(&auto, &r1, &r2),
+            error_against_truth(&high, &r1, &r2),
+        );
+        let methods: Vec<_> = auto.plans.iter().map(|p| (p.method, p.samples)).collect();
+        eprintln!(
+            "{name}: auto {methods:?} error {e_auto:.4} at {} terms; high error {e_high:.4} at {} terms",
+            auto.gather_samples, high.gather_samples
+        );
+        assert!(e_auto <= target as f64, "{name}: auto misses its target: {e_auto}");
+        assert!(
+            auto.gather_samples < high.gather_samples,
+            "{name}: auto costs more than high"
+        );
+    }
+}
+
+#[test]
+fn the_cli_records_auto_choices_and_rejects_impossible_targets() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("auto");
+    let args = [
+        "bake",
+        "scenes/two_rooms/TwoRooms.glb",
+        "-o",
+        out.to_str().unwrap(),
+        "--resolution",
+        "48",
+        "--quality",
+        "auto",
+        "--target-error",
+        "0.2",
+    ];
+    let (code, _, err) = common::run(&args, Some(&common::repo()), &[]);
+    assert_eq!(code, 0, "{err}");
+    let m: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("bake.json")).unwrap()).unwrap();
+    assert_eq!(m["settings"]["quality"], "auto");
+    assert_eq!(
+        m["auto"]["target_error"].as_f64().map(|e| (e - 0.2).abs() < 1e-6),
+        Some(true)
+    );
+    let light = &m["auto"]["lights"][0];
+    assert_eq!(light["method"], "vpl");
+    assert!(light["samples"].as_u64().is_some_and(|n| (16..=4096).contains(&n)));
+    assert!(light["reasons"].as_array().is_some_and(|r| r.len() >= 3), "{light}");
+
+    let (code, _, err) = common::run(
+        &[
+            "bake",
+            "-o",
+            dir.path().join("bad").to_str().unwrap(),
+            "--quality",
+            "auto",
+            "--target-error",
+            "0",
+        ],
+        None,
+        &[],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("--target-error 0"), "{err}");
+}
