@@ -101,9 +101,15 @@ pub fn plan_sizes(
             let lit: Vec<usize> = (0..e.len()).filter(|&s| e[s].max_element() > 0.0).collect();
             let (size, why) = match light.map(|l| l.kind) {
                 Some(LightKind::Directional) => {
+                    // The bounds of every triangle with a lit texel: texel centres alone sit up
+                    // to half a texel inside the lit geometry.
                     let mut b = Bounds::EMPTY;
                     for &s in &lit {
-                        b.grow(texels.position[s]);
+                        let texel = texels.sample_texel[s] as usize;
+                        let inst = &scene.instances[texels.instance[texel] as usize];
+                        for p in inst.triangle_positions(texels.triangle[texel] as usize) {
+                            b.grow(p);
+                        }
                     }
                     fits[source] = Some(b);
                     let l = light.expect("directional light");

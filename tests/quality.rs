@@ -173,3 +173,52 @@ fn the_cli_records_auto_choices_and_rejects_impossible_targets() {
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains("--target-error 0"), "{err}");
 }
+
+#[test]
+fn auto_fits_a_directional_rsm_to_the_lit_geometry() {
+    let mut b = SceneBuilder::new();
+    let grey = b.material("grey", Vec3::splat(0.5), false);
+    // A 2 m plane in the sun, and a 40 m one facing away from it, which receives nothing.
+    b.object(
+        "lit",
+        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 0.0)),
+        grey,
+    );
+    b.object(
+        "unlit",
+        MeshData::quad(
+            Vec3::new(0.0, -3.0, 0.0),
+            Vec3::new(20.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 20.0),
+        ),
+        grey,
+    );
+    b.light(SynthLight::Directional {
+        direction: Vec3::NEG_Y,
+        illuminance: 100.0,
+        color: Vec3::ONE,
+    });
+    let scene = common::load_builder(&b, "sun.glb");
+    let half_extent = |baked: &Baked| match baked.rsms[0].faces[0].face.projection {
+        lightbake::rsm::Projection::Orthographic { half_extent } => half_extent,
+        p => panic!("{p:?}"),
+    };
+    let fixed = common::bake_scene(scene.clone(), &with_quality(Quality::Medium, 0.1));
+    let auto = common::bake_scene(scene, &with_quality(Quality::Auto, 0.1));
+    let (h_fixed, h_auto) = (half_extent(&fixed), half_extent(&auto));
+    eprintln!("half extent: scene-fitted {h_fixed}, lit-fitted {h_auto}");
+    // The scene-fitted face spans the 40 m plane, the lit-fitted one the 2 m plane.
+    assert!((h_fixed - 20.0).abs() < 0.01, "{h_fixed}");
+    assert!((h_auto - 1.0).abs() < 0.01, "{h_auto}");
+    // Σ Φ/ρ should be the lit plane's received flux, E⊥·A = 100 lx × 4 m². The lit-fitted
+    // face resolves the plane with all its pixels; the scene-fitted one with 13 × 13, whose
+    // centres miss part of it.
+    let err = |b: &Baked| (b.rsms[0].landed_flux().x / 400.0 - 1.0).abs();
+    eprintln!(
+        "landed flux error: scene-fitted {:.4}, lit-fitted {:.4}",
+        err(&fixed),
+        err(&auto)
+    );
+    assert!(err(&auto) < 0.01, "lit-fitted: {}", err(&auto));
+    assert!(err(&fixed) > err(&auto));
+}
