@@ -474,3 +474,35 @@ fn a_gpu_failure_mid_bake_falls_back_under_auto_and_stops_under_gpu() {
         assert!(err.contains(&format!("{stage} failed on the GPU")), "{err}");
     }
 }
+
+#[test]
+fn an_rsm_face_drawn_in_tiles_equals_one_drawn_whole() {
+    let Some(gpu) = gpu() else { return };
+    let scene = common::load_file("cornell_point/CornellPoint.glb");
+    let gscene = GpuScene::upload(&gpu, &scene).unwrap();
+    let light = &scene.lights[0];
+    // 100² faces in 48² tiles: full, partial and edge tiles.
+    let faces = lightbake::rsm::faces_for_light(light, &scene.bounds, 100);
+    let whole = GpuRsmRenderer::new(&gpu, &gscene).unwrap();
+    let tiled = GpuRsmRenderer::new(&gpu, &gscene).unwrap().with_max_tile(48);
+    let a = lightbake::rsm::RsmRenderer::render(&whole, &scene, 0, light, &faces).unwrap();
+    let b = lightbake::rsm::RsmRenderer::render(&tiled, &scene, 0, light, &faces).unwrap();
+    let lit = a.faces.iter().flat_map(|f| &f.pixels).filter(|p| !p.is_empty()).count();
+    assert!(lit > 50_000, "{lit} pixels on geometry");
+    for (fa, fb) in a.faces.iter().zip(&b.faces) {
+        for (k, (pa, pb)) in fa.pixels.iter().zip(&fb.pixels).enumerate() {
+            assert_eq!(pa.is_empty(), pb.is_empty(), "pixel {k}");
+            if !pa.is_empty() {
+                // The tile's clip transform rounds differently: float tolerance, not bits.
+                assert!(
+                    (pa.position - pb.position).length() < 1e-5 * scene.bounds.diagonal(),
+                    "pixel {k}"
+                );
+                assert!(
+                    (pa.flux - pb.flux).abs().max_element() <= 1e-5 * pa.flux.max_element().max(1e-12),
+                    "pixel {k}"
+                );
+            }
+        }
+    }
+}

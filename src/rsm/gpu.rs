@@ -119,6 +119,13 @@ impl<'a> GpuRsmRenderer<'a> {
         })
     }
 
+    /// Draws faces in tiles of at most `tile`² pixels (the default is the adapter's texture
+    /// limit or 2048², whichever is smaller).
+    pub fn with_max_tile(mut self, tile: u32) -> Self {
+        self.max_tile = tile.clamp(1, self.max_tile);
+        self
+    }
+
     fn render_face(&self, scene: &Scene, light: &Light, face: &RsmFace) -> GpuResult<RsmImage> {
         let n = face.size;
         let (projection, scale, depth_range, tan_half) = match face.projection {
