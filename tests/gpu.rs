@@ -248,31 +248,11 @@ fn point_receivers(points: &[(Vec3, Vec3)]) -> texels::Texels {
     }
 }
 
-/// PHYSICS.md: E₁ = ρI[(2H² + h²)√(H² − h²) − 3H²h·arccos(h/H)] / (H² − h²)^{5/2}.
-fn point_over_plane(h: f64, big_h: f64) -> f64 {
-    let d = big_h * big_h - h * h;
-    ((2.0 * big_h * big_h + h * h) * d.sqrt() - 3.0 * big_h * big_h * h * (h / big_h).acos()) / d.powf(2.5)
-}
-
 #[test]
 fn gpu_gather_meets_the_point_over_plane_closed_form_and_the_cpu() {
     use lightbake::gather::{GatherParams, Gatherer, cpu::CpuGatherer, gpu::GpuGatherer};
-    use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
     let Some(gpu) = gpu() else { return };
-    let mut b = SceneBuilder::new();
-    let white = b.material("white", Vec3::ONE, false);
-    b.object(
-        "plane",
-        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 10.0), Vec3::new(10.0, 0.0, 0.0)),
-        white,
-    );
-    b.light(SynthLight::Point {
-        position: Vec3::new(0.0, 1.0, 0.0),
-        intensity: 1.0,
-        color: Vec3::ONE,
-        range: None,
-    });
-    let scene = common::load_builder(&b, "point_plane.glb");
+    let scene = common::point_plane_scene();
     let bvh = SceneBvh::build(&scene);
     let faces = lightbake::rsm::faces_for_light(&scene.lights[0], &scene.bounds, 256);
     let gscene = GpuScene::upload(&gpu, &scene).unwrap();
@@ -305,7 +285,7 @@ fn gpu_gather_meets_the_point_over_plane_closed_form_and_the_cpu() {
         .unwrap()
         .irradiance;
         for (k, h) in heights.iter().enumerate() {
-            let exact = point_over_plane(1.0, *h as f64) as f32;
+            let exact = common::point_over_plane(1.0, 1.0, 1.0, *h as f64) as f32;
             eprintln!("{method:?} H={h}: gpu {} cpu {} exact {exact}", g[k].x, c[k].x);
             assert!(
                 common::rel_err(g[k].x, exact) < tol,

@@ -32,29 +32,6 @@ fn gather(scene: &Scene, rsm: &Rsm, method: Method, samples: u32, radius: f32, x
     CpuGatherer { scene, bvh: &bvh }.at_points(std::slice::from_ref(rsm), &params, &[(x, n)])[0].x
 }
 
-/// PHYSICS.md: E₁ = ρI[(2H² + h²)√(H² − h²) − 3H²h·arccos(h/H)] / (H² − h²)^{5/2}.
-fn point_over_plane(rho: f64, i: f64, h: f64, big_h: f64) -> f64 {
-    let d = big_h * big_h - h * h;
-    rho * i * ((2.0 * big_h * big_h + h * h) * d.sqrt() - 3.0 * big_h * big_h * h * (h / big_h).acos()) / d.powf(2.5)
-}
-
-fn point_plane_scene() -> Scene {
-    let mut b = SceneBuilder::new();
-    let white = b.material("white", Vec3::ONE, false);
-    b.object(
-        "plane",
-        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 10.0), Vec3::new(10.0, 0.0, 0.0)),
-        white,
-    );
-    b.light(SynthLight::Point {
-        position: Vec3::new(0.0, 1.0, 0.0),
-        intensity: 1.0,
-        color: Vec3::ONE,
-        range: None,
-    });
-    common::load_builder(&b, "point_plane.glb")
-}
-
 fn directional_scene(mesh: MeshData, albedo: f32) -> Scene {
     let mut b = SceneBuilder::new();
     let m = b.material("reflector", Vec3::splat(albedo), false);
@@ -92,16 +69,16 @@ fn check_visibility_methods(scene: &Scene, rsm: &Rsm, x: Vec3, exact: f32, what:
 #[test]
 fn closed_form_reference_values_match_physics_md() {
     // The oracle itself against the values PHYSICS.md prints.
-    assert!((point_over_plane(1.0, 1.0, 1.0, 1.5) - 0.270173).abs() < 1e-6);
-    assert!((point_over_plane(1.0, 1.0, 1.0, 2.0) - 0.193867).abs() < 1e-6);
+    assert!((common::point_over_plane(1.0, 1.0, 1.0, 1.5) - 0.270173).abs() < 1e-6);
+    assert!((common::point_over_plane(1.0, 1.0, 1.0, 2.0) - 0.193867).abs() < 1e-6);
 }
 
 #[test]
 fn point_light_over_plane_all_pixels_and_sampled() {
-    let scene = point_plane_scene();
+    let scene = common::point_plane_scene();
     let rsm = render(&scene, 256);
     for big_h in [1.5f32, 2.0] {
-        let exact = point_over_plane(1.0, 1.0, 1.0, big_h as f64) as f32;
+        let exact = common::point_over_plane(1.0, 1.0, 1.0, big_h as f64) as f32;
         let x = Vec3::new(0.0, big_h, 0.0);
         let full = gather(&scene, &rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
         assert!(
@@ -153,7 +130,7 @@ fn coaxial_disc_polar_estimator_gives_0_800() {
 
 #[test]
 fn near_field_clamp_bias_is_small_away_from_contact_and_bounded_at_contact() {
-    let scene = point_plane_scene();
+    let scene = common::point_plane_scene();
     let rsm = render(&scene, 256);
     let mut unclamped = rsm.clone();
     for f in &mut unclamped.faces {

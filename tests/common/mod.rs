@@ -8,7 +8,7 @@ use glam::{Vec2, Vec3};
 use lightbake::BakeSettings;
 use lightbake::bake::{Baked, bake};
 use lightbake::progress::Progress;
-use lightbake::scene::synth::SceneBuilder;
+use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
 use lightbake::scene::{Scene, load, load_slice};
 
 pub fn repo() -> PathBuf {
@@ -231,4 +231,27 @@ pub fn bake_cli(scene: Option<&Path>, out: &Path, flags: &[&str]) {
     let refs: Vec<&str> = args.iter().map(String::as_str).collect();
     let (code, _, err) = run(&refs, None, &[]);
     assert_eq!(code, 0, "bake {args:?} failed: {err}");
+}
+
+/// PHYSICS.md: E₁ = ρI[(2H² + h²)√(H² − h²) − 3H²h·arccos(h/H)] / (H² − h²)^{5/2}.
+pub fn point_over_plane(rho: f64, i: f64, h: f64, big_h: f64) -> f64 {
+    let d = big_h * big_h - h * h;
+    rho * i * ((2.0 * big_h * big_h + h * h) * d.sqrt() - 3.0 * big_h * big_h * h * (h / big_h).acos()) / d.powf(2.5)
+}
+
+pub fn point_plane_scene() -> Scene {
+    let mut b = SceneBuilder::new();
+    let white = b.material("white", Vec3::ONE, false);
+    b.object(
+        "plane",
+        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 10.0), Vec3::new(10.0, 0.0, 0.0)),
+        white,
+    );
+    b.light(SynthLight::Point {
+        position: Vec3::new(0.0, 1.0, 0.0),
+        intensity: 1.0,
+        color: Vec3::ONE,
+        range: None,
+    });
+    load_builder(&b, "point_plane.glb")
 }
