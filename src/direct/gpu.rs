@@ -5,7 +5,7 @@
 use glam::Vec3;
 
 use crate::gpu::scene::GpuScene;
-use crate::gpu::{GpuContext, GpuError, GpuLight, GpuResult, bytes, groups, texel_samples, tiles};
+use crate::gpu::{GpuContext, GpuError, GpuLight, GpuResult, bytes, groups, read_irradiance, texel_samples, tiles};
 use crate::light::Light;
 use crate::texels::Texels;
 
@@ -62,13 +62,10 @@ pub fn punctual(
                 pass.set_bind_group(0, &bind, &[]);
                 pass.dispatch_workgroups(groups(count, 64), 1, 1);
             })?;
-            let raw = gpu.read(&out, count as u64 * 16)?;
-            let values: &[[f32; 4]] = bytemuck::cast_slice(&raw);
             // A shadow ray longer than llvmpipe's loop limit would have been cut short.
-            if values.iter().any(|v| v[3] >= 60_000.0) {
-                return Err(GpuError("a shadow ray exceeded the driver's loop limit".into()));
-            }
-            e.extend(values.iter().map(|v| Vec3::new(v[0], v[1], v[2])));
+            let values = read_irradiance(gpu, &out, count)?
+                .ok_or_else(|| GpuError("a shadow ray exceeded the driver's loop limit".into()))?;
+            e.extend(values);
             progress(count as u64);
         }
         per_light.push(e);

@@ -15,7 +15,9 @@ use super::vpl::VplSet;
 use super::{GatherOutput, GatherParams, Gatherer};
 use crate::error::{BakeError, Result};
 use crate::gpu::scene::GpuScene;
-use crate::gpu::{GpuContext, GpuError, GpuResult, bytes, groups, texel_samples, tiles, vec4};
+use crate::gpu::{
+    GpuContext, GpuError, GpuResult, ITERATION_LIMIT, bytes, groups, read_irradiance, texel_samples, tiles, vec4,
+};
 use crate::rsm::{Projection, Rsm};
 use crate::sampling::seed32;
 use crate::settings::Method;
@@ -29,10 +31,6 @@ const SOURCE: &str = concat!(
 /// RSM terms one submission may evaluate (about a second on lavapipe's two threads, a few
 /// milliseconds on a discrete GPU).
 pub const DEFAULT_TILE_WORK: u64 = 1 << 27;
-
-/// Loop iterations one invocation may make per dispatch: llvmpipe's shared loop limit
-/// (LP_MAX_TGSI_LOOP_ITERATIONS) less a margin.
-const ITERATION_LIMIT: f32 = 60_000.0;
 
 /// Cost of one entry item in loop iterations, first guess: a term is one, a VPL (with its
 /// shadow ray) is counted as 64 until the shader's own count says otherwise.
@@ -460,13 +458,11 @@ impl GpuGatherer<'_> {
                 pass.set_bind_group(0, &bind, &[]);
                 pass.dispatch_workgroups(groups(count, 64), 1, 1);
             })?;
-            let raw = gpu.read(&out, count as u64 * 16)?;
-            let values: &[[f32; 4]] = bytemuck::cast_slice(&raw);
-            if values.iter().any(|v| v[3] >= ITERATION_LIMIT) {
+            let Some(values) = read_irradiance(gpu, &out, count)? else {
                 return Ok(Outcome::TooLong);
-            }
+            };
             for (e, v) in irradiance[first..first + count].iter_mut().zip(values) {
-                *e += glam::Vec3::new(v[0], v[1], v[2]);
+                *e += v;
             }
             progress(count as u64);
         }

@@ -409,9 +409,17 @@ pub fn groups(count: usize, size: usize) -> u32 {
     count.div_ceil(size) as u32
 }
 
-/// Reads `count` vec4s back as Vec3s.
-pub fn read_vec3s(gpu: &GpuContext, buffer: &wgpu::Buffer, count: usize) -> GpuResult<Vec<glam::Vec3>> {
+/// Loop iterations an invocation may report before its work counts as cut short: llvmpipe's
+/// shared loop limit (LP_MAX_TGSI_LOOP_ITERATIONS, 65 535) less a margin (see shaders/bvh.wgsl).
+pub const ITERATION_LIMIT: f32 = 60_000.0;
+
+/// Reads back `count` irradiance values of a compute pass (rgb, with the invocation's loop
+/// iterations in w); `None` when some invocation came within `ITERATION_LIMIT`.
+pub fn read_irradiance(gpu: &GpuContext, buffer: &wgpu::Buffer, count: usize) -> GpuResult<Option<Vec<glam::Vec3>>> {
     let raw = gpu.read(buffer, count as u64 * 16)?;
     let v: &[[f32; 4]] = bytemuck::cast_slice(&raw);
-    Ok(v.iter().map(|p| glam::Vec3::new(p[0], p[1], p[2])).collect())
+    if v.iter().any(|p| p[3] >= ITERATION_LIMIT) {
+        return Ok(None);
+    }
+    Ok(Some(v.iter().map(|p| glam::Vec3::new(p[0], p[1], p[2])).collect()))
 }
