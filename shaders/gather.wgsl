@@ -15,6 +15,7 @@ struct Params {
     epsilon: f32,
     scene_epsilon: f32,
     seed: u32,
+    // r_max as a fraction of the width; 0 is `cover` (the disc reaches every lit pixel)
     radius: f32,
 }
 
@@ -49,6 +50,8 @@ struct Face {
     first_lit: u32,
     hi: vec3f,
     lit_count: u32,
+    // the lit pixels' rectangle x0, y0, x1, y1, for `cover`
+    lit_rect: vec4u,
 }
 
 // One face (or VPL set) and one range begin..end of its pattern, lit pixels or VPLs; the host
@@ -156,8 +159,15 @@ fn disc_centre(f: Face, cube: bool, x: vec3f) -> vec2f {
 
 fn polar_face(f: Face, r: Entry, shift: f32, rot: vec2f, x: vec3f, n: vec3f) -> vec3f {
     let size = i32(f.size);
-    let r_pix = params.radius * f32(f.size);
-    let c = disc_centre(f, r.cube != 0u, x);
+    var c = disc_centre(f, r.cube != 0u, x);
+    var r_pix = params.radius * f32(f.size);
+    if params.radius <= 0.0 {
+        // `cover`: centre clamped into the face, radius to the lit rectangle's farthest corner.
+        c = clamp(c, vec2f(0.0), vec2f(f32(f.size)));
+        let lo = vec2f(f.lit_rect.xy);
+        let hi = vec2f(f.lit_rect.zw);
+        r_pix = length(max(abs(c - lo), abs(hi - c)));
+    }
     var sum = vec3f(0.0);
     for (var i = r.begin; i < r.end; i++) {
         iterations += 1u;

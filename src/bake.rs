@@ -30,12 +30,17 @@ pub struct Baked {
     pub direct: Vec<Vec3>,
     pub indirect: Vec<Vec3>,
     pub pages: Vec<Page>,
+    /// How each page's EXR is stored (half, or f32 where half would overflow).
+    pub storage: Vec<crate::output::exr::Storage>,
     pub timings: Vec<(String, f64)>,
     pub gather_samples: u64,
     /// The adapter, and which backend ran each stage.
     pub backends: BackendReport,
     /// `--quality auto`'s choice for every light and emitter (empty otherwise).
     pub plans: Vec<crate::quality::LightPlan>,
+    /// `--quality auto`'s scene-wide choice: per-light plans or the reference, with the cost
+    /// model and predictions behind it.
+    pub scene_plan: Option<crate::quality::ScenePlan>,
     pub warnings: Vec<String>,
 }
 
@@ -184,25 +189,41 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         gpu.rsms(&scene, &bvh, &texels, &sizes, &fits)?
     };
     timer.lap("rsm");
+    let scene_plan = auto.then(|| {
+        let gpu_gather = gpu.ctx.is_some();
+        crate::quality::plan_methods(&mut plans, &scene, &bvh, &texels, &rsms, settings, gpu_gather)
+    });
     if auto {
-        crate::quality::plan_methods(&mut plans, &scene, &bvh, &texels, &rsms, settings);
         timer.lap("plan");
     }
 
-    // One gather per (method, samples) group: every light under fixed quality, or auto's plans.
+    // One gather per (method, samples, radius) group: every light under fixed quality, or
+    // auto's plans, or auto's one reference gather for every light.
     let base = gather_params(settings);
     let mut groups: Vec<(GatherParams, Vec<Rsm>)> = Vec::new();
-    if auto {
+    if let Some(reference) = scene_plan
+        .as_ref()
+        .filter(|p| p.chosen == "reference")
+        .and_then(|p| p.reference.as_ref())
+    {
+        let params = GatherParams {
+            method: Method::Reference,
+            samples: reference.samples,
+            ..base
+        };
+        groups.push((params, Vec::new()));
+    } else if auto {
         for r in &rsms {
             let plan = &plans[r.source];
             let params = GatherParams {
                 method: plan.method,
                 samples: plan.samples,
+                radius: plan.radius,
                 ..base
             };
             match groups
                 .iter_mut()
-                .find(|(p, _)| p.method == params.method && p.samples == params.samples)
+                .find(|(p, _)| p.method == params.method && p.samples == params.samples && p.radius == params.radius)
             {
                 Some((_, g)) => g.push(r.clone()),
                 None => groups.push((params, vec![r.clone()])),
@@ -231,6 +252,26 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         fallback: gpu.fallbacks.first().cloned(),
     };
     let pages = build_pages(&texels, &direct, &indirect, atlas.padding);
+    let storage: Vec<_> = pages
+        .iter()
+        .map(|p| crate::output::exr::storage_for(p, settings.exr_float))
+        .collect();
+    for (p, s) in storage.iter().enumerate() {
+        if s.format == "float" && !settings.exr_float {
+            warnings.push(format!(
+                "page {p} holds values up to {:.0} lx, beyond half float's {}; its EXR is written as 32-bit float",
+                s.max,
+                crate::output::exr::HALF_MAX
+            ));
+        }
+        if s.subnormal_texels > 0 {
+            warnings.push(format!(
+                "page {p}: {} covered texels have values below {:.1e} lx, which half floats keep with reduced precision (--exr-float keeps them exactly)",
+                s.subnormal_texels,
+                crate::output::exr::HALF_MIN_NORMAL
+            ));
+        }
+    }
     timer.lap("post");
 
     Ok(Baked {
@@ -242,10 +283,12 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         direct,
         indirect,
         pages,
+        storage,
         timings: timer.0,
         gather_samples,
         backends,
         plans,
+        scene_plan,
         warnings,
     })
 }

@@ -10,7 +10,7 @@ use clap::{Args, Parser, Subcommand};
 use crate::error::{BakeError, Result};
 use crate::progress::Progress;
 use crate::scene::{self, Scene};
-use crate::settings::{Backend, BakeSettings, Method, Quality, UvMode};
+use crate::settings::{Backend, BakeSettings, Method, Quality, SampleRadius, UvMode};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -82,9 +82,11 @@ pub struct QualityArgs {
     /// RSM size in pixels per side, per cube face [default from --quality: 256 at medium].
     #[arg(long)]
     pub rsm_size: Option<u32>,
-    /// r_max of the polar sample pattern, as a fraction of the RSM width.
-    #[arg(long, default_value_t = 0.5)]
-    pub sample_radius: f32,
+    /// r_max of the polar sample pattern: a fraction of the RSM width (the paper's 0.5 keeps
+    /// its locality bias), or `cover`: each face's disc reaches every lit pixel, so `rsm`
+    /// converges to `rsm-full`.
+    #[arg(long, default_value = "cover")]
+    pub sample_radius: SampleRadius,
     /// Indirect estimator: `rsm` samples the paper's polar pattern, `rsm-full` sums every RSM pixel
     /// (both without visibility), `vpl` adds shadow rays to flux-sampled pixels, `reference`
     /// path-traces one bounce (the ground truth) [default from --quality: rsm at medium].
@@ -175,9 +177,9 @@ pub struct ChartArgs {
     /// RSM sizes to chart (comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "32,64,128")]
     pub rsm_ladder: Vec<u32>,
-    /// r_max of the polar pattern, as a fraction of the RSM width.
-    #[arg(long, default_value_t = 0.5)]
-    pub sample_radius: f32,
+    /// r_max of the polar pattern: a fraction of the RSM width, or `cover`.
+    #[arg(long, default_value = "0.5")]
+    pub sample_radius: SampleRadius,
     /// Seed of every random number.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

@@ -1,10 +1,18 @@
 //! `lightbake diff A B`: compares two EXR lightmaps, or two bake directories page by page.
-//! Metrics are taken over the texels A covers (its `A` channel), per page and per channel group
-//! (combined, direct, indirect): max abs, mean abs, RMSE, relative RMSE (RMSE over the RMS of A),
-//! PSNR (against A's peak) and the share of texels over tolerance. A texel is over tolerance
-//! when any channel of any group differs by more than abs + rel·|a|. Coverage that differs
-//! between A and B, or a page missing on one side, is drift too.
+//! Every channel of both files is compared, each as it is stored (`R,G,B` are read, not
+//! derived from the layers): metrics are taken over the texels A covers (its `A` channel), per
+//! page and per channel group (`combined` for R,G,B, then each layer prefix: `direct`,
+//! `indirect`, and any later one; `A` itself as `coverage`): max abs, mean abs, RMSE, relative
+//! RMSE (RMSE over the RMS of A), PSNR (against A's peak) and the share of texels over
+//! tolerance. A texel is over tolerance when any channel differs by more than abs + rel·|a|.
+//! Coverage that differs between A and B, a channel or a page on one side only is drift too.
+//!
+//! Bake directories are also compared where engines read them: the 8-bit PNG pages (decoded
+//! to lux with their `intensity`; a pixel is over when it differs by more than the tolerance
+//! plus half an 8-bit step), every node's TEXCOORD_1 in the patched glTF (a UV change moves
+//! every texel) and every material's `MOZ_lightmap` intensity.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use glam::Vec3;
@@ -70,9 +78,25 @@ pub struct PageDiff {
     pub combined: GroupMetrics,
     pub direct: GroupMetrics,
     pub indirect: GroupMetrics,
+    /// Every channel group of the two files, by name (`combined`, `direct`, `indirect`,
+    /// `coverage` and any other layer).
+    pub groups: BTreeMap<String, GroupMetrics>,
+    /// Channels present in one file only, as `name (only in PATH)`.
+    pub channels_missing: Vec<String>,
     /// Covered texels over tolerance in any group.
     pub texels_over: usize,
     pub percent_over: f64,
+}
+
+/// What else a bake directory holds that engines read, compared.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct ExtraDiff {
+    /// PNG pages with pixels over tolerance: (file, pixels over).
+    pub png_pages_over: Vec<(String, usize)>,
+    /// Nodes whose TEXCOORD_1 differ, or whose counts differ.
+    pub uv_changes: Vec<String>,
+    /// Materials whose `MOZ_lightmap` intensity differs.
+    pub intensity_changes: Vec<String>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -81,29 +105,87 @@ pub struct DiffReport {
     pub pages: Vec<PageDiff>,
     /// Pages present on one side only.
     pub missing: Vec<String>,
+    /// PNG, lightmap UV and intensity differences (bake directories only).
+    pub extra: ExtraDiff,
     pub drift: bool,
 }
 
-fn over(a: Vec3, b: Vec3, t: &Tolerance) -> bool {
-    (0..3).any(|k| (a[k] - b[k]).abs() > t.abs + t.rel * a[k].abs())
+/// An EXR's channels by name, each as stored (half or float, read as f32).
+pub struct Channels {
+    pub width: u32,
+    pub height: u32,
+    pub data: BTreeMap<String, Vec<f32>>,
 }
 
-fn group(a: &Page, b: &Page, covered: &[usize], pick: impl Fn(&Page, usize) -> Vec3, t: &Tolerance) -> GroupMetrics {
+/// Reads every channel of the first layer of an EXR.
+pub fn read_channels(path: &Path) -> Result<Channels> {
+    use exr::prelude::*;
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| BakeError::input(path, format!("cannot read EXR: {e}")))?;
+    let layer = &image.layer_data;
+    let data = layer
+        .channel_data
+        .list
+        .iter()
+        .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
+        .collect();
+    Ok(Channels {
+        width: layer.size.width() as u32,
+        height: layer.size.height() as u32,
+        data,
+    })
+}
+
+/// The group a channel belongs to: `R,G,B` → combined, `A` → coverage, `layer.X` → layer.
+fn group_of(channel: &str) -> String {
+    match channel.rsplit_once('.') {
+        Some((layer, _)) => layer.to_string(),
+        None if channel == "A" => "coverage".to_string(),
+        None => "combined".to_string(),
+    }
+}
+
+/// Metrics of one group's channels over the covered texels; also marks the texels over
+/// tolerance in `over_mask`.
+fn group_metrics(
+    a: &[&Vec<f32>],
+    b: &[&Vec<f32>],
+    covered: &[usize],
+    t: &Tolerance,
+    over_mask: &mut [bool],
+) -> GroupMetrics {
     let (mut max, mut sum_abs, mut sum_sq, mut sum_ref, mut peak, mut n_over) =
         (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64, 0);
-    for &i in covered {
-        let (va, vb) = (pick(a, i), pick(b, i));
-        for k in 0..3 {
-            let d = (va[k] - vb[k]).abs() as f64;
+    for (k, &i) in covered.iter().enumerate() {
+        let mut texel_over = false;
+        for (ca, cb) in a.iter().zip(b) {
+            let (va, vb) = (ca[i], cb[i]);
+            let d = (va - vb).abs() as f64;
+            // NaN and ∞ that differ are differences too.
+            let d = if d.is_nan() && va.to_bits() != vb.to_bits() {
+                f64::INFINITY
+            } else if d.is_nan() {
+                0.0
+            } else {
+                d
+            };
             max = max.max(d);
             sum_abs += d;
             sum_sq += d * d;
-            sum_ref += (va[k] as f64).powi(2);
-            peak = peak.max(va[k].abs() as f64);
+            sum_ref += (va as f64).powi(2);
+            peak = peak.max(va.abs() as f64);
+            texel_over |= d > (t.abs + t.rel * va.abs()) as f64;
         }
-        n_over += over(va, vb, t) as usize;
+        n_over += texel_over as usize;
+        over_mask[k] |= texel_over;
     }
-    let n = (covered.len() * 3).max(1) as f64;
+    let n = (covered.len() * a.len()).max(1) as f64;
     let rmse = (sum_sq / n).sqrt();
     let rms = (sum_ref / n).sqrt();
     GroupMetrics {
@@ -120,36 +202,78 @@ fn group(a: &Page, b: &Page, covered: &[usize], pick: impl Fn(&Page, usize) -> V
     }
 }
 
-/// Compares two pages.
+/// Compares two pages in memory (the layers written to the EXR).
 pub fn diff_pages(name: &str, a: &Page, b: &Page, t: &Tolerance) -> Result<PageDiff> {
+    diff_channels(
+        name,
+        &page_channels(a),
+        &page_channels(b),
+        (Path::new("A"), Path::new("B")),
+        t,
+    )
+}
+
+/// A page's channels as `write_page` names them.
+fn page_channels(p: &Page) -> Channels {
+    let mut data = BTreeMap::new();
+    let combined: Vec<Vec3> = (0..p.direct.len()).map(|i| p.combined(i)).collect();
+    for (prefix, layer) in [("", &combined), ("direct.", &p.direct), ("indirect.", &p.indirect)] {
+        for (k, c) in ["R", "G", "B"].iter().enumerate() {
+            data.insert(format!("{prefix}{c}"), layer.iter().map(|v| v[k]).collect());
+        }
+    }
+    data.insert("A".to_string(), p.coverage.clone());
+    Channels {
+        width: p.width,
+        height: p.height,
+        data,
+    }
+}
+
+/// Compares every channel of two EXRs' contents.
+pub fn diff_channels(name: &str, a: &Channels, b: &Channels, paths: (&Path, &Path), t: &Tolerance) -> Result<PageDiff> {
     if (a.width, a.height) != (b.width, b.height) {
         return Err(BakeError::setting(format!(
             "{name}: sizes differ ({}×{} vs {}×{})",
             a.width, a.height, b.width, b.height
         )));
     }
-    let covered: Vec<usize> = (0..a.coverage.len()).filter(|&i| a.coverage[i] > 0.0).collect();
-    let coverage_mismatch = (0..a.coverage.len())
-        .filter(|&i| (a.coverage[i] > 0.0) != (b.coverage[i] > 0.0))
-        .count();
-    let combined = group(a, b, &covered, |p, i| p.combined(i), t);
-    let direct = group(a, b, &covered, |p, i| p.direct[i], t);
-    let indirect = group(a, b, &covered, |p, i| p.indirect[i], t);
-    let texels_over = covered
+    let n = (a.width * a.height) as usize;
+    let ones = vec![1.0f32; n];
+    let cov_a = a.data.get("A").unwrap_or(&ones);
+    let cov_b = b.data.get("A").unwrap_or(&ones);
+    let covered: Vec<usize> = (0..n).filter(|&i| cov_a[i] > 0.0).collect();
+    let coverage_mismatch = (0..n).filter(|&i| (cov_a[i] > 0.0) != (cov_b[i] > 0.0)).count();
+    let mut channels_missing = Vec::new();
+    for (mine, other, path) in [(a, b, paths.0), (b, a, paths.1)] {
+        for c in mine.data.keys().filter(|c| !other.data.contains_key(*c)) {
+            channels_missing.push(format!("{c} (only in {})", path.display()));
+        }
+    }
+    let mut names: BTreeMap<String, Vec<&String>> = BTreeMap::new();
+    for c in a.data.keys().filter(|c| b.data.contains_key(*c)) {
+        names.entry(group_of(c)).or_default().push(c);
+    }
+    let mut over_mask = vec![false; covered.len()];
+    let groups: BTreeMap<String, GroupMetrics> = names
         .iter()
-        .filter(|&&i| {
-            over(a.combined(i), b.combined(i), t)
-                || over(a.direct[i], b.direct[i], t)
-                || over(a.indirect[i], b.indirect[i], t)
+        .map(|(g, chans)| {
+            let ca: Vec<&Vec<f32>> = chans.iter().map(|c| &a.data[*c]).collect();
+            let cb: Vec<&Vec<f32>> = chans.iter().map(|c| &b.data[*c]).collect();
+            (g.clone(), group_metrics(&ca, &cb, &covered, t, &mut over_mask))
         })
-        .count();
+        .collect();
+    let texels_over = over_mask.iter().filter(|o| **o).count();
+    let pick = |g: &str| groups.get(g).cloned().unwrap_or_default();
     Ok(PageDiff {
         name: name.to_string(),
         covered: covered.len(),
         coverage_mismatch,
-        combined,
-        direct,
-        indirect,
+        combined: pick("combined"),
+        direct: pick("direct"),
+        indirect: pick("indirect"),
+        groups,
+        channels_missing,
         texels_over,
         percent_over: 100.0 * texels_over as f64 / covered.len().max(1) as f64,
     })
@@ -174,6 +298,7 @@ pub fn diff(a: &Path, b: &Path, t: &Tolerance) -> Result<(DiffReport, Vec<(Page,
     let mut pages = Vec::new();
     let mut loaded = Vec::new();
     let mut missing = Vec::new();
+    let mut extra = ExtraDiff::default();
     for p in [a, b] {
         if !p.exists() {
             return Err(BakeError::input(p, "does not exist"));
@@ -185,9 +310,9 @@ pub fn diff(a: &Path, b: &Path, t: &Tolerance) -> Result<(DiffReport, Vec<(Page,
             for (name, path) in &pa {
                 match pb.iter().find(|(n, _)| n == name) {
                     Some((_, other)) => {
-                        let (x, y) = (read_page(path)?, read_page(other)?);
-                        pages.push(diff_pages(name, &x, &y, t)?);
-                        loaded.push((x, y));
+                        let (ca, cb) = (read_channels(path)?, read_channels(other)?);
+                        pages.push(diff_channels(name, &ca, &cb, (a, b), t)?);
+                        loaded.push((read_page(path)?, read_page(other)?));
                     }
                     None => missing.push(format!("{name} (only in {})", a.display())),
                 }
@@ -200,15 +325,16 @@ pub fn diff(a: &Path, b: &Path, t: &Tolerance) -> Result<(DiffReport, Vec<(Page,
             if pa.is_empty() {
                 return Err(BakeError::input(a, "holds no lightmaps/*.exr"));
             }
+            extra = diff_extras(a, b, t)?;
         }
         (false, false) => {
-            let (x, y) = (read_page(a)?, read_page(b)?);
             let name = a
                 .file_name()
                 .map(|n| n.to_string_lossy().into_owned())
                 .unwrap_or_default();
-            pages.push(diff_pages(&name, &x, &y, t)?);
-            loaded.push((x, y));
+            let (ca, cb) = (read_channels(a)?, read_channels(b)?);
+            pages.push(diff_channels(&name, &ca, &cb, (a, b), t)?);
+            loaded.push((read_page(a)?, read_page(b)?));
         }
         _ => {
             return Err(BakeError::setting(
@@ -216,12 +342,19 @@ pub fn diff(a: &Path, b: &Path, t: &Tolerance) -> Result<(DiffReport, Vec<(Page,
             ));
         }
     }
-    let drift = !missing.is_empty() || pages.iter().any(|p| p.texels_over > 0 || p.coverage_mismatch > 0);
+    let drift = !missing.is_empty()
+        || pages
+            .iter()
+            .any(|p| p.texels_over > 0 || p.coverage_mismatch > 0 || !p.channels_missing.is_empty())
+        || !extra.png_pages_over.is_empty()
+        || !extra.uv_changes.is_empty()
+        || !extra.intensity_changes.is_empty();
     Ok((
         DiffReport {
             tolerance: *t,
             pages,
             missing,
+            extra,
             drift,
         },
         loaded,
@@ -272,9 +405,190 @@ pub fn format_report(r: &DiffReport) -> String {
             );
         }
     }
+    for p in &r.pages {
+        for c in &p.channels_missing {
+            s += &format!("{}: channel {c}\n", p.name);
+        }
+        for (g, m) in p
+            .groups
+            .iter()
+            .filter(|(g, _)| !["combined", "direct", "indirect"].contains(&g.as_str()))
+        {
+            if m.texels_over > 0 {
+                s += &format!(
+                    "{}: channel group {g}: {} texels over tolerance, max abs {:.4e}\n",
+                    p.name, m.texels_over, m.max_abs
+                );
+            }
+        }
+    }
     for m in &r.missing {
         s += &format!("missing page: {m}\n");
     }
+    for (png, n) in &r.extra.png_pages_over {
+        s += &format!("PNG page {png}: {n} pixels over tolerance\n");
+    }
+    for u in &r.extra.uv_changes {
+        s += &format!("lightmap UVs: {u}\n");
+    }
+    for i in &r.extra.intensity_changes {
+        s += &format!("MOZ_lightmap intensity: {i}\n");
+    }
     s += if r.drift { "drift\n" } else { "within tolerance\n" };
     s
+}
+
+/// The one patched glTF at the top of a bake directory.
+fn gltf_in(dir: &Path) -> Result<PathBuf> {
+    let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| BakeError::input(dir, format!("not a bake directory: {e}")))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "gltf"))
+        .collect();
+    found.sort();
+    found
+        .into_iter()
+        .next()
+        .ok_or_else(|| BakeError::input(dir, "holds no patched .gltf"))
+}
+
+/// `MOZ_lightmap` intensity of every material that has one, by material index.
+fn intensities(doc: &serde_json::Value) -> BTreeMap<usize, f64> {
+    doc["materials"]
+        .as_array()
+        .map(|m| {
+            m.iter()
+                .enumerate()
+                .filter_map(|(i, m)| m["extensions"]["MOZ_lightmap"]["intensity"].as_f64().map(|v| (i, v)))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// PNG pages, lightmap UVs and intensities of two bake directories.
+fn diff_extras(a: &Path, b: &Path, t: &Tolerance) -> Result<ExtraDiff> {
+    let mut out = ExtraDiff::default();
+    let (ga, gb) = (gltf_in(a)?, gltf_in(b)?);
+    let (sa, sb) = (crate::scene::load(&ga, None)?, crate::scene::load(&gb, None)?);
+    let (ia, ib) = (intensities(&sa.document), intensities(&sb.document));
+    for (m, va) in &ia {
+        match ib.get(m) {
+            Some(vb) if (va - vb).abs() <= (t.abs as f64).max(1e-7 * va.abs()) + t.rel as f64 * va.abs() => {}
+            Some(vb) => out.intensity_changes.push(format!("material {m}: {va} vs {vb}")),
+            None => out
+                .intensity_changes
+                .push(format!("material {m}: only in {}", ga.display())),
+        }
+    }
+    for m in ib.keys().filter(|m| !ia.contains_key(m)) {
+        out.intensity_changes
+            .push(format!("material {m}: only in {}", gb.display()));
+    }
+    if sa.instances.len() != sb.instances.len() {
+        out.uv_changes.push(format!(
+            "{} vs {} mesh instances",
+            sa.instances.len(),
+            sb.instances.len()
+        ));
+    }
+    for (x, y) in sa.instances.iter().zip(&sb.instances) {
+        let (ua, ub) = (x.uv1.as_deref().unwrap_or(&[]), y.uv1.as_deref().unwrap_or(&[]));
+        if ua.len() != ub.len() {
+            out.uv_changes.push(format!(
+                "node {} {:?}: {} vs {} TEXCOORD_1 values",
+                x.node,
+                x.node_name,
+                ua.len(),
+                ub.len()
+            ));
+            continue;
+        }
+        // Anything beyond f32 rounding of the stored UVs moves texels.
+        let moved = ua
+            .iter()
+            .zip(ub)
+            .filter(|(p, q)| (**p - **q).abs().max_element() > 1e-7)
+            .count();
+        if moved > 0 {
+            out.uv_changes.push(format!(
+                "node {} {:?}: {moved} TEXCOORD_1 values differ",
+                x.node, x.node_name
+            ));
+        }
+    }
+    // Each PNG page decoded to lux with its intensity; over tolerance beyond half an 8-bit step.
+    let pngs = |dir: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir.join("lightmaps"))
+            .into_iter()
+            .flatten()
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".png"))
+            .collect();
+        v.sort();
+        v
+    };
+    let intensity_of = |s: &crate::scene::Scene, png: &str| -> f64 {
+        let doc = &s.document;
+        let image = doc["images"].as_array().and_then(|imgs| {
+            imgs.iter()
+                .position(|i| i["uri"].as_str().is_some_and(|u| u.ends_with(png)))
+        });
+        let texture = image.and_then(|im| {
+            doc["textures"]
+                .as_array()
+                .and_then(|ts| ts.iter().position(|t| t["source"].as_u64() == Some(im as u64)))
+        });
+        doc["materials"]
+            .as_array()
+            .and_then(|ms| {
+                ms.iter().find_map(|m| {
+                    let lm = &m["extensions"]["MOZ_lightmap"];
+                    (lm["index"].as_u64() == texture.map(|t| t as u64))
+                        .then(|| lm["intensity"].as_f64())
+                        .flatten()
+                })
+            })
+            .unwrap_or(1.0)
+    };
+    let (pa, pb) = (pngs(a), pngs(b));
+    for name in pa.iter().filter(|n| pb.contains(n)) {
+        let load = |dir: &Path| {
+            let path = dir.join("lightmaps").join(name);
+            image::open(&path)
+                .map(|i| i.to_rgb8())
+                .map_err(|e| BakeError::input(&path, format!("cannot read PNG: {e}")))
+        };
+        let (ka, kb) = (intensity_of(&sa, name), intensity_of(&sb, name));
+        let (x, y) = (load(a)?, load(b)?);
+        if x.dimensions() != y.dimensions() {
+            out.png_pages_over
+                .push((name.clone(), (x.width() * x.height()) as usize));
+            continue;
+        }
+        let lux = |v: u8, k: f64| crate::scene::texture::srgb_to_linear(v as f32 / 255.0) as f64 * k;
+        let over = x
+            .pixels()
+            .zip(y.pixels())
+            .filter(|(p, q)| {
+                (0..3).any(|c| {
+                    let (va, vb) = (lux(p[c], ka), lux(q[c], kb));
+                    let step = 0.5 * (lux(p[c].saturating_add(1), ka) - lux(p[c], ka));
+                    (va - vb).abs() > t.abs as f64 + t.rel as f64 * va.abs() + step
+                })
+            })
+            .count();
+        if over > 0 {
+            out.png_pages_over.push((name.clone(), over));
+        }
+    }
+    for n in pa
+        .iter()
+        .filter(|n| !pb.contains(n))
+        .chain(pb.iter().filter(|n| !pa.contains(n)))
+    {
+        out.png_pages_over.push((format!("{n} (on one side only)"), 0));
+    }
+    Ok(out)
 }

@@ -211,6 +211,8 @@ fn tone_map(linear: &[Vec3], hits: &[bool], exposure: Exposure) -> (f32, Vec<[u8
                 .zip(hits)
                 .filter(|(_, h)| **h)
                 .map(|(c, _)| c.max_element())
+                // An EXR's +∞ (half overflow) or NaN must not set the exposure.
+                .filter(|v| v.is_finite())
                 .collect();
             v.sort_by(f32::total_cmp);
             let p99 = v

@@ -24,7 +24,7 @@ use crate::gather::cpu::CpuGatherer;
 use crate::light::LightKind;
 use crate::rsm::Rsm;
 use crate::scene::{Bounds, Scene};
-use crate::settings::{BakeSettings, Method};
+use crate::settings::{BakeSettings, Method, SampleRadius};
 use crate::texels::Texels;
 
 /// Pilot samples per receiver, and pilot receivers.
@@ -46,8 +46,14 @@ pub struct LightPlan {
     pub samples: u32,
     /// Transfer-weighted share of probe rays that were occluded.
     pub leak_occlusion: Option<f32>,
+    /// Polar-pattern radius of `rsm`.
+    pub radius: SampleRadius,
     /// Relative error of one pilot estimate (64 samples).
     pub pilot_relative_error: Option<f32>,
+    /// Core-seconds the chosen estimator is predicted to take.
+    pub predicted_cost_s: f64,
+    /// Every estimator considered, with its sample count and predicted cost.
+    pub candidates: Vec<Candidate>,
     pub reasons: Vec<String>,
 }
 
@@ -86,7 +92,10 @@ pub fn plan_sizes(
                 method: Method::Rsm,
                 samples: settings.samples,
                 leak_occlusion: None,
+                radius: settings.sample_radius,
                 pilot_relative_error: None,
+                predicted_cost_s: 0.0,
+                candidates: Vec::new(),
                 reasons: Vec::new(),
             };
             let peak = max_luminance(e);
@@ -144,7 +153,103 @@ pub fn plan_sizes(
     (plans, fits)
 }
 
-/// Step 3 and 4: the method and sample count of every planned light, from its RSMs.
+/// Predicted seconds of one core per unit of work, per backend: an RSM term, a VPL sample (a
+/// term and a shadow ray) and a reference path (a closest-hit ray, then shadow rays: one per
+/// punctual light, four per emitter). Fixed numbers, measured once on the development machine
+/// (README, "Quality"), so that a plan never depends on timing and stays deterministic.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct CostModel {
+    pub backend: &'static str,
+    pub term_s: f64,
+    pub vpl_sample_s: f64,
+    pub closest_ray_s: f64,
+    pub shadow_ray_s: f64,
+}
+
+impl CostModel {
+    pub fn for_backend(gpu_gather: bool) -> Self {
+        let cpu = CostModel {
+            backend: "cpu",
+            term_s: 2.5e-8,
+            vpl_sample_s: 2.0e-7,
+            closest_ray_s: 3.0e-7,
+            shadow_ray_s: 1.5e-7,
+        };
+        if gpu_gather {
+            // The RSM estimators run on the GPU; the reference runs on the CPU under every
+            // backend. A discrete GPU evaluates terms and rays about 50 times faster than two
+            // cores; lavapipe is a CPU and rated as one.
+            CostModel {
+                backend: "gpu",
+                term_s: cpu.term_s / 50.0,
+                vpl_sample_s: cpu.vpl_sample_s / 50.0,
+                ..cpu
+            }
+        } else {
+            cpu
+        }
+    }
+
+    /// Seconds per reference path in `scene`.
+    fn path_s(&self, scene: &Scene) -> f64 {
+        self.closest_ray_s + self.shadow_ray_s * (scene.lights.len() + 4 * scene.emitters.len()) as f64
+    }
+}
+
+/// One estimator auto considered, with the sample count the pilot asks for and its predicted
+/// cost for the whole bake.
+#[derive(Clone, Debug, Serialize)]
+pub struct Candidate {
+    pub method: Method,
+    pub samples: u32,
+    /// Relative error of one pilot estimate; `None` for a noiseless estimator.
+    pub pilot_relative_error: Option<f32>,
+    /// Core-seconds the gather is predicted to take with this candidate.
+    pub predicted_cost_s: f64,
+    /// Whether its bias is within budget (`rsm` and `rsm-full` leak where the probe finds
+    /// occluders).
+    pub admissible: bool,
+}
+
+/// The scene-wide choice between the per-light RSM plans and the reference path tracer.
+#[derive(Clone, Debug, Serialize)]
+pub struct ScenePlan {
+    pub cost_model: CostModel,
+    /// The reference path tracer for every light at once.
+    pub reference: Option<Candidate>,
+    /// Sum of the per-light plans' predicted costs.
+    pub per_light_cost_s: f64,
+    /// `reference` when the path tracer is predicted cheaper, else `per-light`.
+    pub chosen: String,
+}
+
+/// Relative RMSE of one `PILOT_SAMPLES` estimate, from two independent ones at the same
+/// receivers (their difference has twice one estimate's variance).
+fn pilot_error(a: &[Vec3], b: &[Vec3]) -> f32 {
+    let (mut diff2, mut mean2) = (0.0f64, 0.0f64);
+    for (x, y) in a.iter().zip(b) {
+        let (x, y) = (x.max_element() as f64, y.max_element() as f64);
+        diff2 += (x - y).powi(2) / 2.0;
+        mean2 += ((x + y) / 2.0).powi(2);
+    }
+    if mean2 > 0.0 {
+        (diff2 / mean2).sqrt() as f32
+    } else {
+        0.0
+    }
+}
+
+/// Samples for noise `target/2`: the pilot's error falls as 1/√N (clamped to 16..=4096).
+fn samples_for(rel: f32, target: f32) -> u32 {
+    ((PILOT_SAMPLES as f32 * 4.0 * (rel / target).powi(2)).ceil() as u32).clamp(16, MAX_SAMPLES)
+}
+
+const MAX_SAMPLES: u32 = 4096;
+
+/// Step 3 and 4: every planned light's candidates (`rsm` over covering discs, `rsm-full`,
+/// `vpl`), each with its pilot sample count and predicted cost; the cheapest admissible one
+/// wins. Then the scene-wide reference candidate against the sum of the per-light plans.
+#[allow(clippy::too_many_arguments)]
 pub fn plan_methods(
     plans: &mut [LightPlan],
     scene: &Scene,
@@ -152,60 +257,136 @@ pub fn plan_methods(
     texels: &Texels,
     rsms: &[Rsm],
     settings: &BakeSettings,
-) {
+    gpu_gather: bool,
+) -> ScenePlan {
     let receivers = pilot_receivers(texels);
     let eps = scene.surface_epsilon();
+    let cost = CostModel::for_backend(gpu_gather);
+    let texel_points = texels.sample_count() as f64 * 1.0;
+    let target = settings.target_error;
+    let gatherer = CpuGatherer { scene, bvh };
+    let pilot = |own: &[Rsm], method: Method, seed: u64| {
+        let params = GatherParams {
+            method,
+            samples: PILOT_SAMPLES,
+            radius: SampleRadius::COVER,
+            seed,
+        };
+        gatherer.at_points(own, &params, &receivers)
+    };
+    let (s1, s2) = (settings.seed ^ 0x5eed_0001, settings.seed ^ 0x5eed_0002);
+    let mut per_light_cost = 0.0;
     for plan in plans.iter_mut().filter(|p| !p.skipped) {
         let own: Vec<Rsm> = rsms.iter().filter(|r| r.source == plan.source).cloned().collect();
         let occluded = leak_probe(bvh, &own, texels, eps, settings.seed);
         plan.leak_occlusion = Some(occluded);
-        if occluded > LEAK_THRESHOLD {
-            plan.method = Method::Vpl;
-            plan.reasons.push(format!(
-                "vpl: {:.1}% of the probed light transfer is occluded (over {:.0}%), which the RSM estimators would leak",
+        let leaks = occluded > LEAK_THRESHOLD;
+        plan.reasons.push(if leaks {
+            format!(
+                "{:.1}% of the probed light transfer is occluded (over {:.0}%): the RSM estimators, which assume nothing is in the way, would leak",
                 100.0 * occluded,
                 100.0 * LEAK_THRESHOLD
-            ));
+            )
         } else {
-            plan.method = Method::Rsm;
-            plan.reasons.push(format!(
-                "rsm: {:.2}% of the probed light transfer is occluded (at most {:.0}%): no leak to fix",
+            format!(
+                "{:.2}% of the probed light transfer is occluded (at most {:.0}%): no leak to fix",
                 100.0 * occluded,
                 100.0 * LEAK_THRESHOLD
-            ));
-        }
-        let gatherer = CpuGatherer { scene, bvh };
-        let pilot = |seed: u64| {
+            )
+        });
+        // Faces in front of a receiver, and lit pixels, per texel point (from the pilot's view:
+        // about half the faces of a cube face any receiver).
+        let faces: f64 = own
+            .iter()
+            .map(|r| r.faces.iter().filter(|f| f.has_flux()).count() as f64 * r.share as f64)
+            .sum();
+        let lit: f64 = own
+            .iter()
+            .flat_map(|r| &r.faces)
+            .map(|f| f.pixels.iter().filter(|p| p.flux.max_element() > 0.0).count() as f64)
+            .sum();
+        let mut candidates = Vec::new();
+        let rel = pilot_error(&pilot(&own, Method::Rsm, s1), &pilot(&own, Method::Rsm, s2));
+        let n = samples_for(rel, target);
+        candidates.push(Candidate {
+            method: Method::Rsm,
+            samples: n,
+            pilot_relative_error: Some(rel),
+            predicted_cost_s: texel_points * 0.5 * faces.max(1.0) * n as f64 * cost.term_s,
+            admissible: !leaks,
+        });
+        candidates.push(Candidate {
+            method: Method::RsmFull,
+            samples: lit as u32,
+            pilot_relative_error: None,
+            predicted_cost_s: texel_points * 0.5 * lit * cost.term_s,
+            admissible: !leaks,
+        });
+        let rel = pilot_error(&pilot(&own, Method::Vpl, s1), &pilot(&own, Method::Vpl, s2));
+        let n = samples_for(rel, target);
+        candidates.push(Candidate {
+            method: Method::Vpl,
+            samples: n,
+            pilot_relative_error: Some(rel),
+            predicted_cost_s: texel_points * (n as f64).min(lit) * cost.vpl_sample_s,
+            admissible: true,
+        });
+        let best = candidates
+            .iter()
+            .filter(|c| c.admissible)
+            .min_by(|a, b| a.predicted_cost_s.total_cmp(&b.predicted_cost_s))
+            .expect("vpl is always admissible")
+            .clone();
+        plan.method = best.method;
+        plan.samples = best.samples;
+        plan.radius = SampleRadius::COVER;
+        plan.pilot_relative_error = best.pilot_relative_error;
+        plan.predicted_cost_s = best.predicted_cost_s;
+        per_light_cost += best.predicted_cost_s;
+        plan.reasons.push(format!(
+            "{:?} with {} samples: the cheapest estimator predicted to meet the target ({:.2} core-s on the {} backend; noise may take target/2 = {:.3}, and the disc covers every lit pixel, so no locality bias)",
+            best.method, best.samples, best.predicted_cost_s, cost.backend, target / 2.0
+        ));
+        plan.candidates = candidates;
+    }
+
+    // The reference traces every light at once, on the CPU under every backend. Its paths
+    // can be heavy-tailed (a path that lands next to an emitter's contact carries a huge
+    // value), which a 64-path pilot at a few hundred receivers does not see: a second pair at
+    // 4× the paths must show the error halving, as plain Monte Carlo's does, or the reference
+    // is not trusted to meet the target from the pilot.
+    let reference = (!plans.iter().all(|p| p.skipped)).then(|| {
+        let rel = pilot_error(&pilot(&[], Method::Reference, s1), &pilot(&[], Method::Reference, s2));
+        let long = |seed| {
             let params = GatherParams {
-                method: plan.method,
-                samples: PILOT_SAMPLES,
-                radius: settings.sample_radius,
+                method: Method::Reference,
+                samples: 4 * PILOT_SAMPLES,
+                radius: SampleRadius::COVER,
                 seed,
             };
-            gatherer.at_points(&own, &params, &receivers)
+            gatherer.at_points(&[], &params, &receivers)
         };
-        let (a, b) = (pilot(settings.seed ^ 0x5eed_0001), pilot(settings.seed ^ 0x5eed_0002));
-        let (mut diff2, mut mean2) = (0.0f64, 0.0f64);
-        for (x, y) in a.iter().zip(&b) {
-            let (x, y) = (x.max_element() as f64, y.max_element() as f64);
-            diff2 += (x - y).powi(2) / 2.0;
-            mean2 += ((x + y) / 2.0).powi(2);
+        let rel4 = pilot_error(&long(s1 ^ 0x4), &long(s2 ^ 0x4));
+        let converges = rel4 <= rel / 1.6 || rel4 <= 0.25 * target;
+        let n = samples_for(rel.max(2.0 * rel4), target);
+        let cpu = CostModel::for_backend(false);
+        Candidate {
+            method: Method::Reference,
+            samples: n,
+            pilot_relative_error: Some(rel.max(2.0 * rel4)),
+            predicted_cost_s: texel_points * n as f64 * cpu.path_s(scene),
+            admissible: converges,
         }
-        let rel = if mean2 > 0.0 {
-            (diff2 / mean2).sqrt() as f32
-        } else {
-            0.0
-        };
-        plan.pilot_relative_error = Some(rel);
-        let target = settings.target_error;
-        let n = (PILOT_SAMPLES as f32 * 4.0 * (rel / target).powi(2)).ceil() as u32;
-        plan.samples = n.clamp(16, 4096);
-        plan.reasons.push(format!(
-            "{} samples: the {PILOT_SAMPLES}-sample pilot's relative error is {:.3}; error falls as 1/√N, and noise may take target/2 = {:.3}",
-            plan.samples,
-            rel,
-            target / 2.0
-        ));
+    });
+    let chosen = match &reference {
+        Some(r) if r.admissible && r.predicted_cost_s < per_light_cost => "reference",
+        _ => "per-light",
+    };
+    ScenePlan {
+        cost_model: cost,
+        reference,
+        per_light_cost_s: per_light_cost,
+        chosen: chosen.to_string(),
     }
 }
 

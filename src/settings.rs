@@ -31,6 +31,60 @@ pub enum Method {
     Reference,
 }
 
+/// r_max of the polar pattern: a fixed fraction of the RSM width (the paper's locality), or
+/// `cover`, which centres each face's disc on the receiver's projection clamped to the face
+/// and grows it to the farthest lit pixel, so the estimator converges to `rsm-full` (no
+/// locality bias) with its samples still densest where the receiver's near reflectors are.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum SampleRadius {
+    /// r_max as a fraction of the RSM width.
+    Fraction(f32),
+    /// The disc reaches every lit pixel of the face.
+    Cover(CoverTag),
+}
+
+/// The `"cover"` spelling of [`SampleRadius::Cover`] in bake.json.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CoverTag {
+    Cover,
+}
+
+impl SampleRadius {
+    pub const COVER: SampleRadius = SampleRadius::Cover(CoverTag::Cover);
+
+    /// The fraction, or `None` for `cover`.
+    pub fn fraction(self) -> Option<f32> {
+        match self {
+            SampleRadius::Fraction(f) => Some(f),
+            SampleRadius::Cover(_) => None,
+        }
+    }
+}
+
+impl std::fmt::Display for SampleRadius {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            SampleRadius::Fraction(r) => write!(f, "{r}"),
+            SampleRadius::Cover(_) => write!(f, "cover"),
+        }
+    }
+}
+
+impl std::str::FromStr for SampleRadius {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        if s == "cover" {
+            return Ok(SampleRadius::COVER);
+        }
+        s.parse::<f32>()
+            .map(SampleRadius::Fraction)
+            .map_err(|_| format!("{s:?} is neither a fraction of the RSM width nor `cover`"))
+    }
+}
+
 /// How much model a bake spends: fixed presets, or `auto`, which plans every light.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -86,8 +140,8 @@ pub struct BakeSettings {
     pub samples: u32,
     /// RSM size in pixels per side (per cube face for point lights).
     pub rsm_size: u32,
-    /// r_max of the polar pattern, as a fraction of the RSM width.
-    pub sample_radius: f32,
+    /// r_max of the polar pattern: a fraction of the RSM width, or `cover`.
+    pub sample_radius: SampleRadius,
     /// Indirect estimator.
     pub method: Method,
     /// Seed of every random number.
@@ -122,7 +176,7 @@ impl Default for BakeSettings {
             supersample: 1,
             samples: 400,
             rsm_size: 256,
-            sample_radius: 0.5,
+            sample_radius: SampleRadius::COVER,
             method: Method::Rsm,
             seed: 0,
             exr_float: false,
@@ -181,10 +235,11 @@ impl BakeSettings {
                 self.target_error
             )));
         }
-        if !(self.sample_radius.is_finite() && self.sample_radius > 0.0) {
+        if let Some(r) = self.sample_radius.fraction()
+            && !(r.is_finite() && r > 0.0)
+        {
             return Err(BakeError::setting(format!(
-                "--sample-radius {} must be a positive fraction of the RSM width",
-                self.sample_radius
+                "--sample-radius {r} must be a positive fraction of the RSM width, or `cover`"
             )));
         }
         Ok(())

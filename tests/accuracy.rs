@@ -17,7 +17,7 @@ fn bake_with(b: &SceneBuilder, method: Method, samples: u32, resolution: u32, rs
         rsm_size,
         method,
         seed,
-        sample_radius: 0.71,
+        sample_radius: lightbake::settings::SampleRadius::Fraction(0.71),
         ..BakeSettings::default()
     };
     common::bake_scene(common::load_builder(b, "scene.glb"), &settings)

@@ -84,6 +84,8 @@ struct GpuFace {
     first_lit: u32,
     hi: [f32; 3],
     lit_count: u32,
+    /// The lit pixels' rectangle x0, y0, x1, y1, for `cover`.
+    lit_rect: [u32; 4],
 }
 
 /// One face (or VPL set) and one range `begin..end` of its pattern, lit pixels or VPLs.
@@ -212,6 +214,7 @@ fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<U
                     first_lit: 0,
                     hi: f.hi.to_array(),
                     lit_count: f.lit.len() as u32,
+                    lit_rect: f.lit_rect,
                 },
                 pixels: f.emitters.iter().map(GpuEmitter::from).collect(),
                 lit: f.lit.clone(),
@@ -431,7 +434,8 @@ impl GpuGatherer<'_> {
                 epsilon: texels.epsilon,
                 scene_epsilon: self.scene_epsilon,
                 seed: seed32(params.seed),
-                radius: params.radius,
+                // 0 encodes `cover`.
+                radius: params.radius.fraction().unwrap_or(0.0),
             };
             let uniform = gpu.uniform("gather params", bytes(&[p]));
             let samples = gpu.storage("texel samples", bytes(&texel_samples(texels, first..first + count)))?;

@@ -24,8 +24,8 @@ pub struct GatherParams {
     pub method: Method,
     /// N, samples per texel and RSM face.
     pub samples: u32,
-    /// r_max as a fraction of the RSM width.
-    pub radius: f32,
+    /// r_max: a fraction of the RSM width, or `cover` (every lit pixel of the face).
+    pub radius: crate::settings::SampleRadius,
     pub seed: u64,
 }
 

@@ -24,7 +24,7 @@ use glam::{Vec2, Vec3};
 use super::GatherParams;
 use crate::rsm::{Rsm, RsmImage};
 use crate::sampling::{Stream, purpose, r2};
-use crate::settings::Method;
+use crate::settings::{Method, SampleRadius};
 
 /// An RSM pixel laid out for the gather loop: flux pre-divided by π. (A 32-byte variant with
 /// an octahedral normal measured slower: the decode costs more than the bytes it saves.)
@@ -57,6 +57,8 @@ pub struct PreparedFace {
     /// Bounds of the lit emitters.
     pub(super) lo: Vec3,
     pub(super) hi: Vec3,
+    /// Pixel rectangle [x0, x1) × [y0, y1) of the lit emitters, for `cover`.
+    pub(super) lit_rect: [u32; 4],
 }
 
 impl PreparedFace {
@@ -93,9 +95,17 @@ fn prepare_face(img: &RsmImage) -> PreparedFace {
         .filter(|&i| img.pixels[i as usize].flux.max_element() > 0.0)
         .collect();
     let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    let mut lit_rect = [u32::MAX, u32::MAX, 0, 0];
     for &i in &lit {
         lo = lo.min(emitters[i as usize].position);
         hi = hi.max(emitters[i as usize].position);
+        let (x, y) = (i % img.face.size, i / img.face.size);
+        lit_rect = [
+            lit_rect[0].min(x),
+            lit_rect[1].min(y),
+            lit_rect[2].max(x + 1),
+            lit_rect[3].max(y + 1),
+        ];
     }
     PreparedFace {
         face: img.face,
@@ -104,6 +114,7 @@ fn prepare_face(img: &RsmImage) -> PreparedFace {
         lit,
         lo,
         hi,
+        lit_rect,
     }
 }
 
@@ -152,6 +163,25 @@ fn disc_centre(face: &PreparedFace, cube: bool, x: Vec3) -> Vec2 {
     f.project(x).unwrap_or(centre)
 }
 
+/// The disc (centre, radius in pixels) of `face` for receiver `x`. A fraction r_max gives the
+/// paper's disc; `cover` clamps the centre into the face and reaches the farthest corner of
+/// the lit pixels' rectangle, so no lit pixel lies outside it.
+pub(super) fn disc(face: &PreparedFace, cube: bool, radius: SampleRadius, x: Vec3) -> (Vec2, f32) {
+    let c = disc_centre(face, cube, x);
+    match radius.fraction() {
+        Some(r) => (c, r * face.size as f32),
+        None => {
+            let c = c.clamp(Vec2::ZERO, Vec2::splat(face.size as f32));
+            let [x0, y0, x1, y1] = face.lit_rect.map(|v| v as f32);
+            let far = Vec2::new(
+                (c.x - x0).abs().max((x1 - c.x).abs()),
+                (c.y - y0).abs().max((y1 - c.y).abs()),
+            );
+            (c, far.length())
+        }
+    }
+}
+
 /// Polar-sampled irradiance at one receiver from one face.
 #[inline]
 fn polar_face(
@@ -159,13 +189,12 @@ fn polar_face(
     cube: bool,
     pattern: &Pattern,
     rot: (f32, Vec2),
-    radius: f32,
+    radius: SampleRadius,
     x: Vec3,
     n: Vec3,
 ) -> Vec3 {
     let size = face.size as i32;
-    let r_pix = radius * face.size as f32;
-    let c = disc_centre(face, cube, x);
+    let (c, r_pix) = disc(face, cube, radius, x);
     let (shift, rotation) = rot;
     let mut sum = Vec3::ZERO;
     for (xi, d) in pattern.xi1.iter().zip(&pattern.dir) {

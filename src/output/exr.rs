@@ -18,6 +18,50 @@ fn channel(name: &str, values: Vec<f32>, float: bool) -> AnyChannel<FlatSamples>
     AnyChannel::new(name, samples)
 }
 
+/// The largest finite half float; a half channel turns anything above it into +∞.
+pub const HALF_MAX: f32 = 65504.0;
+/// The smallest positive normal half float; below it half keeps fewer than 11 significant bits.
+pub const HALF_MIN_NORMAL: f32 = 6.103_515_6e-5;
+
+/// How a page is stored, and why: half floats unless a value would overflow them.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Storage {
+    /// `"half"` or `"float"`.
+    pub format: &'static str,
+    /// The page's largest channel value.
+    pub max: f32,
+    /// Covered texels with a non-zero channel below half's normal range (stored with less
+    /// precision, or as zero), when the page is half.
+    pub subnormal_texels: usize,
+}
+
+/// Chooses the representation that holds every value of `page`: half floats, unless
+/// `force_float` or a value beyond `HALF_MAX` (direct sunlight reaches 120 000 lx) needs f32.
+pub fn storage_for(page: &Page, force_float: bool) -> Storage {
+    let max = (0..page.direct.len())
+        .flat_map(|i| [page.combined(i), page.direct[i], page.indirect[i]])
+        .map(|v| v.max_element())
+        .fold(0.0f32, f32::max);
+    let float = force_float || max > HALF_MAX;
+    let subnormal_texels = if float {
+        0
+    } else {
+        (0..page.direct.len())
+            .filter(|&i| page.coverage[i] > 0.0)
+            .filter(|&i| {
+                [page.combined(i), page.direct[i], page.indirect[i]]
+                    .iter()
+                    .any(|v| (0..3).any(|k| v[k] > 0.0 && v[k] < HALF_MIN_NORMAL))
+            })
+            .count()
+    };
+    Storage {
+        format: if float { "float" } else { "half" },
+        max,
+        subnormal_texels,
+    }
+}
+
 /// Writes one page.
 pub fn write_page(path: &Path, page: &Page, float: bool) -> Result<()> {
     let comp = |layer: &[Vec3], k: usize| layer.iter().map(|v| v[k]).collect::<Vec<f32>>();

@@ -114,7 +114,7 @@ pub fn build(baked: &Baked, settings: &BakeSettings, outputs: &[(String, String)
         "backend": baked.backends.stages.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         "adapter": baked.backends.adapter,
         "gpu_fallback": baked.backends.fallback,
-        "auto": if baked.plans.is_empty() { Value::Null } else { json!({"target_error": settings.target_error, "lights": baked.plans}) },
+        "auto": if baked.plans.is_empty() { Value::Null } else { json!({"target_error": settings.target_error, "scene": baked.scene_plan, "lights": baked.plans}) },
         "timings_ms": baked.timings.iter().map(|(k, v)| (k.clone(), json!(v * 1e3))).collect::<serde_json::Map<_, _>>(),
         "texels": {
             "covered": t.texel_count(),
@@ -131,7 +131,7 @@ pub fn build(baked: &Baked, settings: &BakeSettings, outputs: &[(String, String)
             "direct": stats(covered().map(|(p, i)| p.direct[i])),
             "indirect": stats(covered().map(|(p, i)| p.indirect[i])),
         },
-        "pages": pages.iter().map(|p| json!({"exr": p.exr, "png": p.png, "png_intensity": p.intensity})).collect::<Vec<_>>(),
+        "pages": pages.iter().zip(&baked.storage).map(|(p, s)| json!({"exr": p.exr, "exr_storage": s, "png": p.png, "png_intensity": p.intensity})).collect::<Vec<_>>(),
         "outputs": outputs.iter().map(|(p, h)| json!({"path": p, "sha256": h})).collect::<Vec<_>>(),
         "warnings": baked.warnings,
     })

@@ -111,6 +111,47 @@ impl MeshData {
         m
     }
 
+    /// A UV sphere of `segments` around and `rings` from pole to pole, facing outward, or
+    /// inward (the integrating sphere) when `inward`; smooth normals.
+    pub fn sphere(center: Vec3, radius: f32, segments: u32, rings: u32, inward: bool) -> Self {
+        let mut m = MeshData {
+            normals: Some(Vec::new()),
+            indices: Some(Vec::new()),
+            ..Default::default()
+        };
+        for j in 0..=rings {
+            let theta = std::f32::consts::PI * j as f32 / rings as f32;
+            for i in 0..=segments {
+                let phi = std::f32::consts::TAU * i as f32 / segments as f32;
+                let d = Vec3::new(theta.sin() * phi.cos(), theta.cos(), theta.sin() * phi.sin());
+                m.positions.push((center + radius * d).to_array());
+                let n = if inward { -d } else { d };
+                m.normals.as_mut().unwrap().push(n.to_array());
+            }
+        }
+        let idx = m.indices.as_mut().unwrap();
+        let row = segments + 1;
+        for j in 0..rings {
+            for i in 0..segments {
+                let (a, b, c, d) = (j * row + i, j * row + i + 1, (j + 1) * row + i + 1, (j + 1) * row + i);
+                // Outward: (a, b, c) runs counter-clockwise seen from outside. Pole rows have
+                // one degenerate triangle each, which is skipped.
+                let tris: [[u32; 3]; 2] = if inward {
+                    [[a, c, b], [a, d, c]]
+                } else {
+                    [[a, b, c], [a, c, d]]
+                };
+                for (k, t) in tris.iter().enumerate() {
+                    let degenerate = (j == 0 && k == 0) || (j == rings - 1 && k == 1);
+                    if !degenerate {
+                        idx.extend(t);
+                    }
+                }
+            }
+        }
+        m
+    }
+
     /// Drops normals, so the loader has to generate them.
     pub fn without_normals(mut self) -> Self {
         self.normals = None;

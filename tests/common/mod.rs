@@ -255,3 +255,83 @@ pub fn point_plane_scene() -> Scene {
     });
     load_builder(&b, "point_plane.glb")
 }
+
+/// The integrating sphere of PHYSICS.md: a closed sphere of radius 1 m, uniform albedo `rho`,
+/// facing inward, with a point light of `intensity` cd at its centre. Returns the scene and the
+/// tessellated mesh's area A, so that E₁ = ρ·4πI/A.
+pub fn integrating_sphere(rho: f32, intensity: f32) -> (Scene, f64) {
+    let mesh = MeshData::sphere(Vec3::ZERO, 1.0, 48, 24, true);
+    let p = |i: u32| Vec3::from(mesh.positions[i as usize]).as_dvec3();
+    let area: f64 = mesh
+        .indices
+        .as_ref()
+        .unwrap()
+        .chunks(3)
+        .map(|t| 0.5 * (p(t[1]) - p(t[0])).cross(p(t[2]) - p(t[0])).length())
+        .sum();
+    let mut b = SceneBuilder::new();
+    let m = b.material("wall", Vec3::splat(rho), false);
+    b.object("sphere", mesh, m);
+    b.light(SynthLight::Point {
+        position: Vec3::ZERO,
+        intensity,
+        color: Vec3::ONE,
+        range: None,
+    });
+    (load_builder(&b, "integrating_sphere.glb"), area)
+}
+
+/// PHYSICS.md's integrating sphere: E₁ = ρ·Φ/A with Φ = 4πI.
+pub fn integrating_sphere_e1(rho: f64, intensity: f64, area: f64) -> f64 {
+    rho * 4.0 * std::f64::consts::PI * intensity / area
+}
+
+/// View factor from a receiver at height `h`, parallel to a rectangle [x0, x1] × [y0, y1] in
+/// the receiver's own frame (origin under the receiver), by inclusion–exclusion of
+/// PHYSICS.md's corner rectangles F(X, Y): signed corners make any offset exact.
+pub fn rectangle_factor(x0: f64, x1: f64, y0: f64, y1: f64, h: f64) -> f64 {
+    let corner = |a: f64, b: f64| {
+        let (x, y) = (a.abs() / h, b.abs() / h);
+        let f = (x / (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan()
+            + y / (1.0 + y * y).sqrt() * (x / (1.0 + y * y).sqrt()).atan())
+            / (2.0 * std::f64::consts::PI);
+        f * a.signum() * b.signum()
+    };
+    corner(x1, y1) - corner(x0, y1) - corner(x1, y0) + corner(x0, y0)
+}
+
+/// A 2 m square reflector of albedo 0.5 in the plane y = 0 under a 1 lx sun straight down, and
+/// a `side` m receiver quad at height 1 m over its centre facing down: PHYSICS.md's square,
+/// E₁ = 4·B·F(1, 1, 1) = 0.277063 at the centre. The receiver's own shadow on the reflector is
+/// a `side` square under it.
+pub fn sun_over_square(side: f32) -> Scene {
+    let mut b = SceneBuilder::new();
+    let grey = b.material("reflector", Vec3::splat(0.5), false);
+    let white = b.material("receiver", Vec3::splat(0.5), false);
+    b.object(
+        "reflector",
+        MeshData::grid(Vec3::ZERO, Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 0.0), 8),
+        grey,
+    );
+    let h = 0.5 * side;
+    b.object(
+        "receiver",
+        MeshData::quad(Vec3::new(0.0, 1.0, 0.0), Vec3::new(h, 0.0, 0.0), Vec3::new(0.0, 0.0, h)),
+        white,
+    );
+    b.light(SynthLight::Directional {
+        direction: Vec3::NEG_Y,
+        illuminance: 1.0,
+        color: Vec3::ONE,
+    });
+    load_builder(&b, "sun_over_square.glb")
+}
+
+/// The closed form at a receiver point (x, z) of `sun_over_square(side)`: the square's
+/// radiosity B = 0.5 lx over its area, less the receiver's shadow.
+pub fn sun_over_square_e1(side: f64, x: f64, z: f64) -> f64 {
+    let b = 0.5;
+    let h = 0.5 * side;
+    b * (rectangle_factor(-1.0 - x, 1.0 - x, -1.0 - z, 1.0 - z, 1.0)
+        - rectangle_factor(-h - x, h - x, -h - z, h - z, 1.0))
+}
