@@ -44,6 +44,9 @@ pub struct Baked {
     pub warnings: Vec<String>,
 }
 
+/// Rays per face of an emissive surface's own texels (gather/lightmap.rs).
+pub const EMITTER_TEXEL_PATHS: u32 = 512;
+
 struct Timer(Vec<(String, f64)>, Instant);
 
 impl Timer {
@@ -244,6 +247,34 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     }
     bar.finish_and_clear();
     timer.lap("gather");
+
+    // Emissive surfaces' own texels take their bounce from the baked direct light around them
+    // (gather/lightmap.rs): their virtual lights cannot see the gap to a nearby surface.
+    let emitter_samples: Vec<usize> = if groups.iter().all(|(p, _)| p.method != Method::Reference) {
+        (0..texels.sample_count())
+            .filter(|&s| crate::gather::lightmap::on_emitter(&scene, &texels, s))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    if !emitter_samples.is_empty() {
+        let direct_texel = texels.resolve(&direct);
+        let e = crate::gather::lightmap::bounce(
+            &scene,
+            &bvh,
+            &atlas,
+            &texels,
+            &direct_texel,
+            &emitter_samples,
+            EMITTER_TEXEL_PATHS,
+            settings.seed,
+        );
+        for (&s, v) in emitter_samples.iter().zip(e) {
+            indirect[s] = v;
+        }
+        gather_samples += emitter_samples.len() as u64 * EMITTER_TEXEL_PATHS as u64;
+        timer.lap("emitter-texels");
+    }
 
     warnings.extend(gpu.fallbacks.iter().cloned());
     let backends = BackendReport {

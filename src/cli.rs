@@ -62,6 +62,11 @@ pub struct QualityArgs {
     /// Empty texels around each chart (at least 1; 2 suits bilinear filtering).
     #[arg(long, default_value_t = 2)]
     pub padding: u32,
+    /// Smallest chart in texels across: an object whose charts are smaller gets a higher texel
+    /// density (up to 64×), and a warning names any that still are (0: off). A node's or
+    /// mesh's `extras.lightbake.lightmap_scale` scales its density too.
+    #[arg(long, default_value_t = 4)]
+    pub min_chart_texels: u32,
     /// Lightmap UVs: generate new ones, keep the scene's TEXCOORD_1, or repack its islands.
     #[arg(long, value_enum, default_value_t = UvMode::Generate)]
     pub uv: UvMode,
@@ -266,6 +271,7 @@ impl QualityArgs {
             resolution: self.resolution,
             texel_density: self.texel_density,
             padding: self.padding,
+            min_chart_texels: self.min_chart_texels,
             uv: self.uv,
             supersample: self.supersample,
             samples: self.samples.unwrap_or(samples),

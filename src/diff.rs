@@ -83,6 +83,8 @@ pub struct PageDiff {
     pub groups: BTreeMap<String, GroupMetrics>,
     /// Channels present in one file only, as `name (only in PATH)`.
     pub channels_missing: Vec<String>,
+    /// Channels with at least one covered texel over tolerance.
+    pub channels_over: Vec<String>,
     /// Covered texels over tolerance in any group.
     pub texels_over: usize,
     pub percent_over: f64,
@@ -264,6 +266,18 @@ pub fn diff_channels(name: &str, a: &Channels, b: &Channels, paths: (&Path, &Pat
         })
         .collect();
     let texels_over = over_mask.iter().filter(|o| **o).count();
+    let channels_over = names
+        .values()
+        .flatten()
+        .filter(|c| {
+            let (x, y) = (&a.data[**c], &b.data[**c]);
+            covered.iter().any(|&i| {
+                let d = (x[i] - y[i]).abs();
+                d > t.abs + t.rel * x[i].abs() || (d.is_nan() && x[i].to_bits() != y[i].to_bits())
+            })
+        })
+        .map(|c| c.to_string())
+        .collect();
     let pick = |g: &str| groups.get(g).cloned().unwrap_or_default();
     Ok(PageDiff {
         name: name.to_string(),
@@ -274,6 +288,7 @@ pub fn diff_channels(name: &str, a: &Channels, b: &Channels, paths: (&Path, &Pat
         indirect: pick("indirect"),
         groups,
         channels_missing,
+        channels_over,
         texels_over,
         percent_over: 100.0 * texels_over as f64 / covered.len().max(1) as f64,
     })
@@ -406,6 +421,9 @@ pub fn format_report(r: &DiffReport) -> String {
         }
     }
     for p in &r.pages {
+        if !p.channels_over.is_empty() {
+            s += &format!("{}: channels over tolerance: {}\n", p.name, p.channels_over.join(", "));
+        }
         for c in &p.channels_missing {
             s += &format!("{}: channel {c}\n", p.name);
         }
@@ -438,8 +456,8 @@ pub fn format_report(r: &DiffReport) -> String {
     s
 }
 
-/// The one patched glTF at the top of a bake directory.
-fn gltf_in(dir: &Path) -> Result<PathBuf> {
+/// The patched glTF at the top of a bake directory, if any.
+fn gltf_in(dir: &Path) -> Result<Option<PathBuf>> {
     let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| BakeError::input(dir, format!("not a bake directory: {e}")))?
         .filter_map(|e| e.ok())
@@ -447,10 +465,7 @@ fn gltf_in(dir: &Path) -> Result<PathBuf> {
         .filter(|p| p.extension().is_some_and(|x| x == "gltf"))
         .collect();
     found.sort();
-    found
-        .into_iter()
-        .next()
-        .ok_or_else(|| BakeError::input(dir, "holds no patched .gltf"))
+    Ok(found.into_iter().next())
 }
 
 /// `MOZ_lightmap` intensity of every material that has one, by material index.
@@ -469,8 +484,25 @@ fn intensities(doc: &serde_json::Value) -> BTreeMap<usize, f64> {
 /// PNG pages, lightmap UVs and intensities of two bake directories.
 fn diff_extras(a: &Path, b: &Path, t: &Tolerance) -> Result<ExtraDiff> {
     let mut out = ExtraDiff::default();
-    let (ga, gb) = (gltf_in(a)?, gltf_in(b)?);
-    let (sa, sb) = (crate::scene::load(&ga, None)?, crate::scene::load(&gb, None)?);
+    let scenes = match (gltf_in(a)?, gltf_in(b)?) {
+        (Some(ga), Some(gb)) => Some((crate::scene::load(&ga, None)?, crate::scene::load(&gb, None)?)),
+        (None, None) => None,
+        (Some(g), None) | (None, Some(g)) => {
+            out.uv_changes
+                .push(format!("the patched glTF {} is on one side only", g.display()));
+            None
+        }
+    };
+    if let Some((sa, sb)) = &scenes {
+        diff_gltf(sa, sb, t, &mut out);
+    }
+    diff_pngs(a, b, scenes.as_ref(), t, &mut out)?;
+    Ok(out)
+}
+
+/// Lightmap UVs and `MOZ_lightmap` intensities of two patched glTFs.
+fn diff_gltf(sa: &crate::scene::Scene, sb: &crate::scene::Scene, t: &Tolerance, out: &mut ExtraDiff) {
+    let (ga, gb) = (&sa.path, &sb.path);
     let (ia, ib) = (intensities(&sa.document), intensities(&sb.document));
     for (m, va) in &ia {
         match ib.get(m) {
@@ -517,7 +549,17 @@ fn diff_extras(a: &Path, b: &Path, t: &Tolerance) -> Result<ExtraDiff> {
             ));
         }
     }
-    // Each PNG page decoded to lux with its intensity; over tolerance beyond half an 8-bit step.
+}
+
+/// The 8-bit PNG pages of two bake directories, decoded to lux with their intensities (1
+/// without a glTF); a pixel is over tolerance beyond half an 8-bit step.
+fn diff_pngs(
+    a: &Path,
+    b: &Path,
+    scenes: Option<&(crate::scene::Scene, crate::scene::Scene)>,
+    t: &Tolerance,
+    out: &mut ExtraDiff,
+) -> Result<()> {
     let pngs = |dir: &Path| -> Vec<String> {
         let mut v: Vec<String> = std::fs::read_dir(dir.join("lightmaps"))
             .into_iter()
@@ -560,7 +602,7 @@ fn diff_extras(a: &Path, b: &Path, t: &Tolerance) -> Result<ExtraDiff> {
                 .map(|i| i.to_rgb8())
                 .map_err(|e| BakeError::input(&path, format!("cannot read PNG: {e}")))
         };
-        let (ka, kb) = (intensity_of(&sa, name), intensity_of(&sb, name));
+        let (ka, kb) = scenes.map_or((1.0, 1.0), |(sa, sb)| (intensity_of(sa, name), intensity_of(sb, name)));
         let (x, y) = (load(a)?, load(b)?);
         if x.dimensions() != y.dimensions() {
             out.png_pages_over
@@ -590,5 +632,5 @@ fn diff_extras(a: &Path, b: &Path, t: &Tolerance) -> Result<ExtraDiff> {
     {
         out.png_pages_over.push((format!("{n} (on one side only)"), 0));
     }
-    Ok(out)
+    Ok(())
 }

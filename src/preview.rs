@@ -169,15 +169,29 @@ fn cameras(path: &Path) -> Result<Vec<(String, Camera)>> {
     Ok(out.into_iter().map(|(n, (c, _))| (n, c)).collect())
 }
 
-/// A camera framing the scene bounds from the front, above and to the right (+Z, +Y, +X),
-/// far enough that the bounding sphere fits the view.
-pub fn auto_camera(scene: &Scene, aspect: f32) -> Camera {
-    let c = scene.bounds.center();
-    let r = (0.5 * scene.bounds.diagonal()).max(1e-3);
-    let yfov = 50f32.to_radians();
-    let half = (0.5 * yfov).min((aspect * (0.5 * yfov).tan()).atan());
-    let dir = Vec3::new(-0.35, -0.3, -1.0).normalize();
-    let eye = c - dir * (r / half.sin());
+/// The first surface an engine would draw along a ray: back faces of single-sided materials
+/// are culled (glTF's `doubleSided: false`), so the ray goes on through them.
+fn visible_hit(scene: &Scene, bvh: &SceneBvh, origin: Vec3, dir: Vec3) -> Option<crate::bvh::Hit> {
+    let eps = scene.surface_epsilon();
+    let mut from = origin;
+    let mut travelled = 0.0;
+    for _ in 0..64 {
+        let mut hit = bvh.closest(from, dir, f32::INFINITY)?;
+        let inst = &scene.instances[hit.instance as usize];
+        let t = hit.triangle as usize;
+        let double_sided = scene.materials[inst.triangle_material[t] as usize].double_sided;
+        if double_sided || inst.geometric_normal(t).dot(dir) < 0.0 {
+            hit.t += travelled;
+            return Some(hit);
+        }
+        from += (hit.t + eps) * dir;
+        travelled += hit.t + eps;
+    }
+    None
+}
+
+/// A camera at `eye` looking along `dir`.
+fn look(eye: Vec3, dir: Vec3, yfov: f32) -> Camera {
     // Camera-to-world: right, up, back (the camera looks down −Z), position.
     let right = dir.cross(Vec3::Y).normalize();
     let up = right.cross(dir);
@@ -187,6 +201,53 @@ pub fn auto_camera(scene: &Scene, aspect: f32) -> Camera {
         yfov: Some(yfov),
         mag: Vec2::ZERO,
     }
+}
+
+/// The auto camera: of a view framing the scene bounds from the front, above and to the right
+/// (+Z, +Y, +X), views from each side at mid-height, and views from inside the bounds (near
+/// each upper corner, looking at the centre), the one whose rays (on a 32 × 24 probe) see the
+/// most objects, then the most front faces; the first view wins ties. So a closed room is seen
+/// from where its walls face, and an open scene from outside.
+pub fn auto_camera(scene: &Scene, bvh: &SceneBvh, aspect: f32) -> Camera {
+    let c = scene.bounds.center();
+    let r = (0.5 * scene.bounds.diagonal()).max(1e-3);
+    let yfov = 50f32.to_radians();
+    let half = (0.5 * yfov).min((aspect * (0.5 * yfov).tan()).atan());
+    let back = r / half.sin();
+    let dir = Vec3::new(-0.35, -0.3, -1.0).normalize();
+    let mut candidates = vec![look(c - dir * back, dir, yfov)];
+    for d in [Vec3::NEG_Z, Vec3::Z, Vec3::NEG_X, Vec3::X] {
+        let d = (d + Vec3::new(0.0, -0.15, 0.0)).normalize();
+        candidates.push(look(c - d * back, d, yfov));
+    }
+    let h = 0.5 * (scene.bounds.max - scene.bounds.min);
+    for (sx, sz) in [(1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)] {
+        let eye = c + 0.8 * Vec3::new(sx * h.x, h.y, sz * h.z);
+        let d = (c - eye).normalize_or(Vec3::NEG_Z);
+        candidates.push(look(eye, d, 70f32.to_radians()));
+    }
+    let score = |cam: &Camera| {
+        let (w, hgt) = (32, 24);
+        let mut seen = std::collections::BTreeSet::new();
+        let mut front = 0usize;
+        for k in 0..w * hgt {
+            let (o, d) = cam.ray((k % w) as f32 + 0.5, (k / w) as f32 + 0.5, w, hgt);
+            if let Some(hit) = visible_hit(scene, bvh, o, d) {
+                seen.insert(hit.instance);
+                let inst = &scene.instances[hit.instance as usize];
+                front += (inst.geometric_normal(hit.triangle as usize).dot(d) < 0.0) as usize;
+            }
+        }
+        (seen.len(), front)
+    };
+    let mut best = (candidates[0], score(&candidates[0]));
+    for cam in &candidates[1..] {
+        let s = score(cam);
+        if s > best.1 {
+            best = (*cam, s);
+        }
+    }
+    best.0
 }
 
 fn bilinear(page: &Page, layer: impl Fn(&Page, usize) -> Vec3, uv: Vec2) -> Vec3 {
@@ -319,8 +380,9 @@ pub fn render(gltf_path: &Path, opts: &PreviewOptions) -> Result<Preview> {
             }
         }
     }
+    let bvh = SceneBvh::build(&scene);
     let camera = match &opts.camera {
-        CameraChoice::Auto => auto_camera(&scene, opts.width as f32 / opts.height as f32),
+        CameraChoice::Auto => auto_camera(&scene, &bvh, opts.width as f32 / opts.height as f32),
         CameraChoice::Index(i) => cameras(gltf_path)?
             .get(*i)
             .map(|c| c.1)
@@ -331,14 +393,13 @@ pub fn render(gltf_path: &Path, opts: &PreviewOptions) -> Result<Preview> {
             .map(|c| c.1)
             .ok_or_else(|| BakeError::input(gltf_path, format!("has no camera named {n:?}")))?,
     };
-    let bvh = SceneBvh::build(&scene);
     let (w, h) = (opts.width, opts.height);
     use rayon::prelude::*;
     let shaded: Vec<(Vec3, u32)> = (0..w * h)
         .into_par_iter()
         .map(|k| {
             let (origin, dir) = camera.ray((k % w) as f32 + 0.5, (k / w) as f32 + 0.5, w, h);
-            let Some(hit) = bvh.closest(origin, dir, f32::INFINITY) else {
+            let Some(hit) = visible_hit(&scene, &bvh, origin, dir) else {
                 return (Vec3::ZERO, u32::MAX);
             };
             let inst = &scene.instances[hit.instance as usize];

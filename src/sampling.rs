@@ -60,6 +60,7 @@ pub mod purpose {
     pub const AREA_DIRECT: u32 = 6;
     pub const EMITTER_VPL: u32 = 7;
     pub const LEAK_PROBE: u32 = 8;
+    pub const LIGHTMAP_BOUNCE: u32 = 9;
 }
 
 /// The R2 low-discrepancy sequence (Roberts 2018): well-stratified 2D points for sample patterns.

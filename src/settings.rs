@@ -132,6 +132,9 @@ pub struct BakeSettings {
     pub texel_density: Option<f32>,
     /// Empty texels around each chart.
     pub padding: u32,
+    /// Smallest chart, in texels across, before an object's density is raised.
+    #[serde(default = "default_min_chart_texels")]
+    pub min_chart_texels: u32,
     /// Where lightmap UVs come from.
     pub uv: UvMode,
     /// k for k×k samples per texel.
@@ -158,6 +161,10 @@ pub struct BakeSettings {
     pub target_error: f32,
 }
 
+fn default_min_chart_texels() -> u32 {
+    4
+}
+
 fn default_quality() -> Quality {
     Quality::Medium
 }
@@ -172,6 +179,7 @@ impl Default for BakeSettings {
             resolution: 512,
             texel_density: None,
             padding: 2,
+            min_chart_texels: default_min_chart_texels(),
             uv: UvMode::Generate,
             supersample: 1,
             samples: 400,

@@ -167,3 +167,129 @@ fn supersampling_averages_samples_inside_the_texel() {
         }
     }
 }
+
+/// A 4 cm quad in a 50 m scene: one scene-wide density gives it less than a texel, so the
+/// minimum chart size raises its density; each of its texels is covered and bakes the closed
+/// form of a receiver under a point light. `extras.lightbake.lightmap_scale` doubles a mesh's
+/// density.
+#[test]
+fn small_objects_get_the_minimum_chart_and_extras_scale_density() {
+    use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+    let mut b = SceneBuilder::new();
+    let grey = b.material("grey", glam::Vec3::splat(0.5), false);
+    b.object(
+        "ground",
+        MeshData::quad(
+            glam::Vec3::ZERO,
+            glam::Vec3::new(0.0, 0.0, 25.0),
+            glam::Vec3::new(25.0, 0.0, 0.0),
+        ),
+        grey,
+    );
+    // The small quad faces up, 1 m above the ground, 2 m under the light.
+    b.object(
+        "chip",
+        MeshData::quad(
+            glam::Vec3::new(3.0, 1.0, 3.0),
+            glam::Vec3::new(0.0, 0.0, 0.02),
+            glam::Vec3::new(0.02, 0.0, 0.0),
+        ),
+        grey,
+    );
+    b.light(SynthLight::Point {
+        position: glam::Vec3::new(3.0, 3.0, 3.0),
+        intensity: 100.0,
+        color: glam::Vec3::ONE,
+        range: None,
+    });
+    let scene = common::load_builder(&b, "small_object.glb");
+    let settings = lightbake::BakeSettings {
+        resolution: 128,
+        samples: 16,
+        rsm_size: 32,
+        ..lightbake::BakeSettings::default()
+    };
+    let baked = common::bake_scene(scene.clone(), &settings);
+    let chip = baked
+        .scene
+        .instances
+        .iter()
+        .position(|i| i.node_name == "chip")
+        .unwrap();
+    let smallest = lightbake::unwrap::generate::smallest_chart_texels(&baked.atlas, chip);
+    eprintln!("chip: smallest chart {smallest:.2} texels");
+    assert!(smallest >= settings.min_chart_texels as f32, "{smallest}");
+    let samples = common::samples_of(&baked, "chip");
+    assert!(samples.len() >= 16, "{} texel samples on the chip", samples.len());
+    // Direct light on the chip: E = I/d² straight down, d = 2 m, within 0.5% on every texel.
+    for &s in &samples {
+        let p = baked.texels.position[s];
+        let d = glam::Vec3::new(3.0, 3.0, 3.0) - p;
+        let exact = 100.0 * d.normalize().y / d.length_squared();
+        assert!(
+            (baked.direct[s].x / exact - 1.0).abs() < 0.005,
+            "{} vs {exact}",
+            baked.direct[s].x
+        );
+    }
+    // Without the minimum, the chip's chart is under one texel.
+    let off = lightbake::BakeSettings {
+        min_chart_texels: 0,
+        ..settings.clone()
+    };
+    let plain = common::bake_scene(scene, &off);
+    let before = lightbake::unwrap::generate::smallest_chart_texels(&plain.atlas, chip);
+    assert!(before < 1.0, "{before}");
+
+    // The extras scale: 2 on the ground's node doubles its texel density.
+    let mut b2 = SceneBuilder::new();
+    let grey = b2.material("grey", glam::Vec3::splat(0.5), false);
+    for (name, x) in [("left", -3.0f32), ("right", 3.0)] {
+        b2.object(
+            name,
+            MeshData::quad(
+                glam::Vec3::new(x, 0.0, 0.0),
+                glam::Vec3::new(0.0, 0.0, 2.0),
+                glam::Vec3::new(2.0, 0.0, 0.0),
+            ),
+            grey,
+        );
+    }
+    b2.light(SynthLight::Directional {
+        direction: glam::Vec3::NEG_Y,
+        illuminance: 10.0,
+        color: glam::Vec3::ONE,
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let path = b2.write_gltf(dir.path(), "scaled").unwrap();
+    let mut doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let node = doc["nodes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .position(|n| n["name"] == "right")
+        .unwrap();
+    doc["nodes"][node]["extras"] = serde_json::json!({"lightbake": {"lightmap_scale": 2.0}});
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let scene = lightbake::scene::load(&path, None).unwrap();
+    let baked = common::bake_scene(scene, &settings);
+    let count = |name: &str| common::samples_of(&baked, name).len() as f32;
+    let ratio = count("right") / count("left");
+    eprintln!("texels right/left: {ratio:.2}");
+    // Twice the density is four times the texels (up to the conservative borders).
+    assert!((3.4..=4.6).contains(&ratio), "{ratio}");
+    let r = baked
+        .scene
+        .instances
+        .iter()
+        .position(|i| i.node_name == "right")
+        .unwrap();
+    let l = baked
+        .scene
+        .instances
+        .iter()
+        .position(|i| i.node_name == "left")
+        .unwrap();
+    assert_eq!(baked.atlas.instances[r].density_scale, 2.0);
+    assert_eq!(baked.atlas.instances[l].density_scale, 1.0);
+}

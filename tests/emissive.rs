@@ -155,11 +155,14 @@ fn rsm_indirect_from_a_panel_matches_the_reference_without_occluders() {
     };
     let reference = common::bake_scene(scene(), &settings(Method::Reference, 4096, 16));
     let full = common::bake_scene(scene(), &settings(Method::RsmFull, 1, 128));
+    // The panel's own texels gather from the lightmap instead (tested below).
     let (num, den) = full
         .indirect
         .iter()
         .zip(&reference.indirect)
-        .fold((0.0f64, 0.0f64), |(n, d), (a, r)| {
+        .enumerate()
+        .filter(|(s, _)| !lightbake::gather::lightmap::on_emitter(&full.scene, &full.texels, *s))
+        .fold((0.0f64, 0.0f64), |(n, d), (_, (a, r))| {
             (n + (*a - *r).length_squared() as f64, d + r.length_squared() as f64)
         });
     let e = (num / den).sqrt();
@@ -238,4 +241,53 @@ fn cornell_box_floor_direct_matches_quadrature_over_the_emitter() {
         (ratio - 1.0).abs() < 0.01,
         "floor direct: baked {sum_baked} vs quadrature {sum_quad} (ratio {ratio})"
     );
+}
+
+/// An emitter's own texels receive the bounce from what they nearly touch: a 0.6 m panel of
+/// radiance 10 only 5 cm over a floor of albedo 0.5. At a panel point the closed form is
+/// E = ρ·∫ E_dir(p)·h²/(π·d⁴) dA over the floor, with E_dir(p) = π·L·F(p) the panel's direct
+/// light at floor point p (PHYSICS.md's rectangle view factor), integrated here on a fine grid.
+#[test]
+fn an_emitters_own_texels_get_the_bounce_from_a_nearby_surface() {
+    let (a, h, radiance) = (0.3f32, 0.05f32, 10.0f32);
+    let scene = common::load_builder(&panel_over_floor(a, h, radiance, false), "panel_gap.glb");
+    let settings = BakeSettings {
+        resolution: 128,
+        ..BakeSettings::default()
+    };
+    let baked = common::bake_scene(scene, &settings);
+    let exact_at = |x: f64, z: f64| {
+        let (a, h, l) = (a as f64, h as f64, radiance as f64);
+        let n = 800;
+        let cell = 4.0 / n as f64;
+        let mut e = 0.0;
+        for j in 0..n {
+            for i in 0..n {
+                let (px, pz) = (-2.0 + (i as f64 + 0.5) * cell, -2.0 + (j as f64 + 0.5) * cell);
+                let f = common::rectangle_factor(-a - px, a - px, -a - pz, a - pz, h);
+                let d2 = (px - x).powi(2) + (pz - z).powi(2) + h * h;
+                e += std::f64::consts::PI * l * f * h * h / (std::f64::consts::PI * d2 * d2) * cell * cell;
+            }
+        }
+        0.5 * e
+    };
+    let panel = common::samples_of(&baked, "panel");
+    let centre: Vec<usize> = panel
+        .iter()
+        .copied()
+        .filter(|&s| Vec2::new(baked.texels.position[s].x, baked.texels.position[s].z).length() < 0.1)
+        .collect();
+    assert!(centre.len() >= 9, "{} panel texels near the centre", centre.len());
+    let (mut got, mut want) = (0.0, 0.0);
+    for &s in &centre {
+        let p = baked.texels.position[s];
+        got += baked.indirect[s].x as f64;
+        want += exact_at(p.x as f64, p.z as f64);
+    }
+    eprintln!(
+        "panel centre: baked {:.3} lx, closed form {:.3} lx",
+        got / centre.len() as f64,
+        want / centre.len() as f64
+    );
+    assert!((got / want - 1.0).abs() < 0.03, "baked {got}, closed form {want}");
 }

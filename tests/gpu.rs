@@ -261,11 +261,11 @@ fn gpu_gather_meets_the_point_over_plane_closed_form_and_the_cpu() {
     let heights = [1.5f32, 2.0, 3.0];
     let receivers: Vec<(Vec3, Vec3)> = heights.iter().map(|h| (Vec3::new(0.0, *h, 0.0), Vec3::NEG_Y)).collect();
     let texels = point_receivers(&receivers);
-    for (method, samples, radius, tol) in [(Method::RsmFull, 1, 0.0, 0.005), (Method::Vpl, u32::MAX, 0.0, 0.005)] {
+    for (method, samples, tol) in [(Method::RsmFull, 1, 0.005), (Method::Vpl, u32::MAX, 0.005)] {
         let params = GatherParams {
             method,
             samples,
-            radius,
+            radius: lightbake::settings::SampleRadius::COVER,
             seed: 1,
         };
         let g = GpuGatherer {

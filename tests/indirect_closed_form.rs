@@ -25,7 +25,7 @@ fn gather(scene: &Scene, rsm: &Rsm, method: Method, samples: u32, radius: f32, x
     let params = GatherParams {
         method,
         samples,
-        radius,
+        radius: lightbake::settings::SampleRadius::Fraction(radius),
         seed: 1,
     };
     let bvh = SceneBvh::build(scene);

@@ -184,11 +184,16 @@ fn auto_camera_sees_every_object() {
     }
 }
 
+/// A copy of a whole bake directory (diff compares its glTF and PNGs too).
 fn copy_bake(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to.join("lightmaps")).unwrap();
-    for e in std::fs::read_dir(from.join("lightmaps")).unwrap() {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
         let e = e.unwrap();
-        std::fs::copy(e.path(), to.join("lightmaps").join(e.file_name())).unwrap();
+        if e.path().is_dir() {
+            copy_bake(&e.path(), &to.join(e.file_name()));
+        } else {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
     }
 }
 
@@ -427,4 +432,54 @@ fn preview_rejects_unbaked_gltf_with_exit_2() {
         &[],
     );
     assert_eq!(code, 2);
+}
+
+/// A closed room of single-sided walls facing inward: engines cull the walls' back faces, so
+/// the auto preview must show the room's inside, not the outside of its walls.
+#[test]
+fn a_closed_rooms_auto_preview_shows_its_interior() {
+    use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+    let mut b = SceneBuilder::new();
+    let white = b.material("white", Vec3::splat(0.7), false);
+    b.object(
+        "room",
+        MeshData::cuboid(Vec3::splat(-2.0), Vec3::splat(2.0), true),
+        white,
+    );
+    b.object(
+        "box",
+        MeshData::cuboid(Vec3::new(-0.5, -2.0, -0.5), Vec3::new(0.5, -1.0, 0.5), false),
+        white,
+    );
+    b.light(SynthLight::Point {
+        position: Vec3::new(0.0, 1.5, 0.0),
+        intensity: 50.0,
+        color: Vec3::ONE,
+        range: None,
+    });
+    let dir = tempfile::tempdir().unwrap();
+    let scene = common::load_builder(&b, "closed_room.glb");
+    let baked = common::bake_scene(scene, &quick());
+    lightbake::output::write(&baked, &quick(), &dir.path().join("out")).unwrap();
+    let gltf = dir.path().join("out/closed_room.gltf");
+    let opts = PreviewOptions {
+        camera: CameraChoice::Auto,
+        width: 96,
+        height: 64,
+        exposure: Exposure::Auto,
+        view: View::Lit,
+    };
+    let p = render(&gltf, &opts).unwrap();
+    let scene = lightbake::scene::load(&gltf, None).unwrap();
+    let room_node = scene.instances.iter().find(|i| i.node_name == "room").unwrap().node as u32;
+    let hits = p.node.iter().filter(|&&n| n != u32::MAX).count();
+    let walls = p.node.iter().filter(|&&n| n == room_node).count();
+    eprintln!("{hits} hit pixels, {walls} on the walls");
+    assert!(hits > p.node.len() / 2, "{hits} of {}", p.node.len());
+    // Every pixel on the walls is an inward face (culling), and lit: the interior.
+    assert!(walls > hits / 2, "{walls} of {hits}");
+    let lit = (0..p.node.len())
+        .filter(|&i| p.node[i] == room_node && p.linear[i].max_element() > 0.0)
+        .count();
+    assert!(lit as f32 > 0.95 * walls as f32, "{lit} of {walls} wall pixels lit");
 }

@@ -8,6 +8,7 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod lightmap;
 pub mod reference;
 pub mod rsm;
 pub mod vpl;

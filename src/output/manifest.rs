@@ -111,6 +111,13 @@ pub fn build(baked: &Baked, settings: &BakeSettings, outputs: &[(String, String)
         },
         "inputs": baked.scene.sources,
         "atlas": baked.atlas,
+        "instances": baked.scene.instances.iter().zip(&baked.atlas.instances).enumerate().map(|(i, (inst, ia))| json!({
+            "node": inst.node,
+            "name": inst.node_name,
+            "page": ia.page,
+            "texels_per_metre": baked.atlas.texels_per_metre * ia.density_scale,
+            "smallest_chart_texels": crate::unwrap::generate::smallest_chart_texels(&baked.atlas, i),
+        })).collect::<Vec<_>>(),
         "backend": baked.backends.stages.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
         "adapter": baked.backends.adapter,
         "gpu_fallback": baked.backends.fallback,

@@ -476,6 +476,7 @@ impl Loader<'_> {
             triangles: Vec::new(),
             triangle_material: Vec::new(),
             scale: det.abs().cbrt(),
+            lightmap_scale: lightmap_scale(node.extras(), mesh.extras()),
             mirrored,
         };
         let buffers = self.buffers;
@@ -593,4 +594,16 @@ fn percent_decode(uri: &str) -> String {
     urlencoding::decode(uri)
         .map(|c| c.into_owned())
         .unwrap_or_else(|_| uri.to_string())
+}
+
+/// `extras.lightbake.lightmap_scale` of the node, else of the mesh, else 1; non-positive or
+/// non-finite values are ignored.
+fn lightmap_scale(node: &gltf::json::Extras, mesh: &gltf::json::Extras) -> f32 {
+    let read = |e: &gltf::json::Extras| -> Option<f32> {
+        let raw = e.as_ref()?;
+        let v: serde_json::Value = serde_json::from_str(raw.get()).ok()?;
+        let s = v["lightbake"]["lightmap_scale"].as_f64()? as f32;
+        (s.is_finite() && s > 0.0).then_some(s)
+    };
+    read(node).or_else(|| read(mesh)).unwrap_or(1.0)
 }

@@ -140,6 +140,9 @@ pub struct Instance {
     pub triangle_material: Vec<u32>,
     /// Geometric-mean scale of the node transform: mesh units to metres.
     pub scale: f32,
+    /// Lightmap texel density relative to the scene's, from `extras.lightbake.lightmap_scale`
+    /// on the node (or else on the mesh); 1 without one.
+    pub lightmap_scale: f32,
     /// The node transform mirrors (negative determinant), so `triangles` are wound opposite to
     /// the glTF indices.
     pub mirrored: bool,

@@ -12,7 +12,86 @@ use crate::error::{BakeError, Result};
 use crate::scene::Scene;
 use crate::settings::BakeSettings;
 
+/// Unwraps, then gives every instance whose smallest chart spans fewer than
+/// `--min-chart-texels` texels a proportionally larger scale and unwraps again, so small
+/// objects get texel centres on them; what still falls short is named in a warning.
 pub fn generate(scene: &Scene, settings: &BakeSettings, repack: bool) -> Result<Atlas> {
+    let ones = vec![1.0f32; scene.instances.len()];
+    let first = generate_with(scene, settings, repack, &ones)?;
+    let min = settings.min_chart_texels as f32;
+    if min <= 0.0 {
+        return Ok(first);
+    }
+    let short: Vec<f32> = (0..scene.instances.len())
+        .map(|i| smallest_chart_texels(&first, i))
+        .collect();
+    if short.iter().all(|&c| c >= min) {
+        return Ok(first);
+    }
+    // 25% over the need: the second unwrap's density may come out a little lower.
+    let boost: Vec<f32> = short
+        .iter()
+        .map(|&c| {
+            if c < min {
+                (1.25 * min / c.max(1e-3)).min(MAX_BOOST)
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let mut atlas = generate_with(scene, settings, repack, &boost)?;
+    let still: Vec<String> = (0..scene.instances.len())
+        .filter(|&i| smallest_chart_texels(&atlas, i) < min)
+        .map(|i| {
+            let inst = &scene.instances[i];
+            format!(
+                "node {} {:?} ({:.1} texels)",
+                inst.node,
+                inst.node_name,
+                smallest_chart_texels(&atlas, i)
+            )
+        })
+        .collect();
+    if !still.is_empty() {
+        atlas.warnings.push(format!(
+            "{} object(s) have a chart under --min-chart-texels {} even at {MAX_BOOST}× their density: {}",
+            still.len(),
+            settings.min_chart_texels,
+            still.join(", ")
+        ));
+    }
+    Ok(atlas)
+}
+
+/// The most an instance's density is raised to meet the minimum chart size.
+const MAX_BOOST: f32 = 64.0;
+
+/// The smallest chart of instance `i`, as the larger side of its bounding box in texels.
+pub fn smallest_chart_texels(atlas: &Atlas, i: usize) -> f32 {
+    let ia = &atlas.instances[i];
+    let size = Vec2::new(atlas.width as f32, atlas.height as f32);
+    let mut boxes: BTreeMap<u32, (Vec2, Vec2)> = BTreeMap::new();
+    for (t, tri) in ia.triangles.iter().enumerate() {
+        let chart = ia.triangle_chart[t];
+        if chart == u32::MAX {
+            continue;
+        }
+        let e = boxes
+            .entry(chart)
+            .or_insert((Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)));
+        for &v in tri {
+            let p = ia.uv[v as usize] * size;
+            e.0 = e.0.min(p);
+            e.1 = e.1.max(p);
+        }
+    }
+    boxes
+        .values()
+        .map(|(lo, hi)| (*hi - *lo).max_element())
+        .fold(f32::INFINITY, f32::min)
+}
+
+fn generate_with(scene: &Scene, settings: &BakeSettings, repack: bool, boost: &[f32]) -> Result<Atlas> {
     // Instances grouped by glTF mesh, in mesh order.
     let mut by_mesh: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
     for (i, inst) in scene.instances.iter().enumerate() {
@@ -30,7 +109,12 @@ pub fn generate(scene: &Scene, settings: &BakeSettings, repack: bool) -> Result<
         .collect();
     let scales: Vec<Vec<f32>> = groups
         .iter()
-        .map(|(_, insts)| insts.iter().map(|&i| scene.instances[i].scale).collect())
+        .map(|(_, insts)| {
+            insts
+                .iter()
+                .map(|&i| scene.instances[i].scale * scene.instances[i].lightmap_scale * boost[i])
+                .collect()
+        })
         .collect();
     let existing: Vec<Option<Vec<[f32; 2]>>> = groups
         .iter()
@@ -114,6 +198,7 @@ pub fn generate(scene: &Scene, settings: &BakeSettings, repack: bool) -> Result<
                 })
                 .collect();
             instances[i] = Some(InstanceAtlas {
+                density_scale: scene.instances[i].lightmap_scale * boost[i],
                 page: rect.page,
                 xref,
                 uv,

@@ -79,6 +79,7 @@ pub fn keep(scene: &Scene, settings: &BakeSettings) -> Result<Atlas> {
         }
         let chart = instances.len() as u32;
         instances.push(InstanceAtlas {
+            density_scale: 1.0,
             page: page as u32,
             xref: (0..uv1.len() as u32).collect(),
             uv: uv1.clone(),

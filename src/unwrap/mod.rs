@@ -1,7 +1,7 @@
 //! `Scene` → `Atlas`: lightmap UVs for every mesh instance, on one or more pages.
 //! `generate` unwraps with uvunwrap; `keep` takes TEXCOORD_1 as it is.
 
-mod generate;
+pub mod generate;
 mod keep;
 
 use glam::Vec2;
@@ -14,6 +14,9 @@ use crate::settings::{BakeSettings, UvMode};
 /// The lightmap layout of one mesh instance.
 #[derive(Clone, Debug)]
 pub struct InstanceAtlas {
+    /// Texel density relative to the atlas's `texels_per_metre` (the extras' lightmap scale
+    /// times the minimum-chart boost).
+    pub density_scale: f32,
     pub page: u32,
     /// For each output vertex, the instance vertex it was made from (uvunwrap's xref).
     pub xref: Vec<u32>,

@@ -1,0 +1,106 @@
+//! One bounce read from the lightmap: E(x) ≈ (1/N)·Σ ρ(y_i)·E_direct(y_i) over N
+//! cosine-weighted rays (pdf cosθ/π) from x that reach a front face y_i (or either face of a
+//! double-sided material), with E_direct(y_i) looked up in the baked direct light of y_i's own
+//! lightmap texel (PHYSICS.md, "More bounces", for k = 0), instead of shadow rays as in
+//! `reference`.
+//!
+//! It gives emissive surfaces their own texels' bounce. An emitter's virtual lights sit on
+//! the emitter, so their RSMs hardly see the gap between a panel and the ceiling it nearly
+//! touches, and the path tracer's emitter samples there are heavy-tailed (a ceiling point a
+//! millimetre from the panel); the baked direct light of the ceiling, integrated with up to
+//! 32 × 32 area samples per texel, is neither.
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use super::reference::cosine_direction;
+use crate::bvh::SceneBvh;
+use crate::sampling::{Stream, purpose};
+use crate::scene::Scene;
+use crate::texels::Texels;
+use crate::unwrap::Atlas;
+
+/// Texel of every page pixel (`u32::MAX` where no texel lies), for lookups at ray hits.
+pub struct TexelMap {
+    width: u32,
+    height: u32,
+    texel: Vec<u32>,
+}
+
+impl TexelMap {
+    pub fn new(texels: &Texels) -> Self {
+        let (w, h) = (texels.width, texels.height);
+        let mut texel = vec![u32::MAX; (w * h * texels.page_count) as usize];
+        for i in 0..texels.texel_count() {
+            texel[(texels.page[i] * w * h + texels.pixel[i]) as usize] = i as u32;
+        }
+        TexelMap {
+            width: w,
+            height: h,
+            texel,
+        }
+    }
+
+    /// The texel under lightmap point `uv` of `page`.
+    fn at(&self, page: u32, uv: Vec2) -> Option<usize> {
+        let x = ((uv.x * self.width as f32) as i64).clamp(0, self.width as i64 - 1) as u32;
+        let y = ((uv.y * self.height as f32) as i64).clamp(0, self.height as i64 - 1) as u32;
+        let t = self.texel[(page * self.width * self.height + y * self.width + x) as usize];
+        (t != u32::MAX).then_some(t as usize)
+    }
+}
+
+/// True for texel samples on an emissive material.
+pub fn on_emitter(scene: &Scene, texels: &Texels, s: usize) -> bool {
+    let texel = texels.sample_texel[s] as usize;
+    let inst = &scene.instances[texels.instance[texel] as usize];
+    let material = inst.triangle_material[texels.triangle[texel] as usize] as usize;
+    scene.materials[material].emissive.max_element() > 0.0
+}
+
+/// The one-bounce irradiance of each sample in `samples` from the baked direct light
+/// `direct_texel` (per texel), with `paths` rays per receiving face.
+#[allow(clippy::too_many_arguments)]
+pub fn bounce(
+    scene: &Scene,
+    bvh: &SceneBvh,
+    atlas: &Atlas,
+    texels: &Texels,
+    direct_texel: &[Vec3],
+    samples: &[usize],
+    paths: u32,
+    seed: u64,
+) -> Vec<Vec3> {
+    let map = TexelMap::new(texels);
+    samples
+        .par_iter()
+        .map(|&s| {
+            let mut e = Vec3::ZERO;
+            for (k, (x, n, _)) in crate::direct::face_points(texels, s, texels.epsilon).enumerate() {
+                let stream = Stream::new(seed, purpose::LIGHTMAP_BOUNCE, 0, 2 * s as u32 + k as u32);
+                let mut sum = Vec3::ZERO;
+                for i in 0..paths {
+                    let dir = cosine_direction(n, Vec2::new(stream.get(i, 0), stream.get(i, 1)));
+                    let Some(hit) = bvh.closest(x, dir, f32::INFINITY) else {
+                        continue;
+                    };
+                    let inst = &scene.instances[hit.instance as usize];
+                    let t = hit.triangle as usize;
+                    let s = inst.surface(&scene.materials, t, hit.barycentrics);
+                    if s.geometric_normal.dot(dir) >= 0.0 && !s.double_sided {
+                        continue;
+                    }
+                    let ia = &atlas.instances[hit.instance as usize];
+                    let [a, b, c] = ia.triangles[t];
+                    let w = hit.barycentrics;
+                    let uv = w.x * ia.uv[a as usize] + w.y * ia.uv[b as usize] + w.z * ia.uv[c as usize];
+                    if let Some(texel) = map.at(ia.page, uv) {
+                        sum += s.albedo * direct_texel[texel];
+                    }
+                }
+                e += sum / paths.max(1) as f32;
+            }
+            e
+        })
+        .collect()
+}
