@@ -154,17 +154,27 @@ fn rsm_indirect_from_a_panel_matches_the_reference_without_occluders() {
         ..BakeSettings::default()
     };
     let reference = common::bake_scene(scene(), &settings(Method::Reference, 4096, 16));
+    let second = common::bake_scene(
+        scene(),
+        &BakeSettings {
+            seed: 4,
+            ..settings(Method::Reference, 4096, 16)
+        },
+    );
     let full = common::bake_scene(scene(), &settings(Method::RsmFull, 1, 128));
-    // The panel's own texels gather from the lightmap instead (tested below).
-    let (num, den) = full
-        .indirect
-        .iter()
-        .zip(&reference.indirect)
-        .enumerate()
-        .filter(|(s, _)| !lightbake::gather::lightmap::on_emitter(&full.scene, &full.texels, *s))
-        .fold((0.0f64, 0.0f64), |(n, d), (_, (a, r))| {
-            (n + (*a - *r).length_squared() as f64, d + r.length_squared() as f64)
-        });
+    // Against the truth, estimated by two independent references whose own noise, Σ|r₁ − r₂|²/4,
+    // is subtracted. The panel's own texels gather from the lightmap instead (tested below).
+    let (mut num, mut den) = (0.0f64, 0.0f64);
+    for (s, a) in full.indirect.iter().enumerate() {
+        if lightbake::gather::lightmap::on_emitter(&full.scene, &full.texels, s) {
+            continue;
+        }
+        let (r1, r2) = (reference.indirect[s], second.indirect[s]);
+        let mean = 0.5 * (r1 + r2);
+        num += (*a - mean).length_squared() as f64 - (r1 - r2).length_squared() as f64 / 4.0;
+        den += mean.length_squared() as f64;
+    }
+    let num = num.max(0.0);
     let e = (num / den).sqrt();
     assert!(den > 0.0);
     assert!(
