@@ -19,6 +19,10 @@ fn with_quality(quality: Quality, target_error: f32) -> BakeSettings {
         method,
         samples,
         rsm_size,
+        // At 64² pages the built-in scenes have charts under the default 4-texel minimum, and
+        // raising them lowers every other object's density; these figures are measured on the
+        // plain layout.
+        min_chart_texels: 0,
         ..BakeSettings::default()
     }
 }
