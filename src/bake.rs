@@ -295,7 +295,8 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
                 crate::output::exr::HALF_MAX
             ));
         }
-        if s.subnormal_texels > 0 {
+        // A few texels near black are no loss; a dim page in the wrong units is.
+        if s.subnormal_texels * 100 > texels.texel_count() {
             warnings.push(format!(
                 "page {p}: {} covered texels have values below {:.1e} lx, which half floats keep with reduced precision (--exr-float keeps them exactly)",
                 s.subnormal_texels,
