@@ -486,3 +486,66 @@ fn an_rsm_face_drawn_in_tiles_equals_one_drawn_whole() {
         }
     }
 }
+
+/// `vpl` on a room of many small surfaces (two boxes in the point-lit room). Given the same
+/// RSMs, the GPU and CPU gathers give the same numbers. Whole bakes differ by the estimator's
+/// noise, no more: the two renderers disagree on a few silhouette pixels, and one lit pixel
+/// more or less shifts the flux CDF by about one pixel's width, so every later pick lands on a
+/// neighbouring VPL. Both bakes are unbiased draws, as far apart as two CPU seeds.
+#[test]
+fn gpu_and_cpu_vpl_agree_on_the_same_rsms_and_differ_by_noise_otherwise() {
+    use lightbake::gather::{GatherParams, Gatherer, cpu::CpuGatherer, gpu::GpuGatherer};
+    let Some(gpu) = gpu() else { return };
+    let scene = common::load_file("cornell_point/CornellPoint.glb");
+    let bvh = SceneBvh::build(&scene);
+    let texels = {
+        let settings = BakeSettings {
+            resolution: 128,
+            ..BakeSettings::default()
+        };
+        let atlas = lightbake::unwrap::unwrap(&scene, &settings).unwrap();
+        texels::rasterize(&scene, &atlas, 1)
+    };
+    let gscene = GpuScene::upload(&gpu, &scene).unwrap();
+    let renderer = GpuRsmRenderer::new(&gpu, &gscene).unwrap();
+    let gpu_rsms = render_rsms(&renderer, &scene, &texels, 64).unwrap();
+    let cpu_rsms = render_rsms(&CpuRsmRenderer { bvh: &bvh }, &scene, &texels, 64).unwrap();
+    let params = |seed| GatherParams {
+        method: Method::Vpl,
+        samples: 400,
+        radius: lightbake::settings::SampleRadius::COVER,
+        seed,
+    };
+    let cpu = CpuGatherer {
+        scene: &scene,
+        bvh: &bvh,
+    };
+    let on_cpu = |rsms: &[Rsm], seed| cpu.gather(&texels, rsms, &params(seed), &|_| {}).unwrap().irradiance;
+    let on_gpu = GpuGatherer {
+        gpu: &gpu,
+        scene: &gscene,
+        tile: None,
+        scene_epsilon: scene.surface_epsilon(),
+    }
+    .gather(&texels, &gpu_rsms, &params(0), &|_| {})
+    .unwrap()
+    .irradiance;
+    let rel = |a: &[Vec3], b: &[Vec3]| {
+        let (n, d) = a.iter().zip(b).fold((0.0f64, 0.0f64), |(n, d), (x, y)| {
+            (n + (*x - *y).length_squared() as f64, d + x.length_squared() as f64)
+        });
+        (n / d).sqrt()
+    };
+    let same_rsms = rel(&on_cpu(&gpu_rsms, 0), &on_gpu);
+    let across = rel(&on_cpu(&cpu_rsms, 0), &on_gpu);
+    let seeds = rel(&on_cpu(&cpu_rsms, 0), &on_cpu(&cpu_rsms, 1));
+    eprintln!("vpl: same RSMs {same_rsms:.2e}; CPU vs GPU bakes {across:.4}; two CPU seeds {seeds:.4}");
+    assert!(
+        same_rsms <= 1e-5,
+        "the gather halves differ on the same RSMs: {same_rsms}"
+    );
+    assert!(
+        across <= 1.25 * seeds,
+        "CPU vs GPU {across} is more than noise ({seeds})"
+    );
+}
