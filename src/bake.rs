@@ -44,9 +44,6 @@ pub struct Baked {
     pub warnings: Vec<String>,
 }
 
-/// Rays per face of an emissive surface's own texels (gather/lightmap.rs).
-pub const EMITTER_TEXEL_PATHS: u32 = 512;
-
 struct Timer(Vec<(String, f64)>, Instant);
 
 impl Timer {
@@ -206,7 +203,7 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     let mut groups: Vec<(GatherParams, Vec<Rsm>)> = Vec::new();
     if let Some(reference) = scene_plan
         .as_ref()
-        .filter(|p| p.chosen == "reference")
+        .filter(|p| p.chosen == crate::quality::Choice::Reference)
         .and_then(|p| p.reference.as_ref())
     {
         let params = GatherParams {
@@ -248,32 +245,21 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     bar.finish_and_clear();
     timer.lap("gather");
 
-    // Emissive surfaces' own texels take their bounce from the baked direct light around them
-    // (gather/lightmap.rs): their virtual lights cannot see the gap to a nearby surface.
-    let emitter_samples: Vec<usize> = if groups.iter().all(|(p, _)| p.method != Method::Reference) {
-        (0..texels.sample_count())
-            .filter(|&s| crate::gather::lightmap::on_emitter(&scene, &texels, s))
-            .collect()
-    } else {
-        Vec::new()
-    };
-    if !emitter_samples.is_empty() {
-        let direct_texel = texels.resolve(&direct);
-        let e = crate::gather::lightmap::bounce(
+    // Emissive surfaces' own texels take their bounce from the baked direct light around them.
+    if groups.iter().all(|(p, _)| p.method != Method::Reference) {
+        let rays = crate::gather::lightmap::emitter_texels(
             &scene,
             &bvh,
             &atlas,
             &texels,
-            &direct_texel,
-            &emitter_samples,
-            EMITTER_TEXEL_PATHS,
+            &direct,
             settings.seed,
+            &mut indirect,
         );
-        for (&s, v) in emitter_samples.iter().zip(e) {
-            indirect[s] = v;
+        if rays > 0 {
+            gather_samples += rays;
+            timer.lap("emitter-texels");
         }
-        gather_samples += emitter_samples.len() as u64 * EMITTER_TEXEL_PATHS as u64;
-        timer.lap("emitter-texels");
     }
 
     warnings.extend(gpu.fallbacks.iter().cloned());
@@ -283,27 +269,9 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         fallback: gpu.fallbacks.first().cloned(),
     };
     let pages = build_pages(&texels, &direct, &indirect, atlas.padding);
-    let storage: Vec<_> = pages
-        .iter()
-        .map(|p| crate::output::exr::storage_for(p, settings.exr_float))
-        .collect();
-    for (p, s) in storage.iter().enumerate() {
-        if s.format == "float" && !settings.exr_float {
-            warnings.push(format!(
-                "page {p} holds values up to {:.0} lx, beyond half float's {}; its EXR is written as 32-bit float",
-                s.max,
-                crate::output::exr::HALF_MAX
-            ));
-        }
-        // A few texels near black are no loss; a dim page in the wrong units is.
-        if s.subnormal_texels * 100 > texels.texel_count() {
-            warnings.push(format!(
-                "page {p}: {} covered texels have values below {:.1e} lx, which half floats keep with reduced precision (--exr-float keeps them exactly)",
-                s.subnormal_texels,
-                crate::output::exr::HALF_MIN_NORMAL
-            ));
-        }
-    }
+    let (storage, storage_warnings) =
+        crate::output::exr::plan_storage(&pages, settings.exr_float, texels.texel_count());
+    warnings.extend(storage_warnings);
     timer.lap("post");
 
     Ok(Baked {

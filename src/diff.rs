@@ -15,11 +15,10 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use glam::Vec3;
 use serde::Serialize;
 
 use crate::error::{BakeError, Result};
-use crate::output::exr::read_page;
+pub use crate::output::exr::{Channels, read_channels};
 use crate::post::Page;
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -112,38 +111,6 @@ pub struct DiffReport {
     pub drift: bool,
 }
 
-/// An EXR's channels by name, each as stored (half or float, read as f32).
-pub struct Channels {
-    pub width: u32,
-    pub height: u32,
-    pub data: BTreeMap<String, Vec<f32>>,
-}
-
-/// Reads every channel of the first layer of an EXR.
-pub fn read_channels(path: &Path) -> Result<Channels> {
-    use exr::prelude::*;
-    let image = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .first_valid_layer()
-        .all_attributes()
-        .from_file(path)
-        .map_err(|e| BakeError::input(path, format!("cannot read EXR: {e}")))?;
-    let layer = &image.layer_data;
-    let data = layer
-        .channel_data
-        .list
-        .iter()
-        .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
-        .collect();
-    Ok(Channels {
-        width: layer.size.width() as u32,
-        height: layer.size.height() as u32,
-        data,
-    })
-}
-
 /// The group a channel belongs to: `R,G,B` → combined, `A` → coverage, `layer.X` → layer.
 fn group_of(channel: &str) -> String {
     match channel.rsplit_once('.') {
@@ -208,28 +175,11 @@ fn group_metrics(
 pub fn diff_pages(name: &str, a: &Page, b: &Page, t: &Tolerance) -> Result<PageDiff> {
     diff_channels(
         name,
-        &page_channels(a),
-        &page_channels(b),
+        &Channels::of_page(a),
+        &Channels::of_page(b),
         (Path::new("A"), Path::new("B")),
         t,
     )
-}
-
-/// A page's channels as `write_page` names them.
-fn page_channels(p: &Page) -> Channels {
-    let mut data = BTreeMap::new();
-    let combined: Vec<Vec3> = (0..p.direct.len()).map(|i| p.combined(i)).collect();
-    for (prefix, layer) in [("", &combined), ("direct.", &p.direct), ("indirect.", &p.indirect)] {
-        for (k, c) in ["R", "G", "B"].iter().enumerate() {
-            data.insert(format!("{prefix}{c}"), layer.iter().map(|v| v[k]).collect());
-        }
-    }
-    data.insert("A".to_string(), p.coverage.clone());
-    Channels {
-        width: p.width,
-        height: p.height,
-        data,
-    }
 }
 
 /// Compares every channel of two EXRs' contents.
@@ -327,7 +277,7 @@ pub fn diff(a: &Path, b: &Path, t: &Tolerance) -> Result<(DiffReport, Vec<(Page,
                     Some((_, other)) => {
                         let (ca, cb) = (read_channels(path)?, read_channels(other)?);
                         pages.push(diff_channels(name, &ca, &cb, (a, b), t)?);
-                        loaded.push((read_page(path)?, read_page(other)?));
+                        loaded.push((ca.to_page(path)?, cb.to_page(other)?));
                     }
                     None => missing.push(format!("{name} (only in {})", a.display())),
                 }
@@ -349,7 +299,7 @@ pub fn diff(a: &Path, b: &Path, t: &Tolerance) -> Result<(DiffReport, Vec<(Page,
                 .unwrap_or_default();
             let (ca, cb) = (read_channels(a)?, read_channels(b)?);
             pages.push(diff_channels(&name, &ca, &cb, (a, b), t)?);
-            loaded.push((read_page(a)?, read_page(b)?));
+            loaded.push((ca.to_page(a)?, cb.to_page(b)?));
         }
         _ => {
             return Err(BakeError::setting(

@@ -211,6 +211,15 @@ pub struct Candidate {
     pub admissible: bool,
 }
 
+/// What auto gathers with: each light's own plan, or the reference for every light (when it is
+/// admissible and predicted cheaper than the per-light plans together).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Choice {
+    PerLight,
+    Reference,
+}
+
 /// The scene-wide choice between the per-light RSM plans and the reference path tracer.
 #[derive(Clone, Debug, Serialize)]
 pub struct ScenePlan {
@@ -219,8 +228,7 @@ pub struct ScenePlan {
     pub reference: Option<Candidate>,
     /// Sum of the per-light plans' predicted costs.
     pub per_light_cost_s: f64,
-    /// `reference` when the path tracer is predicted cheaper, else `per-light`.
-    pub chosen: String,
+    pub chosen: Choice,
 }
 
 /// Relative RMSE of one `PILOT_SAMPLES` estimate, from two independent ones at the same
@@ -262,19 +270,23 @@ pub fn plan_methods(
     let receivers = pilot_receivers(texels);
     let eps = scene.surface_epsilon();
     let cost = CostModel::for_backend(gpu_gather);
-    let texel_points = texels.sample_count() as f64 * 1.0;
+    let texel_points = texels.sample_count() as f64;
     let target = settings.target_error;
     let gatherer = CpuGatherer { scene, bvh };
-    let pilot = |own: &[Rsm], method: Method, seed: u64| {
-        let params = GatherParams {
-            method,
-            samples: PILOT_SAMPLES,
-            radius: SampleRadius::COVER,
-            seed,
+    // The relative error of one `samples`-sample estimate, from two independent ones; `salt`
+    // keeps a second pilot of the same method independent of the first.
+    let pilot = |own: &[Rsm], method: Method, samples: u32, salt: u64| {
+        let run = |seed: u64| {
+            let params = GatherParams {
+                method,
+                samples,
+                radius: SampleRadius::COVER,
+                seed: settings.seed ^ seed ^ salt,
+            };
+            gatherer.at_points(own, &params, &receivers)
         };
-        gatherer.at_points(own, &params, &receivers)
+        pilot_error(&run(0x5eed_0001), &run(0x5eed_0002))
     };
-    let (s1, s2) = (settings.seed ^ 0x5eed_0001, settings.seed ^ 0x5eed_0002);
     let mut per_light_cost = 0.0;
     for plan in plans.iter_mut().filter(|p| !p.skipped) {
         let own: Vec<Rsm> = rsms.iter().filter(|r| r.source == plan.source).cloned().collect();
@@ -306,7 +318,7 @@ pub fn plan_methods(
             .map(|f| f.pixels.iter().filter(|p| p.flux.max_element() > 0.0).count() as f64)
             .sum();
         let mut candidates = Vec::new();
-        let rel = pilot_error(&pilot(&own, Method::Rsm, s1), &pilot(&own, Method::Rsm, s2));
+        let rel = pilot(&own, Method::Rsm, PILOT_SAMPLES, 0);
         let n = samples_for(rel, target);
         candidates.push(Candidate {
             method: Method::Rsm,
@@ -322,7 +334,7 @@ pub fn plan_methods(
             predicted_cost_s: texel_points * 0.5 * lit * cost.term_s,
             admissible: !leaks,
         });
-        let rel = pilot_error(&pilot(&own, Method::Vpl, s1), &pilot(&own, Method::Vpl, s2));
+        let rel = pilot(&own, Method::Vpl, PILOT_SAMPLES, 0);
         let n = samples_for(rel, target);
         candidates.push(Candidate {
             method: Method::Vpl,
@@ -356,17 +368,8 @@ pub fn plan_methods(
     // 4× the paths must show the error halving, as plain Monte Carlo's does, or the reference
     // is not trusted to meet the target from the pilot.
     let reference = (!plans.iter().all(|p| p.skipped)).then(|| {
-        let rel = pilot_error(&pilot(&[], Method::Reference, s1), &pilot(&[], Method::Reference, s2));
-        let long = |seed| {
-            let params = GatherParams {
-                method: Method::Reference,
-                samples: 4 * PILOT_SAMPLES,
-                radius: SampleRadius::COVER,
-                seed,
-            };
-            gatherer.at_points(&[], &params, &receivers)
-        };
-        let rel4 = pilot_error(&long(s1 ^ 0x4), &long(s2 ^ 0x4));
+        let rel = pilot(&[], Method::Reference, PILOT_SAMPLES, 0);
+        let rel4 = pilot(&[], Method::Reference, 4 * PILOT_SAMPLES, 0x4);
         let converges = rel4 <= rel / 1.6 || rel4 <= 0.25 * target;
         let n = samples_for(rel.max(2.0 * rel4), target);
         let cpu = CostModel::for_backend(false);
@@ -379,14 +382,14 @@ pub fn plan_methods(
         }
     });
     let chosen = match &reference {
-        Some(r) if r.admissible && r.predicted_cost_s < per_light_cost => "reference",
-        _ => "per-light",
+        Some(r) if r.admissible && r.predicted_cost_s < per_light_cost => Choice::Reference,
+        _ => Choice::PerLight,
     };
     ScenePlan {
         cost_model: cost,
         reference,
         per_light_cost_s: per_light_cost,
-        chosen: chosen.to_string(),
+        chosen,
     }
 }
 

@@ -9,19 +9,6 @@ use lightbake::BakeSettings;
 use lightbake::bake::Baked;
 use lightbake::settings::{Quality, SampleRadius};
 
-fn with_quality(quality: Quality, target_error: f32) -> BakeSettings {
-    let (method, samples, rsm_size) = quality.preset();
-    BakeSettings {
-        resolution: 64,
-        quality,
-        target_error,
-        method,
-        samples,
-        rsm_size,
-        ..BakeSettings::default()
-    }
-}
-
 /// Relative RMSE of the baked indirect irradiance against a closed form, over `samples`.
 fn rel_rmse(b: &Baked, samples: &[usize], exact: impl Fn(usize) -> f64) -> f64 {
     let (mut num, mut den) = (0.0, 0.0);
@@ -68,7 +55,7 @@ fn the_closed_forms_behind_these_tests_match_physics_md() {
 #[test]
 fn auto_meets_its_target_in_the_integrating_sphere_and_over_the_square() {
     for target in [0.05, 0.1] {
-        let auto = with_quality(Quality::Auto, target);
+        let auto = common::with_quality(Quality::Auto, target);
         let (sphere, b) = sphere_error(&auto);
         eprintln!("sphere, target {target}: {sphere:.4} with {:?}", b.plans[0].candidates);
         assert!(sphere <= target as f64, "integrating sphere: {sphere} over {target}");
@@ -85,7 +72,7 @@ fn auto_meets_its_target_in_the_integrating_sphere_and_over_the_square() {
 
 #[test]
 fn the_default_preset_is_within_five_percent_on_both() {
-    let medium = with_quality(Quality::Medium, 0.05);
+    let medium = common::with_quality(Quality::Medium, 0.05);
     assert_eq!(medium.sample_radius, SampleRadius::COVER);
     let (sphere, _) = sphere_error(&medium);
     let (square, _) = square_error(&medium);

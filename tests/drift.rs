@@ -23,18 +23,6 @@ fn quick() -> BakeSettings {
     }
 }
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        if e.path().is_dir() {
-            copy_dir(&e.path(), &to.join(e.file_name()));
-        } else {
-            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
-        }
-    }
-}
-
 /// Writes `channels` (every one as f32) as an EXR.
 fn write_channels(path: &Path, w: u32, h: u32, channels: &std::collections::BTreeMap<String, Vec<f32>>) {
     let list: Vec<AnyChannel<FlatSamples>> = channels
@@ -55,6 +43,21 @@ fn diff_cli(a: &Path, b: &Path) -> (i32, String) {
     (code, format!("{out}{err}"))
 }
 
+/// `lightbake preview GLTF -o PNG` at 64 × 48 with the defaults (auto camera and exposure).
+fn preview_cli(gltf: &Path, png: &Path) -> image::RgbImage {
+    let args = [
+        "preview",
+        gltf.to_str().unwrap(),
+        "-o",
+        png.to_str().unwrap(),
+        "--size",
+        "64x48",
+    ];
+    let (code, _, err) = common::run(&args, None, &[]);
+    assert_eq!(code, 0, "{err}");
+    image::open(png).unwrap().to_rgb8()
+}
+
 /// The first `n` covered texels of a page, in the "corner" the scan reaches first.
 fn corner(covered: &[f32], n: usize) -> Vec<usize> {
     (0..covered.len()).filter(|&i| covered[i] > 0.0).take(n).collect()
@@ -71,7 +74,7 @@ fn diff_names_every_channel_that_changed_alone() {
 
     // An unchanged copy (rewritten as f32, the same values) is within tolerance.
     let same = dir.path().join("same");
-    copy_dir(&a, &same);
+    common::copy_dir(&a, &same);
     write_channels(
         &same.join("lightmaps/CornellPoint-0.exr"),
         original.width,
@@ -85,7 +88,7 @@ fn diff_names_every_channel_that_changed_alone() {
     assert!(names.len() >= 10, "{names:?}");
     for name in &names {
         let b = dir.path().join(format!("b-{name}"));
-        copy_dir(&a, &b);
+        common::copy_dir(&a, &b);
         let mut data = original.data.clone();
         let texels = corner(&original.data["A"], 8);
         for &i in &texels {
@@ -113,7 +116,7 @@ fn diff_names_every_channel_that_changed_alone() {
 
     // A channel on one side only: drift, named.
     let b = dir.path().join("extra-layer");
-    copy_dir(&a, &b);
+    common::copy_dir(&a, &b);
     let mut data = original.data.clone();
     data.insert("bounce2.R".into(), vec![0.0; data["A"].len()]);
     write_channels(
@@ -136,7 +139,7 @@ fn diff_sees_png_pages_lightmap_uvs_and_intensities() {
 
     // One PNG pixel a few 8-bit levels (about 1%) brighter.
     let b = dir.path().join("png");
-    copy_dir(&a, &b);
+    common::copy_dir(&a, &b);
     let png = b.join("lightmaps/CornellPoint-0.png");
     let mut img = image::open(&png).unwrap().to_rgb8();
     let p = img.pixels_mut().find(|p| p[0] > 100 && p[0] < 250).unwrap();
@@ -151,7 +154,7 @@ fn diff_sees_png_pages_lightmap_uvs_and_intensities() {
 
     // One TEXCOORD_1 value moved by a hundredth.
     let b = dir.path().join("uv");
-    copy_dir(&a, &b);
+    common::copy_dir(&a, &b);
     let gltf: Value = serde_json::from_slice(&std::fs::read(b.join("CornellPoint.gltf")).unwrap()).unwrap();
     let accessor = gltf["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"]
         .as_u64()
@@ -177,7 +180,7 @@ fn diff_sees_png_pages_lightmap_uvs_and_intensities() {
 
     // One material's MOZ_lightmap intensity 1% up.
     let b = dir.path().join("intensity");
-    copy_dir(&a, &b);
+    common::copy_dir(&a, &b);
     let path = b.join("CornellPoint.gltf");
     let mut gltf: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
     let lm = gltf["materials"]
@@ -195,7 +198,7 @@ fn diff_sees_png_pages_lightmap_uvs_and_intensities() {
 
     // And the library agrees on an unchanged copy.
     let c = dir.path().join("copy");
-    copy_dir(&a, &c);
+    common::copy_dir(&a, &c);
     let (report, _) = diff(&a, &c, &Tolerance::default()).unwrap();
     assert!(!report.drift, "{report:?}");
 }
@@ -253,26 +256,13 @@ fn real_sunlight_is_stored_without_loss_previewed_and_diffed() {
 
     // Preview: not black.
     let png = dir.path().join("preview.png");
-    let (code, _, err) = common::run(
-        &[
-            "preview",
-            out.join("sunlit_plane.gltf").to_str().unwrap(),
-            "-o",
-            png.to_str().unwrap(),
-            "--size",
-            "64x48",
-        ],
-        None,
-        &[],
-    );
-    assert_eq!(code, 0, "{err}");
-    let img = image::open(&png).unwrap().to_rgb8();
+    let img = preview_cli(&out.join("sunlit_plane.gltf"), &png);
     let bright = img.pixels().filter(|p| p.0.iter().any(|&c| c > 32)).count();
     assert!(bright > 100, "preview is black ({bright} bright pixels)");
 
     // Diff against a copy: within tolerance.
     let copy = dir.path().join("copy");
-    copy_dir(&out, &copy);
+    common::copy_dir(&out, &copy);
     let (code, out_text) = diff_cli(&out, &copy);
     assert_eq!(code, 0, "{out_text}");
 }
@@ -294,20 +284,7 @@ fn preview_auto_exposure_ignores_non_finite_texels() {
     }
     write_channels(&exr, ch.width, ch.height, &ch.data);
     let png = dir.path().join("p.png");
-    let (code, _, err) = common::run(
-        &[
-            "preview",
-            out.join("CornellPoint.gltf").to_str().unwrap(),
-            "-o",
-            png.to_str().unwrap(),
-            "--size",
-            "64x48",
-        ],
-        None,
-        &[],
-    );
-    assert_eq!(code, 0, "{err}");
-    let img = image::open(&png).unwrap().to_rgb8();
+    let img = preview_cli(&out.join("CornellPoint.gltf"), &png);
     let lit = img.pixels().filter(|p| p.0.iter().any(|&c| c > 16)).count();
     assert!(lit > 300, "only {lit} lit pixels: the exposure followed the +∞ texels");
 }

@@ -184,26 +184,13 @@ fn auto_camera_sees_every_object() {
     }
 }
 
-/// A copy of a whole bake directory (diff compares its glTF and PNGs too).
-fn copy_bake(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        if e.path().is_dir() {
-            copy_bake(&e.path(), &to.join(e.file_name()));
-        } else {
-            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
-        }
-    }
-}
-
 #[test]
 fn diff_reports_a_one_percent_chart_change_with_its_texel_count() {
     let dir = tempfile::tempdir().unwrap();
     let baked = bake_default(dir.path());
     let a = dir.path().join("out");
     let b = dir.path().join("b");
-    copy_bake(&a, &b);
+    common::copy_dir(&a, &b);
     let t = Tolerance { rel: 0.005, abs: 0.0 };
     let (same, _) = diff(&a, &b, &t).unwrap();
     assert!(!same.drift && same.pages[0].texels_over == 0 && same.pages[0].combined.rmse == 0.0);

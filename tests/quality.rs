@@ -10,20 +10,13 @@ use lightbake::scene::Scene;
 use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
 use lightbake::settings::{Method, Quality};
 
+/// `--quality` on 64² pages. At that size the built-in scenes have charts under the default
+/// 4-texel minimum, and raising them lowers every other object's density; these figures are
+/// measured on the plain layout.
 fn with_quality(quality: Quality, target_error: f32) -> BakeSettings {
-    let (method, samples, rsm_size) = quality.preset();
     BakeSettings {
-        resolution: 64,
-        quality,
-        target_error,
-        method,
-        samples,
-        rsm_size,
-        // At 64² pages the built-in scenes have charts under the default 4-texel minimum, and
-        // raising them lowers every other object's density; these figures are measured on the
-        // plain layout.
         min_chart_texels: 0,
-        ..BakeSettings::default()
+        ..common::with_quality(quality, target_error)
     }
 }
 

@@ -104,3 +104,41 @@ pub fn bounce(
         })
         .collect()
 }
+
+/// Rays per face of an emissive surface's own texels.
+pub const EMITTER_TEXEL_PATHS: u32 = 512;
+
+/// Replaces the indirect irradiance of every texel sample on an emissive surface with its
+/// bounce from the baked direct light (`direct`, per sample). Returns the rays traced.
+#[allow(clippy::too_many_arguments)]
+pub fn emitter_texels(
+    scene: &Scene,
+    bvh: &SceneBvh,
+    atlas: &Atlas,
+    texels: &Texels,
+    direct: &[Vec3],
+    seed: u64,
+    indirect: &mut [Vec3],
+) -> u64 {
+    let samples: Vec<usize> = (0..texels.sample_count())
+        .filter(|&s| on_emitter(scene, texels, s))
+        .collect();
+    if samples.is_empty() {
+        return 0;
+    }
+    let direct_texel = texels.resolve(direct);
+    let e = bounce(
+        scene,
+        bvh,
+        atlas,
+        texels,
+        &direct_texel,
+        &samples,
+        EMITTER_TEXEL_PATHS,
+        seed,
+    );
+    for (&s, v) in samples.iter().zip(e) {
+        indirect[s] = v;
+    }
+    samples.len() as u64 * EMITTER_TEXEL_PATHS as u64
+}

@@ -1,6 +1,7 @@
 //! Lightmap pages as OpenEXR: R,G,B (combined irradiance, lux), direct.R/G/B, indirect.R/G/B and
 //! A (coverage). Row 0 is v = 0: texel (x, y) is uv ((x + ½)/W, (y + ½)/H).
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use exr::prelude::*;
@@ -23,11 +24,18 @@ pub const HALF_MAX: f32 = 65504.0;
 /// The smallest positive normal half float; below it half keeps fewer than 11 significant bits.
 pub const HALF_MIN_NORMAL: f32 = 6.103_515_6e-5;
 
+/// The sample type of a page's channels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ExrFormat {
+    Half,
+    Float,
+}
+
 /// How a page is stored, and why: half floats unless a value would overflow them.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Storage {
-    /// `"half"` or `"float"`.
-    pub format: &'static str,
+    pub format: ExrFormat,
     /// The page's largest channel value.
     pub max: f32,
     /// Covered texels with a non-zero channel below half's normal range (stored with less
@@ -56,27 +64,93 @@ pub fn storage_for(page: &Page, force_float: bool) -> Storage {
             .count()
     };
     Storage {
-        format: if float { "float" } else { "half" },
+        format: if float { ExrFormat::Float } else { ExrFormat::Half },
         max,
         subnormal_texels,
     }
 }
 
-/// Writes one page.
-pub fn write_page(path: &Path, page: &Page, float: bool) -> Result<()> {
-    let comp = |layer: &[Vec3], k: usize| layer.iter().map(|v| v[k]).collect::<Vec<f32>>();
-    let combined: Vec<Vec3> = (0..page.direct.len()).map(|i| page.combined(i)).collect();
-    let mut channels = Vec::new();
-    for (prefix, layer) in [
-        ("", &combined),
-        ("direct.", &page.direct),
-        ("indirect.", &page.indirect),
-    ] {
-        for (k, c) in ["R", "G", "B"].iter().enumerate() {
-            channels.push(channel(&format!("{prefix}{c}"), comp(layer, k), float));
+/// Every page's storage, and the warnings a user should see: a page written as f32 because
+/// half would overflow, and half pages where over 1% of the `texels` lose precision below
+/// half's normal range (a few texels near black are no loss; a dim page in the wrong units is).
+pub fn plan_storage(pages: &[Page], force_float: bool, texels: usize) -> (Vec<Storage>, Vec<String>) {
+    let storage: Vec<Storage> = pages.iter().map(|p| storage_for(p, force_float)).collect();
+    let mut warnings = Vec::new();
+    for (p, s) in storage.iter().enumerate() {
+        if s.format == ExrFormat::Float && !force_float {
+            warnings.push(format!(
+                "page {p} holds values up to {:.0} lx, beyond half float's {HALF_MAX}; its EXR is written as 32-bit float",
+                s.max
+            ));
+        }
+        if s.subnormal_texels * 100 > texels {
+            warnings.push(format!(
+                "page {p}: {} covered texels have values below {HALF_MIN_NORMAL:.1e} lx, which half floats keep with reduced precision (--exr-float keeps them exactly)",
+                s.subnormal_texels
+            ));
         }
     }
-    channels.push(channel("A", page.coverage.clone(), float));
+    (storage, warnings)
+}
+
+/// An EXR's channels by name, each as stored (half or float, read as f32).
+pub struct Channels {
+    pub width: u32,
+    pub height: u32,
+    pub data: BTreeMap<String, Vec<f32>>,
+}
+
+impl Channels {
+    /// A page's channels as lightbake writes them: R,G,B (combined), direct.R/G/B,
+    /// indirect.R/G/B and A (coverage).
+    pub fn of_page(page: &Page) -> Self {
+        let combined: Vec<Vec3> = (0..page.direct.len()).map(|i| page.combined(i)).collect();
+        let mut data = BTreeMap::new();
+        for (prefix, layer) in [
+            ("", &combined),
+            ("direct.", &page.direct),
+            ("indirect.", &page.indirect),
+        ] {
+            for (k, c) in ["R", "G", "B"].iter().enumerate() {
+                data.insert(format!("{prefix}{c}"), layer.iter().map(|v| v[k]).collect());
+            }
+        }
+        data.insert("A".to_string(), page.coverage.clone());
+        Channels {
+            width: page.width,
+            height: page.height,
+            data,
+        }
+    }
+
+    /// The page these channels hold (the direct and indirect layers and coverage; R,G,B is
+    /// their sum). `path` names the file in errors.
+    pub fn to_page(&self, path: &Path) -> Result<Page> {
+        let get = |name: &str| {
+            self.data
+                .get(name)
+                .ok_or_else(|| BakeError::input(path, format!("EXR has no channel {name}")))
+        };
+        let mut page = Page::new(self.width, self.height);
+        for (prefix, layer) in [("direct.", &mut page.direct), ("indirect.", &mut page.indirect)] {
+            for (k, c) in ["R", "G", "B"].iter().enumerate() {
+                for (d, s) in layer.iter_mut().zip(get(&format!("{prefix}{c}"))?) {
+                    d[k] = *s;
+                }
+            }
+        }
+        page.coverage = get("A")?.clone();
+        Ok(page)
+    }
+}
+
+/// Writes one page.
+pub fn write_page(path: &Path, page: &Page, float: bool) -> Result<()> {
+    let channels: Vec<AnyChannel<FlatSamples>> = Channels::of_page(page)
+        .data
+        .into_iter()
+        .map(|(name, values)| channel(&name, values, float))
+        .collect();
     let size = (page.width as usize, page.height as usize);
     let layer = Layer::new(
         size,
@@ -91,8 +165,8 @@ pub fn write_page(path: &Path, page: &Page, float: bool) -> Result<()> {
         .map_err(|e| BakeError::output(path, format!("cannot write EXR: {e}")))
 }
 
-/// Reads a page written by `write_page` (or any EXR with those channels).
-pub fn read_page(path: &Path) -> Result<Page> {
+/// Reads every channel of the first layer of an EXR.
+pub fn read_channels(path: &Path) -> Result<Channels> {
     let image = read()
         .no_deep_data()
         .largest_resolution_level()
@@ -102,30 +176,20 @@ pub fn read_page(path: &Path) -> Result<Page> {
         .from_file(path)
         .map_err(|e| BakeError::input(path, format!("cannot read EXR: {e}")))?;
     let layer = &image.layer_data;
-    let (w, h) = (layer.size.width() as u32, layer.size.height() as u32);
-    let mut page = Page::new(w, h);
-    let find = |name: &str| -> Option<Vec<f32>> {
-        layer
-            .channel_data
-            .list
-            .iter()
-            .find(|c| c.name.to_string() == name)
-            .map(|c| c.sample_data.values_as_f32().collect())
-    };
-    for (prefix, is_direct) in [("direct.", true), ("indirect.", false)] {
-        for (k, c) in ["R", "G", "B"].iter().enumerate() {
-            let v = find(&format!("{prefix}{c}"))
-                .ok_or_else(|| BakeError::input(path, format!("EXR has no channel {prefix}{c}")))?;
-            let dst = if is_direct {
-                &mut page.direct
-            } else {
-                &mut page.indirect
-            };
-            for (d, s) in dst.iter_mut().zip(v) {
-                d[k] = s;
-            }
-        }
-    }
-    page.coverage = find("A").ok_or_else(|| BakeError::input(path, "EXR has no channel A"))?;
-    Ok(page)
+    let data = layer
+        .channel_data
+        .list
+        .iter()
+        .map(|c| (c.name.to_string(), c.sample_data.values_as_f32().collect()))
+        .collect();
+    Ok(Channels {
+        width: layer.size.width() as u32,
+        height: layer.size.height() as u32,
+        data,
+    })
+}
+
+/// Reads a page written by `write_page` (or any EXR with those channels).
+pub fn read_page(path: &Path) -> Result<Page> {
+    read_channels(path)?.to_page(path)
 }

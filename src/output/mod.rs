@@ -25,7 +25,11 @@ pub fn write(baked: &Baked, settings: &BakeSettings, out_dir: &Path) -> Result<(
     for (p, page) in baked.pages.iter().enumerate() {
         let exr_rel = format!("lightmaps/{stem}-{p}.exr");
         let png_rel = format!("lightmaps/{stem}-{p}.png");
-        exr::write_page(&staging.path(&exr_rel), page, baked.storage[p].format == "float")?;
+        exr::write_page(
+            &staging.path(&exr_rel),
+            page,
+            baked.storage[p].format == exr::ExrFormat::Float,
+        )?;
         let scale = png::page_scale(page);
         png::write_page(&staging.path(&png_rel), page, scale)?;
         page_refs.push(gltf::PageRef {

@@ -335,3 +335,30 @@ pub fn sun_over_square_e1(side: f64, x: f64, z: f64) -> f64 {
     b * (rectangle_factor(-1.0 - x, 1.0 - x, -1.0 - z, 1.0 - z, 1.0)
         - rectangle_factor(-h - x, h - x, -h - z, h - z, 1.0))
 }
+
+/// A preset's settings on 64-texel pages with `target_error` (what `--quality` implies).
+pub fn with_quality(quality: lightbake::settings::Quality, target_error: f32) -> BakeSettings {
+    let (method, samples, rsm_size) = quality.preset();
+    BakeSettings {
+        resolution: 64,
+        quality,
+        target_error,
+        method,
+        samples,
+        rsm_size,
+        ..BakeSettings::default()
+    }
+}
+
+/// A copy of a whole directory tree (a bake directory, for diff).
+pub fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.path().is_dir() {
+            copy_dir(&e.path(), &to.join(e.file_name()));
+        } else {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
+}
