@@ -205,9 +205,10 @@ fn look(eye: Vec3, dir: Vec3, yfov: f32) -> Camera {
 
 /// The auto camera: of a view framing the scene bounds from the front, above and to the right
 /// (+Z, +Y, +X), views from each side at mid-height, and views from inside the bounds (near
-/// each upper corner, looking at the centre), the one whose rays (on a 32 × 24 probe) see the
-/// most objects, then the most front faces; the first view wins ties. So a closed room is seen
-/// from where its walls face, and an open scene from outside.
+/// each upper corner, looking at the centre). A scene that an inside view sees with no
+/// background in its 32 × 24 probe rays is closed, and is shown from the inside view that sees
+/// the most front faces; otherwise the first view that sees every object, at least 60% of
+/// its hits on front faces, frames it from outside.
 pub fn auto_camera(scene: &Scene, bvh: &SceneBvh, aspect: f32) -> Camera {
     let c = scene.bounds.center();
     let r = (0.5 * scene.bounds.diagonal()).max(1e-3);
@@ -226,28 +227,37 @@ pub fn auto_camera(scene: &Scene, bvh: &SceneBvh, aspect: f32) -> Camera {
         let d = (c - eye).normalize_or(Vec3::NEG_Z);
         candidates.push(look(eye, d, 70f32.to_radians()));
     }
+    // (objects seen, front-face hits, hits) on a 32 × 24 probe.
     let score = |cam: &Camera| {
         let (w, hgt) = (32, 24);
         let mut seen = std::collections::BTreeSet::new();
-        let mut front = 0usize;
+        let (mut front, mut hits) = (0usize, 0usize);
         for k in 0..w * hgt {
             let (o, d) = cam.ray((k % w) as f32 + 0.5, (k / w) as f32 + 0.5, w, hgt);
             if let Some(hit) = visible_hit(scene, bvh, o, d) {
                 seen.insert(hit.instance);
+                hits += 1;
                 let inst = &scene.instances[hit.instance as usize];
                 front += (inst.geometric_normal(hit.triangle as usize).dot(d) < 0.0) as usize;
             }
         }
-        (seen.len(), front)
+        (seen.len(), front, hits)
     };
-    let mut best = (candidates[0], score(&candidates[0]));
-    for cam in &candidates[1..] {
-        let s = score(cam);
-        if s > best.1 {
-            best = (*cam, s);
-        }
-    }
-    best.0
+    let scores: Vec<(usize, usize, usize)> = candidates.iter().map(score).collect();
+    let most_objects = scores.iter().map(|s| s.0).max().unwrap_or(0);
+    // A closed scene: some inside view (the last four) sees every object and no background.
+    // Then the inside view that sees the most front faces; else the first view (outside ones
+    // come first: they frame the whole scene) that sees every object, mostly from the side
+    // their surfaces face.
+    let full = |s: &(usize, usize, usize)| s.0 == most_objects;
+    let inside = candidates.len() - 4;
+    let closed = (inside..candidates.len())
+        .filter(|&i| full(&scores[i]) && scores[i].2 == 32 * 24)
+        .max_by_key(|&i| (scores[i].1, std::cmp::Reverse(i)));
+    let k = closed
+        .or_else(|| scores.iter().position(|s| full(s) && 10 * s.1 >= 6 * s.2))
+        .unwrap_or(0);
+    candidates[k]
 }
 
 fn bilinear(page: &Page, layer: impl Fn(&Page, usize) -> Vec3, uv: Vec2) -> Vec3 {
