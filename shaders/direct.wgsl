@@ -1,5 +1,5 @@
 // Direct irradiance from one punctual light at a tile of texel samples, with BVH shadow rays
-// (PHYSICS.md, "Direct irradiance"): E = I·c·[n·l]₊·V·W(d)/d², E = E⊥·c·[n·(−dir)]₊·V.
+// (src/physics.md, "Direct irradiance"): E = I·c·[n·l]₊·V·W(d)/d², E = E⊥·c·[n·(−dir)]₊·V.
 // Each sample stores the sum over its receiving faces, as src/direct/mod.rs does.
 
 struct Params {
@@ -7,16 +7,8 @@ struct Params {
     first: u32,
     count: u32,
     epsilon: f32,
-    _pad: u32,
-}
-
-struct Sample {
-    // lifted off the surface
-    position: vec3f,
-    // receiving faces: 1 front, 2 back
-    faces: u32,
-    normal: vec4f,
-    geometric_normal: vec4f,
+    // 1: add to the output, 0: overwrite it
+    accumulate: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -27,7 +19,7 @@ struct Sample {
 @group(0) @binding(4) var<storage, read_write> irradiance: array<vec4f>;
 
 fn one_side(l: Light, x: vec3f, n: vec3f, ng: vec3f) -> vec3f {
-    if l.kind == 2u {
+    if l.kind == LIGHT_DIRECTIONAL {
         let dir = -l.direction;
         if dot(ng, dir) <= 0.0 {
             return vec3f(0.0);
@@ -65,16 +57,16 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
     if id.x >= params.count {
         return;
     }
-    // The tile's samples only; `first` numbers them globally.
+    // `samples` and `irradiance` are bound at the tile's window; `first` numbers it globally.
     let s = samples[id.x];
     let faces = s.faces;
     var e = vec3f(0.0);
-    if (faces & 1u) != 0u {
+    if (faces & FACE_FRONT) != 0u {
         e += one_side(params.light, s.position, s.normal.xyz, s.geometric_normal.xyz);
     }
-    if (faces & 2u) != 0u {
+    if (faces & FACE_BACK) != 0u {
         let x = s.position - 2.0 * params.epsilon * s.geometric_normal.xyz;
         e += one_side(params.light, x, -s.normal.xyz, -s.geometric_normal.xyz);
     }
-    irradiance[id.x] = vec4f(e, f32(iterations));
+    irradiance[id.x] = accumulated(irradiance[id.x], e, f32(iterations), params.accumulate);
 }

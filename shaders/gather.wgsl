@@ -1,4 +1,4 @@
-// One-bounce indirect irradiance at a tile of texel samples from every RSM (PHYSICS.md,
+// One-bounce indirect irradiance at a tile of texel samples from every RSM (src/physics.md,
 // "One-bounce indirect irradiance"), the GPU half of src/gather/{rsm,vpl}.rs with the same
 // patterns, seeds, weights and clamps:
 //   g(p) = (Φ_p/π)·[n_p·(x − x_p)]₊·[n·(x_p − x)]₊ / max(‖x − x_p‖², A⊥)²
@@ -17,18 +17,15 @@ struct Params {
     seed: u32,
     // r_max as a fraction of the width; 0 is `cover` (the disc reaches every lit pixel)
     radius: f32,
+    // 1: add to the output (later batches), 0: overwrite it
+    accumulate: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
-struct Sample {
-    // lifted off the surface
-    position: vec3f,
-    // receiving faces: 1 front, 2 back
-    faces: u32,
-    normal: vec4f,
-    geometric_normal: vec4f,
-}
-
-struct Emitter {
+// An RSM pixel as a small diffuse emitter.
+struct PixelLight {
     position: vec3f,
     d_min2: f32,
     normal: vec3f,
@@ -77,12 +74,12 @@ struct Entry {
 @group(0) @binding(1) var<storage, read> samples: array<Sample>;
 @group(0) @binding(2) var<storage, read> entries: array<Entry>;
 @group(0) @binding(3) var<storage, read> faces: array<Face>;
-@group(0) @binding(4) var<storage, read> pixels: array<Emitter>;
+@group(0) @binding(4) var<storage, read> pixels: array<PixelLight>;
 @group(0) @binding(5) var<storage, read> lit: array<u32>;
 // (ξ₁, sin 2πξ₂, cos 2πξ₂, 0) of the R2 pattern, computed on the CPU
 @group(0) @binding(6) var<storage, read> pattern: array<vec4f>;
 // VPLs with their cdf in x and pdf in y
-@group(0) @binding(7) var<storage, read> vpls: array<Emitter>;
+@group(0) @binding(7) var<storage, read> vpls: array<PixelLight>;
 @group(0) @binding(8) var<storage, read> vpl_cdf: array<vec2f>;
 @group(0) @binding(9) var<storage, read> bvh_nodes: array<BvhNode>;
 @group(0) @binding(10) var<storage, read> bvh_tris: array<BvhTri>;
@@ -90,32 +87,8 @@ struct Entry {
 @group(0) @binding(11) var<storage, read_write> irradiance: array<vec4f>;
 
 const TAU: f32 = 6.28318530717958647692;
-const GATHER_ROTATION: u32 = 2u;
-const VPL_SELECT: u32 = 3u;
 
-// src/sampling.rs: pcg_hash (Jarzynski & Olano 2020) and the keyed streams built on it.
-fn pcg(v: u32) -> u32 {
-    let state = v * 747796405u + 2891336453u;
-    let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
-    return (word >> 22u) ^ word;
-}
-
-fn hash4(a: u32, b: u32, c: u32, d: u32) -> u32 {
-    var h = pcg(a);
-    h = pcg(h ^ b);
-    h = pcg(h ^ c);
-    return pcg(h ^ d);
-}
-
-fn stream_key(purpose: u32, light: u32, item: u32) -> u32 {
-    return hash4(params.seed, purpose, light, item);
-}
-
-fn stream_get(key: u32, index: u32, dim: u32) -> f32 {
-    return f32(hash4(key, index, dim, 0x9e3779b9u) >> 8u) * (1.0 / 16777216.0);
-}
-
-fn term(e: Emitter, x: vec3f, n: vec3f) -> vec3f {
+fn term(e: PixelLight, x: vec3f, n: vec3f) -> vec3f {
     let d = x - e.position;
     let cos_r = -dot(n, d);
     if cos_r <= 0.0 {
@@ -143,7 +116,7 @@ fn disc_centre(f: Face, cube: bool, x: vec3f) -> vec2f {
     }
     var a: f32;
     var b: f32;
-    if f.projection == 0u {
+    if f.projection == PROJECTION_PERSPECTIVE {
         let z = dot(d, f.forward);
         if z <= 1e-12 * length(d) {
             return centre;
@@ -188,7 +161,7 @@ fn polar_face(f: Face, r: Entry, shift: f32, rot: vec2f, x: vec3f, n: vec3f) -> 
     return sum * (TAU * r_pix * r_pix / f32(r.samples));
 }
 
-fn visible_term(v: Emitter, x: vec3f, n: vec3f) -> vec3f {
+fn visible_term(v: PixelLight, x: vec3f, n: vec3f) -> vec3f {
     let g = term(v, x, n);
     if all(g == vec3f(0.0)) {
         return g;
@@ -219,7 +192,7 @@ fn pick(r: Entry, u: f32) -> u32 {
 
 fn from_entry(r: Entry, item: u32, x: vec3f, n: vec3f) -> vec3f {
     var e = vec3f(0.0);
-    if params.method == 2u {
+    if params.method == METHOD_VPL {
         if r.samples == 0u {
             for (var k = r.begin; k < r.end; k++) {
                 iterations += 1u;
@@ -227,7 +200,7 @@ fn from_entry(r: Entry, item: u32, x: vec3f, n: vec3f) -> vec3f {
             }
             return e;
         }
-        let key = stream_key(VPL_SELECT, r.light, item);
+        let key = stream_key(params.seed, VPL_SELECT, r.light, item);
         for (var i = r.begin; i < r.end; i++) {
             iterations += 1u;
             let u = (f32(i) + stream_get(key, i, 0u)) / f32(r.samples);
@@ -240,14 +213,14 @@ fn from_entry(r: Entry, item: u32, x: vec3f, n: vec3f) -> vec3f {
     if behind(f, x, n) {
         return e;
     }
-    if params.method == 1u {
+    if params.method == METHOD_RSM_FULL {
         for (var l = r.begin; l < r.end; l++) {
             iterations += 1u;
             e += term(pixels[lit[f.first_lit + l]], x, n);
         }
         return e;
     }
-    let key = stream_key(GATHER_ROTATION, r.light, item);
+    let key = stream_key(params.seed, GATHER_ROTATION, r.light, item);
     let shift = stream_get(key, r.face_index, 0u);
     let angle = TAU * stream_get(key, r.face_index, 1u);
     return polar_face(f, r, shift, vec2f(sin(angle), cos(angle)), x, n);
@@ -268,19 +241,19 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
         return;
     }
     let s = params.first + id.x;
-    // The tile's samples only; `first` numbers them globally.
+    // `samples` and `irradiance` are bound at the tile's window; `first` numbers it globally.
     let smp = samples[id.x];
     let face_bits = smp.faces;
     var e = vec3f(0.0);
-    // `item` numbers the receiving faces present, as direct::face_points enumerates them.
+    // `item` numbers the receiving faces present, as `Texels::receivers` keys them.
     var k = 0u;
-    if (face_bits & 1u) != 0u {
+    if (face_bits & FACE_FRONT) != 0u {
         e += receiver(2u * s + k, smp.position, smp.normal.xyz);
         k += 1u;
     }
-    if (face_bits & 2u) != 0u {
+    if (face_bits & FACE_BACK) != 0u {
         let x = smp.position - 2.0 * params.epsilon * smp.geometric_normal.xyz;
         e += receiver(2u * s + k, x, -smp.normal.xyz);
     }
-    irradiance[id.x] = vec4f(e, f32(iterations));
+    irradiance[id.x] = accumulated(irradiance[id.x], e, f32(iterations), params.accumulate);
 }

@@ -1,4 +1,4 @@
-// Reflective shadow map of one light face, rasterized (PHYSICS.md, "Reflective shadow map").
+// Reflective shadow map of one light face, rasterized (src/physics.md, "Reflective shadow map").
 // The camera follows src/rsm/view.rs: pixel (i, j) has image-plane coordinates
 // a = (2(i + ½)/N − 1)·s along `right` and b = (1 − 2(j + ½)/N)·s along `up`, row 0 at the top.
 // Depth is reversed (1 near, 0 far; infinite far plane for perspective faces), so Depth32Float
@@ -9,7 +9,7 @@
 
 struct Face {
     origin: vec3f,
-    // 0 perspective, 1 orthographic
+    // PROJECTION_PERSPECTIVE or PROJECTION_ORTHOGRAPHIC
     projection: u32,
     forward: vec3f,
     // tan(half angle) or half extent
@@ -72,7 +72,7 @@ fn vs(@builtin(vertex_index) vi: u32) -> Varyings {
     let y = dot(d, face.up) / face.scale;
     let z = dot(d, face.forward);
     var clip: vec4f;
-    if face.projection == 0u {
+    if face.projection == PROJECTION_PERSPECTIVE {
         clip = vec4f(x, y, face.depth_range, z);
     } else {
         clip = vec4f(x, y, 1.0 - z / face.depth_range, 1.0);
@@ -94,14 +94,14 @@ fn vs(@builtin(vertex_index) vi: u32) -> Varyings {
 
 fn wrap_index(i: i32, n: u32, mode: u32) -> u32 {
     let ni = i32(n);
-    if mode == 2u {
+    if mode == WRAP_CLAMP {
         return u32(clamp(i, 0, ni - 1));
     }
     var r = i % ni;
     if r < 0 {
         r += ni;
     }
-    if mode == 0u {
+    if mode == WRAP_REPEAT {
         return u32(r);
     }
     var p = i % (2 * ni);
@@ -157,7 +157,7 @@ fn fs(in: Varyings) -> Targets {
     let a = (2.0 * px.x / n_px - 1.0) * face.scale;
     let b = (1.0 - 2.0 * px.y / n_px) * face.scale;
     var dir = face.forward;
-    if face.projection == 0u {
+    if face.projection == PROJECTION_PERSPECTIVE {
         dir = normalize(face.forward + a * face.right + b * face.up);
     }
     let tri = triangles[in.triangle];
@@ -184,7 +184,7 @@ fn fs(in: Varyings) -> Targets {
     }
     let d = length(in.world - face.origin);
     var flux: vec3f;
-    if face.projection == 0u {
+    if face.projection == PROJECTION_PERSPECTIVE {
         let i = u32(px.x);
         let j = u32(px.y);
         let omega = solid_angle[j * u32(n_px) + i];

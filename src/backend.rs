@@ -1,46 +1,75 @@
-//! Which backend runs each stage. Under `--backend auto` the GPU runs what it can; when it has
+//! Which hardware runs each stage. Under `--backend auto` the GPU runs what it can; when it has
 //! no adapter, or fails mid-bake (device loss, out of memory, a validation error), the stage it
 //! failed in and every later one run on the CPU, and the report says so. Under `--backend gpu`
-//! the same failures stop the bake with an error. Direct light from emissive surfaces and the
-//! `reference` estimator run on the CPU under every backend.
+//! the same failures stop the bake with an error. Every stage goes through one function,
+//! `Backends::run`, with its GPU and CPU halves behind the pass's interface. Direct light from
+//! emissive surfaces and the `reference` estimator run on the CPU under every backend.
 
 use glam::Vec3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use crate::bvh::SceneBvh;
+use crate::bvh::World;
+use crate::direct::{DirectLighter, cpu::CpuDirect, gpu::GpuDirect};
 use crate::error::{BakeError, Result};
 use crate::gather::{GatherOutput, GatherParams, Gatherer, cpu::CpuGatherer, gpu::GpuGatherer};
 use crate::gpu::scene::GpuScene;
-use crate::gpu::{AdapterSummary, GpuContext};
+use crate::gpu::{AdapterSummary, GpuContext, GpuTexels};
+use crate::rsm::plan::{RsmPlan, render_planned};
 use crate::rsm::{Rsm, cpu::CpuRsmRenderer, gpu::GpuRsmRenderer};
-use crate::scene::{Bounds, Scene};
-use crate::settings::{Backend, Method};
+use crate::settings::{Backend, Hardware, Method};
 use crate::texels::Texels;
 
-/// What bake.json records: the adapter, and the backend of every stage.
-#[derive(Clone, Debug, Default, Serialize)]
+/// A stage of the bake that has, or may have, a GPU half.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    /// Punctual lights' direct light.
+    Direct,
+    /// Emissive surfaces' direct light (CPU only).
+    DirectEmitters,
+    Rsm,
+    Gather,
+}
+
+impl std::fmt::Display for Stage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let name = serde_json::to_value(self).ok();
+        f.write_str(name.as_ref().and_then(|v| v.as_str()).unwrap_or("?"))
+    }
+}
+
+/// What bake.json records: the adapter, and the hardware of every stage.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct BackendReport {
     pub adapter: Option<AdapterSummary>,
-    pub stages: Vec<(String, String)>,
+    pub stages: Vec<(Stage, Hardware)>,
     /// Why work moved from the GPU to the CPU, if it did.
     pub fallback: Option<String>,
 }
 
-pub struct GpuStages {
+/// The GPU a bake holds: the device, the scene and, once texels exist, the texel samples.
+pub struct Device {
+    pub context: GpuContext,
+    pub scene: GpuScene,
+    /// The texel samples, with the address of the `Texels` they were uploaded from.
+    samples: Option<(usize, GpuTexels)>,
+}
+
+pub struct Backends {
     mode: Backend,
-    pub ctx: Option<(GpuContext, GpuScene)>,
+    pub device: Option<Device>,
     tile: Option<usize>,
-    pub stages: Vec<(String, String)>,
+    pub stages: Vec<(Stage, Hardware)>,
     pub fallbacks: Vec<String>,
     unavailable: Option<String>,
     error: Option<BakeError>,
 }
 
-impl GpuStages {
-    pub fn open(mode: Backend, scene: &Scene, tile: Option<usize>) -> Self {
-        let mut s = GpuStages {
+impl Backends {
+    pub fn open(mode: Backend, scene: &crate::scene::Scene, tile: Option<usize>) -> Self {
+        let mut s = Backends {
             mode,
-            ctx: None,
+            device: None,
             tile,
             stages: Vec::new(),
             fallbacks: Vec::new(),
@@ -52,7 +81,13 @@ impl GpuStages {
         }
         let opened = GpuContext::new().and_then(|c| GpuScene::upload(&c, scene).map(|g| (c, g)));
         match opened {
-            Ok(ctx) => s.ctx = Some(ctx),
+            Ok((context, scene)) => {
+                s.device = Some(Device {
+                    context,
+                    scene,
+                    samples: None,
+                })
+            }
             Err(e) if mode == Backend::Auto => s.unavailable = Some(format!("no usable GPU ({e}); baking on the CPU")),
             Err(e) => s.error = Some(BakeError::Gpu(format!("--backend gpu: {e}"))),
         }
@@ -69,14 +104,27 @@ impl GpuStages {
         self.error.take().map_or(Ok(()), Err)
     }
 
-    fn record(&mut self, stage: &str, backend: &str) {
-        if !self.stages.iter().any(|(s, b)| s == stage && b == backend) {
-            self.stages.push((stage.into(), backend.into()));
+    pub fn adapter(&self) -> Option<AdapterSummary> {
+        self.device.as_ref().map(|d| d.context.summary.clone())
+    }
+
+    /// The report for bake.json, taking the stages recorded so far.
+    pub fn report(&mut self) -> BackendReport {
+        BackendReport {
+            adapter: self.adapter(),
+            stages: std::mem::take(&mut self.stages),
+            fallback: self.fallbacks.first().cloned(),
+        }
+    }
+
+    fn record(&mut self, stage: Stage, hardware: Hardware) {
+        if !self.stages.contains(&(stage, hardware)) {
+            self.stages.push((stage, hardware));
         }
     }
 
     /// Handles a GPU failure in `stage`: an error under `gpu`, a move to the CPU under `auto`.
-    fn failed(&mut self, stage: &str, e: BakeError) -> Result<()> {
+    fn failed(&mut self, stage: Stage, e: BakeError) -> Result<()> {
         let msg = match e {
             BakeError::Gpu(m) => m,
             other => return Err(other),
@@ -87,89 +135,117 @@ impl GpuStages {
         self.fallbacks.push(format!(
             "the GPU failed in the {stage} stage ({msg}); it and later stages ran on the CPU"
         ));
-        self.ctx = None;
+        self.device = None;
         Ok(())
     }
 
+    /// Runs `stage`: on the GPU when there is one and `on_gpu` allows it, falling back (or
+    /// failing) as the mode says; otherwise on the CPU.
+    fn run<T>(
+        &mut self,
+        stage: Stage,
+        texels: &Texels,
+        on_gpu: bool,
+        gpu: impl FnOnce(&Device, &GpuTexels) -> Result<T>,
+        cpu: impl FnOnce() -> Result<T>,
+    ) -> Result<T> {
+        if on_gpu && let Some(device) = &mut self.device {
+            let id = texels as *const Texels as usize;
+            let uploaded = match device.samples.take() {
+                Some((of, s)) if of == id => Ok(s),
+                _ => GpuTexels::upload(&device.context, texels).map_err(|e| BakeError::Gpu(e.0)),
+            };
+            let ran = uploaded.and_then(|samples| {
+                let out = gpu(device, &samples);
+                device.samples = Some((id, samples));
+                out
+            });
+            match ran {
+                Ok(v) => {
+                    self.record(stage, Hardware::Gpu);
+                    return Ok(v);
+                }
+                Err(e) => self.failed(stage, e)?,
+            }
+        }
+        self.record(stage, Hardware::Cpu);
+        cpu()
+    }
+
+    /// Per direct source, the direct irradiance of every texel sample: punctual lights, then
+    /// emissive surfaces.
     pub fn direct(
         &mut self,
-        scene: &Scene,
-        bvh: &SceneBvh,
+        world: World,
         texels: &Texels,
         seed: u64,
         progress: &dyn Fn(u64),
     ) -> Result<Vec<Vec<Vec3>>> {
-        let mut per_light = None;
-        if let Some((gpu, gscene)) = &self.ctx {
-            let tile = self.tile.unwrap_or(1 << 18);
-            let run = crate::direct::gpu::punctual(gpu, gscene, &scene.lights, texels, tile, progress);
-            match run {
-                Ok(v) => per_light = Some(v),
-                Err(e) => self.failed("direct", BakeError::Gpu(e.0))?,
-            }
-        }
-        let backend = if per_light.is_some() { "gpu" } else { "cpu" };
-        self.record("direct", backend);
-        let mut out = per_light.unwrap_or_else(|| crate::direct::punctual(scene, bvh, texels, progress));
-        if !scene.emitters.is_empty() {
-            self.record("direct_emitters", "cpu");
-            out.extend(crate::direct::emitters(scene, bvh, texels, seed, progress));
+        let lights = &world.scene.lights;
+        let tile = self.tile.unwrap_or(1 << 18);
+        let cpu = CpuDirect { world };
+        let mut out = self.run(
+            Stage::Direct,
+            texels,
+            true,
+            |d, samples| {
+                let lighter = GpuDirect {
+                    gpu: &d.context,
+                    scene: &d.scene,
+                    samples,
+                    tile,
+                };
+                lighter.punctual(lights, texels, progress)
+            },
+            || cpu.punctual(lights, texels, progress),
+        )?;
+        if !world.scene.emitters.is_empty() {
+            self.record(Stage::DirectEmitters, Hardware::Cpu);
+            out.extend(cpu.emitters(texels, seed, progress));
         }
         Ok(out)
     }
 
-    /// RSMs at a size per light and emitter, directional faces optionally fitted to `fits`.
-    pub fn rsms(
-        &mut self,
-        scene: &Scene,
-        bvh: &SceneBvh,
-        texels: &Texels,
-        sizes: &[Option<u32>],
-        fits: &[Option<Bounds>],
-    ) -> Result<Vec<Rsm>> {
-        if let Some((gpu, gscene)) = &self.ctx {
-            let run = GpuRsmRenderer::new(gpu, gscene)
-                .map_err(|e| BakeError::Gpu(e.0))
-                .and_then(|r| crate::bake::render_planned(&r, scene, texels, sizes, fits));
-            match run {
-                Ok(rsms) => {
-                    self.record("rsm", "gpu");
-                    return Ok(rsms);
-                }
-                Err(e) => self.failed("rsm", e)?,
-            }
-        }
-        self.record("rsm", "cpu");
-        crate::bake::render_planned(&CpuRsmRenderer { bvh }, scene, texels, sizes, fits)
+    /// The RSMs of `plan`.
+    pub fn rsms(&mut self, world: World, texels: &Texels, plan: &RsmPlan) -> Result<Vec<Rsm>> {
+        let scene = world.scene;
+        self.run(
+            Stage::Rsm,
+            texels,
+            true,
+            |d, _| {
+                let renderer = GpuRsmRenderer::new(&d.context, &d.scene).map_err(|e| BakeError::Gpu(e.0))?;
+                render_planned(&renderer, scene, texels, plan)
+            },
+            || render_planned(&CpuRsmRenderer { bvh: world.bvh }, scene, texels, plan),
+        )
     }
 
+    /// Indirect irradiance of every texel sample from `rsms` (or the reference path tracer).
     pub fn gather(
         &mut self,
-        scene: &Scene,
-        bvh: &SceneBvh,
+        world: World,
         texels: &Texels,
         rsms: &[Rsm],
         params: &GatherParams,
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<GatherOutput> {
-        if let Some((gpu, gscene)) = &self.ctx
-            && params.method != Method::Reference
-        {
-            let g = GpuGatherer {
-                gpu,
-                scene: gscene,
-                tile: self.tile,
-                scene_epsilon: scene.surface_epsilon(),
-            };
-            match g.gather(texels, rsms, params, progress) {
-                Ok(out) => {
-                    self.record("gather", "gpu");
-                    return Ok(out);
-                }
-                Err(e) => self.failed("gather", e)?,
-            }
-        }
-        self.record("gather", "cpu");
-        CpuGatherer { scene, bvh }.gather(texels, rsms, params, progress)
+        let tile = self.tile;
+        self.run(
+            Stage::Gather,
+            texels,
+            params.method != Method::Reference,
+            |d, samples| {
+                let g = GpuGatherer {
+                    gpu: &d.context,
+                    scene: &d.scene,
+                    samples,
+                    tile,
+                    scene_epsilon: world.scene.surface_epsilon(),
+                };
+                g.gather(texels, rsms, params, progress)
+            },
+            || CpuGatherer { world }.gather(texels, rsms, params, progress),
+        )
     }
 }

@@ -1,20 +1,24 @@
-//! The bake as a visible sequence of passes: unwrap → texels → direct → RSM → gather → dilate.
-//! Each pass reads plain data from the previous ones; timings are recorded per pass.
+//! The bake as a visible sequence of passes: BVH → unwrap → texels → direct → RSM → (auto's
+//! plan) → gather → emitter texels → pages (dilate). `bake_with` is that list and nothing else;
+//! each pass reads plain data from the previous ones, and timings are recorded per pass.
 
 use std::time::Instant;
 
 use glam::Vec3;
 
-pub use crate::backend::{BackendReport, GpuStages};
-use crate::bvh::SceneBvh;
+pub use crate::backend::{BackendReport, Backends};
+use crate::bvh::{SceneBvh, World};
 use crate::direct;
 use crate::error::{BakeError, Result};
-use crate::gather::GatherParams;
+use crate::gather::{GatherParams, lightmap};
 use crate::post::{self, Page};
 use crate::progress::Progress;
-use crate::rsm::{Rsm, RsmRenderer, faces_for_light};
+use crate::quality;
+use crate::rsm::Rsm;
+use crate::rsm::plan::RsmPlan;
 use crate::scene::Scene;
-use crate::settings::{Backend, BakeSettings, Method, Quality};
+use crate::settings::{Backend, BakeSettings, Hardware, Method, Quality};
+use crate::source::Numbering;
 use crate::texels::{self, Texels};
 use crate::unwrap::{self, Atlas};
 
@@ -111,132 +115,71 @@ pub fn estimate_memory(scene: &Scene, atlas: &Atlas, settings: &BakeSettings) ->
 }
 
 /// `bake` with a backend, refusing to start the passes after unwrapping when the memory
-/// estimate exceeds `options.max_memory`.
+/// estimate exceeds `options.max_memory`. The passes, in order.
 pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) -> Result<Baked> {
     settings.validate()?;
     let progress = options.progress;
-    let max_memory = options.max_memory;
     let mut timer = Timer(Vec::new(), Instant::now());
     let mut warnings = scene.warnings.clone();
 
-    let bvh = crate::error::guard(
-        || Ok(SceneBvh::build(&scene)),
-        |msg| {
-            BakeError::input(
-                &scene.path,
-                format!("cannot build the ray-tracing BVH (obvhs failed: {msg})"),
-            )
-        },
-    )?;
+    let bvh = build_bvh(&scene)?;
     timer.lap("bvh");
-    let mut gpu = GpuStages::open(options.backend, &scene, options.gpu_tile);
-    if let Some(reason) = gpu.unavailable() {
-        warnings.push(reason);
-    }
-    gpu.error()?;
+    let world = World {
+        scene: &scene,
+        bvh: &bvh,
+    };
+    let mut backends = Backends::open(options.backend, &scene, options.gpu_tile);
+    warnings.extend(backends.unavailable());
+    backends.error()?;
     if options.backend != Backend::Cpu {
         timer.lap("gpu-init");
     }
 
     let atlas = unwrap::unwrap(&scene, settings)?;
     warnings.extend(atlas.warnings.iter().cloned());
+    check_memory(&scene, &atlas, settings, options.max_memory)?;
     timer.lap("unwrap");
-    if let Some(limit) = max_memory {
-        let need = estimate_memory(&scene, &atlas, settings);
-        if need > limit {
-            return Err(BakeError::setting(format!(
-                "the bake needs about {} MiB (atlas {}×{} × {} page(s), RSMs of {}²), more than --max-memory {} MiB; lower --resolution, --supersample or --rsm-size",
-                need >> 20,
-                atlas.width,
-                atlas.height,
-                atlas.page_count,
-                settings.rsm_size,
-                limit >> 20
-            )));
-        }
-    }
 
     let mut texels = texels::rasterize(&scene, &atlas, settings.supersample);
-    direct::seal_closed_faces(&scene, &bvh, &mut texels, settings.seed);
+    direct::seal::seal_closed_faces(world, &mut texels, settings.seed);
     if texels.conflicts > 0 {
         warnings.push(format!("{} texels are shared by more than one chart", texels.conflicts));
     }
     timer.lap("texels");
 
     let samples = texels.sample_count() as u64;
-    let bar = progress.bar("direct", samples * (scene.lights.len() + scene.emitters.len()) as u64);
-    let direct_per_light = gpu.direct(&scene, &bvh, &texels, settings.seed, &|n| bar.inc(n))?;
+    let bar = progress.bar("direct", samples * Numbering::of(&scene).direct_count() as u64);
+    let direct_per_light = backends.direct(world, &texels, settings.seed, &|n| bar.inc(n))?;
     bar.finish_and_clear();
     let direct = direct::total(&direct_per_light, texels.sample_count());
     timer.lap("direct");
 
-    // `auto` plans every light; the reference path tracer needs no RSM.
     let auto = settings.quality == Quality::Auto && settings.method != Method::Reference;
-    let sources = scene.lights.len() + scene.emitters.len();
-    let (mut plans, fits) = if auto {
-        crate::quality::plan_sizes(&scene, &texels, &direct_per_light, atlas.texels_per_metre, settings)
-    } else {
-        (Vec::new(), Vec::new())
-    };
-    let sizes: Vec<Option<u32>> = if auto {
-        plans.iter().map(|p| (!p.skipped).then_some(p.rsm_size)).collect()
-    } else {
-        vec![Some(settings.rsm_size); sources]
-    };
-    let rsms = if settings.method == Method::Reference {
-        Vec::new()
-    } else {
-        gpu.rsms(&scene, &bvh, &texels, &sizes, &fits)?
+    let (mut plans, rsm_plan) = plan_rsms(auto, &scene, &texels, &direct_per_light, &atlas, settings);
+    // The reference path tracer needs no RSM.
+    let rsms = match settings.method {
+        Method::Reference => Vec::new(),
+        _ => backends.rsms(world, &texels, &rsm_plan)?,
     };
     timer.lap("rsm");
     let scene_plan = auto.then(|| {
-        let gpu_gather = gpu.ctx.is_some();
-        crate::quality::plan_methods(&mut plans, &scene, &bvh, &texels, &rsms, settings, gpu_gather)
+        let gather = if backends.device.is_some() {
+            Hardware::Gpu
+        } else {
+            Hardware::Cpu
+        };
+        quality::plan_methods(&mut plans, world, &texels, &rsms, settings, gather)
     });
     if auto {
         timer.lap("plan");
     }
 
-    // One gather per (method, samples, radius) group: every light under fixed quality, or
-    // auto's plans, or auto's one reference gather for every light.
-    let base = gather_params(settings);
-    let mut groups: Vec<(GatherParams, Vec<Rsm>)> = Vec::new();
-    if let Some(reference) = scene_plan
-        .as_ref()
-        .filter(|p| p.chosen == crate::quality::Choice::Reference)
-        .and_then(|p| p.reference.as_ref())
-    {
-        let params = GatherParams {
-            method: Method::Reference,
-            samples: reference.samples,
-            ..base
-        };
-        groups.push((params, Vec::new()));
-    } else if auto {
-        for r in &rsms {
-            let plan = &plans[r.source];
-            let params = GatherParams {
-                method: plan.method,
-                samples: plan.samples,
-                radius: plan.radius,
-                ..base
-            };
-            match groups
-                .iter_mut()
-                .find(|(p, _)| p.method == params.method && p.samples == params.samples && p.radius == params.radius)
-            {
-                Some((_, g)) => g.push(r.clone()),
-                None => groups.push((params, vec![r.clone()])),
-            }
-        }
-    } else {
-        groups.push((base, rsms.clone()));
-    }
+    let groups = gather_groups(settings, &rsms, &plans, scene_plan.as_ref());
     let bar = progress.bar("indirect", samples * groups.len() as u64);
     let mut indirect = vec![Vec3::ZERO; texels.sample_count()];
     let mut gather_samples = 0;
     for (params, group) in &groups {
-        let gathered = gpu.gather(&scene, &bvh, &texels, group, params, &|n| bar.inc(n))?;
+        let gathered = backends.gather(world, &texels, group, params, &|n| bar.inc(n))?;
         for (e, g) in indirect.iter_mut().zip(&gathered.irradiance) {
             *e += *g;
         }
@@ -247,27 +190,15 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
 
     // Emissive surfaces' own texels take their bounce from the baked direct light around them.
     if groups.iter().all(|(p, _)| p.method != Method::Reference) {
-        let rays = crate::gather::lightmap::emitter_texels(
-            &scene,
-            &bvh,
-            &atlas,
-            &texels,
-            &direct,
-            settings.seed,
-            &mut indirect,
-        );
+        let rays = lightmap::emitter_texels(world, &atlas, &texels, &direct, settings.seed, &mut indirect);
         if rays > 0 {
             gather_samples += rays;
             timer.lap("emitter-texels");
         }
     }
 
-    warnings.extend(gpu.fallbacks.iter().cloned());
-    let backends = BackendReport {
-        adapter: gpu.ctx.as_ref().map(|(c, _)| c.summary.clone()),
-        stages: std::mem::take(&mut gpu.stages),
-        fallback: gpu.fallbacks.first().cloned(),
-    };
+    warnings.extend(backends.fallbacks.iter().cloned());
+    let backends = backends.report();
     let pages = build_pages(&texels, &direct, &indirect, atlas.padding);
     let (storage, storage_warnings) =
         crate::output::exr::plan_storage(&pages, settings.exr_float, texels.texel_count());
@@ -293,74 +224,95 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     })
 }
 
-/// One RSM per punctual light that emits anything, then one per virtual light on each emitter.
-pub fn render_rsms(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels, size: u32) -> Result<Vec<Rsm>> {
-    let sizes = vec![Some(size); scene.lights.len() + scene.emitters.len()];
-    render_planned(renderer, scene, texels, &sizes, &[])
+fn build_bvh(scene: &Scene) -> Result<SceneBvh> {
+    crate::error::guard(
+        || Ok(SceneBvh::build(scene)),
+        |msg| {
+            BakeError::input(
+                &scene.path,
+                format!("cannot build the ray-tracing BVH (obvhs failed: {msg})"),
+            )
+        },
+    )
 }
 
-/// `render_rsms` with a size per light and emitter (`None`: no RSM), and for directional lights
-/// optionally the bounds to fit their orthographic face to (`fit[l]`, the lit geometry).
-pub fn render_planned(
-    renderer: &dyn RsmRenderer,
+fn check_memory(scene: &Scene, atlas: &Atlas, settings: &BakeSettings, limit: Option<u64>) -> Result<()> {
+    let Some(limit) = limit else { return Ok(()) };
+    let need = estimate_memory(scene, atlas, settings);
+    if need <= limit {
+        return Ok(());
+    }
+    Err(BakeError::setting(format!(
+        "the bake needs about {} MiB (atlas {}×{} × {} page(s), RSMs of {}²), more than --max-memory {} MiB; lower --resolution, --supersample or --rsm-size",
+        need >> 20,
+        atlas.width,
+        atlas.height,
+        atlas.page_count,
+        settings.rsm_size,
+        limit >> 20
+    )))
+}
+
+/// `auto`'s per-source plans and the RSMs they ask for, or every source at `--rsm-size`.
+fn plan_rsms(
+    auto: bool,
     scene: &Scene,
     texels: &Texels,
-    sizes: &[Option<u32>],
-    fit: &[Option<crate::scene::Bounds>],
-) -> Result<Vec<Rsm>> {
-    let mut rsms = Vec::new();
-    for (l, light) in scene.lights.iter().enumerate() {
-        let Some(size) = sizes[l] else { continue };
-        if !light.is_black() {
-            let faces = match fit.get(l).copied().flatten() {
-                Some(b) => crate::rsm::view::fit_directional(light, &b, &scene.bounds, size),
-                None => faces_for_light(light, &scene.bounds, size),
-            };
-            rsms.push(renderer.render(scene, l, light, &faces)?);
-        }
+    direct_per_light: &[Vec<Vec3>],
+    atlas: &Atlas,
+    settings: &BakeSettings,
+) -> (Vec<quality::LightPlan>, RsmPlan) {
+    if !auto {
+        return (Vec::new(), RsmPlan::uniform(scene, settings.rsm_size));
     }
-    let first_id = scene.lights.len() + scene.emitters.len();
-    for (id, (light, share, emitter)) in (first_id..).zip(emitter_lights(scene, texels)) {
-        let Some(size) = sizes[scene.lights.len() + emitter] else {
-            continue;
-        };
-        // M virtual lights split the gather samples of one light; each RSM keeps size·M^(−1/4)
-        // per side (√M times the pixels in all), since much coarser faces darken contacts
-        // through the near-field clamp (measured: −9% on the floor of the panel test).
-        let vpl_size = ((size as f32 * share.sqrt().sqrt()).round() as u32).max(16);
-        let faces = faces_for_light(&light, &scene.bounds, vpl_size);
-        let mut rsm = renderer.render(scene, id, &light, &faces)?;
-        rsm.share = share;
-        rsm.source = scene.lights.len() + emitter;
-        rsms.push(rsm);
-    }
-    Ok(rsms)
+    let (plans, fits) = quality::plan_sizes(scene, texels, direct_per_light, atlas.texels_per_metre, settings);
+    let sizes = plans.iter().map(|p| (!p.skipped).then_some(p.rsm_size)).collect();
+    (plans, RsmPlan { sizes, fits })
 }
 
-/// Every emitter's virtual lights, counted from the emitter's size against the distance of its
-/// nearer receivers (the 10th percentile of the distances to the texel samples).
-/// Each comes with its share 1/M of its emitter's budget and its emitter's index.
-pub fn emitter_lights(scene: &Scene, texels: &Texels) -> Vec<(crate::light::Light, f32, usize)> {
-    let step = (texels.sample_count() / 4096).max(1);
-    scene
-        .emitters
-        .iter()
-        .enumerate()
-        .flat_map(|(e, em)| {
-            let mut d: Vec<f32> = texels
-                .position
-                .iter()
-                .step_by(step)
-                .map(|p| (*p - em.centroid).length())
-                .collect();
-            d.sort_by(f32::total_cmp);
-            let near = d.get(d.len() / 10).copied().unwrap_or_else(|| scene.bounds.diagonal());
-            let m = em.virtual_light_count(near);
-            em.virtual_lights(scene, m, 2.0 * scene.surface_epsilon())
-                .into_iter()
-                .map(move |l| (l, 1.0 / m as f32, e))
-        })
-        .collect()
+/// One gather per (method, samples, radius) group: every light under fixed quality, or auto's
+/// plans, or auto's one reference gather for every light.
+fn gather_groups(
+    settings: &BakeSettings,
+    rsms: &[Rsm],
+    plans: &[quality::LightPlan],
+    scene_plan: Option<&quality::ScenePlan>,
+) -> Vec<(GatherParams, Vec<Rsm>)> {
+    let base = gather_params(settings);
+    if let Some(reference) = scene_plan
+        .filter(|p| p.chosen == quality::Choice::Reference)
+        .and_then(|p| p.reference.as_ref())
+    {
+        let params = GatherParams {
+            method: Method::Reference,
+            samples: reference.samples,
+            ..base
+        };
+        return vec![(params, Vec::new())];
+    }
+    if scene_plan.is_none() {
+        return vec![(base, rsms.to_vec())];
+    }
+    let mut groups: Vec<(GatherParams, Vec<Rsm>)> = Vec::new();
+    for r in rsms {
+        let Some(plan) = plans.iter().find(|p| p.source == r.owner) else {
+            continue;
+        };
+        let params = GatherParams {
+            method: plan.method,
+            samples: plan.samples,
+            radius: plan.radius,
+            ..base
+        };
+        match groups
+            .iter_mut()
+            .find(|(p, _)| p.method == params.method && p.samples == params.samples && p.radius == params.radius)
+        {
+            Some((_, g)) => g.push(r.clone()),
+            None => groups.push((params, vec![r.clone()])),
+        }
+    }
+    groups
 }
 
 pub fn gather_params(settings: &BakeSettings) -> GatherParams {

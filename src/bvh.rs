@@ -22,6 +22,13 @@ pub struct Hit {
     pub barycentrics: Vec3,
 }
 
+/// The scene with its BVH: what every ray-traced estimator reads.
+#[derive(Clone, Copy)]
+pub struct World<'a> {
+    pub scene: &'a Scene,
+    pub bvh: &'a SceneBvh,
+}
+
 pub struct SceneBvh {
     bvh: CwBvh,
     /// Triangles in BVH primitive order, so the leaf index is the triangle.

@@ -12,15 +12,18 @@ use glam::Vec3;
 use plotters::prelude::*;
 use serde::Serialize;
 
-use crate::bake::{gather_params, render_rsms};
-use crate::bvh::SceneBvh;
+use crate::bake::gather_params;
+use crate::bvh::{SceneBvh, World};
 use crate::direct;
+use crate::direct::DirectLighter;
+use crate::direct::cpu::CpuDirect;
 use crate::error::{BakeError, Result};
 use crate::gather::Gatherer;
 use crate::gather::cpu::CpuGatherer;
 use crate::output::staging::Staging;
 use crate::progress::Progress;
 use crate::rsm::cpu::CpuRsmRenderer;
+use crate::rsm::plan::render_rsms;
 use crate::scene::Scene;
 use crate::settings::{BakeSettings, Method};
 use crate::texels;
@@ -104,11 +107,14 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
     let bvh = SceneBvh::build(scene);
     let atlas = unwrap::unwrap(scene, &opts.base)?;
     let mut texels = texels::rasterize(scene, &atlas, opts.base.supersample);
-    direct::seal_closed_faces(scene, &bvh, &mut texels, opts.base.seed);
-    let direct_per_light = direct::bake_direct(scene, &bvh, &texels, opts.base.seed, &|_| {});
+    let world = World { scene, bvh: &bvh };
+    direct::seal::seal_closed_faces(world, &mut texels, opts.base.seed);
+    let lighter = CpuDirect { world };
+    let mut direct_per_light = lighter.punctual(&scene.lights, &texels, &|_| {})?;
+    direct_per_light.extend(lighter.emitters(&texels, opts.base.seed, &|_| {}));
     let direct = texels.resolve(&direct::total(&direct_per_light, texels.sample_count()));
     let renderer = CpuRsmRenderer { bvh: &bvh };
-    let gatherer = CpuGatherer { scene, bvh: &bvh };
+    let gatherer = CpuGatherer { world };
     let indirect = |settings: &BakeSettings| -> Result<(Vec<Vec3>, f64, u64)> {
         let start = Instant::now();
         let rsms = if settings.method == Method::Reference {

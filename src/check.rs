@@ -1,15 +1,18 @@
 //! `lightbake check DIR`: is a bake stale? Without baking, compares DIR/bake.json with the
 //! present inputs: the SHA-256 of the scene file and of every buffer and image it references,
-//! the settings a bake would use now, and the tool version. `--rebake` (in the CLI) bakes again
-//! into a temporary directory and diffs the result against DIR.
+//! the settings a bake would use now, and the tool version. `rebake` bakes again into a
+//! temporary directory and diffs the result against DIR.
 
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 
-use crate::error::{BakeError, Result};
-use crate::scene::{self, Scene};
-use crate::settings::BakeSettings;
+use crate::bake::RunOptions;
+use crate::diff::{DiffReport, Tolerance};
+use crate::error::Result;
+use crate::output::manifest::Manifest;
+use crate::scene::Scene;
+use crate::settings::{Backend, BakeSettings};
 
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct CheckReport {
@@ -23,65 +26,40 @@ impl CheckReport {
     }
 }
 
-pub fn read_manifest(dir: &Path) -> Result<Value> {
-    let path = dir.join("bake.json");
-    let bytes = std::fs::read(&path).map_err(|e| BakeError::input(&path, format!("cannot read: {e}")))?;
-    serde_json::from_slice(&bytes).map_err(|e| BakeError::input(&path, format!("malformed manifest: {e}")))
-}
-
-/// The scene a manifest was baked from, unless `scene` overrides it. The built-in scene is
-/// recorded by its name alone.
-pub fn scene_of(manifest: &Value, scene_override: Option<&Path>) -> Result<Option<PathBuf>> {
+/// The scene a manifest was baked from, unless `scene` overrides it; `None` for the built-in
+/// scene, which is recorded by its name alone.
+pub fn scene_of(manifest: &Manifest, scene_override: Option<&Path>) -> Option<PathBuf> {
     if let Some(p) = scene_override {
-        return Ok(Some(p.to_path_buf()));
+        return Some(p.to_path_buf());
     }
-    let recorded = manifest["scene"]["path"].as_str().unwrap_or("");
-    if recorded == crate::DEFAULT_SCENE_NAME {
-        return Ok(None);
-    }
-    Ok(Some(PathBuf::from(recorded)))
-}
-
-pub fn load(scene_path: Option<&Path>, scene_index: Option<usize>) -> Result<Scene> {
-    match scene_path {
-        Some(p) => scene::load(p, scene_index),
-        None => scene::load_slice(Path::new(crate::DEFAULT_SCENE_NAME), crate::DEFAULT_SCENE, scene_index),
-    }
+    (manifest.scene.path != crate::DEFAULT_SCENE_NAME).then(|| PathBuf::from(&manifest.scene.path))
 }
 
 /// Compares the manifest with `scene` and `settings`.
-pub fn check(manifest: &Value, scene: &Scene, settings: &BakeSettings) -> CheckReport {
+pub fn check(manifest: &Manifest, scene: &Scene, settings: &BakeSettings) -> CheckReport {
     let mut changes = Vec::new();
-    let version = manifest["tool"]["version"].as_str().unwrap_or("?");
+    let version = &manifest.tool.version;
     if version != env!("CARGO_PKG_VERSION") {
         changes.push(format!(
             "tool version: baked with {version}, this is {}",
             env!("CARGO_PKG_VERSION")
         ));
     }
-    let baked: Vec<(String, String, String)> = manifest["inputs"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .map(|i| {
-            let s = |k: &str| i[k].as_str().unwrap_or("").to_string();
-            (s("role"), s("path"), s("sha256"))
-        })
-        .collect();
     for src in &scene.sources {
-        match baked.iter().find(|(role, _, _)| *role == src.role) {
+        match manifest.inputs.iter().find(|i| i.role == src.role) {
             None => changes.push(format!("{} {} is new", src.role, src.path)),
-            Some((_, _, hash)) if *hash != src.sha256 => changes.push(format!("{} {} changed", src.role, src.path)),
+            Some(i) if i.sha256 != src.sha256 => changes.push(format!("{} {} changed", src.role, src.path)),
             _ => {}
         }
     }
-    for (role, path, _) in &baked {
-        if !scene.sources.iter().any(|s| s.role == *role) {
-            changes.push(format!("{role} {path} is gone"));
+    for i in &manifest.inputs {
+        if !scene.sources.iter().any(|s| s.role == i.role) {
+            changes.push(format!("{} {} is gone", i.role, i.path));
         }
     }
+    // Field by field, so the report names each setting that changed.
     let now = serde_json::to_value(settings).unwrap_or(Value::Null);
-    let then = &manifest["settings"];
+    let then = serde_json::to_value(&manifest.settings).unwrap_or(Value::Null);
     if let Some(fields) = now.as_object() {
         for (k, v) in fields {
             if then.get(k) != Some(v) {
@@ -95,30 +73,59 @@ pub fn check(manifest: &Value, scene: &Scene, settings: &BakeSettings) -> CheckR
     CheckReport { changes }
 }
 
-/// The backend a bake ran on, from its manifest: `gpu` when any stage ran there (older
-/// manifests, and CPU bakes, give `cpu`).
-pub fn backend_of(manifest: &Value) -> crate::settings::Backend {
-    let on_gpu = manifest["backend"]
-        .as_object()
-        .is_some_and(|m| m.values().any(|v| v == "gpu"));
-    if on_gpu {
-        crate::settings::Backend::Auto
+/// The backend a rebake uses unless told otherwise: `auto` when any stage of the bake ran on
+/// the GPU, else the CPU, so a CPU bake is re-checked on the CPU byte for byte.
+pub fn backend_of(manifest: &Manifest) -> Backend {
+    if manifest.ran_on_gpu() {
+        Backend::Auto
     } else {
-        crate::settings::Backend::Cpu
+        Backend::Cpu
     }
+}
+
+/// Bakes `scene` again into a temporary directory and diffs the result against `dir`.
+pub fn rebake(
+    dir: &Path,
+    scene: Scene,
+    settings: &BakeSettings,
+    options: &RunOptions,
+    tolerance: &Tolerance,
+) -> Result<DiffReport> {
+    let tmp = std::env::temp_dir().join(format!("lightbake-rebake-{}", std::process::id()));
+    let baked = crate::bake::bake_with(scene, settings, options)?;
+    crate::output::write(&baked, settings, &tmp)?;
+    let result = crate::diff::diff(dir, &tmp, tolerance);
+    let _ = std::fs::remove_dir_all(&tmp);
+    Ok(result?.0)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::settings::Backend;
+    use crate::backend::Stage;
+    use crate::settings::Hardware;
 
     #[test]
     fn rebake_backend_follows_the_manifest() {
-        let gpu = serde_json::json!({"backend": {"direct": "gpu", "rsm": "gpu", "gather": "cpu"}});
-        let cpu = serde_json::json!({"backend": {"direct": "cpu", "rsm": "cpu", "gather": "cpu"}});
-        assert_eq!(backend_of(&gpu), Backend::Auto);
-        assert_eq!(backend_of(&cpu), Backend::Cpu);
-        assert_eq!(backend_of(&serde_json::json!({})), Backend::Cpu);
+        let glb = crate::scene::synth::point_lit_room().to_glb();
+        let scene = crate::scene::load_slice(Path::new("room.glb"), &glb, None).unwrap();
+        let settings = BakeSettings {
+            resolution: 32,
+            samples: 4,
+            rsm_size: 16,
+            ..BakeSettings::default()
+        };
+        let baked = crate::bake::bake(scene, &settings, crate::progress::Progress::hidden()).unwrap();
+        let mut manifest = Manifest::build(&baked, &settings, &[], &[]);
+        assert_eq!(backend_of(&manifest), Backend::Cpu, "a CPU bake");
+        manifest.backend = [(Stage::Direct, Hardware::Gpu), (Stage::Gather, Hardware::Cpu)].into();
+        assert_eq!(backend_of(&manifest), Backend::Auto);
+        // The schema reads back what it writes.
+        let text = serde_json::to_string(&manifest).unwrap();
+        let back: Manifest = serde_json::from_str(&text).unwrap();
+        assert_eq!(backend_of(&back), Backend::Auto);
+        assert_eq!(back.inputs, manifest.inputs);
+        manifest.backend.clear();
+        assert_eq!(backend_of(&manifest), Backend::Cpu);
     }
 }

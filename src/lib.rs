@@ -1,6 +1,32 @@
 //! lightbake: a headless lightmap baker. glTF in; EXR lightmaps, a patched glTF and a manifest
-//! out. The passes, in order: `scene` (load) → `unwrap` → `texels` → `direct` → `rsm` →
-//! `gather` → `post` → `output`; `bake` runs them, `cli` is the command line on top.
+//! out.
+//!
+//! # The passes
+//! [`bake::bake_with`] runs them in this order; each reads plain data from the ones before.
+//!
+//! 1. [`scene`]: load the glTF (meshes under their node transforms, materials, punctual lights,
+//!    emissive surfaces) and build the ray-tracing [`bvh`].
+//! 2. [`unwrap`]: give every mesh instance unique lightmap UVs on atlas pages.
+//! 3. [`texels`]: rasterize the atlas into texel samples (position, normals, albedo);
+//!    [`direct::seal`] closes the faces no light can reach.
+//! 4. [`direct`]: direct irradiance from every light, with shadow rays.
+//! 5. [`rsm`]: a reflective shadow map per light ([`rsm::plan`] chooses which and how large).
+//! 6. [`quality`]: under `--quality auto`, a plan per light that meets the target error.
+//! 7. [`gather`]: the first bounce from the RSMs (or the path-traced reference), and the
+//!    emissive surfaces' own texels from the baked light around them ([`gather::lightmap`]).
+//! 8. [`post`]: resolve samples into texels on pages and dilate them into the padding.
+//! 9. [`output`]: write EXR and PNG pages, the patched glTF and the [`output::manifest`].
+//!
+//! Passes with a GPU half ([`direct`], [`rsm`], [`gather`]) define one trait in their `mod.rs`
+//! with `cpu` and `gpu` implementations; [`backend`] runs each through one function and falls
+//! back to the CPU. The GPU device and the structs shared with the WGSL shaders live in
+//! [`gpu`] ([`gpu::contract`]). [`source`] numbers the light sources.
+//!
+//! Around the bake: [`preview`] renders a baked glTF, [`diff`] and [`check`] compare bakes and
+//! tell CI whether one is stale, [`chart`] plots estimator cost against error, [`bench`] times
+//! the passes. [`cli`] is the command line, a thin layer over these functions.
+//!
+//! The formulas are on the [`physics`] page.
 
 pub mod backend;
 pub mod bake;
@@ -24,8 +50,12 @@ pub mod rsm;
 pub mod sampling;
 pub mod scene;
 pub mod settings;
+pub mod source;
 pub mod texels;
 pub mod unwrap;
+
+#[doc = include_str!("physics.md")]
+pub mod physics {}
 
 pub use error::{BakeError, Result};
 pub use settings::BakeSettings;

@@ -1,10 +1,10 @@
 //! Punctual light models from KHR_lights_punctual: emission toward a direction, the spot cone and
-//! the range window. Formulas: PHYSICS.md, "Direct irradiance".
+//! the range window. Formulas: [physics](crate::physics), "Direct irradiance".
 
 use glam::Vec3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "type", rename_all = "lowercase")]
 pub enum LightKind {
     Point,
@@ -20,7 +20,7 @@ pub enum LightKind {
     },
 }
 
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Light {
     pub name: String,
     pub kind: LightKind,
@@ -42,7 +42,7 @@ impl Light {
         Vec3::from(self.color)
     }
 
-    /// Spot cone factor t² for a unit direction `to_point` leaving the light (PHYSICS.md).
+    /// Spot cone factor t² for a unit direction `to_point` leaving the light, t = clamp((cos θ − cos θ_outer)/(cos θ_inner − cos θ_outer), 0, 1).
     pub fn cone_factor(&self, to_point: Vec3) -> f32 {
         match self.kind {
             LightKind::Spot {
@@ -65,7 +65,7 @@ impl Light {
         }
     }
 
-    /// Range window W(d) = clamp(1 − (d/range)⁴, 0, 1), only when range is set (PHYSICS.md).
+    /// Range window W(d) = clamp(1 − (d/range)⁴, 0, 1), only when range is set (glTF's recommended window).
     pub fn range_window(&self, distance: f32) -> f32 {
         match self.range {
             Some(r) if r > 0.0 => {

@@ -16,15 +16,16 @@
 //!    N = 64·4σ²/E² (clamped to 16..=4096).
 
 use glam::Vec3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-use crate::bvh::SceneBvh;
+use crate::bvh::{SceneBvh, World};
 use crate::gather::GatherParams;
 use crate::gather::cpu::CpuGatherer;
 use crate::light::LightKind;
 use crate::rsm::Rsm;
 use crate::scene::{Bounds, Scene};
-use crate::settings::{BakeSettings, Method, SampleRadius};
+use crate::settings::{BakeSettings, Hardware, Method, SampleRadius};
+use crate::source::{Numbering, SourceId};
 use crate::texels::Texels;
 
 /// Pilot samples per receiver, and pilot receivers.
@@ -35,10 +36,10 @@ const PROBE_PAIRS: usize = 4096;
 const LEAK_THRESHOLD: f32 = 0.01;
 
 /// What auto chose for one light or emitter, and why.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct LightPlan {
-    /// Index into the scene's lights, then emitters (`lights.len()` + emitter).
-    pub source: usize,
+    /// The punctual light or emissive surface planned.
+    pub source: SourceId,
     pub name: String,
     pub skipped: bool,
     pub rsm_size: u32,
@@ -73,16 +74,22 @@ pub fn plan_sizes(
     let scene_max = direct_per_light.iter().map(|e| max_luminance(e)).fold(0.0, f32::max);
     let texel = 1.0 / texels_per_metre.max(1e-12);
     let mut fits = vec![None; scene.lights.len()];
+    let numbering = Numbering::of(scene);
     let plans = direct_per_light
         .iter()
         .enumerate()
-        .map(|(source, e)| {
-            let (name, origin, light) = if source < scene.lights.len() {
-                let l = &scene.lights[source];
-                (l.name.clone(), l.position, Some(l))
-            } else {
-                let em = &scene.emitters[source - scene.lights.len()];
-                (format!("emitter {}", em.name), em.centroid, None)
+        .map(|(i, e)| {
+            let source = numbering.direct_source(i);
+            let (name, origin, light) = match source {
+                SourceId::Punctual(l) => {
+                    let l = &scene.lights[l];
+                    (l.name.clone(), l.position, Some(l))
+                }
+                SourceId::Emitter(em) => {
+                    let em = &scene.emitters[em];
+                    (format!("emitter {}", em.name), em.centroid, None)
+                }
+                SourceId::Virtual(_) => unreachable!("direct sources are punctual lights and emitters"),
             };
             let mut plan = LightPlan {
                 source,
@@ -120,7 +127,7 @@ pub fn plan_sizes(
                             b.grow(p);
                         }
                     }
-                    fits[source] = Some(b);
+                    fits[i] = Some(b);
                     let l = light.expect("directional light");
                     let extent = crate::rsm::view::fit_directional(l, &b, &scene.bounds, 2)
                         .first()
@@ -157,9 +164,10 @@ pub fn plan_sizes(
 /// term and a shadow ray) and a reference path (a closest-hit ray, then shadow rays: one per
 /// punctual light, four per emitter). Fixed numbers, measured once on the development machine
 /// (README, "Quality"), so that a plan never depends on timing and stays deterministic.
-#[derive(Clone, Copy, Debug, Serialize)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub struct CostModel {
-    pub backend: &'static str,
+    /// Where the RSM estimators gather.
+    pub backend: Hardware,
     pub term_s: f64,
     pub vpl_sample_s: f64,
     pub closest_ray_s: f64,
@@ -167,20 +175,20 @@ pub struct CostModel {
 }
 
 impl CostModel {
-    pub fn for_backend(gpu_gather: bool) -> Self {
+    pub fn for_backend(gather: Hardware) -> Self {
         let cpu = CostModel {
-            backend: "cpu",
+            backend: Hardware::Cpu,
             term_s: 2.5e-8,
             vpl_sample_s: 2.0e-7,
             closest_ray_s: 3.0e-7,
             shadow_ray_s: 1.5e-7,
         };
-        if gpu_gather {
+        if gather == Hardware::Gpu {
             // The RSM estimators run on the GPU; the reference runs on the CPU under every
             // backend. A discrete GPU evaluates terms and rays about 50 times faster than two
             // cores; lavapipe is a CPU and rated as one.
             CostModel {
-                backend: "gpu",
+                backend: Hardware::Gpu,
                 term_s: cpu.term_s / 50.0,
                 vpl_sample_s: cpu.vpl_sample_s / 50.0,
                 ..cpu
@@ -198,7 +206,7 @@ impl CostModel {
 
 /// One estimator auto considered, with the sample count the pilot asks for and its predicted
 /// cost for the whole bake.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Candidate {
     pub method: Method,
     pub samples: u32,
@@ -213,7 +221,7 @@ pub struct Candidate {
 
 /// What auto gathers with: each light's own plan, or the reference for every light (when it is
 /// admissible and predicted cheaper than the per-light plans together).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Choice {
     PerLight,
@@ -221,7 +229,7 @@ pub enum Choice {
 }
 
 /// The scene-wide choice between the per-light RSM plans and the reference path tracer.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ScenePlan {
     pub cost_model: CostModel,
     /// The reference path tracer for every light at once.
@@ -257,22 +265,21 @@ const MAX_SAMPLES: u32 = 4096;
 /// Step 3 and 4: every planned light's candidates (`rsm` over covering discs, `rsm-full`,
 /// `vpl`), each with its pilot sample count and predicted cost; the cheapest admissible one
 /// wins. Then the scene-wide reference candidate against the sum of the per-light plans.
-#[allow(clippy::too_many_arguments)]
 pub fn plan_methods(
     plans: &mut [LightPlan],
-    scene: &Scene,
-    bvh: &SceneBvh,
+    world: World,
     texels: &Texels,
     rsms: &[Rsm],
     settings: &BakeSettings,
-    gpu_gather: bool,
+    gather: Hardware,
 ) -> ScenePlan {
+    let (scene, bvh) = (world.scene, world.bvh);
     let receivers = pilot_receivers(texels);
     let eps = scene.surface_epsilon();
-    let cost = CostModel::for_backend(gpu_gather);
+    let cost = CostModel::for_backend(gather);
     let texel_points = texels.sample_count() as f64;
     let target = settings.target_error;
-    let gatherer = CpuGatherer { scene, bvh };
+    let gatherer = CpuGatherer { world };
     // The relative error of one `samples`-sample estimate, from two independent ones; `salt`
     // keeps a second pilot of the same method independent of the first.
     let pilot = |own: &[Rsm], method: Method, samples: u32, salt: u64| {
@@ -289,7 +296,7 @@ pub fn plan_methods(
     };
     let mut per_light_cost = 0.0;
     for plan in plans.iter_mut().filter(|p| !p.skipped) {
-        let own: Vec<Rsm> = rsms.iter().filter(|r| r.source == plan.source).cloned().collect();
+        let own: Vec<Rsm> = rsms.iter().filter(|r| r.owner == plan.source).cloned().collect();
         let occluded = leak_probe(bvh, &own, texels, eps, settings.seed);
         plan.leak_occlusion = Some(occluded);
         let leaks = occluded > LEAK_THRESHOLD;
@@ -372,7 +379,7 @@ pub fn plan_methods(
         let rel4 = pilot(&[], Method::Reference, 4 * PILOT_SAMPLES, 0x4);
         let converges = rel4 <= rel / 1.6 || rel4 <= 0.25 * target;
         let n = samples_for(rel.max(2.0 * rel4), target);
-        let cpu = CostModel::for_backend(false);
+        let cpu = CostModel::for_backend(Hardware::Cpu);
         Candidate {
             method: Method::Reference,
             samples: n,

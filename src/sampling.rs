@@ -63,6 +63,15 @@ pub mod purpose {
     pub const LIGHTMAP_BOUNCE: u32 = 9;
 }
 
+/// Cosine-weighted direction around unit `n` (pdf cosθ/π) for a unit-square point `u`:
+/// Malley's method, a uniform disc point r = √u₁, φ = 2πu₂ lifted onto the hemisphere.
+pub fn cosine_direction(n: glam::Vec3, u: glam::Vec2) -> glam::Vec3 {
+    let r = u.x.sqrt();
+    let (s, c) = (std::f32::consts::TAU * u.y).sin_cos();
+    let (t, b) = n.any_orthonormal_pair();
+    (t * (r * c) + b * (r * s) + n * (1.0 - u.x).max(0.0).sqrt()).normalize()
+}
+
 /// The R2 low-discrepancy sequence (Roberts 2018): well-stratified 2D points for sample patterns.
 #[inline]
 pub fn r2(i: u32) -> (f32, f32) {

@@ -124,6 +124,23 @@ pub enum Backend {
     Cpu,
 }
 
+/// Where one stage of a bake ran.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Hardware {
+    Cpu,
+    Gpu,
+}
+
+impl std::fmt::Display for Hardware {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Hardware::Cpu => "cpu",
+            Hardware::Gpu => "gpu",
+        })
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct BakeSettings {
     /// Atlas page size in texels (width; pages may be cropped in height when one page suffices).

@@ -70,11 +70,7 @@ fn check_padding(scene: &Scene, settings: &BakeSettings) -> (u32, u32) {
 
 #[test]
 fn default_scene_charts_are_disjoint_and_padded() {
-    let scene = lightbake::cli::load_scene(&lightbake::cli::SceneArgs {
-        scene: None,
-        scene_index: None,
-    })
-    .unwrap();
+    let scene = lightbake::scene::load_scene(None, None).unwrap();
     for padding in [2, 4] {
         let settings = BakeSettings {
             resolution: 256,
@@ -133,11 +129,7 @@ fn fixed_density_spills_onto_several_pages() {
 
 #[test]
 fn supersampling_averages_samples_inside_the_texel() {
-    let scene = lightbake::cli::load_scene(&lightbake::cli::SceneArgs {
-        scene: None,
-        scene_index: None,
-    })
-    .unwrap();
+    let scene = lightbake::scene::load_scene(None, None).unwrap();
     let settings = BakeSettings {
         resolution: 128,
         ..BakeSettings::default()

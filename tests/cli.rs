@@ -6,6 +6,7 @@ mod common;
 use std::path::Path;
 
 use glam::Vec3;
+use lightbake::output::manifest::Manifest;
 use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
 
 const QUICK: &[&str] = &["--resolution", "96", "--samples", "16", "--rsm-size", "32", "-q"];
@@ -44,14 +45,14 @@ fn bake_without_arguments_bakes_the_default_scene_into_out() {
     ] {
         assert!(out.join(f).is_file(), "missing {f}");
     }
-    let manifest: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("bake.json")).unwrap()).unwrap();
-    assert_eq!(manifest["tool"]["version"], env!("CARGO_PKG_VERSION"));
-    assert_eq!(manifest["settings"]["samples"], 16);
-    assert_eq!(manifest["inputs"][0]["sha256"].as_str().unwrap().len(), 64);
-    let combined = &manifest["channels"]["combined"];
-    assert!(combined["max"][0].as_f64().unwrap() > combined["mean"][0].as_f64().unwrap());
+    let manifest = Manifest::read(&out).unwrap();
+    assert_eq!(manifest.tool.version, env!("CARGO_PKG_VERSION"));
+    assert_eq!(manifest.settings.samples, 16);
+    assert_eq!(manifest.inputs[0].sha256.len(), 64);
+    let combined = manifest.channels.combined.unwrap();
+    assert!(combined.max[0] as f64 > combined.mean[0]);
     assert!(
-        manifest["channels"]["indirect"]["mean"][0].as_f64().unwrap() > 0.0,
+        manifest.channels.indirect.unwrap().mean[0] > 0.0,
         "the bounce adds light"
     );
     // Nothing but `out` is left in the working directory (no staging directories).
@@ -303,9 +304,9 @@ fn kept_uvs_warn_about_overlap_and_spread_instances_over_pages() {
         !err.contains("\"tidy a\"") || !err.contains("overlap on"),
         "the tidy instance does not overlap itself"
     );
-    let manifest: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("bake.json")).unwrap()).unwrap();
+    let manifest = Manifest::read(&out).unwrap();
     assert_eq!(
-        manifest["atlas"]["page_count"], 3,
+        manifest.atlas.page_count, 3,
         "instances sharing TEXCOORD_1 go onto separate pages"
     );
 }

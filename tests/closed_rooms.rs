@@ -42,7 +42,7 @@ fn square_error(settings: &BakeSettings) -> (f64, Baked) {
 
 #[test]
 fn the_closed_forms_behind_these_tests_match_physics_md() {
-    // PHYSICS.md: ρ = 0.5, E⊥ = 1, a = H = 1 gives 0.277063 at the centre (no shadow).
+    // src/physics.md: ρ = 0.5, E⊥ = 1, a = H = 1 gives 0.277063 at the centre (no shadow).
     let f = common::rectangle_factor(-1.0, 1.0, -1.0, 1.0, 1.0);
     assert!((0.5 * f - 0.277063).abs() < 1e-6, "{}", 0.5 * f);
     // Off centre, the four signed corners still add up: a receiver over the square's corner

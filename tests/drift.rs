@@ -11,6 +11,8 @@ use exr::prelude::*;
 use glam::Vec3;
 use lightbake::BakeSettings;
 use lightbake::diff::{Tolerance, diff, read_channels};
+use lightbake::output::exr::ExrFormat;
+use lightbake::output::manifest::Manifest;
 use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
 use serde_json::Value;
 
@@ -238,8 +240,8 @@ fn real_sunlight_is_stored_without_loss_previewed_and_diffed() {
     );
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("beyond half float's 65504"), "no warning: {err}");
-    let m: Value = serde_json::from_slice(&std::fs::read(out.join("bake.json")).unwrap()).unwrap();
-    assert_eq!(m["pages"][0]["exr_storage"]["format"], "float", "{}", m["pages"]);
+    let m = Manifest::read(&out).unwrap();
+    assert_eq!(m.pages[0].exr_storage.format, ExrFormat::Float, "{:?}", m.pages);
 
     // Every covered texel finite and equal to E⊥·cos 30° within 0.5%.
     let page = read_channels(&out.join("lightmaps/sunlit_plane-0.exr")).unwrap();

@@ -6,8 +6,8 @@ mod common;
 
 use glam::{Vec2, Vec3};
 use lightbake::BakeSettings;
-use lightbake::bake::emitter_lights;
 use lightbake::bvh::SceneBvh;
+use lightbake::rsm::plan::virtual_lights;
 use lightbake::scene::synth::{MeshData, SceneBuilder};
 use lightbake::settings::Method;
 use serde_json::json;
@@ -36,7 +36,7 @@ fn panel_over_floor(a: f32, h: f32, radiance: f32, double_sided: bool) -> SceneB
     b
 }
 
-/// PHYSICS.md: view factor from a point to an a×b rectangle over its corner at height H.
+/// src/physics.md: view factor from a point to an a×b rectangle over its corner at height H.
 fn corner_factor(a: f64, b: f64, h: f64) -> f64 {
     let (x, y) = (a / h, b / h);
     (x / (1.0 + x * x).sqrt() * (y / (1.0 + x * x).sqrt()).atan()
@@ -98,14 +98,14 @@ fn virtual_lights_conserve_the_emitted_flux() {
                 ..BakeSettings::default()
             },
         );
-        let vpls = emitter_lights(&baked.scene, &baked.texels);
+        let vpls = virtual_lights(&baked.scene, &baked.texels);
         // A 1.2 m panel 0.3 m from the floor is large for its receivers: several virtual lights.
         assert!(vpls.len() as f64 / sides >= 4.0, "{} virtual lights", vpls.len());
         let flux: f64 = vpls
             .iter()
-            .map(|(v, _, _)| std::f64::consts::PI * (v.intensity * v.color[0]) as f64)
+            .map(|v| std::f64::consts::PI * (v.light.intensity * v.light.color[0]) as f64)
             .sum();
-        let shares: f32 = vpls.iter().map(|(_, s, _)| s).sum();
+        let shares: f32 = vpls.iter().map(|v| v.share).sum();
         assert!(
             (shares as f64 - sides).abs() < 1e-4,
             "virtual lights share one light's budget per side"
@@ -127,7 +127,7 @@ fn virtual_lights_conserve_the_emitted_flux() {
             ..BakeSettings::default()
         },
     );
-    assert_eq!(emitter_lights(&baked.scene, &baked.texels).len(), 1);
+    assert_eq!(virtual_lights(&baked.scene, &baked.texels).len(), 1);
 }
 
 #[test]
@@ -256,7 +256,7 @@ fn cornell_box_floor_direct_matches_quadrature_over_the_emitter() {
 /// An emitter's own texels receive the bounce from what they nearly touch: a 0.6 m panel of
 /// radiance 10 only 5 cm over a floor of albedo 0.5. At a panel point the closed form is
 /// E = ρ·∫ E_dir(p)·h²/(π·d⁴) dA over the floor, with E_dir(p) = π·L·F(p) the panel's direct
-/// light at floor point p (PHYSICS.md's rectangle view factor), integrated here on a fine grid.
+/// light at floor point p (src/physics.md's rectangle view factor), integrated here on a fine grid.
 #[test]
 fn an_emitters_own_texels_get_the_bounce_from_a_nearby_surface() {
     let (a, h, radiance) = (0.3f32, 0.05f32, 10.0f32);

@@ -4,15 +4,19 @@
 mod common;
 
 use glam::Vec3;
-use lightbake::bake::{Baked, RunOptions, bake_with, render_rsms};
-use lightbake::bvh::SceneBvh;
+use lightbake::backend::Stage;
+use lightbake::bake::{Baked, RunOptions, bake_with};
+use lightbake::bvh::{SceneBvh, World};
 use lightbake::gpu::GpuContext;
+use lightbake::gpu::GpuTexels;
 use lightbake::gpu::scene::GpuScene;
+use lightbake::output::manifest::Manifest;
 use lightbake::rsm::cpu::CpuRsmRenderer;
 use lightbake::rsm::gpu::GpuRsmRenderer;
+use lightbake::rsm::plan::render_rsms;
 use lightbake::rsm::{Rsm, RsmImage};
 use lightbake::scene::Scene;
-use lightbake::settings::{Backend, BakeSettings, Method};
+use lightbake::settings::{Backend, BakeSettings, Hardware, Method};
 use lightbake::texels;
 
 /// The GPU, or `None` (after saying why) when there is none and none is required.
@@ -174,10 +178,10 @@ fn compare_bakes(name: &str, scene: Scene, settings: &BakeSettings) {
     }
     let cpu = bake_on(scene.clone(), settings, Backend::Cpu, None);
     let gpu = bake_on(scene, settings, Backend::Gpu, None);
-    let stages: Vec<&str> = gpu.backends.stages.iter().map(|(_, b)| b.as_str()).collect();
+    let stages: Vec<Hardware> = gpu.backends.stages.iter().map(|(_, b)| *b).collect();
     let expected_gpu = if settings.method == Method::Reference { 2 } else { 3 };
     assert_eq!(
-        stages.iter().filter(|b| **b == "gpu").count(),
+        stages.iter().filter(|b| **b == Hardware::Gpu).count(),
         expected_gpu,
         "{name}: {stages:?}"
     );
@@ -257,7 +261,7 @@ fn gpu_gather_meets_the_point_over_plane_closed_form_and_the_cpu() {
     let faces = lightbake::rsm::faces_for_light(&scene.lights[0], &scene.bounds, 256);
     let gscene = GpuScene::upload(&gpu, &scene).unwrap();
     let renderer = GpuRsmRenderer::new(&gpu, &gscene).unwrap();
-    let rsm = lightbake::rsm::RsmRenderer::render(&renderer, &scene, 0, &scene.lights[0], &faces).unwrap();
+    let rsm = lightbake::rsm::RsmRenderer::render(&renderer, &scene, 0, &faces).unwrap();
     let heights = [1.5f32, 2.0, 3.0];
     let receivers: Vec<(Vec3, Vec3)> = heights.iter().map(|h| (Vec3::new(0.0, *h, 0.0), Vec3::NEG_Y)).collect();
     let texels = point_receivers(&receivers);
@@ -268,9 +272,11 @@ fn gpu_gather_meets_the_point_over_plane_closed_form_and_the_cpu() {
             radius: lightbake::settings::SampleRadius::COVER,
             seed: 1,
         };
+        let samples = GpuTexels::upload(&gpu, &texels).unwrap();
         let g = GpuGatherer {
             gpu: &gpu,
             scene: &gscene,
+            samples: &samples,
             tile: None,
             scene_epsilon: scene.surface_epsilon(),
         }
@@ -278,8 +284,10 @@ fn gpu_gather_meets_the_point_over_plane_closed_form_and_the_cpu() {
         .unwrap()
         .irradiance;
         let c = CpuGatherer {
-            scene: &scene,
-            bvh: &bvh,
+            world: World {
+                scene: &scene,
+                bvh: &bvh,
+            },
         }
         .gather(&texels, std::slice::from_ref(&rsm), &params, &|_| {})
         .unwrap()
@@ -343,8 +351,8 @@ fn cli_bake(out: &std::path::Path, backend: &str, env: &[(&str, &str)]) -> (i32,
     (code, err)
 }
 
-fn manifest(out: &std::path::Path) -> serde_json::Value {
-    serde_json::from_slice(&std::fs::read(out.join("bake.json")).unwrap()).unwrap()
+fn manifest(out: &std::path::Path) -> Manifest {
+    Manifest::read(out).unwrap()
 }
 
 fn lightmap(out: &std::path::Path) -> Vec<u8> {
@@ -368,8 +376,8 @@ fn without_an_adapter_auto_bakes_on_the_cpu_and_gpu_exits_2() {
         "identical output"
     );
     let m = manifest(&dir.path().join("auto"));
-    assert!(m["adapter"].is_null());
-    assert_eq!(m["backend"]["gather"], "cpu");
+    assert!(m.adapter.is_none());
+    assert_eq!(m.backend[&Stage::Gather], Hardware::Cpu);
 
     let (code, err) = cli_bake(&dir.path().join("gpu"), "gpu", &no_driver);
     assert_eq!(code, 2, "{err}");
@@ -390,17 +398,19 @@ fn a_gpu_bake_names_its_adapter_and_the_backend_of_every_stage() {
     let (code, err) = cli_bake(dir.path(), "gpu", &[]);
     assert_eq!(code, 0, "{err}");
     let m = manifest(dir.path());
-    for key in ["name", "backend", "device_type"] {
-        assert!(
-            m["adapter"][key].as_str().is_some_and(|s| !s.is_empty()),
-            "adapter {key}: {m}"
-        );
+    let adapter = m.adapter.clone().expect("an adapter");
+    for (key, value) in [
+        ("name", &adapter.name),
+        ("backend", &adapter.backend),
+        ("device_type", &adapter.device_type),
+    ] {
+        assert!(!value.is_empty(), "adapter {key}: {adapter:?}");
     }
-    assert_eq!(m["adapter"]["backend"], "vulkan");
-    for stage in ["direct", "rsm", "gather"] {
-        assert_eq!(m["backend"][stage], "gpu", "{stage}");
+    assert_eq!(adapter.backend, "vulkan");
+    for stage in [Stage::Direct, Stage::Rsm, Stage::Gather] {
+        assert_eq!(m.backend[&stage], Hardware::Gpu, "{stage}");
     }
-    assert!(m["gpu_fallback"].is_null());
+    assert!(m.gpu_fallback.is_none());
 }
 
 /// A validation error injected into one stage: `auto` finishes that stage and the rest on the
@@ -414,10 +424,13 @@ fn a_gpu_failure_mid_bake_falls_back_under_auto_and_stops_under_gpu() {
     let cpu_out = dir.path().join("cpu");
     assert_eq!(cli_bake(&cpu_out, "cpu", &[]).0, 0);
     for (stage, later) in [
-        ("direct", &["rsm", "gather"][..]),
-        ("rsm", &["gather"][..]),
-        ("gather", &[][..]),
+        (Stage::Direct, &[Stage::Rsm, Stage::Gather][..]),
+        (Stage::Rsm, &[Stage::Gather][..]),
+        (Stage::Gather, &[][..]),
     ] {
+        let id = stage;
+        let stage_name = id.to_string();
+        let stage = stage_name.as_str();
         let fault = [("LIGHTBAKE_GPU_FAULT", stage)];
         let out = dir.path().join(stage);
         let (code, err) = cli_bake(&out, "auto", &fault);
@@ -427,11 +440,15 @@ fn a_gpu_failure_mid_bake_falls_back_under_auto_and_stops_under_gpu() {
             "{stage}: {err}"
         );
         let m = manifest(&out);
-        assert_eq!(m["backend"][stage], "cpu", "{stage}");
+        assert_eq!(m.backend[&id], Hardware::Cpu, "{stage}");
         for l in later {
-            assert_eq!(m["backend"][*l], "cpu", "{stage}: later stage {l}");
+            assert_eq!(m.backend[l], Hardware::Cpu, "{stage}: later stage {l}");
         }
-        assert!(m["gpu_fallback"].as_str().is_some_and(|s| s.contains(stage)), "{m}");
+        assert!(
+            m.gpu_fallback.as_deref().is_some_and(|s| s.contains(stage)),
+            "{:?}",
+            m.gpu_fallback
+        );
         // The bounds: at most 1% of texels beyond 1%, and a 0.1% relative RMS.
         let tolerance = lightbake::diff::Tolerance { rel: 0.01, abs: 1e-3 };
         let (report, _) = lightbake::diff::diff(&cpu_out, &out, &tolerance).unwrap();
@@ -465,8 +482,8 @@ fn an_rsm_face_drawn_in_tiles_equals_one_drawn_whole() {
     let faces = lightbake::rsm::faces_for_light(light, &scene.bounds, 100);
     let whole = GpuRsmRenderer::new(&gpu, &gscene).unwrap();
     let tiled = GpuRsmRenderer::new(&gpu, &gscene).unwrap().with_max_tile(48);
-    let a = lightbake::rsm::RsmRenderer::render(&whole, &scene, 0, light, &faces).unwrap();
-    let b = lightbake::rsm::RsmRenderer::render(&tiled, &scene, 0, light, &faces).unwrap();
+    let a = lightbake::rsm::RsmRenderer::render(&whole, &scene, 0, &faces).unwrap();
+    let b = lightbake::rsm::RsmRenderer::render(&tiled, &scene, 0, &faces).unwrap();
     let lit = a.faces.iter().flat_map(|f| &f.pixels).filter(|p| !p.is_empty()).count();
     assert!(lit > 50_000, "{lit} pixels on geometry");
     for (fa, fb) in a.faces.iter().zip(&b.faces) {
@@ -517,13 +534,17 @@ fn gpu_and_cpu_vpl_agree_on_the_same_rsms_and_differ_by_noise_otherwise() {
         seed,
     };
     let cpu = CpuGatherer {
-        scene: &scene,
-        bvh: &bvh,
+        world: World {
+            scene: &scene,
+            bvh: &bvh,
+        },
     };
     let on_cpu = |rsms: &[Rsm], seed| cpu.gather(&texels, rsms, &params(seed), &|_| {}).unwrap().irradiance;
+    let samples = GpuTexels::upload(&gpu, &texels).unwrap();
     let on_gpu = GpuGatherer {
         gpu: &gpu,
         scene: &gscene,
+        samples: &samples,
         tile: None,
         scene_epsilon: scene.surface_epsilon(),
     }

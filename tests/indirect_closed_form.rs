@@ -1,4 +1,4 @@
-//! RSM indirect irradiance against the closed forms of PHYSICS.md: a point light over a plane,
+//! RSM indirect irradiance against the closed forms of src/physics.md: a point light over a plane,
 //! a directional light over a square and over a coaxial disc. Receivers are points in space
 //! (not geometry), so they do not shadow the reflector.
 
@@ -6,6 +6,7 @@ mod common;
 
 use glam::Vec3;
 use lightbake::bvh::SceneBvh;
+use lightbake::bvh::World;
 use lightbake::gather::GatherParams;
 use lightbake::gather::cpu::CpuGatherer;
 use lightbake::rsm::cpu::CpuRsmRenderer;
@@ -18,7 +19,7 @@ fn render(scene: &Scene, size: u32) -> Rsm {
     let bvh = SceneBvh::build(scene);
     let light = &scene.lights[0];
     let faces = faces_for_light(light, &scene.bounds, size);
-    CpuRsmRenderer { bvh: &bvh }.render(scene, 0, light, &faces).unwrap()
+    CpuRsmRenderer { bvh: &bvh }.render(scene, 0, &faces).unwrap()
 }
 
 fn gather(scene: &Scene, rsm: &Rsm, method: Method, samples: u32, radius: f32, x: Vec3, n: Vec3) -> f32 {
@@ -29,7 +30,11 @@ fn gather(scene: &Scene, rsm: &Rsm, method: Method, samples: u32, radius: f32, x
         seed: 1,
     };
     let bvh = SceneBvh::build(scene);
-    CpuGatherer { scene, bvh: &bvh }.at_points(std::slice::from_ref(rsm), &params, &[(x, n)])[0].x
+    CpuGatherer {
+        world: World { scene, bvh: &bvh },
+    }
+    .at_points(std::slice::from_ref(rsm), &params, &[(x, n)])[0]
+        .x
 }
 
 fn directional_scene(mesh: MeshData, albedo: f32) -> Scene {
@@ -68,7 +73,7 @@ fn check_visibility_methods(scene: &Scene, rsm: &Rsm, x: Vec3, exact: f32, what:
 
 #[test]
 fn closed_form_reference_values_match_physics_md() {
-    // The oracle itself against the values PHYSICS.md prints.
+    // The oracle itself against the values src/physics.md prints.
     assert!((common::point_over_plane(1.0, 1.0, 1.0, 1.5) - 0.270173).abs() < 1e-6);
     assert!((common::point_over_plane(1.0, 1.0, 1.0, 2.0) - 0.193867).abs() < 1e-6);
 }

@@ -142,16 +142,14 @@ fn the_cli_records_auto_choices_and_rejects_impossible_targets() {
     ];
     let (code, _, err) = common::run(&args, Some(&common::repo()), &[]);
     assert_eq!(code, 0, "{err}");
-    let m: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("bake.json")).unwrap()).unwrap();
-    assert_eq!(m["settings"]["quality"], "auto");
-    assert_eq!(
-        m["auto"]["target_error"].as_f64().map(|e| (e - 0.2).abs() < 1e-6),
-        Some(true)
-    );
-    let light = &m["auto"]["lights"][0];
-    assert_eq!(light["method"], "vpl");
-    assert!(light["samples"].as_u64().is_some_and(|n| (16..=4096).contains(&n)));
-    assert!(light["reasons"].as_array().is_some_and(|r| r.len() >= 3), "{light}");
+    let m = lightbake::output::manifest::Manifest::read(&out).unwrap();
+    assert_eq!(m.settings.quality, Quality::Auto);
+    let auto = m.auto.expect("auto's plans");
+    assert_eq!(Some((auto.target_error - 0.2).abs() < 1e-6), Some(true));
+    let light = &auto.lights[0];
+    assert_eq!(light.method, Method::Vpl);
+    assert!((16..=4096).contains(&light.samples));
+    assert!(light.reasons.len() >= 3, "{light:?}");
 
     let (code, _, err) = common::run(
         &[

@@ -7,6 +7,7 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use glam::{Mat4, Quat, Vec3};
+use lightbake::output::manifest::Manifest;
 use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
 use serde_json::{Value, json};
 
@@ -195,8 +196,8 @@ fn kept_uvs_round_trip_and_per_object_layouts_get_their_own_pages() {
     let out_dir = dir.path().join("keep");
     bake(&chair, &out_dir, &["--uv", "keep"]);
     let out = check_round_trip(&chair, &out_dir.join("MixedLightingExample.gltf"));
-    let manifest: Value = serde_json::from_slice(&std::fs::read(out_dir.join("bake.json")).unwrap()).unwrap();
-    let pages = manifest["atlas"]["page_count"].as_u64().unwrap();
+    let manifest = Manifest::read(&out_dir).unwrap();
+    let pages = manifest.atlas.page_count as u64;
     assert!(
         pages >= 2,
         "overlapping per-object layouts were split over pages ({pages})"
@@ -275,18 +276,18 @@ fn default_cornell_box_bakes_with_kept_and_generated_uvs() {
         );
         assert_eq!(code, 0, "{uv}: {err}");
         check_round_trip(&input, &out.join("CornellBox.gltf"));
-        let manifest: Value = serde_json::from_slice(&std::fs::read(out.join("bake.json")).unwrap()).unwrap();
-        assert_eq!(manifest["atlas"]["page_count"], pages, "{uv}");
+        let manifest = Manifest::read(&out).unwrap();
+        assert_eq!(manifest.atlas.page_count as u64, pages, "{uv}");
         // The manifest reports the emitter: a two-sided 130 × 105 mm panel of 100 nits sends
         // out 2π·L·A.
-        let em = &manifest["emitters"][0];
-        let flux = em["flux_lm"][0].as_f64().unwrap();
+        let em = &manifest.emitters[0];
+        let flux = em.flux_lm[0] as f64;
         assert!(
             (flux / (2.0 * std::f64::consts::PI * 100.0 * 130.0 * 105.0) - 1.0).abs() < 1e-4,
             "{uv}: flux {flux}"
         );
-        assert!(manifest["emitter_virtual_lights"].as_u64().unwrap() >= 2);
-        let mean = manifest["channels"]["combined"]["mean"][0].as_f64().unwrap();
+        assert!(manifest.emitter_virtual_lights >= 2);
+        let mean = manifest.channels.combined.unwrap().mean[0];
         assert!(mean > 1.0, "{uv}: the emissive panel lights the box (mean {mean})");
         validate(&out.join("CornellBox.gltf"));
     }

@@ -1,4 +1,4 @@
-//! RSM checks from PHYSICS.md: Σ Δω over a cube is 4π, and Σ Φ/ρ is the flux that lands on
+//! RSM checks from src/physics.md: Σ Δω over a cube is 4π, and Σ Φ/ρ is the flux that lands on
 //! visible surfaces.
 
 mod common;
@@ -14,7 +14,7 @@ fn render(scene: &Scene, size: u32) -> Rsm {
     let bvh = SceneBvh::build(scene);
     let light = &scene.lights[0];
     let faces = faces_for_light(light, &scene.bounds, size);
-    CpuRsmRenderer { bvh: &bvh }.render(scene, 0, light, &faces).unwrap()
+    CpuRsmRenderer { bvh: &bvh }.render(scene, 0, &faces).unwrap()
 }
 
 fn closed_box(light: SynthLight) -> Scene {

@@ -1,4 +1,4 @@
-//! Direct irradiance from emissive surfaces: E(x) = ∫_A L_e(y)·cosθ_x·cosθ_y·V(x, y)/r² dA,
+//! Direct irradiance from emissive surfaces (CPU only): E(x) = ∫_A L_e(y)·cosθ_x·cosθ_y·V(x, y)/r² dA,
 //! estimated with k×k stratified area samples and BVH shadow rays, seeded by (light, receiver).
 //! k grows with the emitter's solid angle Ω ≈ A/d² seen from the receiver:
 //! k = clamp(⌈4·√(Ω/0.05)⌉, 4, 32), so a distant panel gets 16 samples and one filling the
@@ -6,10 +6,10 @@
 
 use glam::{Vec2, Vec3};
 
-use crate::bvh::SceneBvh;
-use crate::sampling::{Stream, purpose};
-use crate::scene::Scene;
+use crate::bvh::World;
+use crate::sampling::Stream;
 use crate::scene::emitter::Emitter;
+use crate::texels::Receiver;
 
 /// Samples per side of the stratified grid for an emitter of `area` at distance² `d2`.
 pub fn grid_size(area: f32, d2: f32) -> u32 {
@@ -17,10 +17,12 @@ pub fn grid_size(area: f32, d2: f32) -> u32 {
     ((4.0 * (omega / 0.05).sqrt()).ceil() as u32).clamp(4, 32)
 }
 
-/// One emitter sample's contribution L·cosθ_x·cosθ_y/r² (with visibility) at receiver (x, n, ng).
-#[allow(clippy::too_many_arguments)]
+/// One emitter sample's contribution L·cosθ_x·cosθ_y/r² (with visibility) at receiver `r`.
 #[inline]
-fn contribution(scene: &Scene, bvh: &SceneBvh, em: &Emitter, u: Vec2, x: Vec3, n: Vec3, ng: Vec3, eps: f32) -> Vec3 {
+fn contribution(world: World, em: &Emitter, u: Vec2, r: &Receiver) -> Vec3 {
+    let (scene, bvh) = (world.scene, world.bvh);
+    let eps = scene.surface_epsilon();
+    let (x, n, ng) = (r.position, r.normal, r.geometric_normal);
     let inst = &scene.instances[em.instance as usize];
     let p = em.point(inst, &scene.materials, u);
     let d = p.position - x;
@@ -42,24 +44,10 @@ fn contribution(scene: &Scene, bvh: &SceneBvh, em: &Emitter, u: Vec2, x: Vec3, n
     p.radiance * (cos_x * cos_e / r2)
 }
 
-/// Direct irradiance on the front side of (x, n, ng) from emitter `light` (its index among all
-/// lights, punctual first); `key` seeds the strata jitter.
-#[allow(clippy::too_many_arguments)]
-pub fn irradiance_one_side(
-    scene: &Scene,
-    bvh: &SceneBvh,
-    em: &Emitter,
-    light: u32,
-    key: u32,
-    seed: u64,
-    x: Vec3,
-    n: Vec3,
-    ng: Vec3,
-    grid: Option<u32>,
-) -> Vec3 {
-    let eps = scene.surface_epsilon();
-    let k = grid.unwrap_or_else(|| grid_size(em.area, (em.centroid - x).length_squared()));
-    let stream = Stream::new(seed, purpose::AREA_DIRECT, light, key);
+/// Direct irradiance on the face of receiver `r` from emissive surface `em`, with a k×k grid
+/// (`grid`, or `grid_size`) jittered by `stream`.
+pub fn irradiance_one_side(world: World, em: &Emitter, r: &Receiver, stream: Stream, grid: Option<u32>) -> Vec3 {
+    let k = grid.unwrap_or_else(|| grid_size(em.area, (em.centroid - r.position).length_squared()));
     let mut sum = Vec3::ZERO;
     for j in 0..k {
         for i in 0..k {
@@ -68,17 +56,16 @@ pub fn irradiance_one_side(
                 (i as f32 + stream.get(c, 0)) / k as f32,
                 (j as f32 + stream.get(c, 1)) / k as f32,
             );
-            sum += contribution(scene, bvh, em, u, x, n, ng, eps);
+            sum += contribution(world, em, u, r);
         }
     }
     sum * (em.area / (k * k) as f32)
 }
 
-/// True when any of four stratified emitter points reaches (x, n, ng): a cheap "is this face lit
-/// by the emitter at all" test.
-pub fn reaches(scene: &Scene, bvh: &SceneBvh, em: &Emitter, x: Vec3, n: Vec3, ng: Vec3) -> bool {
-    let eps = scene.surface_epsilon();
+/// True when any of four stratified emitter points reaches receiver `r`: a cheap "is this face
+/// lit by the emitter at all" test.
+pub fn reaches(world: World, em: &Emitter, r: &Receiver) -> bool {
     [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)]
         .iter()
-        .any(|&(a, b)| contribution(scene, bvh, em, Vec2::new(a, b), x, n, ng, eps) != Vec3::ZERO)
+        .any(|&(a, b)| contribution(world, em, Vec2::new(a, b), r) != Vec3::ZERO)
 }

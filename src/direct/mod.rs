@@ -1,29 +1,42 @@
-//! Direct irradiance at texel samples from punctual lights (here) and emissive surfaces
-//! (`area`), with BVH shadow rays.
-//! PHYSICS.md, "Direct irradiance": E = I·c·[n·l]₊·V·W(d)/d² (point, spot × cone t²) and
-//! E = E⊥·c·[n·(−dir)]₊·V (directional).
-
-use glam::Vec3;
-use rayon::prelude::*;
+//! Pass 4, direct light: the irradiance every texel sample receives straight from each light,
+//! with shadow rays for visibility. `DirectLighter` is the interface; `cpu` traces through the
+//! obvhs BVH, `gpu` (shaders/direct.wgsl) traces the same rays through a BVH2 in WGSL.
+//! Emissive surfaces (`area`) and the probe that seals closed faces (`seal`) run on the CPU.
+//!
+//! Formulas (the crate's [physics](crate::physics) page, "Direct irradiance"), for a receiver at
+//! x with shading normal n, l the unit direction to the light, d its distance, V visibility:
+//! - point and spot light of intensity I (cd) and colour c: E = I·c·t²·[n·l]₊·V·W(d)/d², with
+//!   the spot cone factor t² (1 for a point light) and the range window W (`crate::light`);
+//! - directional light of illuminance E⊥ (lux): E = E⊥·c·[n·(−dir)]₊·V.
+//!
+//! Light arriving from behind the receiver's geometric face is left to the back face, so a
+//! shading normal bent towards the light never lets it through a surface.
 
 pub mod area;
+pub mod cpu;
 pub mod gpu;
+pub mod seal;
 
-use glam::Vec2;
+use glam::Vec3;
 
 use crate::bvh::SceneBvh;
-use crate::gather::reference::cosine_direction;
+use crate::error::Result;
 use crate::light::Light;
-use crate::sampling::{Stream, purpose};
-use crate::scene::Scene;
-use crate::texels::{BACK, FRONT, Texels};
+use crate::settings::Hardware;
+use crate::texels::{Receiver, Texels};
 
-/// Irradiance from `light` on the front side of a surface at `x` (already lifted off the
-/// surface) with shading normal `n` and geometric normal `ng`.
-pub fn irradiance_one_side(light: &Light, bvh: &SceneBvh, x: Vec3, n: Vec3, ng: Vec3) -> Vec3 {
+/// A backend that computes the direct light of punctual lights.
+pub trait DirectLighter {
+    fn hardware(&self) -> Hardware;
+    /// Per light, the direct irradiance of every texel sample, summed over its faces.
+    fn punctual(&self, lights: &[Light], texels: &Texels, progress: &dyn Fn(u64)) -> Result<Vec<Vec<Vec3>>>;
+}
+
+/// Irradiance from a punctual `light` on the face of receiver `r`.
+pub fn irradiance_one_side(light: &Light, bvh: &SceneBvh, r: &Receiver) -> Vec3 {
+    let (x, n, ng) = (r.position, r.normal, r.geometric_normal);
     if light.is_directional() {
         let l = -light.direction;
-        // Light arriving from behind the face is received by the back face, not this one.
         if ng.dot(l) <= 0.0 {
             return Vec3::ZERO;
         }
@@ -55,156 +68,18 @@ pub fn irradiance_one_side(light: &Light, bvh: &SceneBvh, x: Vec3, n: Vec3, ng: 
     intensity * (cos * window / d2)
 }
 
-/// Irradiance stored by a texel sample: the sum over its receiving faces (the front, and the
-/// back for double-sided materials: engines read one lightmap for both faces).
-pub fn irradiance(light: &Light, bvh: &SceneBvh, texels: &Texels, s: usize, epsilon: f32) -> Vec3 {
-    face_points(texels, s, epsilon)
-        .map(|(x, n, ng)| irradiance_one_side(light, bvh, x, n, ng))
-        .sum()
+/// Irradiance a texel sample stores from `light`: the sum over its receiving faces.
+pub fn irradiance(light: &Light, bvh: &SceneBvh, texels: &Texels, s: usize) -> Vec3 {
+    texels.receivers(s).map(|r| irradiance_one_side(light, bvh, &r)).sum()
 }
 
-/// The receiving faces of sample `s` as (lifted position, shading normal, geometric normal).
-pub fn face_points(texels: &Texels, s: usize, epsilon: f32) -> impl Iterator<Item = (Vec3, Vec3, Vec3)> {
-    let (x, n, ng) = (texels.position[s], texels.normal[s], texels.geometric_normal[s]);
-    let faces = texels.faces[s];
-    let front = (faces & FRONT != 0).then_some((x, n, ng));
-    let back = (faces & BACK != 0).then_some((x - 2.0 * epsilon * ng, -n, -ng));
-    front.into_iter().chain(back)
-}
-
-/// Probe rays per face in `seal_closed_faces`.
-const PROBES: u32 = 16;
-
-/// Clears the faces of double-sided samples that can receive no light: no direct light, and none
-/// of 16 probe rays from the face reaches a surface side that is directly lit. The inside of a
-/// closed double-sided object (the chair scene's sphere) is such a face; without this, the RSM
-/// methods, which have no visibility, would gather light through the object's own shell.
-pub fn seal_closed_faces(scene: &Scene, bvh: &SceneBvh, texels: &mut Texels, seed: u64) {
-    let eps = texels.epsilon;
-    let lit = |x: Vec3, n: Vec3, ng: Vec3| {
-        scene
-            .lights
-            .iter()
-            .any(|l| irradiance_one_side(l, bvh, x, n, ng) != Vec3::ZERO)
-            || scene.emitters.iter().any(|e| area::reaches(scene, bvh, e, x, n, ng))
-    };
-    let open = |x: Vec3, n: Vec3, ng: Vec3, key: u32| -> bool {
-        if lit(x, n, ng) {
-            return true;
-        }
-        let stream = Stream::new(seed, purpose::FACE_PROBE, 0, key);
-        (0..PROBES).any(|i| {
-            let dir = cosine_direction(ng, Vec2::new(stream.get(i, 0), stream.get(i, 1)));
-            let Some(hit) = bvh.closest(x, dir, f32::INFINITY) else {
-                return false;
-            };
-            let inst = &scene.instances[hit.instance as usize];
-            let y = inst.surface(&scene.materials, hit.triangle as usize, hit.barycentrics);
-            let facing = if y.geometric_normal.dot(dir) < 0.0 {
-                1.0
-            } else if y.double_sided {
-                -1.0
-            } else {
-                return false;
-            };
-            let (ny, ngy) = (facing * y.normal, facing * y.geometric_normal);
-            lit(x + hit.t * dir + eps * ngy, ny, ngy)
-        })
-    };
-    let sealed: Vec<u8> = (0..texels.sample_count())
-        .into_par_iter()
-        .map(|s| {
-            if !texels.double_sided[s] {
-                return texels.faces[s];
-            }
-            let (x, n, ng) = (texels.position[s], texels.normal[s], texels.geometric_normal[s]);
-            let mut faces = 0;
-            if open(x, n, ng, 2 * s as u32) {
-                faces |= FRONT;
-            }
-            if open(x - 2.0 * eps * ng, -n, -ng, 2 * s as u32 + 1) {
-                faces |= BACK;
-            }
-            faces
-        })
-        .collect();
-    texels.faces = sealed;
-}
-
-/// The sum over lights of `bake_direct`'s per-light irradiance.
-pub fn total(per_light: &[Vec<Vec3>], samples: usize) -> Vec<Vec3> {
+/// The sum over sources of per-source irradiance, per texel sample.
+pub fn total(per_source: &[Vec<Vec3>], samples: usize) -> Vec<Vec3> {
     let mut total = vec![Vec3::ZERO; samples];
-    for per in per_light {
+    for per in per_source {
         for (t, e) in total.iter_mut().zip(per) {
             *t += *e;
         }
     }
     total
-}
-
-/// Direct irradiance of every sample, per light: punctual lights first, then emitters.
-pub fn bake_direct(
-    scene: &Scene,
-    bvh: &SceneBvh,
-    texels: &Texels,
-    seed: u64,
-    progress: &dyn Fn(u64),
-) -> Vec<Vec<Vec3>> {
-    let mut out = punctual(scene, bvh, texels, progress);
-    out.extend(emitters(scene, bvh, texels, seed, progress));
-    out
-}
-
-/// Per punctual light, the direct irradiance of every sample.
-pub fn punctual(scene: &Scene, bvh: &SceneBvh, texels: &Texels, progress: &dyn Fn(u64)) -> Vec<Vec<Vec3>> {
-    scene
-        .lights
-        .iter()
-        .map(|light| {
-            let out: Vec<Vec3> = (0..texels.sample_count())
-                .into_par_iter()
-                .with_min_len(256)
-                .map(|s| irradiance(light, bvh, texels, s, texels.epsilon))
-                .collect();
-            progress(texels.sample_count() as u64);
-            out
-        })
-        .collect()
-}
-
-/// Per emissive surface, the direct irradiance of every sample.
-pub fn emitters(scene: &Scene, bvh: &SceneBvh, texels: &Texels, seed: u64, progress: &dyn Fn(u64)) -> Vec<Vec<Vec3>> {
-    scene
-        .emitters
-        .iter()
-        .enumerate()
-        .map(|(e, em)| {
-            let light = (scene.lights.len() + e) as u32;
-            let per: Vec<Vec3> = (0..texels.sample_count())
-                .into_par_iter()
-                .with_min_len(64)
-                .map(|s| {
-                    face_points(texels, s, texels.epsilon)
-                        .enumerate()
-                        .map(|(k, (x, n, ng))| {
-                            area::irradiance_one_side(
-                                scene,
-                                bvh,
-                                em,
-                                light,
-                                2 * s as u32 + k as u32,
-                                seed,
-                                x,
-                                n,
-                                ng,
-                                None,
-                            )
-                        })
-                        .sum()
-                })
-                .collect();
-            progress(texels.sample_count() as u64);
-            per
-        })
-        .collect()
 }

@@ -5,76 +5,69 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::{GatherOutput, GatherParams, Gatherer, reference, rsm, vpl};
-use crate::bvh::SceneBvh;
+use crate::bvh::World;
 use crate::error::Result;
 use crate::rsm::Rsm;
-use crate::scene::Scene;
-use crate::settings::Method;
-use crate::texels::Texels;
+use crate::settings::{Hardware, Method};
+use crate::texels::{Receiver, Texels};
 
 pub struct CpuGatherer<'a> {
-    pub scene: &'a Scene,
-    pub bvh: &'a SceneBvh,
+    pub world: World<'a>,
 }
 
 /// An estimator ready to evaluate receivers.
 enum Prepared {
-    Rsm(Vec<(u32, rsm::PreparedRsm)>),
-    Vpl(Vec<(u32, vpl::VplSet)>),
+    Rsm(Vec<rsm::PreparedRsm>),
+    Vpl(Vec<vpl::VplSet>),
     Reference,
 }
 
 impl CpuGatherer<'_> {
     fn prepare(&self, rsms: &[Rsm], params: &GatherParams) -> Prepared {
         match params.method {
-            Method::Rsm | Method::RsmFull => Prepared::Rsm(
-                rsms.iter()
-                    .map(|r| (r.light as u32, rsm::PreparedRsm::new(r, params.samples)))
-                    .collect(),
-            ),
-            Method::Vpl => Prepared::Vpl(rsms.iter().map(|r| (r.light as u32, vpl::VplSet::new(r))).collect()),
+            Method::Rsm | Method::RsmFull => {
+                Prepared::Rsm(rsms.iter().map(|r| rsm::PreparedRsm::new(r, params)).collect())
+            }
+            Method::Vpl => Prepared::Vpl(rsms.iter().map(vpl::VplSet::new).collect()),
             Method::Reference => Prepared::Reference,
         }
     }
 
-    /// Indirect irradiance at one receiver; `item` keys its random numbers.
-    fn receiver(
-        &self,
-        prep: &Prepared,
-        params: &GatherParams,
-        item: u32,
-        x: Vec3,
-        n: Vec3,
-        evaluated: &mut u64,
-    ) -> Vec3 {
-        let eps = self.scene.surface_epsilon();
+    /// Indirect irradiance at one receiver.
+    fn receiver(&self, prep: &Prepared, params: &GatherParams, r: &Receiver, evaluated: &mut u64) -> Vec3 {
+        let eps = self.world.scene.surface_epsilon();
         match prep {
-            Prepared::Rsm(rsms) => rsms
-                .iter()
-                .map(|(l, r)| rsm::irradiance_at(r, params, *l, item, x, n, evaluated))
-                .sum(),
+            Prepared::Rsm(rsms) => rsms.iter().map(|p| rsm::irradiance_at(p, params, r, evaluated)).sum(),
             Prepared::Vpl(sets) => sets
                 .iter()
-                .map(|(l, s)| vpl::irradiance_at(s, self.bvh, params, *l, item, x, n, eps, evaluated))
+                .map(|s| vpl::irradiance_at(s, self.world.bvh, params, r, eps, evaluated))
                 .sum(),
-            Prepared::Reference => reference::irradiance_at(self.scene, self.bvh, params, item, x, n, evaluated),
+            Prepared::Reference => reference::irradiance_at(self.world, params, r, evaluated),
         }
     }
 
-    /// Indirect irradiance at arbitrary receivers (points with normals), e.g. for tests.
-    pub fn at_points(&self, rsms: &[Rsm], params: &GatherParams, receivers: &[(Vec3, Vec3)]) -> Vec<Vec3> {
+    /// Indirect irradiance at arbitrary points with normals (the i-th keyed i), e.g. for tests.
+    pub fn at_points(&self, rsms: &[Rsm], params: &GatherParams, points: &[(Vec3, Vec3)]) -> Vec<Vec3> {
         let prep = self.prepare(rsms, params);
-        receivers
+        points
             .par_iter()
             .enumerate()
-            .map(|(i, (x, n))| self.receiver(&prep, params, i as u32, *x, *n, &mut 0))
+            .map(|(i, (x, n))| {
+                let r = Receiver {
+                    position: *x,
+                    normal: *n,
+                    geometric_normal: *n,
+                    key: i as u32,
+                };
+                self.receiver(&prep, params, &r, &mut 0)
+            })
             .collect()
     }
 }
 
 impl Gatherer for CpuGatherer<'_> {
-    fn name(&self) -> &'static str {
-        "cpu"
+    fn hardware(&self) -> Hardware {
+        Hardware::Cpu
     }
 
     fn gather(
@@ -85,7 +78,6 @@ impl Gatherer for CpuGatherer<'_> {
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<GatherOutput> {
         let prep = self.prepare(rsms, params);
-        let eps = texels.epsilon;
         let all: Vec<usize> = (0..texels.sample_count()).collect();
         let per_chunk: Vec<(Vec<Vec3>, u64)> = all
             .par_chunks(256)
@@ -94,11 +86,10 @@ impl Gatherer for CpuGatherer<'_> {
                 let res: Vec<Vec3> = idx
                     .iter()
                     .map(|&s| {
-                        let mut e = Vec3::ZERO;
-                        for (k, (x, n, _)) in crate::direct::face_points(texels, s, eps).enumerate() {
-                            e += self.receiver(&prep, params, 2 * s as u32 + k as u32, x, n, &mut evaluated);
-                        }
-                        e
+                        texels
+                            .receivers(s)
+                            .map(|r| self.receiver(&prep, params, &r, &mut evaluated))
+                            .sum::<Vec3>()
                     })
                     .collect();
                 progress(idx.len() as u64);

@@ -10,23 +10,22 @@
 //! a long loop can never cut a sum short. Every receiver's value depends only on its own index,
 //! so neither cut changes the result beyond float rounding of the partial sums.
 
-use super::rsm::{Emitter, PreparedRsm};
+use super::rsm::{PixelLight, PreparedRsm};
 use super::vpl::VplSet;
 use super::{GatherOutput, GatherParams, Gatherer};
 use crate::error::{BakeError, Result};
+use crate::gpu::contract::{
+    GATHER_WGSL, GatherUniform, GpuEntry, GpuFace, GpuPixelLight, method_code, projection_code, vec4,
+};
 use crate::gpu::scene::GpuScene;
 use crate::gpu::{
-    GpuContext, GpuError, GpuResult, ITERATION_LIMIT, bytes, groups, read_irradiance, texel_samples, tiles, vec4,
+    GpuContext, GpuError, GpuResult, GpuTexels, ITERATION_LIMIT, bytes, groups, quantized, read_irradiance, tiles,
+    window,
 };
-use crate::rsm::{Projection, Rsm};
+use crate::rsm::Rsm;
 use crate::sampling::seed32;
-use crate::settings::Method;
+use crate::settings::{Hardware, Method};
 use crate::texels::Texels;
-
-const SOURCE: &str = concat!(
-    include_str!("../../shaders/bvh.wgsl"),
-    include_str!("../../shaders/gather.wgsl")
-);
 
 /// RSM terms one submission may evaluate (about a second on lavapipe's two threads, a few
 /// milliseconds on a discrete GPU).
@@ -36,74 +35,13 @@ pub const DEFAULT_TILE_WORK: u64 = 1 << 27;
 /// shadow ray) is counted as 64 until the shader's own count says otherwise.
 const VPL_COST: u64 = 64;
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    method: u32,
-    first: u32,
-    count: u32,
-    entry_count: u32,
-    epsilon: f32,
-    scene_epsilon: f32,
-    seed: u32,
-    radius: f32,
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct GpuEmitter {
-    position: [f32; 3],
-    d_min2: f32,
-    normal: [f32; 4],
-    flux_over_pi: [f32; 4],
-}
-
-impl From<&Emitter> for GpuEmitter {
-    fn from(e: &Emitter) -> Self {
-        GpuEmitter {
-            position: e.position.to_array(),
-            d_min2: e.d_min2,
-            normal: vec4(e.normal, 0.0),
-            flux_over_pi: vec4(e.flux_over_pi, 0.0),
-        }
+fn pixel_light(e: &PixelLight) -> GpuPixelLight {
+    GpuPixelLight {
+        position: e.position.to_array(),
+        d_min2: e.d_min2,
+        normal: vec4(e.normal, 0.0),
+        flux_over_pi: vec4(e.flux_over_pi, 0.0),
     }
-}
-
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct GpuFace {
-    origin: [f32; 3],
-    projection: u32,
-    forward: [f32; 3],
-    scale: f32,
-    right: [f32; 3],
-    size: u32,
-    up: [f32; 3],
-    first_pixel: u32,
-    lo: [f32; 3],
-    first_lit: u32,
-    hi: [f32; 3],
-    lit_count: u32,
-    /// The lit pixels' rectangle x0, y0, x1, y1, for `cover`.
-    lit_rect: [u32; 4],
-}
-
-/// One face (or VPL set) and one range `begin..end` of its pattern, lit pixels or VPLs.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct GpuEntry {
-    light: u32,
-    face: u32,
-    /// The face's index within its RSM: the rotation stream is keyed by it.
-    face_index: u32,
-    cube: u32,
-    /// N of the estimator's normalisation (pattern length, VPL samples; 0: every VPL, unweighted).
-    samples: u32,
-    begin: u32,
-    end: u32,
-    first_vpl: u32,
-    vpl_count: u32,
-    _pad: [u32; 3],
 }
 
 /// Buffers of one dispatch batch.
@@ -111,9 +49,9 @@ struct GpuEntry {
 struct Batch {
     entries: Vec<GpuEntry>,
     faces: Vec<GpuFace>,
-    pixels: Vec<GpuEmitter>,
+    pixels: Vec<GpuPixelLight>,
     lit: Vec<u32>,
-    vpls: Vec<GpuEmitter>,
+    vpls: Vec<GpuPixelLight>,
     vpl_cdf: Vec<[f32; 2]>,
     /// Loop iterations one invocation spends on this batch, estimated.
     cost: u64,
@@ -130,12 +68,12 @@ enum Source {
         cube: bool,
         index: u32,
         face: GpuFace,
-        pixels: Vec<GpuEmitter>,
+        pixels: Vec<GpuPixelLight>,
         lit: Vec<u32>,
     },
     Vpls {
         light: u32,
-        vpls: Vec<GpuEmitter>,
+        vpls: Vec<GpuPixelLight>,
         cdf: Vec<[f32; 2]>,
     },
 }
@@ -160,14 +98,10 @@ fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<U
             if count == 0 {
                 continue;
             }
-            let n = if params.samples == u32::MAX {
-                u32::MAX
-            } else {
-                ((params.samples as f32 * set.share).round() as u32).clamp(1, params.samples.max(1))
-            };
+            let n = params.samples_for(set.share);
             sources.push(Source::Vpls {
-                light: r.light as u32,
-                vpls: set.vpls.iter().map(GpuEmitter::from).collect(),
+                light: set.key,
+                vpls: set.vpls.iter().map(pixel_light).collect(),
                 cdf: set.cdf.iter().zip(&set.pdf).map(|(c, p)| [*c, *p]).collect(),
             });
             // Every VPL once when the budget covers them all, as the CPU does.
@@ -181,7 +115,7 @@ fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<U
             });
             continue;
         }
-        let prep = PreparedRsm::new(r, params.samples);
+        let prep = PreparedRsm::new(r, params);
         let n = prep.pattern.xi1.len() as u32;
         if pattern.len() < n as usize {
             pattern = prep
@@ -193,12 +127,9 @@ fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<U
                 .collect();
         }
         for (k, f) in prep.faces.iter().enumerate() {
-            let (projection, scale) = match f.face.projection {
-                Projection::Perspective { tan_half } => (0, tan_half),
-                Projection::Orthographic { half_extent } => (1, half_extent),
-            };
+            let (projection, scale) = projection_code(f.face.projection);
             sources.push(Source::Face {
-                light: r.light as u32,
+                light: prep.key,
                 cube: prep.cube,
                 index: k as u32,
                 face: GpuFace {
@@ -216,7 +147,7 @@ fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<U
                     lit_count: f.lit.len() as u32,
                     lit_rect: f.lit_rect,
                 },
-                pixels: f.emitters.iter().map(GpuEmitter::from).collect(),
+                pixels: f.pixels.iter().map(pixel_light).collect(),
                 lit: f.lit.clone(),
             });
             let end = if params.method == Method::RsmFull {
@@ -326,16 +257,21 @@ fn push_entry(b: &mut Batch, sources: &[Source], u: &Unit, begin: u32, end: u32)
 pub struct GpuGatherer<'a> {
     pub gpu: &'a GpuContext,
     pub scene: &'a GpuScene,
+    /// The bake's texel samples, uploaded once.
+    pub samples: &'a GpuTexels,
     /// Texel samples in one submission; `None` sizes tiles by `DEFAULT_TILE_WORK`.
     pub tile: Option<usize>,
     pub scene_epsilon: f32,
 }
 
-/// What the dispatches of one batch found.
-enum Outcome {
-    Done,
-    /// Some invocation came within the driver's loop limit: the batch must be cut finer.
-    TooLong,
+/// What stays the same for every batch of one gather.
+struct Pass<'p> {
+    pipeline: wgpu::ComputePipeline,
+    pattern: wgpu::Buffer,
+    /// Indirect irradiance of every sample, summed on the device over batches.
+    out: wgpu::Buffer,
+    texels: &'p Texels,
+    uniform: GatherUniform,
 }
 
 impl GpuGatherer<'_> {
@@ -344,10 +280,12 @@ impl GpuGatherer<'_> {
         let by_work = (DEFAULT_TILE_WORK / (2 * cost).max(1)).max(64) as usize;
         let by_groups = 64 * self.gpu.limits.max_compute_workgroups_per_dimension as usize;
         let by_binding = crate::gpu::max_samples_per_binding(self.gpu);
-        self.tile
+        let tile = self
+            .tile
             .unwrap_or(by_work)
             .clamp(1, by_groups.min(by_binding))
-            .min(samples.max(1))
+            .min(samples.max(1));
+        quantized(tile).min(by_binding)
     }
 
     fn run(
@@ -356,34 +294,50 @@ impl GpuGatherer<'_> {
         rsms: &[Rsm],
         params: &GatherParams,
         progress: &(dyn Fn(u64) + Sync),
-    ) -> GpuResult<GatherOutput> {
-        if params.method == Method::Reference {
-            return Err(GpuError("the reference estimator runs on the CPU only".into()));
-        }
+    ) -> Result<GatherOutput> {
         let gpu = self.gpu;
-        let max_items = (gpu.max_binding() / std::mem::size_of::<GpuEmitter>() as u64) as usize;
+        let gpu_err = |e: GpuError| BakeError::Gpu(e.0);
+        let method = method_code(params.method)?;
+        let max_items = (gpu.max_binding() / std::mem::size_of::<GpuPixelLight>() as u64) as usize;
         let (sources, units, pattern) = sources_and_units(rsms, params);
-        let pipeline = gpu.compute_pipeline("gather", SOURCE, "main")?;
-        let pattern = gpu.storage("pattern", bytes(&pattern))?;
         let n = texels.sample_count();
+        let pass = Pass {
+            pipeline: gpu.compute_pipeline("gather", GATHER_WGSL, "main").map_err(gpu_err)?,
+            pattern: gpu.storage("pattern", bytes(&pattern)).map_err(gpu_err)?,
+            out: gpu
+                .output("indirect irradiance", n.max(1) as u64 * 16)
+                .map_err(gpu_err)?,
+            texels,
+            uniform: GatherUniform {
+                method,
+                first: 0,
+                count: 0,
+                entry_count: 0,
+                epsilon: texels.epsilon,
+                scene_epsilon: self.scene_epsilon,
+                seed: seed32(params.seed),
+                // 0 encodes `cover`.
+                radius: params.radius.fraction().unwrap_or(0.0),
+                accumulate: 0,
+                _pad: [0; 3],
+            },
+        };
         let mut budget = (ITERATION_LIMIT as u64) / 4;
         loop {
-            let plan = batches(&sources, &units, budget, max_items)?;
-            let mut irradiance = vec![glam::Vec3::ZERO; n];
-            let mut finished = true;
+            let plan = batches(&sources, &units, budget, max_items).map_err(gpu_err)?;
             for (k, batch) in plan.iter().enumerate() {
                 // Each batch advances the bar by its share of the samples.
                 let share =
                     |c: u64| progress(c * (k as u64 + 1) / plan.len() as u64 - c * k as u64 / plan.len() as u64);
-                match self.batch(&pipeline, batch, texels, &pattern, params, &mut irradiance, &share)? {
-                    Outcome::Done => {}
-                    Outcome::TooLong => {
-                        finished = false;
-                        break;
-                    }
-                }
+                self.batch(&pass, batch, k > 0, &share).map_err(gpu_err)?;
             }
-            if finished {
+            // One read-back per gather; `None`: some invocation came within the loop limit.
+            let summed = if plan.is_empty() {
+                Some(vec![glam::Vec3::ZERO; n])
+            } else {
+                read_irradiance(gpu, &pass.out, n).map_err(gpu_err)?
+            };
+            if let Some(irradiance) = summed {
                 // Terms evaluated, at most: the CPU also skips faces behind each receiver.
                 let faces_present: u64 = texels.faces.iter().map(|f| f.count_ones() as u64).sum();
                 let terms: u64 = plan.iter().map(|b| b.terms).sum();
@@ -393,90 +347,68 @@ impl GpuGatherer<'_> {
                 });
             }
             if budget <= 1 {
-                return Err(GpuError("a single RSM term exceeds the driver's loop limit".into()));
+                return Err(BakeError::Gpu(
+                    "a single RSM term exceeds the driver's loop limit".into(),
+                ));
             }
+            // The batches were cut too coarse: cut them finer and gather again.
             budget /= 8;
         }
     }
 
-    /// Adds one batch's irradiance to every sample, tile by tile.
-    #[allow(clippy::too_many_arguments)]
-    fn batch(
-        &self,
-        pipeline: &wgpu::ComputePipeline,
-        batch: &Batch,
-        texels: &Texels,
-        pattern: &wgpu::Buffer,
-        params: &GatherParams,
-        irradiance: &mut [glam::Vec3],
-        progress: &dyn Fn(u64),
-    ) -> GpuResult<Outcome> {
+    /// Adds one batch's irradiance to every sample's slot of `pass.out`, tile by tile.
+    fn batch(&self, pass: &Pass, batch: &Batch, accumulate: bool, progress: &dyn Fn(u64)) -> GpuResult<()> {
         let gpu = self.gpu;
-        let layout = pipeline.get_bind_group_layout(0);
+        let layout = pass.pipeline.get_bind_group_layout(0);
         let entries = gpu.storage("rsm entries", bytes(&batch.entries))?;
         let faces = gpu.storage("rsm faces", bytes(&batch.faces))?;
         let pixels = gpu.storage("rsm pixels", bytes(&batch.pixels))?;
         let lit = gpu.storage("lit pixels", bytes(&batch.lit))?;
         let vpls = gpu.storage("vpls", bytes(&batch.vpls))?;
         let cdf = gpu.storage("vpl cdf", bytes(&batch.vpl_cdf))?;
-        let tile = self.tile_size(batch.cost, texels.sample_count());
-        let out = gpu.output("indirect irradiance", tile as u64 * 16)?;
-        for (first, count) in tiles(texels.sample_count(), tile) {
-            let p = Params {
-                method: match params.method {
-                    Method::Rsm => 0,
-                    Method::RsmFull => 1,
-                    _ => 2,
-                },
+        let n = pass.texels.sample_count();
+        let tile = self.tile_size(batch.cost, n);
+        for (first, count) in tiles(n, tile) {
+            let p = GatherUniform {
                 first: first as u32,
                 count: count as u32,
                 entry_count: batch.entries.len() as u32,
-                epsilon: texels.epsilon,
-                scene_epsilon: self.scene_epsilon,
-                seed: seed32(params.seed),
-                // 0 encodes `cover`.
-                radius: params.radius.fraction().unwrap_or(0.0),
+                accumulate: accumulate as u32,
+                ..pass.uniform
             };
             let uniform = gpu.uniform("gather params", bytes(&[p]));
-            let samples = gpu.storage("texel samples", bytes(&texel_samples(texels, first..first + count)))?;
-            let bind = gpu.bind(
+            let bind = gpu.bind_resources(
                 &layout,
-                &[
-                    &uniform,
-                    &samples,
-                    &entries,
-                    &faces,
-                    &pixels,
-                    &lit,
-                    pattern,
-                    &vpls,
-                    &cdf,
-                    &self.scene.bvh_nodes,
-                    &self.scene.bvh_triangles,
-                    &out,
+                vec![
+                    uniform.as_entire_binding(),
+                    self.samples.window(first, count),
+                    entries.as_entire_binding(),
+                    faces.as_entire_binding(),
+                    pixels.as_entire_binding(),
+                    lit.as_entire_binding(),
+                    pass.pattern.as_entire_binding(),
+                    vpls.as_entire_binding(),
+                    cdf.as_entire_binding(),
+                    self.scene.bvh_nodes.as_entire_binding(),
+                    self.scene.bvh_triangles.as_entire_binding(),
+                    window::<[f32; 4]>(&pass.out, first, count),
                 ],
             );
             gpu.submit("gather", |enc| {
-                let mut pass = enc.begin_compute_pass(&Default::default());
-                pass.set_pipeline(pipeline);
-                pass.set_bind_group(0, &bind, &[]);
-                pass.dispatch_workgroups(groups(count, 64), 1, 1);
+                let mut pass_enc = enc.begin_compute_pass(&Default::default());
+                pass_enc.set_pipeline(&pass.pipeline);
+                pass_enc.set_bind_group(0, &bind, &[]);
+                pass_enc.dispatch_workgroups(groups(count, 64), 1, 1);
             })?;
-            let Some(values) = read_irradiance(gpu, &out, count)? else {
-                return Ok(Outcome::TooLong);
-            };
-            for (e, v) in irradiance[first..first + count].iter_mut().zip(values) {
-                *e += v;
-            }
             progress(count as u64);
         }
-        Ok(Outcome::Done)
+        Ok(())
     }
 }
 
 impl Gatherer for GpuGatherer<'_> {
-    fn name(&self) -> &'static str {
-        "gpu"
+    fn hardware(&self) -> Hardware {
+        Hardware::Gpu
     }
 
     fn gather(
@@ -487,6 +419,5 @@ impl Gatherer for GpuGatherer<'_> {
         progress: &(dyn Fn(u64) + Sync),
     ) -> Result<GatherOutput> {
         self.run(texels, rsms, params, progress)
-            .map_err(|e| BakeError::Gpu(e.0))
     }
 }

@@ -1,7 +1,7 @@
 //! One bounce read from the lightmap: E(x) ≈ (1/N)·Σ ρ(y_i)·E_direct(y_i) over N
 //! cosine-weighted rays (pdf cosθ/π) from x that reach a front face y_i (or either face of a
 //! double-sided material), with E_direct(y_i) looked up in the baked direct light of y_i's own
-//! lightmap texel (PHYSICS.md, "More bounces", for k = 0), instead of shadow rays as in
+//! lightmap texel ([physics](crate::physics), "More bounces", k = 0), instead of shadow rays as in
 //! `reference`.
 //!
 //! It gives emissive surfaces their own texels' bounce. An emitter's virtual lights sit on
@@ -13,12 +13,20 @@
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
-use super::reference::cosine_direction;
-use crate::bvh::SceneBvh;
-use crate::sampling::{Stream, purpose};
+use crate::bvh::World;
+use crate::sampling::{Stream, cosine_direction, purpose};
 use crate::scene::Scene;
 use crate::texels::Texels;
 use crate::unwrap::Atlas;
+
+/// Irradiance per texel of a bake, with the atlas and texels that find the texel a ray hits.
+#[derive(Clone, Copy)]
+pub struct TexelIrradiance<'a> {
+    pub atlas: &'a Atlas,
+    pub texels: &'a Texels,
+    /// Per texel (not per sample).
+    pub irradiance: &'a [Vec3],
+}
 
 /// Texel of every page pixel (`u32::MAX` where no texel lies), for lookups at ray hits.
 pub struct TexelMap {
@@ -58,26 +66,18 @@ pub fn on_emitter(scene: &Scene, texels: &Texels, s: usize) -> bool {
     scene.materials[material].emissive.max_element() > 0.0
 }
 
-/// The one-bounce irradiance of each sample in `samples` from the baked direct light
-/// `direct_texel` (per texel), with `paths` rays per receiving face.
-#[allow(clippy::too_many_arguments)]
-pub fn bounce(
-    scene: &Scene,
-    bvh: &SceneBvh,
-    atlas: &Atlas,
-    texels: &Texels,
-    direct_texel: &[Vec3],
-    samples: &[usize],
-    paths: u32,
-    seed: u64,
-) -> Vec<Vec3> {
+/// The one-bounce irradiance of each sample in `samples` from the baked irradiance `lit` of the
+/// surfaces its rays hit, with `paths` rays per receiving face.
+pub fn bounce(world: World, lit: TexelIrradiance, samples: &[usize], paths: u32, seed: u64) -> Vec<Vec3> {
+    let (scene, bvh, atlas, texels) = (world.scene, world.bvh, lit.atlas, lit.texels);
     let map = TexelMap::new(texels);
     samples
         .par_iter()
         .map(|&s| {
             let mut e = Vec3::ZERO;
-            for (k, (x, n, _)) in crate::direct::face_points(texels, s, texels.epsilon).enumerate() {
-                let stream = Stream::new(seed, purpose::LIGHTMAP_BOUNCE, 0, 2 * s as u32 + k as u32);
+            for r in texels.receivers(s) {
+                let (x, n) = (r.position, r.normal);
+                let stream = Stream::new(seed, purpose::LIGHTMAP_BOUNCE, 0, r.key);
                 let mut sum = Vec3::ZERO;
                 for i in 0..paths {
                     let dir = cosine_direction(n, Vec2::new(stream.get(i, 0), stream.get(i, 1)));
@@ -95,7 +95,7 @@ pub fn bounce(
                     let w = hit.barycentrics;
                     let uv = w.x * ia.uv[a as usize] + w.y * ia.uv[b as usize] + w.z * ia.uv[c as usize];
                     if let Some(texel) = map.at(ia.page, uv) {
-                        sum += s.albedo * direct_texel[texel];
+                        sum += s.albedo * lit.irradiance[texel];
                     }
                 }
                 e += sum / paths.max(1) as f32;
@@ -110,10 +110,8 @@ pub const EMITTER_TEXEL_PATHS: u32 = 512;
 
 /// Replaces the indirect irradiance of every texel sample on an emissive surface with its
 /// bounce from the baked direct light (`direct`, per sample). Returns the rays traced.
-#[allow(clippy::too_many_arguments)]
 pub fn emitter_texels(
-    scene: &Scene,
-    bvh: &SceneBvh,
+    world: World,
     atlas: &Atlas,
     texels: &Texels,
     direct: &[Vec3],
@@ -121,22 +119,18 @@ pub fn emitter_texels(
     indirect: &mut [Vec3],
 ) -> u64 {
     let samples: Vec<usize> = (0..texels.sample_count())
-        .filter(|&s| on_emitter(scene, texels, s))
+        .filter(|&s| on_emitter(world.scene, texels, s))
         .collect();
     if samples.is_empty() {
         return 0;
     }
-    let direct_texel = texels.resolve(direct);
-    let e = bounce(
-        scene,
-        bvh,
+    let irradiance = texels.resolve(direct);
+    let lit = TexelIrradiance {
         atlas,
         texels,
-        &direct_texel,
-        &samples,
-        EMITTER_TEXEL_PATHS,
-        seed,
-    );
+        irradiance: &irradiance,
+    };
+    let e = bounce(world, lit, &samples, EMITTER_TEXEL_PATHS, seed);
     for (&s, v) in samples.iter().zip(e) {
         indirect[s] = v;
     }

@@ -1,4 +1,5 @@
-//! One-bounce indirect irradiance from RSMs (PHYSICS.md, "One-bounce indirect irradiance"):
+//! One-bounce indirect irradiance from RSMs ([physics](crate::physics), "One-bounce indirect
+//! irradiance"):
 //! every RSM pixel is a small diffuse emitter,
 //!   E(x, n) = Σ_p (Φ_p/π)·[n_p·(x − x_p)]₊·[n·(x_p − x)]₊ / max(‖x − x_p‖², d_min²)²,
 //! with V = 1 for the RSM methods (`rsm`: the paper's polar pattern, `rsm-full`: every pixel),
@@ -37,9 +38,20 @@ pub struct GatherOutput {
     pub samples: u64,
 }
 
+impl GatherParams {
+    /// N for a source with `share` of a light's budget (`Rsm::share`): N·share rounded, at
+    /// least 1 and at most N. `u32::MAX` (every pixel) stays as it is.
+    pub fn samples_for(&self, share: f32) -> u32 {
+        if self.samples == u32::MAX {
+            return u32::MAX;
+        }
+        ((self.samples as f32 * share).round() as u32).clamp(1, self.samples.max(1))
+    }
+}
+
 /// A backend that gathers indirect irradiance for texel samples.
 pub trait Gatherer {
-    fn name(&self) -> &'static str;
+    fn hardware(&self) -> crate::settings::Hardware;
     /// Indirect irradiance of every texel sample from every RSM, summed over lights.
     fn gather(
         &self,

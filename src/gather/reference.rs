@@ -1,4 +1,5 @@
-//! `reference`: the one-bounce ground truth of PHYSICS.md. From receiver x, N cosine-weighted
+//! `reference`: the one-bounce ground truth ([physics](crate::physics), "Ground truth for one
+//! bounce"). From receiver x, N cosine-weighted
 //! directions (pdf cosθ/π) find the first surface y; E(x) ≈ (1/N)·Σ ρ(y)·E_direct(y), taken
 //! where y is a front face or any face of a double-sided material, with E_direct from shadow
 //! rays to every light. Plain Monte Carlo: every direction comes from a hash of (seed, receiver,
@@ -7,30 +8,17 @@
 use glam::{Vec2, Vec3};
 
 use super::GatherParams;
-use crate::bvh::SceneBvh;
+use crate::bvh::World;
 use crate::direct::{area, irradiance_one_side};
-use crate::sampling::{Stream, purpose};
-use crate::scene::Scene;
+use crate::sampling::{Stream, cosine_direction, purpose};
+use crate::source::{Numbering, SourceId};
+use crate::texels::Receiver;
 
-/// Cosine-weighted direction around `n` for a unit-square point.
-pub fn cosine_direction(n: Vec3, u: Vec2) -> Vec3 {
-    let r = u.x.sqrt();
-    let (s, c) = (std::f32::consts::TAU * u.y).sin_cos();
-    let (t, b) = n.any_orthonormal_pair();
-    (t * (r * c) + b * (r * s) + n * (1.0 - u.x).max(0.0).sqrt()).normalize()
-}
-
-/// One-bounce indirect irradiance at receiver (x, n), over all lights.
-#[allow(clippy::too_many_arguments)]
-pub fn irradiance_at(
-    scene: &Scene,
-    bvh: &SceneBvh,
-    params: &GatherParams,
-    item: u32,
-    x: Vec3,
-    n: Vec3,
-    evaluated: &mut u64,
-) -> Vec3 {
+/// One-bounce indirect irradiance at receiver `r`, over all lights.
+pub fn irradiance_at(world: World, params: &GatherParams, r: &Receiver, evaluated: &mut u64) -> Vec3 {
+    let (scene, bvh) = (world.scene, world.bvh);
+    let numbering = Numbering::of(scene);
+    let (x, n, item) = (r.position, r.normal, r.key);
     let eps = scene.surface_epsilon();
     let stream = Stream::new(params.seed, purpose::REFERENCE_DIRECTION, 0, item);
     let mut e = Vec3::ZERO;
@@ -47,17 +35,18 @@ pub fn irradiance_at(
             (false, true) => (-s.normal, -s.geometric_normal),
             (false, false) => continue,
         };
-        let y = x + hit.t * dir + eps * ngy;
-        let mut direct: Vec3 = scene
-            .lights
-            .iter()
-            .map(|l| irradiance_one_side(l, bvh, y, ny, ngy))
-            .sum();
+        let y = Receiver {
+            position: x + hit.t * dir + eps * ngy,
+            normal: ny,
+            geometric_normal: ngy,
+            key: crate::sampling::hash4(item, i, 0x0a5e, 0),
+        };
+        let mut direct: Vec3 = scene.lights.iter().map(|l| irradiance_one_side(l, bvh, &y)).sum();
         for (e, em) in scene.emitters.iter().enumerate() {
             // 2×2 stratified emitter samples per path: unbiased, and the paths average them.
-            let key = crate::sampling::hash4(item, i, 0x0a5e, 0);
-            let light = (scene.lights.len() + e) as u32;
-            direct += area::irradiance_one_side(scene, bvh, em, light, key, params.seed, y, ny, ngy, Some(2));
+            let light = numbering.key(SourceId::Emitter(e));
+            let stream = Stream::new(params.seed, purpose::AREA_DIRECT, light, y.key);
+            direct += area::irradiance_one_side(world, em, &y, stream, Some(2));
         }
         e += s.albedo * direct;
     }

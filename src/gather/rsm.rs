@@ -2,7 +2,7 @@
 //!
 //! `rsm`: the paper's polar pattern. Sample i sits at (s, t) + r_max·ξ₁·(sin 2πξ₂, cos 2πξ₂)
 //! around the receiver's projection (s, t), weighted by the unbiased
-//! E ≈ (2π·r_max²/(N·a_pix))·Σ ξ₁,i·g(p_i) (PHYSICS.md). The N points (ξ₁, ξ₂) are a fixed R2
+//! E ≈ (2π·r_max²/(N·a_pix))·Σ ξ₁,i·g(p_i) ([physics](crate::physics), "The polar sampling pattern"). The N points (ξ₁, ξ₂) are a fixed R2
 //! low-discrepancy pattern, shifted per receiver by a Cranley–Patterson rotation hashed from
 //! (seed, light, texel), so every receiver's estimate is unbiased and thread-independent.
 //!
@@ -25,20 +25,22 @@ use super::GatherParams;
 use crate::rsm::{Rsm, RsmImage};
 use crate::sampling::{Stream, purpose, r2};
 use crate::settings::{Method, SampleRadius};
+use crate::texels::Receiver;
 
-/// An RSM pixel laid out for the gather loop: flux pre-divided by π. (A 32-byte variant with
-/// an octahedral normal measured slower: the decode costs more than the bytes it saves.)
+/// An RSM pixel as a light: a small diffuse emitter, laid out for the gather loop with its
+/// flux pre-divided by π. (A 32-byte variant with an octahedral normal measured slower: the
+/// decode costs more than the bytes it saves.)
 #[derive(Clone, Copy, Debug, Default)]
-pub(super) struct Emitter {
+pub(super) struct PixelLight {
     pub position: Vec3,
     pub normal: Vec3,
     pub flux_over_pi: Vec3,
     pub d_min2: f32,
 }
 
-impl Emitter {
+impl PixelLight {
     pub fn from_pixel(p: &crate::rsm::RsmPixel) -> Self {
-        Emitter {
+        PixelLight {
             position: p.position,
             normal: p.normal,
             flux_over_pi: p.flux / PI,
@@ -51,18 +53,18 @@ impl Emitter {
 pub struct PreparedFace {
     pub(super) face: crate::rsm::RsmFace,
     pub(super) size: u32,
-    pub(super) emitters: Vec<Emitter>,
-    /// Indices of emitters with flux, for `rsm-full`.
+    pub(super) pixels: Vec<PixelLight>,
+    /// Indices of pixels with flux, for `rsm-full`.
     pub(super) lit: Vec<u32>,
-    /// Bounds of the lit emitters.
+    /// Bounds of the lit pixels.
     pub(super) lo: Vec3,
     pub(super) hi: Vec3,
-    /// Pixel rectangle [x0, x1) × [y0, y1) of the lit emitters, for `cover`.
+    /// Pixel rectangle [x0, x1) × [y0, y1) of the lit pixels, for `cover`.
     pub(super) lit_rect: [u32; 4],
 }
 
 impl PreparedFace {
-    /// True when no lit emitter lies in front of receiver (x, n), so every term would be zero.
+    /// True when no lit pixel lies in front of receiver (x, n), so every term would be zero.
     fn behind(&self, x: Vec3, n: Vec3) -> bool {
         // The corner of the bounds farthest along n.
         let c = Vec3::select(n.cmpgt(Vec3::ZERO), self.hi, self.lo);
@@ -71,6 +73,8 @@ impl PreparedFace {
 }
 
 pub struct PreparedRsm {
+    /// The light's stream key (`Rsm::key`).
+    pub(super) key: u32,
     pub(super) faces: Vec<PreparedFace>,
     pub(super) cube: bool,
     /// The polar pattern, with this RSM's share of the N samples (at least 1).
@@ -78,10 +82,12 @@ pub struct PreparedRsm {
 }
 
 impl PreparedRsm {
-    pub fn new(rsm: &Rsm, samples: u32) -> Self {
+    pub fn new(rsm: &Rsm, params: &GatherParams) -> Self {
         let faces = rsm.faces.iter().filter(|f| f.has_flux()).map(prepare_face).collect();
-        let n = ((samples as f32 * rsm.share).round() as u32).clamp(1, samples.max(1));
+        // The polar pattern has at most `samples` points, u32::MAX among them.
+        let n = params.samples_for(rsm.share);
         PreparedRsm {
+            key: rsm.key,
             faces,
             cube: rsm.faces.len() > 1,
             pattern: Pattern::new(n),
@@ -90,15 +96,15 @@ impl PreparedRsm {
 }
 
 fn prepare_face(img: &RsmImage) -> PreparedFace {
-    let emitters: Vec<Emitter> = img.pixels.iter().map(Emitter::from_pixel).collect();
-    let lit: Vec<u32> = (0..emitters.len() as u32)
+    let pixels: Vec<PixelLight> = img.pixels.iter().map(PixelLight::from_pixel).collect();
+    let lit: Vec<u32> = (0..pixels.len() as u32)
         .filter(|&i| img.pixels[i as usize].flux.max_element() > 0.0)
         .collect();
     let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
     let mut lit_rect = [u32::MAX, u32::MAX, 0, 0];
     for &i in &lit {
-        lo = lo.min(emitters[i as usize].position);
-        hi = hi.max(emitters[i as usize].position);
+        lo = lo.min(pixels[i as usize].position);
+        hi = hi.max(pixels[i as usize].position);
         let (x, y) = (i % img.face.size, i / img.face.size);
         lit_rect = [
             lit_rect[0].min(x),
@@ -110,7 +116,7 @@ fn prepare_face(img: &RsmImage) -> PreparedFace {
     PreparedFace {
         face: img.face,
         size: img.face.size,
-        emitters,
+        pixels,
         lit,
         lo,
         hi,
@@ -118,9 +124,9 @@ fn prepare_face(img: &RsmImage) -> PreparedFace {
     }
 }
 
-/// One pixel's term g(p) (PHYSICS.md) at receiver (x, n).
+/// One pixel's term g(p) at receiver (x, n): (Φ_p/π)·[n_p·(x − x_p)]₊·[n·(x_p − x)]₊ / max(d², A⊥)².
 #[inline(always)]
-pub(super) fn term(e: &Emitter, x: Vec3, n: Vec3) -> Vec3 {
+pub(super) fn term(e: &PixelLight, x: Vec3, n: Vec3) -> Vec3 {
     let d = x - e.position;
     let cos_r = -n.dot(d);
     if cos_r <= 0.0 {
@@ -209,38 +215,30 @@ fn polar_face(
         if px < 0 || py < 0 || px >= size || py >= size {
             continue;
         }
-        let e = &face.emitters[(py * size + px) as usize];
+        let e = &face.pixels[(py * size + px) as usize];
         sum += xi1 * term(e, x, n);
     }
     // a_pix = 1 in pixel units.
     sum * (TAU * r_pix * r_pix / pattern.xi1.len() as f32)
 }
 
-/// Indirect irradiance at one receiver (x, n) from one light's RSM. `item` keys the random
-/// rotation, so that every receiver has its own. Adds the RSM samples it evaluated to
+/// Indirect irradiance at receiver `r` from one light's RSM. The receiver's key seeds the
+/// random rotation, so that every receiver has its own. Adds the RSM samples it evaluated to
 /// `evaluated`.
-#[allow(clippy::too_many_arguments)]
-pub fn irradiance_at(
-    rsm: &PreparedRsm,
-    params: &GatherParams,
-    light: u32,
-    item: u32,
-    x: Vec3,
-    n: Vec3,
-    evaluated: &mut u64,
-) -> Vec3 {
+pub fn irradiance_at(rsm: &PreparedRsm, params: &GatherParams, r: &Receiver, evaluated: &mut u64) -> Vec3 {
+    let (x, n) = (r.position, r.normal);
     let mut e = Vec3::ZERO;
     match params.method {
         Method::RsmFull => {
             for f in rsm.faces.iter().filter(|f| !f.behind(x, n)) {
                 for &i in &f.lit {
-                    e += term(&f.emitters[i as usize], x, n);
+                    e += term(&f.pixels[i as usize], x, n);
                 }
                 *evaluated += f.lit.len() as u64;
             }
         }
         _ => {
-            let stream = Stream::new(params.seed, purpose::GATHER_ROTATION, light, item);
+            let stream = Stream::new(params.seed, purpose::GATHER_ROTATION, rsm.key, r.key);
             for (k, f) in rsm.faces.iter().enumerate() {
                 if f.behind(x, n) {
                     continue;

@@ -1,4 +1,4 @@
-//! `vpl`: RSM pixels as virtual point lights with visibility (instant radiosity, PHYSICS.md
+//! `vpl`: RSM pixels as virtual point lights with visibility (instant radiosity, [physics](crate::physics),
 //! "Adding visibility"). Each receiver draws N pixels with probability q_p ∝ luminance(Φ_p),
 //! stratified over the cumulative distribution, weights each by 1/(N·q_p), and traces a BVH
 //! shadow ray to it. The geometry term carries the same d_min² clamp as the RSM methods. When N
@@ -7,10 +7,11 @@
 use glam::Vec3;
 
 use super::GatherParams;
-use super::rsm::{Emitter, term};
+use super::rsm::{PixelLight, term};
 use crate::bvh::SceneBvh;
 use crate::rsm::Rsm;
 use crate::sampling::{Stream, purpose};
+use crate::texels::Receiver;
 
 fn luminance(c: Vec3) -> f32 {
     0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
@@ -18,9 +19,11 @@ fn luminance(c: Vec3) -> f32 {
 
 /// The lit pixels of one light, with their sampling distribution.
 pub struct VplSet {
+    /// The light's stream key (`Rsm::key`).
+    pub(super) key: u32,
     /// This set's share of the N samples (see `Rsm::share`).
     pub(super) share: f32,
-    pub(super) vpls: Vec<Emitter>,
+    pub(super) vpls: Vec<PixelLight>,
     /// Cumulative luminance, normalised to end at 1.
     pub(super) cdf: Vec<f32>,
     /// q_p of each VPL.
@@ -29,12 +32,12 @@ pub struct VplSet {
 
 impl VplSet {
     pub fn new(rsm: &Rsm) -> Self {
-        let vpls: Vec<Emitter> = rsm
+        let vpls: Vec<PixelLight> = rsm
             .faces
             .iter()
             .flat_map(|f| &f.pixels)
             .filter(|p| luminance(p.flux) > 0.0)
-            .map(Emitter::from_pixel)
+            .map(PixelLight::from_pixel)
             .collect();
         let total: f64 = vpls.iter().map(|v| luminance(v.flux_over_pi) as f64).sum();
         let mut acc = 0.0f64;
@@ -50,6 +53,7 @@ impl VplSet {
             *last = 1.0;
         }
         VplSet {
+            key: rsm.key,
             share: rsm.share,
             vpls,
             cdf,
@@ -72,7 +76,7 @@ impl VplSet {
 
 /// g(p)·V(x, x_p) for one VPL.
 #[inline]
-fn visible_term(bvh: &SceneBvh, v: &Emitter, x: Vec3, n: Vec3, epsilon: f32) -> Vec3 {
+fn visible_term(bvh: &SceneBvh, v: &PixelLight, x: Vec3, n: Vec3, epsilon: f32) -> Vec3 {
     let g = term(v, x, n);
     if g == Vec3::ZERO {
         return g;
@@ -87,32 +91,28 @@ fn visible_term(bvh: &SceneBvh, v: &Emitter, x: Vec3, n: Vec3, epsilon: f32) -> 
     }
 }
 
-/// Indirect irradiance at receiver (x, n) from one light's VPLs.
-#[allow(clippy::too_many_arguments)]
+/// Indirect irradiance at receiver `r` from one light's VPLs; shadow rays stop `epsilon` short.
 pub fn irradiance_at(
     set: &VplSet,
     bvh: &SceneBvh,
     params: &GatherParams,
-    light: u32,
-    item: u32,
-    x: Vec3,
-    n: Vec3,
+    r: &Receiver,
     epsilon: f32,
     evaluated: &mut u64,
 ) -> Vec3 {
     if set.is_empty() {
         return Vec3::ZERO;
     }
-    let n_samples = if params.samples == u32::MAX {
-        usize::MAX
-    } else {
-        ((params.samples as f32 * set.share).round() as usize).clamp(1, (params.samples as usize).max(1))
+    let (x, n) = (r.position, r.normal);
+    let n_samples = match params.samples_for(set.share) {
+        u32::MAX => usize::MAX,
+        n => n as usize,
     };
     if n_samples >= set.len() {
         *evaluated += set.len() as u64;
         return set.vpls.iter().map(|v| visible_term(bvh, v, x, n, epsilon)).sum();
     }
-    let stream = Stream::new(params.seed, purpose::VPL_SELECT, light, item);
+    let stream = Stream::new(params.seed, purpose::VPL_SELECT, set.key, r.key);
     let mut e = Vec3::ZERO;
     for i in 0..n_samples {
         let u = (i as f32 + stream.get(i as u32, 0)) / n_samples as f32;

@@ -6,11 +6,14 @@
 //! waited for, so a validation error, an out-of-memory error or a lost device turns into a
 //! `GpuError` the bake can fall back from, never into a wrong image.
 
+pub mod contract;
 pub mod scene;
+
+pub use contract::{GpuLight, GpuSample, ITERATION_LIMIT, vec4};
 
 use std::sync::{Arc, Mutex};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use wgpu::util::DeviceExt;
 
 /// Why the GPU could not do a piece of work.
@@ -40,7 +43,7 @@ impl GpuError {
 }
 
 /// What bake.json records about the adapter.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AdapterSummary {
     pub name: String,
     pub backend: String,
@@ -204,9 +207,16 @@ impl GpuContext {
         })
     }
 
-    /// An empty storage buffer the shaders write, readable with `read`.
+    /// An empty storage buffer the shaders write, readable with `read`; passes bind it in
+    /// windows, so it is held to the buffer limit, not the binding limit.
     pub fn output(&self, label: &str, size: u64) -> GpuResult<wgpu::Buffer> {
-        self.fits(label, size)?;
+        if size > self.limits.max_buffer_size {
+            return Err(GpuError(format!(
+                "{label} needs {} MiB, more than the adapter's {} MiB buffer limit",
+                size >> 20,
+                self.limits.max_buffer_size >> 20
+            )));
+        }
         Ok(self.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some(label),
             size: size.max(16),
@@ -291,12 +301,22 @@ impl GpuContext {
 
     /// A bind group for group 0 of `layout` with `buffers` at bindings 0, 1, ...
     pub fn bind(&self, layout: &wgpu::BindGroupLayout, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
-        let entries: Vec<wgpu::BindGroupEntry> = buffers
-            .iter()
+        let resources: Vec<wgpu::BindingResource> = buffers.iter().map(|b| b.as_entire_binding()).collect();
+        self.bind_resources(layout, resources)
+    }
+
+    /// `bind` with any binding resources (windows of buffers among them).
+    pub fn bind_resources(
+        &self,
+        layout: &wgpu::BindGroupLayout,
+        resources: Vec<wgpu::BindingResource>,
+    ) -> wgpu::BindGroup {
+        let entries: Vec<wgpu::BindGroupEntry> = resources
+            .into_iter()
             .enumerate()
-            .map(|(i, b)| wgpu::BindGroupEntry {
+            .map(|(i, resource)| wgpu::BindGroupEntry {
                 binding: i as u32,
-                resource: b.as_entire_binding(),
+                resource,
             })
             .collect();
         self.device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -322,80 +342,72 @@ pub fn bytes<T: bytemuck::Pod>(v: &[T]) -> &[u8] {
     bytemuck::cast_slice(v)
 }
 
-/// `[x, y, z, w]` from a vector and a fourth float.
-pub fn vec4(v: glam::Vec3, w: f32) -> [f32; 4] {
-    [v.x, v.y, v.z, w]
+/// The texel samples, uploaded once per bake and read by every compute pass, tile by tile:
+/// each tile binds its window of the buffer (tiles are whole multiples of `TILE_QUANTUM`
+/// samples, so every window starts at an aligned offset).
+pub struct GpuTexels {
+    pub buffer: wgpu::Buffer,
+    pub count: usize,
 }
 
-/// `Light` as shaders/light.wgsl declares it.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct GpuLight {
-    position: [f32; 3],
-    kind: u32,
-    direction: [f32; 3],
-    intensity: f32,
-    color: [f32; 3],
-    range: f32,
-    cos_outer: f32,
-    cos_inner: f32,
-    two_sided: u32,
-    _pad: u32,
-}
+/// Samples per tile are a multiple of this: 16 samples are 768 bytes of `GpuSample` and 256 of
+/// output, whole multiples of every adapter's storage offset alignment (at most 256).
+pub const TILE_QUANTUM: usize = 16;
 
-impl From<&crate::light::Light> for GpuLight {
-    fn from(l: &crate::light::Light) -> Self {
-        use crate::light::LightKind;
-        let (kind, cos_outer, cos_inner, two_sided) = match l.kind {
-            LightKind::Point => (0, 0.0, 0.0, false),
-            // The same f32 cosines src/light.rs computes.
-            LightKind::Spot {
-                inner_cone_angle,
-                outer_cone_angle,
-            } => (1, outer_cone_angle.cos(), inner_cone_angle.cos(), false),
-            LightKind::Directional => (2, 0.0, 0.0, false),
-            LightKind::Cosine { two_sided } => (3, 0.0, 0.0, two_sided),
-        };
-        GpuLight {
-            position: l.position.to_array(),
-            kind,
-            direction: l.direction.to_array(),
-            intensity: l.intensity,
-            color: l.color,
-            range: l.range.filter(|r| *r > 0.0).unwrap_or(0.0),
-            cos_outer,
-            cos_inner,
-            two_sided: two_sided as u32,
-            _pad: 0,
+impl GpuTexels {
+    pub fn upload(gpu: &GpuContext, texels: &crate::texels::Texels) -> GpuResult<Self> {
+        let samples: Vec<GpuSample> = (0..texels.sample_count())
+            .map(|s| GpuSample {
+                position: texels.position[s].to_array(),
+                faces: texels.faces[s] as u32,
+                normal: vec4(texels.normal[s], 0.0),
+                geometric_normal: vec4(texels.geometric_normal[s], 0.0),
+            })
+            .collect();
+        let size = std::mem::size_of_val(&samples[..]) as u64;
+        if size > gpu.limits.max_buffer_size {
+            return Err(GpuError(format!(
+                "{} texel samples need {} MiB, more than the adapter's {} MiB buffer limit",
+                samples.len(),
+                size >> 20,
+                gpu.limits.max_buffer_size >> 20
+            )));
         }
+        Ok(GpuTexels {
+            buffer: gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("texel samples"),
+                contents: if samples.is_empty() { &[0; 256] } else { bytes(&samples) },
+                usage: wgpu::BufferUsages::STORAGE,
+            }),
+            count: samples.len(),
+        })
+    }
+
+    /// The samples `first..first + count` as a binding.
+    pub fn window(&self, first: usize, count: usize) -> wgpu::BindingResource<'_> {
+        window::<GpuSample>(&self.buffer, first, count)
     }
 }
 
-/// A texel sample as the compute passes read it.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-pub struct GpuSample {
-    position: [f32; 3],
-    faces: u32,
-    normal: [f32; 4],
-    geometric_normal: [f32; 4],
+/// Elements `first..first + count` of a buffer of `T` as a binding.
+pub fn window<T>(buffer: &wgpu::Buffer, first: usize, count: usize) -> wgpu::BindingResource<'_> {
+    let size = std::mem::size_of::<T>() as u64;
+    wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+        buffer,
+        offset: first as u64 * size,
+        size: std::num::NonZeroU64::new(count.max(1) as u64 * size),
+    })
 }
 
-/// Samples `range` of `texels`, uploaded per tile so that no atlas outgrows a binding.
-pub fn texel_samples(texels: &crate::texels::Texels, range: std::ops::Range<usize>) -> Vec<GpuSample> {
-    range
-        .map(|s| GpuSample {
-            position: texels.position[s].to_array(),
-            faces: texels.faces[s] as u32,
-            normal: vec4(texels.normal[s], 0.0),
-            geometric_normal: vec4(texels.geometric_normal[s], 0.0),
-        })
-        .collect()
-}
-
-/// The most texel samples one binding holds.
+/// The most texel samples one tile may hold: what one binding of samples takes, in whole quanta.
 pub fn max_samples_per_binding(gpu: &GpuContext) -> usize {
-    (gpu.max_binding() / std::mem::size_of::<GpuSample>() as u64) as usize
+    let n = (gpu.max_binding() / std::mem::size_of::<GpuSample>() as u64) as usize;
+    (n / TILE_QUANTUM * TILE_QUANTUM).max(TILE_QUANTUM)
+}
+
+/// A tile size rounded up to whole quanta.
+pub fn quantized(tile: usize) -> usize {
+    tile.max(1).next_multiple_of(TILE_QUANTUM)
 }
 
 /// `(first, count)` ranges of at most `tile` items covering `0..total`.
@@ -409,12 +421,8 @@ pub fn groups(count: usize, size: usize) -> u32 {
     count.div_ceil(size) as u32
 }
 
-/// Loop iterations an invocation may report before its work counts as cut short: llvmpipe's
-/// shared loop limit (LP_MAX_TGSI_LOOP_ITERATIONS, 65 535) less a margin (see shaders/bvh.wgsl).
-pub const ITERATION_LIMIT: f32 = 60_000.0;
-
-/// Reads back `count` irradiance values of a compute pass (rgb, with the invocation's loop
-/// iterations in w); `None` when some invocation came within `ITERATION_LIMIT`.
+/// Reads back `count` irradiance values of a compute pass (rgb, with the most loop iterations
+/// any invocation into the slot made in w); `None` when some came within `ITERATION_LIMIT`.
 pub fn read_irradiance(gpu: &GpuContext, buffer: &wgpu::Buffer, count: usize) -> GpuResult<Option<Vec<glam::Vec3>>> {
     let raw = gpu.read(buffer, count as u64 * 16)?;
     let v: &[[f32; 4]] = bytemuck::cast_slice(&raw);

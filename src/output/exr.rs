@@ -25,7 +25,7 @@ pub const HALF_MAX: f32 = 65504.0;
 pub const HALF_MIN_NORMAL: f32 = 6.103_515_6e-5;
 
 /// The sample type of a page's channels.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ExrFormat {
     Half,
@@ -33,7 +33,7 @@ pub enum ExrFormat {
 }
 
 /// How a page is stored, and why: half floats unless a value would overflow them.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Storage {
     pub format: ExrFormat,
     /// The page's largest channel value.

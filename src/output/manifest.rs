@@ -1,145 +1,336 @@
-//! bake.json: what was baked, from what, how, and what came out. `check` compares a scene
-//! against it without baking, and CI diffs its statistics.
+//! bake.json: what was baked, from what, how, and what came out. `Manifest` is its one schema:
+//! `bake` writes it, `check` reads it back to tell whether a bake is stale, and CI diffs its
+//! statistics.
+
+use std::collections::BTreeMap;
+use std::path::Path;
 
 use glam::Vec3;
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
 
+use super::exr::Storage;
 use super::gltf::PageRef;
+use crate::backend::Stage;
 use crate::bake::Baked;
-use crate::settings::BakeSettings;
+use crate::error::{BakeError, Result};
+use crate::gpu::AdapterSummary;
+use crate::light::Light;
+use crate::quality::{LightPlan, ScenePlan};
+use crate::scene::SourceFile;
+use crate::settings::{BakeSettings, Hardware};
+use crate::source::{Numbering, SourceId};
+use crate::unwrap::Atlas;
 
-fn stats(values: impl Iterator<Item = Vec3>) -> Value {
-    let (mut lo, mut hi, mut sum, mut n) = (
-        Vec3::splat(f32::INFINITY),
-        Vec3::splat(f32::NEG_INFINITY),
-        [0.0f64; 3],
-        0u64,
-    );
-    for v in values {
-        lo = lo.min(v);
-        hi = hi.max(v);
-        for k in 0..3 {
-            sum[k] += v[k] as f64;
-        }
-        n += 1;
-    }
-    if n == 0 {
-        return json!(null);
-    }
-    let mean: Vec<f64> = sum.iter().map(|s| s / n as f64).collect();
-    json!({"min": lo.to_array(), "mean": mean, "max": hi.to_array()})
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Manifest {
+    pub tool: Tool,
+    pub settings: BakeSettings,
+    pub seed: u64,
+    pub scene: SceneSummary,
+    /// The scene file and every buffer and image it references, with their SHA-256.
+    pub inputs: Vec<SourceFile>,
+    pub atlas: Atlas,
+    pub instances: Vec<InstanceSummary>,
+    /// Where each stage ran.
+    pub backend: BTreeMap<Stage, Hardware>,
+    pub adapter: Option<AdapterSummary>,
+    pub gpu_fallback: Option<String>,
+    /// `--quality auto`'s plans; absent otherwise.
+    pub auto: Option<AutoSummary>,
+    pub timings_ms: BTreeMap<String, f64>,
+    pub texels: TexelSummary,
+    pub lights: Vec<LightSummary>,
+    pub emitters: Vec<EmitterSummary>,
+    pub emitter_virtual_lights: usize,
+    pub channels: ChannelSummary,
+    pub pages: Vec<PageSummary>,
+    pub outputs: Vec<OutputFile>,
+    pub warnings: Vec<String>,
 }
 
-pub fn build(baked: &Baked, settings: &BakeSettings, outputs: &[(String, String)], pages: &[PageRef]) -> Value {
-    let t = &baked.texels;
-    let covered = || {
-        baked.pages.iter().flat_map(|p| {
-            (0..p.coverage.len())
-                .filter(move |&i| p.coverage[i] > 0.0)
-                .map(move |i| (p, i))
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Tool {
+    pub name: String,
+    pub version: String,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SceneSummary {
+    /// The scene file, or the built-in scene's name (`DEFAULT_SCENE_NAME`).
+    pub path: String,
+    pub stem: String,
+    pub instances: usize,
+    pub triangles: usize,
+    pub lights: usize,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct InstanceSummary {
+    pub node: usize,
+    pub name: String,
+    pub page: u32,
+    pub texels_per_metre: f32,
+    pub smallest_chart_texels: f32,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct AutoSummary {
+    pub target_error: f32,
+    pub scene: Option<ScenePlan>,
+    pub lights: Vec<LightPlan>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TexelSummary {
+    pub covered: usize,
+    pub samples: usize,
+    pub conflicts: u32,
+    pub supersample: u32,
+    pub gather_samples: u64,
+}
+
+/// Min, mean and max of an RGB quantity; `None` over no values.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Stats {
+    pub min: [f32; 3],
+    pub mean: [f64; 3],
+    pub max: [f32; 3],
+}
+
+impl Stats {
+    pub fn of(values: impl Iterator<Item = Vec3>) -> Option<Stats> {
+        let (mut lo, mut hi, mut sum, mut n) = (
+            Vec3::splat(f32::INFINITY),
+            Vec3::splat(f32::NEG_INFINITY),
+            [0.0f64; 3],
+            0u64,
+        );
+        for v in values {
+            lo = lo.min(v);
+            hi = hi.max(v);
+            for k in 0..3 {
+                sum[k] += v[k] as f64;
+            }
+            n += 1;
+        }
+        (n > 0).then(|| Stats {
+            min: lo.to_array(),
+            mean: sum.map(|s| s / n as f64),
+            max: hi.to_array(),
         })
-    };
-    let lights: Vec<Value> = baked
-        .scene
-        .lights
-        .iter()
-        .enumerate()
-        .map(|(l, light)| {
-            let direct = &baked.direct_per_light[l];
-            let lit = direct.iter().filter(|e| e.max_element() > 0.0).count();
-            let rsm = baked.rsms.iter().find(|r| r.light == l).map(|r| {
-                let pixels: usize = r
-                    .faces
-                    .iter()
-                    .map(|f| f.pixels.iter().filter(|p| !p.is_empty()).count())
-                    .sum();
-                json!({
-                    "faces": r.faces.len(),
-                    "faces_with_flux": r.faces.iter().filter(|f| f.has_flux()).count(),
-                    "size": r.faces.first().map(|f| f.face.size),
-                    "pixels_on_geometry": pixels,
-                    "landed_flux_lm": r.landed_flux().to_array(),
-                    "reflected_flux_lm": r.reflected_flux().to_array(),
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct DirectSummary {
+    pub samples_lit: usize,
+    pub irradiance_lux: Option<Stats>,
+}
+
+impl DirectSummary {
+    fn of(direct: &[Vec3]) -> Self {
+        DirectSummary {
+            samples_lit: direct.iter().filter(|e| e.max_element() > 0.0).count(),
+            irradiance_lux: Stats::of(direct.iter().copied()),
+        }
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RsmSummary {
+    pub faces: usize,
+    pub faces_with_flux: usize,
+    pub size: Option<u32>,
+    pub pixels_on_geometry: usize,
+    pub landed_flux_lm: [f32; 3],
+    pub reflected_flux_lm: [f32; 3],
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct LightSummary {
+    pub index: usize,
+    pub light: Light,
+    pub skipped: bool,
+    pub direct: DirectSummary,
+    pub rsm: Option<RsmSummary>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct EmitterSummary {
+    pub name: String,
+    pub area: f32,
+    pub two_sided: bool,
+    pub radiance: [f32; 3],
+    pub flux_lm: [f32; 3],
+    pub direct: DirectSummary,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct ChannelSummary {
+    pub combined: Option<Stats>,
+    pub direct: Option<Stats>,
+    pub indirect: Option<Stats>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct PageSummary {
+    pub exr: String,
+    pub exr_storage: Storage,
+    pub png: String,
+    pub png_intensity: f32,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OutputFile {
+    pub path: String,
+    pub sha256: String,
+}
+
+impl Manifest {
+    /// The manifest of `baked`, whose files `outputs` (path, SHA-256) and pages were written.
+    pub fn build(baked: &Baked, settings: &BakeSettings, outputs: &[(String, String)], pages: &[PageRef]) -> Self {
+        let numbering = Numbering::of(&baked.scene);
+        let covered = || {
+            baked.pages.iter().flat_map(|p| {
+                (0..p.coverage.len())
+                    .filter(move |&i| p.coverage[i] > 0.0)
+                    .map(move |i| (p, i))
+            })
+        };
+        let lights = baked
+            .scene
+            .lights
+            .iter()
+            .enumerate()
+            .map(|(l, light)| {
+                let rsm = baked.rsms.iter().find(|r| r.light == SourceId::Punctual(l));
+                LightSummary {
+                    index: l,
+                    light: light.clone(),
+                    skipped: light.is_black(),
+                    direct: DirectSummary::of(&baked.direct_per_light[l]),
+                    rsm: rsm.map(|r| RsmSummary {
+                        faces: r.faces.len(),
+                        faces_with_flux: r.faces.iter().filter(|f| f.has_flux()).count(),
+                        size: r.faces.first().map(|f| f.face.size),
+                        pixels_on_geometry: r
+                            .faces
+                            .iter()
+                            .map(|f| f.pixels.iter().filter(|p| !p.is_empty()).count())
+                            .sum(),
+                        landed_flux_lm: r.landed_flux().to_array(),
+                        reflected_flux_lm: r.reflected_flux().to_array(),
+                    }),
+                }
+            })
+            .collect();
+        let emitters = baked
+            .scene
+            .emitters
+            .iter()
+            .enumerate()
+            .map(|(e, em)| {
+                let i = numbering.direct_index(SourceId::Emitter(e)).expect("a direct source");
+                let radiance = baked.scene.materials[em.material as usize].emissive;
+                EmitterSummary {
+                    name: em.name.clone(),
+                    area: em.area,
+                    two_sided: em.two_sided,
+                    radiance: radiance.to_array(),
+                    flux_lm: em.flux(radiance).to_array(),
+                    direct: DirectSummary::of(&baked.direct_per_light[i]),
+                }
+            })
+            .collect();
+        let atlas = &baked.atlas;
+        Manifest {
+            tool: Tool {
+                name: "lightbake".into(),
+                version: env!("CARGO_PKG_VERSION").into(),
+            },
+            settings: settings.clone(),
+            seed: settings.seed,
+            scene: SceneSummary {
+                path: baked.scene.path.display().to_string(),
+                stem: baked.scene.stem.clone(),
+                instances: baked.scene.instances.len(),
+                triangles: baked.scene.triangle_count(),
+                lights: baked.scene.lights.len(),
+            },
+            inputs: baked.scene.sources.clone(),
+            atlas: atlas.clone(),
+            instances: baked
+                .scene
+                .instances
+                .iter()
+                .zip(&atlas.instances)
+                .enumerate()
+                .map(|(i, (inst, ia))| InstanceSummary {
+                    node: inst.node,
+                    name: inst.node_name.clone(),
+                    page: ia.page,
+                    texels_per_metre: atlas.texels_per_metre * ia.density_scale,
+                    smallest_chart_texels: crate::unwrap::generate::smallest_chart_texels(atlas, i),
                 })
-            });
-            json!({
-                "index": l,
-                "light": light,
-                "skipped": light.is_black(),
-                "direct": {"samples_lit": lit, "irradiance_lux": stats(direct.iter().copied())},
-                "rsm": rsm,
-            })
-        })
-        .collect();
-    let n_lights = baked.scene.lights.len();
-    let emitters: Vec<Value> = baked
-        .scene
-        .emitters
-        .iter()
-        .enumerate()
-        .map(|(e, em)| {
-            let direct = &baked.direct_per_light[n_lights + e];
-            let radiance = baked.scene.materials[em.material as usize].emissive;
-            json!({
-                "name": em.name,
-                "area": em.area,
-                "two_sided": em.two_sided,
-                "radiance": radiance.to_array(),
-                "flux_lm": em.flux(radiance).to_array(),
-                "direct": {
-                    "samples_lit": direct.iter().filter(|e| e.max_element() > 0.0).count(),
-                    "irradiance_lux": stats(direct.iter().copied()),
-                },
-            })
-        })
-        .collect();
-    let virtual_lights = baked
-        .rsms
-        .iter()
-        .filter(|r| r.light >= n_lights + baked.scene.emitters.len())
-        .count();
-    json!({
-        "tool": {"name": "lightbake", "version": env!("CARGO_PKG_VERSION")},
-        "settings": settings,
-        "seed": settings.seed,
-        "scene": {
-            "path": baked.scene.path.display().to_string(),
-            "stem": baked.scene.stem,
-            "instances": baked.scene.instances.len(),
-            "triangles": baked.scene.triangle_count(),
-            "lights": baked.scene.lights.len(),
-        },
-        "inputs": baked.scene.sources,
-        "atlas": baked.atlas,
-        "instances": baked.scene.instances.iter().zip(&baked.atlas.instances).enumerate().map(|(i, (inst, ia))| json!({
-            "node": inst.node,
-            "name": inst.node_name,
-            "page": ia.page,
-            "texels_per_metre": baked.atlas.texels_per_metre * ia.density_scale,
-            "smallest_chart_texels": crate::unwrap::generate::smallest_chart_texels(&baked.atlas, i),
-        })).collect::<Vec<_>>(),
-        "backend": baked.backends.stages.iter().map(|(k, v)| (k.clone(), json!(v))).collect::<serde_json::Map<_, _>>(),
-        "adapter": baked.backends.adapter,
-        "gpu_fallback": baked.backends.fallback,
-        "auto": if baked.plans.is_empty() { Value::Null } else { json!({"target_error": settings.target_error, "scene": baked.scene_plan, "lights": baked.plans}) },
-        "timings_ms": baked.timings.iter().map(|(k, v)| (k.clone(), json!(v * 1e3))).collect::<serde_json::Map<_, _>>(),
-        "texels": {
-            "covered": t.texel_count(),
-            "samples": t.sample_count(),
-            "conflicts": t.conflicts,
-            "supersample": settings.supersample,
-            "gather_samples": baked.gather_samples,
-        },
-        "lights": lights,
-        "emitters": emitters,
-        "emitter_virtual_lights": virtual_lights,
-        "channels": {
-            "combined": stats(covered().map(|(p, i)| p.combined(i))),
-            "direct": stats(covered().map(|(p, i)| p.direct[i])),
-            "indirect": stats(covered().map(|(p, i)| p.indirect[i])),
-        },
-        "pages": pages.iter().zip(&baked.storage).map(|(p, s)| json!({"exr": p.exr, "exr_storage": s, "png": p.png, "png_intensity": p.intensity})).collect::<Vec<_>>(),
-        "outputs": outputs.iter().map(|(p, h)| json!({"path": p, "sha256": h})).collect::<Vec<_>>(),
-        "warnings": baked.warnings,
-    })
+                .collect(),
+            backend: baked.backends.stages.iter().copied().collect(),
+            adapter: baked.backends.adapter.clone(),
+            gpu_fallback: baked.backends.fallback.clone(),
+            auto: (!baked.plans.is_empty()).then(|| AutoSummary {
+                target_error: settings.target_error,
+                scene: baked.scene_plan.clone(),
+                lights: baked.plans.clone(),
+            }),
+            timings_ms: baked.timings.iter().map(|(k, v)| (k.clone(), v * 1e3)).collect(),
+            texels: TexelSummary {
+                covered: baked.texels.texel_count(),
+                samples: baked.texels.sample_count(),
+                conflicts: baked.texels.conflicts,
+                supersample: settings.supersample,
+                gather_samples: baked.gather_samples,
+            },
+            lights,
+            emitters,
+            emitter_virtual_lights: baked
+                .rsms
+                .iter()
+                .filter(|r| matches!(r.light, SourceId::Virtual(_)))
+                .count(),
+            channels: ChannelSummary {
+                combined: Stats::of(covered().map(|(p, i)| p.combined(i))),
+                direct: Stats::of(covered().map(|(p, i)| p.direct[i])),
+                indirect: Stats::of(covered().map(|(p, i)| p.indirect[i])),
+            },
+            pages: pages
+                .iter()
+                .zip(&baked.storage)
+                .map(|(p, s)| PageSummary {
+                    exr: p.exr.clone(),
+                    exr_storage: s.clone(),
+                    png: p.png.clone(),
+                    png_intensity: p.intensity,
+                })
+                .collect(),
+            outputs: outputs
+                .iter()
+                .map(|(path, sha256)| OutputFile {
+                    path: path.clone(),
+                    sha256: sha256.clone(),
+                })
+                .collect(),
+            warnings: baked.warnings.clone(),
+        }
+    }
+
+    /// `dir/bake.json`.
+    pub fn read(dir: &Path) -> Result<Self> {
+        let path = dir.join("bake.json");
+        let bytes = std::fs::read(&path).map_err(|e| BakeError::input(&path, format!("cannot read: {e}")))?;
+        serde_json::from_slice(&bytes).map_err(|e| BakeError::input(&path, format!("malformed manifest: {e}")))
+    }
+
+    /// The hardware the bake ran on: the GPU when any stage ran there.
+    pub fn ran_on_gpu(&self) -> bool {
+        self.backend.values().any(|h| *h == Hardware::Gpu)
+    }
 }

@@ -63,7 +63,7 @@ pub fn write(baked: &Baked, settings: &BakeSettings, out_dir: &Path) -> Result<(
         let bytes = std::fs::read(&path).map_err(|e| BakeError::output(&path, e))?;
         hashed.push((rel.clone(), sha256_hex(&bytes)));
     }
-    let manifest = manifest::build(baked, settings, &hashed, &page_refs);
+    let manifest = manifest::Manifest::build(baked, settings, &hashed, &page_refs);
     let path = staging.path("bake.json");
     let text = serde_json::to_vec_pretty(&manifest).map_err(|e| BakeError::Internal(e.to_string()))?;
     std::fs::write(&path, text).map_err(|e| BakeError::output(&path, e))?;

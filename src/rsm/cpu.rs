@@ -5,29 +5,24 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::solid_angle::pixel_solid_angle;
-use super::{Projection, Rsm, RsmFace, RsmImage, RsmPixel, RsmRenderer};
+use super::{Projection, RsmFace, RsmImage, RsmPixel, RsmRenderer};
 use crate::bvh::SceneBvh;
 use crate::error::Result;
 use crate::light::Light;
 use crate::scene::Scene;
+use crate::settings::Hardware;
 
 pub struct CpuRsmRenderer<'a> {
     pub bvh: &'a SceneBvh,
 }
 
 impl RsmRenderer for CpuRsmRenderer<'_> {
-    fn name(&self) -> &'static str {
-        "cpu"
+    fn hardware(&self) -> Hardware {
+        Hardware::Cpu
     }
 
-    fn render(&self, scene: &Scene, light_index: usize, light: &Light, faces: &[RsmFace]) -> Result<Rsm> {
-        let faces = faces.iter().map(|f| render_face(self.bvh, scene, light, f)).collect();
-        Ok(Rsm {
-            light: light_index,
-            faces,
-            share: 1.0,
-            source: light_index,
-        })
+    fn render_faces(&self, scene: &Scene, light: &Light, faces: &[RsmFace]) -> Result<Vec<RsmImage>> {
+        Ok(faces.iter().map(|f| render_face(self.bvh, scene, light, f)).collect())
     }
 }
 

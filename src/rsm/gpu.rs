@@ -6,39 +6,19 @@
 use glam::Vec3;
 
 use super::solid_angle::pixel_solid_angle;
-use super::{Projection, Rsm, RsmFace, RsmImage, RsmPixel, RsmRenderer};
+use super::{Projection, RsmFace, RsmImage, RsmPixel, RsmRenderer};
 use crate::error::{BakeError, Result};
+use crate::gpu::contract::{PROJECTION_PERSPECTIVE, RSM_WGSL, RsmFaceUniform, projection_code};
 use crate::gpu::scene::GpuScene;
-use crate::gpu::{GpuContext, GpuError, GpuLight, GpuResult, bytes};
+use crate::gpu::{GpuContext, GpuError, GpuResult, bytes};
 use crate::light::Light;
 use crate::scene::Scene;
-
-const SOURCE: &str = concat!(
-    include_str!("../../shaders/light.wgsl"),
-    include_str!("../../shaders/rsm.wgsl")
-);
+use crate::settings::Hardware;
 
 const FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba32Float;
 const TARGETS: usize = 4;
 /// Largest tile drawn at once: four targets of 2048² are 256 MiB.
 const MAX_TILE: u32 = 2048;
-
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct FaceUniform {
-    origin: [f32; 3],
-    projection: u32,
-    forward: [f32; 3],
-    scale: f32,
-    right: [f32; 3],
-    size: f32,
-    up: [f32; 3],
-    depth_range: f32,
-    tile_origin: [f32; 2],
-    tile_size: f32,
-    pixel_area: f32,
-    light: GpuLight,
-}
 
 /// Per-pixel solid angles of one face size and field of view, with their upload.
 type SolidAngles = std::rc::Rc<(Vec<f32>, wgpu::Buffer)>;
@@ -68,7 +48,7 @@ impl<'a> GpuRsmRenderer<'a> {
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("rsm"),
-            source: wgpu::ShaderSource::Wgsl(SOURCE.into()),
+            source: wgpu::ShaderSource::Wgsl(RSM_WGSL.into()),
         });
         let target = Some(wgpu::ColorTargetState {
             format: FORMAT,
@@ -128,17 +108,18 @@ impl<'a> GpuRsmRenderer<'a> {
 
     fn render_face(&self, scene: &Scene, light: &Light, face: &RsmFace) -> GpuResult<RsmImage> {
         let n = face.size;
-        let (projection, scale, depth_range, tan_half) = match face.projection {
-            Projection::Perspective { tan_half } => (0, tan_half, scene.bounds.diagonal().max(1e-6) * 1e-6, tan_half),
-            Projection::Orthographic { half_extent } => (1, half_extent, 2.02 * scene.bounds.diagonal().max(1e-6), 0.0),
+        let (projection, scale) = projection_code(face.projection);
+        let (depth_range, tan_half) = match face.projection {
+            Projection::Perspective { tan_half } => (scene.bounds.diagonal().max(1e-6) * 1e-6, tan_half),
+            Projection::Orthographic { .. } => (2.02 * scene.bounds.diagonal().max(1e-6), 0.0),
         };
-        let table = self.solid_angles(n, tan_half, projection == 0)?;
+        let table = self.solid_angles(n, tan_half, projection == PROJECTION_PERSPECTIVE)?;
         let (omega, omega_buf) = (&table.0, &table.1);
         let mut pixels = vec![RsmPixel::default(); (n * n) as usize];
         let tile = n.min(self.max_tile);
         for ty in (0..n).step_by(tile as usize) {
             for tx in (0..n).step_by(tile as usize) {
-                let uniform = FaceUniform {
+                let uniform = RsmFaceUniform {
                     origin: face.origin.to_array(),
                     projection,
                     forward: face.forward.to_array(),
@@ -191,7 +172,7 @@ impl<'a> GpuRsmRenderer<'a> {
     }
 
     /// Draws one tile and reads its four targets back, row-major, `tile` × `tile`.
-    fn draw(&self, uniform: &FaceUniform, omega: &wgpu::Buffer, tile: u32) -> GpuResult<Vec<Vec<[f32; 4]>>> {
+    fn draw(&self, uniform: &RsmFaceUniform, omega: &wgpu::Buffer, tile: u32) -> GpuResult<Vec<Vec<[f32; 4]>>> {
         let gpu = self.gpu;
         let device = &gpu.device;
         let extent = wgpu::Extent3d {
@@ -362,21 +343,15 @@ fn pixel(face: &RsmFace, omega: &[f32], i: u32, j: u32, t: [[f32; 4]; 4]) -> Rsm
 }
 
 impl RsmRenderer for GpuRsmRenderer<'_> {
-    fn name(&self) -> &'static str {
-        "gpu"
+    fn hardware(&self) -> Hardware {
+        Hardware::Gpu
     }
 
-    fn render(&self, scene: &Scene, light_index: usize, light: &Light, faces: &[RsmFace]) -> Result<Rsm> {
-        let faces = faces
+    fn render_faces(&self, scene: &Scene, light: &Light, faces: &[RsmFace]) -> Result<Vec<RsmImage>> {
+        faces
             .iter()
             .map(|f| self.render_face(scene, light, f))
             .collect::<GpuResult<Vec<_>>>()
-            .map_err(|e| BakeError::Gpu(e.0))?;
-        Ok(Rsm {
-            light: light_index,
-            faces,
-            share: 1.0,
-            source: light_index,
-        })
+            .map_err(|e| BakeError::Gpu(e.0))
     }
 }

@@ -1,9 +1,12 @@
-//! Reflective shadow maps: for each light, the first surface every pixel sees, with its
-//! position, normal, depth and reflected flux Φ (PHYSICS.md, "Reflective shadow map").
-//! `RsmRenderer` is the interface a backend implements; `cpu` ray-casts through the BVH.
+//! Pass 5, reflective shadow maps: for each light, the first surface every pixel sees, with its
+//! position, normal, depth and reflected flux Φ ([physics](crate::physics), "Reflective shadow
+//! map"). `RsmRenderer` is the interface a backend implements; `cpu` ray-casts through the
+//! BVH, `gpu` rasterizes (shaders/rsm.wgsl). `plan` decides which lights get an RSM, at what
+//! size, and splits emissive surfaces into virtual lights; `view` places the faces.
 
 pub mod cpu;
 pub mod gpu;
+pub mod plan;
 pub mod solid_angle;
 pub mod view;
 
@@ -12,6 +15,8 @@ use glam::Vec3;
 use crate::error::Result;
 use crate::light::Light;
 use crate::scene::Scene;
+use crate::settings::Hardware;
+use crate::source::{Numbering, SourceId};
 pub use view::{Projection, RsmFace, faces_for_light};
 
 /// One RSM pixel.
@@ -54,18 +59,32 @@ impl RsmImage {
 /// The RSM of one light: one face, or six for a cube.
 #[derive(Clone, Debug)]
 pub struct Rsm {
-    pub light: usize,
+    /// The light drawn: a punctual light or a virtual light.
+    pub light: SourceId,
+    /// The source it belongs to: the punctual light itself, or the emissive surface.
+    pub owner: SourceId,
+    /// `light`'s stream key (`Numbering::key`).
+    pub key: u32,
     pub faces: Vec<RsmImage>,
     /// This RSM's share of the gather budget: 1 for a light, 1/M for each of an emitter's M
     /// virtual lights, so an emitter costs what one light costs.
     pub share: f32,
-    /// The scene light (index into `Scene::lights`) or emitter (`lights.len()` + its index)
-    /// this RSM belongs to.
-    pub source: usize,
 }
 
 impl Rsm {
-    /// Σ_p Φ_p/ρ_p: the light's flux that lands on visible surfaces (PHYSICS.md check).
+    /// The RSM of a punctual light of `scene`.
+    pub fn of_light(scene: &Scene, light: usize, faces: Vec<RsmImage>) -> Self {
+        let id = SourceId::Punctual(light);
+        Rsm {
+            light: id,
+            owner: id,
+            key: Numbering::of(scene).key(id),
+            faces,
+            share: 1.0,
+        }
+    }
+
+    /// Σ_p Φ_p/ρ_p: the light's flux that lands on visible surfaces (a check of the flux bookkeeping).
     pub fn landed_flux(&self) -> Vec3 {
         self.faces
             .iter()
@@ -83,7 +102,12 @@ impl Rsm {
 
 /// A backend that renders RSMs.
 pub trait RsmRenderer {
-    fn name(&self) -> &'static str;
-    /// Renders `light` (index `light_index` in the scene) into `faces`.
-    fn render(&self, scene: &Scene, light_index: usize, light: &Light, faces: &[RsmFace]) -> Result<Rsm>;
+    fn hardware(&self) -> Hardware;
+    /// Renders `light` into `faces`.
+    fn render_faces(&self, scene: &Scene, light: &Light, faces: &[RsmFace]) -> Result<Vec<RsmImage>>;
+    /// The RSM of punctual light `index` of `scene`.
+    fn render(&self, scene: &Scene, index: usize, faces: &[RsmFace]) -> Result<Rsm> {
+        let images = self.render_faces(scene, &scene.lights[index], faces)?;
+        Ok(Rsm::of_light(scene, index, images))
+    }
 }

@@ -1,4 +1,4 @@
-//! Exact solid angle of a pixel on an image plane at distance 1 (PHYSICS.md, RSM):
+//! Exact solid angle of a pixel on an image plane at distance 1 ([physics](crate::physics), "Reflective shadow map"):
 //! Δω = A(x0,y0) − A(x0,y1) − A(x1,y0) + A(x1,y1), A(x, y) = atan2(x·y, √(x² + y² + 1)).
 
 fn area_element(x: f64, y: f64) -> f64 {

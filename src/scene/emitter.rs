@@ -86,7 +86,7 @@ impl Emitter {
         out
     }
 
-    /// Emitted flux: π·L·A per emitting side (PHYSICS: a Lambertian surface of radiance L).
+    /// Emitted flux: π·L·A per emitting side (a Lambertian surface of radiance L; [physics](crate::physics), "Quantities and units").
     pub fn flux(&self, radiance: Vec3) -> Vec3 {
         radiance * (std::f32::consts::PI * self.area * if self.two_sided { 2.0 } else { 1.0 })
     }

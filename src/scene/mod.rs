@@ -14,6 +14,19 @@ use serde::Serialize;
 pub use gltf_load::{load, load_slice, sha256_hex};
 pub use texture::{Texture, Wrap};
 
+/// The scene at `path`, or the built-in default scene (`crate::DEFAULT_SCENE`) when there is
+/// none; `scene_index` picks a glTF scene other than the document's default.
+pub fn load_scene(path: Option<&std::path::Path>, scene_index: Option<usize>) -> crate::error::Result<Scene> {
+    match path {
+        Some(p) => load(p, scene_index),
+        None => load_slice(
+            std::path::Path::new(crate::DEFAULT_SCENE_NAME),
+            crate::DEFAULT_SCENE,
+            scene_index,
+        ),
+    }
+}
+
 use crate::light::Light;
 
 /// Axis-aligned bounds.
@@ -218,7 +231,7 @@ pub struct SurfacePoint {
 }
 
 /// A file the bake read, with its SHA-256.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct SourceFile {
     pub role: String,
     pub path: String,

@@ -46,7 +46,48 @@ pub struct Texels {
     pub epsilon: f32,
 }
 
+/// One receiving face of a texel sample, or any point a gather is asked about: where light
+/// arrives (already lifted off the surface), the shading and geometric normals of the face, and
+/// the key that seeds the receiver's random streams.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Receiver {
+    pub position: Vec3,
+    pub normal: Vec3,
+    pub geometric_normal: Vec3,
+    pub key: u32,
+}
+
+impl Receiver {
+    /// The same point seen from the other side of its surface, `offset` below it.
+    pub fn flipped(self, offset: f32) -> Receiver {
+        Receiver {
+            position: self.position - offset * self.geometric_normal,
+            normal: -self.normal,
+            geometric_normal: -self.geometric_normal,
+            key: self.key,
+        }
+    }
+}
+
 impl Texels {
+    /// The receiving faces of sample `s`: the front, and the back of double-sided materials
+    /// (engines read one lightmap for both faces). The k-th present face is keyed 2·s + k.
+    pub fn receivers(&self, s: usize) -> impl Iterator<Item = Receiver> + use<> {
+        let front = Receiver {
+            position: self.position[s],
+            normal: self.normal[s],
+            geometric_normal: self.geometric_normal[s],
+            key: 0,
+        };
+        let faces = self.faces[s];
+        let back = (faces & BACK != 0).then(|| front.flipped(2.0 * self.epsilon));
+        let front = (faces & FRONT != 0).then_some(front);
+        front.into_iter().chain(back).enumerate().map(move |(k, r)| Receiver {
+            key: 2 * s as u32 + k as u32,
+            ..r
+        })
+    }
+
     pub fn texel_count(&self) -> usize {
         self.page.len()
     }

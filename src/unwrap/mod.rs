@@ -5,7 +5,7 @@ pub mod generate;
 mod keep;
 
 use glam::Vec2;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
 use crate::scene::Scene;
@@ -30,7 +30,7 @@ pub struct InstanceAtlas {
     pub remapped: bool,
 }
 
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Atlas {
     pub width: u32,
     pub height: u32,

@@ -185,7 +185,7 @@ pub fn analytic_lights(path: &Path) -> Vec<AnalyticLight> {
     out
 }
 
-/// PHYSICS.md, direct irradiance, for an unoccluded upward-facing plane.
+/// src/physics.md, direct irradiance, for an unoccluded upward-facing plane.
 pub fn analytic_irradiance(lights: &[AnalyticLight], x: Vec3, n: Vec3) -> Vec3 {
     let mut e = Vec3::ZERO;
     for l in lights {
@@ -233,7 +233,7 @@ pub fn bake_cli(scene: Option<&Path>, out: &Path, flags: &[&str]) {
     assert_eq!(code, 0, "bake {args:?} failed: {err}");
 }
 
-/// PHYSICS.md: E₁ = ρI[(2H² + h²)√(H² − h²) − 3H²h·arccos(h/H)] / (H² − h²)^{5/2}.
+/// src/physics.md: E₁ = ρI[(2H² + h²)√(H² − h²) − 3H²h·arccos(h/H)] / (H² − h²)^{5/2}.
 pub fn point_over_plane(rho: f64, i: f64, h: f64, big_h: f64) -> f64 {
     let d = big_h * big_h - h * h;
     rho * i * ((2.0 * big_h * big_h + h * h) * d.sqrt() - 3.0 * big_h * big_h * h * (h / big_h).acos()) / d.powf(2.5)
@@ -256,7 +256,7 @@ pub fn point_plane_scene() -> Scene {
     load_builder(&b, "point_plane.glb")
 }
 
-/// The integrating sphere of PHYSICS.md: a closed sphere of radius 1 m, uniform albedo `rho`,
+/// The integrating sphere of src/physics.md: a closed sphere of radius 1 m, uniform albedo `rho`,
 /// facing inward, with a point light of `intensity` cd at its centre. Returns the scene and the
 /// tessellated mesh's area A, so that E₁ = ρ·4πI/A.
 pub fn integrating_sphere(rho: f32, intensity: f32) -> (Scene, f64) {
@@ -281,14 +281,14 @@ pub fn integrating_sphere(rho: f32, intensity: f32) -> (Scene, f64) {
     (load_builder(&b, "integrating_sphere.glb"), area)
 }
 
-/// PHYSICS.md's integrating sphere: E₁ = ρ·Φ/A with Φ = 4πI.
+/// src/physics.md's integrating sphere: E₁ = ρ·Φ/A with Φ = 4πI.
 pub fn integrating_sphere_e1(rho: f64, intensity: f64, area: f64) -> f64 {
     rho * 4.0 * std::f64::consts::PI * intensity / area
 }
 
 /// View factor from a receiver at height `h`, parallel to a rectangle [x0, x1] × [y0, y1] in
 /// the receiver's own frame (origin under the receiver), by inclusion–exclusion of
-/// PHYSICS.md's corner rectangles F(X, Y): signed corners make any offset exact.
+/// src/physics.md's corner rectangles F(X, Y): signed corners make any offset exact.
 pub fn rectangle_factor(x0: f64, x1: f64, y0: f64, y1: f64, h: f64) -> f64 {
     let corner = |a: f64, b: f64| {
         let (x, y) = (a.abs() / h, b.abs() / h);
@@ -301,7 +301,7 @@ pub fn rectangle_factor(x0: f64, x1: f64, y0: f64, y1: f64, h: f64) -> f64 {
 }
 
 /// A 2 m square reflector of albedo 0.5 in the plane y = 0 under a 1 lx sun straight down, and
-/// a `side` m receiver quad at height 1 m over its centre facing down: PHYSICS.md's square,
+/// a `side` m receiver quad at height 1 m over its centre facing down: src/physics.md's square,
 /// E₁ = 4·B·F(1, 1, 1) = 0.277063 at the centre. The receiver's own shadow on the reflector is
 /// a `side` square under it.
 pub fn sun_over_square(side: f32) -> Scene {

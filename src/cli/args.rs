@@ -1,15 +1,12 @@
-//! The command line: flags, exit codes and messages. Everything else lives in the library.
-//!
-//! Exit codes: 0 success; 2 bad input, impossible settings or usage; 3 output failure or an
-//! internal error.
+//! Every flag of every command, and how flags become the library's plain settings.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
 use crate::error::{BakeError, Result};
 use crate::progress::Progress;
-use crate::scene::{self, Scene};
+use crate::scene::Scene;
 use crate::settings::{Backend, BakeSettings, Method, Quality, SampleRadius, UvMode};
 
 #[derive(Parser, Debug)]
@@ -49,6 +46,13 @@ pub struct SceneArgs {
     /// glTF scene to bake (default: the document's default scene).
     #[arg(long)]
     pub scene_index: Option<usize>,
+}
+
+impl SceneArgs {
+    /// The scene these flags name, or the built-in one.
+    pub fn load(&self) -> Result<Scene> {
+        crate::scene::load_scene(self.scene.as_deref(), self.scene_index)
+    }
 }
 
 #[derive(Args, Debug, Clone)]
@@ -211,7 +215,7 @@ pub struct PreviewArgs {
     pub view: crate::preview::View,
 }
 
-fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
+pub(super) fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
     let (w, h) = s
         .split_once(['x', 'X'])
         .ok_or_else(|| format!("{s:?} is not WIDTHxHEIGHT"))?;
@@ -286,7 +290,7 @@ impl QualityArgs {
         }
     }
 
-    fn install_threads(&self) -> Result<()> {
+    pub fn install_threads(&self) -> Result<()> {
         if let Some(n) = self.threads {
             if n == 0 {
                 return Err(BakeError::setting("--threads must be at least 1"));
@@ -297,214 +301,5 @@ impl QualityArgs {
                 .map_err(|e| BakeError::setting(format!("--threads: {e}")))?;
         }
         Ok(())
-    }
-}
-
-/// Loads the scene a command names, or the built-in one.
-pub fn load_scene(args: &SceneArgs) -> Result<Scene> {
-    match &args.scene {
-        Some(path) => scene::load(path, args.scene_index),
-        None => scene::load_slice(
-            Path::new(crate::DEFAULT_SCENE_NAME),
-            crate::DEFAULT_SCENE,
-            args.scene_index,
-        ),
-    }
-}
-
-fn warn_all(warnings: &[String], quiet: bool) {
-    if !quiet {
-        for w in warnings {
-            eprintln!("warning: {w}");
-        }
-    }
-}
-
-fn run_bake(args: &BakeArgs, quiet: bool) -> Result<()> {
-    args.quality.install_threads()?;
-    let settings = args.quality.settings(args.scene.scene_index, args.exr_float);
-    settings.validate()?;
-    let scene = load_scene(&args.scene)?;
-    let options = args.run.options(quiet, args.max_memory.map(|mb| mb << 20))?;
-    let baked = crate::bake::bake_with(scene, &settings, &options)?;
-    warn_all(&baked.warnings, quiet);
-    crate::output::write(&baked, &settings, &args.out)?;
-    if !quiet {
-        let total: f64 = baked.timings.iter().map(|(_, t)| t).sum();
-        eprintln!(
-            "baked {} texels on {} page(s) of {}×{} in {:.2} s → {}",
-            baked.texels.texel_count(),
-            baked.atlas.page_count,
-            baked.atlas.width,
-            baked.atlas.height,
-            total,
-            args.out.display()
-        );
-    }
-    Ok(())
-}
-
-fn run_chart(args: &ChartArgs, quiet: bool) -> Result<()> {
-    let scene = load_scene(&args.scene)?;
-    let opts = crate::chart::ChartOptions {
-        base: BakeSettings {
-            resolution: args.resolution,
-            sample_radius: args.sample_radius,
-            seed: args.seed,
-            scene_index: args.scene.scene_index,
-            ..BakeSettings::default()
-        },
-        reference_samples: args.reference_samples,
-        sample_ladder: args.samples_ladder.clone(),
-        rsm_ladder: args.rsm_ladder.clone(),
-    };
-    let chart = crate::chart::run(&scene, &opts, Progress { enabled: !quiet })?;
-    crate::chart::write(&chart, &args.out)?;
-    if !quiet {
-        eprintln!("charted {} points → {}", chart.points.len(), args.out.display());
-    }
-    Ok(())
-}
-
-/// Exit code of a command that answers yes (0) or no (1), or fails (2 or 3).
-fn finish(r: Result<bool>) -> i32 {
-    match r {
-        Ok(true) => 0,
-        Ok(false) => 1,
-        Err(e) => {
-            eprintln!("error: {e}");
-            e.exit_code()
-        }
-    }
-}
-
-fn run_preview(args: &PreviewArgs, quiet: bool) -> Result<()> {
-    let opts = crate::preview::PreviewOptions {
-        camera: args.camera.clone(),
-        width: args.size.0,
-        height: args.size.1,
-        exposure: args.exposure,
-        view: args.view,
-    };
-    let preview = crate::preview::render(&args.gltf, &opts)?;
-    crate::preview::write(&preview, &args.out)?;
-    if !quiet {
-        eprintln!(
-            "{}×{} preview at EV {:.2} → {}",
-            preview.width,
-            preview.height,
-            preview.ev,
-            args.out.display()
-        );
-    }
-    Ok(())
-}
-
-/// Heatmap path for page `k` of `n`.
-fn heatmap_path(base: &Path, k: usize, n: usize) -> PathBuf {
-    if n == 1 {
-        return base.to_path_buf();
-    }
-    let stem = base
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    base.with_file_name(format!("{stem}-{k}.png"))
-}
-
-fn report_diff(report: &crate::diff::DiffReport, json: bool) {
-    if json {
-        println!("{}", serde_json::to_string_pretty(report).unwrap_or_default());
-    } else {
-        print!("{}", crate::diff::format_report(report));
-    }
-}
-
-/// True when within tolerance.
-fn run_diff(args: &DiffArgs) -> Result<bool> {
-    let (report, pages) = crate::diff::diff(&args.a, &args.b, &args.tolerance)?;
-    if let Some(h) = &args.heatmap {
-        for (k, (a, b)) in pages.iter().enumerate() {
-            crate::diff::write_heatmap(&heatmap_path(h, k, pages.len()), a, b)?;
-        }
-    }
-    report_diff(&report, args.json);
-    Ok(!report.drift)
-}
-
-/// True when up to date (or, with --rebake, within tolerance).
-fn run_check(args: &CheckArgs, quiet: bool) -> Result<bool> {
-    let manifest = crate::check::read_manifest(&args.dir)?;
-    let scene_path = crate::check::scene_of(&manifest, args.scene.as_deref())?;
-    let settings = args.quality.settings(args.scene_index, args.exr_float);
-    settings.validate()?;
-    let scene = crate::check::load(scene_path.as_deref(), args.scene_index)?;
-    let report = crate::check::check(&manifest, &scene, &settings);
-    if report.up_to_date() {
-        println!("up-to-date");
-    } else {
-        println!("stale");
-        for c in &report.changes {
-            println!("  {c}");
-        }
-    }
-    if !args.rebake {
-        return Ok(report.up_to_date());
-    }
-    let tmp = std::env::temp_dir().join(format!("lightbake-rebake-{}", std::process::id()));
-    let backend = args.backend.unwrap_or_else(|| crate::check::backend_of(&manifest));
-    let options = crate::bake::RunOptions {
-        progress: Progress { enabled: !quiet },
-        backend,
-        ..Default::default()
-    };
-    let baked = crate::bake::bake_with(scene, &settings, &options)?;
-    crate::output::write(&baked, &settings, &tmp)?;
-    let result = crate::diff::diff(&args.dir, &tmp, &args.tolerance);
-    let _ = std::fs::remove_dir_all(&tmp);
-    let (diff, _) = result?;
-    report_diff(&diff, false);
-    Ok(!diff.drift)
-}
-
-/// Runs the CLI and returns the process exit code. A panic anywhere is a bug: it is reported as
-/// one line, `error: internal error: …`, with exit code 3, instead of a backtrace.
-pub fn run() -> i32 {
-    std::panic::set_hook(Box::new(|_| {}));
-    match std::panic::catch_unwind(run_command) {
-        Ok(code) => code,
-        Err(payload) => {
-            eprintln!("error: internal error: {}", crate::error::panic_message(&*payload));
-            3
-        }
-    }
-}
-
-fn run_command() -> i32 {
-    let cli = match Cli::try_parse() {
-        Ok(c) => c,
-        Err(e) => {
-            let code = if e.use_stderr() { 2 } else { 0 };
-            let _ = e.print();
-            return code;
-        }
-    };
-    let result = match &cli.command {
-        Command::Bake(args) => run_bake(args, cli.quiet),
-        Command::Bench(args) => args
-            .quality
-            .install_threads()
-            .and_then(|_| crate::bench::run(args, cli.quiet)),
-        Command::Chart(args) => run_chart(args, cli.quiet),
-        Command::Diff(args) => return finish(run_diff(args)),
-        Command::Preview(args) => run_preview(args, cli.quiet),
-        Command::Check(args) => return finish(run_check(args, cli.quiet)),
-    };
-    match result {
-        Ok(()) => 0,
-        Err(e) => {
-            eprintln!("error: {e}");
-            e.exit_code()
-        }
     }
 }

@@ -1,0 +1,495 @@
+//! The GPU contract: every struct the shaders read or write, laid out as WGSL lays it out, and
+//! every code (light kind, method, projection, wrap mode) both sides use. The WGSL half of
+//! each lives in shaders/common.wgsl or in the pass's own shader; `tests::layouts_match_naga`
+//! parses the shaders with naga and checks every offset and size here against them, and the
+//! codes and sampling purposes against common.wgsl's constants.
+
+use crate::error::{BakeError, Result};
+use crate::light::{Light, LightKind};
+use crate::rsm::Projection;
+use crate::scene::Wrap;
+use crate::settings::Method;
+
+/// The WGSL of each pass, as it is compiled: the shared code first.
+pub const DIRECT_WGSL: &str = concat!(
+    include_str!("../../shaders/common.wgsl"),
+    include_str!("../../shaders/bvh.wgsl"),
+    include_str!("../../shaders/direct.wgsl")
+);
+pub const RSM_WGSL: &str = concat!(
+    include_str!("../../shaders/common.wgsl"),
+    include_str!("../../shaders/rsm.wgsl")
+);
+pub const GATHER_WGSL: &str = concat!(
+    include_str!("../../shaders/common.wgsl"),
+    include_str!("../../shaders/bvh.wgsl"),
+    include_str!("../../shaders/gather.wgsl")
+);
+
+/// `LightKind` codes (`Light.kind`).
+pub const LIGHT_POINT: u32 = 0;
+pub const LIGHT_SPOT: u32 = 1;
+pub const LIGHT_DIRECTIONAL: u32 = 2;
+pub const LIGHT_COSINE: u32 = 3;
+
+/// `Method` codes (`GatherUniform.method`); `reference` has none, it runs on the CPU.
+pub const METHOD_RSM: u32 = 0;
+pub const METHOD_RSM_FULL: u32 = 1;
+pub const METHOD_VPL: u32 = 2;
+
+/// `Projection` codes (`projection` of both face structs).
+pub const PROJECTION_PERSPECTIVE: u32 = 0;
+pub const PROJECTION_ORTHOGRAPHIC: u32 = 1;
+
+/// `Wrap` codes (`GpuTexture.wrap`, one byte per axis).
+pub const WRAP_REPEAT: u32 = 0;
+pub const WRAP_MIRRORED_REPEAT: u32 = 1;
+pub const WRAP_CLAMP: u32 = 2;
+
+pub fn method_code(method: Method) -> Result<u32> {
+    match method {
+        Method::Rsm => Ok(METHOD_RSM),
+        Method::RsmFull => Ok(METHOD_RSM_FULL),
+        Method::Vpl => Ok(METHOD_VPL),
+        Method::Reference => Err(BakeError::Gpu("the reference estimator runs on the CPU only".into())),
+    }
+}
+
+/// The code and scale (tan of the half angle, or the half extent) of a projection.
+pub fn projection_code(p: Projection) -> (u32, f32) {
+    match p {
+        Projection::Perspective { tan_half } => (PROJECTION_PERSPECTIVE, tan_half),
+        Projection::Orthographic { half_extent } => (PROJECTION_ORTHOGRAPHIC, half_extent),
+    }
+}
+
+pub fn wrap_code(w: Wrap) -> u32 {
+    match w {
+        Wrap::Repeat => WRAP_REPEAT,
+        Wrap::MirroredRepeat => WRAP_MIRRORED_REPEAT,
+        Wrap::ClampToEdge => WRAP_CLAMP,
+    }
+}
+
+/// `[x, y, z, w]` from a vector and a fourth float.
+pub fn vec4(v: glam::Vec3, w: f32) -> [f32; 4] {
+    [v.x, v.y, v.z, w]
+}
+
+/// `Light` (common.wgsl): a punctual light, or an emissive surface's virtual light.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuLight {
+    pub position: [f32; 3],
+    pub kind: u32,
+    pub direction: [f32; 3],
+    pub intensity: f32,
+    pub color: [f32; 3],
+    /// 0 when the light has no range.
+    pub range: f32,
+    pub cos_outer: f32,
+    pub cos_inner: f32,
+    pub two_sided: u32,
+    pub _pad: u32,
+}
+
+impl From<&Light> for GpuLight {
+    fn from(l: &Light) -> Self {
+        let (kind, cos_outer, cos_inner, two_sided) = match l.kind {
+            LightKind::Point => (LIGHT_POINT, 0.0, 0.0, false),
+            // The same f32 cosines src/light.rs computes.
+            LightKind::Spot {
+                inner_cone_angle,
+                outer_cone_angle,
+            } => (LIGHT_SPOT, outer_cone_angle.cos(), inner_cone_angle.cos(), false),
+            LightKind::Directional => (LIGHT_DIRECTIONAL, 0.0, 0.0, false),
+            LightKind::Cosine { two_sided } => (LIGHT_COSINE, 0.0, 0.0, two_sided),
+        };
+        GpuLight {
+            position: l.position.to_array(),
+            kind,
+            direction: l.direction.to_array(),
+            intensity: l.intensity,
+            color: l.color,
+            range: l.range.filter(|r| *r > 0.0).unwrap_or(0.0),
+            cos_outer,
+            cos_inner,
+            two_sided: two_sided as u32,
+            _pad: 0,
+        }
+    }
+}
+
+/// `Sample` (common.wgsl): a texel sample, lifted off its surface; `faces` as `Texels::faces`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuSample {
+    pub position: [f32; 3],
+    pub faces: u32,
+    pub normal: [f32; 4],
+    pub geometric_normal: [f32; 4],
+}
+
+/// `Params` of shaders/direct.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct DirectUniform {
+    pub light: GpuLight,
+    pub first: u32,
+    pub count: u32,
+    pub epsilon: f32,
+    /// 1: add to the values already in the output; 0: overwrite them.
+    pub accumulate: u32,
+}
+
+/// `Params` of shaders/gather.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GatherUniform {
+    pub method: u32,
+    pub first: u32,
+    pub count: u32,
+    pub entry_count: u32,
+    pub epsilon: f32,
+    pub scene_epsilon: f32,
+    pub seed: u32,
+    /// r_max as a fraction of the width; 0 is `cover`.
+    pub radius: f32,
+    /// 1: add to the values already in the output; 0: overwrite them.
+    pub accumulate: u32,
+    pub _pad: [u32; 3],
+}
+
+/// `PixelLight` (gather.wgsl): an RSM pixel as a small diffuse emitter.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuPixelLight {
+    pub position: [f32; 3],
+    pub d_min2: f32,
+    pub normal: [f32; 4],
+    pub flux_over_pi: [f32; 4],
+}
+
+/// `Face` (gather.wgsl): one RSM face as the gather reads it.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuFace {
+    pub origin: [f32; 3],
+    pub projection: u32,
+    pub forward: [f32; 3],
+    pub scale: f32,
+    pub right: [f32; 3],
+    pub size: u32,
+    pub up: [f32; 3],
+    pub first_pixel: u32,
+    pub lo: [f32; 3],
+    pub first_lit: u32,
+    pub hi: [f32; 3],
+    pub lit_count: u32,
+    /// The lit pixels' rectangle x0, y0, x1, y1, for `cover`.
+    pub lit_rect: [u32; 4],
+}
+
+/// `Entry` (gather.wgsl): one face (or VPL set) and one range `begin..end` of its pattern, lit
+/// pixels or VPLs.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuEntry {
+    pub light: u32,
+    pub face: u32,
+    /// The face's index within its RSM: the rotation stream is keyed by it.
+    pub face_index: u32,
+    pub cube: u32,
+    /// N of the estimator's normalisation (pattern length, VPL samples; 0: every VPL, unweighted).
+    pub samples: u32,
+    pub begin: u32,
+    pub end: u32,
+    pub first_vpl: u32,
+    pub vpl_count: u32,
+    pub _pad: [u32; 3],
+}
+
+/// `Face` (rsm.wgsl): the camera of one RSM face, the tile drawn and the light.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct RsmFaceUniform {
+    pub origin: [f32; 3],
+    pub projection: u32,
+    pub forward: [f32; 3],
+    pub scale: f32,
+    pub right: [f32; 3],
+    pub size: f32,
+    pub up: [f32; 3],
+    pub depth_range: f32,
+    pub tile_origin: [f32; 2],
+    pub tile_size: f32,
+    pub pixel_area: f32,
+    pub light: GpuLight,
+}
+
+/// `Material` (rsm.wgsl).
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuMaterial {
+    pub base_color: [f32; 3],
+    /// Index into the texture table, or −1.
+    pub texture: i32,
+    /// KHR_texture_transform rows.
+    pub row0: [f32; 4],
+    pub row1: [f32; 4],
+    pub tex_coord: u32,
+    pub double_sided: u32,
+    pub _pad: [u32; 2],
+}
+
+/// `TextureInfo` (rsm.wgsl): one texture's place in the texel buffer.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuTexture {
+    pub offset: u32,
+    pub width: u32,
+    pub height: u32,
+    /// wrap_s | wrap_t << 8.
+    pub wrap: u32,
+}
+
+/// `BvhTri` (bvh.wgsl): a BVH leaf's triangle.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuTriangle {
+    pub v0: [f32; 4],
+    pub v1: [f32; 4],
+    pub v2: [f32; 4],
+}
+
+/// Entries of the traversal stack in shaders/bvh.wgsl (`BVH_STACK`).
+pub const BVH_STACK: usize = 128;
+
+/// Loop iterations an invocation may report before its work counts as cut short: llvmpipe's
+/// shared loop limit (LP_MAX_TGSI_LOOP_ITERATIONS, 65 535) less a margin (see shaders/bvh.wgsl).
+pub const ITERATION_LIMIT: f32 = 60_000.0;
+
+/// A Rust struct's layout, for the check against the shaders.
+#[derive(Debug)]
+pub struct Layout {
+    pub rust: &'static str,
+    /// The WGSL source and the struct's name there.
+    pub wgsl: (&'static str, &'static str),
+    pub size: usize,
+    pub fields: Vec<(&'static str, usize)>,
+}
+
+macro_rules! layout {
+    ($ty:ty, $src:expr, $name:literal, [$($field:ident),*]) => {
+        Layout {
+            rust: stringify!($ty),
+            wgsl: ($src, $name),
+            size: std::mem::size_of::<$ty>(),
+            fields: vec![$((stringify!($field), std::mem::offset_of!($ty, $field))),*],
+        }
+    };
+}
+
+/// Every struct of the contract with the WGSL struct it must match.
+pub fn layouts() -> Vec<Layout> {
+    vec![
+        layout!(
+            GpuLight,
+            DIRECT_WGSL,
+            "Light",
+            [
+                position, kind, direction, intensity, color, range, cos_outer, cos_inner, two_sided
+            ]
+        ),
+        layout!(
+            GpuSample,
+            GATHER_WGSL,
+            "Sample",
+            [position, faces, normal, geometric_normal]
+        ),
+        layout!(
+            DirectUniform,
+            DIRECT_WGSL,
+            "Params",
+            [light, first, count, epsilon, accumulate]
+        ),
+        layout!(
+            GatherUniform,
+            GATHER_WGSL,
+            "Params",
+            [
+                method,
+                first,
+                count,
+                entry_count,
+                epsilon,
+                scene_epsilon,
+                seed,
+                radius,
+                accumulate
+            ]
+        ),
+        layout!(
+            GpuPixelLight,
+            GATHER_WGSL,
+            "PixelLight",
+            [position, d_min2, normal, flux_over_pi]
+        ),
+        layout!(
+            GpuFace,
+            GATHER_WGSL,
+            "Face",
+            [
+                origin,
+                projection,
+                forward,
+                scale,
+                right,
+                size,
+                up,
+                first_pixel,
+                lo,
+                first_lit,
+                hi,
+                lit_count,
+                lit_rect
+            ]
+        ),
+        layout!(
+            GpuEntry,
+            GATHER_WGSL,
+            "Entry",
+            [light, face, face_index, cube, samples, begin, end, first_vpl, vpl_count]
+        ),
+        layout!(
+            RsmFaceUniform,
+            RSM_WGSL,
+            "Face",
+            [
+                origin,
+                projection,
+                forward,
+                scale,
+                right,
+                size,
+                up,
+                depth_range,
+                tile_origin,
+                tile_size,
+                pixel_area,
+                light
+            ]
+        ),
+        layout!(
+            GpuMaterial,
+            RSM_WGSL,
+            "Material",
+            [base_color, texture, row0, row1, tex_coord, double_sided]
+        ),
+        layout!(GpuTexture, RSM_WGSL, "TextureInfo", [offset, width, height, wrap]),
+        layout!(GpuTriangle, GATHER_WGSL, "BvhTri", [v0, v1, v2]),
+    ]
+}
+
+/// The codes common.wgsl must define, by their WGSL names.
+pub fn codes() -> Vec<(&'static str, u32)> {
+    use crate::sampling::purpose;
+    vec![
+        ("LIGHT_POINT", LIGHT_POINT),
+        ("LIGHT_SPOT", LIGHT_SPOT),
+        ("LIGHT_DIRECTIONAL", LIGHT_DIRECTIONAL),
+        ("LIGHT_COSINE", LIGHT_COSINE),
+        ("METHOD_RSM", METHOD_RSM),
+        ("METHOD_RSM_FULL", METHOD_RSM_FULL),
+        ("METHOD_VPL", METHOD_VPL),
+        ("PROJECTION_PERSPECTIVE", PROJECTION_PERSPECTIVE),
+        ("PROJECTION_ORTHOGRAPHIC", PROJECTION_ORTHOGRAPHIC),
+        ("WRAP_REPEAT", WRAP_REPEAT),
+        ("WRAP_MIRRORED_REPEAT", WRAP_MIRRORED_REPEAT),
+        ("WRAP_CLAMP", WRAP_CLAMP),
+        ("GATHER_ROTATION", purpose::GATHER_ROTATION),
+        ("VPL_SELECT", purpose::VPL_SELECT),
+        ("FACE_FRONT", crate::texels::FRONT as u32),
+        ("FACE_BACK", crate::texels::BACK as u32),
+        ("BVH_STACK", BVH_STACK as u32),
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn module(src: &str) -> naga::Module {
+        naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("{}", e.emit_to_string(src)))
+    }
+
+    #[test]
+    fn layouts_match_naga() {
+        for l in layouts() {
+            let m = module(l.wgsl.0);
+            let mut layouter = naga::proc::Layouter::default();
+            layouter.update(m.to_ctx()).expect("layouts");
+            let (handle, ty) = m
+                .types
+                .iter()
+                .find(|(_, t)| t.name.as_deref() == Some(l.wgsl.1))
+                .unwrap_or_else(|| panic!("no struct {} in the WGSL of {}", l.wgsl.1, l.rust));
+            let naga::TypeInner::Struct { members, span } = &ty.inner else {
+                panic!("{} is not a struct", l.wgsl.1);
+            };
+            assert_eq!(l.size, *span as usize, "{}: size vs WGSL {}", l.rust, l.wgsl.1);
+            assert_eq!(l.size as u32, layouter[handle].size, "{}: array stride", l.rust);
+            for member in members {
+                let name = member.name.as_deref().unwrap_or("");
+                if name.starts_with('_') {
+                    continue;
+                }
+                let offset = l
+                    .fields
+                    .iter()
+                    .find(|(f, _)| *f == name)
+                    .unwrap_or_else(|| panic!("{}: no field for WGSL member {name}", l.rust))
+                    .1;
+                assert_eq!(offset, member.offset as usize, "{}.{name}: offset", l.rust);
+            }
+            for (f, _) in &l.fields {
+                assert!(
+                    members.iter().any(|m| m.name.as_deref() == Some(f)),
+                    "{}.{f} has no WGSL member",
+                    l.rust
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn codes_match_common_wgsl() {
+        let m = module(GATHER_WGSL);
+        for (name, value) in codes() {
+            let (_, c) = m
+                .constants
+                .iter()
+                .find(|(_, c)| c.name.as_deref() == Some(name))
+                .unwrap_or_else(|| panic!("common.wgsl has no constant {name}"));
+            let naga::Expression::Literal(naga::Literal::U32(v)) = m.global_expressions[c.init] else {
+                panic!("{name} is not a u32 literal");
+            };
+            assert_eq!(v, value, "{name}");
+        }
+    }
+
+    #[test]
+    fn shared_wgsl_is_defined_once_in_every_pass() {
+        // The hash's values are checked on the GPU by the gather tests against the CPU's.
+        for src in [DIRECT_WGSL, RSM_WGSL, GATHER_WGSL] {
+            assert_eq!(src.matches("fn pcg(").count(), 1);
+            assert_eq!(src.matches("struct Light {").count(), 1);
+        }
+    }
+
+    #[test]
+    fn reference_has_no_gpu_code() {
+        assert!(method_code(Method::Reference).is_err());
+        assert_eq!(method_code(Method::Vpl).unwrap(), METHOD_VPL);
+    }
+}

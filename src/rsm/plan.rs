@@ -1,0 +1,110 @@
+//! Which RSMs a bake draws: one per punctual light that emits anything, then one per virtual
+//! light of each emissive surface, each at its planned size and, for directional lights,
+//! optionally fitted to the lit geometry.
+
+use super::{Rsm, RsmRenderer, faces_for_light};
+use crate::error::Result;
+use crate::light::Light;
+use crate::scene::{Bounds, Scene};
+use crate::source::{Numbering, SourceId};
+use crate::texels::Texels;
+
+/// A virtual point light on an emissive surface, with its share 1/M of its surface's budget.
+pub struct VirtualLight {
+    pub light: Light,
+    pub share: f32,
+    /// The emissive surface (`SourceId::Emitter`).
+    pub owner: SourceId,
+}
+
+/// What to draw for each direct source (`Numbering::direct_sources` order).
+#[derive(Clone, Debug, Default)]
+pub struct RsmPlan {
+    /// Face size per source; `None`: no RSM.
+    pub sizes: Vec<Option<u32>>,
+    /// Per punctual light, the bounds to fit a directional light's face to.
+    pub fits: Vec<Option<Bounds>>,
+}
+
+impl RsmPlan {
+    /// Every source at one size.
+    pub fn uniform(scene: &Scene, size: u32) -> Self {
+        RsmPlan {
+            sizes: vec![Some(size); Numbering::of(scene).direct_count()],
+            fits: Vec::new(),
+        }
+    }
+}
+
+/// One RSM per punctual light that emits anything, then one per virtual light, every source at
+/// `size`.
+pub fn render_rsms(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels, size: u32) -> Result<Vec<Rsm>> {
+    render_planned(renderer, scene, texels, &RsmPlan::uniform(scene, size))
+}
+
+/// The RSMs of `plan`.
+pub fn render_planned(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels, plan: &RsmPlan) -> Result<Vec<Rsm>> {
+    let numbering = Numbering::of(scene);
+    let size_of = |id: SourceId| numbering.direct_index(id).and_then(|i| plan.sizes[i]);
+    let mut rsms = Vec::new();
+    for (l, light) in scene.lights.iter().enumerate() {
+        let Some(size) = size_of(SourceId::Punctual(l)) else {
+            continue;
+        };
+        if !light.is_black() {
+            let faces = match plan.fits.get(l).copied().flatten() {
+                Some(b) => super::view::fit_directional(light, &b, &scene.bounds, size),
+                None => faces_for_light(light, &scene.bounds, size),
+            };
+            rsms.push(renderer.render(scene, l, &faces)?);
+        }
+    }
+    for (v, vl) in virtual_lights(scene, texels).into_iter().enumerate() {
+        let Some(size) = size_of(vl.owner) else {
+            continue;
+        };
+        // M virtual lights split the gather samples of one light; each RSM keeps size·M^(−1/4)
+        // per side (√M times the pixels in all), since much coarser faces darken contacts
+        // through the near-field clamp (measured: −9% on the floor of the panel test).
+        let vpl_size = ((size as f32 * vl.share.sqrt().sqrt()).round() as u32).max(16);
+        let faces = faces_for_light(&vl.light, &scene.bounds, vpl_size);
+        let id = SourceId::Virtual(v);
+        rsms.push(Rsm {
+            light: id,
+            owner: vl.owner,
+            key: numbering.key(id),
+            faces: renderer.render_faces(scene, &vl.light, &faces)?,
+            share: vl.share,
+        });
+    }
+    Ok(rsms)
+}
+
+/// Every emissive surface's virtual lights, counted from the surface's size against the
+/// distance of its nearer receivers (the 10th percentile of the distances to the texel samples).
+pub fn virtual_lights(scene: &Scene, texels: &Texels) -> Vec<VirtualLight> {
+    let step = (texels.sample_count() / 4096).max(1);
+    scene
+        .emitters
+        .iter()
+        .enumerate()
+        .flat_map(|(e, em)| {
+            let mut d: Vec<f32> = texels
+                .position
+                .iter()
+                .step_by(step)
+                .map(|p| (*p - em.centroid).length())
+                .collect();
+            d.sort_by(f32::total_cmp);
+            let near = d.get(d.len() / 10).copied().unwrap_or_else(|| scene.bounds.diagonal());
+            let m = em.virtual_light_count(near);
+            em.virtual_lights(scene, m, 2.0 * scene.surface_epsilon())
+                .into_iter()
+                .map(move |light| VirtualLight {
+                    light,
+                    share: 1.0 / m as f32,
+                    owner: SourceId::Emitter(e),
+                })
+        })
+        .collect()
+}
