@@ -154,7 +154,7 @@ mod tests {
 
     #[test]
     fn rays_with_negative_zero_components_hit() {
-        use crate::scene::synth::{MeshData, SceneBuilder, SynthLight};
+        use crate::testing::{MeshData, SceneBuilder, SynthLight};
         let mut b = SceneBuilder::new();
         b.light(SynthLight::Point {
             position: Vec3::new(-150.0, 300.0, -300.0),

@@ -104,18 +104,13 @@ mod tests {
     use super::*;
     use crate::backend::Stage;
     use crate::settings::Hardware;
+    use crate::testing;
 
     #[test]
     fn rebake_backend_follows_the_manifest() {
-        let glb = crate::scene::synth::point_lit_room().to_glb();
-        let scene = crate::scene::load_slice(Path::new("room.glb"), &glb, None).unwrap();
-        let settings = BakeSettings {
-            resolution: 32,
-            samples: 4,
-            rsm_size: 16,
-            ..BakeSettings::default()
-        };
-        let baked = crate::bake::bake(scene, &settings, crate::progress::Progress::hidden()).unwrap();
+        let scene = testing::load_builder(&testing::point_lit_room(), "room.glb");
+        let settings = testing::tiny_settings();
+        let baked = testing::bake_scene(scene, &settings);
         let mut manifest = Manifest::build(&baked, &settings, &[], &[]);
         assert_eq!(backend_of(&manifest), Backend::Cpu, "a CPU bake");
         manifest.backend = [(Stage::Direct, Hardware::Gpu), (Stage::Gather, Hardware::Cpu)].into();

@@ -23,7 +23,7 @@
 //! [`gpu`] ([`gpu::contract`]). [`source`] numbers the light sources.
 //!
 //! Around the bake: [`preview`] renders a baked glTF, [`diff`] and [`check`] compare bakes and
-//! tell CI whether one is stale, [`chart`] plots estimator cost against error, [`bench`] times
+//! tell CI whether one is stale, [`chart`] plots estimator cost against error, [`mod@bench`] times
 //! the passes. [`cli`] is the command line, a thin layer over these functions.
 //!
 //! The formulas are on the [`physics`] page.
@@ -51,6 +51,8 @@ pub mod sampling;
 pub mod scene;
 pub mod settings;
 pub mod source;
+#[cfg(any(test, feature = "testing"))]
+pub mod testing;
 pub mod texels;
 pub mod unwrap;
 

@@ -7,8 +7,8 @@ mod common;
 use glam::Vec3;
 use lightbake::BakeSettings;
 use lightbake::bake::Baked;
-use lightbake::scene::synth::{self, MeshData, SceneBuilder, SynthLight};
 use lightbake::settings::Method;
+use lightbake::testing::{self as synth, MeshData, SceneBuilder, SynthLight};
 
 fn bake_with(b: &SceneBuilder, method: Method, samples: u32, resolution: u32, rsm_size: u32, seed: u64) -> Baked {
     let settings = BakeSettings {

@@ -7,7 +7,7 @@ mod common;
 use glam::{Mat4, Vec3};
 use lightbake::BakeSettings;
 use lightbake::scene::Scene;
-use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
 use lightbake::texels::{self, Texels};
 use lightbake::unwrap;
 
@@ -166,7 +166,7 @@ fn supersampling_averages_samples_inside_the_texel() {
 /// density.
 #[test]
 fn small_objects_get_the_minimum_chart_and_extras_scale_density() {
-    use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+    use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
     let mut b = SceneBuilder::new();
     let grey = b.material("grey", glam::Vec3::splat(0.5), false);
     b.object(

@@ -122,7 +122,7 @@ proptest! {
 
     #[test]
     fn mutated_glb_never_panics(ops in prop::collection::vec((any::<u8>(), any::<usize>(), any::<u8>()), 1..8)) {
-        let valid = lightbake::scene::synth::point_lit_room().to_glb();
+        let valid = lightbake::testing::point_lit_room().to_glb();
         check_no_panic("mutated.glb", &mutate(valid, &ops));
     }
 }

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use glam::Vec3;
 use lightbake::output::manifest::Manifest;
-use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
 
 const QUICK: &[&str] = &["--resolution", "96", "--samples", "16", "--rsm-size", "32", "-q"];
 

@@ -6,7 +6,7 @@ mod common;
 
 #[test]
 fn committed_point_lit_room_matches_its_generator() {
-    let generated = lightbake::scene::synth::point_lit_room().to_glb();
+    let generated = lightbake::testing::point_lit_room().to_glb();
     let path = common::scene_path("cornell_point/CornellPoint.glb");
     if std::env::var("LIGHTBAKE_REGENERATE").is_ok() {
         std::fs::write(&path, &generated).unwrap();
@@ -19,7 +19,7 @@ fn committed_point_lit_room_matches_its_generator() {
 
 #[test]
 fn committed_leak_scene_matches_its_generator() {
-    let generated = lightbake::scene::synth::two_rooms().to_glb();
+    let generated = lightbake::testing::two_rooms().to_glb();
     let path = common::scene_path("two_rooms/TwoRooms.glb");
     if std::env::var("LIGHTBAKE_REGENERATE").is_ok() {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();

@@ -13,7 +13,7 @@ use lightbake::BakeSettings;
 use lightbake::diff::{Tolerance, diff, read_channels};
 use lightbake::output::exr::ExrFormat;
 use lightbake::output::manifest::Manifest;
-use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
 use serde_json::Value;
 
 fn quick() -> BakeSettings {

@@ -8,8 +8,8 @@ use glam::{Vec2, Vec3};
 use lightbake::BakeSettings;
 use lightbake::bvh::SceneBvh;
 use lightbake::rsm::plan::virtual_lights;
-use lightbake::scene::synth::{MeshData, SceneBuilder};
 use lightbake::settings::Method;
+use lightbake::testing::{MeshData, SceneBuilder};
 use serde_json::json;
 
 /// A single-sided emissive square of side 2a at height h, facing down, over a floor.
@@ -89,15 +89,7 @@ fn virtual_lights_conserve_the_emitted_flux() {
     for (double_sided, sides) in [(false, 1.0f64), (true, 2.0)] {
         let (a, l) = (0.6f32, 7.0f32);
         let scene = common::load_builder(&panel_over_floor(a, 0.3, l, double_sided), "flux.glb");
-        let baked = common::bake_scene(
-            scene,
-            &BakeSettings {
-                resolution: 64,
-                samples: 4,
-                rsm_size: 16,
-                ..BakeSettings::default()
-            },
-        );
+        let baked = common::bake_scene(scene, &common::tiny_settings());
         let vpls = virtual_lights(&baked.scene, &baked.texels);
         // A 1.2 m panel 0.3 m from the floor is large for its receivers: several virtual lights.
         assert!(vpls.len() as f64 / sides >= 4.0, "{} virtual lights", vpls.len());
@@ -118,15 +110,7 @@ fn virtual_lights_conserve_the_emitted_flux() {
     }
     // A small, distant panel gets a single virtual light.
     let scene = common::load_builder(&panel_over_floor(0.02, 1.5, 10.0, false), "small.glb");
-    let baked = common::bake_scene(
-        scene,
-        &BakeSettings {
-            resolution: 64,
-            samples: 4,
-            rsm_size: 16,
-            ..BakeSettings::default()
-        },
-    );
+    let baked = common::bake_scene(scene, &common::tiny_settings());
     assert_eq!(virtual_lights(&baked.scene, &baked.texels).len(), 1);
 }
 

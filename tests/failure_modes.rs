@@ -7,8 +7,8 @@ mod common;
 use glam::{Mat4, Quat, Vec3};
 use lightbake::BakeSettings;
 use lightbake::bake::Baked;
-use lightbake::scene::synth::{self, MeshData, SceneBuilder, SynthLight};
 use lightbake::settings::Method;
+use lightbake::testing::{self as synth, MeshData, SceneBuilder, SynthLight};
 
 fn settings(method: Method) -> BakeSettings {
     BakeSettings {

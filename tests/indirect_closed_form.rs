@@ -12,8 +12,8 @@ use lightbake::gather::cpu::CpuGatherer;
 use lightbake::rsm::cpu::CpuRsmRenderer;
 use lightbake::rsm::{Rsm, RsmRenderer, faces_for_light};
 use lightbake::scene::Scene;
-use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
 use lightbake::settings::Method;
+use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
 
 fn render(scene: &Scene, size: u32) -> Rsm {
     let bvh = SceneBvh::build(scene);

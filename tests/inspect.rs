@@ -291,19 +291,19 @@ fn max_of_chart(page: &lightbake::post::Page, baked: &lightbake::bake::Baked, ch
 
 /// A scene in its own directory (.gltf + .bin) and a bake of it.
 fn baked_scene_dir(dir: &Path) -> (PathBuf, PathBuf) {
-    let mut b = lightbake::scene::synth::SceneBuilder::new();
+    let mut b = lightbake::testing::SceneBuilder::new();
     let m = b.material("m", Vec3::splat(0.6), false);
     b.object(
         "floor",
-        lightbake::scene::synth::MeshData::quad(Vec3::ZERO, Vec3::Z, Vec3::X),
+        lightbake::testing::MeshData::quad(Vec3::ZERO, Vec3::Z, Vec3::X),
         m,
     );
     let cube = b.mesh(
-        lightbake::scene::synth::MeshData::cuboid(Vec3::splat(-0.2), Vec3::splat(0.2), false),
+        lightbake::testing::MeshData::cuboid(Vec3::splat(-0.2), Vec3::splat(0.2), false),
         m,
     );
     b.node("cube", cube, Mat4::from_translation(Vec3::new(0.0, 0.2, 0.0)));
-    b.light(lightbake::scene::synth::SynthLight::Point {
+    b.light(lightbake::testing::SynthLight::Point {
         position: Vec3::new(0.3, 1.0, 0.2),
         intensity: 3.0,
         color: Vec3::ONE,
@@ -425,7 +425,7 @@ fn preview_rejects_unbaked_gltf_with_exit_2() {
 /// the auto preview must show the room's inside, not the outside of its walls.
 #[test]
 fn a_closed_rooms_auto_preview_shows_its_interior() {
-    use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+    use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
     let mut b = SceneBuilder::new();
     let white = b.material("white", Vec3::splat(0.7), false);
     b.object(

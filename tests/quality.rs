@@ -7,8 +7,8 @@ use glam::Vec3;
 use lightbake::BakeSettings;
 use lightbake::bake::Baked;
 use lightbake::scene::Scene;
-use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
 use lightbake::settings::{Method, Quality};
+use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
 
 /// `--quality` on 64² pages. At that size the built-in scenes have charts under the default
 /// 4-texel minimum, and raising them lowers every other object's density; these figures are

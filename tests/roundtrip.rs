@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{Mat4, Quat, Vec3};
 use lightbake::output::manifest::Manifest;
-use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
 use serde_json::{Value, json};
 
 /// A scene with the awkward cases: an instanced mesh, a mirrored node, a non-indexed mesh

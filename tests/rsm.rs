@@ -8,7 +8,7 @@ use lightbake::bvh::SceneBvh;
 use lightbake::rsm::cpu::CpuRsmRenderer;
 use lightbake::rsm::{Rsm, RsmRenderer, faces_for_light};
 use lightbake::scene::Scene;
-use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
+use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
 
 fn render(scene: &Scene, size: u32) -> Rsm {
     let bvh = SceneBvh::build(scene);

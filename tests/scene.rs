@@ -8,9 +8,8 @@ use std::path::Path;
 
 use base64::Engine;
 use glam::{Mat4, Vec2, Vec3};
-use lightbake::BakeSettings;
-use lightbake::scene::synth::{MeshData, SceneBuilder, SynthLight};
 use lightbake::scene::{load, load_slice};
+use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
 use serde_json::{Value, json};
 
 fn floor_under_light(transform: Mat4, double_sided: bool, mesh: MeshData) -> SceneBuilder {
@@ -203,26 +202,8 @@ fn non_triangle_primitives_are_skipped_with_a_warning() {
     );
     // The baked output keeps the skipped primitive untouched.
     let out = dir.path().join("out");
-    let baked = common::bake_scene(
-        scene,
-        &BakeSettings {
-            resolution: 64,
-            samples: 4,
-            rsm_size: 16,
-            ..BakeSettings::default()
-        },
-    );
-    lightbake::output::write(
-        &baked,
-        &BakeSettings {
-            resolution: 64,
-            samples: 4,
-            rsm_size: 16,
-            ..BakeSettings::default()
-        },
-        &out,
-    )
-    .unwrap();
+    let baked = common::bake_scene(scene, &common::tiny_settings());
+    lightbake::output::write(&baked, &common::tiny_settings(), &out).unwrap();
     let written: Value = serde_json::from_slice(&std::fs::read(out.join("lines.gltf")).unwrap()).unwrap();
     assert_eq!(written["meshes"][0]["primitives"][1]["mode"], 1);
     assert!(written["meshes"][0]["primitives"][0]["attributes"]["TEXCOORD_1"].is_u64());

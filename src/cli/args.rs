@@ -232,7 +232,7 @@ pub struct DiffArgs {
     /// Tolerance per channel: a texel drifts when |a − b| > abs + rel·|a|.
     #[arg(long, default_value = "rel=0.001,abs=0.001")]
     pub tolerance: crate::diff::Tolerance,
-    /// Write a heatmap of the differences (one PNG per page: NAME-<page>.png when several).
+    /// Write a heatmap of the differences (one PNG per page: `NAME-<page>.png` when several).
     #[arg(long)]
     pub heatmap: Option<PathBuf>,
     /// Print the metrics as JSON.

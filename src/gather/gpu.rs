@@ -421,3 +421,67 @@ impl Gatherer for GpuGatherer<'_> {
         self.run(texels, rsms, params, progress)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn face(light: u32, pixels: usize) -> Source {
+        Source::Face {
+            light,
+            cube: false,
+            index: 0,
+            face: bytemuck::Zeroable::zeroed(),
+            pixels: vec![bytemuck::Zeroable::zeroed(); pixels],
+            lit: (0..pixels as u32).collect(),
+        }
+    }
+
+    fn unit(source: usize, end: u32, item_cost: u64) -> Unit {
+        Unit {
+            source,
+            samples: end,
+            begin: 0,
+            end,
+            item_cost,
+        }
+    }
+
+    /// Every range is covered once, no batch exceeds its loop budget or its binding.
+    #[test]
+    fn batches_cover_every_range_once_within_budget_and_binding() {
+        let sources = vec![face(0, 100), face(1, 300), face(2, 50)];
+        let units = vec![unit(0, 100, 1), unit(1, 300, 1), unit(2, 50, 7)];
+        let (budget, max_items) = (120, 400);
+        let plan = batches(&sources, &units, budget, max_items).unwrap();
+        assert!(plan.len() > 1, "the budget forces several batches");
+        let mut covered = vec![vec![0u32; 300]; 3];
+        for b in &plan {
+            assert!(
+                b.cost <= budget + b.entries.len() as u64,
+                "cost {} over {budget}",
+                b.cost
+            );
+            assert!(b.pixels.len() <= max_items);
+            for e in &b.entries {
+                // The entry's face was uploaded into this batch.
+                let light = e.light as usize;
+                assert!((e.face as usize) < b.faces.len());
+                for i in e.begin..e.end {
+                    covered[light][i as usize] += 1;
+                }
+            }
+        }
+        for (l, u) in units.iter().enumerate() {
+            assert!(covered[l][..u.end as usize].iter().all(|&c| c == 1), "light {l}");
+        }
+    }
+
+    #[test]
+    fn a_source_larger_than_a_binding_is_an_error() {
+        let sources = vec![face(0, 100)];
+        let units = vec![unit(0, 100, 1)];
+        assert!(batches(&sources, &units, 1000, 99).is_err());
+        assert!(batches(&sources, &units, 1000, 100).is_ok());
+    }
+}

@@ -253,3 +253,118 @@ pub fn irradiance_at(rsm: &PreparedRsm, params: &GatherParams, r: &Receiver, eva
     }
     e
 }
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+
+    use super::*;
+    use crate::rsm::{Projection, RsmFace, RsmPixel};
+    use crate::source::SourceId;
+
+    /// An orthographic RSM looking straight down at a uniform disc of radius 2 in y = 0 with
+    /// radiosity 1 (ρ = E⊥ = 1): each lit pixel reflects its own area in lumens.
+    fn disc_rsm(size: u32) -> Rsm {
+        let face = RsmFace {
+            origin: Vec3::new(0.0, 10.0, 0.0),
+            forward: Vec3::NEG_Y,
+            right: Vec3::X,
+            up: Vec3::NEG_Z,
+            projection: Projection::Orthographic { half_extent: 2.0 },
+            size,
+        };
+        let area = face.ortho_pixel_area();
+        let pixels = (0..size * size)
+            .map(|k| {
+                let (o, _) = face.ray((k % size) as f32 + 0.5, (k / size) as f32 + 0.5);
+                let p = Vec3::new(o.x, 0.0, o.z);
+                if p.length() > 2.0 {
+                    return RsmPixel {
+                        depth: f32::INFINITY,
+                        ..Default::default()
+                    };
+                }
+                RsmPixel {
+                    position: p,
+                    normal: Vec3::Y,
+                    flux: Vec3::splat(area),
+                    albedo: Vec3::ONE,
+                    depth: 10.0,
+                    footprint: area,
+                    solid_angle: 0.0,
+                }
+            })
+            .collect();
+        Rsm {
+            light: SourceId::Punctual(0),
+            owner: SourceId::Punctual(0),
+            key: 0,
+            faces: vec![crate::rsm::RsmImage { face, pixels }],
+            share: 1.0,
+        }
+    }
+
+    fn at_height_one(rsm: &Rsm, method: Method, samples: u32, radius: SampleRadius) -> f32 {
+        let params = GatherParams {
+            method,
+            samples,
+            radius,
+            seed: 3,
+        };
+        let prep = PreparedRsm::new(rsm, &params);
+        let r = Receiver {
+            position: Vec3::Y,
+            normal: Vec3::NEG_Y,
+            geometric_normal: Vec3::NEG_Y,
+            key: 0,
+        };
+        irradiance_at(&prep, &params, &r, &mut 0).x
+    }
+
+    /// Coaxial disc: E₁ = B·R²/(R² + H²) = 0.8 for R = 2, H = 1, B = 1.
+    #[test]
+    fn every_pixel_and_the_polar_pattern_meet_the_coaxial_disc() {
+        let rsm = disc_rsm(256);
+        let full = at_height_one(&rsm, Method::RsmFull, 1, SampleRadius::COVER);
+        assert!((full / 0.8 - 1.0).abs() < 0.005, "rsm-full {full}");
+        // The ξ₁-weighted polar pattern is unbiased: 4096 points land within 2%, whether the
+        // disc is the paper's half width (exactly the reflector here) or covers the lit pixels.
+        for radius in [SampleRadius::Fraction(0.5), SampleRadius::COVER] {
+            let polar = at_height_one(&rsm, Method::Rsm, 4096, radius);
+            assert!((polar / 0.8 - 1.0).abs() < 0.02, "rsm {radius}: {polar}");
+        }
+    }
+
+    #[test]
+    fn a_receiver_facing_away_gets_nothing() {
+        let rsm = disc_rsm(64);
+        let params = GatherParams {
+            method: Method::RsmFull,
+            samples: 1,
+            radius: SampleRadius::COVER,
+            seed: 0,
+        };
+        let prep = PreparedRsm::new(&rsm, &params);
+        let up = Receiver {
+            position: Vec3::Y,
+            normal: Vec3::Y,
+            geometric_normal: Vec3::Y,
+            key: 0,
+        };
+        assert_eq!(irradiance_at(&prep, &params, &up, &mut 0), Vec3::ZERO);
+    }
+
+    #[test]
+    fn a_share_of_the_budget_rounds_and_stays_within_one_and_n() {
+        let params = |samples| GatherParams {
+            method: Method::Rsm,
+            samples,
+            radius: SampleRadius::COVER,
+            seed: 0,
+        };
+        assert_eq!(params(400).samples_for(1.0), 400);
+        assert_eq!(params(400).samples_for(0.25), 100);
+        assert_eq!(params(400).samples_for(1e-6), 1);
+        assert_eq!(params(u32::MAX).samples_for(0.5), u32::MAX);
+    }
+}

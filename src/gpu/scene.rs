@@ -9,45 +9,9 @@ use obvhs::BvhBuildParams;
 use obvhs::bvh2::builder::build_bvh2_from_tris;
 use obvhs::triangle::Triangle;
 
-use super::{GpuContext, GpuResult, bytes, vec4};
-use crate::scene::{Scene, Wrap};
-
-/// A material as shaders/rsm.wgsl reads it.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct GpuMaterial {
-    base_color: [f32; 3],
-    /// Index into the texture table, or −1.
-    texture: i32,
-    /// KHR_texture_transform rows.
-    row0: [f32; 4],
-    row1: [f32; 4],
-    tex_coord: u32,
-    double_sided: u32,
-    _pad: [u32; 2],
-}
-
-/// One texture's place in the texel buffer.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct GpuTexture {
-    offset: u32,
-    width: u32,
-    height: u32,
-    /// wrap_s | wrap_t << 8: 0 repeat, 1 mirrored repeat, 2 clamp.
-    wrap: u32,
-}
-
-fn wrap_code(w: Wrap) -> u32 {
-    match w {
-        Wrap::Repeat => 0,
-        Wrap::MirroredRepeat => 1,
-        Wrap::ClampToEdge => 2,
-    }
-}
-
-/// Entries of the traversal stack in shaders/bvh.wgsl.
-const BVH_STACK: usize = 128;
+use super::contract::{BVH_STACK, GpuMaterial, GpuTexture, GpuTriangle, vec4, wrap_code};
+use super::{GpuContext, GpuResult, bytes};
+use crate::scene::Scene;
 
 pub struct GpuScene {
     pub triangle_count: u32,
@@ -144,17 +108,16 @@ impl GpuScene {
                 bvh.max_depth
             )));
         }
-        let leaf_tris: Vec<[f32; 12]> = bvh
+        let leaf_tris: Vec<GpuTriangle> = bvh
             .primitive_indices
             .iter()
             .map(|&i| {
                 let t = &tris[i as usize];
-                let (a, b, c) = (Vec3::from(t.v0), Vec3::from(t.v1), Vec3::from(t.v2));
-                let mut out = [0.0; 12];
-                out[..4].copy_from_slice(&vec4(a, 0.0));
-                out[4..8].copy_from_slice(&vec4(b, 0.0));
-                out[8..].copy_from_slice(&vec4(c, 0.0));
-                out
+                GpuTriangle {
+                    v0: vec4(Vec3::from(t.v0), 0.0),
+                    v1: vec4(Vec3::from(t.v1), 0.0),
+                    v2: vec4(Vec3::from(t.v2), 0.0),
+                }
             })
             .collect();
 

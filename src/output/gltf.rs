@@ -281,8 +281,22 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
         scene,
         doc: &scene.document,
     };
+    let mut w = merge_buffers(&mut doc, scene);
+    let copies = carry_images(&mut doc, scene);
+    let page_texture = lightmap_textures(&mut doc, pages);
+    let mut materials = Materials::new(&doc, atlas, pages, page_texture);
+    patch_meshes(&mut doc, &r, &mut w, atlas, &mut materials)?;
+    finish(&mut doc, &mut w, stem);
+    let json = serde_json::to_vec_pretty(&doc).map_err(|e| BakeError::Internal(format!("glTF serialisation: {e}")))?;
+    Ok(PatchedGltf {
+        json,
+        bin: w.bin,
+        copies,
+    })
+}
 
-    // 1. One buffer: the input buffers back to back, 16-byte aligned, views re-pointed.
+/// One buffer: the input buffers back to back, 16-byte aligned, views re-pointed.
+fn merge_buffers(doc: &mut Value, scene: &Scene) -> BinWriter {
     let mut w = BinWriter {
         bin: Vec::new(),
         views: Vec::new(),
@@ -305,83 +319,108 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
             v["byteOffset"] = json!(off);
         }
     }
+    w
+}
 
-    // 2. External images travel with the output.
+/// External images travel with the output: (source file, path in the output) of each, with
+/// unsafe paths (absolute, or leaving the directory) renamed under images/.
+fn carry_images(doc: &mut Value, scene: &Scene) -> Vec<(std::path::PathBuf, String)> {
     let mut copies = Vec::new();
-    if let (Some(images), Some(base)) = (
+    let (Some(images), Some(base)) = (
         doc.get_mut("images").and_then(Value::as_array_mut),
         scene.base_dir.as_ref(),
-    ) {
-        for (i, img) in images.iter_mut().enumerate() {
-            let Some(uri) = img["uri"].as_str().map(str::to_string) else {
-                continue;
-            };
-            if uri.starts_with("data:") {
-                continue;
-            }
-            let decoded = urlencoding::decode(&uri).map(|c| c.into_owned()).unwrap_or(uri.clone());
-            let rel = Path::new(&decoded);
-            let safe = rel.is_relative() && rel.components().all(|c| matches!(c, std::path::Component::Normal(_)));
-            let dest = if safe {
-                decoded.clone()
-            } else {
-                let name = rel
-                    .file_name()
-                    .map(|n| n.to_string_lossy().into_owned())
-                    .unwrap_or_else(|| format!("image{i}"));
-                let dest = format!("images/{i}-{name}");
-                img["uri"] = json!(urlencoding::encode(&dest).replace("%2F", "/"));
-                dest
-            };
-            copies.push((base.join(&decoded), dest));
+    ) else {
+        return copies;
+    };
+    for (i, img) in images.iter_mut().enumerate() {
+        let Some(uri) = img["uri"].as_str().map(str::to_string) else {
+            continue;
+        };
+        if uri.starts_with("data:") {
+            continue;
         }
+        let decoded = urlencoding::decode(&uri).map(|c| c.into_owned()).unwrap_or(uri.clone());
+        let rel = Path::new(&decoded);
+        let safe = rel.is_relative() && rel.components().all(|c| matches!(c, std::path::Component::Normal(_)));
+        let dest = if safe {
+            decoded.clone()
+        } else {
+            let name = rel
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| format!("image{i}"));
+            let dest = format!("images/{i}-{name}");
+            img["uri"] = json!(urlencoding::encode(&dest).replace("%2F", "/"));
+            dest
+        };
+        copies.push((base.join(&decoded), dest));
     }
+    copies
+}
 
-    // 3. Lightmap textures, one per page.
-    let samplers = array_mut(&mut doc, "samplers");
+/// Lightmap textures, one per page, with one clamped bilinear sampler; returns their indices.
+fn lightmap_textures(doc: &mut Value, pages: &[PageRef]) -> Vec<usize> {
+    let samplers = array_mut(doc, "samplers");
     let sampler = samplers.len();
     samplers.push(json!({"magFilter": 9729, "minFilter": 9729, "wrapS": 33071, "wrapT": 33071}));
     let mut page_texture = Vec::new();
     for p in pages {
-        let images = array_mut(&mut doc, "images");
+        let images = array_mut(doc, "images");
         let image = images.len();
         images.push(json!({
             "uri": p.png, "mimeType": "image/png", "name": format!("lightmap {}", p.png),
             "extras": {"lightbake": {"exr": p.exr, "intensity": p.intensity, "unit": "lux", "quantity": "irradiance"}},
         }));
-        let textures = array_mut(&mut doc, "textures");
+        let textures = array_mut(doc, "textures");
         page_texture.push(textures.len());
         textures.push(json!({"source": image, "sampler": sampler}));
     }
+    page_texture
+}
 
-    // 4. Materials per (material, page): the first page a material meets patches it in place.
-    // New lightmap UVs take TEXCOORD_1, so existing TEXCOORD_n (n ≥ 1) move up one slot, and the
-    // materials' texture references follow them.
-    let shift_texcoords = atlas.instances.iter().any(|i| i.remapped);
-    let mut material_for: HashMap<(Option<usize>, u32), usize> = HashMap::new();
-    let mut patched_once: Vec<bool> =
-        vec![false; doc.get("materials").and_then(Value::as_array).map_or(0, |a| a.len())];
-    let mut material_index = |doc: &mut Value, src: Option<usize>, page: u32| -> usize {
-        if let Some(&m) = material_for.get(&(src, page)) {
+/// Materials per (material, page): the first page a material meets patches it in place, later
+/// pages get copies. New lightmap UVs take TEXCOORD_1, so existing TEXCOORD_n (n ≥ 1) move up
+/// one slot, and the materials' texture references follow them.
+struct Materials<'p> {
+    shift_texcoords: bool,
+    pages: &'p [PageRef],
+    page_texture: Vec<usize>,
+    made: HashMap<(Option<usize>, u32), usize>,
+    patched_once: Vec<bool>,
+}
+
+impl<'p> Materials<'p> {
+    fn new(doc: &Value, atlas: &Atlas, pages: &'p [PageRef], page_texture: Vec<usize>) -> Self {
+        Materials {
+            shift_texcoords: atlas.instances.iter().any(|i| i.remapped),
+            pages,
+            page_texture,
+            made: HashMap::new(),
+            patched_once: vec![false; doc.get("materials").and_then(Value::as_array).map_or(0, |a| a.len())],
+        }
+    }
+
+    /// The material to draw input material `src` (or the default) on lightmap `page` with.
+    fn for_page(&mut self, doc: &mut Value, src: Option<usize>, page: u32) -> usize {
+        if let Some(&m) = self.made.get(&(src, page)) {
             return m;
         }
         let mut mat = match src {
             Some(m) => doc["materials"][m].clone(),
             None => json!({"name": "lightbake default"}),
         };
-        if shift_texcoords {
+        if self.shift_texcoords {
             shift_tex_coords(&mut mat);
         }
-        let lm =
-            json!({"index": page_texture[page as usize], "texCoord": 1, "intensity": pages[page as usize].intensity});
+        let lm = json!({"index": self.page_texture[page as usize], "texCoord": 1, "intensity": self.pages[page as usize].intensity});
         if !mat["extensions"].is_object() {
             mat["extensions"] = json!({});
         }
         mat["extensions"]["MOZ_lightmap"] = lm;
         let materials = array_mut(doc, "materials");
         let idx = match src {
-            Some(m) if !patched_once[m] => {
-                patched_once[m] = true;
+            Some(m) if !self.patched_once[m] => {
+                self.patched_once[m] = true;
                 materials[m] = mat;
                 m
             }
@@ -393,11 +432,20 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
                 materials.len() - 1
             }
         };
-        material_for.insert((src, page), idx);
+        self.made.insert((src, page), idx);
         idx
-    };
+    }
+}
 
-    // 5. Meshes: the first instance of a mesh patches it in place, later ones get copies.
+/// Meshes: the first instance of a mesh patches it in place, later ones get copies.
+fn patch_meshes(
+    doc: &mut Value,
+    r: &Reader,
+    w: &mut BinWriter,
+    atlas: &Atlas,
+    materials: &mut Materials,
+) -> Result<()> {
+    let scene = r.scene;
     let original_meshes = doc["meshes"].clone();
     let mut mesh_used: HashMap<usize, bool> = HashMap::new();
     for (i, inst) in scene.instances.iter().enumerate() {
@@ -406,61 +454,11 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
         for pr in &inst.primitives {
             let prim = &mut mesh["primitives"][pr.primitive];
             let src_prim = &original_meshes[inst.mesh]["primitives"][pr.primitive];
-            let tris = pr.first_triangle as usize..(pr.first_triangle + pr.triangle_count) as usize;
             if ia.remapped {
-                // Output vertices this primitive uses, in first-use order.
-                let mut local: HashMap<u32, u32> = HashMap::new();
-                let mut order: Vec<u32> = Vec::new();
-                let mut indices = Vec::with_capacity(tris.len() * 3);
-                for t in tris.clone() {
-                    for &o in &ia.triangles[t] {
-                        let l = *local.entry(o).or_insert_with(|| {
-                            order.push(o);
-                            order.len() as u32 - 1
-                        });
-                        indices.push(l);
-                    }
-                }
-                let picks: Vec<u32> = order.iter().map(|&o| ia.xref[o as usize] - pr.first_vertex).collect();
-                let mut attrs = serde_json::Map::new();
-                if let Some(src_attrs) = src_prim["attributes"].as_object() {
-                    for (sem, acc) in src_attrs {
-                        let a = acc
-                            .as_u64()
-                            .ok_or_else(|| bad(scene, format!("mesh {} has a bad {sem} accessor", inst.mesh)))?;
-                        attrs.insert(
-                            shifted_semantic(sem),
-                            json!(remap_accessor(&r, &mut w, a as usize, &picks)?),
-                        );
-                    }
-                }
-                let uv1: Vec<[f32; 2]> = order.iter().map(|&o| ia.uv[o as usize].to_array()).collect();
-                let uv1_accessor = float_accessor(&mut w, &uv1);
-                attrs.insert("TEXCOORD_1".into(), json!(uv1_accessor));
-                // TEXCOORD_n must be contiguous from 0; with no TEXCOORD_0, the lightmap UVs
-                // serve for both.
-                attrs.entry("TEXCOORD_0").or_insert(json!(uv1_accessor));
-                prim["attributes"] = Value::Object(attrs);
-                if let Some(targets) = src_prim["targets"].as_array() {
-                    let mut new_targets = Vec::new();
-                    for t in targets {
-                        let mut nt = serde_json::Map::new();
-                        for (sem, acc) in t.as_object().into_iter().flatten() {
-                            let a = acc.as_u64().ok_or_else(|| bad(scene, "bad morph target accessor"))?;
-                            nt.insert(sem.clone(), json!(remap_accessor(&r, &mut w, a as usize, &picks)?));
-                        }
-                        new_targets.push(Value::Object(nt));
-                    }
-                    prim["targets"] = json!(new_targets);
-                }
-                let iv = w.index_view(&indices);
-                let ia_idx = w.accessor(
-                    json!({"bufferView": iv, "componentType": 5125, "count": indices.len(), "type": "SCALAR"}),
-                );
-                prim["indices"] = json!(ia_idx);
+                remap_primitive(r, w, ia, pr, inst.mesh, src_prim, prim)?;
             }
             let src_material = src_prim["material"].as_u64().map(|m| m as usize);
-            prim["material"] = json!(material_index(&mut doc, src_material, ia.page));
+            prim["material"] = json!(materials.for_page(doc, src_material, ia.page));
         }
         let first = !mesh_used.contains_key(&inst.mesh);
         mesh_used.insert(inst.mesh, true);
@@ -471,17 +469,81 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
             if let Some(name) = mesh["name"].as_str() {
                 mesh["name"] = json!(format!("{name} (node {})", inst.node));
             }
-            let meshes = array_mut(&mut doc, "meshes");
+            let meshes = array_mut(doc, "meshes");
             meshes.push(mesh);
             meshes.len() - 1
         };
         doc["nodes"][inst.node]["mesh"] = json!(target);
     }
+    Ok(())
+}
 
-    // 6. Append the new views and accessors, the single buffer, and declare the extension.
+/// Re-emits one primitive whose vertices unwrapping split: every attribute and morph target
+/// gathered through uvunwrap's xref, the lightmap UVs as TEXCOORD_1, and a new index buffer.
+fn remap_primitive(
+    r: &Reader,
+    w: &mut BinWriter,
+    ia: &crate::unwrap::InstanceAtlas,
+    pr: &crate::scene::PrimitiveRange,
+    mesh: usize,
+    src_prim: &Value,
+    prim: &mut Value,
+) -> Result<()> {
+    let scene = r.scene;
+    let tris = pr.first_triangle as usize..(pr.first_triangle + pr.triangle_count) as usize;
+    // Output vertices this primitive uses, in first-use order.
+    let mut local: HashMap<u32, u32> = HashMap::new();
+    let mut order: Vec<u32> = Vec::new();
+    let mut indices = Vec::with_capacity(tris.len() * 3);
+    for t in tris {
+        for &o in &ia.triangles[t] {
+            let l = *local.entry(o).or_insert_with(|| {
+                order.push(o);
+                order.len() as u32 - 1
+            });
+            indices.push(l);
+        }
+    }
+    let picks: Vec<u32> = order.iter().map(|&o| ia.xref[o as usize] - pr.first_vertex).collect();
+    let mut attrs = serde_json::Map::new();
+    if let Some(src_attrs) = src_prim["attributes"].as_object() {
+        for (sem, acc) in src_attrs {
+            let a = acc
+                .as_u64()
+                .ok_or_else(|| bad(scene, format!("mesh {mesh} has a bad {sem} accessor")))?;
+            attrs.insert(shifted_semantic(sem), json!(remap_accessor(r, w, a as usize, &picks)?));
+        }
+    }
+    let uv1: Vec<[f32; 2]> = order.iter().map(|&o| ia.uv[o as usize].to_array()).collect();
+    let uv1_accessor = float_accessor(w, &uv1);
+    attrs.insert("TEXCOORD_1".into(), json!(uv1_accessor));
+    // TEXCOORD_n must be contiguous from 0; with no TEXCOORD_0, the lightmap UVs serve for both.
+    attrs.entry("TEXCOORD_0").or_insert(json!(uv1_accessor));
+    prim["attributes"] = Value::Object(attrs);
+    if let Some(targets) = src_prim["targets"].as_array() {
+        let mut new_targets = Vec::new();
+        for t in targets {
+            let mut nt = serde_json::Map::new();
+            for (sem, acc) in t.as_object().into_iter().flatten() {
+                let a = acc.as_u64().ok_or_else(|| bad(scene, "bad morph target accessor"))?;
+                nt.insert(sem.clone(), json!(remap_accessor(r, w, a as usize, &picks)?));
+            }
+            new_targets.push(Value::Object(nt));
+        }
+        prim["targets"] = json!(new_targets);
+    }
+    let iv = w.index_view(&indices);
+    let index_accessor =
+        w.accessor(json!({"bufferView": iv, "componentType": 5125, "count": indices.len(), "type": "SCALAR"}));
+    prim["indices"] = json!(index_accessor);
+    Ok(())
+}
+
+/// Appends the new views and accessors and the single buffer, and declares the extension.
+fn finish(doc: &mut Value, w: &mut BinWriter, stem: &str) {
     w.align(4);
-    array_mut(&mut doc, "bufferViews").append(&mut w.views);
-    array_mut(&mut doc, "accessors").append(&mut w.accessors);
+    array_mut(doc, "bufferViews").append(&mut w.views);
+    array_mut(doc, "accessors").append(&mut w.accessors);
     let obj = doc.as_object_mut().expect("a glTF document is a JSON object");
     obj.insert(
         "buffers".into(),
@@ -499,11 +561,4 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
         .map(|g| format!("{g}; baked by lightbake {}", env!("CARGO_PKG_VERSION")));
     asset["generator"] = json!(generator.unwrap_or_else(|| format!("lightbake {}", env!("CARGO_PKG_VERSION"))));
     obj.insert("asset".into(), asset);
-
-    let json = serde_json::to_vec_pretty(&doc).map_err(|e| BakeError::Internal(format!("glTF serialisation: {e}")))?;
-    Ok(PatchedGltf {
-        json,
-        bin: w.bin,
-        copies,
-    })
 }

@@ -3,7 +3,6 @@
 
 pub mod emitter;
 mod gltf_load;
-pub mod synth;
 pub mod texture;
 
 use std::path::PathBuf;

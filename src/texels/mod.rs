@@ -263,3 +263,69 @@ pub fn rasterize(scene: &Scene, atlas: &Atlas, supersample: u32) -> Texels {
     t.first_sample.push(t.position.len() as u32);
     t
 }
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+
+    use super::*;
+    use crate::testing::{self, MeshData, SceneBuilder, SynthLight};
+
+    /// A 1 m square at y = 0, facing up, double-sided or not, baked at 32 texels per metre.
+    fn square(double_sided: bool) -> (Scene, Atlas) {
+        let mut b = SceneBuilder::new();
+        let m = b.material("grey", Vec3::splat(0.5), double_sided);
+        b.object(
+            "square",
+            MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 0.5), Vec3::new(0.5, 0.0, 0.0)),
+            m,
+        );
+        b.light(SynthLight::Directional {
+            direction: Vec3::NEG_Y,
+            illuminance: 1.0,
+            color: Vec3::ONE,
+        });
+        let scene = testing::load_builder(&b, "square.glb");
+        let settings = crate::BakeSettings {
+            resolution: 64,
+            texel_density: Some(32.0),
+            ..crate::BakeSettings::default()
+        };
+        let atlas = crate::unwrap::unwrap(&scene, &settings).unwrap();
+        (scene, atlas)
+    }
+
+    #[test]
+    fn texels_cover_the_surface_and_lie_on_it() {
+        let (scene, atlas) = square(false);
+        let t = rasterize(&scene, &atlas, 1);
+        // 32² texels inside, at most one ring more from conservative coverage.
+        let n = t.texel_count();
+        assert!((32 * 32..=34 * 34).contains(&n), "{n} texels");
+        for s in 0..t.sample_count() {
+            let p = t.position[s];
+            assert!(p.x.abs() <= 0.5 + 1e-4 && p.z.abs() <= 0.5 + 1e-4, "{p} off the square");
+            assert!((p.y - t.epsilon).abs() < 1e-6, "lifted by epsilon: {p}");
+            assert_eq!(t.normal[s], Vec3::Y);
+            assert_eq!(t.faces[s], FRONT);
+        }
+    }
+
+    #[test]
+    fn double_sided_samples_receive_on_both_faces_with_their_own_keys() {
+        let (scene, atlas) = square(true);
+        let t = rasterize(&scene, &atlas, 1);
+        let s = t.sample_count() / 2;
+        let r: Vec<Receiver> = t.receivers(s).collect();
+        assert_eq!(r.len(), 2);
+        assert_eq!((r[0].key, r[1].key), (2 * s as u32, 2 * s as u32 + 1));
+        assert_eq!(r[1].normal, -r[0].normal);
+        assert!((r[0].position.y - r[1].position.y - 2.0 * t.epsilon).abs() < 1e-6);
+        // A sample with only its back face keeps key 2s: faces are keyed as they are present.
+        let mut back_only = t.clone();
+        back_only.faces[s] = BACK;
+        let r: Vec<Receiver> = back_only.receivers(s).collect();
+        assert_eq!(r.len(), 1);
+        assert_eq!((r[0].key, r[0].normal), (2 * s as u32, -Vec3::Y));
+    }
+}

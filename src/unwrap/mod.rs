@@ -66,3 +66,68 @@ pub fn unwrap(scene: &Scene, settings: &BakeSettings) -> Result<Atlas> {
         UvMode::Keep => keep::keep(scene, settings),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+
+    use super::*;
+    use crate::testing::{self, MeshData, SceneBuilder, SynthLight};
+
+    /// A 1 m cube unwrapped at 20 texels per metre: every UV on the page, every chart's texel
+    /// area its metric area × density², and the padding between charts kept.
+    #[test]
+    fn generated_charts_keep_density_and_padding() {
+        let mut b = SceneBuilder::new();
+        let m = b.material("grey", Vec3::splat(0.5), false);
+        b.object("cube", MeshData::cuboid(Vec3::ZERO, Vec3::ONE, false), m);
+        b.light(SynthLight::Directional {
+            direction: Vec3::NEG_Y,
+            illuminance: 1.0,
+            color: Vec3::ONE,
+        });
+        let scene = testing::load_builder(&b, "cube.glb");
+        let settings = BakeSettings {
+            resolution: 128,
+            texel_density: Some(20.0),
+            padding: 2,
+            ..BakeSettings::default()
+        };
+        let atlas = unwrap(&scene, &settings).unwrap();
+        assert_eq!(atlas.page_count, 1);
+        assert_eq!(atlas.texels_per_metre, 20.0);
+        let ia = &atlas.instances[0];
+        assert!(
+            ia.uv
+                .iter()
+                .all(|uv| (0.0..=1.0).contains(&uv.x) && (0.0..=1.0).contains(&uv.y))
+        );
+        let texel_area: f32 = (0..ia.triangles.len())
+            .map(|t| {
+                let [a, b, c] = atlas.texel_triangle(0, t);
+                0.5 * (b - a).perp_dot(c - a).abs()
+            })
+            .sum();
+        // Six 1 m² faces at 20 texels per metre.
+        assert!((texel_area / (6.0 * 400.0) - 1.0).abs() < 0.02, "{texel_area} texels²");
+        // Texels of different charts never touch: at least `padding` texels lie between them.
+        let texels = crate::texels::rasterize(&scene, &atlas, 1);
+        assert_eq!(texels.conflicts, 0);
+        let w = atlas.width as usize;
+        let mut chart = vec![u32::MAX; w * atlas.height as usize];
+        for i in 0..texels.texel_count() {
+            chart[texels.pixel[i] as usize] = texels.chart[i];
+        }
+        for (p, &c) in chart.iter().enumerate() {
+            let (x, y) = (p % w, p / w);
+            for (nx, ny) in [(x + 1, y), (x, y + 1)] {
+                if let Some(&d) = chart.get(ny * w + nx).filter(|_| nx < w)
+                    && c != u32::MAX
+                    && d != u32::MAX
+                {
+                    assert_eq!(c, d, "charts {c} and {d} touch at ({x}, {y})");
+                }
+            }
+        }
+    }
+}

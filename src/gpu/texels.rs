@@ -1,0 +1,74 @@
+//! The bake's texel samples on the device, uploaded once and bound tile by tile.
+
+use wgpu::util::DeviceExt;
+
+use super::contract::{GpuSample, vec4};
+use super::{GpuContext, GpuError, GpuResult, bytes};
+
+/// The texel samples, uploaded once per bake and read by every compute pass, tile by tile:
+/// each tile binds its window of the buffer (tiles are whole multiples of `TILE_QUANTUM`
+/// samples, so every window starts at an aligned offset).
+pub struct GpuTexels {
+    pub buffer: wgpu::Buffer,
+    pub count: usize,
+}
+
+/// Samples per tile are a multiple of this: 16 samples are 768 bytes of `GpuSample` and 256 of
+/// output, whole multiples of every adapter's storage offset alignment (at most 256).
+pub const TILE_QUANTUM: usize = 16;
+
+impl GpuTexels {
+    pub fn upload(gpu: &GpuContext, texels: &crate::texels::Texels) -> GpuResult<Self> {
+        let samples: Vec<GpuSample> = (0..texels.sample_count())
+            .map(|s| GpuSample {
+                position: texels.position[s].to_array(),
+                faces: texels.faces[s] as u32,
+                normal: vec4(texels.normal[s], 0.0),
+                geometric_normal: vec4(texels.geometric_normal[s], 0.0),
+            })
+            .collect();
+        let size = std::mem::size_of_val(&samples[..]) as u64;
+        if size > gpu.limits.max_buffer_size {
+            return Err(GpuError(format!(
+                "{} texel samples need {} MiB, more than the adapter's {} MiB buffer limit",
+                samples.len(),
+                size >> 20,
+                gpu.limits.max_buffer_size >> 20
+            )));
+        }
+        Ok(GpuTexels {
+            buffer: gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some("texel samples"),
+                contents: if samples.is_empty() { &[0; 256] } else { bytes(&samples) },
+                usage: wgpu::BufferUsages::STORAGE,
+            }),
+            count: samples.len(),
+        })
+    }
+
+    /// The samples `first..first + count` as a binding.
+    pub fn window(&self, first: usize, count: usize) -> wgpu::BindingResource<'_> {
+        window::<GpuSample>(&self.buffer, first, count)
+    }
+}
+
+/// Elements `first..first + count` of a buffer of `T` as a binding.
+pub fn window<T>(buffer: &wgpu::Buffer, first: usize, count: usize) -> wgpu::BindingResource<'_> {
+    let size = std::mem::size_of::<T>() as u64;
+    wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+        buffer,
+        offset: first as u64 * size,
+        size: std::num::NonZeroU64::new(count.max(1) as u64 * size),
+    })
+}
+
+/// The most texel samples one tile may hold: what one binding of samples takes, in whole quanta.
+pub fn max_samples_per_binding(gpu: &GpuContext) -> usize {
+    let n = (gpu.max_binding() / std::mem::size_of::<GpuSample>() as u64) as usize;
+    (n / TILE_QUANTUM * TILE_QUANTUM).max(TILE_QUANTUM)
+}
+
+/// A tile size rounded up to whole quanta.
+pub fn quantized(tile: usize) -> usize {
+    tile.max(1).next_multiple_of(TILE_QUANTUM)
+}

@@ -1,0 +1,81 @@
+//! What the tests share, behind the `testing` feature (the crate's own dev-dependency turns it
+//! on for `cargo test`): synthetic scenes written as real glTF, closed-form answers, small bake
+//! settings and error measures. tests/common adds the helpers that run the binary.
+
+pub mod closed_form;
+pub mod mesh;
+pub mod scenes;
+pub mod writer;
+
+pub use closed_form::*;
+pub use mesh::MeshData;
+pub use scenes::*;
+pub use writer::{SceneBuilder, SynthLight};
+
+use crate::BakeSettings;
+use crate::bake::{Baked, bake};
+use crate::progress::Progress;
+use crate::scene::Scene;
+
+/// A synthetic scene, loaded through the glTF loader as `name`.
+pub fn load_builder(b: &SceneBuilder, name: &str) -> Scene {
+    crate::scene::load_slice(std::path::Path::new(name), &b.to_glb(), None).expect("synthetic scene loads")
+}
+
+/// Small, quick settings: 128² pages, 32 samples, 64² RSMs.
+pub fn quick_settings() -> BakeSettings {
+    BakeSettings {
+        resolution: 128,
+        samples: 32,
+        rsm_size: 64,
+        ..BakeSettings::default()
+    }
+}
+
+/// The smallest settings that still bake every pass: 64² pages, 4 samples, 16² RSMs.
+pub fn tiny_settings() -> BakeSettings {
+    BakeSettings {
+        resolution: 64,
+        samples: 4,
+        rsm_size: 16,
+        ..BakeSettings::default()
+    }
+}
+
+/// `bake` on the CPU, which must succeed.
+pub fn bake_scene(scene: Scene, settings: &BakeSettings) -> Baked {
+    bake(scene, settings, Progress::hidden()).expect("bake succeeds")
+}
+
+/// A preset's settings on 64-texel pages with `target_error` (what `--quality` implies).
+pub fn with_quality(quality: crate::settings::Quality, target_error: f32) -> BakeSettings {
+    let (method, samples, rsm_size) = quality.preset();
+    BakeSettings {
+        resolution: 64,
+        quality,
+        target_error,
+        method,
+        samples,
+        rsm_size,
+        ..BakeSettings::default()
+    }
+}
+
+/// |a − b| / |b|.
+pub fn rel_err(a: f32, b: f32) -> f32 {
+    (a - b).abs() / b.abs().max(1e-30)
+}
+
+/// The texel samples of the instance drawn by the node named `node_name`.
+pub fn samples_of(baked: &Baked, node_name: &str) -> Vec<usize> {
+    let inst = baked
+        .scene
+        .instances
+        .iter()
+        .position(|i| i.node_name == node_name)
+        .expect("node exists") as u32;
+    let t = &baked.texels;
+    (0..t.sample_count())
+        .filter(|&s| t.instance[t.sample_texel[s] as usize] == inst)
+        .collect()
+}

@@ -1,0 +1,176 @@
+//! Named synthetic scenes: the point-lit room of scenes/cornell_point, the two-room leak scene,
+//! and the closed-form scenes whose answers `closed_form` gives.
+
+use glam::{Mat4, Quat, Vec3};
+
+use super::load_builder;
+use super::mesh::MeshData;
+use super::writer::{SceneBuilder, SynthLight};
+use crate::scene::Scene;
+
+/// The point-lit room of scenes/cornell_point: a 2 m Cornell-box-like room (white floor, ceiling and back wall,
+/// red left and green right wall, open front) with two white boxes, lit by a point light under
+/// the ceiling.
+pub fn point_lit_room() -> SceneBuilder {
+    cornell_box(Vec3::new(0.0, 1.8, 0.0), 40.0)
+}
+
+/// The default scene's room with a point light of `intensity` candela at `light`.
+pub fn cornell_box(light: Vec3, intensity: f32) -> SceneBuilder {
+    let mut b = SceneBuilder::new();
+    let white = b.material("white", Vec3::splat(0.73), false);
+    let red = b.material("red", Vec3::new(0.63, 0.065, 0.05), false);
+    let green = b.material("green", Vec3::new(0.14, 0.45, 0.091), false);
+    let s = 1.0;
+    b.object(
+        "floor",
+        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, s), Vec3::new(s, 0.0, 0.0)),
+        white,
+    );
+    b.object(
+        "ceiling",
+        MeshData::quad(
+            Vec3::new(0.0, 2.0 * s, 0.0),
+            Vec3::new(s, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, s),
+        ),
+        white,
+    );
+    b.object(
+        "back",
+        MeshData::quad(Vec3::new(0.0, s, -s), Vec3::new(s, 0.0, 0.0), Vec3::new(0.0, s, 0.0)),
+        white,
+    );
+    b.object(
+        "left",
+        MeshData::quad(Vec3::new(-s, s, 0.0), Vec3::new(0.0, s, 0.0), Vec3::new(0.0, 0.0, s)),
+        red,
+    );
+    b.object(
+        "right",
+        MeshData::quad(Vec3::new(s, s, 0.0), Vec3::new(0.0, 0.0, s), Vec3::new(0.0, s, 0.0)),
+        green,
+    );
+    let tall = b.mesh(
+        MeshData::cuboid(Vec3::new(-0.3, 0.0, -0.3), Vec3::new(0.3, 1.2, 0.3), false),
+        white,
+    );
+    b.node(
+        "tall box",
+        tall,
+        Mat4::from_rotation_translation(Quat::from_rotation_y(0.3), Vec3::new(-0.35, 0.0, -0.35)),
+    );
+    let short = b.mesh(
+        MeshData::cuboid(Vec3::new(-0.3, 0.0, -0.3), Vec3::new(0.3, 0.6, 0.3), false),
+        white,
+    );
+    b.node(
+        "short box",
+        short,
+        Mat4::from_rotation_translation(Quat::from_rotation_y(-0.3), Vec3::new(0.35, 0.0, 0.35)),
+    );
+    b.light(SynthLight::Point {
+        position: light,
+        intensity,
+        color: Vec3::ONE,
+        range: None,
+    });
+    b
+}
+
+/// The leak scene: two closed 2 m rooms side by side that share a 2 cm wall, with a point light
+/// in the left room only. Without visibility, light bounced in the left room leaks into the
+/// right one; with it, the right room stays dark.
+pub fn two_rooms() -> SceneBuilder {
+    let mut b = SceneBuilder::new();
+    let white = b.material("white", Vec3::splat(0.7), false);
+    let wall = b.material("wall", Vec3::splat(0.7), false);
+    // One room box spanning both rooms, faces inward; the floor and ceiling are shared.
+    b.object(
+        "rooms",
+        MeshData::cuboid(Vec3::new(-2.0, 0.0, -1.0), Vec3::new(2.0, 2.0, 1.0), true),
+        white,
+    );
+    b.object(
+        "dividing wall",
+        MeshData::cuboid(Vec3::new(-0.01, 0.0, -1.0), Vec3::new(0.01, 2.0, 1.0), false),
+        wall,
+    );
+    b.light(SynthLight::Point {
+        position: Vec3::new(-1.0, 1.2, 0.0),
+        intensity: 10.0,
+        color: Vec3::ONE,
+        range: None,
+    });
+    b
+}
+
+/// A unit point light 1 m over a white 10 m plane: `closed_form::point_over_plane`.
+pub fn point_plane_scene() -> Scene {
+    let mut b = SceneBuilder::new();
+    let white = b.material("white", Vec3::ONE, false);
+    b.object(
+        "plane",
+        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 10.0), Vec3::new(10.0, 0.0, 0.0)),
+        white,
+    );
+    b.light(SynthLight::Point {
+        position: Vec3::new(0.0, 1.0, 0.0),
+        intensity: 1.0,
+        color: Vec3::ONE,
+        range: None,
+    });
+    load_builder(&b, "point_plane.glb")
+}
+
+/// The integrating sphere of src/physics.md: a closed sphere of radius 1 m, uniform albedo `rho`,
+/// facing inward, with a point light of `intensity` cd at its centre. Returns the scene and the
+/// tessellated mesh's area A, so that E₁ = ρ·4πI/A.
+pub fn integrating_sphere(rho: f32, intensity: f32) -> (Scene, f64) {
+    let mesh = MeshData::sphere(Vec3::ZERO, 1.0, 48, 24, true);
+    let p = |i: u32| Vec3::from(mesh.positions[i as usize]).as_dvec3();
+    let area: f64 = mesh
+        .indices
+        .as_ref()
+        .unwrap()
+        .chunks(3)
+        .map(|t| 0.5 * (p(t[1]) - p(t[0])).cross(p(t[2]) - p(t[0])).length())
+        .sum();
+    let mut b = SceneBuilder::new();
+    let m = b.material("wall", Vec3::splat(rho), false);
+    b.object("sphere", mesh, m);
+    b.light(SynthLight::Point {
+        position: Vec3::ZERO,
+        intensity,
+        color: Vec3::ONE,
+        range: None,
+    });
+    (load_builder(&b, "integrating_sphere.glb"), area)
+}
+
+/// A 2 m square reflector of albedo 0.5 in the plane y = 0 under a 1 lx sun straight down, and
+/// a `side` m receiver quad at height 1 m over its centre facing down: src/physics.md's square,
+/// E₁ = 4·B·F(1, 1, 1) = 0.277063 at the centre. The receiver's own shadow on the reflector is
+/// a `side` square under it.
+pub fn sun_over_square(side: f32) -> Scene {
+    let mut b = SceneBuilder::new();
+    let grey = b.material("reflector", Vec3::splat(0.5), false);
+    let white = b.material("receiver", Vec3::splat(0.5), false);
+    b.object(
+        "reflector",
+        MeshData::grid(Vec3::ZERO, Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 0.0), 8),
+        grey,
+    );
+    let h = 0.5 * side;
+    b.object(
+        "receiver",
+        MeshData::quad(Vec3::new(0.0, 1.0, 0.0), Vec3::new(h, 0.0, 0.0), Vec3::new(0.0, 0.0, h)),
+        white,
+    );
+    b.light(SynthLight::Directional {
+        direction: Vec3::NEG_Y,
+        illuminance: 1.0,
+        color: Vec3::ONE,
+    });
+    load_builder(&b, "sun_over_square.glb")
+}
