@@ -36,6 +36,17 @@ struct Sample {
     geometric_normal: vec4f,
 }
 
+// An RSM pixel as a small diffuse emitter (flux pre-divided by π; d_min2 its footprint A⊥),
+// as the RSM pass leaves it on the device for the gather.
+struct PixelLight {
+    position: vec3f,
+    d_min2: f32,
+    normal: vec3f,
+    _pad0: f32,
+    flux_over_pi: vec3f,
+    _pad1: f32,
+}
+
 // Punctual light emission: I(ω) with the spot cone t², the cosine lobe of emitter virtual
 // lights, and the glTF range window W(d) = clamp(1 − (d/range)⁴, 0, 1).
 

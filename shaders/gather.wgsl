@@ -24,15 +24,6 @@ struct Params {
     _pad2: u32,
 }
 
-// An RSM pixel as a small diffuse emitter.
-struct PixelLight {
-    position: vec3f,
-    d_min2: f32,
-    normal: vec3f,
-    _pad0: f32,
-    flux_over_pi: vec3f,
-    _pad1: f32,
-}
 
 struct Face {
     origin: vec3f,
@@ -79,7 +70,8 @@ struct Entry {
 // (ξ₁, sin 2πξ₂, cos 2πξ₂, 0) of the R2 pattern, computed on the CPU
 @group(0) @binding(6) var<storage, read> pattern: array<vec4f>;
 // VPLs with their cdf in x and pdf in y
-@group(0) @binding(7) var<storage, read> vpls: array<PixelLight>;
+// each VPL's pixel in `pixels`
+@group(0) @binding(7) var<storage, read> vpl_pixel: array<u32>;
 @group(0) @binding(8) var<storage, read> vpl_cdf: array<vec2f>;
 @group(0) @binding(9) var<storage, read> bvh_nodes: array<BvhNode>;
 @group(0) @binding(10) var<storage, read> bvh_tris: array<BvhTri>;
@@ -196,7 +188,7 @@ fn from_entry(r: Entry, item: u32, x: vec3f, n: vec3f) -> vec3f {
         if r.samples == 0u {
             for (var k = r.begin; k < r.end; k++) {
                 iterations += 1u;
-                e += visible_term(vpls[r.first_vpl + k], x, n);
+                e += visible_term(pixels[vpl_pixel[r.first_vpl + k]], x, n);
             }
             return e;
         }
@@ -205,7 +197,7 @@ fn from_entry(r: Entry, item: u32, x: vec3f, n: vec3f) -> vec3f {
             iterations += 1u;
             let u = (f32(i) + stream_get(key, i, 0u)) / f32(r.samples);
             let k = pick(r, u);
-            e += visible_term(vpls[r.first_vpl + k], x, n) / vpl_cdf[r.first_vpl + k].y;
+            e += visible_term(pixels[vpl_pixel[r.first_vpl + k]], x, n) / vpl_cdf[r.first_vpl + k].y;
         }
         return e / f32(r.samples);
     }

@@ -52,6 +52,12 @@ struct TextureInfo {
 @group(0) @binding(7) var<storage, read> texels: array<f32>;
 // Δω of every pixel (perspective faces), computed in f64 on the CPU.
 @group(0) @binding(8) var<storage, read> solid_angle: array<f32>;
+// `lights`: the tile's position, normal and flux targets, copied into buffers (rows of
+// `row_texels`), turned into the face's pixel lights for the gather.
+@group(0) @binding(9) var<storage, read> target_position: array<vec4f>;
+@group(0) @binding(10) var<storage, read> target_normal: array<vec4f>;
+@group(0) @binding(11) var<storage, read> target_flux: array<vec4f>;
+@group(0) @binding(12) var<storage, read_write> pixel_lights: array<PixelLight>;
 
 struct Varyings {
     @builtin(position) clip: vec4f,
@@ -201,4 +207,37 @@ fn fs(in: Varyings) -> Targets {
     out.flux = vec4f(flux, 0.0);
     out.albedo = vec4f(rho, 0.0);
     return out;
+}
+
+const PI: f32 = 3.14159265358979323846;
+
+// The tile's pixels as pixel lights, as src/gather/rsm.rs `PixelLight::from_pixel` makes them
+// from src/rsm/gpu.rs `pixel`: empty pixels (w < 0) are all zero; the footprint A⊥ is Δω·r²
+// (perspective) or the pixel's area (orthographic).
+@compute @workgroup_size(8, 8)
+fn lights(@builtin(global_invocation_id) id: vec3u) {
+    let tile = u32(face.tile_size);
+    let n = u32(face.size);
+    let i = u32(face.tile_origin.x) + id.x;
+    let j = u32(face.tile_origin.y) + id.y;
+    if id.x >= tile || id.y >= tile || i >= n || j >= n {
+        return;
+    }
+    // Rows are padded to 256 bytes (COPY_BYTES_PER_ROW_ALIGNMENT), 16 texels of 16 bytes.
+    let row_texels = (tile * 16u + 255u) / 256u * 16u;
+    let k = id.y * row_texels + id.x;
+    let pos = target_position[k];
+    var out: PixelLight;
+    if pos.w >= 0.0 {
+        var footprint = face.pixel_area;
+        if face.projection == PROJECTION_PERSPECTIVE {
+            let d = pos.xyz - face.origin;
+            footprint = solid_angle[j * n + i] * dot(d, d);
+        }
+        out.position = pos.xyz;
+        out.d_min2 = footprint;
+        out.normal = target_normal[k].xyz;
+        out.flux_over_pi = target_flux[k].xyz / PI;
+    }
+    pixel_lights[j * n + i] = out;
 }

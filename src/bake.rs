@@ -157,7 +157,7 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     let auto = settings.quality == Quality::Auto && settings.method != Method::Reference;
     let (mut plans, rsm_plan) = plan_rsms(auto, &scene, &texels, &direct_per_light, &atlas, settings);
     // The reference path tracer needs no RSM.
-    let rsms = match settings.method {
+    let mut rsms = match settings.method {
         Method::Reference => Vec::new(),
         _ => backends.rsms(world, &texels, &rsm_plan)?,
     };
@@ -186,10 +186,16 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         gather_samples += gathered.samples;
     }
     bar.finish_and_clear();
+    // The RSMs' device copies have served the gather; the GPU memory goes back.
+    let path_traced = groups.iter().any(|(p, _)| p.method == Method::Reference);
+    drop(groups);
+    for face in rsms.iter_mut().flat_map(|r| r.faces.iter_mut()) {
+        face.on_device = None;
+    }
     timer.lap("gather");
 
     // Emissive surfaces' own texels take their bounce from the baked direct light around them.
-    if groups.iter().all(|(p, _)| p.method != Method::Reference) {
+    if !path_traced {
         let rays = lightmap::emitter_texels(world, &atlas, &texels, &direct, settings.seed, &mut indirect);
         if rays > 0 {
             gather_samples += rays;

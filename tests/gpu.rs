@@ -252,6 +252,56 @@ fn point_receivers(points: &[(Vec3, Vec3)]) -> texels::Texels {
     }
 }
 
+/// The GPU gather reads the pixel lights the RSM pass left on the device; RSMs drawn on the CPU
+/// reach it from the host instead. Both give the same irradiance, for every method.
+#[test]
+fn the_gpu_gather_reads_device_and_host_rsms_alike() {
+    use lightbake::gather::{GatherParams, Gatherer, gpu::GpuGatherer};
+    let Some(gpu) = gpu() else { return };
+    let scene = common::load_file("cornell_point/CornellPoint.glb");
+    let atlas = lightbake::unwrap::unwrap(&scene, &common::quick_settings()).unwrap();
+    let texels = texels::rasterize(&scene, &atlas, 1);
+    let gscene = GpuScene::upload(&gpu, &scene).unwrap();
+    let renderer = GpuRsmRenderer::new(&gpu, &gscene).unwrap();
+    let on_device = render_rsms(&renderer, &scene, &texels, 32).unwrap();
+    assert!(on_device.iter().flat_map(|r| &r.faces).all(|f| f.on_device.is_some()));
+    // The same pixels, without their device copies.
+    let mut host = on_device.clone();
+    for f in host.iter_mut().flat_map(|r| r.faces.iter_mut()) {
+        f.on_device = None;
+    }
+    let samples = GpuTexels::upload(&gpu, &texels).unwrap();
+    let gatherer = GpuGatherer {
+        gpu: &gpu,
+        scene: &gscene,
+        samples: &samples,
+        tile: None,
+        scene_epsilon: scene.surface_epsilon(),
+    };
+    for method in [Method::Rsm, Method::RsmFull, Method::Vpl] {
+        let params = GatherParams {
+            method,
+            samples: 64,
+            radius: lightbake::settings::SampleRadius::COVER,
+            seed: 5,
+        };
+        let a = gatherer
+            .gather(&texels, &on_device, &params, &|_| {})
+            .unwrap()
+            .irradiance;
+        let b = gatherer.gather(&texels, &host, &params, &|_| {}).unwrap().irradiance;
+        let (mut diff, mut norm) = (0.0f64, 0.0f64);
+        for (x, y) in a.iter().zip(&b) {
+            diff += (*x - *y).length_squared() as f64;
+            norm += x.length_squared() as f64;
+        }
+        let rel = (diff / norm.max(1e-30)).sqrt();
+        assert!(norm > 0.0, "{method:?}: no indirect light");
+        // The device converts flux/π and the footprint in WGSL, within an ULP or two of the CPU.
+        assert!(rel < 1e-5, "{method:?}: device and host RSMs differ by {rel}");
+    }
+}
+
 #[test]
 fn gpu_gather_meets_the_point_over_plane_closed_form_and_the_cpu() {
     use lightbake::gather::{GatherParams, Gatherer, cpu::CpuGatherer, gpu::GpuGatherer};

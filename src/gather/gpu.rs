@@ -1,14 +1,20 @@
 //! The GPU gatherer (shaders/gather.wgsl): `rsm`, `rsm-full` and `vpl` for every texel sample.
 //! `reference` stays on the CPU.
 //!
+//! Data stays on the device: the texel samples are the bake's one upload (`GpuTexels`), the
+//! RSM pixel lights are copied on the device from where the RSM pass left them (RSMs drawn on
+//! the CPU are written from the host), and each batch adds its irradiance to one output buffer
+//! that is read back once per gather.
+//!
 //! Work is bounded twice. Per submission: texel samples go in tiles sized so that no dispatch
 //! runs long enough to trip a driver watchdog. Per invocation: the RSMs are cut into batches of
 //! entries, each entry one face (or VPL set) and one range of its pattern, lit pixels or VPLs,
-//! and every batch is a dispatch of its own whose results are summed. That second bound exists
-//! because llvmpipe (lavapipe) silently ends every loop of an invocation after 65 535 iterations
-//! in all; the shader counts its iterations, and a batch that comes close is split and rerun, so
-//! a long loop can never cut a sum short. Every receiver's value depends only on its own index,
-//! so neither cut changes the result beyond float rounding of the partial sums.
+//! and every batch is a dispatch of its own. That second bound exists because llvmpipe
+//! (lavapipe) silently ends every loop of an invocation after 65 535 iterations in all; the
+//! shader keeps the most iterations any batch made in each output's w, and when that comes
+//! close the whole gather is cut finer and run again, so a long loop can never cut a sum
+//! short. Every receiver's value depends only on its own index, so neither cut changes the
+//! result beyond float rounding of the partial sums.
 
 use super::rsm::{PixelLight, PreparedRsm};
 use super::vpl::VplSet;
@@ -44,14 +50,48 @@ fn pixel_light(e: &PixelLight) -> GpuPixelLight {
     }
 }
 
+/// The pixel lights a source reads: on the device where the GPU drew its RSM, else from the
+/// host.
+enum Pixels {
+    Host(Vec<GpuPixelLight>),
+    /// Each face's buffer (`RsmImage::on_device`) with its pixel count, face after face.
+    Device(Vec<(wgpu::Buffer, u32)>),
+}
+
+impl Pixels {
+    fn len(&self) -> usize {
+        match self {
+            Pixels::Host(v) => v.len(),
+            Pixels::Device(faces) => faces.iter().map(|(_, n)| *n as usize).sum(),
+        }
+    }
+
+    /// The device buffers of `faces`, when the GPU drew every one; else the host's `pixels`.
+    fn of<'f>(
+        faces: impl Iterator<Item = &'f crate::rsm::RsmImage>,
+        host: impl FnOnce() -> Vec<GpuPixelLight>,
+    ) -> Self {
+        let device: Option<Vec<(wgpu::Buffer, u32)>> = faces
+            .map(|f| f.on_device.clone().map(|b| (b, f.pixels.len() as u32)))
+            .collect();
+        match device {
+            Some(d) => Pixels::Device(d),
+            None => Pixels::Host(host()),
+        }
+    }
+}
+
 /// Buffers of one dispatch batch.
 #[derive(Default)]
 struct Batch {
     entries: Vec<GpuEntry>,
     faces: Vec<GpuFace>,
-    pixels: Vec<GpuPixelLight>,
+    /// The sources whose pixel lights the batch's pixel buffer holds, and where each starts.
+    pixel_parts: Vec<(usize, u32)>,
+    pixel_count: usize,
     lit: Vec<u32>,
-    vpls: Vec<GpuPixelLight>,
+    /// Each VPL's pixel in the batch's pixel buffer.
+    vpl_pixel: Vec<u32>,
     vpl_cdf: Vec<[f32; 2]>,
     /// Loop iterations one invocation spends on this batch, estimated.
     cost: u64,
@@ -68,12 +108,14 @@ enum Source {
         cube: bool,
         index: u32,
         face: GpuFace,
-        pixels: Vec<GpuPixelLight>,
+        pixels: Pixels,
         lit: Vec<u32>,
     },
     Vpls {
         light: u32,
-        vpls: Vec<GpuPixelLight>,
+        pixels: Pixels,
+        /// Each VPL's pixel in `pixels`.
+        vpl_pixel: Vec<u32>,
         cdf: Vec<[f32; 2]>,
     },
 }
@@ -99,9 +141,16 @@ fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<U
                 continue;
             }
             let n = params.samples_for(set.share);
+            // On the device the VPLs index the RSM's pixels; from the host only the VPLs travel.
+            let pixels = Pixels::of(r.faces.iter(), || set.vpls.iter().map(pixel_light).collect());
+            let vpl_pixel = match pixels {
+                Pixels::Device(_) => set.pixel.clone(),
+                Pixels::Host(_) => (0..count).collect(),
+            };
             sources.push(Source::Vpls {
                 light: set.key,
-                vpls: set.vpls.iter().map(pixel_light).collect(),
+                pixels,
+                vpl_pixel,
                 cdf: set.cdf.iter().zip(&set.pdf).map(|(c, p)| [*c, *p]).collect(),
             });
             // Every VPL once when the budget covers them all, as the CPU does.
@@ -126,7 +175,9 @@ fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<U
                 .map(|(x, d)| [*x, d.x, d.y, 0.0])
                 .collect();
         }
-        for (k, f) in prep.faces.iter().enumerate() {
+        // `PreparedRsm` keeps the faces with flux, in order.
+        let drawn = r.faces.iter().filter(|f| f.has_flux());
+        for (k, (f, img)) in prep.faces.iter().zip(drawn).enumerate() {
             let (projection, scale) = projection_code(f.face.projection);
             sources.push(Source::Face {
                 light: prep.key,
@@ -147,7 +198,7 @@ fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<U
                     lit_count: f.lit.len() as u32,
                     lit_rect: f.lit_rect,
                 },
-                pixels: f.pixels.iter().map(pixel_light).collect(),
+                pixels: Pixels::of(std::iter::once(img), || f.pixels.iter().map(pixel_light).collect()),
                 lit: f.lit.clone(),
             });
             let end = if params.method == Method::RsmFull {
@@ -182,7 +233,7 @@ fn batches(sources: &[Source], units: &[Unit], budget: u64, max_items: usize) ->
                 )));
             }
             let last = out.last().expect("one batch");
-            if fits == 0 || last.pixels.len() + last.vpls.len() + size > max_items {
+            if fits == 0 || last.pixel_count + size > max_items {
                 if last.entries.is_empty() {
                     return Err(GpuError("one RSM term exceeds the per-dispatch loop budget".into()));
                 }
@@ -200,8 +251,7 @@ fn batches(sources: &[Source], units: &[Unit], budget: u64, max_items: usize) ->
 
 fn source_items(s: &Source) -> usize {
     match s {
-        Source::Face { pixels, .. } => pixels.len(),
-        Source::Vpls { vpls, .. } => vpls.len(),
+        Source::Face { pixels, .. } | Source::Vpls { pixels, .. } => pixels.len(),
     }
 }
 
@@ -209,20 +259,25 @@ fn push_entry(b: &mut Batch, sources: &[Source], u: &Unit, begin: u32, end: u32)
     let slot = match b.uploaded.iter().find(|(s, _)| *s == u.source) {
         Some((_, slot)) => *slot,
         None => {
+            let first_pixel = b.pixel_count as u32;
+            b.pixel_parts.push((u.source, first_pixel));
             let slot = match &sources[u.source] {
                 Source::Face { face, pixels, lit, .. } => {
                     let mut face = *face;
-                    face.first_pixel = b.pixels.len() as u32;
+                    face.first_pixel = first_pixel;
                     face.first_lit = b.lit.len() as u32;
-                    b.lit.extend(lit.iter().map(|i| face.first_pixel + i));
-                    b.pixels.extend_from_slice(pixels);
+                    b.lit.extend(lit.iter().map(|i| first_pixel + i));
+                    b.pixel_count += pixels.len();
                     b.faces.push(face);
                     b.faces.len() as u32 - 1
                 }
-                Source::Vpls { vpls, cdf, .. } => {
-                    let first = b.vpls.len() as u32;
-                    b.vpls.extend_from_slice(vpls);
+                Source::Vpls {
+                    pixels, vpl_pixel, cdf, ..
+                } => {
+                    let first = b.vpl_pixel.len() as u32;
+                    b.vpl_pixel.extend(vpl_pixel.iter().map(|i| first_pixel + i));
                     b.vpl_cdf.extend_from_slice(cdf);
+                    b.pixel_count += pixels.len();
                     first
                 }
             };
@@ -243,10 +298,10 @@ fn push_entry(b: &mut Batch, sources: &[Source], u: &Unit, begin: u32, end: u32)
             e.face_index = *index;
             e.cube = *cube as u32;
         }
-        Source::Vpls { light, vpls, .. } => {
+        Source::Vpls { light, vpl_pixel, .. } => {
             e.light = *light;
             e.first_vpl = slot;
-            e.vpl_count = vpls.len() as u32;
+            e.vpl_count = vpl_pixel.len() as u32;
         }
     }
     b.entries.push(e);
@@ -266,6 +321,7 @@ pub struct GpuGatherer<'a> {
 
 /// What stays the same for every batch of one gather.
 struct Pass<'p> {
+    sources: &'p [Source],
     pipeline: wgpu::ComputePipeline,
     pattern: wgpu::Buffer,
     /// Indirect irradiance of every sample, summed on the device over batches.
@@ -302,6 +358,7 @@ impl GpuGatherer<'_> {
         let (sources, units, pattern) = sources_and_units(rsms, params);
         let n = texels.sample_count();
         let pass = Pass {
+            sources: &sources,
             pipeline: gpu.compute_pipeline("gather", GATHER_WGSL, "main").map_err(gpu_err)?,
             pattern: gpu.storage("pattern", bytes(&pattern)).map_err(gpu_err)?,
             out: gpu
@@ -356,15 +413,47 @@ impl GpuGatherer<'_> {
         }
     }
 
+    /// The batch's pixel lights in one buffer: copied on the device from where the RSM pass
+    /// left them, written from the host for RSMs drawn on the CPU.
+    fn pixels(&self, sources: &[Source], batch: &Batch) -> GpuResult<wgpu::Buffer> {
+        let gpu = self.gpu;
+        let element = std::mem::size_of::<GpuPixelLight>() as u64;
+        let size = batch.pixel_count.max(8) as u64 * element;
+        gpu.fits("rsm pixels", size)?;
+        let buffer = gpu.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("rsm pixels"),
+            size,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        gpu.submit("rsm pixels", |enc| {
+            for &(source, first) in &batch.pixel_parts {
+                let (Source::Face { pixels, .. } | Source::Vpls { pixels, .. }) = &sources[source];
+                let mut offset = first as u64 * element;
+                match pixels {
+                    Pixels::Host(v) if !v.is_empty() => gpu.queue.write_buffer(&buffer, offset, bytes(v)),
+                    Pixels::Host(_) => {}
+                    Pixels::Device(faces) => {
+                        for (face, count) in faces {
+                            enc.copy_buffer_to_buffer(face, 0, &buffer, offset, *count as u64 * element);
+                            offset += *count as u64 * element;
+                        }
+                    }
+                }
+            }
+        })?;
+        Ok(buffer)
+    }
+
     /// Adds one batch's irradiance to every sample's slot of `pass.out`, tile by tile.
     fn batch(&self, pass: &Pass, batch: &Batch, accumulate: bool, progress: &dyn Fn(u64)) -> GpuResult<()> {
         let gpu = self.gpu;
         let layout = pass.pipeline.get_bind_group_layout(0);
         let entries = gpu.storage("rsm entries", bytes(&batch.entries))?;
         let faces = gpu.storage("rsm faces", bytes(&batch.faces))?;
-        let pixels = gpu.storage("rsm pixels", bytes(&batch.pixels))?;
+        let pixels = self.pixels(pass.sources, batch)?;
         let lit = gpu.storage("lit pixels", bytes(&batch.lit))?;
-        let vpls = gpu.storage("vpls", bytes(&batch.vpls))?;
+        let vpls = gpu.storage("vpl pixels", bytes(&batch.vpl_pixel))?;
         let cdf = gpu.storage("vpl cdf", bytes(&batch.vpl_cdf))?;
         let n = pass.texels.sample_count();
         let tile = self.tile_size(batch.cost, n);
@@ -432,7 +521,7 @@ mod tests {
             cube: false,
             index: 0,
             face: bytemuck::Zeroable::zeroed(),
-            pixels: vec![bytemuck::Zeroable::zeroed(); pixels],
+            pixels: Pixels::Host(vec![bytemuck::Zeroable::zeroed(); pixels]),
             lit: (0..pixels as u32).collect(),
         }
     }
@@ -462,7 +551,7 @@ mod tests {
                 "cost {} over {budget}",
                 b.cost
             );
-            assert!(b.pixels.len() <= max_items);
+            assert!(b.pixel_count <= max_items);
             for e in &b.entries {
                 // The entry's face was uploaded into this batch.
                 let light = e.light as usize;

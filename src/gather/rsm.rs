@@ -299,7 +299,7 @@ mod tests {
             light: SourceId::Punctual(0),
             owner: SourceId::Punctual(0),
             key: 0,
-            faces: vec![crate::rsm::RsmImage { face, pixels }],
+            faces: vec![crate::rsm::RsmImage::new(face, pixels)],
             share: 1.0,
         }
     }

@@ -24,6 +24,8 @@ pub struct VplSet {
     /// This set's share of the N samples (see `Rsm::share`).
     pub(super) share: f32,
     pub(super) vpls: Vec<PixelLight>,
+    /// Each VPL's pixel among the RSM's faces' pixels, one face after another.
+    pub(super) pixel: Vec<u32>,
     /// Cumulative luminance, normalised to end at 1.
     pub(super) cdf: Vec<f32>,
     /// q_p of each VPL.
@@ -32,13 +34,14 @@ pub struct VplSet {
 
 impl VplSet {
     pub fn new(rsm: &Rsm) -> Self {
-        let vpls: Vec<PixelLight> = rsm
+        let (pixel, vpls): (Vec<u32>, Vec<PixelLight>) = rsm
             .faces
             .iter()
             .flat_map(|f| &f.pixels)
-            .filter(|p| luminance(p.flux) > 0.0)
-            .map(PixelLight::from_pixel)
-            .collect();
+            .enumerate()
+            .filter(|(_, p)| luminance(p.flux) > 0.0)
+            .map(|(i, p)| (i as u32, PixelLight::from_pixel(p)))
+            .unzip();
         let total: f64 = vpls.iter().map(|v| luminance(v.flux_over_pi) as f64).sum();
         let mut acc = 0.0f64;
         let mut cdf = Vec::with_capacity(vpls.len());
@@ -54,6 +57,7 @@ impl VplSet {
         }
         VplSet {
             key: rsm.key,
+            pixel,
             share: rsm.share,
             vpls,
             cdf,

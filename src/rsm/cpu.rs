@@ -81,5 +81,5 @@ fn render_face(bvh: &SceneBvh, scene: &Scene, light: &Light, face: &RsmFace) -> 
             }
         })
         .collect();
-    RsmImage { face: *face, pixels }
+    RsmImage::new(*face, pixels)
 }

@@ -1,14 +1,16 @@
 //! RSMs rasterized on the GPU (shaders/rsm.wgsl): one render pass per face into four
 //! Rgba32Float targets and a Depth32Float buffer, with the CPU half's projection conventions so
 //! the two agree pixel for pixel. Faces larger than the adapter's texture limit (or 2048²) are
-//! drawn in square tiles.
+//! drawn in square tiles. Each tile's targets are read back for the CPU (auto's planning, the
+//! manifest, a CPU gather) and also turned, on the device, into the face's pixel lights
+//! (`lights` in the shader), which the GPU gather reads where they are.
 
 use glam::Vec3;
 
 use super::solid_angle::pixel_solid_angle;
 use super::{Projection, RsmFace, RsmImage, RsmPixel, RsmRenderer};
 use crate::error::{BakeError, Result};
-use crate::gpu::contract::{PROJECTION_PERSPECTIVE, RSM_WGSL, RsmFaceUniform, projection_code};
+use crate::gpu::contract::{GpuPixelLight, PROJECTION_PERSPECTIVE, RSM_WGSL, RsmFaceUniform, projection_code};
 use crate::gpu::scene::GpuScene;
 use crate::gpu::{GpuContext, GpuError, GpuResult, bytes};
 use crate::light::Light;
@@ -27,6 +29,8 @@ pub struct GpuRsmRenderer<'a> {
     gpu: &'a GpuContext,
     scene: &'a GpuScene,
     pipeline: wgpu::RenderPipeline,
+    /// Turns a drawn tile into the face's pixel lights (`lights` in shaders/rsm.wgsl).
+    lights: wgpu::ComputePipeline,
     /// Largest square tile one pass draws.
     max_tile: u32,
     /// Solid-angle tables by (size, tan_half bits): every cube face of a size shares one.
@@ -86,6 +90,14 @@ impl<'a> GpuRsmRenderer<'a> {
             multiview_mask: None,
             cache: None,
         });
+        let lights = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some("rsm pixel lights"),
+            layout: None,
+            module: &module,
+            entry_point: Some("lights"),
+            compilation_options: Default::default(),
+            cache: None,
+        });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(GpuError::new("rsm pipeline", e));
         }
@@ -94,6 +106,7 @@ impl<'a> GpuRsmRenderer<'a> {
             gpu,
             scene,
             pipeline,
+            lights,
             max_tile,
             solid_angles: Default::default(),
         })
@@ -116,6 +129,13 @@ impl<'a> GpuRsmRenderer<'a> {
         let table = self.solid_angles(n, tan_half, projection == PROJECTION_PERSPECTIVE)?;
         let (omega, omega_buf) = (&table.0, &table.1);
         let mut pixels = vec![RsmPixel::default(); (n * n) as usize];
+        // The pixel lights stay on the device for the gather when one binding holds them.
+        let lights_size = (n * n) as u64 * std::mem::size_of::<GpuPixelLight>() as u64;
+        let on_device = if lights_size <= self.gpu.max_binding() {
+            Some(self.gpu.output("rsm pixel lights", lights_size)?)
+        } else {
+            None
+        };
         let tile = n.min(self.max_tile);
         for ty in (0..n).step_by(tile as usize) {
             for tx in (0..n).step_by(tile as usize) {
@@ -133,7 +153,7 @@ impl<'a> GpuRsmRenderer<'a> {
                     pixel_area: face.ortho_pixel_area(),
                     light: light.into(),
                 };
-                let targets = self.draw(&uniform, omega_buf, tile)?;
+                let targets = self.draw(&uniform, omega_buf, tile, on_device.as_ref())?;
                 for y in 0..tile.min(n - ty) {
                     for x in 0..tile.min(n - tx) {
                         let k = (y * tile + x) as usize;
@@ -149,7 +169,11 @@ impl<'a> GpuRsmRenderer<'a> {
                 }
             }
         }
-        Ok(RsmImage { face: *face, pixels })
+        Ok(RsmImage {
+            face: *face,
+            pixels,
+            on_device,
+        })
     }
 
     /// The solid-angle table of an `n`² perspective face (empty for orthographic ones).
@@ -171,8 +195,15 @@ impl<'a> GpuRsmRenderer<'a> {
         Ok(table)
     }
 
-    /// Draws one tile and reads its four targets back, row-major, `tile` × `tile`.
-    fn draw(&self, uniform: &RsmFaceUniform, omega: &wgpu::Buffer, tile: u32) -> GpuResult<Vec<Vec<[f32; 4]>>> {
+    /// Draws one tile and reads its four targets back, row-major, `tile` × `tile`; with
+    /// `lights`, also writes the tile's pixel lights into it on the device.
+    fn draw(
+        &self,
+        uniform: &RsmFaceUniform,
+        omega: &wgpu::Buffer,
+        tile: u32,
+        lights: Option<&wgpu::Buffer>,
+    ) -> GpuResult<Vec<Vec<[f32; 4]>>> {
         let gpu = self.gpu;
         let device = &gpu.device;
         let extent = wgpu::Extent3d {
@@ -274,15 +305,23 @@ impl<'a> GpuRsmRenderer<'a> {
                 pass.set_bind_group(0, &bind, &[]);
                 pass.draw(0..3 * s.triangle_count, 0..1);
             }
-            colours
+            let size = row as u64 * tile as u64;
+            let buffer = |usage, label| {
+                device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size,
+                    usage,
+                    mapped_at_creation: false,
+                })
+            };
+            // Targets → buffers on the device, read by `lights`, then copied for read-back.
+            let on_device: Vec<wgpu::Buffer> = colours
                 .iter()
                 .map(|t| {
-                    let buf = device.create_buffer(&wgpu::BufferDescriptor {
-                        label: Some("rsm read-back"),
-                        size: row as u64 * tile as u64,
-                        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                        mapped_at_creation: false,
-                    });
+                    let buf = buffer(
+                        wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+                        "rsm target",
+                    );
                     enc.copy_texture_to_buffer(
                         t.as_image_copy(),
                         wgpu::TexelCopyBufferInfo {
@@ -295,6 +334,42 @@ impl<'a> GpuRsmRenderer<'a> {
                         },
                         extent,
                     );
+                    buf
+                })
+                .collect();
+            if let Some(lights) = lights {
+                let layout = self.lights.get_bind_group_layout(0);
+                fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+                    wgpu::BindGroupEntry {
+                        binding,
+                        resource: buffer.as_entire_binding(),
+                    }
+                }
+                let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("rsm pixel lights"),
+                    layout: &layout,
+                    entries: &[
+                        entry(0, &ubuf),
+                        entry(8, omega),
+                        entry(9, &on_device[0]),
+                        entry(10, &on_device[1]),
+                        entry(11, &on_device[2]),
+                        entry(12, lights),
+                    ],
+                });
+                let mut pass = enc.begin_compute_pass(&Default::default());
+                pass.set_pipeline(&self.lights);
+                pass.set_bind_group(0, &bind, &[]);
+                pass.dispatch_workgroups(tile.div_ceil(8), tile.div_ceil(8), 1);
+            }
+            on_device
+                .iter()
+                .map(|src| {
+                    let buf = buffer(
+                        wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                        "rsm read-back",
+                    );
+                    enc.copy_buffer_to_buffer(src, 0, &buf, 0, size);
                     buf
                 })
                 .collect()

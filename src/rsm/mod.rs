@@ -48,6 +48,21 @@ impl RsmPixel {
 pub struct RsmImage {
     pub face: RsmFace,
     pub pixels: Vec<RsmPixel>,
+    /// Where the GPU drew the face, its pixels as the gather's pixel lights
+    /// (`gpu::contract::GpuPixelLight`, row-major), left on the device so the GPU gather reads
+    /// them without a round trip; `None` for faces drawn on the CPU.
+    pub on_device: Option<wgpu::Buffer>,
+}
+
+impl RsmImage {
+    /// A face with its pixels on the host only.
+    pub fn new(face: RsmFace, pixels: Vec<RsmPixel>) -> Self {
+        RsmImage {
+            face,
+            pixels,
+            on_device: None,
+        }
+    }
 }
 
 impl RsmImage {
