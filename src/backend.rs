@@ -66,7 +66,7 @@ pub struct Backends {
 }
 
 impl Backends {
-    pub fn open(mode: Backend, scene: &crate::scene::Scene, tile: Option<usize>) -> Self {
+    pub fn open(mode: Backend, world: World, tile: Option<usize>) -> Self {
         let mut s = Backends {
             mode,
             device: None,
@@ -79,7 +79,8 @@ impl Backends {
         if mode == Backend::Cpu {
             return s;
         }
-        let opened = GpuContext::new().and_then(|c| GpuScene::upload(&c, scene).map(|g| (c, g)));
+        let opened =
+            GpuContext::new().and_then(|c| GpuScene::upload_with(&c, world.scene, Some(world.bvh)).map(|g| (c, g)));
         match opened {
             Ok((context, scene)) => {
                 s.device = Some(Device {

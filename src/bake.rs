@@ -122,13 +122,13 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     let mut timer = Timer(Vec::new(), Instant::now());
     let mut warnings = scene.warnings.clone();
 
-    let bvh = build_bvh(&scene)?;
+    let bvh = build_bvh(&scene, options.backend != Backend::Cpu)?;
     timer.lap("bvh");
     let world = World {
         scene: &scene,
         bvh: &bvh,
     };
-    let mut backends = Backends::open(options.backend, &scene, options.gpu_tile);
+    let mut backends = Backends::open(options.backend, world, options.gpu_tile);
     warnings.extend(backends.unavailable());
     backends.error()?;
     if options.backend != Backend::Cpu {
@@ -230,9 +230,16 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     })
 }
 
-fn build_bvh(scene: &Scene) -> Result<SceneBvh> {
+/// The scene's BVH; `for_gpu` keeps the build the GPU's BVH2 shares.
+fn build_bvh(scene: &Scene, for_gpu: bool) -> Result<SceneBvh> {
     crate::error::guard(
-        || Ok(SceneBvh::build(scene)),
+        || {
+            Ok(if for_gpu {
+                SceneBvh::build_for_gpu(scene)
+            } else {
+                SceneBvh::build(scene)
+            })
+        },
         |msg| {
             BakeError::input(
                 &scene.path,

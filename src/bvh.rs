@@ -1,12 +1,19 @@
 //! Ray queries against the whole scene: an obvhs compressed wide BVH over every world-space
 //! triangle. Used for shadow rays, RSM rendering on the CPU and texel visibility.
-
-use std::time::Duration;
+//!
+//! obvhs builds both its BVHs from one PLOC build refined by reinsertion: the CPU's CwBvh
+//! converts it, the GPU's BVH2 (shaders/bvh.wgsl) collapses its leaves and refines again. A
+//! bake that may use the GPU keeps that shared build (`SceneBvh::build_for_gpu`), so the scene
+//! is built once, not once per BVH; each result is the same as obvhs's own builders give.
 
 use glam::{Vec3, Vec3A};
 use obvhs::BvhBuildParams;
+use obvhs::bvh2::Bvh2;
+use obvhs::bvh2::leaf_collapser::collapse;
+use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
 use obvhs::cwbvh::CwBvh;
-use obvhs::cwbvh::builder::build_cwbvh_from_tris;
+use obvhs::cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh;
+use obvhs::ploc::PlocBuilder;
 use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
 
@@ -35,28 +42,93 @@ pub struct SceneBvh {
     triangles: Vec<Triangle>,
     /// (instance, triangle) of each entry of `triangles`.
     owners: Vec<(u32, u32)>,
+    /// The shared build, kept for the GPU's BVH2 (`build_for_gpu`).
+    shared: Option<Bvh2>,
+}
+
+/// The parameters of both BVHs (no spatial pre-splits, so the two builders share their start).
+const PARAMS: BvhBuildParams = BvhBuildParams::medium_build();
+
+/// Every triangle of the scene in world space, instance by instance.
+pub fn scene_triangles(scene: &Scene) -> Vec<Triangle> {
+    let mut tris = Vec::with_capacity(scene.triangle_count());
+    for inst in &scene.instances {
+        for t in 0..inst.triangles.len() {
+            let [a, b, c] = inst.triangle_positions(t);
+            tris.push(Triangle {
+                v0: a.into(),
+                v1: b.into(),
+                v2: c.into(),
+            });
+        }
+    }
+    tris
+}
+
+/// The start both obvhs builders share: PLOC, then reinsertion.
+fn shared_build(tris: &[Triangle]) -> Bvh2 {
+    let mut bvh2 = PlocBuilder::with_capacity(tris.len()).build(
+        PARAMS.ploc_search_distance,
+        tris,
+        (0..tris.len() as u32).collect::<Vec<_>>(),
+        PARAMS.sort_precision,
+        PARAMS.search_depth_threshold,
+    );
+    bvh2.uses_spatial_splits = PARAMS.pre_split;
+    ReinsertionOptimizer::default().run(&mut bvh2, PARAMS.reinsertion_batch_ratio, None);
+    bvh2
+}
+
+/// The GPU's BVH2 over `tris` from the shared build (obvhs `build_bvh2_from_tris`'s last
+/// steps), or from scratch.
+pub fn gpu_bvh2(shared: Option<&SceneBvh>, tris: &[Triangle]) -> Bvh2 {
+    let mut bvh2 = match shared.and_then(|b| b.shared.clone()) {
+        Some(b) => b,
+        None => shared_build(tris),
+    };
+    collapse(
+        &mut bvh2,
+        PARAMS.max_prims_per_leaf.clamp(1, 255),
+        PARAMS.collapse_traversal_cost,
+    );
+    ReinsertionOptimizer::default().run(
+        &mut bvh2,
+        PARAMS.reinsertion_batch_ratio * PARAMS.post_collapse_reinsertion_batch_ratio_multiplier,
+        None,
+    );
+    bvh2
 }
 
 impl SceneBvh {
     pub fn build(scene: &Scene) -> Self {
-        let mut tris = Vec::with_capacity(scene.triangle_count());
-        let mut owners = Vec::with_capacity(scene.triangle_count());
-        for (i, inst) in scene.instances.iter().enumerate() {
-            for t in 0..inst.triangles.len() {
-                let [a, b, c] = inst.triangle_positions(t);
-                tris.push(Triangle {
-                    v0: a.into(),
-                    v1: b.into(),
-                    v2: c.into(),
-                });
-                owners.push((i as u32, t as u32));
-            }
-        }
-        let bvh = build_cwbvh_from_tris(&tris, BvhBuildParams::medium_build(), &mut Duration::default());
+        Self::build_with(scene, false)
+    }
+
+    /// `build`, keeping the shared start of both BVHs for `gpu_bvh2`.
+    pub fn build_for_gpu(scene: &Scene) -> Self {
+        Self::build_with(scene, true)
+    }
+
+    fn build_with(scene: &Scene, keep: bool) -> Self {
+        let tris = scene_triangles(scene);
+        let owners: Vec<(u32, u32)> = scene
+            .instances
+            .iter()
+            .enumerate()
+            .flat_map(|(i, inst)| (0..inst.triangles.len() as u32).map(move |t| (i as u32, t)))
+            .collect();
+        // obvhs `build_cwbvh_from_tris`: the shared build, converted.
+        let shared = shared_build(&tris);
+        let bvh = bvh2_to_cwbvh(&shared, PARAMS.max_prims_per_leaf.clamp(1, 3), true, false);
         // Reorder once so leaves index triangles directly.
         let triangles: Vec<Triangle> = bvh.primitive_indices.iter().map(|&i| tris[i as usize]).collect();
         let owners = bvh.primitive_indices.iter().map(|&i| owners[i as usize]).collect();
-        SceneBvh { bvh, triangles, owners }
+        SceneBvh {
+            bvh,
+            triangles,
+            owners,
+            shared: keep.then_some(shared),
+        }
     }
 
     /// True when anything lies on the segment origin + t·dir, t in (0, t_max).
@@ -151,6 +223,35 @@ fn barycentric(p: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> Vec3 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The shared build gives exactly the BVHs obvhs's own builders give.
+    #[test]
+    fn one_build_gives_both_obvhs_bvhs() {
+        use std::time::Duration;
+        let scene = crate::testing::load_builder(&crate::testing::point_lit_room(), "room.glb");
+        let tris = scene_triangles(&scene);
+        let ours = SceneBvh::build_for_gpu(&scene);
+        let theirs = obvhs::cwbvh::builder::build_cwbvh_from_tris(&tris, PARAMS, &mut Duration::default());
+        assert_eq!(ours.bvh.primitive_indices, theirs.primitive_indices);
+        assert_eq!(
+            bytemuck::cast_slice::<_, u8>(&ours.bvh.nodes),
+            bytemuck::cast_slice::<_, u8>(&theirs.nodes)
+        );
+        let gpu = gpu_bvh2(Some(&ours), &tris);
+        let theirs = obvhs::bvh2::builder::build_bvh2_from_tris(&tris, PARAMS, &mut Duration::default());
+        assert_eq!(gpu.primitive_indices, theirs.primitive_indices);
+        assert_eq!(
+            bytemuck::cast_slice::<_, u8>(&gpu.nodes),
+            bytemuck::cast_slice::<_, u8>(&theirs.nodes)
+        );
+        assert_eq!(gpu.max_depth, theirs.max_depth);
+        // Without the shared build, the GPU's BVH2 is built from scratch, the same.
+        let fresh = gpu_bvh2(None, &tris);
+        assert_eq!(
+            bytemuck::cast_slice::<_, u8>(&fresh.nodes),
+            bytemuck::cast_slice::<_, u8>(&gpu.nodes)
+        );
+    }
 
     #[test]
     fn rays_with_negative_zero_components_hit() {

@@ -2,12 +2,7 @@
 //! with their base-colour textures, and an obvhs BVH2 with its triangles for shadow rays
 //! (shaders/bvh.wgsl traverses it).
 
-use std::time::Duration;
-
 use glam::Vec3;
-use obvhs::BvhBuildParams;
-use obvhs::bvh2::builder::build_bvh2_from_tris;
-use obvhs::triangle::Triangle;
 
 use super::contract::{BVH_STACK, GpuMaterial, GpuTexture, GpuTriangle, vec4, wrap_code};
 use super::{GpuContext, GpuResult, bytes};
@@ -31,11 +26,15 @@ pub struct GpuScene {
 
 impl GpuScene {
     pub fn upload(gpu: &GpuContext, scene: &Scene) -> GpuResult<Self> {
+        Self::upload_with(gpu, scene, None)
+    }
+
+    /// `upload`, deriving the BVH2 from the CPU BVH's shared build when it kept one.
+    pub fn upload_with(gpu: &GpuContext, scene: &Scene, bvh: Option<&crate::bvh::SceneBvh>) -> GpuResult<Self> {
         let mut positions = Vec::new();
         let mut normals = Vec::new();
         let mut uvs = Vec::new();
         let mut triangles: Vec<[u32; 4]> = Vec::new();
-        let mut tris = Vec::new();
         for inst in &scene.instances {
             let base = positions.len() as u32;
             for v in 0..inst.positions.len() {
@@ -47,12 +46,6 @@ impl GpuScene {
             }
             for (t, tri) in inst.triangles.iter().enumerate() {
                 triangles.push([base + tri[0], base + tri[1], base + tri[2], inst.triangle_material[t]]);
-                let [a, b, c] = inst.triangle_positions(t);
-                tris.push(Triangle {
-                    v0: a.into(),
-                    v1: b.into(),
-                    v2: c.into(),
-                });
             }
         }
 
@@ -101,7 +94,8 @@ impl GpuScene {
 
         // shaders/bvh.wgsl reads nodes with this layout.
         const _: () = assert!(std::mem::size_of::<obvhs::bvh2::node::Bvh2Node>() == 48);
-        let bvh = build_bvh2_from_tris(&tris, BvhBuildParams::medium_build(), &mut Duration::default());
+        let tris = crate::bvh::scene_triangles(scene);
+        let bvh = crate::bvh::gpu_bvh2(bvh, &tris);
         if bvh.max_depth >= BVH_STACK {
             return Err(super::GpuError(format!(
                 "the BVH is {} levels deep, more than the GPU traversal stack of {BVH_STACK}",
