@@ -77,6 +77,8 @@ struct Entry {
 @group(0) @binding(10) var<storage, read> bvh_tris: array<BvhTri>;
 // rgb: irradiance; a: loop iterations made (see bvh.wgsl)
 @group(0) @binding(11) var<storage, read_write> irradiance: array<vec4f>;
+// the back face's part of `irradiance` (later bounces read back faces apart)
+@group(0) @binding(12) var<storage, read_write> irradiance_back: array<vec4f>;
 
 const TAU: f32 = 6.28318530717958647692;
 
@@ -243,9 +245,12 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
         e += receiver(2u * s + k, smp.position, smp.normal.xyz);
         k += 1u;
     }
+    var back = vec3f(0.0);
     if (face_bits & FACE_BACK) != 0u {
         let x = smp.position - 2.0 * params.epsilon * smp.geometric_normal.xyz;
-        e += receiver(2u * s + k, x, -smp.normal.xyz);
+        back = receiver(2u * s + k, x, -smp.normal.xyz);
+        e += back;
     }
     irradiance[id.x] = accumulated(irradiance[id.x], e, f32(iterations), params.accumulate);
+    irradiance_back[id.x] = accumulated(irradiance_back[id.x], back, 0.0, params.accumulate);
 }

@@ -8,6 +8,7 @@
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use crate::bounce::{self, BounceReport, cpu::CpuBouncer};
 use crate::bvh::World;
 use crate::direct::{DirectLighter, cpu::CpuDirect, gpu::GpuDirect};
 use crate::error::{BakeError, Result};
@@ -29,6 +30,8 @@ pub enum Stage {
     DirectEmitters,
     Rsm,
     Gather,
+    /// Bounces 2..N (CPU only, so far).
+    Bounce,
 }
 
 impl std::fmt::Display for Stage {
@@ -219,6 +222,26 @@ impl Backends {
                 render_planned(&renderer, scene, texels, plan)
             },
             || render_planned(&CpuRsmRenderer { bvh: world.bvh }, scene, texels, plan),
+        )
+    }
+
+    /// Bounces 2..N on top of the first (`first`, per texel sample): their sum per sample, and
+    /// what bake.json records.
+    pub fn bounces(
+        &mut self,
+        world: World,
+        atlas: &crate::unwrap::Atlas,
+        texels: &Texels,
+        first: &bounce::FaceIrradiance,
+        settings: &crate::settings::BakeSettings,
+        progress: &dyn Fn(u64),
+    ) -> Result<(Vec<Vec3>, BounceReport)> {
+        self.run(
+            Stage::Bounce,
+            texels,
+            false,
+            |_, _| Err(BakeError::Gpu("the bounce pass has no GPU half yet".into())),
+            || bounce::bounces(&CpuBouncer { world }, atlas, texels, first, settings, progress),
         )
     }
 

@@ -45,6 +45,8 @@ pub struct Baked {
     /// `--quality auto`'s scene-wide choice: per-light plans or the reference, with the cost
     /// model and predictions behind it.
     pub scene_plan: Option<crate::quality::ScenePlan>,
+    /// Bounces 2..N: how many, and each one's flux (`None` with one bounce or the reference).
+    pub bounces: Option<crate::bounce::BounceReport>,
     pub warnings: Vec<String>,
 }
 
@@ -177,12 +179,21 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     let groups = gather_groups(settings, &rsms, &plans, scene_plan.as_ref());
     let bar = progress.bar("indirect", samples * groups.len() as u64);
     let mut indirect = vec![Vec3::ZERO; texels.sample_count()];
+    // The back faces' part, for later bounces, while every gather keeps it apart.
+    let mut indirect_back = Some(vec![Vec3::ZERO; texels.sample_count()]);
     let mut gather_samples = 0;
     for (params, group) in &groups {
         let gathered = backends.gather(world, &texels, group, params, &|n| bar.inc(n))?;
         for (e, g) in indirect.iter_mut().zip(&gathered.irradiance) {
             *e += *g;
         }
+        indirect_back = match (indirect_back, &gathered.back) {
+            (Some(mut sum), Some(b)) => {
+                sum.iter_mut().zip(b).for_each(|(s, v)| *s += *v);
+                Some(sum)
+            }
+            _ => None,
+        };
         gather_samples += gathered.samples;
     }
     bar.finish_and_clear();
@@ -196,12 +207,43 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
 
     // Emissive surfaces' own texels take their bounce from the baked direct light around them.
     if !path_traced {
-        let rays = lightmap::emitter_texels(world, &atlas, &texels, &direct, settings.seed, &mut indirect);
+        let rays = lightmap::emitter_texels(
+            world,
+            &atlas,
+            &texels,
+            &direct,
+            settings.seed,
+            &mut indirect,
+            indirect_back.as_deref_mut(),
+        );
         if rays > 0 {
             gather_samples += rays;
             timer.lap("emitter-texels");
         }
     }
+
+    // Bounces 2..N read the first from the lightmap; the reference traced its own.
+    let bounces = if path_traced || settings.bounces.fixed() == Some(1) {
+        None
+    } else {
+        let bar = progress.bar("bounces", samples * 8);
+        let first = crate::bounce::FaceIrradiance {
+            irradiance: indirect.clone(),
+            back: indirect_back.unwrap_or_default(),
+        };
+        let (later, report) = backends.bounces(world, &atlas, &texels, &first, settings, &|n| bar.inc(n))?;
+        bar.finish_and_clear();
+        for (e, l) in indirect.iter_mut().zip(&later) {
+            *e += *l;
+        }
+        gather_samples += report
+            .rays
+            .iter()
+            .map(|r| *r as u64 * texels.faces.iter().map(|f| f.count_ones() as u64).sum::<u64>())
+            .sum::<u64>();
+        timer.lap("bounce");
+        Some(report)
+    };
 
     warnings.extend(backends.fallbacks.iter().cloned());
     let backends = backends.report();
@@ -226,6 +268,7 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         backends,
         plans,
         scene_plan,
+        bounces,
         warnings,
     })
 }
@@ -330,6 +373,7 @@ fn gather_groups(
 
 pub fn gather_params(settings: &BakeSettings) -> GatherParams {
     GatherParams {
+        bounces: settings.bounces,
         method: settings.method,
         samples: settings.samples,
         radius: settings.sample_radius,

@@ -14,8 +14,9 @@
 //! 6. [`quality`]: under `--quality auto`, a plan per light that meets the target error.
 //! 7. [`gather`]: the first bounce from the RSMs (or the path-traced reference), and the
 //!    emissive surfaces' own texels from the baked light around them ([`gather::lightmap`]).
-//! 8. [`post`]: resolve samples into texels on pages and dilate them into the padding.
-//! 9. [`output`]: write EXR and PNG pages, the patched glTF and the [`output::manifest`].
+//! 8. [`bounce`]: bounces 2..N in lightmap space, each read from the one before.
+//! 9. [`post`]: resolve samples into texels on pages and dilate them into the padding.
+//! 10. [`output`]: write EXR and PNG pages, the patched glTF and the [`output::manifest`].
 //!
 //! Passes with a GPU half ([`direct`], [`rsm`], [`gather`]) define one trait in their `mod.rs`
 //! with `cpu` and `gpu` implementations; [`backend`] runs each through one function and falls
@@ -31,6 +32,7 @@
 pub mod backend;
 pub mod bake;
 pub mod bench;
+pub mod bounce;
 pub mod bvh;
 pub mod chart;
 pub mod check;

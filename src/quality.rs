@@ -289,6 +289,7 @@ pub fn plan_methods(
                 samples,
                 radius: SampleRadius::COVER,
                 seed: settings.seed ^ seed ^ salt,
+                bounces: crate::settings::Bounces::Fixed(1),
             };
             gatherer.at_points(own, &params, &receivers)
         };

@@ -61,6 +61,8 @@ pub mod purpose {
     pub const EMITTER_VPL: u32 = 7;
     pub const LEAK_PROBE: u32 = 8;
     pub const LIGHTMAP_BOUNCE: u32 = 9;
+    pub const BOUNCE_ROTATION: u32 = 10;
+    pub const REFERENCE_PATH: u32 = 11;
 }
 
 /// Cosine-weighted direction around unit `n` (pdf cosθ/π) for a unit-square point `u`:

@@ -124,6 +124,56 @@ pub enum Backend {
     Cpu,
 }
 
+/// How many bounces of indirect light a bake computes: a fixed count, or `auto`, which stops
+/// once what the remaining bounces could add is below half the target error.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Bounces {
+    Fixed(u32),
+    Auto(AutoTag),
+}
+
+/// The `"auto"` spelling of [`Bounces::Auto`] in bake.json.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AutoTag {
+    Auto,
+}
+
+impl Bounces {
+    pub const AUTO: Bounces = Bounces::Auto(AutoTag::Auto);
+    /// The most bounces `auto` computes (albedo 0.95 still leaves 8% after 50).
+    pub const AUTO_MAX: u32 = 64;
+
+    pub fn fixed(self) -> Option<u32> {
+        match self {
+            Bounces::Fixed(n) => Some(n),
+            Bounces::Auto(_) => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Bounces {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Bounces::Fixed(n) => write!(f, "{n}"),
+            Bounces::Auto(_) => f.write_str("auto"),
+        }
+    }
+}
+
+impl std::str::FromStr for Bounces {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        if s.eq_ignore_ascii_case("auto") {
+            return Ok(Bounces::AUTO);
+        }
+        s.parse::<u32>()
+            .map(Bounces::Fixed)
+            .map_err(|_| format!("{s:?} is not a bounce count or `auto`"))
+    }
+}
+
 /// Where one stage of a bake ran.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -176,6 +226,17 @@ pub struct BakeSettings {
     /// Relative error per texel that `auto` plans for.
     #[serde(default = "default_target_error")]
     pub target_error: f32,
+    /// Bounces of indirect light: 1 is the RSM gather alone.
+    #[serde(default = "default_bounces")]
+    pub bounces: Bounces,
+    /// Rays per texel sample for the second bounce (later ones take half as many, at least
+    /// 16); `None` takes the preset's.
+    #[serde(default)]
+    pub bounce_rays: Option<u32>,
+}
+
+fn default_bounces() -> Bounces {
+    Bounces::AUTO
 }
 
 fn default_min_chart_texels() -> u32 {
@@ -208,13 +269,35 @@ impl Default for BakeSettings {
             scene_index: None,
             quality: Quality::Medium,
             target_error: default_target_error(),
+            bounces: default_bounces(),
+            bounce_rays: None,
         }
     }
 }
 
 impl BakeSettings {
+    /// Rays per texel sample for bounce `k` ≥ 2: the preset's (draft 16, medium 64, high 256)
+    /// or `--bounce-rays` for the second, half as many for each later one, at least 16.
+    pub fn rays_for_bounce(&self, k: u32) -> u32 {
+        let base = self.bounce_rays.unwrap_or(match self.quality {
+            Quality::Draft => 16,
+            Quality::Medium | Quality::Auto => 64,
+            Quality::High => 256,
+        });
+        (base >> (k.saturating_sub(2)).min(31)).max(16.min(base))
+    }
+
     /// Rejects settings no bake can honour, before any work starts.
     pub fn validate(&self) -> Result<()> {
+        if self.bounces.fixed() == Some(0) || self.bounces.fixed().is_some_and(|n| n > 1024) {
+            return Err(BakeError::setting(format!(
+                "--bounces {} is outside 1..=1024 (or `auto`)",
+                self.bounces
+            )));
+        }
+        if self.bounce_rays == Some(0) {
+            return Err(BakeError::setting("--bounce-rays must be at least 1"));
+        }
         if !(8..=16384).contains(&self.resolution) {
             return Err(BakeError::setting(format!(
                 "--resolution {} is outside 8..=16384",

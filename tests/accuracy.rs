@@ -18,6 +18,8 @@ fn bake_with(b: &SceneBuilder, method: Method, samples: u32, resolution: u32, rs
         method,
         seed,
         sample_radius: lightbake::settings::SampleRadius::Fraction(0.71),
+        // The estimators are compared with the one-bounce reference.
+        bounces: lightbake::settings::Bounces::Fixed(1),
         ..BakeSettings::default()
     };
     common::bake_scene(common::load_builder(b, "scene.glb"), &settings)

@@ -135,6 +135,8 @@ fn rsm_indirect_from_a_panel_matches_the_reference_without_occluders() {
         rsm_size,
         method,
         seed: 3,
+        // The one-bounce reference is the oracle.
+        bounces: lightbake::settings::Bounces::Fixed(1),
         ..BakeSettings::default()
     };
     let reference = common::bake_scene(scene(), &settings(Method::Reference, 4096, 16));
@@ -247,6 +249,8 @@ fn an_emitters_own_texels_get_the_bounce_from_a_nearby_surface() {
     let scene = common::load_builder(&panel_over_floor(a, h, radiance, false), "panel_gap.glb");
     let settings = BakeSettings {
         resolution: 128,
+        // The closed form is one bounce's.
+        bounces: lightbake::settings::Bounces::Fixed(1),
         ..BakeSettings::default()
     };
     let baked = common::bake_scene(scene, &settings);

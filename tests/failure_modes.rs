@@ -16,6 +16,8 @@ fn settings(method: Method) -> BakeSettings {
         samples: 64,
         rsm_size: 32,
         method,
+        // One bounce: E₁ ≤ ρ·E_max is the first bounce's bound.
+        bounces: lightbake::settings::Bounces::Fixed(1),
         ..BakeSettings::default()
     }
 }

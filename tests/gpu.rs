@@ -284,6 +284,7 @@ fn the_gpu_gather_reads_device_and_host_rsms_alike() {
             samples: 64,
             radius: lightbake::settings::SampleRadius::COVER,
             seed: 5,
+            bounces: lightbake::settings::Bounces::Fixed(1),
         };
         let a = gatherer
             .gather(&texels, &on_device, &params, &|_| {})
@@ -321,6 +322,7 @@ fn gpu_gather_meets_the_point_over_plane_closed_form_and_the_cpu() {
             samples,
             radius: lightbake::settings::SampleRadius::COVER,
             seed: 1,
+            bounces: lightbake::settings::Bounces::Fixed(1),
         };
         let samples = GpuTexels::upload(&gpu, &texels).unwrap();
         let g = GpuGatherer {
@@ -582,6 +584,7 @@ fn gpu_and_cpu_vpl_agree_on_the_same_rsms_and_differ_by_noise_otherwise() {
         samples: 400,
         radius: lightbake::settings::SampleRadius::COVER,
         seed,
+        bounces: lightbake::settings::Bounces::Fixed(1),
     };
     let cpu = CpuGatherer {
         world: World {

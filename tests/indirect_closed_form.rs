@@ -28,6 +28,7 @@ fn gather(scene: &Scene, rsm: &Rsm, method: Method, samples: u32, radius: f32, x
         samples,
         radius: lightbake::settings::SampleRadius::Fraction(radius),
         seed: 1,
+        bounces: lightbake::settings::Bounces::Fixed(1),
     };
     let bvh = SceneBvh::build(scene);
     CpuGatherer {

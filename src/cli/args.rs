@@ -101,6 +101,14 @@ pub struct QualityArgs {
     /// path-traces one bounce (the ground truth) [default from --quality: rsm at medium].
     #[arg(long, value_enum)]
     pub method: Option<Method>,
+    /// Bounces of indirect light: 1 is the RSM gather alone; `auto` stops once the bounces
+    /// left could add less than half --target-error of the indirect light.
+    #[arg(long, default_value = "auto")]
+    pub bounces: crate::settings::Bounces,
+    /// Rays per texel sample for the second bounce (later ones take half as many, at least
+    /// 16) [default from --quality: 16 draft, 64 medium, 256 high].
+    #[arg(long)]
+    pub bounce_rays: Option<u32>,
     /// Seed of every random number; the same seed gives the same bake.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -287,6 +295,8 @@ impl QualityArgs {
             scene_index,
             quality: self.quality,
             target_error: self.target_error,
+            bounces: self.bounces,
+            bounce_rays: self.bounce_rays,
         }
     }
 

@@ -49,6 +49,7 @@ fn open(world: World, r: &Receiver, eps: f32, seed: u64) -> bool {
             normal: facing * y.normal,
             geometric_normal: ngy,
             key: 0,
+            back: facing < 0.0,
         };
         lit(world, &seen)
     })
@@ -69,6 +70,7 @@ pub fn seal_closed_faces(world: World, texels: &mut Texels, seed: u64) {
                 normal: texels.normal[s],
                 geometric_normal: texels.geometric_normal[s],
                 key: 2 * s as u32,
+                back: false,
             };
             let back = Receiver {
                 key: 2 * s as u32 + 1,

@@ -58,6 +58,7 @@ impl CpuGatherer<'_> {
                     normal: *n,
                     geometric_normal: *n,
                     key: i as u32,
+                    back: false,
                 };
                 self.receiver(&prep, params, &r, &mut 0)
             })
@@ -79,17 +80,22 @@ impl Gatherer for CpuGatherer<'_> {
     ) -> Result<GatherOutput> {
         let prep = self.prepare(rsms, params);
         let all: Vec<usize> = (0..texels.sample_count()).collect();
-        let per_chunk: Vec<(Vec<Vec3>, u64)> = all
+        let per_chunk: Vec<(Vec<(Vec3, Vec3)>, u64)> = all
             .par_chunks(256)
             .map(|idx| {
                 let mut evaluated = 0u64;
-                let res: Vec<Vec3> = idx
+                let res: Vec<(Vec3, Vec3)> = idx
                     .iter()
                     .map(|&s| {
-                        texels
-                            .receivers(s)
-                            .map(|r| self.receiver(&prep, params, &r, &mut evaluated))
-                            .sum::<Vec3>()
+                        let (mut e, mut back) = (Vec3::ZERO, Vec3::ZERO);
+                        for r in texels.receivers(s) {
+                            let v = self.receiver(&prep, params, &r, &mut evaluated);
+                            e += v;
+                            if r.back {
+                                back = v;
+                            }
+                        }
+                        (e, back)
                     })
                     .collect();
                 progress(idx.len() as u64);
@@ -97,7 +103,11 @@ impl Gatherer for CpuGatherer<'_> {
             })
             .collect();
         let samples = per_chunk.iter().map(|(_, n)| n).sum();
-        let irradiance = per_chunk.into_iter().flat_map(|(v, _)| v).collect();
-        Ok(GatherOutput { irradiance, samples })
+        let (irradiance, back) = per_chunk.into_iter().flat_map(|(v, _)| v).unzip();
+        Ok(GatherOutput {
+            irradiance,
+            samples,
+            back: Some(back),
+        })
     }
 }

@@ -324,8 +324,10 @@ struct Pass<'p> {
     sources: &'p [Source],
     pipeline: wgpu::ComputePipeline,
     pattern: wgpu::Buffer,
-    /// Indirect irradiance of every sample, summed on the device over batches.
+    /// Indirect irradiance of every sample, summed on the device over batches, and its back
+    /// faces' part.
     out: wgpu::Buffer,
+    out_back: wgpu::Buffer,
     texels: &'p Texels,
     uniform: GatherUniform,
 }
@@ -364,6 +366,9 @@ impl GpuGatherer<'_> {
             out: gpu
                 .output("indirect irradiance", n.max(1) as u64 * 16)
                 .map_err(gpu_err)?,
+            out_back: gpu
+                .output("indirect irradiance, back faces", n.max(1) as u64 * 16)
+                .map_err(gpu_err)?,
             texels,
             uniform: GatherUniform {
                 method,
@@ -395,12 +400,20 @@ impl GpuGatherer<'_> {
                 read_irradiance(gpu, &pass.out, n).map_err(gpu_err)?
             };
             if let Some(irradiance) = summed {
+                let back = if plan.is_empty() {
+                    vec![glam::Vec3::ZERO; n]
+                } else {
+                    read_irradiance(gpu, &pass.out_back, n)
+                        .map_err(gpu_err)?
+                        .unwrap_or_default()
+                };
                 // Terms evaluated, at most: the CPU also skips faces behind each receiver.
                 let faces_present: u64 = texels.faces.iter().map(|f| f.count_ones() as u64).sum();
                 let terms: u64 = plan.iter().map(|b| b.terms).sum();
                 return Ok(GatherOutput {
                     irradiance,
                     samples: faces_present * terms,
+                    back: Some(back),
                 });
             }
             if budget <= 1 {
@@ -481,6 +494,7 @@ impl GpuGatherer<'_> {
                     self.scene.bvh_nodes.as_entire_binding(),
                     self.scene.bvh_triangles.as_entire_binding(),
                     window::<[f32; 4]>(&pass.out, first, count),
+                    window::<[f32; 4]>(&pass.out_back, first, count),
                 ],
             );
             gpu.submit("gather", |enc| {

@@ -13,50 +13,12 @@
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
+use crate::bounce::lookup::{LightmapLookup, TexelIrradiance};
 use crate::bvh::World;
 use crate::sampling::{Stream, cosine_direction, purpose};
 use crate::scene::Scene;
 use crate::texels::Texels;
 use crate::unwrap::Atlas;
-
-/// Irradiance per texel of a bake, with the atlas and texels that find the texel a ray hits.
-#[derive(Clone, Copy)]
-pub struct TexelIrradiance<'a> {
-    pub atlas: &'a Atlas,
-    pub texels: &'a Texels,
-    /// Per texel (not per sample).
-    pub irradiance: &'a [Vec3],
-}
-
-/// Texel of every page pixel (`u32::MAX` where no texel lies), for lookups at ray hits.
-pub struct TexelMap {
-    width: u32,
-    height: u32,
-    texel: Vec<u32>,
-}
-
-impl TexelMap {
-    pub fn new(texels: &Texels) -> Self {
-        let (w, h) = (texels.width, texels.height);
-        let mut texel = vec![u32::MAX; (w * h * texels.page_count) as usize];
-        for i in 0..texels.texel_count() {
-            texel[(texels.page[i] * w * h + texels.pixel[i]) as usize] = i as u32;
-        }
-        TexelMap {
-            width: w,
-            height: h,
-            texel,
-        }
-    }
-
-    /// The texel under lightmap point `uv` of `page`.
-    fn at(&self, page: u32, uv: Vec2) -> Option<usize> {
-        let x = ((uv.x * self.width as f32) as i64).clamp(0, self.width as i64 - 1) as u32;
-        let y = ((uv.y * self.height as f32) as i64).clamp(0, self.height as i64 - 1) as u32;
-        let t = self.texel[(page * self.width * self.height + y * self.width + x) as usize];
-        (t != u32::MAX).then_some(t as usize)
-    }
-}
 
 /// True for texel samples on an emissive material.
 pub fn on_emitter(scene: &Scene, texels: &Texels, s: usize) -> bool {
@@ -67,14 +29,15 @@ pub fn on_emitter(scene: &Scene, texels: &Texels, s: usize) -> bool {
 }
 
 /// The one-bounce irradiance of each sample in `samples` from the baked irradiance `lit` of the
-/// surfaces its rays hit, with `paths` rays per receiving face.
-pub fn bounce(world: World, lit: TexelIrradiance, samples: &[usize], paths: u32, seed: u64) -> Vec<Vec3> {
+/// surfaces its rays hit, with `paths` rays per receiving face: both faces together, and the
+/// back face's part.
+pub fn bounce(world: World, lit: TexelIrradiance, samples: &[usize], paths: u32, seed: u64) -> Vec<(Vec3, Vec3)> {
     let (scene, bvh, atlas, texels) = (world.scene, world.bvh, lit.atlas, lit.texels);
-    let map = TexelMap::new(texels);
+    let map = LightmapLookup::new(texels);
     samples
         .par_iter()
         .map(|&s| {
-            let mut e = Vec3::ZERO;
+            let (mut e, mut back) = (Vec3::ZERO, Vec3::ZERO);
             for r in texels.receivers(s) {
                 let (x, n) = (r.position, r.normal);
                 let stream = Stream::new(seed, purpose::LIGHTMAP_BOUNCE, 0, r.key);
@@ -98,9 +61,13 @@ pub fn bounce(world: World, lit: TexelIrradiance, samples: &[usize], paths: u32,
                         sum += s.albedo * lit.irradiance[texel];
                     }
                 }
-                e += sum / paths.max(1) as f32;
+                let v = sum / paths.max(1) as f32;
+                e += v;
+                if r.back {
+                    back = v;
+                }
             }
-            e
+            (e, back)
         })
         .collect()
 }
@@ -109,7 +76,8 @@ pub fn bounce(world: World, lit: TexelIrradiance, samples: &[usize], paths: u32,
 pub const EMITTER_TEXEL_PATHS: u32 = 512;
 
 /// Replaces the indirect irradiance of every texel sample on an emissive surface with its
-/// bounce from the baked direct light (`direct`, per sample). Returns the rays traced.
+/// bounce from the baked direct light (`direct`, per sample), and its back face's part in
+/// `back` where that is kept. Returns the rays traced.
 pub fn emitter_texels(
     world: World,
     atlas: &Atlas,
@@ -117,6 +85,7 @@ pub fn emitter_texels(
     direct: &[Vec3],
     seed: u64,
     indirect: &mut [Vec3],
+    mut back: Option<&mut [Vec3]>,
 ) -> u64 {
     let samples: Vec<usize> = (0..texels.sample_count())
         .filter(|&s| on_emitter(world.scene, texels, s))
@@ -129,10 +98,14 @@ pub fn emitter_texels(
         atlas,
         texels,
         irradiance: &irradiance,
+        back: None,
     };
     let e = bounce(world, lit, &samples, EMITTER_TEXEL_PATHS, seed);
-    for (&s, v) in samples.iter().zip(e) {
+    for (&s, (v, b)) in samples.iter().zip(e) {
         indirect[s] = v;
+        if let Some(back) = back.as_deref_mut() {
+            back[s] = b;
+        }
     }
     samples.len() as u64 * EMITTER_TEXEL_PATHS as u64
 }

@@ -29,13 +29,19 @@ pub struct GatherParams {
     /// r_max: a fraction of the RSM width, or `cover` (every lit pixel of the face).
     pub radius: crate::settings::SampleRadius,
     pub seed: u64,
+    /// Bounces `reference` traces (the RSM estimators compute the first only).
+    pub bounces: crate::settings::Bounces,
 }
 
 /// Indirect irradiance per texel sample, and how many RSM samples were evaluated for it.
 #[derive(Clone, Debug, Default)]
 pub struct GatherOutput {
+    /// Both faces together, as the lightmap stores it.
     pub irradiance: Vec<Vec3>,
     pub samples: u64,
+    /// The back face's part of `irradiance` (zero for single-sided samples), which later
+    /// bounces read at hits on back faces; `None` where a backend does not keep it apart.
+    pub back: Option<Vec<Vec3>>,
 }
 
 impl GatherParams {

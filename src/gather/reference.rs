@@ -11,44 +11,86 @@ use super::GatherParams;
 use crate::bvh::World;
 use crate::direct::{area, irradiance_one_side};
 use crate::sampling::{Stream, cosine_direction, purpose};
+use crate::settings::Bounces;
 use crate::source::{Numbering, SourceId};
 use crate::texels::Receiver;
 
-/// One-bounce indirect irradiance at receiver `r`, over all lights.
-pub fn irradiance_at(world: World, params: &GatherParams, r: &Receiver, evaluated: &mut u64) -> Vec3 {
+/// The facing side of the surface a ray from `x` along `dir` hits first, lifted off it, with
+/// its albedo; `None` for a miss or the back of a single-sided surface.
+fn hit_receiver(world: World, x: Vec3, dir: Vec3, key: u32) -> Option<(Receiver, Vec3)> {
     let (scene, bvh) = (world.scene, world.bvh);
-    let numbering = Numbering::of(scene);
+    let hit = bvh.closest(x, dir, f32::INFINITY)?;
+    let inst = &scene.instances[hit.instance as usize];
+    let s = inst.surface(&scene.materials, hit.triangle as usize, hit.barycentrics);
+    let front = s.geometric_normal.dot(dir) < 0.0;
+    let (ny, ngy) = match (front, s.double_sided) {
+        (true, _) => (s.normal, s.geometric_normal),
+        (false, true) => (-s.normal, -s.geometric_normal),
+        (false, false) => return None,
+    };
+    let y = Receiver {
+        position: x + hit.t * dir + scene.surface_epsilon() * ngy,
+        normal: ny,
+        geometric_normal: ngy,
+        key,
+        back: !front,
+    };
+    Some((y, s.albedo))
+}
+
+/// Direct irradiance at `y` from every light, with 2×2 stratified samples per emissive surface
+/// (unbiased; the paths average them).
+fn direct_at(world: World, params: &GatherParams, y: &Receiver) -> Vec3 {
+    let numbering = Numbering::of(world.scene);
+    let mut direct: Vec3 = world
+        .scene
+        .lights
+        .iter()
+        .map(|l| irradiance_one_side(l, world.bvh, y))
+        .sum();
+    for (e, em) in world.scene.emitters.iter().enumerate() {
+        let light = numbering.key(SourceId::Emitter(e));
+        let stream = Stream::new(params.seed, purpose::AREA_DIRECT, light, y.key);
+        direct += area::irradiance_one_side(world, em, y, stream, Some(2));
+    }
+    direct
+}
+
+/// Indirect irradiance at receiver `r`, over all lights: one bounce, or `params.bounces` (with
+/// `auto`, until Russian roulette ends the path, at most `Bounces::AUTO_MAX`).
+pub fn irradiance_at(world: World, params: &GatherParams, r: &Receiver, evaluated: &mut u64) -> Vec3 {
     let (x, n, item) = (r.position, r.normal, r.key);
-    let eps = scene.surface_epsilon();
+    let depth = params.bounces.fixed().unwrap_or(Bounces::AUTO_MAX);
+    let roulette = params.bounces.fixed().is_none();
     let stream = Stream::new(params.seed, purpose::REFERENCE_DIRECTION, 0, item);
     let mut e = Vec3::ZERO;
     for i in 0..params.samples {
         let dir = cosine_direction(n, Vec2::new(stream.get(i, 0), stream.get(i, 1)));
-        let Some(hit) = bvh.closest(x, dir, f32::INFINITY) else {
+        let key = crate::sampling::hash4(item, i, 0x0a5e, 0);
+        let Some((mut y, albedo)) = hit_receiver(world, x, dir, key) else {
             continue;
         };
-        let inst = &scene.instances[hit.instance as usize];
-        let s = inst.surface(&scene.materials, hit.triangle as usize, hit.barycentrics);
-        let front = s.geometric_normal.dot(dir) < 0.0;
-        let (ny, ngy) = match (front, s.double_sided) {
-            (true, _) => (s.normal, s.geometric_normal),
-            (false, true) => (-s.normal, -s.geometric_normal),
-            (false, false) => continue,
-        };
-        let y = Receiver {
-            position: x + hit.t * dir + eps * ngy,
-            normal: ny,
-            geometric_normal: ngy,
-            key: crate::sampling::hash4(item, i, 0x0a5e, 0),
-        };
-        let mut direct: Vec3 = scene.lights.iter().map(|l| irradiance_one_side(l, bvh, &y)).sum();
-        for (e, em) in scene.emitters.iter().enumerate() {
-            // 2×2 stratified emitter samples per path: unbiased, and the paths average them.
-            let light = numbering.key(SourceId::Emitter(e));
-            let stream = Stream::new(params.seed, purpose::AREA_DIRECT, light, y.key);
-            direct += area::irradiance_one_side(world, em, &y, stream, Some(2));
+        e += albedo * direct_at(world, params, &y);
+        // Later bounces: E_ind(y) = E[ρ(y')·(E_direct(y') + E_ind(y'))], one path per sample.
+        let mut throughput = albedo;
+        let path = Stream::new(params.seed, purpose::REFERENCE_PATH, item, i);
+        for k in 2..=depth {
+            if roulette {
+                let survive = throughput.max_element().min(1.0);
+                if survive <= 0.0 || path.get(k, 2) >= survive {
+                    break;
+                }
+                throughput /= survive;
+            }
+            let d = cosine_direction(y.normal, Vec2::new(path.get(k, 0), path.get(k, 1)));
+            let key = crate::sampling::hash4(item, i, 0x0a5e, k);
+            let Some((next, albedo)) = hit_receiver(world, y.position, d, key) else {
+                break;
+            };
+            throughput *= albedo;
+            e += throughput * direct_at(world, params, &next);
+            y = next;
         }
-        e += s.albedo * direct;
     }
     *evaluated += params.samples as u64;
     e / params.samples.max(1) as f32

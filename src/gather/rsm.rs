@@ -310,6 +310,7 @@ mod tests {
             samples,
             radius,
             seed: 3,
+            bounces: crate::settings::Bounces::Fixed(1),
         };
         let prep = PreparedRsm::new(rsm, &params);
         let r = Receiver {
@@ -317,6 +318,7 @@ mod tests {
             normal: Vec3::NEG_Y,
             geometric_normal: Vec3::NEG_Y,
             key: 0,
+            back: false,
         };
         irradiance_at(&prep, &params, &r, &mut 0).x
     }
@@ -343,6 +345,7 @@ mod tests {
             samples: 1,
             radius: SampleRadius::COVER,
             seed: 0,
+            bounces: crate::settings::Bounces::Fixed(1),
         };
         let prep = PreparedRsm::new(&rsm, &params);
         let up = Receiver {
@@ -350,6 +353,7 @@ mod tests {
             normal: Vec3::Y,
             geometric_normal: Vec3::Y,
             key: 0,
+            back: false,
         };
         assert_eq!(irradiance_at(&prep, &params, &up, &mut 0), Vec3::ZERO);
     }
@@ -361,6 +365,7 @@ mod tests {
             samples,
             radius: SampleRadius::COVER,
             seed: 0,
+            bounces: crate::settings::Bounces::Fixed(1),
         };
         assert_eq!(params(400).samples_for(1.0), 400);
         assert_eq!(params(400).samples_for(0.25), 100);

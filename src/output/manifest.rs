@@ -37,6 +37,8 @@ pub struct Manifest {
     pub gpu_fallback: Option<String>,
     /// `--quality auto`'s plans; absent otherwise.
     pub auto: Option<AutoSummary>,
+    /// Bounces after the first: the count, each one's flux and the bound on what was left out.
+    pub bounces: Option<crate::bounce::BounceReport>,
     pub timings_ms: BTreeMap<String, f64>,
     pub texels: TexelSummary,
     pub lights: Vec<LightSummary>,
@@ -281,6 +283,7 @@ impl Manifest {
                 scene: baked.scene_plan.clone(),
                 lights: baked.plans.clone(),
             }),
+            bounces: baked.bounces.clone(),
             timings_ms: baked.timings.iter().map(|(k, v)| (k.clone(), v * 1e3)).collect(),
             texels: TexelSummary {
                 covered: baked.texels.texel_count(),

@@ -16,18 +16,21 @@ use crate::BakeSettings;
 use crate::bake::{Baked, bake};
 use crate::progress::Progress;
 use crate::scene::Scene;
+use crate::settings::Bounces;
 
 /// A synthetic scene, loaded through the glTF loader as `name`.
 pub fn load_builder(b: &SceneBuilder, name: &str) -> Scene {
     crate::scene::load_slice(std::path::Path::new(name), &b.to_glb(), None).expect("synthetic scene loads")
 }
 
-/// Small, quick settings: 128² pages, 32 samples, 64² RSMs.
+/// Small, quick settings: 128² pages, 32 samples, 64² RSMs. Like every preset here, one
+/// bounce: the closed forms and the one-bounce reference the tests hold bakes to.
 pub fn quick_settings() -> BakeSettings {
     BakeSettings {
         resolution: 128,
         samples: 32,
         rsm_size: 64,
+        bounces: Bounces::Fixed(1),
         ..BakeSettings::default()
     }
 }
@@ -38,6 +41,7 @@ pub fn tiny_settings() -> BakeSettings {
         resolution: 64,
         samples: 4,
         rsm_size: 16,
+        bounces: Bounces::Fixed(1),
         ..BakeSettings::default()
     }
 }
@@ -57,6 +61,7 @@ pub fn with_quality(quality: crate::settings::Quality, target_error: f32) -> Bak
         method,
         samples,
         rsm_size,
+        bounces: Bounces::Fixed(1),
         ..BakeSettings::default()
     }
 }

@@ -55,6 +55,8 @@ pub struct Receiver {
     pub normal: Vec3,
     pub geometric_normal: Vec3,
     pub key: u32,
+    /// The back face of its texel sample (or, at a ray hit, of the surface).
+    pub back: bool,
 }
 
 impl Receiver {
@@ -65,6 +67,7 @@ impl Receiver {
             normal: -self.normal,
             geometric_normal: -self.geometric_normal,
             key: self.key,
+            back: !self.back,
         }
     }
 }
@@ -78,6 +81,7 @@ impl Texels {
             normal: self.normal[s],
             geometric_normal: self.geometric_normal[s],
             key: 0,
+            back: false,
         };
         let faces = self.faces[s];
         let back = (faces & BACK != 0).then(|| front.flipped(2.0 * self.epsilon));

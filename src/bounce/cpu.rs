@@ -1,0 +1,87 @@
+//! One bounce on the CPU: for every texel sample face, `rays` cosine-distributed BVH rays whose
+//! directions are an R2 low-discrepancy set under a Cranley–Patterson rotation hashed from
+//! (seed, bounce, receiver), so every estimate is unbiased, stratified and thread-independent.
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use super::{Bouncer, FaceIrradiance, LightmapLookup, TexelIrradiance};
+use crate::bvh::World;
+use crate::error::Result;
+use crate::sampling::{Stream, cosine_direction, purpose, r2};
+use crate::settings::Hardware;
+use crate::texels::Receiver;
+
+pub struct CpuBouncer<'a> {
+    pub world: World<'a>,
+}
+
+impl CpuBouncer<'_> {
+    /// (1/N)·Σ ρ(y_i)·E(y_i) at one receiver face.
+    fn at(&self, lookup: &LightmapLookup, previous: &TexelIrradiance, r: &Receiver, rays: u32, stream: Stream) -> Vec3 {
+        let (scene, bvh) = (self.world.scene, self.world.bvh);
+        let shift = Vec2::new(stream.get(0, 0), stream.get(0, 1));
+        let mut sum = Vec3::ZERO;
+        for i in 0..rays {
+            let (a, b) = r2(i);
+            let u = (Vec2::new(a, b) + shift).fract();
+            let dir = cosine_direction(r.normal, u);
+            // Rays below the geometric face would start inside the surface.
+            if dir.dot(r.geometric_normal) <= 0.0 {
+                continue;
+            }
+            let Some(hit) = bvh.closest(r.position, dir, f32::INFINITY) else {
+                continue;
+            };
+            let t = hit.triangle as usize;
+            let inst = &scene.instances[hit.instance as usize];
+            let y = inst.surface(&scene.materials, t, hit.barycentrics);
+            if y.geometric_normal.dot(dir) >= 0.0 && !y.double_sided {
+                continue;
+            }
+            let ia = &previous.atlas.instances[hit.instance as usize];
+            let [p, q, s] = ia.triangles[t];
+            let w = hit.barycentrics;
+            let uv = w.x * ia.uv[p as usize] + w.y * ia.uv[q as usize] + w.z * ia.uv[s as usize];
+            let back_face = y.geometric_normal.dot(dir) >= 0.0;
+            let e = lookup.bilinear(
+                previous.texels,
+                |texel| previous.face(texel, back_face),
+                ia.page,
+                uv,
+                ia.triangle_chart[t],
+            );
+            sum += y.albedo * e;
+        }
+        sum / rays.max(1) as f32
+    }
+}
+
+impl Bouncer for CpuBouncer<'_> {
+    fn hardware(&self) -> Hardware {
+        Hardware::Cpu
+    }
+
+    fn bounce(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance> {
+        let texels = previous.texels;
+        let lookup = LightmapLookup::new(texels);
+        let per_sample: Vec<(Vec3, Vec3)> = (0..texels.sample_count())
+            .into_par_iter()
+            .with_min_len(64)
+            .map(|s| {
+                let (mut e, mut back) = (Vec3::ZERO, Vec3::ZERO);
+                for r in texels.receivers(s) {
+                    let stream = Stream::new(seed, purpose::BOUNCE_ROTATION, bounce, r.key);
+                    let v = self.at(&lookup, &previous, &r, rays, stream);
+                    e += v;
+                    if r.back {
+                        back = v;
+                    }
+                }
+                (e, back)
+            })
+            .collect();
+        let (irradiance, back) = per_sample.into_iter().unzip();
+        Ok(FaceIrradiance { irradiance, back })
+    }
+}

@@ -1,0 +1,139 @@
+//! Pass 8, bounces 2..N in lightmap space ([physics](crate::physics), "More bounces"). The
+//! first bounce comes from the RSM gather; every later one reads the one before it from the
+//! lightmap: from each texel sample, N cosine-distributed rays find surfaces y_i, and
+//!
+//!   E_{k+1}(x) ≈ (1/N)·Σ_i ρ(y_i)·E_k(y_i),
+//!
+//! with E_k(y_i) read bilinearly from the texels of y_i's own chart. Back faces of single-sided
+//! surfaces and misses return nothing; emissive surfaces return only what they reflect (their
+//! emission is direct light already).
+//!
+//! `--bounces auto` stops after bounce k once ρ̄^k ≤ target/2, ρ̄ the flux-weighted albedo of
+//! the surfaces the first bounce reached: bounce k carries about ρ̄^(k−1) of the first, so the
+//! bounces after k add ρ̄^k/(1−ρ̄) of it, a share ρ̄^k of the whole indirect light.
+//!
+//! `Bouncer` is the interface a backend implements; `cpu` traces through the obvhs BVH.
+
+pub mod cpu;
+pub mod lookup;
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use crate::error::Result;
+use crate::settings::{BakeSettings, Bounces, Hardware};
+use crate::texels::Texels;
+use crate::unwrap::Atlas;
+pub use lookup::{LightmapLookup, TexelIrradiance};
+
+/// Irradiance per texel sample, both faces together and the back face's part.
+pub struct FaceIrradiance {
+    pub irradiance: Vec<Vec3>,
+    pub back: Vec<Vec3>,
+}
+
+/// A backend that computes one bounce from the previous one.
+pub trait Bouncer {
+    fn hardware(&self) -> Hardware;
+    /// E_{k+1} per texel sample from `previous` (E_k per texel), with `rays` rays per face,
+    /// seeded by `bounce` (= k + 1).
+    fn bounce(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance>;
+}
+
+/// What bake.json records of the bounces.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct BounceReport {
+    /// Bounces computed, the first (the RSM gather) included.
+    pub count: u32,
+    /// Whether `auto` chose the count.
+    pub auto: bool,
+    /// ρ̄: the flux-weighted albedo of the surfaces the first bounce reached.
+    pub mean_albedo: f32,
+    /// ρ̄^count: the share of the whole indirect light the bounces left out could add, at most.
+    pub tail_bound: f32,
+    /// Per bounce, the luminous flux it brings onto the lightmapped surfaces (lm).
+    pub flux_lm: Vec<f32>,
+    /// Per bounce from the second, rays per texel sample face.
+    pub rays: Vec<u32>,
+}
+
+fn luminance(c: Vec3) -> f32 {
+    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+}
+
+/// World area of each texel (1 / density² of its instance).
+pub fn texel_areas(atlas: &Atlas, texels: &Texels) -> Vec<f32> {
+    (0..texels.texel_count())
+        .map(|t| {
+            let ia = &atlas.instances[texels.instance[t] as usize];
+            let d = atlas.texels_per_metre * ia.density_scale;
+            1.0 / (d * d).max(1e-30)
+        })
+        .collect()
+}
+
+/// Bounces 2..N on top of `first` (the first bounce, per texel sample, with its back faces'
+/// part where the gather kept it, else empty). Returns every bounce after the first, summed per sample,
+/// and the report.
+pub fn bounces(
+    bouncer: &dyn Bouncer,
+    atlas: &Atlas,
+    texels: &Texels,
+    first: &FaceIrradiance,
+    settings: &BakeSettings,
+    progress: &dyn Fn(u64),
+) -> Result<(Vec<Vec3>, BounceReport)> {
+    let areas = texel_areas(atlas, texels);
+    let flux = |e: &[Vec3]| -> f32 { e.iter().zip(&areas).map(|(v, a)| luminance(*v) * a).sum() };
+    let mut previous = texels.resolve(&first.irradiance);
+    // An empty `back`: the first bounce did not keep the faces apart.
+    let mut previous_back = (!first.back.is_empty()).then(|| texels.resolve(&first.back));
+    let albedo = texels.resolve(&(0..texels.sample_count()).map(|s| texels.albedo[s]).collect::<Vec<_>>());
+    let weight: f64 = previous
+        .iter()
+        .zip(&areas)
+        .map(|(e, a)| (luminance(*e) * a) as f64)
+        .sum();
+    let weighted: f64 = previous
+        .iter()
+        .zip(&areas)
+        .zip(&albedo)
+        .map(|((e, a), r)| (luminance(*e) * a * luminance(*r)) as f64)
+        .sum();
+    let mean_albedo = if weight > 0.0 { (weighted / weight) as f32 } else { 0.0 };
+    let limit = settings.bounces.fixed().unwrap_or(Bounces::AUTO_MAX);
+    let goal = 0.5 * settings.target_error;
+    let mut report = BounceReport {
+        count: 1,
+        auto: settings.bounces.fixed().is_none(),
+        mean_albedo,
+        tail_bound: mean_albedo,
+        flux_lm: vec![flux(&previous)],
+        rays: Vec::new(),
+    };
+    let mut later = vec![Vec3::ZERO; texels.sample_count()];
+    let done =
+        |r: &BounceReport| r.count >= limit || (r.auto && r.tail_bound <= goal) || r.flux_lm.last() == Some(&0.0);
+    while !done(&report) {
+        let k = report.count + 1;
+        let rays = settings.rays_for_bounce(k);
+        let lit = TexelIrradiance {
+            atlas,
+            texels,
+            irradiance: &previous,
+            back: previous_back.as_deref(),
+        };
+        let e = bouncer.bounce(lit, rays, k, settings.seed)?;
+        for (l, v) in later.iter_mut().zip(&e.irradiance) {
+            *l += *v;
+        }
+        previous = texels.resolve(&e.irradiance);
+        previous_back = Some(texels.resolve(&e.back));
+        report.flux_lm.push(flux(&previous));
+        report.rays.push(rays);
+        report.count = k;
+        report.tail_bound = mean_albedo.powi(k as i32);
+        progress(texels.sample_count() as u64);
+    }
+    Ok((later, report))
+}

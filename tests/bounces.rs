@@ -1,0 +1,144 @@
+//! Bounces 2..N: the integrating sphere's closed form for every bounce count, energy bounds,
+//! and the fast multi-bounce bake against the multi-bounce path-traced reference.
+
+mod common;
+
+use glam::Vec3;
+use lightbake::BakeSettings;
+use lightbake::bake::Baked;
+use lightbake::settings::{Bounces, Method, Quality};
+
+/// Mean and relative standard deviation of the baked indirect irradiance (red) over `samples`.
+fn mean_and_spread(b: &Baked, samples: &[usize]) -> (f64, f64) {
+    let n = samples.len() as f64;
+    let mean = samples.iter().map(|&s| b.indirect[s].x as f64).sum::<f64>() / n;
+    let var = samples
+        .iter()
+        .map(|&s| (b.indirect[s].x as f64 - mean).powi(2))
+        .sum::<f64>()
+        / n;
+    (mean, var.sqrt() / mean)
+}
+
+fn sphere_settings(bounces: Bounces, target_error: f32) -> BakeSettings {
+    BakeSettings {
+        bounces,
+        target_error,
+        ..common::with_quality(Quality::Medium, target_error)
+    }
+}
+
+/// Inside a closed sphere of albedo ρ every bounce is uniform: E₁ = ρΦ/A, E_k = ρ^(k−1)·E₁, and
+/// all of them sum to E₁/(1 − ρ).
+#[test]
+fn the_integrating_sphere_meets_its_closed_form_at_every_bounce_count() {
+    let rho = 0.5;
+    let (scene, area) = common::integrating_sphere(rho as f32, 10.0);
+    let e1 = common::integrating_sphere_e1(rho, 10.0, area);
+    let all = |b: &Baked| (0..b.indirect.len()).collect::<Vec<_>>();
+    for (bounces, target, exact) in [
+        (Bounces::Fixed(1), 0.05, e1),
+        (Bounces::Fixed(3), 0.05, e1 * (1.0 + rho + rho * rho)),
+        // auto stops once ρ^k ≤ target/2: at 0.02, after 7 bounces, 0.8% short.
+        (Bounces::AUTO, 0.02, e1 / (1.0 - rho)),
+    ] {
+        let b = common::bake_scene(scene.clone(), &sphere_settings(bounces, target));
+        let (mean, spread) = mean_and_spread(&b, &all(&b));
+        eprintln!("{bounces}: mean {mean:.4} exact {exact:.4} spread {spread:.4}");
+        assert!((mean / exact - 1.0).abs() < 0.02, "{bounces}: {mean} against {exact}");
+        // Every bounce is uniform, so the texels agree with one another.
+        assert!(spread < 0.05, "{bounces}: texel-to-texel spread {spread}");
+        if let Some(report) = &b.bounces {
+            assert!(report.auto == bounces.fixed().is_none());
+            assert!((report.mean_albedo - 0.5).abs() < 0.01, "ρ̄ {}", report.mean_albedo);
+            if bounces.fixed().is_none() {
+                assert_eq!(report.count, 7, "0.5^6 > 0.01 ≥ 0.5^7");
+                assert!(report.tail_bound <= 0.01);
+            }
+        }
+    }
+}
+
+/// Each bounce brings at most the largest albedo times the flux of the one before; albedo 0
+/// gives no indirect light at all.
+#[test]
+fn bounces_lose_energy_and_black_rooms_get_none() {
+    let scene = common::load_file("cornell_point/CornellPoint.glb");
+    let rho_max = scene
+        .materials
+        .iter()
+        .map(|m| m.base_color.max_element())
+        .fold(0.0f32, f32::max);
+    let settings = BakeSettings {
+        bounces: Bounces::Fixed(6),
+        ..common::quick_settings()
+    };
+    let b = common::bake_scene(scene, &settings);
+    let report = b.bounces.clone().expect("bounces after the first");
+    assert_eq!(report.count, 6);
+    assert_eq!(report.flux_lm.len(), 6);
+    for k in 1..report.flux_lm.len() {
+        let (prev, next) = (report.flux_lm[k - 1], report.flux_lm[k]);
+        assert!(next > 0.0, "bounce {} carries light", k + 1);
+        // The first bounce's flux sits on the lit surfaces' own albedo.
+        assert!(
+            next <= rho_max * prev * 1.02,
+            "bounce {}: {next} after {prev} (ρ_max {rho_max})",
+            k + 1
+        );
+    }
+
+    let mut black = common::load_builder(&common::point_lit_room(), "room.glb");
+    for m in &mut black.materials {
+        m.base_color = Vec3::ZERO;
+    }
+    let b = common::bake_scene(
+        black,
+        &BakeSettings {
+            bounces: Bounces::AUTO,
+            ..common::quick_settings()
+        },
+    );
+    assert!(b.indirect.iter().all(|e| *e == Vec3::ZERO), "albedo 0 reflects nothing");
+}
+
+/// The point-lit Cornell room: `--quality auto` with `--bounces auto` against a multi-bounce
+/// path-traced reference, per object, within the 5% auto aims for. (The default scene's panel
+/// hangs millimetres under its ceiling, a gap no texel resolves; README, "Known limitations".)
+#[test]
+fn multi_bounce_bakes_agree_with_the_multi_bounce_reference() {
+    for (file, paths) in [("cornell_point/CornellPoint.glb", 1024)] {
+        let scene = common::load_file(file);
+        let fast = BakeSettings {
+            resolution: 48,
+            bounces: Bounces::AUTO,
+            ..common::with_quality(Quality::Auto, 0.05)
+        };
+        let reference = BakeSettings {
+            method: Method::Reference,
+            samples: paths,
+            seed: 7,
+            ..fast.clone()
+        };
+        let a = common::bake_scene(scene.clone(), &fast);
+        let r = common::bake_scene(scene, &reference);
+        assert_eq!(a.texels.sample_count(), r.texels.sample_count());
+        for inst in &a.scene.instances {
+            let samples = common::samples_of(&a, &inst.node_name);
+            assert!(samples.len() >= 16, "{}", inst.node_name);
+            let mean = |b: &Baked| {
+                samples
+                    .iter()
+                    .map(|&s| b.indirect[s].dot(Vec3::ONE) as f64)
+                    .sum::<f64>()
+            };
+            let (ma, mr) = (mean(&a), mean(&r));
+            eprintln!("{file} {}: fast {ma:.1} reference {mr:.1}", inst.node_name);
+            assert!(
+                (ma / mr - 1.0).abs() < 0.05,
+                "{file} {}: {ma} against the reference's {mr}",
+                inst.node_name
+            );
+        }
+    }
+}
