@@ -8,7 +8,7 @@
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::bounce::{self, BounceReport, cpu::CpuBouncer};
+use crate::bounce::{self, cpu::CpuBouncer};
 use crate::bvh::World;
 use crate::direct::{DirectLighter, cpu::CpuDirect, gpu::GpuDirect};
 use crate::error::{BakeError, Result};
@@ -235,7 +235,7 @@ impl Backends {
         first: &bounce::FaceIrradiance,
         settings: &crate::settings::BakeSettings,
         progress: &dyn Fn(u64),
-    ) -> Result<(Vec<Vec3>, BounceReport)> {
+    ) -> Result<bounce::Bounced> {
         self.run(
             Stage::Bounce,
             texels,

@@ -223,31 +223,33 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     }
 
     // Bounces 2..N read the first from the lightmap; the reference traced its own.
+    let mut bounce_layers: Vec<Vec<Vec3>> = Vec::new();
     let bounces = if path_traced || settings.bounces.fixed() == Some(1) {
         None
     } else {
-        let bar = progress.bar("bounces", samples * 8);
+        let expected = settings.bounces.fixed().unwrap_or(8).saturating_sub(1) as u64;
+        let bar = progress.bar("bounces", samples * expected.max(1));
         let first = crate::bounce::FaceIrradiance {
             irradiance: indirect.clone(),
             back: indirect_back.unwrap_or_default(),
         };
-        let (later, report) = backends.bounces(world, &atlas, &texels, &first, settings, &|n| bar.inc(n))?;
+        let bounced = backends.bounces(world, &atlas, &texels, &first, settings, &|n| bar.inc(n))?;
         bar.finish_and_clear();
-        for (e, l) in indirect.iter_mut().zip(&later) {
+        if settings.bounce_layers {
+            bounce_layers.push(first.irradiance);
+            bounce_layers.extend(bounced.layers);
+        }
+        for (e, l) in indirect.iter_mut().zip(&bounced.later) {
             *e += *l;
         }
-        gather_samples += report
-            .rays
-            .iter()
-            .map(|r| *r as u64 * texels.faces.iter().map(|f| f.count_ones() as u64).sum::<u64>())
-            .sum::<u64>();
+        let report = bounced.report;
         timer.lap("bounce");
         Some(report)
     };
 
     warnings.extend(backends.fallbacks.iter().cloned());
     let backends = backends.report();
-    let pages = build_pages(&texels, &direct, &indirect, atlas.padding);
+    let pages = build_pages(&texels, &direct, &indirect, &bounce_layers, atlas.padding);
     let (storage, storage_warnings) =
         crate::output::exr::plan_storage(&pages, settings.exr_float, texels.texel_count());
     warnings.extend(storage_warnings);
@@ -381,12 +383,24 @@ pub fn gather_params(settings: &BakeSettings) -> GatherParams {
     }
 }
 
-/// Resolves samples into texels, lays them onto pages and dilates them into the padding.
-pub fn build_pages(texels: &Texels, direct: &[Vec3], indirect: &[Vec3], padding: u32) -> Vec<Page> {
+/// Resolves samples into texels, lays them onto pages and dilates them into the padding;
+/// `layers` (per bounce, per sample) become each page's bounce layers.
+pub fn build_pages(
+    texels: &Texels,
+    direct: &[Vec3],
+    indirect: &[Vec3],
+    layers: &[Vec<Vec3>],
+    padding: u32,
+) -> Vec<Page> {
     let d = texels.resolve(direct);
     let ind = texels.resolve(indirect);
+    let layers: Vec<Vec<Vec3>> = layers.iter().map(|l| texels.resolve(l)).collect();
     let mut pages: Vec<Page> = (0..texels.page_count)
-        .map(|_| Page::new(texels.width, texels.height))
+        .map(|_| {
+            let mut p = Page::new(texels.width, texels.height);
+            p.bounce_layers = vec![vec![Vec3::ZERO; p.direct.len()]; layers.len()];
+            p
+        })
         .collect();
     for i in 0..texels.texel_count() {
         let page = &mut pages[texels.page[i] as usize];
@@ -394,6 +408,9 @@ pub fn build_pages(texels: &Texels, direct: &[Vec3], indirect: &[Vec3], padding:
         page.direct[px] = d[i];
         page.indirect[px] = ind[i];
         page.coverage[px] = 1.0;
+        for (layer, values) in page.bounce_layers.iter_mut().zip(&layers) {
+            layer[px] = values[i];
+        }
     }
     for page in &mut pages {
         post::dilate(page, padding);

@@ -12,6 +12,8 @@ pub struct Page {
     pub indirect: Vec<Vec3>,
     /// 1 where a texel lies on geometry, 0 in padding or empty space.
     pub coverage: Vec<f32>,
+    /// With `--bounce-layers`, each bounce's part of `indirect` (bounce 1 first); else empty.
+    pub bounce_layers: Vec<Vec<Vec3>>,
 }
 
 impl Page {
@@ -23,6 +25,7 @@ impl Page {
             direct: vec![Vec3::ZERO; n],
             indirect: vec![Vec3::ZERO; n],
             coverage: vec![0.0; n],
+            bounce_layers: Vec::new(),
         }
     }
 
@@ -35,6 +38,7 @@ impl Page {
 /// (8-neighbourhood) takes their mean. Coverage stays 0 on dilated texels.
 pub fn dilate(page: &mut Page, iterations: u32) {
     let (w, h) = (page.width as i64, page.height as i64);
+    let layers = page.bounce_layers.len();
     let mut filled: Vec<bool> = page.coverage.iter().map(|&c| c > 0.0).collect();
     for _ in 0..iterations {
         let mut updates = Vec::new();
@@ -45,6 +49,7 @@ pub fn dilate(page: &mut Page, iterations: u32) {
                     continue;
                 }
                 let (mut d, mut ind, mut n) = (Vec3::ZERO, Vec3::ZERO, 0u32);
+                let mut bounce = vec![Vec3::ZERO; layers];
                 for dy in -1..=1 {
                     for dx in -1..=1 {
                         let (nx, ny) = (x + dx, y + dy);
@@ -55,21 +60,28 @@ pub fn dilate(page: &mut Page, iterations: u32) {
                         if filled[j] {
                             d += page.direct[j];
                             ind += page.indirect[j];
+                            for (b, layer) in bounce.iter_mut().zip(&page.bounce_layers) {
+                                *b += layer[j];
+                            }
                             n += 1;
                         }
                     }
                 }
                 if n > 0 {
-                    updates.push((i, d / n as f32, ind / n as f32));
+                    let k = n as f32;
+                    updates.push((i, d / k, ind / k, bounce.into_iter().map(|b| b / k).collect::<Vec<_>>()));
                 }
             }
         }
         if updates.is_empty() {
             break;
         }
-        for (i, d, ind) in updates {
+        for (i, d, ind, bounce) in updates {
             page.direct[i] = d;
             page.indirect[i] = ind;
+            for (layer, b) in page.bounce_layers.iter_mut().zip(bounce) {
+                layer[i] = b;
+            }
             filled[i] = true;
         }
     }

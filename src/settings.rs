@@ -233,6 +233,9 @@ pub struct BakeSettings {
     /// 16); `None` takes the preset's.
     #[serde(default)]
     pub bounce_rays: Option<u32>,
+    /// Write each bounce's part of the indirect light as its own EXR layer, `bounce<k>.R/G/B`.
+    #[serde(default)]
+    pub bounce_layers: bool,
 }
 
 fn default_bounces() -> Bounces {
@@ -271,6 +274,7 @@ impl Default for BakeSettings {
             target_error: default_target_error(),
             bounces: default_bounces(),
             bounce_rays: None,
+            bounce_layers: false,
         }
     }
 }

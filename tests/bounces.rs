@@ -142,3 +142,49 @@ fn multi_bounce_bakes_agree_with_the_multi_bounce_reference() {
         }
     }
 }
+
+/// `--bounce-layers` writes each bounce as its own EXR layer, and they add up to `indirect`.
+#[test]
+fn bounce_layers_add_up_to_the_indirect_light() {
+    let dir = tempfile::tempdir().unwrap();
+    let settings = BakeSettings {
+        bounces: Bounces::Fixed(3),
+        bounce_layers: true,
+        ..common::quick_settings()
+    };
+    let baked = common::bake_scene(common::load_file("cornell_point/CornellPoint.glb"), &settings);
+    lightbake::output::write(&baked, &settings, dir.path()).unwrap();
+    let page = lightbake::diff::read_channels(&dir.path().join("lightmaps/CornellPoint-0.exr")).unwrap();
+    assert!(!page.data.contains_key("bounce4.R"));
+    let covered: Vec<usize> = (0..page.data["A"].len()).filter(|&i| page.data["A"][i] > 0.0).collect();
+    for c in ["R", "G", "B"] {
+        let (mut worst, mut scale) = (0.0f32, 0.0f32);
+        for &i in &covered {
+            let layers: f32 = (1..=3).map(|k| page.data[&format!("bounce{k}.{c}")][i]).sum();
+            let indirect = page.data[&format!("indirect.{c}")][i];
+            worst = worst.max((layers - indirect).abs());
+            scale = scale.max(indirect.abs());
+        }
+        // Half floats hold each layer to 1 part in 2048.
+        assert!(
+            worst <= 3e-3 * scale,
+            "{c}: layers differ from indirect by {worst} (max {scale})"
+        );
+    }
+}
+
+/// Bounces do not depend on the scene's units: the same room in metres and kilometres.
+#[test]
+fn bounces_do_not_depend_on_the_scene_scale() {
+    let mean = |s: f32| {
+        let room = common::cornell_box(Vec3::new(0.0, 1.2, 0.3) * s, 10.0 * s * s).scaled(s);
+        let settings = BakeSettings {
+            bounces: Bounces::Fixed(3),
+            ..common::quick_settings()
+        };
+        let b = common::bake_scene(common::load_builder(&room, "room.glb"), &settings);
+        b.indirect.iter().map(|e| e.x as f64).sum::<f64>() / b.indirect.len() as f64
+    };
+    let (one, km) = (mean(1.0), mean(1000.0));
+    assert!((km / one - 1.0).abs() < 0.01, "metres {one}, kilometres {km}");
+}

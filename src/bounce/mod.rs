@@ -73,8 +73,8 @@ pub fn texel_areas(atlas: &Atlas, texels: &Texels) -> Vec<f32> {
 }
 
 /// Bounces 2..N on top of `first` (the first bounce, per texel sample, with its back faces'
-/// part where the gather kept it, else empty). Returns every bounce after the first, summed per sample,
-/// and the report.
+/// part where the gather kept it, else empty). Returns every bounce after the first, summed per
+/// sample, each bounce's own values with `settings.bounce_layers`, and the report.
 pub fn bounces(
     bouncer: &dyn Bouncer,
     atlas: &Atlas,
@@ -82,7 +82,7 @@ pub fn bounces(
     first: &FaceIrradiance,
     settings: &BakeSettings,
     progress: &dyn Fn(u64),
-) -> Result<(Vec<Vec3>, BounceReport)> {
+) -> Result<Bounced> {
     let areas = texel_areas(atlas, texels);
     let flux = |e: &[Vec3]| -> f32 { e.iter().zip(&areas).map(|(v, a)| luminance(*v) * a).sum() };
     let mut previous = texels.resolve(&first.irradiance);
@@ -112,6 +112,7 @@ pub fn bounces(
         rays: Vec::new(),
     };
     let mut later = vec![Vec3::ZERO; texels.sample_count()];
+    let mut layers = Vec::new();
     let done =
         |r: &BounceReport| r.count >= limit || (r.auto && r.tail_bound <= goal) || r.flux_lm.last() == Some(&0.0);
     while !done(&report) {
@@ -128,6 +129,9 @@ pub fn bounces(
             *l += *v;
         }
         previous = texels.resolve(&e.irradiance);
+        if settings.bounce_layers {
+            layers.push(e.irradiance);
+        }
         previous_back = Some(texels.resolve(&e.back));
         report.flux_lm.push(flux(&previous));
         report.rays.push(rays);
@@ -135,5 +139,14 @@ pub fn bounces(
         report.tail_bound = mean_albedo.powi(k as i32);
         progress(texels.sample_count() as u64);
     }
-    Ok((later, report))
+    Ok(Bounced { later, layers, report })
+}
+
+/// What the bounce pass adds.
+pub struct Bounced {
+    /// Bounces 2..N summed, per texel sample.
+    pub later: Vec<Vec3>,
+    /// With `--bounce-layers`, bounces 2..N one by one, per texel sample.
+    pub layers: Vec<Vec<Vec3>>,
+    pub report: BounceReport,
 }

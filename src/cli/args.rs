@@ -109,6 +109,9 @@ pub struct QualityArgs {
     /// 16) [default from --quality: 16 draft, 64 medium, 256 high].
     #[arg(long)]
     pub bounce_rays: Option<u32>,
+    /// Write each bounce's part of the indirect light as its own EXR layer (bounce1.R, ...).
+    #[arg(long)]
+    pub bounce_layers: bool,
     /// Seed of every random number; the same seed gives the same bake.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -297,6 +300,7 @@ impl QualityArgs {
             target_error: self.target_error,
             bounces: self.bounces,
             bounce_rays: self.bounce_rays,
+            bounce_layers: self.bounce_layers,
         }
     }
 

@@ -115,6 +115,11 @@ impl Channels {
                 data.insert(format!("{prefix}{c}"), layer.iter().map(|v| v[k]).collect());
             }
         }
+        for (k, layer) in page.bounce_layers.iter().enumerate() {
+            for (c, name) in ["R", "G", "B"].iter().enumerate() {
+                data.insert(format!("bounce{}.{name}", k + 1), layer.iter().map(|v| v[c]).collect());
+            }
+        }
         data.insert("A".to_string(), page.coverage.clone());
         Channels {
             width: page.width,
