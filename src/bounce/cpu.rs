@@ -17,7 +17,7 @@ pub struct CpuBouncer<'a> {
 }
 
 impl CpuBouncer<'_> {
-    /// (1/N)·Σ ρ(y_i)·E(y_i) at one receiver face.
+    /// (1/N)·Σ B(y_i) at one receiver face, B = ρ·E the radiosity `previous` holds.
     fn at(&self, lookup: &LightmapLookup, previous: &TexelIrradiance, r: &Receiver, rays: u32, stream: Stream) -> Vec3 {
         let (scene, bvh) = (self.world.scene, self.world.bvh);
         let shift = Vec2::new(stream.get(0, 0), stream.get(0, 1));
@@ -35,23 +35,21 @@ impl CpuBouncer<'_> {
             };
             let t = hit.triangle as usize;
             let inst = &scene.instances[hit.instance as usize];
-            let y = inst.surface(&scene.materials, t, hit.barycentrics);
-            if y.geometric_normal.dot(dir) >= 0.0 && !y.double_sided {
+            let back_face = inst.geometric_normal(t).dot(dir) >= 0.0;
+            if back_face && !scene.materials[inst.triangle_material[t] as usize].double_sided {
                 continue;
             }
             let ia = &previous.atlas.instances[hit.instance as usize];
             let [p, q, s] = ia.triangles[t];
             let w = hit.barycentrics;
             let uv = w.x * ia.uv[p as usize] + w.y * ia.uv[q as usize] + w.z * ia.uv[s as usize];
-            let back_face = y.geometric_normal.dot(dir) >= 0.0;
-            let e = lookup.bilinear(
+            sum += lookup.bilinear(
                 previous.texels,
                 |texel| previous.face(texel, back_face),
                 ia.page,
                 uv,
                 ia.triangle_chart[t],
             );
-            sum += y.albedo * e;
         }
         sum / rays.max(1) as f32
     }

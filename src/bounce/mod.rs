@@ -4,7 +4,8 @@
 //!
 //!   E_{k+1}(x) ≈ (1/N)·Σ_i ρ(y_i)·E_k(y_i),
 //!
-//! with E_k(y_i) read bilinearly from the texels of y_i's own chart. Back faces of single-sided
+//! with the radiosity ρ·E_k of each texel (its albedo times its irradiance, L = ρ·E_k/π being
+//! its outgoing radiance) read bilinearly from the texels of y_i's own chart. Back faces of single-sided
 //! surfaces and misses return nothing; emissive surfaces return only what they reflect (their
 //! emission is direct light already).
 //!
@@ -35,8 +36,8 @@ pub struct FaceIrradiance {
 /// A backend that computes one bounce from the previous one.
 pub trait Bouncer {
     fn hardware(&self) -> Hardware;
-    /// E_{k+1} per texel sample from `previous` (E_k per texel), with `rays` rays per face,
-    /// seeded by `bounce` (= k + 1).
+    /// E_{k+1} per texel sample from `previous` (the radiosity ρ·E_k per texel), with `rays`
+    /// rays per face, seeded by `bounce` (= k + 1).
     fn bounce(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance>;
 }
 
@@ -118,11 +119,16 @@ pub fn bounces(
     while !done(&report) {
         let k = report.count + 1;
         let rays = settings.rays_for_bounce(k);
+        // What a hit reads: each texel's radiosity ρ·E_k, per face.
+        let radiosity: Vec<Vec3> = previous.iter().zip(&albedo).map(|(e, r)| *e * *r).collect();
+        let radiosity_back: Option<Vec<Vec3>> = previous_back
+            .as_ref()
+            .map(|b| b.iter().zip(&albedo).map(|(e, r)| *e * *r).collect());
         let lit = TexelIrradiance {
             atlas,
             texels,
-            irradiance: &previous,
-            back: previous_back.as_deref(),
+            irradiance: &radiosity,
+            back: radiosity_back.as_deref(),
         };
         let e = bouncer.bounce(lit, rays, k, settings.seed)?;
         for (l, v) in later.iter_mut().zip(&e.irradiance) {
