@@ -32,6 +32,11 @@ const F32_MIN_POSITIVE: f32 = 1.17549435e-38;
 const F32_EPSILON: f32 = 1.1920929e-7;
 
 fn ray_triangle(t: BvhTri, o: vec3f, d: vec3f, t_max: f32) -> f32 {
+    return ray_triangle_beyond(t, o, d, 0.0, t_max);
+}
+
+// The hit in [t_min, t_max), or −1.
+fn ray_triangle_beyond(t: BvhTri, o: vec3f, d: vec3f, t_min: f32, t_max: f32) -> f32 {
     let e1 = t.v1.xyz - t.v0.xyz;
     let e2 = t.v2.xyz - t.v0.xyz;
     let pvec = cross(d, e2);
@@ -51,7 +56,7 @@ fn ray_triangle(t: BvhTri, o: vec3f, d: vec3f, t_max: f32) -> f32 {
         return -1.0;
     }
     let hit_t = dot(e2, qvec) * inv;
-    if hit_t >= 0.0 && hit_t < t_max {
+    if hit_t >= t_min && hit_t < t_max {
         return hit_t;
     }
     return -1.0;

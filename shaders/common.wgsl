@@ -22,6 +22,7 @@ const WRAP_CLAMP: u32 = 2u;
 // Sampling purposes (src/sampling.rs `purpose`).
 const GATHER_ROTATION: u32 = 2u;
 const VPL_SELECT: u32 = 3u;
+const BOUNCE_ROTATION: u32 = 10u;
 
 // Texel-sample faces (src/texels `FRONT`, `BACK`).
 const FACE_FRONT: u32 = 1u;

@@ -8,7 +8,7 @@
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::bounce::{self, cpu::CpuBouncer};
+use crate::bounce::{self, cpu::CpuBouncer, gpu::GpuBouncer};
 use crate::bvh::World;
 use crate::direct::{DirectLighter, cpu::CpuDirect, gpu::GpuDirect};
 use crate::error::{BakeError, Result};
@@ -30,7 +30,7 @@ pub enum Stage {
     DirectEmitters,
     Rsm,
     Gather,
-    /// Bounces 2..N (CPU only, so far).
+    /// Bounces 2..N.
     Bounce,
 }
 
@@ -236,11 +236,15 @@ impl Backends {
         settings: &crate::settings::BakeSettings,
         progress: &dyn Fn(u64),
     ) -> Result<bounce::Bounced> {
+        let tile = self.tile;
         self.run(
             Stage::Bounce,
             texels,
-            false,
-            |_, _| Err(BakeError::Gpu("the bounce pass has no GPU half yet".into())),
+            true,
+            |d, samples| {
+                let bouncer = GpuBouncer::new(&d.context, &d.scene, samples, world.scene, tile);
+                bounce::bounces(&bouncer, atlas, texels, first, settings, progress)
+            },
             || bounce::bounces(&CpuBouncer { world }, atlas, texels, first, settings, progress),
         )
     }

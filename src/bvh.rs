@@ -144,7 +144,13 @@ impl SceneBvh {
 
     /// The closest hit along origin + t·dir, t in [0, t_max].
     pub fn closest(&self, origin: Vec3, dir: Vec3, t_max: f32) -> Option<Hit> {
-        let ray = Ray::new(origin.into(), positive_zeros(dir).into(), 0.0, t_max);
+        self.closest_beyond(origin, dir, 0.0, t_max)
+    }
+
+    /// `closest`, ignoring hits nearer than `t_min`: a surface that touches the origin's (at a
+    /// contact) would otherwise be hit at t ≈ 0 or missed, by the sign of a rounding error.
+    pub fn closest_beyond(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
+        let ray = Ray::new(origin.into(), positive_zeros(dir).into(), t_min, t_max);
         let mut hit = RayHit::none();
         if !self
             .bvh

@@ -179,7 +179,13 @@ fn compare_bakes(name: &str, scene: Scene, settings: &BakeSettings) {
     let cpu = bake_on(scene.clone(), settings, Backend::Cpu, None);
     let gpu = bake_on(scene, settings, Backend::Gpu, None);
     let stages: Vec<Hardware> = gpu.backends.stages.iter().map(|(_, b)| *b).collect();
-    let expected_gpu = if settings.method == Method::Reference { 2 } else { 3 };
+    // Direct, RSM, gather and, after the first bounce, the bounce pass; the reference traces
+    // its own bounces on the CPU.
+    let expected_gpu = match (settings.method, settings.bounces) {
+        (Method::Reference, _) => 2,
+        (_, lightbake::settings::Bounces::Fixed(1)) => 3,
+        _ => 4,
+    };
     assert_eq!(
         stages.iter().filter(|b| **b == Hardware::Gpu).count(),
         expected_gpu,
@@ -249,6 +255,59 @@ fn point_receivers(points: &[(Vec3, Vec3)]) -> texels::Texels {
         faces: vec![texels::FRONT; points.len()],
         epsilon: 1e-5,
         ..Default::default()
+    }
+}
+
+/// The bounce pass's halves agree ray for ray: the same input (a smooth radiosity field, with
+/// back faces of their own) gives the same next bounce on the GPU and the CPU.
+#[test]
+fn the_gpu_bounce_pass_matches_the_cpu() {
+    use lightbake::bounce::{Bouncer, TexelIrradiance, cpu::CpuBouncer, gpu::GpuBouncer};
+    let Some(gpu) = gpu() else { return };
+    for file in ["cornell_point/CornellPoint.glb", "cornell_box_bevy/CornellBox.glb"] {
+        let scene = common::load_file(file);
+        let atlas = lightbake::unwrap::unwrap(&scene, &common::quick_settings()).unwrap();
+        let mut texels = texels::rasterize(&scene, &atlas, 1);
+        let bvh = SceneBvh::build_for_gpu(&scene);
+        // As a bake does: faces no light reaches are closed.
+        let world = World {
+            scene: &scene,
+            bvh: &bvh,
+        };
+        lightbake::direct::seal::seal_closed_faces(world, &mut texels, 0);
+        let gscene = GpuScene::upload_with(&gpu, &scene, Some(&bvh)).unwrap();
+        let samples = GpuTexels::upload(&gpu, &texels).unwrap();
+        let scale = scene.bounds.diagonal();
+        let field: Vec<Vec3> = (0..texels.texel_count())
+            .map(|t| {
+                let p = texels.position[texels.first_sample[t] as usize] / scale;
+                Vec3::new(1.0 + p.y, 1.0 + p.x.abs(), 1.0 + p.z.abs())
+            })
+            .collect();
+        let back: Vec<Vec3> = field.iter().map(|v| 0.25 * *v).collect();
+        let lit = TexelIrradiance {
+            atlas: &atlas,
+            texels: &texels,
+            irradiance: &field,
+            back: Some(&back),
+        };
+        let c = CpuBouncer { world }.bounce(lit, 64, 2, 3).unwrap();
+        let g = GpuBouncer::new(&gpu, &gscene, &samples, &scene, None)
+            .bounce(lit, 64, 2, 3)
+            .unwrap();
+        let (mean, p99) = relative_differences(&c.irradiance, &g.irradiance);
+        eprintln!("{file}: bounce mean relative difference {mean:.2e}, p99 {p99:.2e}");
+        assert!(mean <= 1e-3 && p99 <= 1e-2, "{file}: mean {mean}, p99 {p99}");
+        // Back faces: only double-sided samples have any (the default scene's panel).
+        if c.back.iter().any(|b| b.max_element() > 0.0) {
+            let (back_mean, _) = relative_differences(&c.back, &g.back);
+            assert!(back_mean <= 1e-3, "{file}: back faces {back_mean}");
+        } else {
+            assert!(
+                g.back.iter().all(|b| *b == Vec3::ZERO),
+                "{file}: back faces from nowhere"
+            );
+        }
     }
 }
 

@@ -30,7 +30,9 @@ impl CpuBouncer<'_> {
             if dir.dot(r.geometric_normal) <= 0.0 {
                 continue;
             }
-            let Some(hit) = bvh.closest(r.position, dir, f32::INFINITY) else {
+            // Hits nearer than the texel lift are a touching surface's, found or missed by the
+            // sign of a rounding error; both halves skip them.
+            let Some(hit) = bvh.closest_beyond(r.position, dir, previous.texels.epsilon, f32::INFINITY) else {
                 continue;
             };
             let t = hit.triangle as usize;

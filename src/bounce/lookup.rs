@@ -37,6 +37,13 @@ pub struct LightmapLookup {
 }
 
 impl LightmapLookup {
+    /// The texel of every page pixel, pages one after another (what the GPU half reads).
+    pub fn texels(&self) -> &[u32] {
+        &self.texel
+    }
+}
+
+impl LightmapLookup {
     pub fn new(texels: &Texels) -> Self {
         let (w, h) = (texels.width, texels.height);
         let mut texel = vec![u32::MAX; (w * h * texels.page_count) as usize];

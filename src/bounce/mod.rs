@@ -13,9 +13,11 @@
 //! the surfaces the first bounce reached: bounce k carries about ρ̄^(k−1) of the first, so the
 //! bounces after k add ρ̄^k/(1−ρ̄) of it, a share ρ̄^k of the whole indirect light.
 //!
-//! `Bouncer` is the interface a backend implements; `cpu` traces through the obvhs BVH.
+//! `Bouncer` is the interface a backend implements; `cpu` traces through the obvhs BVH, `gpu`
+//! (shaders/bounce.wgsl) through the BVH2 the direct pass uses.
 
 pub mod cpu;
+pub mod gpu;
 pub mod lookup;
 
 use glam::Vec3;

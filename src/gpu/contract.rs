@@ -20,6 +20,11 @@ pub const RSM_WGSL: &str = concat!(
     include_str!("../../shaders/common.wgsl"),
     include_str!("../../shaders/rsm.wgsl")
 );
+pub const BOUNCE_WGSL: &str = concat!(
+    include_str!("../../shaders/common.wgsl"),
+    include_str!("../../shaders/bvh.wgsl"),
+    include_str!("../../shaders/bounce.wgsl")
+);
 pub const GATHER_WGSL: &str = concat!(
     include_str!("../../shaders/common.wgsl"),
     include_str!("../../shaders/bvh.wgsl"),
@@ -253,6 +258,34 @@ pub struct GpuTexture {
     pub wrap: u32,
 }
 
+/// `Params` of shaders/bounce.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct BounceUniform {
+    pub first: u32,
+    pub count: u32,
+    pub epsilon: f32,
+    pub rays: u32,
+    pub bounce: u32,
+    pub seed: u32,
+    /// The atlas page size.
+    pub width: u32,
+    pub height: u32,
+}
+
+/// `BounceTriangle` (bounce.wgsl): one scene triangle's place in the lightmap.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuBounceTriangle {
+    pub uv0: [f32; 2],
+    pub uv1: [f32; 2],
+    pub uv2: [f32; 2],
+    pub page: u32,
+    pub chart: u32,
+    pub double_sided: u32,
+    pub _pad: u32,
+}
+
 /// `BvhTri` (bvh.wgsl): a BVH leaf's triangle.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -388,6 +421,18 @@ pub fn layouts() -> Vec<Layout> {
         ),
         layout!(GpuTexture, RSM_WGSL, "TextureInfo", [offset, width, height, wrap]),
         layout!(GpuTriangle, GATHER_WGSL, "BvhTri", [v0, v1, v2]),
+        layout!(
+            BounceUniform,
+            BOUNCE_WGSL,
+            "Params",
+            [first, count, epsilon, rays, bounce, seed, width, height]
+        ),
+        layout!(
+            GpuBounceTriangle,
+            BOUNCE_WGSL,
+            "BounceTriangle",
+            [uv0, uv1, uv2, page, chart, double_sided]
+        ),
     ]
 }
 
@@ -409,6 +454,7 @@ pub fn codes() -> Vec<(&'static str, u32)> {
         ("WRAP_CLAMP", WRAP_CLAMP),
         ("GATHER_ROTATION", purpose::GATHER_ROTATION),
         ("VPL_SELECT", purpose::VPL_SELECT),
+        ("BOUNCE_ROTATION", purpose::BOUNCE_ROTATION),
         ("FACE_FRONT", crate::texels::FRONT as u32),
         ("FACE_BACK", crate::texels::BACK as u32),
         ("BVH_STACK", BVH_STACK as u32),
@@ -481,7 +527,7 @@ mod tests {
     #[test]
     fn shared_wgsl_is_defined_once_in_every_pass() {
         // The hash's values are checked on the GPU by the gather tests against the CPU's.
-        for src in [DIRECT_WGSL, RSM_WGSL, GATHER_WGSL] {
+        for src in [DIRECT_WGSL, RSM_WGSL, GATHER_WGSL, BOUNCE_WGSL] {
             assert_eq!(src.matches("fn pcg(").count(), 1);
             assert_eq!(src.matches("struct Light {").count(), 1);
         }

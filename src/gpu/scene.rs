@@ -22,6 +22,8 @@ pub struct GpuScene {
     /// BVH2 nodes (obvhs layout, 48 bytes) and, in leaf order, each triangle's three corners.
     pub bvh_nodes: wgpu::Buffer,
     pub bvh_triangles: wgpu::Buffer,
+    /// The scene triangle (instance by instance) of each BVH leaf triangle.
+    pub bvh_primitives: wgpu::Buffer,
 }
 
 impl GpuScene {
@@ -126,6 +128,7 @@ impl GpuScene {
             texels: gpu.storage("texture texels", bytes(&texels))?,
             bvh_nodes: gpu.storage("BVH nodes", bytes(&bvh.nodes))?,
             bvh_triangles: gpu.storage("BVH triangles", bytes(&leaf_tris))?,
+            bvh_primitives: gpu.storage("BVH primitives", bytes(&bvh.primitive_indices))?,
         })
     }
 }

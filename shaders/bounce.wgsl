@@ -1,0 +1,225 @@
+// One bounce in lightmap space (src/physics.md, "More bounces"), the GPU half of
+// src/bounce/cpu.rs with the same rays, seeds and lookups: from each face of a tile's texel
+// samples, `rays` cosine-distributed rays (a host-computed R2 set under a Cranley–Patterson
+// rotation hashed from seed, bounce and receiver) find the closest surface, and each adds the
+// radiosity ρ·E of the previous bounce read bilinearly from the texels of the hit's own chart:
+//   E_{k+1}(x) ≈ (1/N)·Σ_i ρ(y_i)·E_k(y_i).
+
+struct Params {
+    first: u32,
+    count: u32,
+    epsilon: f32,
+    rays: u32,
+    bounce: u32,
+    seed: u32,
+    width: u32,
+    height: u32,
+}
+
+// One scene triangle's place in the lightmap.
+struct BounceTriangle {
+    uv0: vec2f,
+    uv1: vec2f,
+    uv2: vec2f,
+    page: u32,
+    chart: u32,
+    double_sided: u32,
+    _pad: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> samples: array<Sample>;
+@group(0) @binding(2) var<storage, read> bvh_nodes: array<BvhNode>;
+@group(0) @binding(3) var<storage, read> bvh_tris: array<BvhTri>;
+// the scene triangle of each BVH leaf triangle
+@group(0) @binding(4) var<storage, read> leaf_triangle: array<u32>;
+@group(0) @binding(5) var<storage, read> triangles: array<BounceTriangle>;
+// the texel of every page pixel (0xffffffff where none), and every texel's chart
+@group(0) @binding(6) var<storage, read> texel_of: array<u32>;
+@group(0) @binding(7) var<storage, read> texel_chart: array<u32>;
+// per texel, the front and back faces' radiosity ρ·E_k
+@group(0) @binding(8) var<storage, read> radiosity_front: array<vec4f>;
+@group(0) @binding(9) var<storage, read> radiosity_back: array<vec4f>;
+@group(0) @binding(10) var<storage, read> pattern: array<vec2f>;
+@group(0) @binding(11) var<storage, read_write> irradiance: array<vec4f>;
+@group(0) @binding(12) var<storage, read_write> irradiance_back: array<vec4f>;
+
+const TAU: f32 = 6.28318530717958647692;
+const NO_TEXEL: u32 = 0xffffffffu;
+
+// glam's any_orthonormal_pair (Duff et al. 2017), as src/sampling.rs uses it.
+fn cosine_direction(n: vec3f, u: vec2f) -> vec3f {
+    let r = sqrt(u.x);
+    // cos, sin of 2π·u.y from an angle in [−π, π), where the driver's sin and cos are accurate.
+    let phi = TAU * (u.y - 0.5);
+    // Rust's signum reads the sign bit: −0.0 gives −1.
+    let sign = select(1.0, -1.0, (bitcast<u32>(n.z) & 0x80000000u) != 0u);
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    let t = vec3f(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
+    let bt = vec3f(b, sign + n.y * n.y * a, -n.y);
+    return normalize(t * (-r * cos(phi)) + bt * (-r * sin(phi)) + n * sqrt(max(1.0 - u.x, 0.0)));
+}
+
+// src/bvh.rs `barycentric`: the hit point's weights, from the point.
+fn barycentric(p: vec3f, a: vec3f, b: vec3f, c: vec3f) -> vec3f {
+    let e0 = b - a;
+    let e1 = c - a;
+    let ep = p - a;
+    let d00 = dot(e0, e0);
+    let d01 = dot(e0, e1);
+    let d11 = dot(e1, e1);
+    let d20 = dot(ep, e0);
+    let d21 = dot(ep, e1);
+    let denom = d00 * d11 - d01 * d01;
+    if abs(denom) < F32_MIN_POSITIVE {
+        return vec3f(1.0, 0.0, 0.0);
+    }
+    let v = clamp((d11 * d20 - d01 * d21) / denom, 0.0, 1.0);
+    let w = clamp((d00 * d21 - d01 * d20) / denom, 0.0, 1.0 - v);
+    return vec3f(1.0 - v - w, v, w);
+}
+
+fn radiosity(t: u32, back_face: bool) -> vec3f {
+    if back_face {
+        return radiosity_back[t].xyz;
+    }
+    return radiosity_front[t].xyz;
+}
+
+// src/bounce/lookup.rs `bilinear`: the four nearest texels of `chart`, renormalised; else the
+// texel under `uv`.
+fn bilinear(page: u32, uv: vec2f, chart: u32, back_face: bool) -> vec3f {
+    let w = params.width;
+    let h = params.height;
+    let p = vec2f(uv.x * f32(w) - 0.5, uv.y * f32(h) - 0.5);
+    let f = floor(p);
+    let fx = p.x - f.x;
+    let fy = p.y - f.y;
+    let x0 = i32(f.x);
+    let y0 = i32(f.y);
+    let base = page * w * h;
+    var sum = vec3f(0.0);
+    var weight = 0.0;
+    for (var k = 0u; k < 4u; k++) {
+        iterations += 1u;
+        let dx = i32(k & 1u);
+        let dy = i32(k >> 1u);
+        let wx = select(1.0 - fx, fx, dx == 1);
+        let wy = select(1.0 - fy, fy, dy == 1);
+        let wt = wx * wy;
+        let x = x0 + dx;
+        let y = y0 + dy;
+        if x < 0 || y < 0 || x >= i32(w) || y >= i32(h) || wt <= 0.0 {
+            continue;
+        }
+        let t = texel_of[base + u32(y) * w + u32(x)];
+        if t != NO_TEXEL && texel_chart[t] == chart {
+            sum += wt * radiosity(t, back_face);
+            weight += wt;
+        }
+    }
+    if weight > 0.0 {
+        return sum / weight;
+    }
+    let nx = u32(clamp(i32(uv.x * f32(w)), 0, i32(w) - 1));
+    let ny = u32(clamp(i32(uv.y * f32(h)), 0, i32(h) - 1));
+    let t = texel_of[base + ny * w + nx];
+    if t == NO_TEXEL {
+        return vec3f(0.0);
+    }
+    return radiosity(t, back_face);
+}
+
+struct Closest {
+    t: f32,
+    leaf: u32,
+}
+
+// The closest triangle on the ray within [t_min, ∞); t < 0 for a miss.
+fn closest(o: vec3f, d: vec3f, t_min: f32) -> Closest {
+    let small = abs(d) <= vec3f(F32_EPSILON);
+    let inv_d = select(1.0 / d, select(vec3f(1.0), vec3f(-1.0), d < vec3f(0.0)) / F32_EPSILON, small);
+    var best = Closest(-1.0, 0u);
+    var t_max = 3.4e38;
+    var stack: array<u32, BVH_STACK>;
+    var top = 1u;
+    stack[0] = 0u;
+    while top > 0u {
+        iterations += 1u;
+        top -= 1u;
+        let node = bvh_nodes[stack[top]];
+        if !ray_box(node.lo, node.hi, o, inv_d, t_max) {
+            continue;
+        }
+        if node.prim_count > 0u {
+            for (var k = 0u; k < node.prim_count; k++) {
+                iterations += 1u;
+                let hit_t = ray_triangle_beyond(bvh_tris[node.first_index + k], o, d, t_min, t_max);
+                if hit_t >= 0.0 {
+                    t_max = hit_t;
+                    best = Closest(hit_t, node.first_index + k);
+                }
+            }
+        } else if top + 2u <= BVH_STACK {
+            stack[top] = node.first_index;
+            stack[top + 1u] = node.first_index + 1u;
+            top += 2u;
+        }
+    }
+    return best;
+}
+
+fn receiver(key: u32, x: vec3f, n: vec3f, ng: vec3f) -> vec3f {
+    let stream = stream_key(params.seed, BOUNCE_ROTATION, params.bounce, key);
+    let shift = vec2f(stream_get(stream, 0u, 0u), stream_get(stream, 0u, 1u));
+    var sum = vec3f(0.0);
+    for (var i = 0u; i < params.rays; i++) {
+        iterations += 1u;
+        let u = fract(pattern[i] + shift);
+        let dir = cosine_direction(n, u);
+        if dot(dir, ng) <= 0.0 {
+            continue;
+        }
+        // Hits nearer than the texel lift are a touching surface's (src/bounce/cpu.rs).
+        let hit = closest(x, dir, params.epsilon);
+        if hit.t < 0.0 {
+            continue;
+        }
+        let tri = bvh_tris[hit.leaf];
+        let gn = cross(tri.v1.xyz - tri.v0.xyz, tri.v2.xyz - tri.v0.xyz);
+        let back_face = dot(gn, dir) >= 0.0;
+        let info = triangles[leaf_triangle[hit.leaf]];
+        if back_face && info.double_sided == 0u {
+            continue;
+        }
+        let w = barycentric(x + hit.t * dir, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz);
+        let uv = w.x * info.uv0 + w.y * info.uv1 + w.z * info.uv2;
+        sum += bilinear(info.page, uv, info.chart, back_face);
+    }
+    return sum / f32(max(params.rays, 1u));
+}
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) id: vec3u) {
+    if id.x >= params.count {
+        return;
+    }
+    let s = params.first + id.x;
+    // `samples` and the outputs are bound at the tile's window; `first` numbers it globally.
+    let smp = samples[id.x];
+    var e = vec3f(0.0);
+    var back = vec3f(0.0);
+    var k = 0u;
+    if (smp.faces & FACE_FRONT) != 0u {
+        e += receiver(2u * s + k, smp.position, smp.normal.xyz, smp.geometric_normal.xyz);
+        k += 1u;
+    }
+    if (smp.faces & FACE_BACK) != 0u {
+        let x = smp.position - 2.0 * params.epsilon * smp.geometric_normal.xyz;
+        back = receiver(2u * s + k, x, -smp.normal.xyz, -smp.geometric_normal.xyz);
+        e += back;
+    }
+    irradiance[id.x] = vec4f(e, f32(iterations));
+    irradiance_back[id.x] = vec4f(back, 0.0);
+}
