@@ -25,7 +25,7 @@ use crate::progress::Progress;
 use crate::rsm::cpu::CpuRsmRenderer;
 use crate::rsm::plan::render_rsms;
 use crate::scene::Scene;
-use crate::settings::{BakeSettings, Method};
+use crate::settings::{BakeSettings, Bounces, Method};
 use crate::texels;
 use crate::unwrap;
 
@@ -38,6 +38,9 @@ pub struct ChartOptions {
     pub reference_samples: u32,
     pub sample_ladder: Vec<u32>,
     pub rsm_ladder: Vec<u32>,
+    /// Bounce counts to chart: `rsm` at the base settings, then the lightmap bounces, against a
+    /// multi-bounce reference (Russian roulette).
+    pub bounce_ladder: Vec<u32>,
 }
 
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -53,6 +56,10 @@ pub struct ChartPoint {
     pub max_abs_error_lux: f64,
     /// RSM samples (or paths) evaluated.
     pub evaluated: u64,
+    /// Bounces computed: 1 on the estimator ladder (against the one-bounce reference), N on
+    /// the bounce ladder (against the multi-bounce reference).
+    pub bounces: u32,
+    pub bounce_ladder: bool,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -61,6 +68,8 @@ pub struct Chart {
     pub texels: usize,
     pub reference_samples: u32,
     pub reference_seconds: f64,
+    /// The multi-bounce reference's cost, when there is a bounce ladder.
+    pub multi_bounce_reference_seconds: Option<f64>,
     pub points: Vec<ChartPoint>,
 }
 
@@ -99,6 +108,15 @@ fn ladder(opts: &ChartOptions) -> Vec<(Method, u32, u32)> {
 /// Bakes the reference, then every ladder point, on `scene`.
 pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Chart> {
     opts.base.validate()?;
+    // The estimator ladder compares first bounces: the reference traces one too.
+    let one = BakeSettings {
+        bounces: Bounces::Fixed(1),
+        ..opts.base.clone()
+    };
+    let opts = &ChartOptions {
+        base: one,
+        ..opts.clone()
+    };
     if opts.sample_ladder.is_empty() || opts.rsm_ladder.is_empty() || opts.reference_samples == 0 {
         return Err(BakeError::setting(
             "the chart needs sample counts, RSM sizes and reference samples",
@@ -115,7 +133,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
     let direct = texels.resolve(&direct::total(&direct_per_light, texels.sample_count()));
     let renderer = CpuRsmRenderer { bvh: &bvh };
     let gatherer = CpuGatherer { world };
-    let indirect = |settings: &BakeSettings| -> Result<(Vec<Vec3>, f64, u64)> {
+    let indirect = |settings: &BakeSettings| -> Result<(crate::gather::GatherOutput, f64)> {
         let start = Instant::now();
         let rsms = if settings.method == Method::Reference {
             Vec::new()
@@ -124,7 +142,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
         };
         let out = gatherer.gather(&texels, &rsms, &gather_params(settings), &|_| {})?;
         let seconds = start.elapsed().as_secs_f64();
-        Ok((texels.resolve(&out.irradiance), seconds, out.samples))
+        Ok((out, seconds))
     };
 
     let points = ladder(opts);
@@ -136,7 +154,9 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
         seed: opts.base.seed ^ 0x5eed_5eed,
         ..opts.base.clone()
     };
-    let (reference, reference_seconds, reference_paths) = indirect(&reference_settings)?;
+    let (reference, reference_seconds) = indirect(&reference_settings)?;
+    let reference_paths = reference.samples;
+    let reference = texels.resolve(&reference.irradiance);
     bar.inc(1);
     let mut out = vec![ChartPoint {
         method: Method::Reference,
@@ -147,6 +167,8 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
         rel_rmse_combined: 0.0,
         max_abs_error_lux: 0.0,
         evaluated: reference_paths,
+        bounces: 1,
+        bounce_ladder: false,
     }];
     for (method, samples, rsm_size) in points {
         let settings = BakeSettings {
@@ -155,7 +177,8 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
             rsm_size: if rsm_size == 0 { opts.base.rsm_size } else { rsm_size },
             ..opts.base.clone()
         };
-        let (e, seconds, evaluated) = indirect(&settings)?;
+        let (gathered, seconds) = indirect(&settings)?;
+        let (e, evaluated) = (texels.resolve(&gathered.irradiance), gathered.samples);
         let (rel_rmse_indirect, rel_rmse_combined, max_abs_error_lux) = errors(&e, &reference, &direct);
         out.push(ChartPoint {
             method,
@@ -166,8 +189,56 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
             rel_rmse_combined,
             max_abs_error_lux,
             evaluated,
+            bounces: 1,
+            bounce_ladder: false,
         });
         bar.inc(1);
+    }
+    // The bounce ladder: `rsm` at the base settings, then N − 1 lightmap bounces, against a
+    // reference that traces every bounce.
+    let mut multi_bounce_reference_seconds = None;
+    if !opts.bounce_ladder.is_empty() {
+        let multi = BakeSettings {
+            bounces: Bounces::AUTO,
+            ..reference_settings.clone()
+        };
+        let (r, seconds) = indirect(&multi)?;
+        multi_bounce_reference_seconds = Some(seconds);
+        let reference = texels.resolve(&r.irradiance);
+        let first_settings = opts.base.clone();
+        let (first, first_seconds) = indirect(&first_settings)?;
+        for &n in &opts.bounce_ladder {
+            let start = Instant::now();
+            let settings = BakeSettings {
+                bounces: Bounces::Fixed(n.max(1)),
+                ..opts.base.clone()
+            };
+            let mut e = first.irradiance.clone();
+            if n > 1 {
+                let faces = crate::bounce::FaceIrradiance {
+                    irradiance: first.irradiance.clone(),
+                    back: first.back.clone().unwrap_or_default(),
+                };
+                let bouncer = crate::bounce::cpu::CpuBouncer { world };
+                let bounced = crate::bounce::bounces(&bouncer, &atlas, &texels, &faces, &settings, &|_| {})?;
+                e.iter_mut().zip(&bounced.later).for_each(|(a, b)| *a += *b);
+            }
+            let seconds = first_seconds + start.elapsed().as_secs_f64();
+            let e = texels.resolve(&e);
+            let (rel_rmse_indirect, rel_rmse_combined, max_abs_error_lux) = errors(&e, &reference, &direct);
+            out.push(ChartPoint {
+                method: first_settings.method,
+                samples: first_settings.samples,
+                rsm_size: first_settings.rsm_size,
+                seconds,
+                rel_rmse_indirect,
+                rel_rmse_combined,
+                max_abs_error_lux,
+                evaluated: first.samples,
+                bounces: n,
+                bounce_ladder: true,
+            });
+        }
     }
     bar.finish_and_clear();
     Ok(Chart {
@@ -175,6 +246,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
         texels: texels.texel_count(),
         reference_samples: opts.reference_samples,
         reference_seconds,
+        multi_bounce_reference_seconds,
         points: out,
     })
 }
@@ -190,11 +262,11 @@ fn method_name(m: Method) -> &'static str {
 
 fn csv(chart: &Chart) -> String {
     let mut s = String::from(
-        "method,samples,rsm_size,seconds,rel_rmse_indirect,rel_rmse_combined,max_abs_error_lux,evaluated\n",
+        "method,samples,rsm_size,seconds,rel_rmse_indirect,rel_rmse_combined,max_abs_error_lux,evaluated,bounces\n",
     );
     for p in &chart.points {
         s += &format!(
-            "{},{},{},{:e},{:e},{:e},{:e},{}\n",
+            "{},{},{},{:e},{:e},{:e},{:e},{},{}\n",
             method_name(p.method),
             p.samples,
             p.rsm_size,
@@ -202,7 +274,8 @@ fn csv(chart: &Chart) -> String {
             p.rel_rmse_indirect,
             p.rel_rmse_combined,
             p.max_abs_error_lux,
-            p.evaluated
+            p.evaluated,
+            p.bounces
         );
     }
     s
@@ -253,7 +326,7 @@ where
         .draw()
         .map_err(e)?;
     for (method, color) in COLORS {
-        let mine: Vec<&&ChartPoint> = pts.iter().filter(|p| p.method == method).collect();
+        let mine: Vec<&&ChartPoint> = pts.iter().filter(|p| p.method == method && !p.bounce_ladder).collect();
         if mine.is_empty() {
             continue;
         }
@@ -277,6 +350,21 @@ where
             c.draw_series(line.iter().map(|&p| Circle::new(p, 4, color.filled())))
                 .map_err(e)?;
         }
+    }
+    // The bounce ladder, against the multi-bounce reference.
+    let bounce_pts: Vec<(f64, f64)> = pts
+        .iter()
+        .filter(|p| p.bounce_ladder)
+        .map(|p| (p.seconds.max(tmin), p.rel_rmse_indirect))
+        .collect();
+    if !bounce_pts.is_empty() {
+        let purple = RGBColor(148, 103, 189);
+        c.draw_series(LineSeries::new(bounce_pts.clone(), purple.stroke_width(2)))
+            .map_err(e)?
+            .label("rsm + bounces 1, 2, … (vs multi-bounce reference)")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], purple.stroke_width(2)));
+        c.draw_series(bounce_pts.iter().map(|&p| Circle::new(p, 4, purple.filled())))
+            .map_err(e)?;
     }
     // The converged reference's cost: its error is zero by definition.
     let t = chart.reference_seconds;

@@ -188,3 +188,54 @@ fn bounces_do_not_depend_on_the_scene_scale() {
     let (one, km) = (mean(1.0), mean(1000.0));
     assert!((km / one - 1.0).abs() < 0.01, "metres {one}, kilometres {km}");
 }
+
+/// `chart --bounces-ladder`: each bounce count against the multi-bounce reference, the error
+/// falling and the cost rising with the count.
+#[test]
+fn the_chart_charts_bounce_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("chart");
+    let scene = common::scene_path("cornell_point/CornellPoint.glb");
+    let (code, _, err) = common::run(
+        &[
+            "chart",
+            scene.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "--resolution",
+            "32",
+            "--reference-samples",
+            "512",
+            "--samples-ladder",
+            "16",
+            "--rsm-ladder",
+            "16",
+            "--bounces-ladder",
+            "1,2,4",
+            "-q",
+        ],
+        None,
+        &[],
+    );
+    assert_eq!(code, 0, "{err}");
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("chart.json")).unwrap()).unwrap();
+    assert!(json["multi_bounce_reference_seconds"].as_f64().is_some_and(|s| s > 0.0));
+    let ladder: Vec<&serde_json::Value> = json["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["bounce_ladder"] == true)
+        .collect();
+    let bounces: Vec<u64> = ladder.iter().map(|p| p["bounces"].as_u64().unwrap()).collect();
+    assert_eq!(bounces, [1, 2, 4]);
+    let error: Vec<f64> = ladder
+        .iter()
+        .map(|p| p["rel_rmse_indirect"].as_f64().unwrap())
+        .collect();
+    let cost: Vec<f64> = ladder.iter().map(|p| p["seconds"].as_f64().unwrap()).collect();
+    // One bounce misses ρ̄ ≈ 0.57 of the indirect light, two about a third, four a tenth.
+    assert!(error[0] > error[1] && error[1] > error[2], "errors {error:?}");
+    assert!(cost[0] < cost[2], "costs {cost:?}");
+    let csv = std::fs::read_to_string(out.join("chart.csv")).unwrap();
+    assert!(csv.lines().next().unwrap().ends_with(",bounces"));
+}

@@ -197,6 +197,10 @@ pub struct ChartArgs {
     /// RSM sizes to chart (comma-separated).
     #[arg(long, value_delimiter = ',', default_value = "32,64,128")]
     pub rsm_ladder: Vec<u32>,
+    /// Bounce counts to chart against a multi-bounce reference (comma-separated), e.g.
+    /// 1,2,3,4,6 [default: none].
+    #[arg(long, value_delimiter = ',')]
+    pub bounces_ladder: Vec<u32>,
     /// r_max of the polar pattern: a fraction of the RSM width, or `cover`.
     #[arg(long, default_value = "0.5")]
     pub sample_radius: SampleRadius,

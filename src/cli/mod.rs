@@ -74,6 +74,7 @@ fn run_chart(args: &ChartArgs, quiet: bool) -> Result<()> {
         reference_samples: args.reference_samples,
         sample_ladder: args.samples_ladder.clone(),
         rsm_ladder: args.rsm_ladder.clone(),
+        bounce_ladder: args.bounces_ladder.clone(),
     };
     let chart = crate::chart::run(&scene, &opts, Progress { enabled: !quiet })?;
     crate::chart::write(&chart, &args.out)?;
