@@ -131,45 +131,6 @@ fn bilinear(page: u32, uv: vec2f, chart: u32, back_face: bool) -> vec3f {
     return radiosity(t, back_face);
 }
 
-struct Closest {
-    t: f32,
-    leaf: u32,
-}
-
-// The closest triangle on the ray within [t_min, ∞); t < 0 for a miss.
-fn closest(o: vec3f, d: vec3f, t_min: f32) -> Closest {
-    let small = abs(d) <= vec3f(F32_EPSILON);
-    let inv_d = select(1.0 / d, select(vec3f(1.0), vec3f(-1.0), d < vec3f(0.0)) / F32_EPSILON, small);
-    var best = Closest(-1.0, 0u);
-    var t_max = 3.4e38;
-    var stack: array<u32, BVH_STACK>;
-    var top = 1u;
-    stack[0] = 0u;
-    while top > 0u {
-        iterations += 1u;
-        top -= 1u;
-        let node = bvh_nodes[stack[top]];
-        if !ray_box(node.lo, node.hi, o, inv_d, t_max) {
-            continue;
-        }
-        if node.prim_count > 0u {
-            for (var k = 0u; k < node.prim_count; k++) {
-                iterations += 1u;
-                let hit_t = ray_triangle_beyond(bvh_tris[node.first_index + k], o, d, t_min, t_max);
-                if hit_t >= 0.0 {
-                    t_max = hit_t;
-                    best = Closest(hit_t, node.first_index + k);
-                }
-            }
-        } else if top + 2u <= BVH_STACK {
-            stack[top] = node.first_index;
-            stack[top + 1u] = node.first_index + 1u;
-            top += 2u;
-        }
-    }
-    return best;
-}
-
 fn receiver(key: u32, x: vec3f, n: vec3f, ng: vec3f) -> vec3f {
     let stream = stream_key(params.seed, BOUNCE_ROTATION, params.bounce, key);
     let shift = vec2f(stream_get(stream, 0u, 0u), stream_get(stream, 0u, 1u));
@@ -182,7 +143,7 @@ fn receiver(key: u32, x: vec3f, n: vec3f, ng: vec3f) -> vec3f {
             continue;
         }
         // Hits nearer than the texel lift are a touching surface's (src/bounce/cpu.rs).
-        let hit = closest(x, dir, params.epsilon);
+        let hit = trace(x, dir, params.epsilon, 3.4e38, false);
         if hit.t < 0.0 {
             continue;
         }

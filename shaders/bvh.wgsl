@@ -1,5 +1,6 @@
-// Shadow rays through the obvhs BVH2 (src/gpu/scene.rs uploads it), with the same closed-edge
-// Möller–Trumbore test as src/bvh.rs, so GPU and CPU shadows agree ray for ray.
+// Ray queries through the obvhs BVH2 (src/gpu/scene.rs uploads it), shadow rays and closest
+// hits, with the same closed-edge Möller–Trumbore test as src/bvh.rs, so GPU and CPU rays agree
+// ray for ray.
 // Prepended to the passes that trace rays; they declare bindings `bvh_nodes` and `bvh_tris`.
 
 // obvhs::bvh2::node::Bvh2Node: an Aabb of two Vec3A (16 bytes each), then the counts.
@@ -31,12 +32,8 @@ const EDGE: f32 = 1e-6;
 const F32_MIN_POSITIVE: f32 = 1.17549435e-38;
 const F32_EPSILON: f32 = 1.1920929e-7;
 
-fn ray_triangle(t: BvhTri, o: vec3f, d: vec3f, t_max: f32) -> f32 {
-    return ray_triangle_beyond(t, o, d, 0.0, t_max);
-}
-
 // The hit in [t_min, t_max), or −1.
-fn ray_triangle_beyond(t: BvhTri, o: vec3f, d: vec3f, t_min: f32, t_max: f32) -> f32 {
+fn ray_triangle(t: BvhTri, o: vec3f, d: vec3f, t_min: f32, t_max: f32) -> f32 {
     let e1 = t.v1.xyz - t.v0.xyz;
     let e2 = t.v2.xyz - t.v0.xyz;
     let pvec = cross(d, e2);
@@ -70,15 +67,24 @@ fn ray_box(lo: vec3f, hi: vec3f, o: vec3f, inv_d: vec3f, t_max: f32) -> bool {
     return near <= far && far >= 0.0 && near <= t_max;
 }
 
-// True when something lies on the ray within [0, t_max).
-fn occluded(o: vec3f, d: vec3f, t_max: f32) -> bool {
-    if t_max <= 0.0 {
-        return false;
+struct Closest {
+    t: f32,
+    // the BVH leaf triangle hit (an index into bvh_tris)
+    leaf: u32,
+}
+
+// The closest triangle on the ray within [t_min, t_max) (t < 0 for a miss); with `any_hit`, the
+// first one found.
+fn trace(o: vec3f, d: vec3f, t_min: f32, t_max_in: f32, any_hit: bool) -> Closest {
+    var best = Closest(-1.0, 0u);
+    if t_max_in <= 0.0 {
+        return best;
     }
     // obvhs's safe inverse: near-zero components become ±1/ε, never ±∞ (whose products with a
     // zero distance are NaN).
     let small = abs(d) <= vec3f(F32_EPSILON);
     let inv_d = select(1.0 / d, select(vec3f(1.0), vec3f(-1.0), d < vec3f(0.0)) / F32_EPSILON, small);
+    var t_max = t_max_in;
     var stack: array<u32, BVH_STACK>;
     var top = 1u;
     stack[0] = 0u;
@@ -92,8 +98,13 @@ fn occluded(o: vec3f, d: vec3f, t_max: f32) -> bool {
         if node.prim_count > 0u {
             for (var k = 0u; k < node.prim_count; k++) {
                 iterations += 1u;
-                if ray_triangle(bvh_tris[node.first_index + k], o, d, t_max) >= 0.0 {
-                    return true;
+                let hit_t = ray_triangle(bvh_tris[node.first_index + k], o, d, t_min, t_max);
+                if hit_t >= 0.0 {
+                    best = Closest(hit_t, node.first_index + k);
+                    if any_hit {
+                        return best;
+                    }
+                    t_max = hit_t;
                 }
             }
         } else if top + 2u <= BVH_STACK {
@@ -102,5 +113,10 @@ fn occluded(o: vec3f, d: vec3f, t_max: f32) -> bool {
             top += 2u;
         }
     }
-    return false;
+    return best;
+}
+
+// True when something lies on the ray within [0, t_max).
+fn occluded(o: vec3f, d: vec3f, t_max: f32) -> bool {
+    return trace(o, d, 0.0, t_max, true).t >= 0.0;
 }
