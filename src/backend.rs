@@ -245,7 +245,7 @@ impl Backends {
                 let bouncer = GpuBouncer::new(&d.context, &d.scene, samples, world.scene, tile);
                 bounce::bounces(&bouncer, atlas, texels, first, settings, progress)
             },
-            || bounce::bounces(&CpuBouncer { world }, atlas, texels, first, settings, progress),
+            || bounce::bounces(&CpuBouncer::new(world), atlas, texels, first, settings, progress),
         )
     }
 

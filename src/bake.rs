@@ -1,5 +1,5 @@
 //! The bake as a visible sequence of passes: BVH → unwrap → texels → direct → RSM → (auto's
-//! plan) → gather → emitter texels → pages (dilate). `bake_with` is that list and nothing else;
+//! plan) → gather → emitter texels → bounces 2..N → pages (dilate). `bake_with` is that list and nothing else;
 //! each pass reads plain data from the previous ones, and timings are recorded per pass.
 
 use std::time::Instant;
@@ -179,21 +179,17 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     let groups = gather_groups(settings, &rsms, &plans, scene_plan.as_ref());
     let bar = progress.bar("indirect", samples * groups.len() as u64);
     let mut indirect = vec![Vec3::ZERO; texels.sample_count()];
-    // The back faces' part, for later bounces, while every gather keeps it apart.
-    let mut indirect_back = Some(vec![Vec3::ZERO; texels.sample_count()]);
+    // The back faces' part, for later bounces.
+    let mut indirect_back = vec![Vec3::ZERO; texels.sample_count()];
     let mut gather_samples = 0;
     for (params, group) in &groups {
         let gathered = backends.gather(world, &texels, group, params, &|n| bar.inc(n))?;
         for (e, g) in indirect.iter_mut().zip(&gathered.irradiance) {
             *e += *g;
         }
-        indirect_back = match (indirect_back, &gathered.back) {
-            (Some(mut sum), Some(b)) => {
-                sum.iter_mut().zip(b).for_each(|(s, v)| *s += *v);
-                Some(sum)
-            }
-            _ => None,
-        };
+        for (e, g) in indirect_back.iter_mut().zip(&gathered.back) {
+            *e += *g;
+        }
         gather_samples += gathered.samples;
     }
     bar.finish_and_clear();
@@ -214,7 +210,7 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
             &direct,
             settings.seed,
             &mut indirect,
-            indirect_back.as_deref_mut(),
+            &mut indirect_back,
         );
         if rays > 0 {
             gather_samples += rays;
@@ -231,7 +227,7 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         let bar = progress.bar("bounces", samples * expected.max(1));
         let first = crate::bounce::FaceIrradiance {
             irradiance: indirect.clone(),
-            back: indirect_back.unwrap_or_default(),
+            back: indirect_back,
         };
         let bounced = backends.bounces(world, &atlas, &texels, &first, settings, &|n| bar.inc(n))?;
         bar.finish_and_clear();

@@ -83,8 +83,7 @@ impl std::fmt::Display for BenchReport {
             baked.gather_samples as f64 / gather_t.max(1e-9) / 1e6
         )?;
         if let Some(b) = &baked.bounces {
-            let faces: u64 = baked.texels.faces.iter().map(|f| f.count_ones() as u64).sum();
-            let rays: u64 = b.rays.iter().map(|r| *r as u64 * faces).sum();
+            let rays: u64 = b.rays.iter().map(|r| *r as u64 * baked.texels.face_count()).sum();
             let t = self.best.iter().find(|(s, _)| s == "bounce").map_or(0.0, |(_, t)| *t);
             writeln!(
                 f,

@@ -207,6 +207,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
         let reference = texels.resolve(&r.irradiance);
         let first_settings = opts.base.clone();
         let (first, first_seconds) = indirect(&first_settings)?;
+        let bouncer = crate::bounce::cpu::CpuBouncer::new(world);
         for &n in &opts.bounce_ladder {
             let start = Instant::now();
             let settings = BakeSettings {
@@ -217,9 +218,8 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
             if n > 1 {
                 let faces = crate::bounce::FaceIrradiance {
                     irradiance: first.irradiance.clone(),
-                    back: first.back.clone().unwrap_or_default(),
+                    back: first.back.clone(),
                 };
-                let bouncer = crate::bounce::cpu::CpuBouncer { world };
                 let bounced = crate::bounce::bounces(&bouncer, &atlas, &texels, &faces, &settings, &|_| {})?;
                 e.iter_mut().zip(&bounced.later).for_each(|(a, b)| *a += *b);
             }

@@ -291,7 +291,7 @@ fn the_gpu_bounce_pass_matches_the_cpu() {
             irradiance: &field,
             back: Some(&back),
         };
-        let c = CpuBouncer { world }.bounce(lit, 64, 2, 3).unwrap();
+        let c = CpuBouncer::new(world).bounce(lit, 64, 2, 3).unwrap();
         let g = GpuBouncer::new(&gpu, &gscene, &samples, &scene, None)
             .bounce(lit, 64, 2, 3)
             .unwrap();

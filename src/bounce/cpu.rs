@@ -2,6 +2,8 @@
 //! directions are an R2 low-discrepancy set under a Cranley–Patterson rotation hashed from
 //! (seed, bounce, receiver), so every estimate is unbiased, stratified and thread-independent.
 
+use std::sync::OnceLock;
+
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
@@ -14,6 +16,17 @@ use crate::texels::Receiver;
 
 pub struct CpuBouncer<'a> {
     pub world: World<'a>,
+    /// The page-to-texel map, built at the first bounce for every later one.
+    lookup: OnceLock<LightmapLookup>,
+}
+
+impl<'a> CpuBouncer<'a> {
+    pub fn new(world: World<'a>) -> Self {
+        CpuBouncer {
+            world,
+            lookup: OnceLock::new(),
+        }
+    }
 }
 
 impl CpuBouncer<'_> {
@@ -42,9 +55,7 @@ impl CpuBouncer<'_> {
                 continue;
             }
             let ia = &previous.atlas.instances[hit.instance as usize];
-            let [p, q, s] = ia.triangles[t];
-            let w = hit.barycentrics;
-            let uv = w.x * ia.uv[p as usize] + w.y * ia.uv[q as usize] + w.z * ia.uv[s as usize];
+            let uv = ia.uv_at(t, hit.barycentrics);
             sum += lookup.bilinear(
                 previous.texels,
                 |texel| previous.face(texel, back_face),
@@ -64,21 +75,15 @@ impl Bouncer for CpuBouncer<'_> {
 
     fn bounce(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance> {
         let texels = previous.texels;
-        let lookup = LightmapLookup::new(texels);
+        let lookup = self.lookup.get_or_init(|| LightmapLookup::new(texels));
         let per_sample: Vec<(Vec3, Vec3)> = (0..texels.sample_count())
             .into_par_iter()
             .with_min_len(64)
             .map(|s| {
-                let (mut e, mut back) = (Vec3::ZERO, Vec3::ZERO);
-                for r in texels.receivers(s) {
+                texels.sum_faces(s, |r| {
                     let stream = Stream::new(seed, purpose::BOUNCE_ROTATION, bounce, r.key);
-                    let v = self.at(&lookup, &previous, &r, rays, stream);
-                    e += v;
-                    if r.back {
-                        back = v;
-                    }
-                }
-                (e, back)
+                    self.at(lookup, &previous, r, rays, stream)
+                })
             })
             .collect();
         let (irradiance, back) = per_sample.into_iter().unzip();

@@ -76,8 +76,8 @@ pub fn texel_areas(atlas: &Atlas, texels: &Texels) -> Vec<f32> {
 }
 
 /// Bounces 2..N on top of `first` (the first bounce, per texel sample, with its back faces'
-/// part where the gather kept it, else empty). Returns every bounce after the first, summed per
-/// sample, each bounce's own values with `settings.bounce_layers`, and the report.
+/// part). Returns every bounce after the first, summed per sample, each bounce's own values
+/// with `settings.bounce_layers`, and the report.
 pub fn bounces(
     bouncer: &dyn Bouncer,
     atlas: &Atlas,
@@ -89,8 +89,7 @@ pub fn bounces(
     let areas = texel_areas(atlas, texels);
     let flux = |e: &[Vec3]| -> f32 { e.iter().zip(&areas).map(|(v, a)| luminance(*v) * a).sum() };
     let mut previous = texels.resolve(&first.irradiance);
-    // An empty `back`: the first bounce did not keep the faces apart.
-    let mut previous_back = (!first.back.is_empty()).then(|| texels.resolve(&first.back));
+    let mut previous_back = texels.resolve(&first.back);
     let albedo = texels.resolve(&(0..texels.sample_count()).map(|s| texels.albedo[s]).collect::<Vec<_>>());
     let weight: f64 = previous
         .iter()
@@ -122,15 +121,13 @@ pub fn bounces(
         let k = report.count + 1;
         let rays = settings.rays_for_bounce(k);
         // What a hit reads: each texel's radiosity ρ·E_k, per face.
-        let radiosity: Vec<Vec3> = previous.iter().zip(&albedo).map(|(e, r)| *e * *r).collect();
-        let radiosity_back: Option<Vec<Vec3>> = previous_back
-            .as_ref()
-            .map(|b| b.iter().zip(&albedo).map(|(e, r)| *e * *r).collect());
+        let times_albedo = |e: &[Vec3]| -> Vec<Vec3> { e.iter().zip(&albedo).map(|(e, r)| *e * *r).collect() };
+        let (radiosity, radiosity_back) = (times_albedo(&previous), times_albedo(&previous_back));
         let lit = TexelIrradiance {
             atlas,
             texels,
             irradiance: &radiosity,
-            back: radiosity_back.as_deref(),
+            back: Some(&radiosity_back),
         };
         let e = bouncer.bounce(lit, rays, k, settings.seed)?;
         for (l, v) in later.iter_mut().zip(&e.irradiance) {
@@ -140,7 +137,7 @@ pub fn bounces(
         if settings.bounce_layers {
             layers.push(e.irradiance);
         }
-        previous_back = Some(texels.resolve(&e.back));
+        previous_back = texels.resolve(&e.back);
         report.flux_lm.push(flux(&previous));
         report.rays.push(rays);
         report.count = k;

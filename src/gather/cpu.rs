@@ -86,17 +86,7 @@ impl Gatherer for CpuGatherer<'_> {
                 let mut evaluated = 0u64;
                 let res: Vec<(Vec3, Vec3)> = idx
                     .iter()
-                    .map(|&s| {
-                        let (mut e, mut back) = (Vec3::ZERO, Vec3::ZERO);
-                        for r in texels.receivers(s) {
-                            let v = self.receiver(&prep, params, &r, &mut evaluated);
-                            e += v;
-                            if r.back {
-                                back = v;
-                            }
-                        }
-                        (e, back)
-                    })
+                    .map(|&s| texels.sum_faces(s, |r| self.receiver(&prep, params, r, &mut evaluated)))
                     .collect();
                 progress(idx.len() as u64);
                 (res, evaluated)
@@ -107,7 +97,7 @@ impl Gatherer for CpuGatherer<'_> {
         Ok(GatherOutput {
             irradiance,
             samples,
-            back: Some(back),
+            back,
         })
     }
 }

@@ -400,20 +400,19 @@ impl GpuGatherer<'_> {
                 read_irradiance(gpu, &pass.out, n).map_err(gpu_err)?
             };
             if let Some(irradiance) = summed {
-                let back = if plan.is_empty() {
-                    vec![glam::Vec3::ZERO; n]
-                } else {
-                    read_irradiance(gpu, &pass.out_back, n)
-                        .map_err(gpu_err)?
-                        .unwrap_or_default()
-                };
+                // The back parts' w holds no iteration count, so they never read as cut short.
+                let back = match plan.is_empty() {
+                    true => None,
+                    false => read_irradiance(gpu, &pass.out_back, n).map_err(gpu_err)?,
+                }
+                .unwrap_or_else(|| vec![glam::Vec3::ZERO; n]);
                 // Terms evaluated, at most: the CPU also skips faces behind each receiver.
-                let faces_present: u64 = texels.faces.iter().map(|f| f.count_ones() as u64).sum();
+                let faces_present = texels.face_count();
                 let terms: u64 = plan.iter().map(|b| b.terms).sum();
                 return Ok(GatherOutput {
                     irradiance,
                     samples: faces_present * terms,
-                    back: Some(back),
+                    back,
                 });
             }
             if budget <= 1 {

@@ -37,8 +37,7 @@ pub fn bounce(world: World, lit: TexelIrradiance, samples: &[usize], paths: u32,
     samples
         .par_iter()
         .map(|&s| {
-            let (mut e, mut back) = (Vec3::ZERO, Vec3::ZERO);
-            for r in texels.receivers(s) {
+            texels.sum_faces(s, |r| {
                 let (x, n) = (r.position, r.normal);
                 let stream = Stream::new(seed, purpose::LIGHTMAP_BOUNCE, 0, r.key);
                 let mut sum = Vec3::ZERO;
@@ -54,20 +53,12 @@ pub fn bounce(world: World, lit: TexelIrradiance, samples: &[usize], paths: u32,
                         continue;
                     }
                     let ia = &atlas.instances[hit.instance as usize];
-                    let [a, b, c] = ia.triangles[t];
-                    let w = hit.barycentrics;
-                    let uv = w.x * ia.uv[a as usize] + w.y * ia.uv[b as usize] + w.z * ia.uv[c as usize];
-                    if let Some(texel) = map.at(ia.page, uv) {
+                    if let Some(texel) = map.at(ia.page, ia.uv_at(t, hit.barycentrics)) {
                         sum += s.albedo * lit.irradiance[texel];
                     }
                 }
-                let v = sum / paths.max(1) as f32;
-                e += v;
-                if r.back {
-                    back = v;
-                }
-            }
-            (e, back)
+                sum / paths.max(1) as f32
+            })
         })
         .collect()
 }
@@ -77,7 +68,7 @@ pub const EMITTER_TEXEL_PATHS: u32 = 512;
 
 /// Replaces the indirect irradiance of every texel sample on an emissive surface with its
 /// bounce from the baked direct light (`direct`, per sample), and its back face's part in
-/// `back` where that is kept. Returns the rays traced.
+/// `back`. Returns the rays traced.
 pub fn emitter_texels(
     world: World,
     atlas: &Atlas,
@@ -85,7 +76,7 @@ pub fn emitter_texels(
     direct: &[Vec3],
     seed: u64,
     indirect: &mut [Vec3],
-    mut back: Option<&mut [Vec3]>,
+    back: &mut [Vec3],
 ) -> u64 {
     let samples: Vec<usize> = (0..texels.sample_count())
         .filter(|&s| on_emitter(world.scene, texels, s))
@@ -103,9 +94,7 @@ pub fn emitter_texels(
     let e = bounce(world, lit, &samples, EMITTER_TEXEL_PATHS, seed);
     for (&s, (v, b)) in samples.iter().zip(e) {
         indirect[s] = v;
-        if let Some(back) = back.as_deref_mut() {
-            back[s] = b;
-        }
+        back[s] = b;
     }
     samples.len() as u64 * EMITTER_TEXEL_PATHS as u64
 }

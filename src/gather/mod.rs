@@ -40,8 +40,8 @@ pub struct GatherOutput {
     pub irradiance: Vec<Vec3>,
     pub samples: u64,
     /// The back face's part of `irradiance` (zero for single-sided samples), which later
-    /// bounces read at hits on back faces; `None` where a backend does not keep it apart.
-    pub back: Option<Vec<Vec3>>,
+    /// bounces read at hits on back faces.
+    pub back: Vec<Vec3>,
 }
 
 impl GatherParams {

@@ -73,6 +73,25 @@ impl Receiver {
 }
 
 impl Texels {
+    /// `f` over the receiving faces of sample `s`, summed in face order, with the back face's
+    /// part kept apart (zero for single-sided samples).
+    pub fn sum_faces(&self, s: usize, mut f: impl FnMut(&Receiver) -> Vec3) -> (Vec3, Vec3) {
+        let (mut sum, mut back) = (Vec3::ZERO, Vec3::ZERO);
+        for r in self.receivers(s) {
+            let v = f(&r);
+            sum += v;
+            if r.back {
+                back = v;
+            }
+        }
+        (sum, back)
+    }
+
+    /// Receiving faces over every sample (what one estimate per face costs).
+    pub fn face_count(&self) -> u64 {
+        self.faces.iter().map(|f| f.count_ones() as u64).sum()
+    }
+
     /// The receiving faces of sample `s`: the front, and the back of double-sided materials
     /// (engines read one lightmap for both faces). The k-th present face is keyed 2·s + k.
     pub fn receivers(&self, s: usize) -> impl Iterator<Item = Receiver> + use<> {

@@ -45,6 +45,14 @@ pub struct Atlas {
     pub warnings: Vec<String>,
 }
 
+impl InstanceAtlas {
+    /// The page UV of triangle `t` at barycentrics `w` (over its corners in triangle order).
+    pub fn uv_at(&self, t: usize, w: glam::Vec3) -> Vec2 {
+        let [a, b, c] = self.triangles[t];
+        w.x * self.uv[a as usize] + w.y * self.uv[b as usize] + w.z * self.uv[c as usize]
+    }
+}
+
 impl Atlas {
     /// Triangle `t` of instance `i` in texel units on its page.
     pub fn texel_triangle(&self, i: usize, t: usize) -> [Vec2; 3] {
