@@ -68,10 +68,23 @@ pub mod purpose {
 /// Cosine-weighted direction around unit `n` (pdf cosθ/π) for a unit-square point `u`:
 /// Malley's method, a uniform disc point r = √u₁, φ = 2πu₂ lifted onto the hemisphere.
 pub fn cosine_direction(n: glam::Vec3, u: glam::Vec2) -> glam::Vec3 {
+    let (t, b) = n.any_orthonormal_pair();
+    cosine_direction_in([t, b, n], u)
+}
+
+/// `cosine_direction` in a frame (tangent, bitangent, normal) computed once per receiver.
+#[inline]
+pub fn cosine_direction_in([t, b, n]: [glam::Vec3; 3], u: glam::Vec2) -> glam::Vec3 {
     let r = u.x.sqrt();
     let (s, c) = (std::f32::consts::TAU * u.y).sin_cos();
-    let (t, b) = n.any_orthonormal_pair();
     (t * (r * c) + b * (r * s) + n * (1.0 - u.x).max(0.0).sqrt()).normalize()
+}
+
+/// The fractional part of x ∈ [0, 2): a Cranley–Patterson shift of a unit point. The same
+/// value as `fract`, without its libm call on targets that lack a rounding instruction.
+#[inline]
+pub fn wrap_unit(x: f32) -> f32 {
+    if x >= 1.0 { x - 1.0 } else { x }
 }
 
 /// The R2 low-discrepancy sequence (Roberts 2018): well-stratified 2D points for sample patterns.
@@ -79,8 +92,10 @@ pub fn cosine_direction(n: glam::Vec3, u: glam::Vec2) -> glam::Vec3 {
 pub fn r2(i: u32) -> (f32, f32) {
     const A1: f64 = 0.754_877_666_246_692_8;
     const A2: f64 = 0.569_840_290_998_053_3;
+    // x − trunc(x) for positive x, which `fract` computes through a libm call on baseline x86-64.
+    let frac = |x: f64| x - (x as u64) as f64;
     let i = i as f64;
-    ((0.5 + A1 * i).fract() as f32, (0.5 + A2 * i).fract() as f32)
+    (frac(0.5 + A1 * i) as f32, frac(0.5 + A2 * i) as f32)
 }
 
 #[cfg(test)]

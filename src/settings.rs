@@ -27,7 +27,7 @@ pub enum Method {
     RsmFull,
     /// RSM pixels as virtual point lights, importance-sampled by flux, with shadow rays.
     Vpl,
-    /// Path-traced one bounce: the ground truth.
+    /// Path-traced bounces (as many as --bounces asks): the ground truth.
     Reference,
 }
 

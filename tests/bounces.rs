@@ -173,6 +173,46 @@ fn bounce_layers_add_up_to_the_indirect_light() {
     }
 }
 
+/// `--bounces 1` is the one-bounce bake, bit for bit: a longer bake's first layer and direct
+/// light are exactly its indirect and direct channels.
+#[test]
+fn one_bounce_is_the_first_layer_of_every_longer_bake() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = common::load_file("cornell_point/CornellPoint.glb");
+    let page_of = |bounces: u32| {
+        let settings = BakeSettings {
+            bounces: Bounces::Fixed(bounces),
+            bounce_layers: true,
+            ..common::quick_settings()
+        };
+        let baked = common::bake_scene(scene.clone(), &settings);
+        assert_eq!(baked.bounces.is_some(), bounces > 1);
+        let out = dir.path().join(bounces.to_string());
+        lightbake::output::write(&baked, &settings, &out).unwrap();
+        lightbake::diff::read_channels(&out.join("lightmaps/CornellPoint-0.exr")).unwrap()
+    };
+    let (one, three) = (page_of(1), page_of(3));
+    assert!(!one.data.contains_key("bounce1.R"), "one bounce has no layers to split");
+    for c in ["R", "G", "B"] {
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(
+            bits(&one.data[&format!("direct.{c}")]),
+            bits(&three.data[&format!("direct.{c}")])
+        );
+        assert_eq!(
+            bits(&one.data[&format!("indirect.{c}")]),
+            bits(&three.data[&format!("bounce1.{c}")])
+        );
+        assert!(
+            three.data[&format!("indirect.{c}")]
+                .iter()
+                .zip(&one.data[&format!("indirect.{c}")])
+                .any(|(a, b)| a > b),
+            "{c}: bounces 2 and 3 add light"
+        );
+    }
+}
+
 /// Bounces do not depend on the scene's units: the same room in metres and kilometres.
 #[test]
 fn bounces_do_not_depend_on_the_scene_scale() {

@@ -10,14 +10,15 @@ use rayon::prelude::*;
 use super::{Bouncer, FaceIrradiance, LightmapLookup, TexelIrradiance};
 use crate::bvh::World;
 use crate::error::Result;
-use crate::sampling::{Stream, cosine_direction, purpose, r2};
+use crate::sampling::{Stream, cosine_direction_in, purpose, r2, wrap_unit};
 use crate::settings::Hardware;
 use crate::texels::Receiver;
+use crate::unwrap::Atlas;
 
 pub struct CpuBouncer<'a> {
     pub world: World<'a>,
-    /// The page-to-texel map, built at the first bounce for every later one.
-    lookup: OnceLock<LightmapLookup>,
+    /// The page-to-texel map and the hit table, built at the first bounce for every later one.
+    lookup: OnceLock<(LightmapLookup, HitTable)>,
 }
 
 impl<'a> CpuBouncer<'a> {
@@ -29,16 +30,66 @@ impl<'a> CpuBouncer<'a> {
     }
 }
 
+/// What a bounce ray needs of the triangle it hits, in one place per triangle.
+struct HitTriangle {
+    /// Unit geometric normal: a hit from its side is a front-face hit.
+    normal: Vec3,
+    single_sided: bool,
+    page: u32,
+    chart: u32,
+    uv: [Vec2; 3],
+}
+
+/// `HitTriangle`s of every instance, one after another.
+struct HitTable {
+    first: Vec<usize>,
+    triangles: Vec<HitTriangle>,
+}
+
+impl HitTable {
+    fn new(world: World, atlas: &Atlas) -> Self {
+        let scene = world.scene;
+        let mut first = Vec::with_capacity(scene.instances.len());
+        let mut triangles = Vec::with_capacity(scene.triangle_count());
+        for (inst, ia) in scene.instances.iter().zip(&atlas.instances) {
+            first.push(triangles.len());
+            for t in 0..inst.triangles.len() {
+                let [a, b, c] = ia.triangles[t];
+                triangles.push(HitTriangle {
+                    normal: inst.geometric_normal(t),
+                    single_sided: !scene.materials[inst.triangle_material[t] as usize].double_sided,
+                    page: ia.page,
+                    chart: ia.triangle_chart[t],
+                    uv: [ia.uv[a as usize], ia.uv[b as usize], ia.uv[c as usize]],
+                });
+            }
+        }
+        HitTable { first, triangles }
+    }
+
+    fn get(&self, instance: u32, triangle: u32) -> &HitTriangle {
+        &self.triangles[self.first[instance as usize] + triangle as usize]
+    }
+}
+
 impl CpuBouncer<'_> {
     /// (1/N)·Σ B(y_i) at one receiver face, B = ρ·E the radiosity `previous` holds.
-    fn at(&self, lookup: &LightmapLookup, previous: &TexelIrradiance, r: &Receiver, rays: u32, stream: Stream) -> Vec3 {
-        let (scene, bvh) = (self.world.scene, self.world.bvh);
+    fn at(
+        &self,
+        (lookup, table): &(LightmapLookup, HitTable),
+        previous: &TexelIrradiance,
+        r: &Receiver,
+        pattern: &[Vec2],
+        stream: Stream,
+    ) -> Vec3 {
+        let bvh = self.world.bvh;
         let shift = Vec2::new(stream.get(0, 0), stream.get(0, 1));
+        let (t, b) = r.normal.any_orthonormal_pair();
+        let frame = [t, b, r.normal];
         let mut sum = Vec3::ZERO;
-        for i in 0..rays {
-            let (a, b) = r2(i);
-            let u = (Vec2::new(a, b) + shift).fract();
-            let dir = cosine_direction(r.normal, u);
+        for &p in pattern {
+            let u = Vec2::new(wrap_unit(p.x + shift.x), wrap_unit(p.y + shift.y));
+            let dir = cosine_direction_in(frame, u);
             // Rays below the geometric face would start inside the surface.
             if dir.dot(r.geometric_normal) <= 0.0 {
                 continue;
@@ -48,23 +99,22 @@ impl CpuBouncer<'_> {
             let Some(hit) = bvh.closest_beyond(r.position, dir, previous.texels.epsilon, f32::INFINITY) else {
                 continue;
             };
-            let t = hit.triangle as usize;
-            let inst = &scene.instances[hit.instance as usize];
-            let back_face = inst.geometric_normal(t).dot(dir) >= 0.0;
-            if back_face && !scene.materials[inst.triangle_material[t] as usize].double_sided {
+            let tri = table.get(hit.instance, hit.triangle);
+            let back_face = tri.normal.dot(dir) >= 0.0;
+            if back_face && tri.single_sided {
                 continue;
             }
-            let ia = &previous.atlas.instances[hit.instance as usize];
-            let uv = ia.uv_at(t, hit.barycentrics);
+            let w = hit.barycentrics;
+            let uv = w.x * tri.uv[0] + w.y * tri.uv[1] + w.z * tri.uv[2];
             sum += lookup.bilinear(
                 previous.texels,
                 |texel| previous.face(texel, back_face),
-                ia.page,
+                tri.page,
                 uv,
-                ia.triangle_chart[t],
+                tri.chart,
             );
         }
-        sum / rays.max(1) as f32
+        sum / pattern.len().max(1) as f32
     }
 }
 
@@ -75,14 +125,17 @@ impl Bouncer for CpuBouncer<'_> {
 
     fn bounce(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance> {
         let texels = previous.texels;
-        let lookup = self.lookup.get_or_init(|| LightmapLookup::new(texels));
+        let lookup = self
+            .lookup
+            .get_or_init(|| (LightmapLookup::new(texels), HitTable::new(self.world, previous.atlas)));
+        let pattern: Vec<Vec2> = (0..rays).map(|i| r2(i).into()).collect();
         let per_sample: Vec<(Vec3, Vec3)> = (0..texels.sample_count())
             .into_par_iter()
             .with_min_len(64)
             .map(|s| {
                 texels.sum_faces(s, |r| {
                     let stream = Stream::new(seed, purpose::BOUNCE_ROTATION, bounce, r.key);
-                    self.at(lookup, &previous, r, rays, stream)
+                    self.at(lookup, &previous, r, &pattern, stream)
                 })
             })
             .collect();

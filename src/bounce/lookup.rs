@@ -71,7 +71,9 @@ impl LightmapLookup {
     /// `chart` among the four nearest; the texel under `uv` when none of them is in the chart.
     pub fn bilinear(&self, texels: &Texels, value: impl Fn(usize) -> Vec3, page: u32, uv: Vec2, chart: u32) -> Vec3 {
         let p = Vec2::new(uv.x * self.width as f32 - 0.5, uv.y * self.height as f32 - 0.5);
-        let (x0, y0) = (p.x.floor(), p.y.floor());
+        // floor(p) for p ≥ −1 without libm's floorf (uv lies in [0, 1], so p ≥ −0.5).
+        let floor = |v: f32| if v < 0.0 { -1.0 } else { (v as i64) as f32 };
+        let (x0, y0) = (floor(p.x), floor(p.y));
         let (fx, fy) = (p.x - x0, p.y - y0);
         let (x0, y0) = (x0 as i64, y0 as i64);
         let base = (page * self.width * self.height) as usize;

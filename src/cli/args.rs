@@ -98,7 +98,7 @@ pub struct QualityArgs {
     pub sample_radius: SampleRadius,
     /// Indirect estimator: `rsm` samples the paper's polar pattern, `rsm-full` sums every RSM pixel
     /// (both without visibility), `vpl` adds shadow rays to flux-sampled pixels, `reference`
-    /// path-traces one bounce (the ground truth) [default from --quality: rsm at medium].
+    /// path-traces every bounce (the ground truth) [default from --quality: rsm at medium].
     #[arg(long, value_enum)]
     pub method: Option<Method>,
     /// Bounces of indirect light: 1 is the RSM gather alone; `auto` stops once the bounces
