@@ -47,18 +47,13 @@ struct BounceTriangle {
 const TAU: f32 = 6.28318530717958647692;
 const NO_TEXEL: u32 = 0xffffffffu;
 
-// glam's any_orthonormal_pair (Duff et al. 2017), as src/sampling.rs uses it.
+// src/sampling.rs `cosine_direction`, in glam's any_orthonormal_pair frame.
 fn cosine_direction(n: vec3f, u: vec2f) -> vec3f {
     let r = sqrt(u.x);
     // cos, sin of 2π·u.y from an angle in [−π, π), where the driver's sin and cos are accurate.
     let phi = TAU * (u.y - 0.5);
-    // Rust's signum reads the sign bit: −0.0 gives −1.
-    let sign = select(1.0, -1.0, (bitcast<u32>(n.z) & 0x80000000u) != 0u);
-    let a = -1.0 / (sign + n.z);
-    let b = n.x * n.y * a;
-    let t = vec3f(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x);
-    let bt = vec3f(b, sign + n.y * n.y * a, -n.y);
-    return normalize(t * (-r * cos(phi)) + bt * (-r * sin(phi)) + n * sqrt(max(1.0 - u.x, 0.0)));
+    let frame = orthonormal_pair(n);
+    return normalize(frame[0] * (-r * cos(phi)) + frame[1] * (-r * sin(phi)) + n * sqrt(max(1.0 - u.x, 0.0)));
 }
 
 // src/bvh.rs `barycentric`: the hit point's weights, from the point.

@@ -37,11 +37,11 @@ struct Sample {
     geometric_normal: vec4f,
 }
 
-// An RSM pixel as a small diffuse emitter (flux pre-divided by π; d_min2 its footprint A⊥),
-// as the RSM pass leaves it on the device for the gather.
+// An RSM pixel as a small diffuse emitter (flux pre-divided by π; disc = A_p/π, its area on
+// the surface over π), as the RSM pass leaves it on the device for the gather.
 struct PixelLight {
     position: vec3f,
-    d_min2: f32,
+    disc: f32,
     normal: vec3f,
     _pad0: f32,
     flux_over_pi: vec3f,
@@ -126,4 +126,15 @@ fn accumulated(old: vec4f, v: vec3f, iterations: f32, accumulate: u32) -> vec4f 
         return vec4f(old.xyz + v, max(old.w, iterations));
     }
     return vec4f(v, iterations);
+}
+
+const PI: f32 = 3.14159265358979323846;
+
+// glam's any_orthonormal_pair (Duff et al. 2017): tangent and bitangent of unit n.
+fn orthonormal_pair(n: vec3f) -> array<vec3f, 2> {
+    // Rust's signum reads the sign bit: −0.0 gives −1.
+    let sign = select(1.0, -1.0, (bitcast<u32>(n.z) & 0x80000000u) != 0u);
+    let a = -1.0 / (sign + n.z);
+    let b = n.x * n.y * a;
+    return array<vec3f, 2>(vec3f(1.0 + sign * n.x * n.x * a, sign * b, -sign * n.x), vec3f(b, sign + n.y * n.y * a, -n.y));
 }

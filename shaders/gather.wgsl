@@ -82,8 +82,14 @@ struct Entry {
 
 const TAU: f32 = 6.28318530717958647692;
 
+// src/gather/rsm.rs `term`: the pixel as a disc of its own area A_p; within d² < NEAR·A_p/π
+// its area integrated exactly (`near_term`).
 fn term(e: PixelLight, x: vec3f, n: vec3f) -> vec3f {
     let d = x - e.position;
+    let d2 = dot(d, d);
+    if d2 < NEAR * e.disc {
+        return near_term(e, x, n);
+    }
     let cos_r = -dot(n, d);
     if cos_r <= 0.0 {
         return vec3f(0.0);
@@ -92,8 +98,52 @@ fn term(e: PixelLight, x: vec3f, n: vec3f) -> vec3f {
     if cos_p <= 0.0 {
         return vec3f(0.0);
     }
-    let r2 = max(dot(d, d), e.d_min2);
-    return e.flux_over_pi * (cos_p * cos_r / (r2 * r2));
+    return e.flux_over_pi * (cos_p * cos_r / (d2 * (d2 + e.disc)));
+}
+
+const NEAR: f32 = 32.0;
+
+// src/gather/rsm.rs `near_term`: a square of area A_p by Lambert's polygon formula, clipped
+// to the receiver's hemisphere.
+fn near_term(e: PixelLight, x: vec3f, n: vec3f) -> vec3f {
+    if dot(e.normal, x - e.position) <= 0.0 || e.disc <= 0.0 {
+        return vec3f(0.0);
+    }
+    let frame = orthonormal_pair(e.normal);
+    let h = 0.5 * sqrt(PI * e.disc);
+    var square = array<vec3f, 4>(
+        e.position - h * frame[0] - h * frame[1] - x,
+        e.position + h * frame[0] - h * frame[1] - x,
+        e.position + h * frame[0] + h * frame[1] - x,
+        e.position - h * frame[0] + h * frame[1] - x,
+    );
+    var polygon: array<vec3f, 5>;
+    var count = 0u;
+    for (var i = 0u; i < 4u; i++) {
+        let a = square[i];
+        let c = square[(i + 1u) % 4u];
+        let da = dot(n, a);
+        let dc = dot(n, c);
+        if da >= 0.0 {
+            polygon[count] = a;
+            count += 1u;
+        }
+        if (da >= 0.0) != (dc >= 0.0) {
+            polygon[count] = a + (c - a) * (da / (da - dc));
+            count += 1u;
+        }
+    }
+    var f = 0.0;
+    for (var i = 0u; i < count; i++) {
+        let a = polygon[i];
+        let c = polygon[(i + 1u) % count];
+        let g = cross(a, c);
+        let len = length(g);
+        if len > 0.0 {
+            f += atan2(len, dot(a, c)) * dot(n, g) / len;
+        }
+    }
+    return e.flux_over_pi * (abs(f) / (2.0 * PI * e.disc));
 }
 
 fn behind(f: Face, x: vec3f, n: vec3f) -> bool {

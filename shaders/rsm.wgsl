@@ -209,11 +209,11 @@ fn fs(in: Varyings) -> Targets {
     return out;
 }
 
-const PI: f32 = 3.14159265358979323846;
 
 // The tile's pixels as pixel lights, as src/gather/rsm.rs `PixelLight::from_pixel` makes them
 // from src/rsm/gpu.rs `pixel`: empty pixels (w < 0) are all zero; the footprint A⊥ is Δω·r²
-// (perspective) or the pixel's area (orthographic).
+// (perspective) or the pixel's area (orthographic), and the disc A_p/π = A⊥/(π·max(|n·ω|, 0.1))
+// (src/rsm/view.rs `disc`).
 @compute @workgroup_size(8, 8)
 fn lights(@builtin(global_invocation_id) id: vec3u) {
     let tile = u32(face.tile_size);
@@ -230,13 +230,16 @@ fn lights(@builtin(global_invocation_id) id: vec3u) {
     var out: PixelLight;
     if pos.w >= 0.0 {
         var footprint = face.pixel_area;
+        var ray = face.forward;
         if face.projection == PROJECTION_PERSPECTIVE {
             let d = pos.xyz - face.origin;
             footprint = solid_angle[j * n + i] * dot(d, d);
+            ray = select(vec3f(0.0), normalize(d), dot(d, d) > 0.0);
         }
+        let normal = target_normal[k].xyz;
         out.position = pos.xyz;
-        out.d_min2 = footprint;
-        out.normal = target_normal[k].xyz;
+        out.disc = footprint / (PI * max(abs(dot(normal, ray)), 0.1));
+        out.normal = normal;
         out.flux_over_pi = target_flux[k].xyz / PI;
     }
     pixel_lights[j * n + i] = out;

@@ -404,18 +404,18 @@ pub fn plan_methods(
 /// Transfer-weighted share of occluded reflector→receiver rays, over pairs of flux-sampled RSM
 /// pixels and texel samples.
 fn leak_probe(bvh: &SceneBvh, rsms: &[Rsm], texels: &Texels, eps: f32, seed: u64) -> f32 {
-    let pixels: Vec<&crate::rsm::RsmPixel> = rsms
+    let pixels: Vec<(&crate::rsm::RsmFace, &crate::rsm::RsmPixel)> = rsms
         .iter()
-        .flat_map(|r| r.faces.iter().flat_map(|f| &f.pixels))
-        .filter(|p| p.flux.max_element() > 0.0)
+        .flat_map(|r| r.faces.iter().flat_map(|f| f.pixels.iter().map(move |p| (&f.face, p))))
+        .filter(|(_, p)| p.flux.max_element() > 0.0)
         .collect();
     if pixels.is_empty() || texels.sample_count() == 0 {
         return 0.0;
     }
-    let total: f64 = pixels.iter().map(|p| p.flux.max_element() as f64).sum();
+    let total: f64 = pixels.iter().map(|(_, p)| p.flux.max_element() as f64).sum();
     let mut cdf = Vec::with_capacity(pixels.len());
     let mut acc = 0.0;
-    for p in &pixels {
+    for (_, p) in &pixels {
         acc += p.flux.max_element() as f64 / total;
         cdf.push(acc);
     }
@@ -423,7 +423,7 @@ fn leak_probe(bvh: &SceneBvh, rsms: &[Rsm], texels: &Texels, eps: f32, seed: u64
     let (mut all, mut blocked) = (0.0f64, 0.0f64);
     for i in 0..PROBE_PAIRS as u32 {
         let u = stream.get(i, 0) as f64;
-        let p = pixels[cdf.partition_point(|&c| c <= u).min(pixels.len() - 1)];
+        let (face, p) = pixels[cdf.partition_point(|&c| c <= u).min(pixels.len() - 1)];
         let s = ((stream.get(i, 1) * texels.sample_count() as f32) as usize).min(texels.sample_count() - 1);
         let (x, n) = (texels.position[s], texels.normal[s]);
         let d = x - p.position;
@@ -431,8 +431,8 @@ fn leak_probe(bvh: &SceneBvh, rsms: &[Rsm], texels: &Texels, eps: f32, seed: u64
         if cos_p <= 0.0 || cos_r <= 0.0 {
             continue;
         }
-        let r2 = d.length_squared().max(p.footprint);
-        let g = (cos_p * cos_r / (r2 * r2)) as f64;
+        let d2 = d.length_squared();
+        let g = (cos_p * cos_r / (d2 * (d2 + face.disc(p)))) as f64;
         let len = d.length();
         all += g;
         if bvh.occluded(x, -d / len, len - 2.0 * eps) {

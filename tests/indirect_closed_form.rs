@@ -135,7 +135,7 @@ fn coaxial_disc_polar_estimator_gives_0_800() {
 }
 
 #[test]
-fn near_field_clamp_bias_is_small_away_from_contact_and_bounded_at_contact() {
+fn near_field_disc_bias_is_small_away_from_contact_and_bounded_at_contact() {
     let scene = common::point_plane_scene();
     let rsm = render(&scene, 256);
     let mut unclamped = rsm.clone();
@@ -147,11 +147,26 @@ fn near_field_clamp_bias_is_small_away_from_contact_and_bounded_at_contact() {
     let x = Vec3::new(0.0, 1.5, 0.0);
     let a = gather(&scene, &rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
     let b = gather(&scene, &unclamped, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
-    assert!(common::rel_err(a, b) < 1e-4, "clamp bias at H = 1.5: {a} vs {b}");
-    // A receiver 0.5 mm above the reflector, well inside d_min: unclamped terms blow up, the
-    // clamp keeps E finite and below the reflector's radiosity bound B = ρ·I/h² = 1 (it
-    // darkens contact regions instead; README "Known limitations").
-    let contact = Vec3::new(0.0, 0.0005, 0.0);
-    let clamped = gather(&scene, &rsm, Method::RsmFull, 1, 0.0, contact, Vec3::NEG_Y);
-    assert!(clamped.is_finite() && clamped <= 1.0, "clamped contact value {clamped}");
+    assert!(common::rel_err(a, b) < 1e-4, "disc bias at H = 1.5: {a} vs {b}");
+    // Receivers 0.5 mm above the reflector (pixels are 8 mm wide there) and right on a pixel's
+    // centre, where the point form blows up: the pixels' areas integrated exactly near the
+    // receiver give the reflector's radiosity there, B = ρ·I·h/(r² + h²)^(3/2) ≈ 1.
+    let pixel = rsm
+        .faces
+        .iter()
+        .flat_map(|f| &f.pixels)
+        .find(|p| p.flux.max_element() > 0.0 && p.position.length() < 0.01);
+    let centre = pixel.expect("a lit pixel under the light").position;
+    for contact in [Vec3::new(0.0, 0.0005, 0.0013), centre + Vec3::new(0.0, 1e-6, 0.0)] {
+        let e = gather(&scene, &rsm, Method::RsmFull, 1, 0.0, contact, Vec3::NEG_Y);
+        let r2 = contact.x * contact.x + contact.z * contact.z;
+        let b = 1.0 / (r2 + 1.0).powf(1.5);
+        assert!(
+            common::rel_err(e, b) < 0.02,
+            "contact at {contact}: {e} against B = {b}"
+        );
+    }
+    let on_centre = centre + Vec3::new(0.0, 1e-6, 0.0);
+    let point = gather(&scene, &unclamped, Method::RsmFull, 1, 0.0, on_centre, Vec3::NEG_Y);
+    assert!(point > 1e3, "the point form blows up on a pixel's centre: {point}");
 }

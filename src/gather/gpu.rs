@@ -44,7 +44,7 @@ const VPL_COST: u64 = 64;
 fn pixel_light(e: &PixelLight) -> GpuPixelLight {
     GpuPixelLight {
         position: e.position.to_array(),
-        d_min2: e.d_min2,
+        disc: e.disc,
         normal: vec4(e.normal, 0.0),
         flux_over_pi: vec4(e.flux_over_pi, 0.0),
     }

@@ -1,10 +1,11 @@
 //! One-bounce indirect irradiance from RSMs ([physics](crate::physics), "One-bounce indirect
 //! irradiance"):
 //! every RSM pixel is a small diffuse emitter,
-//!   E(x, n) = Σ_p (Φ_p/π)·[n_p·(x − x_p)]₊·[n·(x_p − x)]₊ / max(‖x − x_p‖², d_min²)²,
+//!   E(x, n) = Σ_p (Φ_p/π)·[n_p·(x − x_p)]₊·[n·(x_p − x)]₊ / (d²·(d² + A_p/π)), d = ‖x − x_p‖,
 //! with V = 1 for the RSM methods (`rsm`: the paper's polar pattern, `rsm-full`: every pixel),
-//! V from shadow rays for `vpl`, and d_min² the pixel's footprint A⊥. `reference` is the
-//! path-traced one-bounce ground truth. `Gatherer` is the interface a backend implements;
+//! V from shadow rays for `vpl`, and A_p the pixel's area on its surface (each pixel a disc
+//! of that area, so the term stays bounded at a contact). `reference` is the path-traced
+//! ground truth. `Gatherer` is the interface a backend implements;
 //! `cpu` runs every method.
 
 pub mod cpu;

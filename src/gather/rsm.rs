@@ -35,16 +35,17 @@ pub(super) struct PixelLight {
     pub position: Vec3,
     pub normal: Vec3,
     pub flux_over_pi: Vec3,
-    pub d_min2: f32,
+    /// A_p/π: the pixel's area on its surface over π, the disc that bounds the near field.
+    pub disc: f32,
 }
 
 impl PixelLight {
-    pub fn from_pixel(p: &crate::rsm::RsmPixel) -> Self {
+    pub fn from_pixel(face: &crate::rsm::RsmFace, p: &crate::rsm::RsmPixel) -> Self {
         PixelLight {
             position: p.position,
             normal: p.normal,
             flux_over_pi: p.flux / PI,
-            d_min2: p.footprint,
+            disc: face.disc(p),
         }
     }
 }
@@ -96,7 +97,11 @@ impl PreparedRsm {
 }
 
 fn prepare_face(img: &RsmImage) -> PreparedFace {
-    let pixels: Vec<PixelLight> = img.pixels.iter().map(PixelLight::from_pixel).collect();
+    let pixels: Vec<PixelLight> = img
+        .pixels
+        .iter()
+        .map(|p| PixelLight::from_pixel(&img.face, p))
+        .collect();
     let lit: Vec<u32> = (0..pixels.len() as u32)
         .filter(|&i| img.pixels[i as usize].flux.max_element() > 0.0)
         .collect();
@@ -124,10 +129,17 @@ fn prepare_face(img: &RsmImage) -> PreparedFace {
     }
 }
 
-/// One pixel's term g(p) at receiver (x, n): (Φ_p/π)·[n_p·(x − x_p)]₊·[n·(x_p − x)]₊ / max(d², A⊥)².
+/// One pixel's term g(p) at receiver (x, n), the pixel taken as a disc of its own area A_p:
+/// (Φ_p/π)·[n_p·(x − x_p)]₊·[n·(x_p − x)]₊ / (d²·(d² + A_p/π)), d = ‖x − x_p‖. Within
+/// d² < NEAR·A_p/π, where the disc's A_p/(π·d²) would darken it, the pixel's area is integrated
+/// exactly instead (`near_term`).
 #[inline(always)]
 pub(super) fn term(e: &PixelLight, x: Vec3, n: Vec3) -> Vec3 {
     let d = x - e.position;
+    let d2 = d.length_squared();
+    if d2 < NEAR * e.disc {
+        return near_term(e, x, n);
+    }
     let cos_r = -n.dot(d);
     if cos_r <= 0.0 {
         return Vec3::ZERO;
@@ -136,8 +148,57 @@ pub(super) fn term(e: &PixelLight, x: Vec3, n: Vec3) -> Vec3 {
     if cos_p <= 0.0 {
         return Vec3::ZERO;
     }
-    let r2 = d.length_squared().max(e.d_min2);
-    e.flux_over_pi * (cos_p * cos_r / (r2 * r2))
+    e.flux_over_pi * (cos_p * cos_r / (d2 * (d2 + e.disc)))
+}
+
+/// Below √NEAR disc radii the disc form's bias A_p/(π·d²) exceeds 3%.
+const NEAR: f32 = 32.0;
+
+/// The pixel as a square of area A_p in its surface's plane, of radiosity B = Φ_p/A_p, by
+/// Lambert's polygon formula ([physics](crate::physics), "Near field"): E = B·(1/2π)·Σ_i
+/// θ_i·(n·ĝ_i), over the square's edges clipped to the receiver's hemisphere, θ_i the angle an
+/// edge subtends at x and ĝ_i the unit normal of the plane through x and the edge.
+#[cold]
+fn near_term(e: &PixelLight, x: Vec3, n: Vec3) -> Vec3 {
+    if e.normal.dot(x - e.position) <= 0.0 || e.disc <= 0.0 {
+        return Vec3::ZERO;
+    }
+    let (t, b) = e.normal.any_orthonormal_pair();
+    // Half the side of a square of area A_p = π·disc.
+    let h = 0.5 * (PI * e.disc).sqrt();
+    let square = [(-h, -h), (h, -h), (h, h), (-h, h)].map(|(u, v)| e.position + u * t + v * b - x);
+    let (clipped, count) = clip_to_hemisphere(&square, n);
+    let polygon = &clipped[..count];
+    let mut f = 0.0;
+    for i in 0..polygon.len() {
+        let (a, c) = (polygon[i], polygon[(i + 1) % polygon.len()]);
+        let g = a.cross(c);
+        let len = g.length();
+        if len > 0.0 {
+            // θ = atan2(|a×c|, a·c): acos of a cosine near 1 would lose small angles.
+            f += len.atan2(a.dot(c)) * n.dot(g) / len;
+        }
+    }
+    // |f|/2π is the form factor; B = (Φ/π)/disc.
+    e.flux_over_pi * (f.abs() / (TAU * e.disc))
+}
+
+/// The convex polygon `v` (vertices relative to the receiver) cut to n·v ≥ 0.
+fn clip_to_hemisphere(v: &[Vec3; 4], n: Vec3) -> ([Vec3; 5], usize) {
+    let (mut out, mut count) = ([Vec3::ZERO; 5], 0);
+    for i in 0..4 {
+        let (a, c) = (v[i], v[(i + 1) % 4]);
+        let (da, dc) = (n.dot(a), n.dot(c));
+        if da >= 0.0 {
+            out[count] = a;
+            count += 1;
+        }
+        if (da >= 0.0) != (dc >= 0.0) {
+            out[count] = a + (c - a) * (da / (da - dc));
+            count += 1;
+        }
+    }
+    (out, count)
 }
 
 /// The fixed polar pattern: (ξ₁, cos 2πξ₂, sin 2πξ₂) per sample.

@@ -1,7 +1,7 @@
 //! `vpl`: RSM pixels as virtual point lights with visibility (instant radiosity, [physics](crate::physics),
 //! "Adding visibility"). Each receiver draws N pixels with probability q_p ∝ luminance(Φ_p),
 //! stratified over the cumulative distribution, weights each by 1/(N·q_p), and traces a BVH
-//! shadow ray to it. The geometry term carries the same d_min² clamp as the RSM methods. When N
+//! shadow ray to it. The geometry term carries the same disc regularisation as the RSM methods. When N
 //! is at least the number of lit pixels, every pixel is used once instead (no sampling noise).
 
 use glam::Vec3;
@@ -37,10 +37,10 @@ impl VplSet {
         let (pixel, vpls): (Vec<u32>, Vec<PixelLight>) = rsm
             .faces
             .iter()
-            .flat_map(|f| &f.pixels)
+            .flat_map(|f| f.pixels.iter().map(move |p| (&f.face, p)))
             .enumerate()
-            .filter(|(_, p)| luminance(p.flux) > 0.0)
-            .map(|(i, p)| (i as u32, PixelLight::from_pixel(p)))
+            .filter(|(_, (_, p))| luminance(p.flux) > 0.0)
+            .map(|(i, (face, p))| (i as u32, PixelLight::from_pixel(face, p)))
             .unzip();
         let total: f64 = vpls.iter().map(|v| luminance(v.flux_over_pi) as f64).sum();
         let mut acc = 0.0f64;

@@ -170,7 +170,7 @@ pub struct GatherUniform {
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct GpuPixelLight {
     pub position: [f32; 3],
-    pub d_min2: f32,
+    pub disc: f32,
     pub normal: [f32; 4],
     pub flux_over_pi: [f32; 4],
 }
@@ -366,7 +366,7 @@ pub fn layouts() -> Vec<Layout> {
             GpuPixelLight,
             GATHER_WGSL,
             "PixelLight",
-            [position, d_min2, normal, flux_over_pi]
+            [position, disc, normal, flux_over_pi]
         ),
         layout!(
             GpuFace,

@@ -71,6 +71,17 @@ impl RsmFace {
         Some(Vec2::new((a + 1.0) * 0.5 * n, (1.0 - b) * 0.5 * n))
     }
 
+    /// A_p/π of the disc that regularises pixel `p` ([physics](crate::physics), "Near field"):
+    /// A_p = A⊥/max(cos θ_p, 0.1), its footprint A⊥ spread over the surface it lies on, θ_p
+    /// between the surface's normal and the light's ray.
+    pub fn disc(&self, p: &super::RsmPixel) -> f32 {
+        let ray = match self.projection {
+            Projection::Perspective { .. } => (p.position - self.origin).normalize_or_zero(),
+            Projection::Orthographic { .. } => self.forward,
+        };
+        p.footprint / (std::f32::consts::PI * p.normal.dot(ray).abs().max(0.1))
+    }
+
     /// Area of one pixel perpendicular to the light, for orthographic faces.
     pub fn ortho_pixel_area(&self) -> f32 {
         let side = 2.0 * self.scale() / self.size as f32;
