@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::bounce::{self, cpu::CpuBouncer, gpu::GpuBouncer};
 use crate::bvh::World;
+use crate::denoise::{self, Denoiser, cpu::CpuDenoiser};
 use crate::direct::{DirectLighter, cpu::CpuDirect, gpu::GpuDirect};
 use crate::error::{BakeError, Result};
 use crate::gather::{GatherOutput, GatherParams, Gatherer, cpu::CpuGatherer, gpu::GpuGatherer};
@@ -32,6 +33,8 @@ pub enum Stage {
     Gather,
     /// Bounces 2..N.
     Bounce,
+    /// The lightmap denoiser.
+    Denoise,
 }
 
 impl std::fmt::Display for Stage {
@@ -246,6 +249,17 @@ impl Backends {
                 bounce::bounces(&bouncer, atlas, texels, first, settings, progress)
             },
             || bounce::bounces(&CpuBouncer::new(world), atlas, texels, first, settings, progress),
+        )
+    }
+
+    /// The noisy signal `input` (per texel), filtered over the lightmap.
+    pub fn denoise(&mut self, world: World, guide: &denoise::Guide, input: &denoise::Noisy) -> Result<denoise::Noisy> {
+        self.run(
+            Stage::Denoise,
+            guide.texels,
+            false,
+            |_, _| Err(BakeError::Gpu("the denoiser runs on the CPU".into())),
+            || CpuDenoiser { world }.denoise(guide, input),
         )
     }
 

@@ -10,7 +10,7 @@ pub use crate::backend::{BackendReport, Backends};
 use crate::bvh::{SceneBvh, World};
 use crate::direct;
 use crate::error::{BakeError, Result};
-use crate::gather::{GatherParams, lightmap};
+use crate::gather::{GatherOutput, GatherParams, lightmap};
 use crate::post::{self, Page};
 use crate::progress::Progress;
 use crate::quality;
@@ -47,6 +47,8 @@ pub struct Baked {
     pub scene_plan: Option<crate::quality::ScenePlan>,
     /// Bounces 2..N: how many, and each one's flux (`None` with one bounce or the reference).
     pub bounces: Option<crate::bounce::BounceReport>,
+    /// What the denoiser did (`None` with `--denoise off`).
+    pub denoised: Option<crate::denoise::DenoiseReport>,
     pub warnings: Vec<String>,
 }
 
@@ -151,9 +153,15 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
 
     let samples = texels.sample_count() as u64;
     let bar = progress.bar("direct", samples * Numbering::of(&scene).direct_count() as u64);
-    let direct_per_light = backends.direct(world, &texels, settings.seed, &|n| bar.inc(n))?;
+    let mut direct_per_light = backends.direct(world, &texels, settings.seed, &|n| bar.inc(n))?;
     bar.finish_and_clear();
-    let direct = direct::total(&direct_per_light, texels.sample_count());
+    // Area lights' direct light is noisy: the denoiser takes a second estimate's variance.
+    let emitter_variance = if settings.denoise && !scene.emitters.is_empty() {
+        emitter_halves(world, &texels, settings.seed, &mut direct_per_light)
+    } else {
+        vec![0.0; texels.sample_count()]
+    };
+    let mut direct = direct::total(&direct_per_light, texels.sample_count());
     timer.lap("direct");
 
     let auto = settings.quality == Quality::Auto && settings.method != Method::Reference;
@@ -177,20 +185,27 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     }
 
     let groups = gather_groups(settings, &rsms, &plans, scene_plan.as_ref());
-    let bar = progress.bar("indirect", samples * groups.len() as u64);
+    let bar = progress.bar("indirect", samples * 2 * groups.len() as u64);
     let mut indirect = vec![Vec3::ZERO; texels.sample_count()];
     // The back faces' part, for later bounces.
     let mut indirect_back = vec![Vec3::ZERO; texels.sample_count()];
+    // With the denoiser, the variance of each sample's estimate.
+    let mut variance = vec![0.0f32; texels.sample_count()];
     let mut gather_samples = 0;
     for (params, group) in &groups {
-        let gathered = backends.gather(world, &texels, group, params, &|n| bar.inc(n))?;
+        let gathered = gather_halves(&mut backends, world, &texels, group, params, settings.denoise, &|n| {
+            bar.inc(n)
+        })?;
         for (e, g) in indirect.iter_mut().zip(&gathered.irradiance) {
             *e += *g;
         }
         for (e, g) in indirect_back.iter_mut().zip(&gathered.back) {
             *e += *g;
         }
-        gather_samples += gathered.samples;
+        for (v, g) in variance.iter_mut().zip(&gathered.variance) {
+            *v += *g;
+        }
+        gather_samples += gathered.output.samples;
     }
     bar.finish_and_clear();
     // The RSMs' device copies have served the gather; the GPU memory goes back.
@@ -238,14 +253,54 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         for (e, l) in indirect.iter_mut().zip(&bounced.later) {
             *e += *l;
         }
+        for (v, l) in variance.iter_mut().zip(&bounced.variance) {
+            *v += *l;
+        }
         let report = bounced.report;
         timer.lap("bounce");
         Some(report)
     };
 
+    // The denoiser filters the indirect light and area lights' direct light per texel, with one
+    // set of weights; each sample takes its texel's change.
+    let emitted = emitter_direct(&scene, &texels, &direct_per_light);
+    let mut direct_texels = texels.resolve(&direct);
+    let mut indirect_texels = texels.resolve(&indirect);
+    let denoised = if settings.denoise {
+        let lookup = crate::texels::lookup::LightmapLookup::new(&texels);
+        let guide = crate::denoise::Guide::new(&texels, &lookup, &atlas);
+        let per_sample: Vec<f32> = variance.iter().zip(&emitter_variance).map(|(a, b)| a + b).collect();
+        let emitted_texels = texels.resolve(&emitted);
+        let noisy = crate::denoise::Noisy {
+            layers: vec![indirect_texels.clone(), emitted_texels.clone()],
+            variance: resolve_variance(&texels, &per_sample),
+        };
+        let filtered = backends.denoise(world, &guide, &noisy)?;
+        let (ind, emi) = (&filtered.layers[0], &filtered.layers[1]);
+        for s in 0..texels.sample_count() {
+            let t = texels.sample_texel[s] as usize;
+            indirect[s] += ind[t] - indirect_texels[t];
+            direct[s] += emi[t] - emitted_texels[t];
+        }
+        for t in 0..texels.texel_count() {
+            direct_texels[t] += emi[t] - emitted_texels[t];
+        }
+        indirect_texels = filtered.layers[0].clone();
+        timer.lap("denoise");
+        Some(crate::denoise::DenoiseReport {
+            hardware: crate::settings::Hardware::Cpu,
+            levels: crate::denoise::LEVELS,
+            relative_noise_before: crate::denoise::relative_noise(&noisy),
+            relative_noise_after: crate::denoise::relative_noise(&filtered),
+        })
+    } else {
+        None
+    };
+
     warnings.extend(backends.fallbacks.iter().cloned());
     let backends = backends.report();
-    let pages = build_pages(&texels, &direct, &indirect, &bounce_layers, atlas.padding);
+    let layers: Vec<Vec<Vec3>> = bounce_layers.iter().map(|l| texels.resolve(l)).collect();
+    let pages = build_pages(&texels, &direct_texels, &indirect_texels, &layers, settings.dilation());
     let (storage, storage_warnings) =
         crate::output::exr::plan_storage(&pages, settings.exr_float, texels.texel_count());
     warnings.extend(storage_warnings);
@@ -267,8 +322,111 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         plans,
         scene_plan,
         bounces,
+        denoised,
         warnings,
     })
+}
+
+/// A gather group's result, with the variance of each sample's estimate.
+struct Halves {
+    output: GatherOutput,
+    irradiance: Vec<Vec3>,
+    back: Vec<Vec3>,
+    variance: Vec<f32>,
+}
+
+/// The gather of one group; with `split`, as two independent half-sample estimates (seeds
+/// `seed` and `half_seed(seed)`) whose mean is the result and whose difference the variance.
+/// `rsm-full` sums every pixel and has no noise to split.
+fn gather_halves(
+    backends: &mut Backends,
+    world: World,
+    texels: &Texels,
+    rsms: &[Rsm],
+    params: &GatherParams,
+    split: bool,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<Halves> {
+    if !split || params.method == Method::RsmFull || params.samples < 2 {
+        let output = backends.gather(world, texels, rsms, params, &|n| progress(2 * n))?;
+        return Ok(Halves {
+            irradiance: output.irradiance.clone(),
+            back: output.back.clone(),
+            variance: vec![0.0; texels.sample_count()],
+            output,
+        });
+    }
+    let first = GatherParams {
+        samples: params.samples / 2,
+        ..*params
+    };
+    let second = GatherParams {
+        samples: params.samples - params.samples / 2,
+        seed: BakeSettings::half_seed(params.seed),
+        ..*params
+    };
+    let a = backends.gather(world, texels, rsms, &first, progress)?;
+    let b = backends.gather(world, texels, rsms, &second, progress)?;
+    let (irradiance, variance) = crate::denoise::from_halves(&a.irradiance, &b.irradiance);
+    let back = a.back.iter().zip(&b.back).map(|(a, b)| 0.5 * (*a + *b)).collect();
+    Ok(Halves {
+        output: GatherOutput {
+            samples: a.samples + b.samples,
+            ..a
+        },
+        irradiance,
+        back,
+        variance,
+    })
+}
+
+/// Emissive surfaces' direct light per sample, all emitters summed.
+fn emitter_direct(scene: &Scene, texels: &Texels, direct_per_light: &[Vec<Vec3>]) -> Vec<Vec3> {
+    let numbering = Numbering::of(scene);
+    let mut sum = vec![Vec3::ZERO; texels.sample_count()];
+    for e in 0..scene.emitters.len() {
+        if let Some(i) = numbering.direct_index(crate::source::SourceId::Emitter(e)) {
+            for (s, v) in sum.iter_mut().zip(&direct_per_light[i]) {
+                *s += *v;
+            }
+        }
+    }
+    sum
+}
+
+/// A second, independent estimate of every emitter's direct light (seed `half_seed`): each
+/// emitter's light becomes the two estimates' mean, and the variance of their sum is returned.
+fn emitter_halves(world: World, texels: &Texels, seed: u64, direct_per_light: &mut [Vec<Vec3>]) -> Vec<f32> {
+    let scene = world.scene;
+    let numbering = Numbering::of(scene);
+    let second = direct::cpu::CpuDirect { world }.emitters(texels, BakeSettings::half_seed(seed), &|_| {});
+    let (mut a_sum, mut b_sum) = (
+        vec![Vec3::ZERO; texels.sample_count()],
+        vec![Vec3::ZERO; texels.sample_count()],
+    );
+    for (e, b) in second.into_iter().enumerate() {
+        let Some(i) = numbering.direct_index(crate::source::SourceId::Emitter(e)) else {
+            continue;
+        };
+        for s in 0..texels.sample_count() {
+            a_sum[s] += direct_per_light[i][s];
+            b_sum[s] += b[s];
+        }
+        let (mean, _) = crate::denoise::from_halves(&direct_per_light[i], &b);
+        direct_per_light[i] = mean;
+    }
+    crate::denoise::from_halves(&a_sum, &b_sum).1
+}
+
+/// Per texel, the variance of the mean of its samples' estimates.
+fn resolve_variance(texels: &Texels, variance: &[f32]) -> Vec<f32> {
+    (0..texels.texel_count())
+        .map(|i| {
+            let (a, b) = (texels.first_sample[i] as usize, texels.first_sample[i + 1] as usize);
+            let n = (b - a).max(1) as f32;
+            variance[a..b].iter().sum::<f32>() / (n * n)
+        })
+        .collect()
 }
 
 /// The scene's BVH; `for_gpu` keeps the build the GPU's BVH2 shares.
@@ -379,18 +537,9 @@ pub fn gather_params(settings: &BakeSettings) -> GatherParams {
     }
 }
 
-/// Resolves samples into texels, lays them onto pages and dilates them into the padding;
-/// `layers` (per bounce, per sample) become each page's bounce layers.
-pub fn build_pages(
-    texels: &Texels,
-    direct: &[Vec3],
-    indirect: &[Vec3],
-    layers: &[Vec<Vec3>],
-    padding: u32,
-) -> Vec<Page> {
-    let d = texels.resolve(direct);
-    let ind = texels.resolve(indirect);
-    let layers: Vec<Vec<Vec3>> = layers.iter().map(|l| texels.resolve(l)).collect();
+/// Lays per-texel values onto pages and dilates them `dilation` rings into the padding;
+/// `layers` (per bounce, per texel) become each page's bounce layers.
+pub fn build_pages(texels: &Texels, d: &[Vec3], ind: &[Vec3], layers: &[Vec<Vec3>], dilation: u32) -> Vec<Page> {
     let mut pages: Vec<Page> = (0..texels.page_count)
         .map(|_| {
             let mut p = Page::new(texels.width, texels.height);
@@ -404,12 +553,12 @@ pub fn build_pages(
         page.direct[px] = d[i];
         page.indirect[px] = ind[i];
         page.coverage[px] = 1.0;
-        for (layer, values) in page.bounce_layers.iter_mut().zip(&layers) {
+        for (layer, values) in page.bounce_layers.iter_mut().zip(layers) {
             layer[px] = values[i];
         }
     }
     for page in &mut pages {
-        post::dilate(page, padding);
+        post::dilate(page, dilation);
     }
     pages
 }

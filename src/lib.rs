@@ -37,6 +37,7 @@ pub mod bvh;
 pub mod chart;
 pub mod check;
 pub mod cli;
+pub mod denoise;
 pub mod diff;
 pub mod direct;
 pub mod error;

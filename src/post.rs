@@ -14,6 +14,8 @@ pub struct Page {
     pub coverage: Vec<f32>,
     /// With `--bounce-layers`, each bounce's part of `indirect` (bounce 1 first); else empty.
     pub bounce_layers: Vec<Vec<Vec3>>,
+    /// True where a value lies: covered texels and those dilation filled.
+    pub filled: Vec<bool>,
 }
 
 impl Page {
@@ -26,6 +28,7 @@ impl Page {
             indirect: vec![Vec3::ZERO; n],
             coverage: vec![0.0; n],
             bounce_layers: Vec::new(),
+            filled: vec![false; n],
         }
     }
 
@@ -85,6 +88,7 @@ pub fn dilate(page: &mut Page, iterations: u32) {
             filled[i] = true;
         }
     }
+    page.filled = filled;
 }
 
 #[cfg(test)]

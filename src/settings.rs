@@ -174,6 +174,13 @@ impl std::str::FromStr for Bounces {
     }
 }
 
+/// A feature turned off or on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Switch {
+    Off,
+    On,
+}
+
 /// Where one stage of a bake ran.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -236,6 +243,16 @@ pub struct BakeSettings {
     /// Write each bounce's part of the indirect light as its own EXR layer, `bounce<k>.R/G/B`.
     #[serde(default)]
     pub bounce_layers: bool,
+    /// Filter the indirect layer with the edge-aware lightmap denoiser (`--denoise`).
+    #[serde(default = "default_denoise")]
+    pub denoise: bool,
+    /// Dilate for engines that sample lightmaps bicubically (a 4×4 footprint, `--bicubic`).
+    #[serde(default)]
+    pub bicubic: bool,
+}
+
+fn default_denoise() -> bool {
+    true
 }
 
 fn default_bounces() -> Bounces {
@@ -275,11 +292,24 @@ impl Default for BakeSettings {
             bounces: default_bounces(),
             bounce_rays: None,
             bounce_layers: false,
+            denoise: true,
+            bicubic: false,
         }
     }
 }
 
 impl BakeSettings {
+    /// The seed of the second of two half-sample estimates (the denoiser's variance).
+    pub fn half_seed(seed: u64) -> u64 {
+        seed ^ 0x9e37_79b9_7f4a_7c15
+    }
+
+    /// Rings of dilation around each chart: the padding, and at least what an engine's filter
+    /// reads past a chart's edge texel (1 for bilinear, 2 for bicubic).
+    pub fn dilation(&self) -> u32 {
+        self.padding.max(if self.bicubic { 2 } else { 1 })
+    }
+
     /// Rays per texel sample for bounce `k` ≥ 2: the preset's (draft 16, medium 64, high 256)
     /// or `--bounce-rays` for the second, half as many for each later one, at least 16.
     pub fn rays_for_bounce(&self, k: u32) -> u32 {
@@ -293,6 +323,12 @@ impl BakeSettings {
 
     /// Rejects settings no bake can honour, before any work starts.
     pub fn validate(&self) -> Result<()> {
+        if self.bicubic && self.padding < 2 {
+            return Err(BakeError::setting(format!(
+                "--bicubic reads 2 texels past a chart's edge; --padding {} leaves less room between charts (use 2 or more)",
+                self.padding
+            )));
+        }
         if self.bounces.fixed() == Some(0) || self.bounces.fixed().is_some_and(|n| n > 1024) {
             return Err(BakeError::setting(format!(
                 "--bounces {} is outside 1..=1024 (or `auto`)",

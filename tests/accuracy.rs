@@ -20,6 +20,8 @@ fn bake_with(b: &SceneBuilder, method: Method, samples: u32, resolution: u32, rs
         sample_radius: lightbake::settings::SampleRadius::Fraction(0.71),
         // The estimators are compared with the one-bounce reference.
         bounces: lightbake::settings::Bounces::Fixed(1),
+        // The estimators' own values, unfiltered.
+        denoise: false,
         ..BakeSettings::default()
     };
     common::bake_scene(common::load_builder(b, "scene.glb"), &settings)

@@ -58,6 +58,8 @@ fn direct_from_a_small_square_matches_the_view_factor_on_axis() {
             resolution: 128,
             samples: 8,
             rsm_size: 16,
+            // The estimators' own values, unfiltered.
+            denoise: false,
             ..BakeSettings::default()
         },
     );
@@ -137,6 +139,8 @@ fn rsm_indirect_from_a_panel_matches_the_reference_without_occluders() {
         seed: 3,
         // The one-bounce reference is the oracle.
         bounces: lightbake::settings::Bounces::Fixed(1),
+        // The estimators' own values, unfiltered.
+        denoise: false,
         ..BakeSettings::default()
     };
     let reference = common::bake_scene(scene(), &settings(Method::Reference, 4096, 16));
@@ -180,6 +184,8 @@ fn cornell_box_floor_direct_matches_quadrature_over_the_emitter() {
             resolution: 96,
             samples: 8,
             rsm_size: 16,
+            // The estimators' own values, unfiltered.
+            denoise: false,
             ..BakeSettings::default()
         },
     );
@@ -251,6 +257,8 @@ fn an_emitters_own_texels_get_the_bounce_from_a_nearby_surface() {
         resolution: 128,
         // The closed form is one bounce's.
         bounces: lightbake::settings::Bounces::Fixed(1),
+        // The estimators' own values, unfiltered.
+        denoise: false,
         ..BakeSettings::default()
     };
     let baked = common::bake_scene(scene, &settings);

@@ -207,6 +207,8 @@ fn small(method: Method) -> BakeSettings {
         samples: 64,
         rsm_size: 64,
         method,
+        // The estimators' own values, unfiltered.
+        denoise: false,
         ..BakeSettings::default()
     }
 }
@@ -434,6 +436,8 @@ fn tiling_does_not_change_a_gpu_bake() {
             samples: 32,
             rsm_size: 32,
             method,
+            // The estimators' own values, unfiltered.
+            denoise: false,
             ..BakeSettings::default()
         };
         let whole = bake_on(scene.clone(), &settings, Backend::Gpu, None);
@@ -629,6 +633,8 @@ fn gpu_and_cpu_vpl_agree_on_the_same_rsms_and_differ_by_noise_otherwise() {
     let texels = {
         let settings = BakeSettings {
             resolution: 128,
+            // The estimators' own values, unfiltered.
+            denoise: false,
             ..BakeSettings::default()
         };
         let atlas = lightbake::unwrap::unwrap(&scene, &settings).unwrap();

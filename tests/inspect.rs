@@ -17,6 +17,8 @@ fn quick() -> BakeSettings {
         resolution: 128,
         samples: 16,
         rsm_size: 32,
+        // The estimators' own values, unfiltered.
+        denoise: false,
         ..BakeSettings::default()
     }
 }

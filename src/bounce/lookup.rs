@@ -1,8 +1,7 @@
-//! Reading a lightmap at a ray hit: the texel under a point of a page, or the bilinear blend of
-//! the four nearest texels of the hit's own chart (texels of other charts, and empty ones, are
-//! left out and the weights renormalised, so light never bleeds across a seam).
+//! Reading a lightmap at a ray hit: what the texel's face a ray hit receives (the lookup itself
+//! is `texels::lookup`).
 
-use glam::{Vec2, Vec3};
+use glam::Vec3;
 
 use crate::texels::Texels;
 use crate::unwrap::Atlas;
@@ -26,78 +25,5 @@ impl TexelIrradiance<'_> {
             (Some(b), true) => b[t],
             (Some(b), false) => self.irradiance[t] - b[t],
         }
-    }
-}
-
-/// Texel of every page pixel (`u32::MAX` where no texel lies), for lookups at ray hits.
-pub struct LightmapLookup {
-    width: u32,
-    height: u32,
-    texel: Vec<u32>,
-}
-
-impl LightmapLookup {
-    /// The texel of every page pixel, pages one after another (what the GPU half reads).
-    pub fn texels(&self) -> &[u32] {
-        &self.texel
-    }
-}
-
-impl LightmapLookup {
-    pub fn new(texels: &Texels) -> Self {
-        let (w, h) = (texels.width, texels.height);
-        let mut texel = vec![u32::MAX; (w * h * texels.page_count) as usize];
-        for i in 0..texels.texel_count() {
-            texel[(texels.page[i] * w * h + texels.pixel[i]) as usize] = i as u32;
-        }
-        LightmapLookup {
-            width: w,
-            height: h,
-            texel,
-        }
-    }
-
-    /// The texel under lightmap point `uv` of `page`.
-    pub fn at(&self, page: u32, uv: Vec2) -> Option<usize> {
-        let x = ((uv.x * self.width as f32) as i64).clamp(0, self.width as i64 - 1) as u32;
-        let y = ((uv.y * self.height as f32) as i64).clamp(0, self.height as i64 - 1) as u32;
-        let t = self.texel[(page * self.width * self.height + y * self.width + x) as usize];
-        (t != u32::MAX).then_some(t as usize)
-    }
-}
-
-impl LightmapLookup {
-    /// The irradiance at lightmap point `uv` of `page`, blended bilinearly over the texels of
-    /// `chart` among the four nearest; the texel under `uv` when none of them is in the chart.
-    pub fn bilinear(&self, texels: &Texels, value: impl Fn(usize) -> Vec3, page: u32, uv: Vec2, chart: u32) -> Vec3 {
-        let p = Vec2::new(uv.x * self.width as f32 - 0.5, uv.y * self.height as f32 - 0.5);
-        // floor(p) for p ≥ −1 without libm's floorf (uv lies in [0, 1], so p ≥ −0.5).
-        let floor = |v: f32| if v < 0.0 { -1.0 } else { (v as i64) as f32 };
-        let (x0, y0) = (floor(p.x), floor(p.y));
-        let (fx, fy) = (p.x - x0, p.y - y0);
-        let (x0, y0) = (x0 as i64, y0 as i64);
-        let base = (page * self.width * self.height) as usize;
-        let mut sum = Vec3::ZERO;
-        let mut weight = 0.0;
-        for (dx, dy, w) in [
-            (0, 0, (1.0 - fx) * (1.0 - fy)),
-            (1, 0, fx * (1.0 - fy)),
-            (0, 1, (1.0 - fx) * fy),
-            (1, 1, fx * fy),
-        ] {
-            let (x, y) = (x0 + dx, y0 + dy);
-            if x < 0 || y < 0 || x >= self.width as i64 || y >= self.height as i64 || w <= 0.0 {
-                continue;
-            }
-            let t = self.texel[base + (y as usize) * self.width as usize + x as usize];
-            if t != u32::MAX && texels.chart[t as usize] == chart {
-                sum += w * value(t as usize);
-                weight += w;
-            }
-        }
-        if weight > 0.0 {
-            return sum / weight;
-        }
-        self.at(page, uv).map_or(Vec3::ZERO, value)
     }
 }

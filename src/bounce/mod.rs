@@ -26,8 +26,9 @@ use serde::{Deserialize, Serialize};
 use crate::error::Result;
 use crate::settings::{BakeSettings, Bounces, Hardware};
 use crate::texels::Texels;
+pub use crate::texels::lookup::{LightmapLookup, texel_areas};
 use crate::unwrap::Atlas;
-pub use lookup::{LightmapLookup, TexelIrradiance};
+pub use lookup::TexelIrradiance;
 
 /// Irradiance per texel sample, both faces together and the back face's part.
 pub struct FaceIrradiance {
@@ -62,17 +63,6 @@ pub struct BounceReport {
 
 fn luminance(c: Vec3) -> f32 {
     0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
-}
-
-/// World area of each texel (1 / density² of its instance).
-pub fn texel_areas(atlas: &Atlas, texels: &Texels) -> Vec<f32> {
-    (0..texels.texel_count())
-        .map(|t| {
-            let ia = &atlas.instances[texels.instance[t] as usize];
-            let d = atlas.texels_per_metre * ia.density_scale;
-            1.0 / (d * d).max(1e-30)
-        })
-        .collect()
 }
 
 /// Bounces 2..N on top of `first` (the first bounce, per texel sample, with its back faces'
@@ -114,6 +104,7 @@ pub fn bounces(
         rays: Vec::new(),
     };
     let mut later = vec![Vec3::ZERO; texels.sample_count()];
+    let mut variance = vec![0.0f32; texels.sample_count()];
     let mut layers = Vec::new();
     let done =
         |r: &BounceReport| r.count >= limit || (r.auto && r.tail_bound <= goal) || r.flux_lm.last() == Some(&0.0);
@@ -129,7 +120,19 @@ pub fn bounces(
             irradiance: &radiosity,
             back: Some(&radiosity_back),
         };
-        let e = bouncer.bounce(lit, rays, k, settings.seed)?;
+        let e = if settings.denoise && rays >= 2 {
+            // Two independent halves: their mean is the bounce, their difference its variance.
+            let a = bouncer.bounce(lit, rays / 2, k, settings.seed)?;
+            let b = bouncer.bounce(lit, rays - rays / 2, k, BakeSettings::half_seed(settings.seed))?;
+            let (irradiance, var) = crate::denoise::from_halves(&a.irradiance, &b.irradiance);
+            for (v, h) in variance.iter_mut().zip(&var) {
+                *v += *h;
+            }
+            let back = a.back.iter().zip(&b.back).map(|(a, b)| 0.5 * (*a + *b)).collect();
+            FaceIrradiance { irradiance, back }
+        } else {
+            bouncer.bounce(lit, rays, k, settings.seed)?
+        };
         for (l, v) in later.iter_mut().zip(&e.irradiance) {
             *l += *v;
         }
@@ -144,13 +147,20 @@ pub fn bounces(
         report.tail_bound = mean_albedo.powi(k as i32);
         progress(texels.sample_count() as u64);
     }
-    Ok(Bounced { later, layers, report })
+    Ok(Bounced {
+        later,
+        variance,
+        layers,
+        report,
+    })
 }
 
 /// What the bounce pass adds.
 pub struct Bounced {
     /// Bounces 2..N summed, per texel sample.
     pub later: Vec<Vec3>,
+    /// With the denoiser, the variance of `later`'s luminance per sample (else zeros).
+    pub variance: Vec<f32>,
     /// With `--bounce-layers`, bounces 2..N one by one, per texel sample.
     pub layers: Vec<Vec<Vec3>>,
     pub report: BounceReport,

@@ -112,6 +112,14 @@ pub struct QualityArgs {
     /// Write each bounce's part of the indirect light as its own EXR layer (bounce1.R, ...).
     #[arg(long)]
     pub bounce_layers: bool,
+    /// Edge-aware denoising of the indirect light (an à-trous filter over the lightmap that
+    /// never crosses charts or walls).
+    #[arg(long, value_enum, default_value = "on")]
+    pub denoise: crate::settings::Switch,
+    /// Dilate and pad for engines that filter lightmaps bicubically (a 4×4 footprint; padding at
+    /// least 2).
+    #[arg(long)]
+    pub bicubic: bool,
     /// Seed of every random number; the same seed gives the same bake.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -305,6 +313,8 @@ impl QualityArgs {
             bounces: self.bounces,
             bounce_rays: self.bounce_rays,
             bounce_layers: self.bounce_layers,
+            denoise: self.denoise == crate::settings::Switch::On,
+            bicubic: self.bicubic,
         }
     }
 

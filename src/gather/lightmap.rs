@@ -13,11 +13,12 @@
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
-use crate::bounce::lookup::{LightmapLookup, TexelIrradiance};
+use crate::bounce::lookup::TexelIrradiance;
 use crate::bvh::World;
 use crate::sampling::{Stream, cosine_direction, purpose};
 use crate::scene::Scene;
 use crate::texels::Texels;
+use crate::texels::lookup::LightmapLookup;
 use crate::unwrap::Atlas;
 
 /// True for texel samples on an emissive material.

@@ -39,6 +39,9 @@ pub struct Manifest {
     pub auto: Option<AutoSummary>,
     /// Bounces after the first: the count, each one's flux and the bound on what was left out.
     pub bounces: Option<crate::bounce::BounceReport>,
+    /// The denoiser's run; absent with `--denoise off`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub denoise: Option<crate::denoise::DenoiseReport>,
     pub timings_ms: BTreeMap<String, f64>,
     pub texels: TexelSummary,
     pub lights: Vec<LightSummary>,
@@ -284,6 +287,7 @@ impl Manifest {
                 lights: baked.plans.clone(),
             }),
             bounces: baked.bounces.clone(),
+            denoise: baked.denoised.clone(),
             timings_ms: baked.timings.iter().map(|(k, v)| (k.clone(), v * 1e3)).collect(),
             texels: TexelSummary {
                 covered: baked.texels.texel_count(),

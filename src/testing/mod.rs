@@ -24,13 +24,15 @@ pub fn load_builder(b: &SceneBuilder, name: &str) -> Scene {
 }
 
 /// Small, quick settings: 128² pages, 32 samples, 64² RSMs. Like every preset here, one
-/// bounce: the closed forms and the one-bounce reference the tests hold bakes to.
+/// bounce and no denoiser: the estimators' own values, held to the closed forms and the
+/// one-bounce reference.
 pub fn quick_settings() -> BakeSettings {
     BakeSettings {
         resolution: 128,
         samples: 32,
         rsm_size: 64,
         bounces: Bounces::Fixed(1),
+        denoise: false,
         ..BakeSettings::default()
     }
 }
@@ -42,6 +44,7 @@ pub fn tiny_settings() -> BakeSettings {
         samples: 4,
         rsm_size: 16,
         bounces: Bounces::Fixed(1),
+        denoise: false,
         ..BakeSettings::default()
     }
 }
@@ -62,6 +65,7 @@ pub fn with_quality(quality: crate::settings::Quality, target_error: f32) -> Bak
         samples,
         rsm_size,
         bounces: Bounces::Fixed(1),
+        denoise: false,
         ..BakeSettings::default()
     }
 }

@@ -3,6 +3,7 @@
 //! bilinear filtering reads at chart borders hold real surface values. A texel whose centre lies
 //! off its triangle is sampled at the closest point of that triangle.
 
+pub mod lookup;
 pub mod raster;
 
 use glam::{Vec2, Vec3};

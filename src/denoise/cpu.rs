@@ -1,0 +1,109 @@
+//! The à-trous filter on the CPU: texels in parallel, V(p, q) from obvhs shadow rays between
+//! the two texels' lifted positions.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::{Denoiser, EPSILON_L, Guide, H, LEVELS, Noisy, SIGMA_L, SIGMA_N, luminance};
+use crate::bvh::World;
+use crate::error::Result;
+use crate::settings::Hardware;
+
+pub struct CpuDenoiser<'a> {
+    pub world: World<'a>,
+}
+
+impl CpuDenoiser<'_> {
+    /// One level: the weighted blend of p's 3×3 chart neighbours at `step`. `prefilter` leaves
+    /// the values and averages the variance alone (no luminance weight).
+    fn level(&self, guide: &Guide, input: &Noisy, step: i64, prefilter: bool) -> Noisy {
+        let t = guide.texels;
+        let layers = input.layers.len();
+        let (value, variance): (Vec<Vec<Vec3>>, Vec<f32>) = (0..t.texel_count())
+            .into_par_iter()
+            .with_min_len(64)
+            .map(|p| {
+                let (px, py) = ((t.pixel[p] % t.width) as i64, (t.pixel[p] / t.width) as i64);
+                let (lp, var_p) = (luminance(input.value(p)), input.variance[p]);
+                let (np, xp) = (guide.normal[p], guide.position[p]);
+                let (mut w_sum, mut var_sum, mut var_mean) = (0.0f32, 0.0f32, 0.0f32);
+                let mut v_sum = vec![Vec3::ZERO; layers];
+                for (j, hy) in H.iter().enumerate() {
+                    for (i, hx) in H.iter().enumerate() {
+                        let (dx, dy) = (i as i64 - 1, j as i64 - 1);
+                        let Some(q) = guide.texel(t.page[p], px + dx * step, py + dy * step) else {
+                            continue;
+                        };
+                        if t.chart[q] != t.chart[p] || t.instance[q] != t.instance[p] {
+                            continue;
+                        }
+                        let mut w = hx * hy;
+                        if q != p {
+                            let cos = np.dot(guide.normal[q]).max(0.0);
+                            let plane = np.dot(guide.position[q] - xp) / guide.size[p].max(1e-12);
+                            w *= cos.powf(SIGMA_N) * (-plane * plane).exp();
+                            if !prefilter {
+                                let lq = luminance(input.value(q));
+                                let scale = SIGMA_L * var_p.max(0.0).sqrt() + EPSILON_L * lp.max(lq);
+                                w *= if scale > 0.0 {
+                                    (-(lp - lq).abs() / scale).exp()
+                                } else {
+                                    0.0
+                                };
+                            }
+                            if w > 0.0 && self.blocked(guide, p, q) {
+                                w = 0.0;
+                            }
+                        }
+                        w_sum += w;
+                        for (v, l) in v_sum.iter_mut().zip(&input.layers) {
+                            *v += w * l[q];
+                        }
+                        var_sum += w * w * input.variance[q];
+                        var_mean += w * input.variance[q];
+                    }
+                }
+                if prefilter {
+                    return (input.layers.iter().map(|l| l[p]).collect(), var_mean / w_sum);
+                }
+                (
+                    v_sum.into_iter().map(|v| v / w_sum).collect(),
+                    var_sum / (w_sum * w_sum),
+                )
+            })
+            .unzip();
+        // Per texel layers back to per layer texels.
+        let layers = (0..layers).map(|k| value.iter().map(|v| v[k]).collect()).collect();
+        Noisy { layers, variance }
+    }
+
+    /// True when a surface lies between texels p and q.
+    fn blocked(&self, guide: &Guide, p: usize, q: usize) -> bool {
+        let (a, b) = (guide.position[p], guide.position[q]);
+        let d = b - a;
+        let len = d.length();
+        if len <= 0.0 {
+            return false;
+        }
+        let eps = guide.texels.epsilon;
+        self.world.bvh.occluded(a, d / len, len - eps)
+    }
+}
+
+impl Denoiser for CpuDenoiser<'_> {
+    fn hardware(&self) -> Hardware {
+        Hardware::Cpu
+    }
+
+    fn denoise(&self, guide: &Guide, input: &Noisy) -> Result<Noisy> {
+        let prefiltered = self.level(guide, input, 1, true);
+        let mut current = Noisy {
+            layers: input.layers.clone(),
+            variance: prefiltered.variance,
+        };
+        for level in 0..LEVELS {
+            current = self.level(guide, &current, 1 << level, false);
+        }
+        Ok(current)
+    }
+}

@@ -1,0 +1,132 @@
+//! Pass 9, the lightmap denoiser: an edge-aware à-trous wavelet filter over the texels (as in
+//! SVGF, Schied et al. 2017), run on what is noisy, the indirect layer.
+//!
+//! Level i = 0..LEVELS blends each texel p with its 3×3 neighbours q at a step of 2^i texels on
+//! its page, with the B-spline weights h = (¼, ½, ¼) per axis and edge-stopping factors
+//!
+//!   w(p, q) = h_x·h_y · [chart_q = chart_p] · V(p, q) · max(0, n_p·n_q)^σ_n
+//!           · exp(−(n_p·(x_q − x_p) / t)²) · exp(−|l_p − l_q| / (σ_l·√Var_p + ε·l_p)),
+//!
+//!   v'_p = Σ_q w·v_q / Σ_q w,   Var'_p = Σ_q w²·Var_q / (Σ_q w)²,
+//!
+//! with x, n the texel's world position and normal, t its world size, l the luminance and Var
+//! the variance of the texel's estimate. V(p, q) = 0 when a surface lies between the two
+//! texels (a wall standing on a floor cuts the floor's chart in two rooms), so light never
+//! crosses a wall; other charts are never read. The variance comes from the gather and the
+//! bounces: each runs as two independent half-sample estimates A and B, whose mean is the
+//! result and whose Var = ((l_A − l_B)/2)² is its variance, smoothed over the texel's 3×3 chart
+//! neighbours before the first level (a single pair's estimate is itself noisy).
+//!
+//! `Denoiser` is the interface a backend implements; `cpu` traces V through the obvhs BVH.
+
+pub mod cpu;
+
+use glam::Vec3;
+
+use crate::error::Result;
+use crate::settings::Hardware;
+use crate::texels::Texels;
+use crate::texels::lookup::{LightmapLookup, texel_areas};
+
+/// À-trous levels: steps 1, 2, 4, 8, 16 texels, a footprint of 31 texels across.
+pub const LEVELS: u32 = 5;
+/// σ_l: how many standard deviations of noise a luminance difference may span.
+pub const SIGMA_L: f32 = 4.0;
+/// σ_n: the normal weight's exponent.
+pub const SIGMA_N: f32 = 32.0;
+/// ε: the relative luminance difference allowed where the variance is zero.
+pub const EPSILON_L: f32 = 1e-3;
+/// The B-spline weights of offsets −1, 0, 1.
+pub const H: [f32; 3] = [0.25, 0.5, 0.25];
+
+/// What the filter reads: each texel's place on its page and in the world.
+pub struct Guide<'a> {
+    pub texels: &'a Texels,
+    pub lookup: &'a LightmapLookup,
+    /// Per texel: world position (lifted off the surface like its samples) and unit normal.
+    pub position: Vec<Vec3>,
+    pub normal: Vec<Vec3>,
+    /// Per texel: its world size, 1/density.
+    pub size: Vec<f32>,
+}
+
+impl<'a> Guide<'a> {
+    pub fn new(texels: &'a Texels, lookup: &'a LightmapLookup, atlas: &crate::unwrap::Atlas) -> Self {
+        let position = texels.resolve(&texels.position);
+        let normal = texels
+            .resolve(&texels.normal)
+            .into_iter()
+            .map(|n| n.normalize_or_zero())
+            .collect();
+        let size = texel_areas(atlas, texels).into_iter().map(f32::sqrt).collect();
+        Guide {
+            texels,
+            lookup,
+            position,
+            normal,
+            size,
+        }
+    }
+
+    /// The texel at (x, y) of `page`, if any.
+    pub fn texel(&self, page: u32, x: i64, y: i64) -> Option<usize> {
+        self.lookup.texel(page, x, y)
+    }
+}
+
+/// A noisy signal per texel, as layers filtered with one set of weights (the luminance
+/// weight reads their sum), with the variance of the sum's luminance.
+pub struct Noisy {
+    pub layers: Vec<Vec<Vec3>>,
+    pub variance: Vec<f32>,
+}
+
+impl Noisy {
+    /// The layers' sum at texel `t`.
+    pub fn value(&self, t: usize) -> Vec3 {
+        self.layers.iter().map(|l| l[t]).sum()
+    }
+}
+
+/// A backend that filters a noisy signal over the lightmap.
+pub trait Denoiser {
+    fn hardware(&self) -> Hardware;
+    /// The filtered signal, with the variance the filter leaves.
+    fn denoise(&self, guide: &Guide, input: &Noisy) -> Result<Noisy>;
+}
+
+/// The two half-sample estimates' mean and variance, per sample: ((l_A − l_B)/2)².
+pub fn from_halves(a: &[Vec3], b: &[Vec3]) -> (Vec<Vec3>, Vec<f32>) {
+    let value = a.iter().zip(b).map(|(a, b)| 0.5 * (*a + *b)).collect();
+    let variance = a
+        .iter()
+        .zip(b)
+        .map(|(a, b)| {
+            let d = 0.5 * (luminance(*a) - luminance(*b));
+            d * d
+        })
+        .collect();
+    (value, variance)
+}
+
+pub fn luminance(c: Vec3) -> f32 {
+    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+}
+
+/// What bake.json records of the denoiser.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct DenoiseReport {
+    pub hardware: Hardware,
+    pub levels: u32,
+    /// The estimated relative noise, √(mean Var)/(mean l), before and after.
+    pub relative_noise_before: f32,
+    pub relative_noise_after: f32,
+}
+
+/// √(mean Var)/(mean l): the noise of a typical texel relative to the mean light.
+pub fn relative_noise(n: &Noisy) -> f32 {
+    let count = n.variance.len().max(1) as f64;
+    let var: f64 = n.variance.iter().map(|v| v.max(0.0) as f64).sum::<f64>() / count;
+    let mean: f64 = (0..n.variance.len()).map(|t| luminance(n.value(t)) as f64).sum::<f64>() / count;
+    if mean > 0.0 { (var.sqrt() / mean) as f32 } else { 0.0 }
+}
