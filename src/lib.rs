@@ -15,10 +15,12 @@
 //! 7. [`gather`]: the first bounce from the RSMs (or the path-traced reference), and the
 //!    emissive surfaces' own texels from the baked light around them ([`gather::lightmap`]).
 //! 8. [`bounce`]: bounces 2..N in lightmap space, each read from the one before.
-//! 9. [`post`]: resolve samples into texels on pages and dilate them into the padding.
-//! 10. [`output`]: write EXR and PNG pages, the patched glTF and the [`output::manifest`].
+//! 9. [`denoise`]: the edge-aware lightmap filter over the indirect light and area lights'
+//!    direct light (`--denoise`).
+//! 10. [`post`]: lay texels onto pages and dilate them into the padding.
+//! 11. [`output`]: write EXR and PNG pages, the patched glTF and the [`output::manifest`].
 //!
-//! Passes with a GPU half ([`direct`], [`rsm`], [`gather`]) define one trait in their `mod.rs`
+//! Passes with a GPU half ([`direct`], [`rsm`], [`gather`], [`bounce`]) define one trait in their `mod.rs`
 //! with `cpu` and `gpu` implementations; [`backend`] runs each through one function and falls
 //! back to the CPU. The GPU device and the structs shared with the WGSL shaders live in
 //! [`gpu`] ([`gpu::contract`]). [`source`] numbers the light sources.
