@@ -49,6 +49,8 @@ pub struct Baked {
     pub bounces: Option<crate::bounce::BounceReport>,
     /// What the denoiser did (`None` with `--denoise off`).
     pub denoised: Option<crate::denoise::DenoiseReport>,
+    /// The seams stitched and their error before and after (`None` with `--stitch off`).
+    pub seams: Option<crate::seams::SeamReport>,
     pub warnings: Vec<String>,
 }
 
@@ -300,7 +302,13 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     warnings.extend(backends.fallbacks.iter().cloned());
     let backends = backends.report();
     let layers: Vec<Vec<Vec3>> = bounce_layers.iter().map(|l| texels.resolve(l)).collect();
-    let pages = build_pages(&texels, &direct_texels, &indirect_texels, &layers, settings.dilation());
+    let mut pages = build_pages(&texels, &direct_texels, &indirect_texels, &layers, settings.dilation());
+    let seams = settings.stitch.then(|| {
+        let (edges, samples) = crate::seams::seam_samples(&scene, &atlas);
+        let report = crate::seams::stitch(&mut pages, edges, &samples);
+        timer.lap("seams");
+        report
+    });
     let (storage, storage_warnings) =
         crate::output::exr::plan_storage(&pages, settings.exr_float, texels.texel_count());
     warnings.extend(storage_warnings);
@@ -323,6 +331,7 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         scene_plan,
         bounces,
         denoised,
+        seams,
         warnings,
     })
 }

@@ -18,7 +18,8 @@
 //! 9. [`denoise`]: the edge-aware lightmap filter over the indirect light and area lights'
 //!    direct light (`--denoise`).
 //! 10. [`post`]: lay texels onto pages and dilate them into the padding.
-//! 11. [`output`]: write EXR and PNG pages, the patched glTF and the [`output::manifest`].
+//! 11. [`seams`]: make both sides of every smooth UV seam agree where engines sample them.
+//! 12. [`output`]: write EXR and PNG pages, the patched glTF and the [`output::manifest`].
 //!
 //! Passes with a GPU half ([`direct`], [`rsm`], [`gather`], [`bounce`]) define one trait in their `mod.rs`
 //! with `cpu` and `gpu` implementations; [`backend`] runs each through one function and falls
@@ -54,6 +55,7 @@ pub mod quality;
 pub mod rsm;
 pub mod sampling;
 pub mod scene;
+pub mod seams;
 pub mod settings;
 pub mod source;
 #[cfg(any(test, feature = "testing"))]

@@ -249,6 +249,9 @@ pub struct BakeSettings {
     /// Dilate for engines that sample lightmaps bicubically (a 4×4 footprint, `--bicubic`).
     #[serde(default)]
     pub bicubic: bool,
+    /// Stitch smooth UV seams (`--stitch`).
+    #[serde(default = "default_denoise")]
+    pub stitch: bool,
 }
 
 fn default_denoise() -> bool {
@@ -294,6 +297,7 @@ impl Default for BakeSettings {
             bounce_layers: false,
             denoise: true,
             bicubic: false,
+            stitch: true,
         }
     }
 }

@@ -120,6 +120,10 @@ pub struct QualityArgs {
     /// least 2).
     #[arg(long)]
     pub bicubic: bool,
+    /// Stitch smooth UV seams: the texels on both sides of a cut solve a least-squares problem
+    /// so that bilinear lookups agree along it.
+    #[arg(long, value_enum, default_value = "on")]
+    pub stitch: crate::settings::Switch,
     /// Seed of every random number; the same seed gives the same bake.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -315,6 +319,7 @@ impl QualityArgs {
             bounce_layers: self.bounce_layers,
             denoise: self.denoise == crate::settings::Switch::On,
             bicubic: self.bicubic,
+            stitch: self.stitch == crate::settings::Switch::On,
         }
     }
 

@@ -42,6 +42,9 @@ pub struct Manifest {
     /// The denoiser's run; absent with `--denoise off`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub denoise: Option<crate::denoise::DenoiseReport>,
+    /// Seam stitching: edges, samples, the two sides' relative difference before and after.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seams: Option<crate::seams::SeamReport>,
     pub timings_ms: BTreeMap<String, f64>,
     pub texels: TexelSummary,
     pub lights: Vec<LightSummary>,
@@ -288,6 +291,7 @@ impl Manifest {
             }),
             bounces: baked.bounces.clone(),
             denoise: baked.denoised.clone(),
+            seams: baked.seams.clone(),
             timings_ms: baked.timings.iter().map(|(k, v)| (k.clone(), v * 1e3)).collect(),
             texels: TexelSummary {
                 covered: baked.texels.texel_count(),

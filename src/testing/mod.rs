@@ -24,8 +24,8 @@ pub fn load_builder(b: &SceneBuilder, name: &str) -> Scene {
 }
 
 /// Small, quick settings: 128² pages, 32 samples, 64² RSMs. Like every preset here, one
-/// bounce and no denoiser: the estimators' own values, held to the closed forms and the
-/// one-bounce reference.
+/// bounce, no denoiser and no seam stitching: the estimators' own values, held to the closed
+/// forms and the one-bounce reference.
 pub fn quick_settings() -> BakeSettings {
     BakeSettings {
         resolution: 128,
@@ -33,6 +33,7 @@ pub fn quick_settings() -> BakeSettings {
         rsm_size: 64,
         bounces: Bounces::Fixed(1),
         denoise: false,
+        stitch: false,
         ..BakeSettings::default()
     }
 }
@@ -45,6 +46,7 @@ pub fn tiny_settings() -> BakeSettings {
         rsm_size: 16,
         bounces: Bounces::Fixed(1),
         denoise: false,
+        stitch: false,
         ..BakeSettings::default()
     }
 }
@@ -66,6 +68,7 @@ pub fn with_quality(quality: crate::settings::Quality, target_error: f32) -> Bak
         rsm_size,
         bounces: Bounces::Fixed(1),
         denoise: false,
+        stitch: false,
         ..BakeSettings::default()
     }
 }

@@ -1,0 +1,220 @@
+//! Pass 10, seam stitching. Where one smooth surface is cut into two charts (or two places of
+//! one chart), an engine's bilinear lookups on the two sides of the cut read different texels
+//! and show a step. For every such edge, points y_k along it are looked up on both sides, and
+//! the page texels x under the lookups solve the least-squares problem
+//!
+//!   min_x Σ_k |B_A(y_k; x) − B_B(y_k; x)|² + λ·Σ_i |x_i − x⁰_i|²,
+//!
+//! B_A, B_B the bilinear lookups on sides A and B and x⁰ the baked values, λ = `LAMBDA` keeping
+//! the texels near what was baked (Liu, Ferguson & Jacobson 2017, "Seamless"). The normal
+//! equations (Σ_k c_k c_kᵀ + λI)·x = λ·x⁰, c_k the sparse vector of side A's four bilinear
+//! weights minus side B's, are solved per channel by conjugate gradients. Only smooth seams are
+//! stitched: a crease (the two sides' shading normals differ) keeps its step, which is real.
+//! Edges are matched by world position within an instance.
+
+use std::collections::HashMap;
+
+use glam::{Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+
+use crate::post::Page;
+use crate::scene::Scene;
+use crate::unwrap::Atlas;
+
+/// λ: how strongly a texel holds its baked value against the seam.
+pub const LAMBDA: f32 = 0.05;
+/// Conjugate-gradient iterations.
+const ITERATIONS: usize = 64;
+/// Shading normals of the two sides at least this close (cosine) make a smooth seam.
+const SMOOTH: f32 = 0.99;
+
+/// What bake.json records: the seams and how far their two sides differ before and after.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct SeamReport {
+    pub edges: usize,
+    pub samples: usize,
+    /// RMS of the two sides' lookups' luminance difference, relative to their mean luminance.
+    pub error_before: f32,
+    pub error_after: f32,
+}
+
+/// The four page pixels and bilinear weights of one lookup.
+pub type Taps = [(usize, f32); 4];
+/// One side of a world edge: page UVs at its two ends (lower key first) and the normals there.
+type Side = (Vec2, Vec2, Vec3, Vec3);
+
+/// One point on a seam: its page and the two sides' page UVs.
+#[derive(Clone, Copy, Debug)]
+pub struct SeamSample {
+    pub page: u32,
+    pub a: Vec2,
+    pub b: Vec2,
+}
+
+/// The points along every smooth seam edge, about two per texel of edge length.
+pub fn seam_samples(scene: &Scene, atlas: &Atlas) -> (usize, Vec<SeamSample>) {
+    let quantum = scene.surface_epsilon().max(1e-9) * 4.0;
+    let key = |p: Vec3| (p / quantum).round().as_ivec3().to_array();
+    let size = Vec2::new(atlas.width as f32, atlas.height as f32);
+    let (mut edges, mut samples) = (0, Vec::new());
+    for (inst, ia) in scene.instances.iter().zip(&atlas.instances) {
+        // World edge (its two ends' keys, ordered) → the first side seen.
+        let mut open: HashMap<([i32; 3], [i32; 3]), Side> = HashMap::new();
+        for (t, tri) in ia.triangles.iter().enumerate() {
+            if ia.triangle_chart[t] == u32::MAX {
+                continue;
+            }
+            for e in 0..3 {
+                let (u, v) = (tri[e] as usize, tri[(e + 1) % 3] as usize);
+                let (pu, pv) = (inst.positions[ia.xref[u] as usize], inst.positions[ia.xref[v] as usize]);
+                let (nu, nv) = (inst.normals[ia.xref[u] as usize], inst.normals[ia.xref[v] as usize]);
+                let (ku, kv) = (key(pu), key(pv));
+                if ku == kv {
+                    continue;
+                }
+                let (k, side) = if ku < kv {
+                    ((ku, kv), (ia.uv[u], ia.uv[v], nu, nv))
+                } else {
+                    ((kv, ku), (ia.uv[v], ia.uv[u], nv, nu))
+                };
+                match open.remove(&k) {
+                    None => {
+                        open.insert(k, side);
+                    }
+                    Some(first) => {
+                        let same_uv = first.0.distance(side.0) * size.max_element() < 1e-3
+                            && first.1.distance(side.1) * size.max_element() < 1e-3;
+                        let smooth = first.2.dot(side.2) >= SMOOTH && first.3.dot(side.3) >= SMOOTH;
+                        if same_uv || !smooth {
+                            continue;
+                        }
+                        edges += 1;
+                        let texels = ((first.1 - first.0) * size)
+                            .length()
+                            .max(((side.1 - side.0) * size).length());
+                        let n = (2.0 * texels).ceil().max(2.0) as usize;
+                        for i in 0..n {
+                            let t = (i as f32 + 0.5) / n as f32;
+                            samples.push(SeamSample {
+                                page: ia.page,
+                                a: first.0.lerp(first.1, t),
+                                b: side.0.lerp(side.1, t),
+                            });
+                        }
+                    }
+                }
+            }
+        }
+    }
+    (edges, samples)
+}
+
+/// The four page pixels and bilinear weights an engine reads at `uv` (edge-clamped).
+pub fn taps(page: &Page, uv: Vec2) -> Taps {
+    let (w, h) = (page.width as i64, page.height as i64);
+    let p = Vec2::new(uv.x * w as f32 - 0.5, uv.y * h as f32 - 0.5);
+    let (x0, y0) = (p.x.floor(), p.y.floor());
+    let (fx, fy) = (p.x - x0, p.y - y0);
+    let at = |x: i64, y: i64| (y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize;
+    let (x0, y0) = (x0 as i64, y0 as i64);
+    [
+        (at(x0, y0), (1.0 - fx) * (1.0 - fy)),
+        (at(x0 + 1, y0), fx * (1.0 - fy)),
+        (at(x0, y0 + 1), (1.0 - fx) * fy),
+        (at(x0 + 1, y0 + 1), fx * fy),
+    ]
+}
+
+fn lookup(values: &[Vec3], taps: &Taps) -> Vec3 {
+    taps.iter().map(|(i, w)| values[*i] * *w).sum()
+}
+
+/// RMS of the luminance difference of the two sides' lookups, relative to their mean.
+pub fn seam_error(pages: &[Page], samples: &[SeamSample]) -> f32 {
+    let (mut diff, mut mean) = (0.0f64, 0.0f64);
+    for s in samples {
+        let page = &pages[s.page as usize];
+        let value = |uv| {
+            let t = taps(page, uv);
+            crate::denoise::luminance(t.iter().map(|(i, w)| page.combined(*i) * *w).sum())
+        };
+        let (a, b) = (value(s.a), value(s.b));
+        diff += ((a - b) as f64).powi(2);
+        mean += 0.5 * (a + b) as f64;
+    }
+    if samples.is_empty() || mean <= 0.0 {
+        return 0.0;
+    }
+    let n = samples.len() as f64;
+    ((diff / n).sqrt() / (mean / n)) as f32
+}
+
+/// Stitches every page's layers along `samples`; returns the report.
+pub fn stitch(pages: &mut [Page], edges: usize, samples: &[SeamSample]) -> SeamReport {
+    let before = seam_error(pages, samples);
+    for (p, page) in pages.iter_mut().enumerate() {
+        let rows: Vec<(Taps, Taps)> = samples
+            .iter()
+            .filter(|s| s.page as usize == p)
+            .map(|s| (taps(page, s.a), taps(page, s.b)))
+            .collect();
+        if rows.is_empty() {
+            continue;
+        }
+        page.direct = solve(&page.direct, &rows);
+        page.indirect = solve(&page.indirect, &rows);
+        for layer in &mut page.bounce_layers {
+            *layer = solve(layer, &rows);
+        }
+    }
+    SeamReport {
+        edges,
+        samples: samples.len(),
+        error_before: before,
+        error_after: seam_error(pages, samples),
+    }
+}
+
+/// (Σ_k c_k c_kᵀ + λI)·x = λ·x⁰ by conjugate gradients over the texels the rows touch.
+fn solve(x0: &[Vec3], rows: &[(Taps, Taps)]) -> Vec<Vec3> {
+    let apply = |x: &[Vec3]| -> Vec<Vec3> {
+        let mut y: Vec<Vec3> = x.iter().map(|v| *v * LAMBDA).collect();
+        for (a, b) in rows {
+            let r = lookup(x, a) - lookup(x, b);
+            for (i, w) in a {
+                y[*i] += r * *w;
+            }
+            for (i, w) in b {
+                y[*i] -= r * *w;
+            }
+        }
+        y
+    };
+    let dot = |a: &[Vec3], b: &[Vec3]| -> Vec3 { a.iter().zip(b).map(|(a, b)| *a * *b).sum() };
+    // Start from x⁰: the residual is −Σ c_k (c_k·x⁰), non-zero only on seam texels.
+    let mut x = x0.to_vec();
+    let ax = apply(&x);
+    let mut r: Vec<Vec3> = x0.iter().zip(&ax).map(|(b, a)| *b * LAMBDA - *a).collect();
+    let mut d = r.clone();
+    let mut rr = dot(&r, &r);
+    for _ in 0..ITERATIONS {
+        if rr.max_element() <= 1e-30 {
+            break;
+        }
+        let ad = apply(&d);
+        let dad = dot(&d, &ad);
+        // Each channel is its own system.
+        let alpha = Vec3::select(dad.cmpgt(Vec3::ZERO), rr / dad, Vec3::ZERO);
+        for i in 0..x.len() {
+            x[i] += alpha * d[i];
+            r[i] -= alpha * ad[i];
+        }
+        let rr_next = dot(&r, &r);
+        let beta = Vec3::select(rr.cmpgt(Vec3::ZERO), rr_next / rr, Vec3::ZERO);
+        for i in 0..d.len() {
+            d[i] = r[i] + beta * d[i];
+        }
+        rr = rr_next;
+    }
+    x
+}

@@ -1,0 +1,64 @@
+//! Seam stitching: where uvunwrap cuts a smooth surface into charts, bilinear lookups on the two
+//! sides of each cut agree after stitching.
+
+mod common;
+
+use common::{MeshData, SceneBuilder, SynthLight};
+use glam::Vec3;
+use lightbake::settings::BakeSettings;
+
+/// A lit sphere, cut into several charts: the two sides' relative RMS difference along its
+/// seams falls below 2% and far below what it was unstitched; the page means stay put.
+#[test]
+fn stitching_makes_both_sides_of_a_seam_agree() {
+    let mut b = SceneBuilder::new();
+    let m = b.material("white", Vec3::splat(0.7), false);
+    b.object("sphere", MeshData::sphere(Vec3::ZERO, 1.0, 32, 16, false), m);
+    b.object(
+        "floor",
+        MeshData::quad(
+            Vec3::new(0.0, -1.0, 0.0),
+            Vec3::new(0.0, 0.0, 3.0),
+            Vec3::new(3.0, 0.0, 0.0),
+        ),
+        m,
+    );
+    b.light(SynthLight::Point {
+        position: Vec3::new(1.5, 2.5, 1.0),
+        intensity: 20.0,
+        color: Vec3::ONE,
+        range: None,
+    });
+    let scene = common::load_builder(&b, "sphere.glb");
+    let settings = BakeSettings {
+        stitch: true,
+        ..common::quick_settings()
+    };
+    let stitched = common::bake_scene(scene.clone(), &settings);
+    let plain = common::bake_scene(scene, &common::quick_settings());
+    let report = stitched.seams.clone().expect("stitching ran");
+    let (edges, samples) = lightbake::seams::seam_samples(&plain.scene, &plain.atlas);
+    assert_eq!((edges, samples.len()), (report.edges, report.samples));
+    assert!(report.edges >= 8, "the sphere has seams: {report:?}");
+    let before = lightbake::seams::seam_error(&plain.pages, &samples);
+    let after = lightbake::seams::seam_error(&stitched.pages, &samples);
+    eprintln!(
+        "seams: {} edges, relative difference {before:.4} → {after:.4}",
+        report.edges
+    );
+    assert_eq!(before, report.error_before);
+    assert!(after < 0.02, "the sides still differ by {after}");
+    assert!(after < 0.25 * before, "stitching takes {before} only to {after}");
+    let mean = |pages: &[lightbake::post::Page]| -> f64 {
+        pages
+            .iter()
+            .flat_map(|p| {
+                (0..p.direct.len())
+                    .filter(|&i| p.coverage[i] > 0.0)
+                    .map(|i| p.combined(i).x as f64)
+            })
+            .sum()
+    };
+    let (m0, m1) = (mean(&plain.pages), mean(&stitched.pages));
+    assert!((m1 / m0 - 1.0).abs() < 0.01, "the page mean moves from {m0} to {m1}");
+}
