@@ -275,7 +275,7 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         let emitted_texels = texels.resolve(&emitted);
         let noisy = crate::denoise::Noisy {
             layers: vec![indirect_texels.clone(), emitted_texels.clone()],
-            variance: resolve_variance(&texels, &per_sample),
+            variance: crate::denoise::resolve_variance(&texels, &per_sample),
         };
         let filtered = backends.denoise(world, &guide, &noisy)?;
         let (ind, emi) = (&filtered.layers[0], &filtered.layers[1]);
@@ -425,17 +425,6 @@ fn emitter_halves(world: World, texels: &Texels, seed: u64, direct_per_light: &m
         direct_per_light[i] = mean;
     }
     crate::denoise::from_halves(&a_sum, &b_sum).1
-}
-
-/// Per texel, the variance of the mean of its samples' estimates.
-fn resolve_variance(texels: &Texels, variance: &[f32]) -> Vec<f32> {
-    (0..texels.texel_count())
-        .map(|i| {
-            let (a, b) = (texels.first_sample[i] as usize, texels.first_sample[i + 1] as usize);
-            let n = (b - a).max(1) as f32;
-            variance[a..b].iter().sum::<f32>() / (n * n)
-        })
-        .collect()
 }
 
 /// The scene's BVH; `for_gpu` keeps the build the GPU's BVH2 shares.

@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use crate::bake::gather_params;
 use crate::bvh::{SceneBvh, World};
+use crate::denoise::{Denoiser, cpu::CpuDenoiser, resolve_variance};
 use crate::direct;
 use crate::direct::DirectLighter;
 use crate::direct::cpu::CpuDirect;
@@ -60,6 +61,8 @@ pub struct ChartPoint {
     /// the bounce ladder (against the multi-bounce reference).
     pub bounces: u32,
     pub bounce_ladder: bool,
+    /// The same gather as two half-sample estimates, filtered by the denoiser (its cost included).
+    pub denoised: bool,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -169,7 +172,33 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
         evaluated: reference_paths,
         bounces: 1,
         bounce_ladder: false,
+        denoised: false,
     }];
+    let lookup = crate::texels::lookup::LightmapLookup::new(&texels);
+    let guide = crate::denoise::Guide::new(&texels, &lookup, &atlas);
+    let denoiser = CpuDenoiser { world };
+    // The gather as two half-sample estimates, denoised: what `--denoise on` bakes.
+    let filtered = |settings: &BakeSettings| -> Result<(Vec<Vec3>, u64, f64)> {
+        let start = Instant::now();
+        let half = |samples, seed| BakeSettings {
+            samples,
+            seed,
+            ..settings.clone()
+        };
+        let (a, _) = indirect(&half(settings.samples / 2, settings.seed))?;
+        let (b, _) = indirect(&half(
+            settings.samples - settings.samples / 2,
+            BakeSettings::half_seed(settings.seed),
+        ))?;
+        let (value, variance) = crate::denoise::from_halves(&a.irradiance, &b.irradiance);
+        let noisy = crate::denoise::Noisy {
+            layers: vec![texels.resolve(&value)],
+            variance: resolve_variance(&texels, &variance),
+        };
+        let out = denoiser.denoise(&guide, &noisy)?;
+        let layer = out.layers.into_iter().next().unwrap_or_default();
+        Ok((layer, a.samples + b.samples, start.elapsed().as_secs_f64()))
+    };
     for (method, samples, rsm_size) in points {
         let settings = BakeSettings {
             method,
@@ -191,7 +220,25 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
             evaluated,
             bounces: 1,
             bounce_ladder: false,
+            denoised: false,
         });
+        if opts.base.denoise && method != Method::RsmFull && samples >= 2 {
+            let (e, evaluated, seconds) = filtered(&settings)?;
+            let (rel_rmse_indirect, rel_rmse_combined, max_abs_error_lux) = errors(&e, &reference, &direct);
+            out.push(ChartPoint {
+                method,
+                samples,
+                rsm_size,
+                seconds,
+                rel_rmse_indirect,
+                rel_rmse_combined,
+                max_abs_error_lux,
+                evaluated,
+                bounces: 1,
+                bounce_ladder: false,
+                denoised: true,
+            });
+        }
         bar.inc(1);
     }
     // The bounce ladder: `rsm` at the base settings, then N − 1 lightmap bounces, against a
@@ -237,6 +284,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
                 evaluated: first.samples,
                 bounces: n,
                 bounce_ladder: true,
+                denoised: false,
             });
         }
     }
@@ -262,11 +310,11 @@ fn method_name(m: Method) -> &'static str {
 
 fn csv(chart: &Chart) -> String {
     let mut s = String::from(
-        "method,samples,rsm_size,seconds,rel_rmse_indirect,rel_rmse_combined,max_abs_error_lux,evaluated,bounces\n",
+        "method,samples,rsm_size,seconds,rel_rmse_indirect,rel_rmse_combined,max_abs_error_lux,evaluated,bounces,denoised\n",
     );
     for p in &chart.points {
         s += &format!(
-            "{},{},{},{:e},{:e},{:e},{:e},{},{}\n",
+            "{},{},{},{:e},{:e},{:e},{:e},{},{},{}\n",
             method_name(p.method),
             p.samples,
             p.rsm_size,
@@ -275,7 +323,8 @@ fn csv(chart: &Chart) -> String {
             p.rel_rmse_combined,
             p.max_abs_error_lux,
             p.evaluated,
-            p.bounces
+            p.bounces,
+            p.denoised
         );
     }
     s
@@ -325,30 +374,57 @@ where
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(e)?;
-    for (method, color) in COLORS {
+    // One series per (method, RSM size, denoiser), each in the legend: the method's colour,
+    // darker for each larger RSM, dashed with the denoiser.
+    for (method, base) in COLORS {
         let mine: Vec<&&ChartPoint> = pts.iter().filter(|p| p.method == method && !p.bounce_ladder).collect();
-        if mine.is_empty() {
-            continue;
-        }
-        // One line per RSM size, in ladder order.
         let mut sizes: Vec<u32> = mine.iter().map(|p| p.rsm_size).collect();
+        sizes.sort_unstable();
         sizes.dedup();
         for (k, size) in sizes.iter().enumerate() {
-            let line: Vec<(f64, f64)> = mine
-                .iter()
-                .filter(|p| p.rsm_size == *size)
-                .map(|p| (p.seconds.max(tmin), p.rel_rmse_indirect))
-                .collect();
-            let series = c
-                .draw_series(LineSeries::new(line.clone(), color.stroke_width(2)))
-                .map_err(e)?;
-            if k == 0 {
-                series
-                    .label(method_name(method))
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            let shade = 1.0 - 0.25 * k as f64;
+            let color = RGBColor(
+                (base.0 as f64 * shade) as u8,
+                (base.1 as f64 * shade) as u8,
+                (base.2 as f64 * shade) as u8,
+            );
+            for denoised in [false, true] {
+                let line: Vec<(f64, f64)> = mine
+                    .iter()
+                    .filter(|p| p.rsm_size == *size && p.denoised == denoised)
+                    .map(|p| (p.seconds.max(tmin), p.rel_rmse_indirect))
+                    .collect();
+                if line.is_empty() {
+                    continue;
+                }
+                let mut label = method_name(method).to_string();
+                if *size > 0 {
+                    label += &format!(", {size}² RSM");
+                }
+                if denoised {
+                    label += ", denoised";
+                }
+                let style = color.stroke_width(2);
+                let series = if denoised {
+                    c.draw_series(DashedLineSeries::new(line.clone(), 6, 4, style))
+                        .map_err(e)?
+                } else {
+                    c.draw_series(LineSeries::new(line.clone(), style)).map_err(e)?
+                };
+                series.label(label).legend(move |(x, y)| {
+                    PathElement::new(
+                        vec![(x, y), (x + 20, y)],
+                        color.stroke_width(if denoised { 1 } else { 2 }),
+                    )
+                });
+                if denoised {
+                    c.draw_series(line.iter().map(|&p| TriangleMarker::new(p, 5, color.filled())))
+                        .map_err(e)?;
+                } else {
+                    c.draw_series(line.iter().map(|&p| Circle::new(p, 4, color.filled())))
+                        .map_err(e)?;
+                }
             }
-            c.draw_series(line.iter().map(|&p| Circle::new(p, 4, color.filled())))
-                .map_err(e)?;
         }
     }
     // The bounce ladder, against the multi-bounce reference.

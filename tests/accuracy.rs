@@ -178,8 +178,36 @@ fn chart_writes_four_consistent_files_with_a_zero_error_reference() {
     }
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("chart.json")).unwrap()).unwrap();
     let points = json["points"].as_array().unwrap();
-    // Ladder: per RSM size 2 rsm + 1 rsm-full + 2 vpl, then 2 reference; plus the reference.
-    assert_eq!(points.len(), 1 + 2 * 5 + 2);
+    // Ladder: per RSM size 2 rsm + 1 rsm-full + 2 vpl, then 2 reference, each sampled one
+    // also denoised; plus the reference.
+    assert_eq!(points.len(), 1 + 2 * (2 * 2 + 1 + 2 * 2) + 2 * 2);
+    // Through the denoiser, the visibility-correct sampled methods come nearer the reference,
+    // over their ladder as a whole.
+    let (mut denoised, mut plain_sum) = (0.0f64, 0.0f64);
+    for p in points.iter().filter(|p| p["denoised"] == true) {
+        let plain = points
+            .iter()
+            .find(|q| {
+                q["denoised"] == false
+                    && q["method"] == p["method"]
+                    && q["samples"] == p["samples"]
+                    && q["rsm_size"] == p["rsm_size"]
+            })
+            .expect("each denoised point has its plain twin");
+        let (a, b) = (
+            p["rel_rmse_indirect"].as_f64().unwrap(),
+            plain["rel_rmse_indirect"].as_f64().unwrap(),
+        );
+        eprintln!("{} {} {}: {b:.4} → {a:.4}", p["method"], p["samples"], p["rsm_size"]);
+        if p["method"] == "vpl" || p["method"] == "reference" {
+            denoised += a;
+            plain_sum += b;
+        }
+    }
+    assert!(
+        denoised < plain_sum,
+        "denoised errors sum to {denoised}, plain ones to {plain_sum}"
+    );
     let csv = std::fs::read_to_string(out.join("chart.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().skip(1).collect();
     assert_eq!(rows.len(), points.len());

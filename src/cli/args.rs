@@ -219,6 +219,10 @@ pub struct ChartArgs {
     /// Seed of every random number.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Chart each sampling method a second time through the denoiser (dashed), as
+    /// `--denoise on` bakes it.
+    #[arg(long, value_enum, default_value = "on")]
+    pub denoise: crate::settings::Switch,
 }
 
 #[derive(Args, Debug)]

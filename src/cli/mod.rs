@@ -69,6 +69,7 @@ fn run_chart(args: &ChartArgs, quiet: bool) -> Result<()> {
             sample_radius: args.sample_radius,
             seed: args.seed,
             scene_index: args.scene.scene_index,
+            denoise: args.denoise == crate::settings::Switch::On,
             ..BakeSettings::default()
         },
         reference_samples: args.reference_samples,

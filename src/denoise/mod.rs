@@ -130,3 +130,14 @@ pub fn relative_noise(n: &Noisy) -> f32 {
     let mean: f64 = (0..n.variance.len()).map(|t| luminance(n.value(t)) as f64).sum::<f64>() / count;
     if mean > 0.0 { (var.sqrt() / mean) as f32 } else { 0.0 }
 }
+
+/// Per texel, the variance of the mean of its samples' estimates.
+pub fn resolve_variance(texels: &Texels, variance: &[f32]) -> Vec<f32> {
+    (0..texels.texel_count())
+        .map(|i| {
+            let (a, b) = (texels.first_sample[i] as usize, texels.first_sample[i + 1] as usize);
+            let n = (b - a).max(1) as f32;
+            variance[a..b].iter().sum::<f32>() / (n * n)
+        })
+        .collect()
+}
