@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::bounce::{self, cpu::CpuBouncer, gpu::GpuBouncer};
 use crate::bvh::World;
-use crate::denoise::{self, Denoiser, cpu::CpuDenoiser};
+use crate::denoise::{self, Denoiser, cpu::CpuDenoiser, gpu::GpuDenoiser};
 use crate::direct::{DirectLighter, cpu::CpuDirect, gpu::GpuDirect};
 use crate::error::{BakeError, Result};
 use crate::gather::{GatherOutput, GatherParams, Gatherer, cpu::CpuGatherer, gpu::GpuGatherer};
@@ -252,14 +252,25 @@ impl Backends {
         )
     }
 
-    /// The noisy signal `input` (per texel), filtered over the lightmap.
-    pub fn denoise(&mut self, world: World, guide: &denoise::Guide, input: &denoise::Noisy) -> Result<denoise::Noisy> {
+    /// The noisy signal `input` (per texel), filtered over the lightmap, and where it ran.
+    pub fn denoise(
+        &mut self,
+        world: World,
+        guide: &denoise::Guide,
+        input: &denoise::Noisy,
+    ) -> Result<(denoise::Noisy, Hardware)> {
         self.run(
             Stage::Denoise,
             guide.texels,
-            false,
-            |_, _| Err(BakeError::Gpu("the denoiser runs on the CPU".into())),
-            || CpuDenoiser { world }.denoise(guide, input),
+            true,
+            |d, _| {
+                let denoiser = GpuDenoiser {
+                    gpu: &d.context,
+                    gpu_scene: &d.scene,
+                };
+                Ok((denoiser.denoise(guide, input)?, Hardware::Gpu))
+            },
+            || Ok((CpuDenoiser { world }.denoise(guide, input)?, Hardware::Cpu)),
         )
     }
 

@@ -277,7 +277,7 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
             layers: vec![indirect_texels.clone(), emitted_texels.clone()],
             variance: crate::denoise::resolve_variance(&texels, &per_sample),
         };
-        let filtered = backends.denoise(world, &guide, &noisy)?;
+        let (filtered, hardware) = backends.denoise(world, &guide, &noisy)?;
         let (ind, emi) = (&filtered.layers[0], &filtered.layers[1]);
         for s in 0..texels.sample_count() {
             let t = texels.sample_texel[s] as usize;
@@ -290,7 +290,7 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         indirect_texels = filtered.layers[0].clone();
         timer.lap("denoise");
         Some(crate::denoise::DenoiseReport {
-            hardware: crate::settings::Hardware::Cpu,
+            hardware,
             levels: crate::denoise::LEVELS,
             relative_noise_before: crate::denoise::relative_noise(&noisy),
             relative_noise_after: crate::denoise::relative_noise(&filtered),

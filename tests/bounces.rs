@@ -277,5 +277,5 @@ fn the_chart_charts_bounce_counts() {
     assert!(error[0] > error[1] && error[1] > error[2], "errors {error:?}");
     assert!(cost[0] < cost[2], "costs {cost:?}");
     let csv = std::fs::read_to_string(out.join("chart.csv")).unwrap();
-    assert!(csv.lines().next().unwrap().ends_with(",bounces"));
+    assert!(csv.lines().next().unwrap().ends_with(",bounces,denoised"));
 }

@@ -313,6 +313,49 @@ fn the_gpu_bounce_pass_matches_the_cpu() {
     }
 }
 
+/// The GPU denoiser filters a bake's noisy indirect light as the CPU's does.
+#[test]
+fn the_gpu_denoiser_matches_the_cpu() {
+    use lightbake::denoise::{Denoiser, Guide, Noisy, cpu::CpuDenoiser, gpu::GpuDenoiser};
+    let Some(gpu) = gpu() else { return };
+    for file in ["cornell_point/CornellPoint.glb", "cornell_box_bevy/CornellBox.glb"] {
+        let scene = common::load_file(file);
+        let baked = common::bake_scene(scene.clone(), &common::quick_settings());
+        let bvh = SceneBvh::build_for_gpu(&scene);
+        let world = World {
+            scene: &scene,
+            bvh: &bvh,
+        };
+        let gscene = GpuScene::upload_with(&gpu, &scene, Some(&bvh)).unwrap();
+        let lookup = lightbake::texels::lookup::LightmapLookup::new(&baked.texels);
+        let guide = Guide::new(&baked.texels, &lookup, &baked.atlas);
+        let indirect = baked.texels.resolve(&baked.indirect);
+        // A noise level of a fifth of each texel's light, and a second layer filtered with it.
+        let variance = indirect
+            .iter()
+            .map(|e| (0.2 * lightbake::denoise::luminance(*e)).powi(2))
+            .collect();
+        let direct = baked.texels.resolve(&baked.direct);
+        let input = Noisy {
+            layers: vec![indirect.clone(), direct],
+            variance,
+        };
+        let c = CpuDenoiser { world }.denoise(&guide, &input).unwrap();
+        let g = GpuDenoiser {
+            gpu: &gpu,
+            gpu_scene: &gscene,
+        }
+        .denoise(&guide, &input)
+        .unwrap();
+        assert!(c.layers[0] != indirect, "{file}: the filter changed nothing");
+        for k in 0..2 {
+            let (mean, p99) = relative_differences(&c.layers[k], &g.layers[k]);
+            eprintln!("{file}: denoised layer {k} mean relative difference {mean:.2e}, p99 {p99:.2e}");
+            assert!(mean <= 1e-3 && p99 <= 1e-2, "{file} layer {k}: mean {mean}, p99 {p99}");
+        }
+    }
+}
+
 /// The GPU gather reads the pixel lights the RSM pass left on the device; RSMs drawn on the CPU
 /// reach it from the host instead. Both give the same irradiance, for every method.
 #[test]

@@ -20,6 +20,11 @@ pub const RSM_WGSL: &str = concat!(
     include_str!("../../shaders/common.wgsl"),
     include_str!("../../shaders/rsm.wgsl")
 );
+pub const DENOISE_WGSL: &str = concat!(
+    include_str!("../../shaders/common.wgsl"),
+    include_str!("../../shaders/bvh.wgsl"),
+    include_str!("../../shaders/denoise.wgsl")
+);
 pub const BOUNCE_WGSL: &str = concat!(
     include_str!("../../shaders/common.wgsl"),
     include_str!("../../shaders/bvh.wgsl"),
@@ -273,6 +278,34 @@ pub struct BounceUniform {
     pub height: u32,
 }
 
+/// `Params` of shaders/denoise.wgsl: one level of the filter.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct DenoiseUniform {
+    pub step: i32,
+    pub prefilter: u32,
+    pub layers: u32,
+    pub texel_count: u32,
+    pub width: u32,
+    pub height: u32,
+    pub epsilon: f32,
+    pub _pad: u32,
+}
+
+/// `DenoiseTexel` (denoise.wgsl): one texel as the filter reads it.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuDenoiseTexel {
+    pub position: [f32; 3],
+    pub size: f32,
+    pub normal: [f32; 3],
+    pub chart: u32,
+    pub page: u32,
+    pub pixel: u32,
+    pub instance: u32,
+    pub _pad: u32,
+}
+
 /// `BounceTriangle` (bounce.wgsl): one scene triangle's place in the lightmap.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
@@ -433,6 +466,18 @@ pub fn layouts() -> Vec<Layout> {
             "BounceTriangle",
             [uv0, uv1, uv2, page, chart, double_sided]
         ),
+        layout!(
+            DenoiseUniform,
+            DENOISE_WGSL,
+            "Params",
+            [step, prefilter, layers, texel_count, width, height, epsilon]
+        ),
+        layout!(
+            GpuDenoiseTexel,
+            DENOISE_WGSL,
+            "DenoiseTexel",
+            [position, size, normal, chart, page, pixel, instance]
+        ),
     ]
 }
 
@@ -527,7 +572,7 @@ mod tests {
     #[test]
     fn shared_wgsl_is_defined_once_in_every_pass() {
         // The hash's values are checked on the GPU by the gather tests against the CPU's.
-        for src in [DIRECT_WGSL, RSM_WGSL, GATHER_WGSL, BOUNCE_WGSL] {
+        for src in [DIRECT_WGSL, RSM_WGSL, GATHER_WGSL, BOUNCE_WGSL, DENOISE_WGSL] {
             assert_eq!(src.matches("fn pcg(").count(), 1);
             assert_eq!(src.matches("struct Light {").count(), 1);
         }

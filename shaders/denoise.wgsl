@@ -1,0 +1,128 @@
+// One level of the lightmap denoiser (src/denoise/mod.rs), the GPU half of src/denoise/cpu.rs
+// with the same weights: each texel blends its 3×3 chart neighbours at `step` texels with
+//   w = h_x·h_y · max(0, n_p·n_q)^σ_n · exp(−(n_p·(x_q − x_p)/t)²) · exp(−|l_p − l_q|/(σ_l·√Var_p + ε·max(l_p, l_q))) · V(p, q),
+// V from a shadow ray between the two texels; `prefilter` averages the variance alone.
+
+struct Params {
+    step: i32,
+    prefilter: u32,
+    layers: u32,
+    texel_count: u32,
+    width: u32,
+    height: u32,
+    epsilon: f32,
+    _pad: u32,
+}
+
+// One texel as the filter reads it.
+struct DenoiseTexel {
+    position: vec3f,
+    size: f32,
+    normal: vec3f,
+    chart: u32,
+    page: u32,
+    pixel: u32,
+    instance: u32,
+    _pad: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: Params;
+@group(0) @binding(1) var<storage, read> texels: array<DenoiseTexel>;
+@group(0) @binding(2) var<storage, read> bvh_nodes: array<BvhNode>;
+@group(0) @binding(3) var<storage, read> bvh_tris: array<BvhTri>;
+// the texel of every page pixel (0xffffffff where none)
+@group(0) @binding(4) var<storage, read> texel_of: array<u32>;
+// layer-major: layer k of texel t at k·texel_count + t
+@group(0) @binding(5) var<storage, read> values_in: array<vec4f>;
+@group(0) @binding(6) var<storage, read> variance_in: array<f32>;
+@group(0) @binding(7) var<storage, read_write> values_out: array<vec4f>;
+@group(0) @binding(8) var<storage, read_write> variance_out: array<f32>;
+
+const SIGMA_L: f32 = 4.0;
+const SIGMA_N: f32 = 32.0;
+const EPSILON_L: f32 = 1e-3;
+const MAX_LAYERS: u32 = 4u;
+
+fn luminance(c: vec3f) -> f32 {
+    return 0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z;
+}
+
+fn value(t: u32) -> vec3f {
+    var sum = vec3f(0.0);
+    for (var k = 0u; k < params.layers; k++) {
+        sum += values_in[k * params.texel_count + t].xyz;
+    }
+    return sum;
+}
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) id: vec3u) {
+    let p = id.x;
+    if p >= params.texel_count {
+        return;
+    }
+    let tp = texels[p];
+    let px = i32(tp.pixel % params.width);
+    let py = i32(tp.pixel / params.width);
+    let lp = luminance(value(p));
+    let var_p = variance_in[p];
+    let h = array<f32, 3>(0.25, 0.5, 0.25);
+    var w_sum = 0.0;
+    var var_sum = 0.0;
+    var var_mean = 0.0;
+    var v_sum: array<vec3f, 4>;
+    for (var j = 0; j < 3; j++) {
+        for (var i = 0; i < 3; i++) {
+            let x = px + (i - 1) * params.step;
+            let y = py + (j - 1) * params.step;
+            if x < 0 || y < 0 || x >= i32(params.width) || y >= i32(params.height) {
+                continue;
+            }
+            let q = texel_of[tp.page * params.width * params.height + u32(y) * params.width + u32(x)];
+            if q == 0xffffffffu {
+                continue;
+            }
+            let tq = texels[q];
+            if tq.chart != tp.chart || tq.instance != tp.instance {
+                continue;
+            }
+            var w = h[i] * h[j];
+            if q != p {
+                let c = max(dot(tp.normal, tq.normal), 0.0);
+                let plane = dot(tp.normal, tq.position - tp.position) / max(tp.size, 1e-12);
+                w *= pow(c, SIGMA_N) * exp(-plane * plane);
+                if params.prefilter == 0u {
+                    let lq = luminance(value(q));
+                    let scale = SIGMA_L * sqrt(max(var_p, 0.0)) + EPSILON_L * max(lp, lq);
+                    w *= select(0.0, exp(-abs(lp - lq) / scale), scale > 0.0);
+                }
+                if w > 0.0 {
+                    let d = tq.position - tp.position;
+                    let len = length(d);
+                    if len > 0.0 && occluded(tp.position, d / len, len - params.epsilon) {
+                        w = 0.0;
+                    }
+                }
+            }
+            w_sum += w;
+            for (var k = 0u; k < min(params.layers, MAX_LAYERS); k++) {
+                v_sum[k] += w * values_in[k * params.texel_count + q].xyz;
+            }
+            var_sum += w * w * variance_in[q];
+            var_mean += w * variance_in[q];
+        }
+    }
+    for (var k = 0u; k < min(params.layers, MAX_LAYERS); k++) {
+        let i = k * params.texel_count + p;
+        if params.prefilter != 0u {
+            values_out[i] = vec4f(values_in[i].xyz, f32(iterations));
+        } else {
+            values_out[i] = vec4f(v_sum[k] / w_sum, f32(iterations));
+        }
+    }
+    if params.prefilter != 0u {
+        variance_out[p] = var_mean / w_sum;
+    } else {
+        variance_out[p] = var_sum / (w_sum * w_sum);
+    }
+}
