@@ -304,7 +304,7 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     let layers: Vec<Vec<Vec3>> = bounce_layers.iter().map(|l| texels.resolve(l)).collect();
     let mut pages = build_pages(&texels, &direct_texels, &indirect_texels, &layers, settings.dilation());
     let seams = settings.stitch.then(|| {
-        let (edges, samples) = crate::seams::seam_samples(&scene, &atlas);
+        let (edges, samples) = crate::seams::seam_samples(&scene, &atlas, settings.stitch_across);
         let report = crate::seams::stitch(&mut pages, edges, &samples);
         timer.lap("seams");
         report

@@ -10,7 +10,8 @@
 //! equations (Σ_k c_k c_kᵀ + λI)·x = λ·x⁰, c_k the sparse vector of side A's four bilinear
 //! weights minus side B's, are solved per channel by conjugate gradients. Only smooth seams are
 //! stitched: a crease (the two sides' shading normals differ) keeps its step, which is real.
-//! Edges are matched by world position within an instance.
+//! Edges are matched by world position within an instance, or across all meshes and instances
+//! (`--stitch across`), the two sides then possibly on different pages: the solve spans them.
 
 use std::collections::HashMap;
 
@@ -41,25 +42,30 @@ pub struct SeamReport {
 /// The four page pixels and bilinear weights of one lookup.
 pub type Taps = [(usize, f32); 4];
 /// One side of a world edge: page UVs at its two ends (lower key first) and the normals there.
-type Side = (Vec2, Vec2, Vec3, Vec3);
+type Side = (Vec2, Vec2, Vec3, Vec3, u32);
 
-/// One point on a seam: its page and the two sides' page UVs.
+/// One point on a seam: each side's page and page UV.
 #[derive(Clone, Copy, Debug)]
 pub struct SeamSample {
-    pub page: u32,
+    pub page_a: u32,
     pub a: Vec2,
+    pub page_b: u32,
     pub b: Vec2,
 }
 
-/// The points along every smooth seam edge, about two per texel of edge length.
-pub fn seam_samples(scene: &Scene, atlas: &Atlas) -> (usize, Vec<SeamSample>) {
+/// The points along every smooth seam edge, about two per texel of edge length; with `across`,
+/// edges shared by different meshes and instances too.
+pub fn seam_samples(scene: &Scene, atlas: &Atlas, across: bool) -> (usize, Vec<SeamSample>) {
     let quantum = scene.surface_epsilon().max(1e-9) * 4.0;
     let key = |p: Vec3| (p / quantum).round().as_ivec3().to_array();
     let size = Vec2::new(atlas.width as f32, atlas.height as f32);
     let (mut edges, mut samples) = (0, Vec::new());
+    // World edge (its two ends' keys, ordered) → the first side seen.
+    let mut open: HashMap<([i32; 3], [i32; 3]), Side> = HashMap::new();
     for (inst, ia) in scene.instances.iter().zip(&atlas.instances) {
-        // World edge (its two ends' keys, ordered) → the first side seen.
-        let mut open: HashMap<([i32; 3], [i32; 3]), Side> = HashMap::new();
+        if !across {
+            open.clear();
+        }
         for (t, tri) in ia.triangles.iter().enumerate() {
             if ia.triangle_chart[t] == u32::MAX {
                 continue;
@@ -73,16 +79,17 @@ pub fn seam_samples(scene: &Scene, atlas: &Atlas) -> (usize, Vec<SeamSample>) {
                     continue;
                 }
                 let (k, side) = if ku < kv {
-                    ((ku, kv), (ia.uv[u], ia.uv[v], nu, nv))
+                    ((ku, kv), (ia.uv[u], ia.uv[v], nu, nv, ia.page))
                 } else {
-                    ((kv, ku), (ia.uv[v], ia.uv[u], nv, nu))
+                    ((kv, ku), (ia.uv[v], ia.uv[u], nv, nu, ia.page))
                 };
                 match open.remove(&k) {
                     None => {
                         open.insert(k, side);
                     }
                     Some(first) => {
-                        let same_uv = first.0.distance(side.0) * size.max_element() < 1e-3
+                        let same_uv = first.4 == side.4
+                            && first.0.distance(side.0) * size.max_element() < 1e-3
                             && first.1.distance(side.1) * size.max_element() < 1e-3;
                         let smooth = first.2.dot(side.2) >= SMOOTH && first.3.dot(side.3) >= SMOOTH;
                         if same_uv || !smooth {
@@ -96,8 +103,9 @@ pub fn seam_samples(scene: &Scene, atlas: &Atlas) -> (usize, Vec<SeamSample>) {
                         for i in 0..n {
                             let t = (i as f32 + 0.5) / n as f32;
                             samples.push(SeamSample {
-                                page: ia.page,
+                                page_a: first.4,
                                 a: first.0.lerp(first.1, t),
+                                page_b: side.4,
                                 b: side.0.lerp(side.1, t),
                             });
                         }
@@ -109,13 +117,15 @@ pub fn seam_samples(scene: &Scene, atlas: &Atlas) -> (usize, Vec<SeamSample>) {
     (edges, samples)
 }
 
-/// The four page pixels and bilinear weights an engine reads at `uv` (edge-clamped).
-pub fn taps(page: &Page, uv: Vec2) -> Taps {
-    let (w, h) = (page.width as i64, page.height as i64);
+/// The four pixels and bilinear weights an engine reads at `uv` of page `page` (edge-clamped),
+/// indexed over all pages one after another.
+pub fn taps(width: u32, height: u32, page: u32, uv: Vec2) -> Taps {
+    let (w, h) = (width as i64, height as i64);
+    let base = page as usize * (width * height) as usize;
     let p = Vec2::new(uv.x * w as f32 - 0.5, uv.y * h as f32 - 0.5);
     let (x0, y0) = (p.x.floor(), p.y.floor());
     let (fx, fy) = (p.x - x0, p.y - y0);
-    let at = |x: i64, y: i64| (y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize;
+    let at = |x: i64, y: i64| base + (y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize;
     let (x0, y0) = (x0 as i64, y0 as i64);
     [
         (at(x0, y0), (1.0 - fx) * (1.0 - fy)),
@@ -131,14 +141,16 @@ fn lookup(values: &[Vec3], taps: &Taps) -> Vec3 {
 
 /// RMS of the luminance difference of the two sides' lookups, relative to their mean.
 pub fn seam_error(pages: &[Page], samples: &[SeamSample]) -> f32 {
+    let Some(first) = pages.first() else { return 0.0 };
+    let (w, h) = (first.width, first.height);
+    let combined: Vec<Vec3> = pages
+        .iter()
+        .flat_map(|p| (0..p.direct.len()).map(|i| p.combined(i)))
+        .collect();
     let (mut diff, mut mean) = (0.0f64, 0.0f64);
     for s in samples {
-        let page = &pages[s.page as usize];
-        let value = |uv| {
-            let t = taps(page, uv);
-            crate::denoise::luminance(t.iter().map(|(i, w)| page.combined(*i) * *w).sum())
-        };
-        let (a, b) = (value(s.a), value(s.b));
+        let a = crate::denoise::luminance(lookup(&combined, &taps(w, h, s.page_a, s.a)));
+        let b = crate::denoise::luminance(lookup(&combined, &taps(w, h, s.page_b, s.b)));
         diff += ((a - b) as f64).powi(2);
         mean += 0.5 * (a + b) as f64;
     }
@@ -149,22 +161,28 @@ pub fn seam_error(pages: &[Page], samples: &[SeamSample]) -> f32 {
     ((diff / n).sqrt() / (mean / n)) as f32
 }
 
-/// Stitches every page's layers along `samples`; returns the report.
+/// Stitches every page's layers along `samples`, one solve over all pages; returns the report.
 pub fn stitch(pages: &mut [Page], edges: usize, samples: &[SeamSample]) -> SeamReport {
     let before = seam_error(pages, samples);
-    for (p, page) in pages.iter_mut().enumerate() {
+    if let Some((w, h, layers)) = pages.first().map(|p| (p.width, p.height, p.bounce_layers.len()))
+        && !samples.is_empty()
+    {
         let rows: Vec<(Taps, Taps)> = samples
             .iter()
-            .filter(|s| s.page as usize == p)
-            .map(|s| (taps(page, s.a), taps(page, s.b)))
+            .map(|s| (taps(w, h, s.page_a, s.a), taps(w, h, s.page_b, s.b)))
             .collect();
-        if rows.is_empty() {
-            continue;
-        }
-        page.direct = solve(&page.direct, &rows);
-        page.indirect = solve(&page.indirect, &rows);
-        for layer in &mut page.bounce_layers {
-            *layer = solve(layer, &rows);
+        let n = (w * h) as usize;
+        let solve_layer = |pages: &mut [Page], get: &dyn Fn(&mut Page) -> &mut Vec<Vec3>| {
+            let all: Vec<Vec3> = pages.iter_mut().flat_map(|p| get(p).clone()).collect();
+            let solved = solve(&all, &rows);
+            for (k, page) in pages.iter_mut().enumerate() {
+                get(page).copy_from_slice(&solved[k * n..(k + 1) * n]);
+            }
+        };
+        solve_layer(pages, &|p| &mut p.direct);
+        solve_layer(pages, &|p| &mut p.indirect);
+        for layer in 0..layers {
+            solve_layer(pages, &|p| &mut p.bounce_layers[layer]);
         }
     }
     SeamReport {

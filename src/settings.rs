@@ -174,6 +174,16 @@ impl std::str::FromStr for Bounces {
     }
 }
 
+/// Which seams `--stitch` stitches.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum StitchMode {
+    Off,
+    /// Seams within each mesh instance.
+    On,
+    /// Also seams where different meshes or instances meet.
+    Across,
+}
+
 /// A feature turned off or on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Switch {
@@ -252,6 +262,9 @@ pub struct BakeSettings {
     /// Stitch smooth UV seams (`--stitch`).
     #[serde(default = "default_denoise")]
     pub stitch: bool,
+    /// Stitch seams between different meshes and instances too (`--stitch across`).
+    #[serde(default)]
+    pub stitch_across: bool,
 }
 
 fn default_denoise() -> bool {
@@ -298,6 +311,7 @@ impl Default for BakeSettings {
             denoise: true,
             bicubic: false,
             stitch: true,
+            stitch_across: false,
         }
     }
 }

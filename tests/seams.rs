@@ -37,7 +37,7 @@ fn stitching_makes_both_sides_of_a_seam_agree() {
     let stitched = common::bake_scene(scene.clone(), &settings);
     let plain = common::bake_scene(scene, &common::quick_settings());
     let report = stitched.seams.clone().expect("stitching ran");
-    let (edges, samples) = lightbake::seams::seam_samples(&plain.scene, &plain.atlas);
+    let (edges, samples) = lightbake::seams::seam_samples(&plain.scene, &plain.atlas, false);
     assert_eq!((edges, samples.len()), (report.edges, report.samples));
     assert!(report.edges >= 8, "the sphere has seams: {report:?}");
     let before = lightbake::seams::seam_error(&plain.pages, &samples);
@@ -61,4 +61,56 @@ fn stitching_makes_both_sides_of_a_seam_agree() {
     };
     let (m0, m1) = (mean(&plain.pages), mean(&stitched.pages));
     assert!((m1 / m0 - 1.0).abs() < 0.01, "the page mean moves from {m0} to {m1}");
+}
+
+/// A floor made of two meshes meeting edge to edge: `--stitch on` leaves the seam between them,
+/// `--stitch across` (the sides on different instances) makes its two sides agree.
+#[test]
+fn stitching_across_instances_joins_two_meshes() {
+    let mut b = SceneBuilder::new();
+    let m = b.material("white", Vec3::splat(0.7), false);
+    for (name, x) in [("left", -1.0), ("right", 1.0)] {
+        b.object(
+            name,
+            MeshData::grid(
+                Vec3::new(x, 0.0, 0.0),
+                Vec3::new(0.0, 0.0, 1.0),
+                Vec3::new(1.0, 0.0, 0.0),
+                4,
+            ),
+            m,
+        );
+    }
+    b.light(SynthLight::Point {
+        position: Vec3::new(0.3, 0.8, 0.2),
+        intensity: 5.0,
+        color: Vec3::ONE,
+        range: None,
+    });
+    let scene = common::load_builder(&b, "two_floors.glb");
+    let bake = |across: bool| {
+        common::bake_scene(
+            scene.clone(),
+            &BakeSettings {
+                stitch: true,
+                stitch_across: across,
+                ..common::quick_settings()
+            },
+        )
+    };
+    let within = bake(false);
+    assert_eq!(within.seams.as_ref().unwrap().edges, 0, "no seam within either mesh");
+    let across = bake(true);
+    let report = across.seams.clone().unwrap();
+    eprintln!("across: {report:?}");
+    assert!(
+        report.edges >= 4,
+        "the meshes share an edge of 4 grid cells: {report:?}"
+    );
+    assert!(
+        report.error_after < 0.02,
+        "the sides still differ by {}",
+        report.error_after
+    );
+    assert!(report.error_after < 0.25 * report.error_before, "{report:?}");
 }

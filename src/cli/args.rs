@@ -121,9 +121,10 @@ pub struct QualityArgs {
     #[arg(long)]
     pub bicubic: bool,
     /// Stitch smooth UV seams: the texels on both sides of a cut solve a least-squares problem
-    /// so that bilinear lookups agree along it.
+    /// so that bilinear lookups agree along it (`across`: also where different meshes or
+    /// instances meet).
     #[arg(long, value_enum, default_value = "on")]
-    pub stitch: crate::settings::Switch,
+    pub stitch: crate::settings::StitchMode,
     /// Seed of every random number; the same seed gives the same bake.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -323,7 +324,8 @@ impl QualityArgs {
             bounce_layers: self.bounce_layers,
             denoise: self.denoise == crate::settings::Switch::On,
             bicubic: self.bicubic,
-            stitch: self.stitch == crate::settings::Switch::On,
+            stitch: self.stitch != crate::settings::StitchMode::Off,
+            stitch_across: self.stitch == crate::settings::StitchMode::Across,
         }
     }
 
