@@ -51,6 +51,9 @@ pub struct BackendReport {
     pub stages: Vec<(Stage, Hardware)>,
     /// Why work moved from the GPU to the CPU, if it did.
     pub fallback: Option<String>,
+    /// Why `--backend auto` baked on the CPU from the start (no GPU, or only a software one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub choice: Option<String>,
 }
 
 /// The GPU a bake holds: the device, the scene and, once texels exist, the texel samples.
@@ -68,6 +71,8 @@ pub struct Backends {
     pub stages: Vec<(Stage, Hardware)>,
     pub fallbacks: Vec<String>,
     unavailable: Option<String>,
+    /// Why `auto` baked on the CPU, for bake.json.
+    choice: Option<String>,
     error: Option<BakeError>,
 }
 
@@ -80,13 +85,33 @@ impl Backends {
             stages: Vec::new(),
             fallbacks: Vec::new(),
             unavailable: None,
+            choice: None,
             error: None,
         };
         if mode == Backend::Cpu {
             return s;
         }
-        let opened =
-            GpuContext::new().and_then(|c| GpuScene::upload_with(&c, world.scene, Some(world.bvh)).map(|g| (c, g)));
+        let context = match GpuContext::new() {
+            // lavapipe and other software rasterisers: the CPU backend is faster on the same cores
+            // (LIGHTBAKE_SOFTWARE_GPU=1 lets `auto` take one, for testing the fallback paths).
+            Ok(c)
+                if mode == Backend::Auto
+                    && c.summary.device_type == "Cpu"
+                    && std::env::var_os("LIGHTBAKE_SOFTWARE_GPU").is_none() =>
+            {
+                Err(format!(
+                    "the only GPU adapter is a software one ({}); baking on the CPU, which is faster here (--backend gpu uses it)",
+                    c.summary.name
+                ))
+            }
+            Ok(c) => Ok(c),
+            Err(e) => Err(format!("no usable GPU ({e}); baking on the CPU")),
+        };
+        let opened = context.and_then(|c| {
+            GpuScene::upload_with(&c, world.scene, Some(world.bvh))
+                .map(|g| (c, g))
+                .map_err(|e| format!("no usable GPU ({e}); baking on the CPU"))
+        });
         match opened {
             Ok((context, scene)) => {
                 s.device = Some(Device {
@@ -95,8 +120,14 @@ impl Backends {
                     samples: None,
                 })
             }
-            Err(e) if mode == Backend::Auto => s.unavailable = Some(format!("no usable GPU ({e}); baking on the CPU")),
-            Err(e) => s.error = Some(BakeError::Gpu(format!("--backend gpu: {e}"))),
+            Err(why) if mode == Backend::Auto => {
+                s.choice = Some(why.clone());
+                s.unavailable = Some(why);
+            }
+            Err(why) => {
+                let why = why.trim_end_matches("; baking on the CPU");
+                s.error = Some(BakeError::Gpu(format!("--backend gpu: {why}")))
+            }
         }
         s
     }
@@ -121,6 +152,7 @@ impl Backends {
             adapter: self.adapter(),
             stages: std::mem::take(&mut self.stages),
             fallback: self.fallbacks.first().cloned(),
+            choice: self.choice.clone(),
         }
     }
 

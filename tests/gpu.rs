@@ -547,6 +547,62 @@ fn without_an_adapter_auto_bakes_on_the_cpu_and_gpu_exits_2() {
     assert!(!dir.path().join("gpu").exists());
 }
 
+/// With only a software adapter (lavapipe, `DeviceType::Cpu`), `auto` bakes on the CPU, says
+/// why in one line and in bake.json; `gpu` still bakes on it.
+#[test]
+fn auto_skips_a_software_adapter_and_gpu_takes_it() {
+    let Some(g) = gpu() else { return };
+    if g.summary.device_type != "Cpu" {
+        eprintln!("skipped: {} is a hardware adapter, which auto takes", g.summary.name);
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (code, err) = cli_bake(&dir.path().join("auto"), "auto", &[]);
+    assert_eq!(code, 0, "{err}");
+    let notes: Vec<&str> = err.lines().filter(|l| l.contains("software")).collect();
+    assert_eq!(notes.len(), 1, "one line says why: {err}");
+    let m = manifest(&dir.path().join("auto"));
+    assert!(m.backend.values().all(|h| *h == Hardware::Cpu), "{:?}", m.backend);
+    assert!(
+        m.backend_choice.as_deref().is_some_and(|c| c.contains("software")),
+        "{:?}",
+        m.backend_choice
+    );
+    let (code, err) = cli_bake(&dir.path().join("gpu"), "gpu", &[]);
+    assert_eq!(code, 0, "{err}");
+    let m = manifest(&dir.path().join("gpu"));
+    assert_eq!(m.backend[&Stage::Gather], Hardware::Gpu);
+    assert!(m.backend_choice.is_none());
+}
+
+/// On a machine with Mesa but no session (XDG_RUNTIME_DIR unset), probing the GPU writes nothing
+/// to stderr: every line there is one of lightbake's own (its warnings and its summary).
+#[test]
+fn probing_the_gpu_adds_no_driver_lines_to_stderr() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let mut c = common::lightbake();
+    c.env_remove("XDG_RUNTIME_DIR").env_remove("LIGHTBAKE_BACKEND");
+    c.current_dir(common::repo());
+    c.args([
+        "bake",
+        "scenes/cornell_point/CornellPoint.glb",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    c.args(QUICK);
+    let o = c.output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    for line in err.lines() {
+        assert!(
+            line.starts_with("warning: ") || line.starts_with("baked "),
+            "a line lightbake did not write: {line:?}"
+        );
+    }
+    assert!(!err.contains("XDG_RUNTIME_DIR"), "{err}");
+}
+
 #[test]
 fn a_gpu_bake_names_its_adapter_and_the_backend_of_every_stage() {
     if gpu().is_none() {
@@ -589,7 +645,8 @@ fn a_gpu_failure_mid_bake_falls_back_under_auto_and_stops_under_gpu() {
         let id = stage;
         let stage_name = id.to_string();
         let stage = stage_name.as_str();
-        let fault = [("LIGHTBAKE_GPU_FAULT", stage)];
+        // `auto` would bake on the CPU from the start on lavapipe.
+        let fault = [("LIGHTBAKE_GPU_FAULT", stage), ("LIGHTBAKE_SOFTWARE_GPU", "1")];
         let out = dir.path().join(stage);
         let (code, err) = cli_bake(&out, "auto", &fault);
         assert_eq!(code, 0, "{stage}: {err}");

@@ -184,6 +184,7 @@ fn run_check(args: &CheckArgs, quiet: bool) -> Result<bool> {
 /// one line, `error: internal error: …`, with exit code 3, instead of a backtrace.
 pub fn run() -> i32 {
     std::panic::set_hook(Box::new(|_| {}));
+    crate::gpu::quiet_driver_probe();
     match std::panic::catch_unwind(run_command) {
         Ok(code) => code,
         Err(payload) => {

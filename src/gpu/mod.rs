@@ -44,3 +44,25 @@ pub fn read_irradiance(gpu: &GpuContext, buffer: &wgpu::Buffer, count: usize) ->
     }
     Ok(Some(v.iter().map(|p| glam::Vec3::new(p[0], p[1], p[2])).collect()))
 }
+
+/// Mesa's window-system loaders print "error: XDG_RUNTIME_DIR is invalid or not set" to stderr
+/// when a GPU is probed on a machine with no session (CI, containers, build farms). A headless
+/// baker opens no window, so where the variable is missing it gets a private directory of its
+/// own, and the probe stays silent. Call before any thread starts.
+pub fn quiet_driver_probe() {
+    let valid = std::env::var_os("XDG_RUNTIME_DIR").is_some_and(|d| std::path::Path::new(&d).is_dir());
+    if valid {
+        return;
+    }
+    let dir = std::env::temp_dir().join("lightbake-runtime");
+    if std::fs::create_dir_all(&dir).is_err() {
+        return;
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+    }
+    // SAFETY: called first thing in `cli::run`, before any thread exists to read the environment.
+    unsafe { std::env::set_var("XDG_RUNTIME_DIR", &dir) };
+}

@@ -35,6 +35,9 @@ pub struct Manifest {
     pub backend: BTreeMap<Stage, Hardware>,
     pub adapter: Option<AdapterSummary>,
     pub gpu_fallback: Option<String>,
+    /// Why `--backend auto` baked on the CPU (no GPU, or only a software one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub backend_choice: Option<String>,
     /// `--quality auto`'s plans; absent otherwise.
     pub auto: Option<AutoSummary>,
     /// Bounces after the first: the count, each one's flux and the bound on what was left out.
@@ -284,6 +287,7 @@ impl Manifest {
             backend: baked.backends.stages.iter().copied().collect(),
             adapter: baked.backends.adapter.clone(),
             gpu_fallback: baked.backends.fallback.clone(),
+            backend_choice: baked.backends.choice.clone(),
             auto: (!baked.plans.is_empty()).then(|| AutoSummary {
                 target_error: settings.target_error,
                 scene: baked.scene_plan.clone(),
