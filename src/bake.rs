@@ -195,7 +195,7 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     let mut variance = vec![0.0f32; texels.sample_count()];
     let mut gather_samples = 0;
     for (params, group) in &groups {
-        let gathered = gather_halves(&mut backends, world, &texels, group, params, settings.denoise, &|n| {
+        let (gathered, var) = gather_halves(&mut backends, world, &texels, group, params, settings.denoise, &|n| {
             bar.inc(n)
         })?;
         for (e, g) in indirect.iter_mut().zip(&gathered.irradiance) {
@@ -204,10 +204,10 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         for (e, g) in indirect_back.iter_mut().zip(&gathered.back) {
             *e += *g;
         }
-        for (v, g) in variance.iter_mut().zip(&gathered.variance) {
+        for (v, g) in variance.iter_mut().zip(&var) {
             *v += *g;
         }
-        gather_samples += gathered.output.samples;
+        gather_samples += gathered.samples;
     }
     bar.finish_and_clear();
     // The RSMs' device copies have served the gather; the GPU memory goes back.
@@ -336,17 +336,9 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     })
 }
 
-/// A gather group's result, with the variance of each sample's estimate.
-struct Halves {
-    output: GatherOutput,
-    irradiance: Vec<Vec3>,
-    back: Vec<Vec3>,
-    variance: Vec<f32>,
-}
-
-/// The gather of one group; with `split`, as two independent half-sample estimates (seeds
-/// `seed` and `half_seed(seed)`) whose mean is the result and whose difference the variance.
-/// `rsm-full` sums every pixel and has no noise to split.
+/// The gather of one group, with the variance of each sample's estimate; with `split`, as two
+/// independent half-sample estimates (`denoise::halves`) whose mean is the result and whose
+/// difference the variance. `rsm-full` sums every pixel and has no noise to split.
 fn gather_halves(
     backends: &mut Backends,
     world: World,
@@ -355,38 +347,28 @@ fn gather_halves(
     params: &GatherParams,
     split: bool,
     progress: &(dyn Fn(u64) + Sync),
-) -> Result<Halves> {
+) -> Result<(GatherOutput, Vec<f32>)> {
     if !split || params.method == Method::RsmFull || params.samples < 2 {
         let output = backends.gather(world, texels, rsms, params, &|n| progress(2 * n))?;
-        return Ok(Halves {
-            irradiance: output.irradiance.clone(),
-            back: output.back.clone(),
-            variance: vec![0.0; texels.sample_count()],
-            output,
-        });
+        return Ok((output, vec![0.0; texels.sample_count()]));
     }
-    let first = GatherParams {
-        samples: params.samples / 2,
-        ..*params
-    };
-    let second = GatherParams {
-        samples: params.samples - params.samples / 2,
-        seed: BakeSettings::half_seed(params.seed),
-        ..*params
-    };
-    let a = backends.gather(world, texels, rsms, &first, progress)?;
-    let b = backends.gather(world, texels, rsms, &second, progress)?;
+    let mut outputs = Vec::with_capacity(2);
+    for (samples, seed) in crate::denoise::halves(params.samples, params.seed) {
+        let half = GatherParams {
+            samples,
+            seed,
+            ..*params
+        };
+        outputs.push(backends.gather(world, texels, rsms, &half, progress)?);
+    }
+    let (a, b) = (&outputs[0], &outputs[1]);
     let (irradiance, variance) = crate::denoise::from_halves(&a.irradiance, &b.irradiance);
-    let back = a.back.iter().zip(&b.back).map(|(a, b)| 0.5 * (*a + *b)).collect();
-    Ok(Halves {
-        output: GatherOutput {
-            samples: a.samples + b.samples,
-            ..a
-        },
+    let output = GatherOutput {
         irradiance,
-        back,
-        variance,
-    })
+        back: crate::denoise::mean(&a.back, &b.back),
+        samples: a.samples + b.samples,
+    };
+    Ok((output, variance))
 }
 
 /// Emissive surfaces' direct light per sample, all emitters summed.

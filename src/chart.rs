@@ -180,16 +180,14 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
     // The gather as two half-sample estimates, denoised: what `--denoise on` bakes.
     let filtered = |settings: &BakeSettings| -> Result<(Vec<Vec3>, u64, f64)> {
         let start = Instant::now();
-        let half = |samples, seed| BakeSettings {
-            samples,
-            seed,
-            ..settings.clone()
-        };
-        let (a, _) = indirect(&half(settings.samples / 2, settings.seed))?;
-        let (b, _) = indirect(&half(
-            settings.samples - settings.samples / 2,
-            BakeSettings::half_seed(settings.seed),
-        ))?;
+        let [a, b] = crate::denoise::halves(settings.samples, settings.seed).map(|(samples, seed)| {
+            indirect(&BakeSettings {
+                samples,
+                seed,
+                ..settings.clone()
+            })
+        });
+        let (a, b) = (a?.0, b?.0);
         let (value, variance) = crate::denoise::from_halves(&a.irradiance, &b.irradiance);
         let noisy = crate::denoise::Noisy {
             layers: vec![texels.resolve(&value)],
@@ -206,26 +204,10 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
             rsm_size: if rsm_size == 0 { opts.base.rsm_size } else { rsm_size },
             ..opts.base.clone()
         };
-        let (gathered, seconds) = indirect(&settings)?;
-        let (e, evaluated) = (texels.resolve(&gathered.irradiance), gathered.samples);
-        let (rel_rmse_indirect, rel_rmse_combined, max_abs_error_lux) = errors(&e, &reference, &direct);
-        out.push(ChartPoint {
-            method,
-            samples,
-            rsm_size,
-            seconds,
-            rel_rmse_indirect,
-            rel_rmse_combined,
-            max_abs_error_lux,
-            evaluated,
-            bounces: 1,
-            bounce_ladder: false,
-            denoised: false,
-        });
-        if opts.base.denoise && method != Method::RsmFull && samples >= 2 {
-            let (e, evaluated, seconds) = filtered(&settings)?;
-            let (rel_rmse_indirect, rel_rmse_combined, max_abs_error_lux) = errors(&e, &reference, &direct);
-            out.push(ChartPoint {
+        // One estimator-ladder point from its per-texel irradiance.
+        let point = |e: &[Vec3], evaluated, seconds, denoised| {
+            let (rel_rmse_indirect, rel_rmse_combined, max_abs_error_lux) = errors(e, &reference, &direct);
+            ChartPoint {
                 method,
                 samples,
                 rsm_size,
@@ -236,8 +218,19 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
                 evaluated,
                 bounces: 1,
                 bounce_ladder: false,
-                denoised: true,
-            });
+                denoised,
+            }
+        };
+        let (gathered, seconds) = indirect(&settings)?;
+        out.push(point(
+            &texels.resolve(&gathered.irradiance),
+            gathered.samples,
+            seconds,
+            false,
+        ));
+        if opts.base.denoise && method != Method::RsmFull && samples >= 2 {
+            let (e, evaluated, seconds) = filtered(&settings)?;
+            out.push(point(&e, evaluated, seconds, true));
         }
         bar.inc(1);
     }

@@ -122,13 +122,14 @@ pub fn bounces(
         };
         let e = if settings.denoise && rays >= 2 {
             // Two independent halves: their mean is the bounce, their difference its variance.
-            let a = bouncer.bounce(lit, rays / 2, k, settings.seed)?;
-            let b = bouncer.bounce(lit, rays - rays / 2, k, BakeSettings::half_seed(settings.seed))?;
+            let [(rays_a, seed_a), (rays_b, seed_b)] = crate::denoise::halves(rays, settings.seed);
+            let a = bouncer.bounce(lit, rays_a, k, seed_a)?;
+            let b = bouncer.bounce(lit, rays_b, k, seed_b)?;
             let (irradiance, var) = crate::denoise::from_halves(&a.irradiance, &b.irradiance);
             for (v, h) in variance.iter_mut().zip(&var) {
                 *v += *h;
             }
-            let back = a.back.iter().zip(&b.back).map(|(a, b)| 0.5 * (*a + *b)).collect();
+            let back = crate::denoise::mean(&a.back, &b.back);
             FaceIrradiance { irradiance, back }
         } else {
             bouncer.bounce(lit, rays, k, settings.seed)?

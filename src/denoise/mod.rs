@@ -97,9 +97,22 @@ pub trait Denoiser {
     fn denoise(&self, guide: &Guide, input: &Noisy) -> Result<Noisy>;
 }
 
+/// How n samples split into the two half-sample estimates: (count, seed) of each.
+pub fn halves(n: u32, seed: u64) -> [(u32, u64); 2] {
+    [
+        (n / 2, seed),
+        (n - n / 2, crate::settings::BakeSettings::half_seed(seed)),
+    ]
+}
+
+/// (a + b)/2, value by value.
+pub fn mean(a: &[Vec3], b: &[Vec3]) -> Vec<Vec3> {
+    a.iter().zip(b).map(|(a, b)| 0.5 * (*a + *b)).collect()
+}
+
 /// The two half-sample estimates' mean and variance, per sample: ((l_A − l_B)/2)².
 pub fn from_halves(a: &[Vec3], b: &[Vec3]) -> (Vec<Vec3>, Vec<f32>) {
-    let value = a.iter().zip(b).map(|(a, b)| 0.5 * (*a + *b)).collect();
+    let value = mean(a, b);
     let variance = a
         .iter()
         .zip(b)
