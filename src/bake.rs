@@ -1,6 +1,8 @@
-//! The bake as a visible sequence of passes: BVH → unwrap → texels → direct → RSM → (auto's
-//! plan) → gather → emitter texels → bounces 2..N → pages (dilate). `bake_with` is that list and nothing else;
-//! each pass reads plain data from the previous ones, and timings are recorded per pass.
+//! The bake as a visible sequence of passes: BVH → the shared passes (unwrap → texels →
+//! (auto: direct → plan) → RSM), which a cache may hold → each texel's own light (direct →
+//! gather), which a shard computes for its texels → emitter texels → bounces 2..N → denoise →
+//! pages (dilate) → seams. `run` is that list and nothing else; each pass reads plain data from
+//! the previous ones, and timings are recorded per pass.
 
 use std::time::Instant;
 
@@ -18,6 +20,7 @@ use crate::rsm::Rsm;
 use crate::rsm::plan::RsmPlan;
 use crate::scene::Scene;
 use crate::settings::{Backend, BakeSettings, Hardware, Method, Quality};
+use crate::shard::{DirectLight, Lit, Shared};
 use crate::source::Numbering;
 use crate::texels::{self, Texels};
 use crate::unwrap::{self, Atlas};
@@ -121,8 +124,60 @@ pub fn estimate_memory(scene: &Scene, atlas: &Atlas, settings: &BakeSettings) ->
 }
 
 /// `bake` with a backend, refusing to start the passes after unwrapping when the memory
-/// estimate exceeds `options.max_memory`. The passes, in order.
+/// estimate exceeds `options.max_memory`.
 pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) -> Result<Baked> {
+    match run(scene, settings, options, Part::Whole, None)? {
+        Outcome::Baked(baked) => Ok(*baked),
+        Outcome::Shard(_) => unreachable!("a whole bake returns a bake"),
+    }
+}
+
+/// The bake that checked `shards` make together: the passes after the cut over their joined
+/// lighting.
+pub fn merge(
+    shards: crate::shard::merge::Shards,
+    options: &RunOptions,
+    cache: Option<&crate::shard::cache::Cache>,
+) -> Result<(Baked, BakeSettings)> {
+    let crate::shard::merge::Shards {
+        scene,
+        settings,
+        partition,
+        lit,
+    } = shards;
+    match run(scene, &settings, options, Part::Merge(partition, lit), cache)? {
+        Outcome::Baked(baked) => Ok((*baked, settings)),
+        Outcome::Shard(_) => unreachable!("a merge returns a bake"),
+    }
+}
+
+/// Which part of a bake `run` computes. The cut lies after the passes each texel computes on
+/// its own (direct light, the first bounce): a shard computes them for its texels, a merge
+/// takes them from every shard and runs what needs every texel (emitter texels, bounces 2..N,
+/// denoising, seams, dilation).
+pub enum Part {
+    Whole,
+    /// `bake --shard I/N`.
+    Shard(crate::shard::ShardSpec),
+    /// `merge`: the shards' lighting in shard order, and the cut they were made with, which
+    /// must be this scene's.
+    Merge(crate::shard::partition::Partition, Vec<Lit>),
+}
+
+pub enum Outcome {
+    Baked(Box<Baked>),
+    Shard(Box<crate::shard::ShardOutput>),
+}
+
+/// The bake as its passes, in order; `part` says where it starts and stops. `cache` holds the
+/// shared passes of earlier runs with the same inputs, settings and hardware.
+pub fn run(
+    scene: Scene,
+    settings: &BakeSettings,
+    options: &RunOptions,
+    part: Part,
+    cache: Option<&crate::shard::cache::Cache>,
+) -> Result<Outcome> {
     settings.validate()?;
     let progress = options.progress;
     let mut timer = Timer(Vec::new(), Instant::now());
@@ -141,89 +196,116 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         timer.lap("gpu-init");
     }
 
-    let atlas = unwrap::unwrap(&scene, settings)?;
-    warnings.extend(atlas.warnings.iter().cloned());
-    check_memory(&scene, &atlas, settings, options.max_memory)?;
-    timer.lap("unwrap");
-
-    let mut texels = texels::rasterize(&scene, &atlas, settings.supersample);
-    direct::seal::seal_closed_faces(world, &mut texels, settings.seed);
-    if texels.conflicts > 0 {
-        warnings.push(format!("{} texels are shared by more than one chart", texels.conflicts));
-    }
-    timer.lap("texels");
-
-    let samples = texels.sample_count() as u64;
-    let bar = progress.bar("direct", samples * Numbering::of(&scene).direct_count() as u64);
-    let mut direct_per_light = backends.direct(world, &texels, settings.seed, &|n| bar.inc(n))?;
-    bar.finish_and_clear();
-    // Area lights' direct light is noisy: the denoiser takes a second estimate's variance.
-    let emitter_variance = if settings.denoise && !scene.emitters.is_empty() {
-        emitter_halves(world, &texels, settings.seed, &mut direct_per_light)
+    let hardware = if backends.device.is_some() {
+        Hardware::Gpu
     } else {
-        vec![0.0; texels.sample_count()]
+        Hardware::Cpu
     };
-    let mut direct = direct::total(&direct_per_light, texels.sample_count());
-    timer.lap("direct");
-
-    let auto = settings.quality == Quality::Auto && settings.method != Method::Reference;
-    let (mut plans, rsm_plan) = plan_rsms(auto, &scene, &texels, &direct_per_light, &atlas, settings);
-    // The reference path tracer needs no RSM.
-    let mut rsms = match settings.method {
-        Method::Reference => Vec::new(),
-        _ => backends.rsms(world, &texels, &rsm_plan)?,
+    let key = crate::shard::cache::key(&scene, settings, hardware);
+    let (mut shared, from_cache) = match cache.map(|c| c.load(&key)).transpose()?.flatten() {
+        Some(shared) => {
+            timer.lap("cache-read");
+            (shared, true)
+        }
+        None => {
+            let shared = share(&mut backends, world, settings, &mut timer)?;
+            if let Some(c) = cache {
+                c.store(&key, &shared)?;
+                timer.lap("cache-write");
+            }
+            (shared, false)
+        }
     };
-    timer.lap("rsm");
-    let scene_plan = auto.then(|| {
-        let gather = if backends.device.is_some() {
-            Hardware::Gpu
-        } else {
-            Hardware::Cpu
-        };
-        quality::plan_methods(&mut plans, world, &texels, &rsms, settings, gather)
-    });
-    if auto {
-        timer.lap("plan");
-    }
+    check_memory(&scene, &shared.atlas, settings, options.max_memory)?;
+    backends.stages = shared.stages.clone();
+    warnings.extend(shared.warnings.iter().cloned());
 
-    let groups = gather_groups(settings, &rsms, &plans, scene_plan.as_ref());
-    let bar = progress.bar("indirect", samples * 2 * groups.len() as u64);
-    let mut indirect = vec![Vec3::ZERO; texels.sample_count()];
-    // The back faces' part, for later bounces.
-    let mut indirect_back = vec![Vec3::ZERO; texels.sample_count()];
-    // With the denoiser, the variance of each sample's estimate.
-    let mut variance = vec![0.0f32; texels.sample_count()];
-    let mut gather_samples = 0;
-    for (params, group) in &groups {
-        let (gathered, var) = gather_halves(&mut backends, world, &texels, group, params, settings.denoise, &|n| {
-            bar.inc(n)
-        })?;
-        for (e, g) in indirect.iter_mut().zip(&gathered.irradiance) {
-            *e += *g;
+    let lit = match part {
+        Part::Whole => light(
+            &mut backends,
+            world,
+            &shared,
+            &shared.texels,
+            settings,
+            progress,
+            &mut timer,
+        )?,
+        Part::Shard(spec) => {
+            let plan = crate::shard::partition::Partition::of(&scene, &shared.texels, spec.count);
+            let range = plan.ranges[spec.index as usize].clone();
+            if progress.enabled {
+                eprintln!("{}", plan.describe(spec));
+            }
+            let texels = shared.texels.subset(range.clone());
+            let lit = light(&mut backends, world, &shared, &texels, settings, progress, &mut timer)?;
+            return Ok(Outcome::Shard(Box::new(crate::shard::ShardOutput {
+                spec,
+                scene: scene.path.display().to_string(),
+                inputs: scene.sources.clone(),
+                texels: range,
+                samples: texels.sample_base as usize..texels.sample_base as usize + texels.sample_count(),
+                partition: plan,
+                lit,
+                cache_key: key,
+                from_cache,
+                adapter: backends.adapter(),
+                timings: timer.0,
+                warnings,
+            })));
         }
-        for (e, g) in indirect_back.iter_mut().zip(&gathered.back) {
-            *e += *g;
+        Part::Merge(cut, parts) => {
+            if cut != crate::shard::partition::Partition::of(&scene, &shared.texels, cut.ranges.len() as u32) {
+                return Err(BakeError::input(
+                    &scene.path,
+                    "the shards were cut from other texels than this scene and settings give",
+                ));
+            }
+            let lit = Lit::join(parts);
+            if lit.sample_count() != shared.texels.sample_count() {
+                return Err(BakeError::input(
+                    &scene.path,
+                    format!(
+                        "the shards hold {} texel samples, the scene has {}",
+                        lit.sample_count(),
+                        shared.texels.sample_count()
+                    ),
+                ));
+            }
+            for s in &lit.stages {
+                if !backends.stages.contains(s) {
+                    backends.stages.push(*s);
+                }
+            }
+            backends.fallbacks.extend(lit.fallbacks.iter().cloned());
+            lit
         }
-        for (v, g) in variance.iter_mut().zip(&var) {
-            *v += *g;
-        }
-        gather_samples += gathered.samples;
-    }
-    bar.finish_and_clear();
+    };
     // The RSMs' device copies have served the gather; the GPU memory goes back.
-    let path_traced = groups.iter().any(|(p, _)| p.method == Method::Reference);
-    drop(groups);
-    for face in rsms.iter_mut().flat_map(|r| r.faces.iter_mut()) {
+    for face in shared.rsms.iter_mut().flat_map(|r| r.faces.iter_mut()) {
         face.on_device = None;
     }
-    timer.lap("gather");
+
+    let Lit {
+        direct: DirectLight {
+            per_light: direct_per_light,
+            emitter_variance,
+        },
+        mut indirect,
+        mut indirect_back,
+        mut variance,
+        mut gather_samples,
+        path_traced,
+        ..
+    } = lit;
+    let mut direct = direct::total(&direct_per_light, shared.texels.sample_count());
+    let (atlas, texels) = (&shared.atlas, &shared.texels);
 
     // Emissive surfaces' own texels take their bounce from the baked direct light around them.
     if !path_traced {
         let rays = lightmap::emitter_texels(
             world,
-            &atlas,
-            &texels,
+            atlas,
+            texels,
             &direct,
             settings.seed,
             &mut indirect,
@@ -236,6 +318,7 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     }
 
     // Bounces 2..N read the first from the lightmap; the reference traced its own.
+    let samples = texels.sample_count() as u64;
     let mut bounce_layers: Vec<Vec<Vec3>> = Vec::new();
     let bounces = if path_traced || settings.bounces.fixed() == Some(1) {
         None
@@ -246,7 +329,7 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
             irradiance: indirect.clone(),
             back: indirect_back,
         };
-        let bounced = backends.bounces(world, &atlas, &texels, &first, settings, &|n| bar.inc(n))?;
+        let bounced = backends.bounces(world, atlas, texels, &first, settings, &|n| bar.inc(n))?;
         bar.finish_and_clear();
         if settings.bounce_layers {
             bounce_layers.push(first.irradiance);
@@ -265,17 +348,17 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
 
     // The denoiser filters the indirect light and area lights' direct light per texel, with one
     // set of weights; each sample takes its texel's change.
-    let emitted = emitter_direct(&scene, &texels, &direct_per_light);
+    let emitted = emitter_direct(&scene, texels, &direct_per_light);
     let mut direct_texels = texels.resolve(&direct);
     let mut indirect_texels = texels.resolve(&indirect);
     let denoised = if settings.denoise {
-        let lookup = crate::texels::lookup::LightmapLookup::new(&texels);
-        let guide = crate::denoise::Guide::new(&texels, &lookup, &atlas);
+        let lookup = crate::texels::lookup::LightmapLookup::new(texels);
+        let guide = crate::denoise::Guide::new(texels, &lookup, atlas);
         let per_sample: Vec<f32> = variance.iter().zip(&emitter_variance).map(|(a, b)| a + b).collect();
         let emitted_texels = texels.resolve(&emitted);
         let noisy = crate::denoise::Noisy {
             layers: vec![indirect_texels.clone(), emitted_texels.clone()],
-            variance: crate::denoise::resolve_variance(&texels, &per_sample),
+            variance: crate::denoise::resolve_variance(texels, &per_sample),
         };
         let (filtered, hardware) = backends.denoise(world, &guide, &noisy)?;
         let (ind, emi) = (&filtered.layers[0], &filtered.layers[1]);
@@ -302,9 +385,9 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     warnings.extend(backends.fallbacks.iter().cloned());
     let backends = backends.report();
     let layers: Vec<Vec<Vec3>> = bounce_layers.iter().map(|l| texels.resolve(l)).collect();
-    let mut pages = build_pages(&texels, &direct_texels, &indirect_texels, &layers, settings.dilation());
+    let mut pages = build_pages(texels, &direct_texels, &indirect_texels, &layers, settings.dilation());
     let seams = settings.stitch.then(|| {
-        let (edges, samples) = crate::seams::seam_samples(&scene, &atlas, settings.stitch_across);
+        let (edges, samples) = crate::seams::seam_samples(&scene, atlas, settings.stitch_across);
         let report = crate::seams::stitch(&mut pages, edges, &samples);
         timer.lap("seams");
         report
@@ -314,7 +397,16 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
     warnings.extend(storage_warnings);
     timer.lap("post");
 
-    Ok(Baked {
+    let Shared {
+        atlas,
+        texels,
+        rsms,
+        plans,
+        scene_plan,
+        ..
+    } = shared;
+    drop(bvh);
+    Ok(Outcome::Baked(Box::new(Baked {
         scene,
         atlas,
         texels,
@@ -333,6 +425,153 @@ pub fn bake_with(scene: Scene, settings: &BakeSettings, options: &RunOptions) ->
         denoised,
         seams,
         warnings,
+    })))
+}
+
+/// The passes every shard shares: unwrap, texels, (auto: direct light and the plans), RSMs.
+fn share(backends: &mut Backends, world: World, settings: &BakeSettings, timer: &mut Timer) -> Result<Shared> {
+    let scene = world.scene;
+    let mut warnings = Vec::new();
+    let atlas = unwrap::unwrap(scene, settings)?;
+    warnings.extend(atlas.warnings.iter().cloned());
+    timer.lap("unwrap");
+
+    let mut texels = texels::rasterize(scene, &atlas, settings.supersample);
+    direct::seal::seal_closed_faces(world, &mut texels, settings.seed);
+    if texels.conflicts > 0 {
+        warnings.push(format!("{} texels are shared by more than one chart", texels.conflicts));
+    }
+    timer.lap("texels");
+
+    // Auto plans every light from the direct light of every texel.
+    let auto = settings.quality == Quality::Auto && settings.method != Method::Reference;
+    let direct = if auto {
+        let d = direct_light(backends, world, &texels, settings, Progress::hidden())?;
+        timer.lap("direct");
+        Some(d)
+    } else {
+        None
+    };
+    let (mut plans, rsm_plan) = match &direct {
+        Some(d) => plan_rsms(scene, &texels, &d.per_light, &atlas, settings),
+        None => (Vec::new(), RsmPlan::uniform(scene, settings.rsm_size)),
+    };
+    // The reference path tracer needs no RSM.
+    let rsms = match settings.method {
+        Method::Reference => Vec::new(),
+        _ => backends.rsms(world, &texels, &rsm_plan)?,
+    };
+    timer.lap("rsm");
+    let scene_plan = auto.then(|| {
+        let gather = if backends.device.is_some() {
+            Hardware::Gpu
+        } else {
+            Hardware::Cpu
+        };
+        quality::plan_methods(&mut plans, world, &texels, &rsms, settings, gather)
+    });
+    if auto {
+        timer.lap("plan");
+    }
+    Ok(Shared {
+        atlas,
+        texels,
+        rsms,
+        plans,
+        scene_plan,
+        direct,
+        warnings,
+        stages: backends.stages.clone(),
+    })
+}
+
+/// Direct light of every sample of `texels`: punctual lights and emitters, with (denoiser on)
+/// a second estimate of the emitters' for its variance.
+fn direct_light(
+    backends: &mut Backends,
+    world: World,
+    texels: &Texels,
+    settings: &BakeSettings,
+    progress: Progress,
+) -> Result<DirectLight> {
+    let scene = world.scene;
+    let bar = progress.bar(
+        "direct",
+        texels.sample_count() as u64 * Numbering::of(scene).direct_count() as u64,
+    );
+    let mut per_light = backends.direct(world, texels, settings.seed, &|n| bar.inc(n))?;
+    bar.finish_and_clear();
+    // Area lights' direct light is noisy: the denoiser takes a second estimate's variance.
+    let emitter_variance = if settings.denoise && !scene.emitters.is_empty() {
+        emitter_halves(world, texels, settings.seed, &mut per_light)
+    } else {
+        vec![0.0; texels.sample_count()]
+    };
+    Ok(DirectLight {
+        per_light,
+        emitter_variance,
+    })
+}
+
+/// The passes each texel sample of `texels` computes on its own: direct light (or, under
+/// auto, its part of what `share` computed) and the first bounce.
+fn light(
+    backends: &mut Backends,
+    world: World,
+    shared: &Shared,
+    texels: &Texels,
+    settings: &BakeSettings,
+    progress: Progress,
+    timer: &mut Timer,
+) -> Result<Lit> {
+    let direct = match &shared.direct {
+        Some(all) => {
+            let s = texels.sample_base as usize..texels.sample_base as usize + texels.sample_count();
+            DirectLight {
+                per_light: all.per_light.iter().map(|l| l[s.clone()].to_vec()).collect(),
+                emitter_variance: all.emitter_variance[s].to_vec(),
+            }
+        }
+        None => {
+            let d = direct_light(backends, world, texels, settings, progress)?;
+            timer.lap("direct");
+            d
+        }
+    };
+
+    let samples = texels.sample_count() as u64;
+    let groups = gather_groups(settings, &shared.rsms, &shared.plans, shared.scene_plan.as_ref());
+    let bar = progress.bar("indirect", samples * 2 * groups.len() as u64);
+    let mut indirect = vec![Vec3::ZERO; texels.sample_count()];
+    let mut indirect_back = vec![Vec3::ZERO; texels.sample_count()];
+    let mut variance = vec![0.0f32; texels.sample_count()];
+    let mut gather_samples = 0;
+    for (params, group) in &groups {
+        let (gathered, var) = gather_halves(backends, world, texels, group, params, settings.denoise, &|n| {
+            bar.inc(n)
+        })?;
+        for (e, g) in indirect.iter_mut().zip(&gathered.irradiance) {
+            *e += *g;
+        }
+        for (e, g) in indirect_back.iter_mut().zip(&gathered.back) {
+            *e += *g;
+        }
+        for (v, g) in variance.iter_mut().zip(&var) {
+            *v += *g;
+        }
+        gather_samples += gathered.samples;
+    }
+    bar.finish_and_clear();
+    timer.lap("gather");
+    Ok(Lit {
+        direct,
+        indirect,
+        indirect_back,
+        variance,
+        gather_samples,
+        path_traced: groups.iter().any(|(p, _)| p.method == Method::Reference),
+        stages: backends.stages.clone(),
+        fallbacks: backends.fallbacks.clone(),
     })
 }
 
@@ -445,18 +684,14 @@ fn check_memory(scene: &Scene, atlas: &Atlas, settings: &BakeSettings, limit: Op
     )))
 }
 
-/// `auto`'s per-source plans and the RSMs they ask for, or every source at `--rsm-size`.
+/// `auto`'s per-source plans and the RSMs they ask for.
 fn plan_rsms(
-    auto: bool,
     scene: &Scene,
     texels: &Texels,
     direct_per_light: &[Vec<Vec3>],
     atlas: &Atlas,
     settings: &BakeSettings,
 ) -> (Vec<quality::LightPlan>, RsmPlan) {
-    if !auto {
-        return (Vec::new(), RsmPlan::uniform(scene, settings.rsm_size));
-    }
     let (plans, fits) = quality::plan_sizes(scene, texels, direct_per_light, atlas.texels_per_metre, settings);
     let sizes = plans.iter().map(|p| (!p.skipped).then_some(p.rsm_size)).collect();
     (plans, RsmPlan { sizes, fits })

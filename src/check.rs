@@ -5,8 +5,6 @@
 
 use std::path::{Path, PathBuf};
 
-use serde_json::Value;
-
 use crate::bake::RunOptions;
 use crate::diff::{DiffReport, Tolerance};
 use crate::error::Result;
@@ -57,19 +55,12 @@ pub fn check(manifest: &Manifest, scene: &Scene, settings: &BakeSettings) -> Che
             changes.push(format!("{} {} is gone", i.role, i.path));
         }
     }
-    // Field by field, so the report names each setting that changed.
-    let now = serde_json::to_value(settings).unwrap_or(Value::Null);
-    let then = serde_json::to_value(&manifest.settings).unwrap_or(Value::Null);
-    if let Some(fields) = now.as_object() {
-        for (k, v) in fields {
-            if then.get(k) != Some(v) {
-                changes.push(format!(
-                    "setting {k}: baked with {}, now {v}",
-                    then.get(k).unwrap_or(&Value::Null)
-                ));
-            }
-        }
-    }
+    changes.extend(
+        settings
+            .changes_since(&manifest.settings)
+            .into_iter()
+            .map(|(k, then, now)| format!("setting {k}: baked with {then}, now {now}")),
+    );
     CheckReport { changes }
 }
 

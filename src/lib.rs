@@ -2,16 +2,18 @@
 //! out.
 //!
 //! # The passes
-//! [`bake::bake_with`] runs them in this order; each reads plain data from the ones before.
+//! [`bake::run`] runs them in this order (a whole bake: [`bake::bake_with`]); each reads plain
+//! data from the ones before.
 //!
 //! 1. [`scene`]: load the glTF (meshes under their node transforms, materials, punctual lights,
 //!    emissive surfaces) and build the ray-tracing [`bvh`].
 //! 2. [`unwrap`]: give every mesh instance unique lightmap UVs on atlas pages.
 //! 3. [`texels`]: rasterize the atlas into texel samples (position, normals, albedo);
 //!    [`direct::seal`] closes the faces no light can reach.
-//! 4. [`direct`]: direct irradiance from every light, with shadow rays.
-//! 5. [`rsm`]: a reflective shadow map per light ([`rsm::plan`] chooses which and how large).
-//! 6. [`quality`]: under `--quality auto`, a plan per light that meets the target error.
+//! 4. [`rsm`]: a reflective shadow map per light ([`rsm::plan`] chooses which and how large).
+//! 5. [`direct`]: direct irradiance from every light, with shadow rays.
+//! 6. [`quality`]: under `--quality auto`, a plan per light that meets the target error (made
+//!    from every texel's direct light, so under auto direct light comes before the RSMs).
 //! 7. [`gather`]: the first bounce from the RSMs (or the path-traced reference), and the
 //!    emissive surfaces' own texels from the baked light around them ([`gather::lightmap`]).
 //! 8. [`bounce`]: bounces 2..N in lightmap space, each read from the one before.
@@ -25,6 +27,10 @@
 //! with `cpu` and `gpu` implementations; [`backend`] runs each through one function and falls
 //! back to the CPU. The GPU device and the structs shared with the WGSL shaders live in
 //! [`gpu`] ([`gpu::contract`]). [`source`] numbers the light sources.
+//!
+//! Steps 1–4 (and auto's 5–6) are what every [`shard`] of a bake shares; 5 and 7's first
+//! bounce are each texel's own, so `bake --shard I/N` computes them for its texels and `merge`
+//! runs the rest over all of them. [`encoding`] stores shards and their cache.
 //!
 //! Around the bake: [`preview`] renders a baked glTF, [`diff`] and [`check`] compare bakes and
 //! tell CI whether one is stale, [`chart`] plots estimator cost against error, [`mod@bench`] times
@@ -43,6 +49,7 @@ pub mod cli;
 pub mod denoise;
 pub mod diff;
 pub mod direct;
+pub mod encoding;
 pub mod error;
 pub mod gather;
 pub mod gpu;
@@ -57,6 +64,7 @@ pub mod sampling;
 pub mod scene;
 pub mod seams;
 pub mod settings;
+pub mod shard;
 pub mod source;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
@@ -67,6 +75,23 @@ pub mod unwrap;
 pub mod physics {}
 
 pub use error::{BakeError, Result};
+
+/// The tool that wrote a bake or a shard, as its manifest records it.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Tool {
+    pub name: String,
+    pub version: String,
+}
+
+impl Tool {
+    /// This build.
+    pub fn this() -> Tool {
+        Tool {
+            name: env!("CARGO_PKG_NAME").into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+        }
+    }
+}
 pub use settings::BakeSettings;
 
 /// The built-in default scene: Bevy's Cornell box, lit by its emissive ceiling panel

@@ -317,6 +317,22 @@ impl Default for BakeSettings {
 }
 
 impl BakeSettings {
+    /// The settings that differ between `then` and `self`, field by field: (name, then, now).
+    pub fn changes_since(&self, then: &BakeSettings) -> Vec<(String, serde_json::Value, serde_json::Value)> {
+        let now = serde_json::to_value(self).unwrap_or_default();
+        let then = serde_json::to_value(then).unwrap_or_default();
+        let mut changes = Vec::new();
+        if let Some(fields) = now.as_object() {
+            for (k, v) in fields {
+                let was = then.get(k).cloned().unwrap_or_default();
+                if &was != v {
+                    changes.push((k.clone(), was, v.clone()));
+                }
+            }
+        }
+        changes
+    }
+
     /// The seed of the second of two half-sample estimates (the denoiser's variance).
     pub fn half_seed(seed: u64) -> u64 {
         seed ^ 0x9e37_79b9_7f4a_7c15

@@ -108,7 +108,7 @@ impl<'a> GpuBouncer<'a> {
         let bind_layout = layout.pipeline.get_bind_group_layout(0);
         for (first, count) in tiles(n, tile) {
             let params = BounceUniform {
-                first: first as u32,
+                first: texels.sample_base + first as u32,
                 count: count as u32,
                 epsilon: texels.epsilon,
                 rays,

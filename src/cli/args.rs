@@ -31,6 +31,8 @@ pub enum Command {
     Bench(BenchArgs),
     /// Chart cost against error for every indirect estimator, against a converged reference.
     Chart(ChartArgs),
+    /// Join the shard directories of `bake --shard I/N` into the bake an unsharded run writes.
+    Merge(MergeArgs),
     /// Compare two EXR lightmaps or two bake directories (exit 0 within tolerance, 1 drift, 2 error).
     Diff(DiffArgs),
     /// Tell whether a bake is stale, from its bake.json (exit 0 up to date, 1 stale, 2 error).
@@ -148,6 +150,28 @@ pub struct BakeArgs {
     /// Refuse bakes estimated to need more than this many MiB (checked after unwrapping).
     #[arg(long)]
     pub max_memory: Option<u64>,
+    /// Light only shard I of N (0 ≤ I < N, as JOB_COMPLETION_INDEX counts) and write a shard
+    /// directory to -o, for `lightbake merge`.
+    #[arg(long)]
+    pub shard: Option<crate::shard::ShardSpec>,
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// Shard directories written by `bake --shard I/N`, all N of them, in any order.
+    #[arg(required = true)]
+    pub shards: Vec<PathBuf>,
+    /// Output directory, as for `bake`; replaced atomically when the merge succeeds.
+    #[arg(short, long, default_value = "out")]
+    pub out: PathBuf,
+    /// The scene (default: the path the shards record).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Worker threads (default: all cores). Output does not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
     #[command(flatten)]
     pub run: RunArgs,
 }
@@ -162,6 +186,11 @@ pub struct RunArgs {
     /// Texel samples per GPU dispatch (default: sized so each dispatch does bounded work).
     #[arg(long)]
     pub gpu_tile: Option<usize>,
+    /// Keep the passes every shard shares (atlas, texels, RSMs, auto's plans) in DIR, keyed by
+    /// the hash of the inputs, settings and tool version: shards and merges that share DIR
+    /// compute them once.
+    #[arg(long, value_name = "DIR", env = "LIGHTBAKE_CACHE")]
+    pub cache: Option<PathBuf>,
 }
 
 impl RunArgs {
@@ -175,6 +204,11 @@ impl RunArgs {
             backend: self.backend,
             gpu_tile: self.gpu_tile,
         })
+    }
+
+    /// The `--cache` directory, created if need be.
+    pub fn cache(&self) -> Result<Option<crate::shard::cache::Cache>> {
+        self.cache.as_deref().map(crate::shard::cache::Cache::new).transpose()
     }
 }
 
@@ -330,15 +364,20 @@ impl QualityArgs {
     }
 
     pub fn install_threads(&self) -> Result<()> {
-        if let Some(n) = self.threads {
-            if n == 0 {
-                return Err(BakeError::setting("--threads must be at least 1"));
-            }
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(n)
-                .build_global()
-                .map_err(|e| BakeError::setting(format!("--threads: {e}")))?;
-        }
-        Ok(())
+        install_threads(self.threads)
     }
+}
+
+/// `--threads N`: the worker pool's size.
+pub fn install_threads(threads: Option<usize>) -> Result<()> {
+    if let Some(n) = threads {
+        if n == 0 {
+            return Err(BakeError::setting("--threads must be at least 1"));
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| BakeError::setting(format!("--threads: {e}")))?;
+    }
+    Ok(())
 }

@@ -30,7 +30,28 @@ fn run_bake(args: &BakeArgs, quiet: bool) -> Result<()> {
     settings.validate()?;
     let scene = args.scene.load()?;
     let options = args.run.options(quiet, args.max_memory.map(|mb| mb << 20))?;
-    let baked = crate::bake::bake_with(scene, &settings, &options)?;
+    let cache = args.run.cache()?;
+    let part = match args.shard {
+        Some(spec) => crate::bake::Part::Shard(spec),
+        None => crate::bake::Part::Whole,
+    };
+    let baked = match crate::bake::run(scene, &settings, &options, part, cache.as_ref())? {
+        crate::bake::Outcome::Baked(baked) => baked,
+        crate::bake::Outcome::Shard(shard) => {
+            warn_all(&shard.warnings, quiet);
+            crate::shard::file::write(&shard, &settings, &args.out)?;
+            if !quiet {
+                let total: f64 = shard.timings.iter().map(|(_, t)| t).sum();
+                eprintln!(
+                    "lit shard {} ({} texels) in {total:.2} s → {}",
+                    shard.spec,
+                    shard.texels.len(),
+                    args.out.display()
+                );
+            }
+            return Ok(());
+        }
+    };
     warn_all(&baked.warnings, quiet);
     crate::output::write(&baked, &settings, &args.out)?;
     if !quiet {
@@ -42,6 +63,26 @@ fn run_bake(args: &BakeArgs, quiet: bool) -> Result<()> {
             baked.atlas.width,
             baked.atlas.height,
             total,
+            args.out.display()
+        );
+    }
+    Ok(())
+}
+
+fn run_merge(args: &MergeArgs, quiet: bool) -> Result<()> {
+    install_threads(args.threads)?;
+    let options = args.run.options(quiet, None)?;
+    let cache = args.run.cache()?;
+    let shards = crate::shard::merge::read(&args.shards, args.scene.as_deref())?;
+    let (baked, settings) = crate::bake::merge(shards, &options, cache.as_ref())?;
+    warn_all(&baked.warnings, quiet);
+    crate::output::write(&baked, &settings, &args.out)?;
+    if !quiet {
+        eprintln!(
+            "merged {} shards: {} texels on {} page(s) → {}",
+            args.shards.len(),
+            baked.texels.texel_count(),
+            baked.atlas.page_count,
             args.out.display()
         );
     }
@@ -205,6 +246,7 @@ fn run_command() -> i32 {
     };
     let result = match &cli.command {
         Command::Bake(args) => run_bake(args, cli.quiet),
+        Command::Merge(args) => run_merge(args, cli.quiet),
         Command::Bench(args) => run_bench(args),
         Command::Chart(args) => run_chart(args, cli.quiet),
         Command::Diff(args) => return finish(run_diff(args)),

@@ -69,11 +69,11 @@ pub fn seal_closed_faces(world: World, texels: &mut Texels, seed: u64) {
                 position: texels.position[s],
                 normal: texels.normal[s],
                 geometric_normal: texels.geometric_normal[s],
-                key: 2 * s as u32,
+                key: 2 * (texels.sample_base + s as u32),
                 back: false,
             };
             let back = Receiver {
-                key: 2 * s as u32 + 1,
+                key: front.key + 1,
                 ..front.flipped(2.0 * eps)
             };
             let mut faces = 0;

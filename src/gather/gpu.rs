@@ -471,7 +471,8 @@ impl GpuGatherer<'_> {
         let tile = self.tile_size(batch.cost, n);
         for (first, count) in tiles(n, tile) {
             let p = GatherUniform {
-                first: first as u32,
+                // Keys count samples over the whole bake (`Texels::sample_base`).
+                first: pass.texels.sample_base + first as u32,
                 count: count as u32,
                 entry_count: batch.entries.len() as u32,
                 accumulate: accumulate as u32,

@@ -59,11 +59,7 @@ pub struct Manifest {
     pub warnings: Vec<String>,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Tool {
-    pub name: String,
-    pub version: String,
-}
+pub use crate::Tool;
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SceneSummary {
@@ -255,10 +251,7 @@ impl Manifest {
             .collect();
         let atlas = &baked.atlas;
         Manifest {
-            tool: Tool {
-                name: "lightbake".into(),
-                version: env!("CARGO_PKG_VERSION").into(),
-            },
+            tool: Tool::this(),
             settings: settings.clone(),
             seed: settings.seed,
             scene: SceneSummary {

@@ -1,5 +1,6 @@
 //! Everything the bake writes: EXR pages, PNG copies, the patched glTF and bake.json. The only
-//! module that writes files; all writes go through a staging directory (see `staging`).
+//! module that writes a bake's files (a shard's are `shard::file`'s, through the same
+//! `staging`); all writes go through a staging directory (see `staging`).
 
 pub mod exr;
 pub mod gltf;

@@ -11,6 +11,7 @@ pub mod solid_angle;
 pub mod view;
 
 use glam::Vec3;
+use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
 use crate::light::Light;
@@ -20,7 +21,8 @@ use crate::source::{Numbering, SourceId};
 pub use view::{Projection, RsmFace, faces_for_light};
 
 /// One RSM pixel.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct RsmPixel {
     /// The surface seen (not lifted off it).
     pub position: Vec3,
@@ -44,13 +46,15 @@ impl RsmPixel {
 }
 
 /// One face of an RSM: its camera and pixels, row-major with row 0 at the top.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RsmImage {
     pub face: RsmFace,
+    #[serde(with = "crate::encoding::pod_vec")]
     pub pixels: Vec<RsmPixel>,
     /// Where the GPU drew the face, its pixels as the gather's pixel lights
     /// (`gpu::contract::GpuPixelLight`, row-major), left on the device so the GPU gather reads
     /// them without a round trip; `None` for faces drawn on the CPU.
+    #[serde(skip)]
     pub on_device: Option<wgpu::Buffer>,
 }
 
@@ -72,7 +76,7 @@ impl RsmImage {
 }
 
 /// The RSM of one light: one face, or six for a cube.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Rsm {
     /// The light drawn: a punctual light or a virtual light.
     pub light: SourceId,

@@ -9,13 +9,13 @@ use glam::{Vec2, Vec3};
 use crate::light::{Light, LightKind};
 use crate::scene::Bounds;
 
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Projection {
     Perspective { tan_half: f32 },
     Orthographic { half_extent: f32 },
 }
 
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RsmFace {
     /// Light position (perspective) or the centre of the plane rays start from (orthographic).
     pub origin: Vec3,

@@ -18,33 +18,49 @@ pub const FRONT: u8 = 1;
 pub const BACK: u8 = 2;
 
 /// Covered texels and their surface samples, as struct-of-arrays.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct Texels {
     pub width: u32,
     pub height: u32,
     pub page_count: u32,
     /// Per covered texel: page, and pixel index y·width + x on that page.
+    #[serde(with = "crate::encoding::pod_vec")]
     pub page: Vec<u32>,
+    #[serde(with = "crate::encoding::pod_vec")]
     pub pixel: Vec<u32>,
+    #[serde(with = "crate::encoding::pod_vec")]
     pub instance: Vec<u32>,
+    #[serde(with = "crate::encoding::pod_vec")]
     pub triangle: Vec<u32>,
+    #[serde(with = "crate::encoding::pod_vec")]
     pub chart: Vec<u32>,
     /// Per covered texel: its samples are `first_sample[i]..first_sample[i + 1]`.
+    #[serde(with = "crate::encoding::pod_vec")]
     pub first_sample: Vec<u32>,
     /// Per sample: world position lifted off the surface by `epsilon` along the front face,
     /// shading normal, geometric normal, albedo and two-sidedness.
+    #[serde(with = "crate::encoding::pod_vec")]
     pub position: Vec<Vec3>,
+    #[serde(with = "crate::encoding::pod_vec")]
     pub normal: Vec<Vec3>,
+    #[serde(with = "crate::encoding::pod_vec")]
     pub geometric_normal: Vec<Vec3>,
+    #[serde(with = "crate::encoding::pod_vec")]
     pub albedo: Vec<Vec3>,
     pub double_sided: Vec<bool>,
     /// Faces of each sample that receive light: bit 0 the front, bit 1 the back (double-sided
     /// materials only). `direct::seal_closed_faces` clears faces that cannot see any lit surface.
+    #[serde(with = "crate::encoding::pod_vec")]
     pub faces: Vec<u8>,
+    #[serde(with = "crate::encoding::pod_vec")]
     pub sample_texel: Vec<u32>,
     /// Texels touched by more than one chart or instance (should be 0 with generated UVs).
     pub conflicts: u32,
     pub epsilon: f32,
+    /// The whole bake's index of sample 0: non-zero in a shard's `subset`, so every sample
+    /// keeps the random streams it has in the whole bake.
+    #[serde(default)]
+    pub sample_base: u32,
 }
 
 /// One receiving face of a texel sample, or any point a gather is asked about: where light
@@ -94,7 +110,8 @@ impl Texels {
     }
 
     /// The receiving faces of sample `s`: the front, and the back of double-sided materials
-    /// (engines read one lightmap for both faces). The k-th present face is keyed 2·s + k.
+    /// (engines read one lightmap for both faces). The k-th present face is keyed 2·s + k, s
+    /// counted over the whole bake (`sample_base` + s).
     pub fn receivers(&self, s: usize) -> impl Iterator<Item = Receiver> + use<> {
         let front = Receiver {
             position: self.position[s],
@@ -106,8 +123,9 @@ impl Texels {
         let faces = self.faces[s];
         let back = (faces & BACK != 0).then(|| front.flipped(2.0 * self.epsilon));
         let front = (faces & FRONT != 0).then_some(front);
+        let global = self.sample_base + s as u32;
         front.into_iter().chain(back).enumerate().map(move |(k, r)| Receiver {
-            key: 2 * s as u32 + k as u32,
+            key: 2 * global + k as u32,
             ..r
         })
     }
@@ -118,6 +136,43 @@ impl Texels {
 
     pub fn sample_count(&self) -> usize {
         self.position.len()
+    }
+
+    /// Texels `range` and their samples, as a `Texels` of their own whose samples keep their
+    /// keys (`sample_base`): what one shard lights.
+    pub fn subset(&self, range: std::ops::Range<usize>) -> Texels {
+        let (s0, s1) = (
+            self.first_sample[range.start] as usize,
+            self.first_sample[range.end] as usize,
+        );
+        let per_texel = |v: &[u32]| v[range.clone()].to_vec();
+        Texels {
+            width: self.width,
+            height: self.height,
+            page_count: self.page_count,
+            page: per_texel(&self.page),
+            pixel: per_texel(&self.pixel),
+            instance: per_texel(&self.instance),
+            triangle: per_texel(&self.triangle),
+            chart: per_texel(&self.chart),
+            first_sample: self.first_sample[range.start..=range.end]
+                .iter()
+                .map(|f| f - s0 as u32)
+                .collect(),
+            position: self.position[s0..s1].to_vec(),
+            normal: self.normal[s0..s1].to_vec(),
+            geometric_normal: self.geometric_normal[s0..s1].to_vec(),
+            albedo: self.albedo[s0..s1].to_vec(),
+            double_sided: self.double_sided[s0..s1].to_vec(),
+            faces: self.faces[s0..s1].to_vec(),
+            sample_texel: self.sample_texel[s0..s1]
+                .iter()
+                .map(|t| t - range.start as u32)
+                .collect(),
+            conflicts: 0,
+            epsilon: self.epsilon,
+            sample_base: self.sample_base + s0 as u32,
+        }
     }
 
     /// Averages per-sample values into per-texel values.

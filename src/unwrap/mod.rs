@@ -12,7 +12,7 @@ use crate::scene::Scene;
 use crate::settings::{BakeSettings, UvMode};
 
 /// The lightmap layout of one mesh instance.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct InstanceAtlas {
     /// Texel density relative to the atlas's `texels_per_metre` (the extras' lightmap scale
     /// times the minimum-chart boost).
