@@ -789,3 +789,70 @@ fn gpu_and_cpu_vpl_agree_on_the_same_rsms_and_differ_by_noise_otherwise() {
         "CPU vs GPU {across} is more than noise ({seeds})"
     );
 }
+
+/// Shards lit on the GPU and merged there agree with the whole GPU bake: each shard's samples
+/// keep their random streams (`Texels::sample_base` reaches the shaders' keys).
+#[test]
+fn gpu_shards_merge_into_the_whole_gpu_bake() {
+    if gpu().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let bake = |out: &std::path::Path, shard: Option<&str>| {
+        let mut args = vec![
+            "bake",
+            "scenes/cornell_point/CornellPoint.glb",
+            "-q",
+            "-o",
+            out.to_str().unwrap(),
+            "--backend",
+            "gpu",
+            "--bounces",
+            "2",
+            "--bounce-rays",
+            "8",
+        ];
+        args.extend_from_slice(QUICK);
+        if let Some(spec) = shard {
+            args.extend(["--shard", spec]);
+        }
+        let (code, _, err) = common::run(&args, Some(&common::repo()), &[]);
+        assert_eq!(code, 0, "{err}");
+    };
+    let whole = dir.path().join("whole");
+    bake(&whole, None);
+    let shards: Vec<_> = (0..2)
+        .map(|i| {
+            let out = dir.path().join(format!("shard-{i}"));
+            bake(&out, Some(&format!("{i}/2")));
+            out
+        })
+        .collect();
+    let merged = dir.path().join("merged");
+    let args = [
+        "merge",
+        "-q",
+        shards[0].to_str().unwrap(),
+        shards[1].to_str().unwrap(),
+        "-o",
+        merged.to_str().unwrap(),
+        "--backend",
+        "gpu",
+    ];
+    let (code, _, err) = common::run(&args, Some(&common::repo()), &[]);
+    assert_eq!(code, 0, "{err}");
+    let m = manifest(&merged);
+    for stage in [Stage::Direct, Stage::Rsm, Stage::Gather, Stage::Bounce] {
+        assert_eq!(m.backend[&stage], Hardware::Gpu, "{stage}");
+    }
+    let tolerance = lightbake::diff::Tolerance { rel: 0.01, abs: 1e-3 };
+    let (report, _) = lightbake::diff::diff(&whole, &merged, &tolerance).unwrap();
+    for page in &report.pages {
+        assert!(page.percent_over <= 1.0, "{}% of texels beyond 1%", page.percent_over);
+        assert!(
+            page.combined.rel_rmse <= 1e-3,
+            "relative RMSE {}",
+            page.combined.rel_rmse
+        );
+    }
+}

@@ -166,6 +166,15 @@ fn sharded_vpl_and_reference_are_byte_identical() {
 }
 
 #[test]
+fn sharded_chair_is_byte_identical() {
+    // 40k triangles, textured albedo, a sun; its charts need a 128² page.
+    let mut flags = FAST.to_vec();
+    flags[1] = "128";
+    let chair = scene("mixed_lighting_chair_bevy/MixedLightingExample.gltf");
+    sharded_equals_whole("chair", Some(&chair), &flags);
+}
+
+#[test]
 fn shards_are_balanced_on_the_default_scene() {
     // The default page (512²) with a cheap gather: the cut depends on the texels alone.
     let tmp = tempfile::tempdir().unwrap();
