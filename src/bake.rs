@@ -231,7 +231,7 @@ pub fn run(
             &mut timer,
         )?,
         Part::Shard(spec) => {
-            let plan = crate::shard::partition::Partition::of(&scene, &shared.texels, spec.count);
+            let plan = crate::shard::partition::Partition::of(&scene, &shared, settings, spec.count);
             let range = plan.ranges[spec.index as usize].clone();
             if progress.enabled {
                 eprintln!("{}", plan.describe(spec));
@@ -254,7 +254,9 @@ pub fn run(
             })));
         }
         Part::Merge(cut, parts) => {
-            if cut != crate::shard::partition::Partition::of(&scene, &shared.texels, cut.ranges.len() as u32) {
+            // The ranges are the cut; the costs are only estimates, read back from JSON.
+            let ours = crate::shard::partition::Partition::of(&scene, &shared, settings, cut.ranges.len() as u32);
+            if cut.ranges != ours.ranges {
                 return Err(BakeError::input(
                     &scene.path,
                     "the shards were cut from other texels than this scene and settings give",

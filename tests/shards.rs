@@ -202,16 +202,22 @@ fn shards_are_balanced_on_the_default_scene() {
         max <= 1.2 * mean,
         "largest estimated cost {max} against the mean {mean}"
     );
-    // The work the shards did follows the estimate: gather samples evaluated per shard.
+    // The work the shards did follows the estimate: the gather samples each evaluated are
+    // within 2% of a quarter, and within 2% of what the estimate predicted for it.
     let done: Vec<f64> = shards
         .iter()
         .map(|s| shard_manifest(s)["gather_samples"].as_f64().unwrap())
         .collect();
-    let mean_done = done.iter().sum::<f64>() / 4.0;
+    let total_done: f64 = done.iter().sum();
     for (i, d) in done.iter().enumerate() {
         assert!(
-            (d / mean_done - 1.0).abs() < 0.2,
-            "shard {i} did {d} samples, the mean {mean_done}"
+            (d / total_done - 0.25).abs() < 0.02 * 0.25,
+            "shard {i} did {d} of {total_done} samples"
+        );
+        assert!(
+            (d / costs[i] - 1.0).abs() < 0.02,
+            "shard {i}: {d} samples, {} estimated",
+            costs[i]
         );
     }
     for (i, s) in shards.iter().enumerate() {

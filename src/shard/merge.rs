@@ -143,7 +143,7 @@ fn belongs(dir: &Path, m: &ShardManifest, first_dir: &Path, first: &ShardManifes
             format!("baked from another scene, or another version of it, than {first_name}"),
         ));
     }
-    if m.shard.count != first.shard.count || m.partition != first.partition {
+    if m.shard.count != first.shard.count || m.partition.ranges != first.partition.ranges {
         return Err(BakeError::input(
             dir,
             format!(

@@ -1,19 +1,22 @@
 //! The cut of a bake's texels into N shards: contiguous ranges in texel order (page by page,
-//! row by row, so each shard is a band of page rows) of about equal estimated cost. The
-//! estimate of a texel is what its direct light and gather cost grow with: its receiving faces
-//! × (1 + the lights that can reach it: in range, inside a spot's cone, in front of the face;
-//! every emitter). It is a function of the scene, the texels and N alone, so every shard and
-//! the merge compute the same cut.
+//! row by row, so each shard is a band of page rows) of about equal estimated cost. A texel's
+//! estimate counts, per receiving face, the evaluations its direct light and first bounce will
+//! make: a shadow ray per light that can reach it (in range, inside a spot's cone, in front of
+//! the face), one per emitter, and for every RSM face whose lit pixels are not all behind the
+//! face the gather samples that RSM gets (its share of `--samples`, or auto's plan), as the
+//! gather skips the rest; the path tracer's paths where there are no RSMs. It is a function of
+//! the scene, the settings, the shared passes and N, so every shard and the merge compute the
+//! same cut.
 
 use std::ops::Range;
 
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::ShardSpec;
+use super::{ShardSpec, Shared};
 use crate::light::LightKind;
 use crate::scene::Scene;
-use crate::texels::Texels;
+use crate::settings::BakeSettings;
 
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Partition {
@@ -24,9 +27,9 @@ pub struct Partition {
 }
 
 impl Partition {
-    /// The cut of `texels` into `count` shards.
-    pub fn of(scene: &Scene, texels: &Texels, count: u32) -> Partition {
-        let cost = texel_costs(scene, texels);
+    /// The cut of `shared`'s texels into `count` shards.
+    pub fn of(scene: &Scene, shared: &Shared, settings: &BakeSettings, count: u32) -> Partition {
+        let cost = texel_costs(scene, shared, settings);
         let total: f64 = cost.iter().sum();
         let mut ranges = Vec::with_capacity(count as usize);
         let mut costs = Vec::with_capacity(count as usize);
@@ -74,8 +77,51 @@ impl Partition {
     }
 }
 
-/// The estimated cost of every texel.
-pub fn texel_costs(scene: &Scene, texels: &Texels) -> Vec<f64> {
+/// The bounds of one RSM face's lit pixels, and the gather samples the face gets.
+struct LitFace {
+    lo: Vec3,
+    hi: Vec3,
+    samples: f64,
+}
+
+impl LitFace {
+    /// As the gather's test: no lit pixel lies in front of the face (x, n).
+    fn behind(&self, x: Vec3, n: Vec3) -> bool {
+        let c = Vec3::select(n.cmpgt(Vec3::ZERO), self.hi, self.lo);
+        n.dot(c - x) <= 0.0
+    }
+}
+
+/// The estimated cost of every texel of `shared`.
+pub fn texel_costs(scene: &Scene, shared: &Shared, settings: &BakeSettings) -> Vec<f64> {
+    let texels = &shared.texels;
+    let samples_of = |owner| {
+        shared
+            .plans
+            .iter()
+            .find(|p| p.source == owner)
+            .map_or(settings.samples, |p| p.samples)
+    };
+    let faces: Vec<LitFace> = shared
+        .rsms
+        .iter()
+        .flat_map(|r| {
+            let samples = (samples_of(r.owner) as f64 * r.share as f64).max(1.0);
+            r.faces.iter().filter_map(move |f| {
+                let lit = f.pixels.iter().filter(|p| p.flux.max_element() > 0.0);
+                let (lo, hi) = lit.fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+                    (lo.min(p.position), hi.max(p.position))
+                });
+                (lo.x <= hi.x).then_some(LitFace { lo, hi, samples })
+            })
+        })
+        .collect();
+    // Without RSMs (the reference), every face traces its paths.
+    let paths = if shared.rsms.is_empty() {
+        settings.samples as f64
+    } else {
+        0.0
+    };
     let emitters = scene.emitters.len() as f64;
     (0..texels.texel_count())
         .into_par_iter()
@@ -83,13 +129,14 @@ pub fn texel_costs(scene: &Scene, texels: &Texels) -> Vec<f64> {
             let samples = texels.first_sample[t] as usize..texels.first_sample[t + 1] as usize;
             samples
                 .map(|s| {
-                    let faces = texels.faces[s].count_ones() as f64;
-                    let reach = scene
-                        .lights
-                        .iter()
-                        .filter(|l| reaches(l, texels.position[s], texels.normal[s], texels.double_sided[s]))
-                        .count() as f64;
-                    faces * (1.0 + reach + emitters)
+                    let mut cost = 0.0;
+                    for r in texels.receivers(s) {
+                        let (x, n) = (r.position, r.normal);
+                        let lights = scene.lights.iter().filter(|l| reaches(l, x, n)).count() as f64;
+                        let gather: f64 = faces.iter().filter(|f| !f.behind(x, n)).map(|f| f.samples).sum();
+                        cost += lights + emitters + gather + paths;
+                    }
+                    cost
                 })
                 .sum()
         })
@@ -97,12 +144,12 @@ pub fn texel_costs(scene: &Scene, texels: &Texels) -> Vec<f64> {
 }
 
 /// Whether light `l` can light a face at `x` with normal `n`.
-fn reaches(l: &crate::light::Light, x: Vec3, n: Vec3, double_sided: bool) -> bool {
+fn reaches(l: &crate::light::Light, x: Vec3, n: Vec3) -> bool {
     let to_light = match l.kind {
         LightKind::Directional => -l.direction,
         _ => (l.position - x).normalize_or_zero(),
     };
-    let facing = double_sided || n.dot(to_light) > 0.0;
+    let facing = n.dot(to_light) > 0.0;
     let in_range = l.kind == LightKind::Directional || l.range.is_none_or(|r| (l.position - x).length() < r);
     let in_cone = !matches!(l.kind, LightKind::Spot { .. }) || l.cone_factor(-to_light) > 0.0;
     facing && in_range && in_cone
