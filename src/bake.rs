@@ -1,6 +1,6 @@
 //! The bake as a visible sequence of passes: BVH → the shared passes (unwrap → texels →
 //! (auto: direct → plan) → RSM), which a cache may hold → each texel's own light (direct →
-//! gather), which a shard computes for its texels → emitter texels → bounces 2..N → denoise →
+//! gather → emitter texels), which a shard computes for its texels → bounces 2..N → denoise →
 //! pages (dilate) → seams. `run` is that list and nothing else; each pass reads plain data from
 //! the previous ones, and timings are recorded per pass.
 
@@ -12,7 +12,7 @@ pub use crate::backend::{BackendReport, Backends};
 use crate::bvh::{SceneBvh, World};
 use crate::direct;
 use crate::error::{BakeError, Result};
-use crate::gather::{GatherOutput, GatherParams, lightmap};
+use crate::gather::{GatherOutput, GatherParams, emitter};
 use crate::post::{self, Page};
 use crate::progress::Progress;
 use crate::quality;
@@ -153,8 +153,8 @@ pub fn merge(
 
 /// Which part of a bake `run` computes. The cut lies after the passes each texel computes on
 /// its own (direct light, the first bounce): a shard computes them for its texels, a merge
-/// takes them from every shard and runs what needs every texel (emitter texels, bounces 2..N,
-/// denoising, seams, dilation).
+/// takes them from every shard and runs what needs every texel (bounces 2..N, denoising,
+/// dilation, seams).
 pub enum Part {
     Whole,
     /// `bake --shard I/N`.
@@ -293,31 +293,14 @@ pub fn run(
             emitter_variance,
         },
         mut indirect,
-        mut indirect_back,
+        indirect_back,
         mut variance,
-        mut gather_samples,
+        gather_samples,
         path_traced,
         ..
     } = lit;
     let mut direct = direct::total(&direct_per_light, shared.texels.sample_count());
     let (atlas, texels) = (&shared.atlas, &shared.texels);
-
-    // Emissive surfaces' own texels take their bounce from the baked direct light around them.
-    if !path_traced {
-        let rays = lightmap::emitter_texels(
-            world,
-            atlas,
-            texels,
-            &direct,
-            settings.seed,
-            &mut indirect,
-            &mut indirect_back,
-        );
-        if rays > 0 {
-            gather_samples += rays;
-            timer.lap("emitter-texels");
-        }
-    }
 
     // Bounces 2..N read the first from the lightmap; the reference traced its own.
     let samples = texels.sample_count() as u64;
@@ -516,7 +499,8 @@ fn direct_light(
 }
 
 /// The passes each texel sample of `texels` computes on its own: direct light (or, under
-/// auto, its part of what `share` computed) and the first bounce.
+/// auto, its part of what `share` computed) and the first bounce (emitters' own texels by the
+/// reference).
 fn light(
     backends: &mut Backends,
     world: World,
@@ -565,13 +549,29 @@ fn light(
     }
     bar.finish_and_clear();
     timer.lap("gather");
+    // Emissive surfaces' own texels take the one-bounce reference (`gather::emitter`).
+    let path_traced = groups.iter().any(|(p, _)| p.method == Method::Reference);
+    if !path_traced {
+        let rays = emitter::emitter_texels(
+            world,
+            texels,
+            settings.seed,
+            &mut indirect,
+            &mut indirect_back,
+            &mut variance,
+        );
+        if rays > 0 {
+            gather_samples += rays;
+            timer.lap("emitter-texels");
+        }
+    }
     Ok(Lit {
         direct,
         indirect,
         indirect_back,
         variance,
         gather_samples,
-        path_traced: groups.iter().any(|(p, _)| p.method == Method::Reference),
+        path_traced,
         stages: backends.stages.clone(),
         fallbacks: backends.fallbacks.clone(),
     })

@@ -15,7 +15,7 @@
 //! 6. [`quality`]: under `--quality auto`, a plan per light that meets the target error (made
 //!    from every texel's direct light, so under auto direct light comes before the RSMs).
 //! 7. [`gather`]: the first bounce from the RSMs (or the path-traced reference), and the
-//!    emissive surfaces' own texels from the baked light around them ([`gather::lightmap`]).
+//!    emissive surfaces' own texels by the one-bounce reference ([`gather::emitter`]).
 //! 8. [`bounce`]: bounces 2..N in lightmap space, each read from the one before.
 //! 9. [`denoise`]: the edge-aware lightmap filter over the indirect light and area lights'
 //!    direct light (`--denoise`).

@@ -156,7 +156,7 @@ fn rsm_indirect_from_a_panel_matches_the_reference_without_occluders() {
     // is subtracted. The panel's own texels gather from the lightmap instead (tested below).
     let (mut num, mut den) = (0.0f64, 0.0f64);
     for (s, a) in full.indirect.iter().enumerate() {
-        if lightbake::gather::lightmap::on_emitter(&full.scene, &full.texels, s) {
+        if lightbake::gather::emitter::on_emitter(&full.scene, &full.texels, s) {
             continue;
         }
         let (r1, r2) = (reference.indirect[s], second.indirect[s]);
@@ -245,6 +245,49 @@ fn cornell_box_floor_direct_matches_quadrature_over_the_emitter() {
     );
 }
 
+/// A panel a millimetre over a floor: every floor texel under it and around its edge gets the
+/// closed form π·L·F (the rectangle view factor at its own height below the panel) within 1%,
+/// whatever the seed. Area samples alone are heavy-tailed there (1/r² at r ≈ 1 mm); the
+/// unoccluded part comes from Lambert's formula, so the samples only say what is visible.
+#[test]
+fn direct_light_a_millimetre_from_a_panel_matches_the_view_factor() {
+    let (a, h, l) = (0.3f32, 0.001f32, 10.0f32);
+    let scene = common::load_builder(&panel_over_floor(a, h, l, false), "contact.glb");
+    let settings = BakeSettings {
+        resolution: 128,
+        samples: 8,
+        rsm_size: 16,
+        denoise: false,
+        ..BakeSettings::default()
+    };
+    for seed in [0, 1, 2] {
+        let baked = common::bake_scene(
+            scene.clone(),
+            &BakeSettings {
+                seed,
+                ..settings.clone()
+            },
+        );
+        let mut checked = 0;
+        for s in common::samples_of(&baked, "floor") {
+            let p = baked.texels.position[s];
+            if p.x.abs() > a + 0.05 || p.z.abs() > a + 0.05 {
+                continue;
+            }
+            let (x, z, y) = (p.x as f64, p.z as f64, (h - p.y) as f64);
+            let (a, l) = (a as f64, l as f64);
+            let exact = std::f64::consts::PI * l * common::rectangle_factor(-a - x, a - x, -a - z, a - z, y);
+            let got = baked.direct[s].x as f64;
+            assert!(
+                (got - exact).abs() <= 0.01 * exact + 1e-3,
+                "seed {seed}, floor at ({x:.3}, {z:.3}): {got} vs {exact}"
+            );
+            checked += 1;
+        }
+        assert!(checked >= 100, "{checked} floor texels checked");
+    }
+}
+
 /// An emitter's own texels receive the bounce from what they nearly touch: a 0.6 m panel of
 /// radiance 10 only 5 cm over a floor of albedo 0.5. At a panel point the closed form is
 /// E = ρ·∫ E_dir(p)·h²/(π·d⁴) dA over the floor, with E_dir(p) = π·L·F(p) the panel's direct
@@ -296,4 +339,53 @@ fn an_emitters_own_texels_get_the_bounce_from_a_nearby_surface() {
         want / centre.len() as f64
     );
     assert!((got / want - 1.0).abs() < 0.03, "baked {got}, closed form {want}");
+}
+
+/// The default scene's panel hangs a millimetre under the ceiling. Its own texels (both faces)
+/// agree with a converged reference within the 5% a preset promises, at the medium preset and
+/// under auto; the references are converged there too (two seeds within 1%), since the
+/// ceiling's direct light next to the panel comes from Lambert's formula instead of
+/// heavy-tailed 1/r² samples.
+#[test]
+fn the_default_panels_own_texels_match_a_converged_reference() {
+    use lightbake::settings::{Method, Quality};
+    let scene = common::load_file("cornell_box_bevy/CornellBox.glb");
+    let target = 0.05;
+    let reference = |seed| {
+        common::bake_scene(
+            scene.clone(),
+            &BakeSettings {
+                method: Method::Reference,
+                samples: 4096,
+                seed,
+                ..common::with_quality(Quality::Medium, target)
+            },
+        )
+    };
+    let (r1, r2) = (reference(101), reference(102));
+    let panel = common::samples_of(&r1, "Light");
+    assert!(panel.len() >= 9, "{} panel samples", panel.len());
+    let rms = |a: &[Vec3], b: &[Vec3]| {
+        let (num, den) = panel.iter().fold((0.0f64, 0.0f64), |(n, d), &s| {
+            (
+                n + (a[s] - b[s]).length_squared() as f64,
+                d + b[s].length_squared() as f64,
+            )
+        });
+        (num / den).sqrt()
+    };
+    let noise = rms(&r1.indirect, &r2.indirect);
+    assert!(noise < 0.01, "two references differ by {noise} on the panel");
+    let truth: Vec<Vec3> = r1
+        .indirect
+        .iter()
+        .zip(&r2.indirect)
+        .map(|(a, b)| (*a + *b) * 0.5)
+        .collect();
+    for quality in [Quality::Medium, Quality::Auto] {
+        let baked = common::bake_scene(scene.clone(), &common::with_quality(quality, target));
+        let e = rms(&baked.indirect, &truth);
+        eprintln!("{quality:?}: the panel's texels against the reference: relative RMSE {e:.4}");
+        assert!(e <= target as f64, "{quality:?}: panel texels off by {e}");
+    }
 }

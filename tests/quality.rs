@@ -62,20 +62,13 @@ fn the_leak_probe_picks_vpl_behind_a_thin_wall_and_rsm_in_the_open() {
     assert!(plan.leak_occlusion.unwrap() <= 0.01);
 }
 
-/// The relative RMSE of `a` against the true indirect irradiance, estimated from two
-/// independent references r₁, r₂: Σ|a − r̄|² overstates Σ|a − E|² by the mean's variance,
-/// estimated as Σ|r₁ − r₂|²/4, which is subtracted (the references are not converged near the
-/// default scene's panel, where two 8192-path references differ by 39% relative RMSE).
+/// The relative RMSE of `a` against the true indirect irradiance over every texel sample
+/// (emissive panels' own included), estimated from two independent references r₁, r₂:
+/// Σ|a − r̄|² overstates Σ|a − E|² by the mean's variance, estimated as Σ|r₁ − r₂|²/4, which
+/// is subtracted.
 fn error_against_truth(a: &Baked, r1: &Baked, r2: &Baked) -> f64 {
-    let t = &r1.texels;
     let (mut num, mut noise, mut den) = (0.0f64, 0.0f64, 0.0f64);
-    for (s, ((x, y1), y2)) in a.indirect.iter().zip(&r1.indirect).zip(&r2.indirect).enumerate() {
-        let texel = t.sample_texel[s] as usize;
-        let inst = &r1.scene.instances[t.instance[texel] as usize];
-        let material = &r1.scene.materials[inst.triangle_material[t.triangle[texel] as usize] as usize];
-        if material.emissive.max_element() > 0.0 {
-            continue;
-        }
+    for ((x, y1), y2) in a.indirect.iter().zip(&r1.indirect).zip(&r2.indirect) {
         let mean = (*y1 + *y2) * 0.5;
         num += (*x - mean).length_squared() as f64;
         noise += (*y1 - *y2).length_squared() as f64 / 4.0;

@@ -15,6 +15,7 @@
 pub mod area;
 pub mod cpu;
 pub mod gpu;
+pub mod polygon;
 pub mod seal;
 
 use glam::Vec3;

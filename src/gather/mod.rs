@@ -9,8 +9,8 @@
 //! `cpu` runs every method.
 
 pub mod cpu;
+pub mod emitter;
 pub mod gpu;
-pub mod lightmap;
 pub mod reference;
 pub mod rsm;
 pub mod vpl;

@@ -38,8 +38,9 @@ fn hit_receiver(world: World, x: Vec3, dir: Vec3, key: u32) -> Option<(Receiver,
     Some((y, s.albedo))
 }
 
-/// Direct irradiance at `y` from every light, with 2×2 stratified samples per emissive surface
-/// (unbiased; the paths average them).
+/// Direct irradiance at `y` from every light: per emissive surface the analytic unoccluded
+/// irradiance less 2×2 stratified samples' estimate of what occluders remove (unbiased; the
+/// paths average them).
 fn direct_at(world: World, params: &GatherParams, y: &Receiver) -> Vec3 {
     let numbering = Numbering::of(world.scene);
     let mut direct: Vec3 = world
@@ -51,7 +52,7 @@ fn direct_at(world: World, params: &GatherParams, y: &Receiver) -> Vec3 {
     for (e, em) in world.scene.emitters.iter().enumerate() {
         let light = numbering.key(SourceId::Emitter(e));
         let stream = Stream::new(params.seed, purpose::AREA_DIRECT, light, y.key);
-        direct += area::irradiance_one_side(world, em, y, stream, Some(2));
+        direct += area::irradiance_unbiased(world, em, y, stream, 2);
     }
     direct
 }

@@ -167,38 +167,8 @@ fn near_term(e: &PixelLight, x: Vec3, n: Vec3) -> Vec3 {
     // Half the side of a square of area A_p = π·disc.
     let h = 0.5 * (PI * e.disc).sqrt();
     let square = [(-h, -h), (h, -h), (h, h), (-h, h)].map(|(u, v)| e.position + u * t + v * b - x);
-    let (clipped, count) = clip_to_hemisphere(&square, n);
-    let polygon = &clipped[..count];
-    let mut f = 0.0;
-    for i in 0..polygon.len() {
-        let (a, c) = (polygon[i], polygon[(i + 1) % polygon.len()]);
-        let g = a.cross(c);
-        let len = g.length();
-        if len > 0.0 {
-            // θ = atan2(|a×c|, a·c): acos of a cosine near 1 would lose small angles.
-            f += len.atan2(a.dot(c)) * n.dot(g) / len;
-        }
-    }
-    // |f|/2π is the form factor; B = (Φ/π)/disc.
-    e.flux_over_pi * (f.abs() / (TAU * e.disc))
-}
-
-/// The convex polygon `v` (vertices relative to the receiver) cut to n·v ≥ 0.
-fn clip_to_hemisphere(v: &[Vec3; 4], n: Vec3) -> ([Vec3; 5], usize) {
-    let (mut out, mut count) = ([Vec3::ZERO; 5], 0);
-    for i in 0..4 {
-        let (a, c) = (v[i], v[(i + 1) % 4]);
-        let (da, dc) = (n.dot(a), n.dot(c));
-        if da >= 0.0 {
-            out[count] = a;
-            count += 1;
-        }
-        if (da >= 0.0) != (dc >= 0.0) {
-            out[count] = a + (c - a) * (da / (da - dc));
-            count += 1;
-        }
-    }
-    (out, count)
+    // B = (Φ/π)/disc over the square's form factor.
+    e.flux_over_pi * (crate::direct::polygon::form_factor(&square, n) / e.disc)
 }
 
 /// The fixed polar pattern: (ξ₁, cos 2πξ₂, sin 2πξ₂) per sample.

@@ -4,7 +4,8 @@
 //! make: a shadow ray per light that can reach it (in range, inside a spot's cone, in front of
 //! the face), one per emitter, and for every RSM face whose lit pixels are not all behind the
 //! face the gather samples that RSM gets (its share of `--samples`, or auto's plan), as the
-//! gather skips the rest; the path tracer's paths where there are no RSMs. It is a function of
+//! gather skips the rest; the path tracer's paths where there are no RSMs, and for emitters'
+//! own texels the reference's paths that replace their gather. It is a function of
 //! the scene, the settings, the shared passes and N, so every shard and the merge compute the
 //! same cut.
 
@@ -14,6 +15,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::{ShardSpec, Shared};
+use crate::gather::emitter;
 use crate::light::LightKind;
 use crate::scene::Scene;
 use crate::settings::BakeSettings;
@@ -116,12 +118,10 @@ pub fn texel_costs(scene: &Scene, shared: &Shared, settings: &BakeSettings) -> V
             })
         })
         .collect();
-    // Without RSMs (the reference), every face traces its paths.
-    let paths = if shared.rsms.is_empty() {
-        settings.samples as f64
-    } else {
-        0.0
-    };
+    // Without RSMs (the reference), every face traces its paths; with them, emitters' own
+    // texels trace the reference's (`gather::emitter`).
+    let path_traced = shared.rsms.is_empty();
+    let paths = if path_traced { settings.samples as f64 } else { 0.0 };
     let emitters = scene.emitters.len() as f64;
     (0..texels.texel_count())
         .into_par_iter()
@@ -129,7 +129,12 @@ pub fn texel_costs(scene: &Scene, shared: &Shared, settings: &BakeSettings) -> V
             let samples = texels.first_sample[t] as usize..texels.first_sample[t + 1] as usize;
             samples
                 .map(|s| {
-                    let mut cost = 0.0;
+                    // The gather runs on them too, before the reference replaces it.
+                    let mut cost = if !path_traced && emitter::on_emitter(scene, texels, s) {
+                        texels.faces[s].count_ones() as f64 * emitter::EMITTER_TEXEL_PATHS as f64
+                    } else {
+                        0.0
+                    };
                     for r in texels.receivers(s) {
                         let (x, n) = (r.position, r.normal);
                         let lights = scene.lights.iter().filter(|l| reaches(l, x, n)).count() as f64;
