@@ -37,6 +37,9 @@ pub fn read(dirs: &[PathBuf], scene: Option<&Path>) -> Result<Shards> {
         belongs(dir, m, first_dir, first)?;
     }
     let count = first.shard.count as usize;
+    if count == 0 {
+        return Err(BakeError::input(first_dir, "a shard of 0 shards"));
+    }
     let mut slots: Vec<Option<(&Path, Lit)>> = (0..count).map(|_| None).collect();
     for (dir, m, lit) in shards.iter().cloned() {
         let i = m.shard.index as usize;
