@@ -156,7 +156,8 @@ impl Backends {
         }
     }
 
-    fn record(&mut self, stage: Stage, hardware: Hardware) {
+    /// Notes that `stage` ran on `hardware` (a merge adds what its shards ran).
+    pub fn record(&mut self, stage: Stage, hardware: Hardware) {
         if !self.stages.contains(&(stage, hardware)) {
             self.stages.push((stage, hardware));
         }

@@ -205,10 +205,11 @@ pub fn run(
     let (mut shared, from_cache) = match cache.map(|c| c.load(&key)).transpose()?.flatten() {
         Some(shared) => {
             timer.lap("cache-read");
+            check_memory(&scene, &shared.atlas, settings, options.max_memory)?;
             (shared, true)
         }
         None => {
-            let shared = share(&mut backends, world, settings, &mut timer)?;
+            let shared = share(&mut backends, world, settings, options.max_memory, &mut timer)?;
             if let Some(c) = cache {
                 c.store(&key, &shared)?;
                 timer.lap("cache-write");
@@ -216,7 +217,6 @@ pub fn run(
             (shared, false)
         }
     };
-    check_memory(&scene, &shared.atlas, settings, options.max_memory)?;
     backends.stages = shared.stages.clone();
     warnings.extend(shared.warnings.iter().cloned());
 
@@ -273,10 +273,8 @@ pub fn run(
                     ),
                 ));
             }
-            for s in &lit.stages {
-                if !backends.stages.contains(s) {
-                    backends.stages.push(*s);
-                }
+            for &(stage, hardware) in &lit.stages {
+                backends.record(stage, hardware);
             }
             backends.fallbacks.extend(lit.fallbacks.iter().cloned());
             lit
@@ -414,11 +412,20 @@ pub fn run(
 }
 
 /// The passes every shard shares: unwrap, texels, (auto: direct light and the plans), RSMs.
-fn share(backends: &mut Backends, world: World, settings: &BakeSettings, timer: &mut Timer) -> Result<Shared> {
+/// Refuses, once the atlas is known and before the costly passes, a bake whose estimate exceeds
+/// `max_memory`.
+fn share(
+    backends: &mut Backends,
+    world: World,
+    settings: &BakeSettings,
+    max_memory: Option<u64>,
+    timer: &mut Timer,
+) -> Result<Shared> {
     let scene = world.scene;
     let mut warnings = Vec::new();
     let atlas = unwrap::unwrap(scene, settings)?;
     warnings.extend(atlas.warnings.iter().cloned());
+    check_memory(scene, &atlas, settings, max_memory)?;
     timer.lap("unwrap");
 
     let mut texels = texels::rasterize(scene, &atlas, settings.supersample);

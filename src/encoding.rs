@@ -62,9 +62,17 @@ pub mod pod_vecs {
     #[serde(bound = "T: Pod")]
     struct One<T: Pod>(#[serde(with = "super::pod_vec")] Vec<T>);
 
+    /// One borrowed `Vec`, written as `One` reads it (CBOR newtypes are their content).
+    struct Borrowed<'a, T: Pod>(&'a [T]);
+
+    impl<T: Pod> Serialize for Borrowed<'_, T> {
+        fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+            super::pod_vec::serialize(self.0, s)
+        }
+    }
+
     pub fn serialize<T: Pod, S: Serializer>(v: &[Vec<T>], s: S) -> Result<S::Ok, S::Error> {
-        let ones: Vec<One<T>> = v.iter().map(|x| One(x.clone())).collect();
-        ones.serialize(s)
+        s.collect_seq(v.iter().map(|x| Borrowed(x)))
     }
 
     pub fn deserialize<'de, T: Pod, D: Deserializer<'de>>(d: D) -> Result<Vec<Vec<T>>, D::Error> {

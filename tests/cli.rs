@@ -101,17 +101,6 @@ fn help_documents_every_flag() {
     }
 }
 
-fn assert_one_line_error(code: i32, err: &str, names: &str) {
-    assert_eq!(code, 2, "exit code, stderr: {err}");
-    let lines: Vec<&str> = err.lines().collect();
-    assert_eq!(lines.len(), 1, "one line, got: {err}");
-    assert!(
-        lines[0].starts_with("error: ") && lines[0].contains(names),
-        "names {names}: {err}"
-    );
-    assert!(!err.contains("panicked"));
-}
-
 /// Bakes `bad` into a directory holding a previous good bake and checks it fails cleanly.
 fn check_bad_input(bad: &Path, names: &str) {
     let dir = tempfile::tempdir().unwrap();
@@ -125,7 +114,7 @@ fn check_bad_input(bad: &Path, names: &str) {
     let mut args = vec!["bake", bad.to_str().unwrap(), "-o", out.to_str().unwrap()];
     args.extend_from_slice(QUICK);
     let (code, _, err) = common::run(&args, None, &[]);
-    assert_one_line_error(code, &err, names);
+    common::assert_one_line_error(code, &err, names);
     assert_eq!(
         std::fs::read(out.join("bake.json")).unwrap(),
         before,

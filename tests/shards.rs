@@ -269,16 +269,10 @@ fn a_shared_cache_spares_later_shards_the_shared_passes() {
 }
 
 /// `merge` exits 2 with one line naming `names`, and writes nothing.
-fn refuses(shards: &[PathBuf], names: &str, extra: &[&str]) {
+fn refuses(shards: &[PathBuf], names: &str) {
     let out = shards[0].parent().unwrap().join("refused");
-    let (code, err) = merge(shards, &out, extra);
-    assert_eq!(code, 2, "exit code: {err}");
-    let lines: Vec<&str> = err.lines().collect();
-    assert_eq!(lines.len(), 1, "one line: {err}");
-    assert!(
-        lines[0].starts_with("error: ") && lines[0].contains(names),
-        "names {names}: {err}"
-    );
+    let (code, err) = merge(shards, &out, &[]);
+    common::assert_one_line_error(code, &err, names);
     assert!(!out.exists(), "nothing written");
 }
 
@@ -304,18 +298,14 @@ fn merge_refuses_shards_that_do_not_make_one_bake() {
     let shards = bake_shards(Some(&gltf), &tmp.path().join("a"), 3, &flags);
 
     let missing = [shards[0].clone(), shards[2].clone()];
-    refuses(&missing, "shard 1/3 is missing", &[]);
+    refuses(&missing, "shard 1/3 is missing");
     let twice = [
         shards[0].clone(),
         shards[1].clone(),
         shards[1].clone(),
         shards[2].clone(),
     ];
-    refuses(
-        &twice,
-        &format!("{}: shard 1/3 is given twice", shards[1].display()),
-        &[],
-    );
+    refuses(&twice, &format!("{}: shard 1/3 is given twice", shards[1].display()));
 
     let mut seeded = flags.to_vec();
     seeded.extend(["--seed", "1"]);
@@ -324,31 +314,26 @@ fn merge_refuses_shards_that_do_not_make_one_bake() {
     refuses(
         &mixed,
         &format!("{}: baked with other settings", other_seed[1].display()),
-        &[],
     );
 
     let not_a_shard = tmp.path().join("empty");
     std::fs::create_dir_all(&not_a_shard).unwrap();
-    refuses(&[shards[0].clone(), not_a_shard.clone()], "not a shard directory", &[]);
+    refuses(&[shards[0].clone(), not_a_shard.clone()], "not a shard directory");
 
     // Another version of the scene: one shard baked after the edit, then the merge itself.
     let text = std::fs::read_to_string(&gltf).unwrap();
     std::fs::write(&gltf, format!("{text}\n")).unwrap();
     let newer = bake_shards(Some(&gltf), &tmp.path().join("c"), 3, &flags);
     let mixed = [shards[0].clone(), shards[1].clone(), newer[2].clone()];
-    refuses(
-        &mixed,
-        &format!("{}: baked from another scene", newer[2].display()),
-        &[],
-    );
-    refuses(&shards, "is not the scene the shards were baked from", &[]);
+    refuses(&mixed, &format!("{}: baked from another scene", newer[2].display()));
+    refuses(&shards, "is not the scene the shards were baked from");
 
     // A damaged shard.
     let lighting = newer[1].join("lighting.bin");
     let mut bytes = std::fs::read(&lighting).unwrap();
     bytes.truncate(bytes.len() / 2);
     std::fs::write(&lighting, bytes).unwrap();
-    refuses(&newer, "lighting.bin: damaged", &[]);
+    refuses(&newer, "lighting.bin: damaged");
 }
 
 #[test]

@@ -209,3 +209,15 @@ pub fn copy_dir(from: &Path, to: &Path) {
         }
     }
 }
+
+/// A clean failure: exit code 2 and one line, `error: …`, that names `names`, and no panic.
+pub fn assert_one_line_error(code: i32, err: &str, names: &str) {
+    assert_eq!(code, 2, "exit code, stderr: {err}");
+    let lines: Vec<&str> = err.lines().collect();
+    assert_eq!(lines.len(), 1, "one line, got: {err}");
+    assert!(
+        lines[0].starts_with("error: ") && lines[0].contains(names),
+        "names {names}: {err}"
+    );
+    assert!(!err.contains("panicked"));
+}
