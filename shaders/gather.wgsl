@@ -102,15 +102,18 @@ fn term(e: PixelLight, x: vec3f, n: vec3f) -> vec3f {
 }
 
 const NEAR: f32 = 32.0;
+// src/gather/rsm.rs `ROUNDING`: 8 ulps.
+const ROUNDING: f32 = 9.536743e-7;
 
 // src/gather/rsm.rs `near_term`: a square of area A_p by Lambert's polygon formula, clipped
 // to the receiver's hemisphere.
 fn near_term(e: PixelLight, x: vec3f, n: vec3f) -> vec3f {
-    if dot(e.normal, x - e.position) <= 0.0 || e.disc <= 0.0 {
+    let m = max(abs(x), abs(e.position));
+    if dot(e.normal, x - e.position) <= ROUNDING * max(m.x, max(m.y, m.z)) || e.disc <= 0.0 {
         return vec3f(0.0);
     }
-    let frame = orthonormal_pair(e.normal);
     let h = 0.5 * sqrt(PI * e.disc);
+    let frame = orthonormal_pair(e.normal);
     var square = array<vec3f, 4>(
         e.position - h * frame[0] - h * frame[1] - x,
         e.position + h * frame[0] - h * frame[1] - x,

@@ -188,7 +188,19 @@ fn fs(in: Varyings) -> Targets {
             lit = false;
         }
     }
-    let d = length(in.world - face.origin);
+    // The hit on the triangle's plane along the pixel's ray, as the CPU's ray cast finds it:
+    // the interpolated position is off by the rasterizer's error, which at grazing incidence
+    // moves a point by percents of its distance from the plane's nearest point to the light.
+    var ray_origin = face.origin;
+    if face.projection != PROJECTION_PERSPECTIVE {
+        ray_origin = face.origin + a * face.right + b * face.up;
+    }
+    let along = dot(gn_raw, dir);
+    var world = in.world;
+    if abs(along) > 1e-6 * gn_len {
+        world = ray_origin + (dot(gn_raw, p0 - ray_origin) / along) * dir;
+    }
+    let d = length(world - face.origin);
     var flux: vec3f;
     if face.projection == PROJECTION_PERSPECTIVE {
         let i = u32(px.x);
@@ -202,7 +214,7 @@ fn fs(in: Varyings) -> Targets {
         flux = vec3f(0.0);
     }
     var out: Targets;
-    out.position = vec4f(in.world, dot(in.world - face.origin, face.forward));
+    out.position = vec4f(world, dot(world - face.origin, face.forward));
     out.normal = vec4f(normal, 1.0);
     out.flux = vec4f(flux, 0.0);
     out.albedo = vec4f(rho, 0.0);

@@ -7,7 +7,7 @@ mod common;
 use glam::{Vec2, Vec3};
 use lightbake::BakeSettings;
 use lightbake::bvh::SceneBvh;
-use lightbake::rsm::plan::virtual_lights;
+use lightbake::rsm::plan::{Flux, virtual_lights};
 use lightbake::settings::Method;
 use lightbake::testing::{MeshData, SceneBuilder};
 use serde_json::json;
@@ -87,33 +87,95 @@ fn direct_from_a_small_square_matches_the_view_factor_on_axis() {
 }
 
 #[test]
-fn virtual_lights_conserve_the_emitted_flux() {
-    for (double_sided, sides) in [(false, 1.0f64), (true, 2.0)] {
-        let (a, l) = (0.6f32, 7.0f32);
-        let scene = common::load_builder(&panel_over_floor(a, 0.3, l, double_sided), "flux.glb");
+fn a_flat_panels_view_carries_the_flux_its_floor_receives() {
+    for (double_sided, sides) in [(false, 1usize), (true, 2)] {
+        let (a, h, l) = (0.6f32, 0.3f32, 7.0f32);
+        let scene = common::load_builder(&panel_over_floor(a, h, l, double_sided), "flux.glb");
         let baked = common::bake_scene(scene, &common::tiny_settings());
+        // A 1.2 m panel 0.3 m from the floor is large for its receivers, yet one view per side
+        // holds it whole: its pixels are lit by Lambert's formula, not by a point.
         let vpls = virtual_lights(&baked.scene, &baked.texels);
-        // A 1.2 m panel 0.3 m from the floor is large for its receivers: several virtual lights.
-        assert!(vpls.len() as f64 / sides >= 4.0, "{} virtual lights", vpls.len());
-        let flux: f64 = vpls
-            .iter()
-            .map(|v| std::f64::consts::PI * (v.light.intensity * v.light.color[0]) as f64)
-            .sum();
-        let shares: f32 = vpls.iter().map(|v| v.share).sum();
+        assert_eq!(vpls.len(), sides);
+        assert!(vpls.iter().all(|v| v.flux == Flux::Area && v.share == 1.0));
+        // Φ landing on the 4 m floor: ∫ π·L·F(x, z) dA, F the point-to-rectangle factor,
+        // by the midpoint rule on 2 cm cells.
+        let (cells, half) = (200, 2.0f64);
+        let step = 2.0 * half / cells as f64;
+        let mut exact = 0.0;
+        for i in 0..cells {
+            for j in 0..cells {
+                let (x, z) = (-half + (i as f64 + 0.5) * step, -half + (j as f64 + 0.5) * step);
+                let (a, h) = (a as f64, h as f64);
+                exact += lightbake::testing::closed_form::rectangle_factor(-a - x, a - x, -a - z, a - z, h);
+            }
+        }
+        exact *= std::f64::consts::PI * l as f64 * step * step;
+        let front = baked.rsms[0].landed_flux().x as f64;
         assert!(
-            (shares as f64 - sides).abs() < 1e-4,
-            "virtual lights share one light's budget per side"
+            (front / exact - 1.0).abs() < 0.01,
+            "the view lands {front} lm on the floor, Lambert's formula {exact}"
         );
-        let exact = sides * std::f64::consts::PI * l as f64 * (4.0 * a * a) as f64;
-        assert!(
-            (flux / exact - 1.0).abs() < 1e-3,
-            "virtual lights carry {flux} lm, the panel emits {exact}"
-        );
+        // The back of a two-sided panel faces an open sky: nothing lands.
+        if double_sided {
+            assert_eq!(baked.rsms[1].landed_flux(), Vec3::ZERO);
+        }
     }
-    // A small, distant panel gets a single virtual light.
-    let scene = common::load_builder(&panel_over_floor(0.02, 1.5, 10.0, false), "small.glb");
+}
+
+/// A panel of radiance L folded along z into two 2a × 2a halves, each tilted 30° from the
+/// horizontal (a roof facing down), at height h over the floor: not flat, so no single view.
+fn folded_panel_over_floor(a: f32, h: f32, radiance: f32) -> SceneBuilder {
+    let mut b = panel_over_floor(0.01, 10.0, 0.0, false);
+    let panel = b.material_json(json!({
+        "name": "folded", "pbrMetallicRoughness": {"baseColorFactor": [0.8, 0.8, 0.8, 1.0]},
+        "emissiveFactor": [1.0, 1.0, 1.0],
+        "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": radiance}},
+    }));
+    let (c, s) = (30f32.to_radians().cos(), 30f32.to_radians().sin());
+    // Each half spans 2a along its slope and 2a along z; u × v points down and outwards.
+    let half = |side: f32| {
+        let u = Vec3::new(side * a * c, -a * s, 0.0);
+        let centre = Vec3::new(0.0, h, 0.0) + u;
+        let v = Vec3::new(0.0, 0.0, -side * a);
+        MeshData::quad(centre, u, v)
+    };
+    let (mut m, right) = (half(1.0), half(-1.0));
+    let base = m.positions.len() as u32;
+    m.positions.extend(right.positions);
+    m.normals.as_mut().unwrap().extend(right.normals.unwrap());
+    m.indices
+        .as_mut()
+        .unwrap()
+        .extend(right.indices.unwrap().iter().map(|i| i + base));
+    b.object("folded", m, panel);
+    b
+}
+
+#[test]
+fn a_curved_panels_virtual_lights_conserve_the_emitted_flux() {
+    let (a, l) = (0.3f32, 7.0f32);
+    let scene = common::load_builder(&folded_panel_over_floor(a, 0.3, l), "folded.glb");
+    let folded = scene.emitters.iter().find(|e| e.name.contains("folded")).unwrap();
+    assert!(!folded.is_flat(&scene));
+    assert!((folded.area - 8.0 * a * a).abs() < 1e-5, "{}", folded.area);
     let baked = common::bake_scene(scene, &common::tiny_settings());
-    assert_eq!(virtual_lights(&baked.scene, &baked.texels).len(), 1);
+    let vpls: Vec<_> = virtual_lights(&baked.scene, &baked.texels)
+        .into_iter()
+        .filter(|v| v.light.name.contains("folded"))
+        .collect();
+    assert!(vpls.len() >= 4, "{} virtual lights", vpls.len());
+    assert!(vpls.iter().all(|v| v.flux == Flux::Point));
+    let shares: f32 = vpls.iter().map(|v| v.share).sum();
+    assert!((shares - 1.0).abs() < 1e-4, "virtual lights share one light's budget");
+    let flux: f64 = vpls
+        .iter()
+        .map(|v| std::f64::consts::PI * (v.light.intensity * v.light.color[0]) as f64)
+        .sum();
+    let exact = std::f64::consts::PI * l as f64 * (8.0 * a * a) as f64;
+    assert!(
+        (flux / exact - 1.0).abs() < 1e-3,
+        "virtual lights carry {flux} lm, the panel emits {exact}"
+    );
 }
 
 #[test]

@@ -35,9 +35,9 @@ fn gpu() -> Option<GpuContext> {
     }
 }
 
-/// Pixels that disagree, and those of them not on a silhouette (a pixel whose CPU neighbours
-/// differ in emptiness or by more than 2% in depth, where rasterization and ray casting may
-/// legitimately pick different surfaces).
+/// Pixels that disagree, and those of them not on a silhouette or crease (a pixel whose CPU
+/// neighbours differ in emptiness, by more than 2% in depth or in their normal, where
+/// rasterization and ray casting may legitimately pick different triangles).
 fn rsm_mismatches(cpu: &RsmImage, gpu: &RsmImage, scale: f32) -> (usize, usize, f32) {
     let n = cpu.face.size as i32;
     let at = |i: i32, j: i32| &cpu.pixels[(j.clamp(0, n - 1) * n + i.clamp(0, n - 1)) as usize];
@@ -50,16 +50,18 @@ fn rsm_mismatches(cpu: &RsmImage, gpu: &RsmImage, scale: f32) -> (usize, usize, 
         for i in 0..n {
             let (c, g) = (at(i, j), &gpu.pixels[(j * n + i) as usize]);
             let rel = |a: Vec3, b: Vec3| (a - b).abs().max_element() / a.abs().max_element().max(1e-20);
+            // A⊥ = Δω·d² inherits the position tolerance through d, and so does the flux of an
+            // emitter's view, Φ = ρ·E·A⊥/cos.
+            let footprint_tol = 1e-4 * c.footprint + 2.0 * c.solid_angle * c.depth.abs() * 1e-4 * scale;
+            let flux_tol = 1e-4 + footprint_tol / c.footprint.max(1e-30);
             let agree = c.is_empty() == g.is_empty()
                 && (c.is_empty()
                     || ((c.position - g.position).length() <= 1e-4 * scale
                         && (c.normal - g.normal).length() <= 1e-4
-                        && (rel(c.flux, g.flux) <= 1e-4 || (c.flux - g.flux).abs().max_element() <= 1e-5 * peak)
+                        && (rel(c.flux, g.flux) <= flux_tol || (c.flux - g.flux).abs().max_element() <= 1e-5 * peak)
                         && rel(c.albedo, g.albedo) <= 1e-4
                         && (c.depth - g.depth).abs() <= 1e-4 * scale
-                        // A⊥ = Δω·d² inherits the position tolerance through d.
-                        && (c.footprint - g.footprint).abs()
-                            <= 1e-4 * c.footprint + 2.0 * c.solid_angle * c.depth.abs() * 1e-4 * scale));
+                        && (c.footprint - g.footprint).abs() <= footprint_tol));
             if !c.is_empty() && !g.is_empty() && agree {
                 worst = worst.max(rel(c.flux, g.flux));
             }
@@ -71,7 +73,9 @@ fn rsm_mismatches(cpu: &RsmImage, gpu: &RsmImage, scale: f32) -> (usize, usize, 
             let edge = (-1..=1).any(|dj| {
                 (-1..=1).any(|di| {
                     let o = at(i + di, j + dj);
-                    o.is_empty() != c.is_empty() || (o.depth - c.depth).abs() > 0.02 * c.depth.abs().max(1e-6)
+                    o.is_empty() != c.is_empty()
+                        || (o.depth - c.depth).abs() > 0.02 * c.depth.abs().max(1e-6)
+                        || (o.normal - c.normal).length() > 1e-3
                 })
             });
             if !edge {

@@ -176,11 +176,12 @@ fn sharded_chair_is_byte_identical() {
 
 #[test]
 fn shards_are_balanced_on_the_default_scene() {
-    // The default page (512²) with a cheap gather: the cut depends on the texels alone.
+    // The default page (512²) with a gather that dominates the cost (the panel's own texels'
+    // reference paths are the rest), on small RSMs.
     let tmp = tempfile::tempdir().unwrap();
     let flags = [
         "--samples",
-        "4",
+        "64",
         "--rsm-size",
         "16",
         "--bounces",

@@ -10,6 +10,7 @@ use glam::{Vec2, Vec3};
 
 use crate::bvh::World;
 use crate::sampling::Stream;
+use crate::scene::Scene;
 use crate::scene::emitter::Emitter;
 use crate::texels::Receiver;
 
@@ -55,28 +56,22 @@ fn contribution(world: World, em: &Emitter, u: Vec2, r: &Receiver) -> Vec3 {
     if visible { radiance * g } else { Vec3::ZERO }
 }
 
-/// Emitters with more triangles than this are only sampled: Lambert's formula costs a clip and
-/// up to four arctangents per triangle and receiver.
-const ANALYTIC_TRIANGLES: usize = 64;
-
-/// E_u, the irradiance at receiver `r` from `em` without occluders, by Lambert's formula over
+/// E_u, the irradiance at x (normal n) from `em` without occluders, by Lambert's formula over
 /// its triangles (each clipped to r's hemisphere; a one-sided emitter's only where r lies in
-/// front of it): π·L·Σ F. `None` for textured emission or many triangles.
-pub fn unshadowed(world: World, em: &Emitter, r: &Receiver) -> Option<Vec3> {
-    let scene = world.scene;
-    let material = &scene.materials[em.material as usize];
-    if material.emissive_texture.is_some() || em.triangles.len() > ANALYTIC_TRIANGLES {
+/// front of it): π·L·Σ F. `None` unless `Emitter::is_analytic`.
+pub fn unshadowed(scene: &Scene, em: &Emitter, x: Vec3, n: Vec3) -> Option<Vec3> {
+    if !em.is_analytic(scene) {
         return None;
     }
+    let material = &scene.materials[em.material as usize];
     let inst = &scene.instances[em.instance as usize];
-    let x = r.position;
     let mut f = 0.0;
     for &t in &em.triangles {
         let [a, b, c] = inst.triangle_positions(t as usize);
         if !em.two_sided && (b - a).cross(c - a).dot(x - a) <= 0.0 {
             continue;
         }
-        f += super::polygon::form_factor(&[a - x, b - x, c - x], r.normal);
+        f += super::polygon::form_factor(&[a - x, b - x, c - x], n);
     }
     Some(material.emissive * (std::f32::consts::PI * f))
 }
@@ -114,7 +109,7 @@ fn sums(world: World, em: &Emitter, r: &Receiver, stream: Stream, k: u32) -> (Ve
 pub fn irradiance_one_side(world: World, em: &Emitter, r: &Receiver, stream: Stream, grid: Option<u32>) -> Vec3 {
     let k = grid.unwrap_or_else(|| grid_size(em.area, (em.centroid - r.position).length_squared()));
     let (lit, _, g_lit, g_all) = sums(world, em, r, stream, k);
-    match unshadowed(world, em, r) {
+    match unshadowed(world.scene, em, r.position, r.normal) {
         Some(eu) if g_all > 0.0 => eu * (g_lit / g_all),
         _ => lit,
     }
@@ -126,7 +121,7 @@ pub fn irradiance_one_side(world: World, em: &Emitter, r: &Receiver, stream: Str
 /// is occluded; plain area sampling where there is no E_u.
 pub fn irradiance_unbiased(world: World, em: &Emitter, r: &Receiver, stream: Stream, k: u32) -> Vec3 {
     let (lit, all, _, _) = sums(world, em, r, stream, k);
-    match unshadowed(world, em, r) {
+    match unshadowed(world.scene, em, r.position, r.normal) {
         Some(eu) => eu - (all - lit),
         None => lit,
     }

@@ -154,13 +154,20 @@ pub(super) fn term(e: &PixelLight, x: Vec3, n: Vec3) -> Vec3 {
 /// Below √NEAR disc radii the disc form's bias A_p/(π·d²) exceeds 3%.
 const NEAR: f32 = 32.0;
 
+/// A receiver nearer the pixel's plane than 8 ulps of the coordinates lies on it as far as
+/// f32 can tell (a texel clamped onto the edge two walls share): it counts as in the plane,
+/// the edge-on limit (zero), so the result does not flip with a position's last bit between
+/// backends. Just in front of the plane the square's form factor is ½ or more.
+const ROUNDING: f32 = 8.0 * f32::EPSILON;
+
 /// The pixel as a square of area A_p in its surface's plane, of radiosity B = Φ_p/A_p, by
 /// Lambert's polygon formula ([physics](crate::physics), "Near field"): E = B·(1/2π)·Σ_i
 /// θ_i·(n·ĝ_i), over the square's edges clipped to the receiver's hemisphere, θ_i the angle an
 /// edge subtends at x and ĝ_i the unit normal of the plane through x and the edge.
 #[cold]
 fn near_term(e: &PixelLight, x: Vec3, n: Vec3) -> Vec3 {
-    if e.normal.dot(x - e.position) <= 0.0 || e.disc <= 0.0 {
+    let rounding = ROUNDING * x.abs().max(e.position.abs()).max_element();
+    if e.normal.dot(x - e.position) <= rounding || e.disc <= 0.0 {
         return Vec3::ZERO;
     }
     let (t, b) = e.normal.any_orthonormal_pair();

@@ -4,6 +4,7 @@
 //! BVH, `gpu` rasterizes (shaders/rsm.wgsl). `plan` decides which lights get an RSM, at what
 //! size, and splits emissive surfaces into virtual lights; `view` places the faces.
 
+pub mod area_flux;
 pub mod cpu;
 pub mod gpu;
 pub mod plan;

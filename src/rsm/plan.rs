@@ -9,12 +9,24 @@ use crate::scene::{Bounds, Scene};
 use crate::source::{Numbering, SourceId};
 use crate::texels::Texels;
 
-/// A virtual point light on an emissive surface, with its share 1/M of its surface's budget.
+/// A virtual light on an emissive surface, with its share 1/M of its surface's budget.
 pub struct VirtualLight {
     pub light: Light,
     pub share: f32,
     /// The emissive surface (`SourceId::Emitter`).
     pub owner: SourceId,
+    pub flux: Flux,
+}
+
+/// Where a virtual light's RSM pixels get their flux.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Flux {
+    /// From the virtual light itself, a cosine point light: Φ_p = ρ_p·I(ω_p)·Δω_p. For curved or
+    /// textured emitters, split into M lights over the surface.
+    Point,
+    /// From the whole emitter by Lambert's formula (`area_flux`): the single view of one side
+    /// of a flat, uniformly emitting surface.
+    Area,
 }
 
 /// What to draw for each direct source (`Numbering::direct_sources` order).
@@ -69,11 +81,15 @@ pub fn render_planned(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels
         let vpl_size = ((size as f32 * vl.share.sqrt().sqrt()).round() as u32).max(16);
         let faces = faces_for_light(&vl.light, &scene.bounds, vpl_size);
         let id = SourceId::Virtual(v);
+        let mut images = renderer.render_faces(scene, &vl.light, &faces)?;
+        if let (Flux::Area, SourceId::Emitter(e)) = (vl.flux, vl.owner) {
+            super::area_flux::relight(scene, &scene.emitters[e], &mut images);
+        }
         rsms.push(Rsm {
             light: id,
             owner: vl.owner,
             key: numbering.key(id),
-            faces: renderer.render_faces(scene, &vl.light, &faces)?,
+            faces: images,
             share: vl.share,
         });
     }
@@ -97,13 +113,20 @@ pub fn virtual_lights(scene: &Scene, texels: &Texels) -> Vec<VirtualLight> {
                 .collect();
             d.sort_by(f32::total_cmp);
             let near = d.get(d.len() / 10).copied().unwrap_or_else(|| scene.bounds.diagonal());
-            let m = em.virtual_light_count(near);
+            // A flat, uniform emitter is one view per side lit by Lambert's formula; any other
+            // is M point lights, as many as its nearer receivers need.
+            let (m, flux) = if em.is_analytic(scene) && em.is_flat(scene) {
+                (1, Flux::Area)
+            } else {
+                (em.virtual_light_count(near), Flux::Point)
+            };
             em.virtual_lights(scene, m, 2.0 * scene.surface_epsilon())
                 .into_iter()
                 .map(move |light| VirtualLight {
                     light,
                     share: 1.0 / m as f32,
                     owner: SourceId::Emitter(e),
+                    flux,
                 })
         })
         .collect()

@@ -130,7 +130,35 @@ impl Material {
     }
 }
 
+/// Emitters with more triangles than this are only sampled: Lambert's formula costs a clip and
+/// up to four arctangents per triangle and receiver.
+const ANALYTIC_TRIANGLES: usize = 64;
+
 impl Emitter {
+    /// True when Lambert's formula gives the emitter's unoccluded irradiance: uniform emission
+    /// (no texture) over at most `ANALYTIC_TRIANGLES` triangles.
+    pub fn is_analytic(&self, scene: &Scene) -> bool {
+        scene.materials[self.material as usize].emissive_texture.is_none() && self.triangles.len() <= ANALYTIC_TRIANGLES
+    }
+
+    /// The area-weighted mean normal; its length is 1 only for a flat emitter.
+    pub fn mean_normal(&self, scene: &Scene) -> Vec3 {
+        let inst = &scene.instances[self.instance as usize];
+        self.triangles
+            .iter()
+            .map(|&t| {
+                let [a, b, c] = inst.triangle_positions(t as usize);
+                0.5 * (b - a).cross(c - a)
+            })
+            .sum::<Vec3>()
+            / self.area
+    }
+
+    /// True for a plane emitter (to f32 precision of its mean normal).
+    pub fn is_flat(&self, scene: &Scene) -> bool {
+        self.mean_normal(scene).length() > 0.999
+    }
+
     /// How many virtual lights the emitter gets: M = clamp(⌈(16·√A / d)²⌉, 1, 64) for receivers
     /// at distance d, so each virtual light stands for a patch about d/16 across: a small,
     /// distant panel gets one, a large or near one many. (Measured: with 3 virtual lights a
@@ -148,16 +176,7 @@ impl Emitter {
         let inst = &scene.instances[self.instance as usize];
         let sides: &[f32] = if self.two_sided { &[1.0, -1.0] } else { &[1.0] };
         let mut out = Vec::new();
-        // The area-weighted mean normal; its length is 1 only for a flat emitter.
-        let mean_normal: Vec3 = self
-            .triangles
-            .iter()
-            .map(|&t| {
-                let [a, b, c] = inst.triangle_positions(t as usize);
-                0.5 * (b - a).cross(c - a)
-            })
-            .sum::<Vec3>()
-            / self.area;
+        let mean_normal = self.mean_normal(scene);
         for &side in sides {
             for k in 0..count {
                 // R2 from index 1: index 0 is (½, ½), which the triangle mapping sends to a vertex.
