@@ -46,6 +46,36 @@ impl CpuGatherer<'_> {
         }
     }
 
+    /// The RSM estimators over a block of samples, light by light (`rsm::add_irradiance`):
+    /// each sample's (both faces, back face) as `Texels::sum_faces` adds them.
+    fn rsm_block(
+        rsms: &[rsm::PreparedRsm],
+        params: &GatherParams,
+        texels: &Texels,
+        idx: &[usize],
+        evaluated: &mut u64,
+    ) -> Vec<(Vec3, Vec3)> {
+        let (mut receivers, mut owner) = (Vec::with_capacity(idx.len()), Vec::with_capacity(idx.len()));
+        for (k, &s) in idx.iter().enumerate() {
+            for r in texels.receivers(s) {
+                owner.push(k);
+                receivers.push(r);
+            }
+        }
+        let mut acc = vec![Vec3::ZERO; receivers.len()];
+        for p in rsms {
+            rsm::add_irradiance(p, params, &receivers, &mut acc, evaluated);
+        }
+        let mut out = vec![(Vec3::ZERO, Vec3::ZERO); idx.len()];
+        for ((r, e), &k) in receivers.iter().zip(&acc).zip(&owner) {
+            out[k].0 += *e;
+            if r.back {
+                out[k].1 = *e;
+            }
+        }
+        out
+    }
+
     /// Indirect irradiance at arbitrary points with normals (the i-th keyed i), e.g. for tests.
     pub fn at_points(&self, rsms: &[Rsm], params: &GatherParams, points: &[(Vec3, Vec3)]) -> Vec<Vec3> {
         let prep = self.prepare(rsms, params);
@@ -81,13 +111,16 @@ impl Gatherer for CpuGatherer<'_> {
         let prep = self.prepare(rsms, params);
         let all: Vec<usize> = (0..texels.sample_count()).collect();
         let per_chunk: Vec<(Vec<(Vec3, Vec3)>, u64)> = all
-            .par_chunks(256)
+            .par_chunks(4096)
             .map(|idx| {
                 let mut evaluated = 0u64;
-                let res: Vec<(Vec3, Vec3)> = idx
-                    .iter()
-                    .map(|&s| texels.sum_faces(s, |r| self.receiver(&prep, params, r, &mut evaluated)))
-                    .collect();
+                let res: Vec<(Vec3, Vec3)> = match &prep {
+                    Prepared::Rsm(rsms) => Self::rsm_block(rsms, params, texels, idx, &mut evaluated),
+                    _ => idx
+                        .iter()
+                        .map(|&s| texels.sum_faces(s, |r| self.receiver(&prep, params, r, &mut evaluated)))
+                        .collect(),
+                };
                 progress(idx.len() as u64);
                 (res, evaluated)
             })

@@ -171,8 +171,9 @@ fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<U
                 .pattern
                 .xi1
                 .iter()
-                .zip(&prep.pattern.dir)
-                .map(|(x, d)| [*x, d.x, d.y, 0.0])
+                .zip(&prep.pattern.dx)
+                .zip(&prep.pattern.dy)
+                .map(|((x, dx), dy)| [*x, *dx, *dy, 0.0])
                 .collect();
         }
         // `PreparedRsm` keeps the faces with flux, in order.

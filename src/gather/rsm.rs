@@ -20,6 +20,7 @@
 use std::f32::consts::{PI, TAU};
 
 use glam::{Vec2, Vec3};
+use wide::f32x8;
 
 use super::GatherParams;
 use crate::rsm::{Rsm, RsmImage};
@@ -178,22 +179,29 @@ fn near_term(e: &PixelLight, x: Vec3, n: Vec3) -> Vec3 {
     e.flux_over_pi * (crate::direct::polygon::form_factor(&square, n) / e.disc)
 }
 
-/// The fixed polar pattern: (ξ₁, cos 2πξ₂, sin 2πξ₂) per sample.
+/// The fixed polar pattern: ξ₁ and the direction (sin 2πξ₂, cos 2πξ₂) per sample, as
+/// structure of arrays for the 8-wide loop.
 pub struct Pattern {
     pub(super) xi1: Vec<f32>,
-    pub(super) dir: Vec<Vec2>,
+    pub(super) dx: Vec<f32>,
+    pub(super) dy: Vec<f32>,
 }
 
 impl Pattern {
     pub fn new(n: u32) -> Self {
-        let (xi1, dir) = (0..n)
-            .map(|i| {
-                let (a, b) = r2(i);
-                let (s, c) = (TAU * b).sin_cos();
-                (a, Vec2::new(s, c))
-            })
-            .unzip();
-        Pattern { xi1, dir }
+        let mut p = Pattern {
+            xi1: Vec::with_capacity(n as usize),
+            dx: Vec::with_capacity(n as usize),
+            dy: Vec::with_capacity(n as usize),
+        };
+        for i in 0..n {
+            let (a, b) = r2(i);
+            let (s, c) = (TAU * b).sin_cos();
+            p.xi1.push(a);
+            p.dx.push(s);
+            p.dy.push(c);
+        }
+        p
     }
 }
 
@@ -226,7 +234,8 @@ pub(super) fn disc(face: &PreparedFace, cube: bool, radius: SampleRadius, x: Vec
     }
 }
 
-/// Polar-sampled irradiance at one receiver from one face.
+/// Polar-sampled irradiance at one receiver from one face: Σ ξ₁·g(p) over the pattern, eight
+/// samples at a time (`f32x8`), the last N mod 8 one by one.
 #[inline]
 fn polar_face(
     face: &PreparedFace,
@@ -237,59 +246,192 @@ fn polar_face(
     x: Vec3,
     n: Vec3,
 ) -> Vec3 {
-    let size = face.size as i32;
     let (c, r_pix) = disc(face, cube, radius, x);
     let (shift, rotation) = rot;
-    let mut sum = Vec3::ZERO;
-    for (xi, d) in pattern.xi1.iter().zip(&pattern.dir) {
-        let mut xi1 = *xi + shift;
+    let wide_end = pattern.xi1.len() / 8 * 8;
+    let mut sum = polar_wide(face, pattern, wide_end, (c, r_pix), rot, x, n);
+    for k in wide_end..pattern.xi1.len() {
+        let mut xi1 = pattern.xi1[k] + shift;
         if xi1 >= 1.0 {
             xi1 -= 1.0;
         }
+        let (dx, dy) = (pattern.dx[k], pattern.dy[k]);
         // Rotate the pattern direction by the receiver's angle shift.
-        let dir = Vec2::new(d.x * rotation.y + d.y * rotation.x, d.y * rotation.y - d.x * rotation.x);
+        let dir = Vec2::new(dx * rotation.y + dy * rotation.x, dy * rotation.y - dx * rotation.x);
         let p = c + (r_pix * xi1) * dir;
-        let (px, py) = (p.x.floor() as i32, p.y.floor() as i32);
-        if px < 0 || py < 0 || px >= size || py >= size {
-            continue;
+        if let Some(e) = face.pixel_at(p.x, p.y) {
+            sum += xi1 * term(e, x, n);
         }
-        let e = &face.pixels[(py * size + px) as usize];
-        sum += xi1 * term(e, x, n);
     }
     // a_pix = 1 in pixel units.
     sum * (TAU * r_pix * r_pix / pattern.xi1.len() as f32)
+}
+
+impl PreparedFace {
+    /// The pixel under continuous pixel coordinates (px, py), `None` outside the face (or for
+    /// NaN). Inside, truncation is the floor, without libm's `floorf` (baseline x86-64 has no
+    /// rounding instruction).
+    #[inline(always)]
+    fn pixel_at(&self, px: f32, py: f32) -> Option<&PixelLight> {
+        let n = self.size as f32;
+        if !(px >= 0.0 && py >= 0.0 && px < n && py < n) {
+            return None;
+        }
+        let size = self.size as usize;
+        let (i, j) = ((px as usize).min(size - 1), (py as usize).min(size - 1));
+        Some(&self.pixels[j * size + i])
+    }
+}
+
+/// Σ ξ₁·g(p) over the first `end` (a multiple of 8) pattern samples, 8 lanes at a time: the
+/// lanes' pixels are loaded one by one into lanes (their misses overlap), the far-field term
+/// runs in the lanes, and the rare lanes within the near field take `near_term`.
+#[inline]
+fn polar_wide(
+    face: &PreparedFace,
+    pattern: &Pattern,
+    end: usize,
+    (c, r_pix): (Vec2, f32),
+    (shift, rotation): (f32, Vec2),
+    x: Vec3,
+    n: Vec3,
+) -> Vec3 {
+    let splat = f32x8::splat;
+    let (zero, one) = (f32x8::ZERO, f32x8::ONE);
+    let size = face.size as usize;
+    let size_f = splat(face.size as f32);
+    let (cx, cy, r, sh) = (splat(c.x), splat(c.y), splat(r_pix), splat(shift));
+    let (rs, rc) = (splat(rotation.x), splat(rotation.y));
+    let (xx, xy, xz) = (splat(x.x), splat(x.y), splat(x.z));
+    let (nx, ny, nz) = (splat(n.x), splat(n.y), splat(n.z));
+    let near_factor = splat(NEAR);
+    let lanes = |v: &[f32], k: usize| f32x8::from_array(v[k..k + 8].try_into().expect("8 lanes"));
+    let mut acc = [zero; 3];
+    let mut near = Vec3::ZERO;
+    for k in (0..end).step_by(8) {
+        let mut xi1 = lanes(&pattern.xi1, k) + sh;
+        xi1 = xi1.simd_ge(one).select(xi1 - one, xi1);
+        let (dx, dy) = (lanes(&pattern.dx, k), lanes(&pattern.dy, k));
+        let t = r * xi1;
+        let px = cx + t * (dx * rc + dy * rs);
+        let py = cy + t * (dy * rc - dx * rs);
+        let inside = px.simd_ge(zero) & py.simd_ge(zero) & px.simd_lt(size_f) & py.simd_lt(size_f);
+        let mask = inside.to_bitmask();
+        if mask == 0 {
+            continue;
+        }
+        let (ix, iy) = (
+            inside.select(px, zero).trunc_int().to_array(),
+            inside.select(py, zero).trunc_int().to_array(),
+        );
+        // Lanes outside the face keep an all-zero pixel: its zero normal zeroes the term.
+        let mut g = [[0.0f32; 8]; 10];
+        let mut index = [0usize; 8];
+        for l in 0..8 {
+            if mask & (1 << l) == 0 {
+                continue;
+            }
+            let i = (iy[l] as usize).min(size - 1) * size + (ix[l] as usize).min(size - 1);
+            index[l] = i;
+            let e = &face.pixels[i];
+            for (lane, v) in g.iter_mut().zip([
+                e.position.x,
+                e.position.y,
+                e.position.z,
+                e.normal.x,
+                e.normal.y,
+                e.normal.z,
+                e.flux_over_pi.x,
+                e.flux_over_pi.y,
+                e.flux_over_pi.z,
+                e.disc,
+            ]) {
+                lane[l] = v;
+            }
+        }
+        let [ppx, ppy, ppz, pnx, pny, pnz, fr, fg, fb, disc] = g.map(f32x8::from_array);
+        let (dx, dy, dz) = (xx - ppx, xy - ppy, xz - ppz);
+        let d2 = dx * dx + dy * dy + dz * dz;
+        let near_lanes = d2.simd_lt(near_factor * disc) & inside;
+        let cos_r = -(nx * dx + ny * dy + nz * dz);
+        let cos_p = pnx * dx + pny * dy + pnz * dz;
+        let far = cos_r.simd_gt(zero) & cos_p.simd_gt(zero) & !near_lanes;
+        let q = far.select(cos_p * cos_r / (d2 * (d2 + disc)), zero);
+        acc[0] += xi1 * (fr * q);
+        acc[1] += xi1 * (fg * q);
+        acc[2] += xi1 * (fb * q);
+        let near_mask = near_lanes.to_bitmask();
+        if near_mask != 0 {
+            let xi = xi1.to_array();
+            for l in 0..8 {
+                if near_mask & (1 << l) != 0 {
+                    near += xi[l] * near_term(&face.pixels[index[l]], x, n);
+                }
+            }
+        }
+    }
+    Vec3::new(acc[0].reduce_add(), acc[1].reduce_add(), acc[2].reduce_add()) + near
 }
 
 /// Indirect irradiance at receiver `r` from one light's RSM. The receiver's key seeds the
 /// random rotation, so that every receiver has its own. Adds the RSM samples it evaluated to
 /// `evaluated`.
 pub fn irradiance_at(rsm: &PreparedRsm, params: &GatherParams, r: &Receiver, evaluated: &mut u64) -> Vec3 {
-    let (x, n) = (r.position, r.normal);
-    let mut e = Vec3::ZERO;
+    let mut e = [Vec3::ZERO];
+    add_irradiance(rsm, params, std::slice::from_ref(r), &mut e, evaluated);
+    e[0]
+}
+
+/// `irradiance_at` for a block of receivers, added to `acc` (one entry each). It runs face by
+/// face over the whole block, so one face's pixels stay in cache while the block's receivers,
+/// neighbours on a chart, sample the same part of it; each receiver's sum keeps the order of
+/// a receiver-by-receiver loop, so the result is bit for bit the same.
+pub fn add_irradiance(
+    rsm: &PreparedRsm,
+    params: &GatherParams,
+    receivers: &[Receiver],
+    acc: &mut [Vec3],
+    evaluated: &mut u64,
+) {
+    let mut e = vec![Vec3::ZERO; receivers.len()];
     match params.method {
         Method::RsmFull => {
-            for f in rsm.faces.iter().filter(|f| !f.behind(x, n)) {
-                for &i in &f.lit {
-                    e += term(&f.pixels[i as usize], x, n);
+            for f in &rsm.faces {
+                for (r, e) in receivers.iter().zip(&mut e) {
+                    let (x, n) = (r.position, r.normal);
+                    if f.behind(x, n) {
+                        continue;
+                    }
+                    for &i in &f.lit {
+                        *e += term(&f.pixels[i as usize], x, n);
+                    }
+                    *evaluated += f.lit.len() as u64;
                 }
-                *evaluated += f.lit.len() as u64;
             }
         }
         _ => {
-            let stream = Stream::new(params.seed, purpose::GATHER_ROTATION, rsm.key, r.key);
+            let streams: Vec<Stream> = receivers
+                .iter()
+                .map(|r| Stream::new(params.seed, purpose::GATHER_ROTATION, rsm.key, r.key))
+                .collect();
             for (k, f) in rsm.faces.iter().enumerate() {
-                if f.behind(x, n) {
-                    continue;
+                for ((r, e), stream) in receivers.iter().zip(&mut e).zip(&streams) {
+                    let (x, n) = (r.position, r.normal);
+                    if f.behind(x, n) {
+                        continue;
+                    }
+                    let shift = stream.get(k as u32, 0);
+                    let angle = TAU * stream.get(k as u32, 1);
+                    let rot = (shift, Vec2::new(angle.sin(), angle.cos()));
+                    *e += polar_face(f, rsm.cube, &rsm.pattern, rot, params.radius, x, n);
+                    *evaluated += rsm.pattern.xi1.len() as u64;
                 }
-                let shift = stream.get(k as u32, 0);
-                let angle = TAU * stream.get(k as u32, 1);
-                let rot = (shift, Vec2::new(angle.sin(), angle.cos()));
-                e += polar_face(f, rsm.cube, &rsm.pattern, rot, params.radius, x, n);
-                *evaluated += rsm.pattern.xi1.len() as u64;
             }
         }
     }
-    e
+    for (a, e) in acc.iter_mut().zip(e) {
+        *a += e;
+    }
 }
 
 #[cfg(test)]
