@@ -13,6 +13,7 @@ use crate::error::Result;
 use crate::sampling::{Stream, cosine_direction_in, purpose, r2, wrap_unit};
 use crate::settings::Hardware;
 use crate::texels::Receiver;
+use crate::texels::lookup::PageImage;
 use crate::unwrap::Atlas;
 
 pub struct CpuBouncer<'a> {
@@ -72,11 +73,19 @@ impl HitTable {
     }
 }
 
+/// What the previous bounce left on each face of every texel, on the pages.
+struct FaceImages {
+    front: PageImage,
+    /// `None` where the faces are not kept apart (a hit reads both faces' sum).
+    back: Option<PageImage>,
+}
+
 impl CpuBouncer<'_> {
     /// (1/N)·Σ B(y_i) at one receiver face, B = ρ·E the radiosity `previous` holds.
     fn at(
         &self,
-        (lookup, table): &(LightmapLookup, HitTable),
+        table: &HitTable,
+        images: &FaceImages,
         previous: &TexelIrradiance,
         r: &Receiver,
         pattern: &[Vec2],
@@ -106,13 +115,11 @@ impl CpuBouncer<'_> {
             }
             let w = hit.barycentrics;
             let uv = w.x * tri.uv[0] + w.y * tri.uv[1] + w.z * tri.uv[2];
-            sum += lookup.bilinear(
-                previous.texels,
-                |texel| previous.face(texel, back_face),
-                tri.page,
-                uv,
-                tri.chart,
-            );
+            let image = match (&images.back, back_face) {
+                (Some(back), true) => back,
+                _ => &images.front,
+            };
+            sum += image.bilinear(tri.page, uv, tri.chart);
         }
         sum / pattern.len().max(1) as f32
     }
@@ -128,6 +135,11 @@ impl Bouncer for CpuBouncer<'_> {
         let lookup = self
             .lookup
             .get_or_init(|| (LightmapLookup::new(texels), HitTable::new(self.world, previous.atlas)));
+        let (lookup, table) = lookup;
+        let images = FaceImages {
+            front: lookup.image(texels, |t| previous.face(t, false)),
+            back: previous.back.map(|_| lookup.image(texels, |t| previous.face(t, true))),
+        };
         let pattern: Vec<Vec2> = (0..rays).map(|i| r2(i).into()).collect();
         let per_sample: Vec<(Vec3, Vec3)> = (0..texels.sample_count())
             .into_par_iter()
@@ -135,7 +147,7 @@ impl Bouncer for CpuBouncer<'_> {
             .map(|s| {
                 texels.sum_faces(s, |r| {
                     let stream = Stream::new(seed, purpose::BOUNCE_ROTATION, bounce, r.key);
-                    self.at(lookup, &previous, r, &pattern, stream)
+                    self.at(table, &images, &previous, r, &pattern, stream)
                 })
             })
             .collect();

@@ -101,11 +101,12 @@ impl Emitter {
         let r = s.sqrt();
         let w = Vec3::new(1.0 - r, r * (1.0 - u.y), r * u.y);
         let t = self.triangles[k] as usize;
-        let p = inst.surface(materials, t, w);
+        let [a, b, c] = inst.triangle_positions(t);
         let material = &materials[self.material as usize];
         EmitterPoint {
-            position: p.position,
-            normal: p.geometric_normal,
+            // As `Instance::surface` interpolates it, without the shading attributes.
+            position: w.x * a + w.y * b + w.z * c,
+            normal: inst.geometric_normal(t),
             radiance: material.emission_at(inst, t, w),
         }
     }

@@ -3,6 +3,7 @@
 //! ones, are left out and the weights renormalised, so light never bleeds across a seam).
 
 use glam::{Vec2, Vec3};
+use rayon::prelude::*;
 
 use super::Texels;
 use crate::unwrap::Atlas;
@@ -54,10 +55,53 @@ impl LightmapLookup {
     }
 }
 
+/// One face's values laid out on the pages, each pixel with its texel's chart, so a bilinear
+/// lookup's four taps read two neighbouring pairs of pixels instead of a texel index, a
+/// chart and a value each (random reads that made up a fifth of a bounce).
+pub struct PageImage {
+    width: u32,
+    height: u32,
+    pixels: Vec<ImagePixel>,
+}
+
+/// A texel's value and chart (`u32::MAX`: no texel), 16 bytes.
+#[derive(Clone, Copy)]
+#[repr(C, align(16))]
+struct ImagePixel {
+    value: [f32; 3],
+    chart: u32,
+}
+
 impl LightmapLookup {
-    /// The irradiance at lightmap point `uv` of `page`, blended bilinearly over the texels of
+    /// `value` of every texel on its page pixel.
+    pub fn image(&self, texels: &Texels, value: impl Fn(usize) -> Vec3 + Sync) -> PageImage {
+        let pixels = self
+            .texel
+            .par_iter()
+            .with_min_len(4096)
+            .map(|&t| match t {
+                u32::MAX => ImagePixel {
+                    value: [0.0; 3],
+                    chart: u32::MAX,
+                },
+                t => ImagePixel {
+                    value: value(t as usize).to_array(),
+                    chart: texels.chart[t as usize],
+                },
+            })
+            .collect();
+        PageImage {
+            width: self.width,
+            height: self.height,
+            pixels,
+        }
+    }
+}
+
+impl PageImage {
+    /// The value at lightmap point `uv` of `page`, blended bilinearly over the texels of
     /// `chart` among the four nearest; the texel under `uv` when none of them is in the chart.
-    pub fn bilinear(&self, texels: &Texels, value: impl Fn(usize) -> Vec3, page: u32, uv: Vec2, chart: u32) -> Vec3 {
+    pub fn bilinear(&self, page: u32, uv: Vec2, chart: u32) -> Vec3 {
         let p = Vec2::new(uv.x * self.width as f32 - 0.5, uv.y * self.height as f32 - 0.5);
         // floor(p) for p ≥ −1 without libm's floorf (uv lies in [0, 1], so p ≥ −0.5).
         let floor = |v: f32| if v < 0.0 { -1.0 } else { (v as i64) as f32 };
@@ -77,16 +121,23 @@ impl LightmapLookup {
             if x < 0 || y < 0 || x >= self.width as i64 || y >= self.height as i64 || w <= 0.0 {
                 continue;
             }
-            let t = self.texel[base + (y as usize) * self.width as usize + x as usize];
-            if t != u32::MAX && texels.chart[t as usize] == chart {
-                sum += w * value(t as usize);
+            let px = &self.pixels[base + (y as usize) * self.width as usize + x as usize];
+            if px.chart == chart {
+                sum += w * Vec3::from_array(px.value);
                 weight += w;
             }
         }
         if weight > 0.0 {
             return sum / weight;
         }
-        self.at(page, uv).map_or(Vec3::ZERO, value)
+        let x = ((uv.x * self.width as f32) as i64).clamp(0, self.width as i64 - 1) as usize;
+        let y = ((uv.y * self.height as f32) as i64).clamp(0, self.height as i64 - 1) as usize;
+        let px = &self.pixels[base + y * self.width as usize + x];
+        if px.chart == u32::MAX {
+            Vec3::ZERO
+        } else {
+            Vec3::from_array(px.value)
+        }
     }
 }
 
