@@ -19,7 +19,7 @@ use crate::quality;
 use crate::rsm::Rsm;
 use crate::rsm::plan::RsmPlan;
 use crate::scene::Scene;
-use crate::settings::{Backend, BakeSettings, Hardware, Method, Quality};
+use crate::settings::{Backend, BakeSettings, Hardware, Method, Quality, SampleRadius};
 use crate::shard::{DirectLight, Lit, Shared};
 use crate::source::Numbering;
 use crate::texels::{self, Texels};
@@ -479,12 +479,25 @@ fn share(
     if auto {
         timer.lap("plan");
     }
+    let methods = if auto {
+        Vec::new()
+    } else {
+        let methods = quality::fixed_methods(world, &texels, &rsms, settings);
+        for (source, _, why) in &methods {
+            warnings.push(format!("{}: {why}", source.name(scene)));
+        }
+        methods
+            .into_iter()
+            .map(|(source, method, _)| (source, method))
+            .collect()
+    };
     Ok(Shared {
         atlas,
         texels,
         rsms,
         plans,
         scene_plan,
+        methods,
         direct,
         warnings,
         stages: backends.stages.clone(),
@@ -547,7 +560,7 @@ fn light(
     };
 
     let samples = texels.sample_count() as u64;
-    let groups = gather_groups(settings, &shared.rsms, &shared.plans, shared.scene_plan.as_ref());
+    let groups = gather_groups(settings, shared);
     let bar = progress.bar("indirect", samples * 2 * groups.len() as u64);
     let mut indirect = vec![Vec3::ZERO; texels.sample_count()];
     let mut indirect_back = vec![Vec3::ZERO; texels.sample_count()];
@@ -722,12 +735,8 @@ fn plan_rsms(
 
 /// One gather per (method, samples, radius) group: every light under fixed quality, or auto's
 /// plans, or auto's one reference gather for every light.
-fn gather_groups(
-    settings: &BakeSettings,
-    rsms: &[Rsm],
-    plans: &[quality::LightPlan],
-    scene_plan: Option<&quality::ScenePlan>,
-) -> Vec<(GatherParams, Vec<Rsm>)> {
+fn gather_groups(settings: &BakeSettings, shared: &Shared) -> Vec<(GatherParams, Vec<Rsm>)> {
+    let (rsms, plans, scene_plan) = (&shared.rsms, &shared.plans, shared.scene_plan.as_ref());
     let base = gather_params(settings);
     if let Some(reference) = scene_plan
         .filter(|p| p.chosen == quality::Choice::Reference)
@@ -740,19 +749,31 @@ fn gather_groups(
         };
         return vec![(params, Vec::new())];
     }
-    if scene_plan.is_none() {
-        return vec![(base, rsms.to_vec())];
+    if scene_plan.is_none() && base.method == Method::Reference {
+        return vec![(base, Vec::new())];
     }
     let mut groups: Vec<(GatherParams, Vec<Rsm>)> = Vec::new();
     for r in rsms {
-        let Some(plan) = plans.iter().find(|p| p.source == r.owner) else {
-            continue;
-        };
-        let params = GatherParams {
-            method: plan.method,
-            samples: plan.samples,
-            radius: plan.radius,
-            ..base
+        let params = if scene_plan.is_none() {
+            match shared.methods.iter().find(|(s, _)| *s == r.owner) {
+                // `fixed_methods`: `rsm` over the lit pixels' whole spread, as `vpl` samples it.
+                Some((_, method)) => GatherParams {
+                    method: *method,
+                    radius: SampleRadius::COVER,
+                    ..base
+                },
+                None => base,
+            }
+        } else {
+            let Some(plan) = plans.iter().find(|p| p.source == r.owner) else {
+                continue;
+            };
+            GatherParams {
+                method: plan.method,
+                samples: plan.samples,
+                radius: plan.radius,
+                ..base
+            }
         };
         match groups
             .iter_mut()

@@ -401,6 +401,65 @@ pub fn plan_methods(
     }
 }
 
+/// Under a fixed preset (`rsm` or `vpl`): the sources whose RSMs need no visibility, with the
+/// cheaper estimator that is then as good, and why. Where the leak probe finds nothing between
+/// a source's reflectors and the receivers, `vpl`'s shadow rays change nothing, so it becomes
+/// `rsm` at the same N; and where every lit pixel costs no more terms than the N samples of
+/// each face would, `rsm-full` sums them all, exactly. So a preset never spends more than
+/// `rsm-full` where `rsm-full` is exact.
+pub fn fixed_methods(
+    world: World,
+    texels: &Texels,
+    rsms: &[Rsm],
+    settings: &BakeSettings,
+) -> Vec<(SourceId, Method, String)> {
+    if !matches!(settings.method, Method::Rsm | Method::Vpl) {
+        return Vec::new();
+    }
+    let eps = world.scene.surface_epsilon();
+    let mut owners: Vec<SourceId> = rsms.iter().map(|r| r.owner).collect();
+    owners.dedup();
+    let mut out = Vec::new();
+    for owner in owners {
+        let own: Vec<Rsm> = rsms.iter().filter(|r| r.owner == owner).cloned().collect();
+        if leak_probe(world.bvh, &own, texels, eps, settings.seed) > 0.0 {
+            continue;
+        }
+        let lit: u64 = own
+            .iter()
+            .flat_map(|r| &r.faces)
+            .map(|f| f.pixels.iter().filter(|p| p.flux.max_element() > 0.0).count() as u64)
+            .sum();
+        let params = GatherParams {
+            method: settings.method,
+            samples: settings.samples,
+            radius: settings.sample_radius,
+            seed: settings.seed,
+            bounces: settings.bounces,
+        };
+        let budget: u64 = own
+            .iter()
+            .map(|r| r.faces.iter().filter(|f| f.has_flux()).count() as u64 * params.samples_for(r.share) as u64)
+            .sum();
+        let method = if lit <= budget {
+            Method::RsmFull
+        } else if settings.method == Method::Vpl {
+            Method::Rsm
+        } else {
+            continue;
+        };
+        out.push((
+            owner,
+            method,
+            format!(
+                "nothing the leak probe traced stands between its reflectors and receivers, so `{method}` ({lit} lit pixels, {budget} samples a receiver) gives what `{}` would",
+                settings.method
+            ),
+        ));
+    }
+    out
+}
+
 /// Transfer-weighted share of occluded reflector→receiver rays, over pairs of flux-sampled RSM
 /// pixels and texel samples.
 fn leak_probe(bvh: &SceneBvh, rsms: &[Rsm], texels: &Texels, eps: f32, seed: u64) -> f32 {

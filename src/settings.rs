@@ -31,6 +31,14 @@ pub enum Method {
     Reference,
 }
 
+impl std::fmt::Display for Method {
+    /// The flag's spelling (`rsm-full`).
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        use clap::ValueEnum;
+        f.write_str(self.to_possible_value().expect("no variant is skipped").get_name())
+    }
+}
+
 /// r_max of the polar pattern: a fixed fraction of the RSM width (the paper's locality), or
 /// `cover`, which centres each face's disc on the receiver's projection clamped to the face
 /// and grows it to the farthest lit pixel, so the estimator converges to `rsm-full` (no

@@ -30,6 +30,18 @@ pub struct Numbering {
     pub emitters: usize,
 }
 
+impl SourceId {
+    /// The name a message gives a punctual light or emissive surface.
+    pub fn name(self, scene: &Scene) -> String {
+        match self {
+            SourceId::Punctual(l) if scene.lights[l].name.is_empty() => format!("light {l}"),
+            SourceId::Punctual(l) => scene.lights[l].name.clone(),
+            SourceId::Emitter(e) => format!("emitter {}", scene.emitters[e].name),
+            SourceId::Virtual(v) => format!("virtual light {v}"),
+        }
+    }
+}
+
 impl Numbering {
     pub fn of(scene: &Scene) -> Self {
         Numbering {

@@ -7,6 +7,8 @@ mod common;
 use glam::Vec3;
 use lightbake::BakeSettings;
 use lightbake::bake::Baked;
+use lightbake::gather::cpu::CpuGatherer;
+use lightbake::gather::{GatherParams, Gatherer};
 use lightbake::settings::Method;
 use lightbake::testing::{self as synth, MeshData, SceneBuilder, SynthLight};
 
@@ -97,10 +99,43 @@ fn without_occluders_vpl_equals_rsm_full() {
         color: Vec3::ONE,
     });
     let full = bake_with(&b, Method::RsmFull, 1, 40, 48, 0);
-    let vpl = bake_with(&b, Method::Vpl, u32::MAX, 40, 48, 0);
-    let e = relative_rmse(&vpl.indirect, &full.indirect);
-    assert!(full.indirect.iter().any(|e| e.x > 0.0));
+    // The estimator itself, every pixel with its shadow ray, on the bake's own RSMs.
+    let bvh = lightbake::bvh::SceneBvh::build(&full.scene);
+    let gatherer = CpuGatherer {
+        world: lightbake::bvh::World {
+            scene: &full.scene,
+            bvh: &bvh,
+        },
+    };
+    let params = |method, samples| GatherParams {
+        method,
+        samples,
+        radius: lightbake::settings::SampleRadius::COVER,
+        seed: 0,
+        bounces: lightbake::settings::Bounces::Fixed(1),
+    };
+    let gather = |method, samples| {
+        gatherer
+            .gather(&full.texels, &full.rsms, &params(method, samples), &|_| {})
+            .unwrap()
+    };
+    let (vpl, every) = (gather(Method::Vpl, u32::MAX), gather(Method::RsmFull, 1));
+    let e = relative_rmse(&vpl.irradiance, &every.irradiance);
+    assert!(every.irradiance.iter().any(|e| e.x > 0.0));
     assert!(e < 0.01, "vpl (all pixels) vs rsm-full: relative RMSE {e}");
+    // So a `vpl` bake spends no shadow ray here: it sums every pixel, as `rsm-full` does, and
+    // says why.
+    let baked = bake_with(&b, Method::Vpl, 4096, 40, 48, 0);
+    assert_eq!(baked.gather_samples, full.gather_samples);
+    assert_eq!(baked.indirect, full.indirect);
+    assert!(
+        baked
+            .warnings
+            .iter()
+            .any(|w| w.contains("`rsm-full`") && w.contains("leak probe")),
+        "{:?}",
+        baked.warnings
+    );
 }
 
 /// The default scene's room with the light in mid-air, away from the ceiling, so that the

@@ -16,6 +16,9 @@ pub struct Shared {
     pub rsms: Vec<Rsm>,
     pub plans: Vec<quality::LightPlan>,
     pub scene_plan: Option<quality::ScenePlan>,
+    /// Under a fixed preset, the sources `quality::fixed_methods` moves to a cheaper estimator.
+    #[serde(default)]
+    pub methods: Vec<(crate::source::SourceId, crate::settings::Method)>,
     pub direct: Option<super::lit::DirectLight>,
     pub warnings: Vec<String>,
     pub stages: Vec<(crate::backend::Stage, crate::settings::Hardware)>,
