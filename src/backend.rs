@@ -214,13 +214,17 @@ impl Backends {
 
     /// Per direct source, the direct irradiance of every texel sample: punctual lights, then
     /// emissive surfaces.
+    /// Direct light per punctual light, then per emitter; with `halves`, each emitter's as the
+    /// mean of two half-grid estimates, with those estimates' variance (summed over emitters;
+    /// zero without).
     pub fn direct(
         &mut self,
         world: World,
         texels: &Texels,
         seed: u64,
+        halves: bool,
         progress: &dyn Fn(u64),
-    ) -> Result<Vec<Vec<Vec3>>> {
+    ) -> Result<crate::shard::DirectLight> {
         let lights = &world.scene.lights;
         let tile = self.tile.unwrap_or(1 << 18);
         let cpu = CpuDirect { world };
@@ -239,11 +243,31 @@ impl Backends {
             },
             || cpu.punctual(lights, texels, progress),
         )?;
-        if !world.scene.emitters.is_empty() {
-            self.record(Stage::DirectEmitters, Hardware::Cpu);
-            out.extend(cpu.emitters(texels, seed, progress));
+        let n = texels.sample_count();
+        let unsplit = |per_light| crate::shard::DirectLight {
+            per_light,
+            emitter_variance: vec![0.0; n],
+        };
+        if world.scene.emitters.is_empty() {
+            return Ok(unsplit(out));
         }
-        Ok(out)
+        self.record(Stage::DirectEmitters, Hardware::Cpu);
+        if !halves {
+            out.extend(cpu.emitters(texels, seed, progress));
+            return Ok(unsplit(out));
+        }
+        let (mut a_sum, mut b_sum) = (vec![Vec3::ZERO; n], vec![Vec3::ZERO; n]);
+        for (a, b) in cpu.emitter_halves(texels, seed, progress) {
+            for s in 0..n {
+                a_sum[s] += a[s];
+                b_sum[s] += b[s];
+            }
+            out.push(crate::denoise::mean(&a, &b));
+        }
+        Ok(crate::shard::DirectLight {
+            per_light: out,
+            emitter_variance: crate::denoise::from_halves(&a_sum, &b_sum).1,
+        })
     }
 
     /// The RSMs of `plan`.

@@ -518,18 +518,11 @@ fn direct_light(
         "direct",
         texels.sample_count() as u64 * Numbering::of(scene).direct_count() as u64,
     );
-    let mut per_light = backends.direct(world, texels, settings.seed, &|n| bar.inc(n))?;
+    // Area lights' direct light is noisy: the denoiser takes the variance of two half-grid
+    // estimates.
+    let direct = backends.direct(world, texels, settings.seed, settings.denoise, &|n| bar.inc(n))?;
     bar.finish_and_clear();
-    // Area lights' direct light is noisy: the denoiser takes a second estimate's variance.
-    let emitter_variance = if settings.denoise && !scene.emitters.is_empty() {
-        emitter_halves(world, texels, settings.seed, &mut per_light)
-    } else {
-        vec![0.0; texels.sample_count()]
-    };
-    Ok(DirectLight {
-        per_light,
-        emitter_variance,
-    })
+    Ok(direct)
 }
 
 /// The passes each texel sample of `texels` computes on its own: direct light (or, under
@@ -658,30 +651,6 @@ fn emitter_direct(scene: &Scene, texels: &Texels, direct_per_light: &[Vec<Vec3>]
         }
     }
     sum
-}
-
-/// A second, independent estimate of every emitter's direct light (seed `half_seed`): each
-/// emitter's light becomes the two estimates' mean, and the variance of their sum is returned.
-fn emitter_halves(world: World, texels: &Texels, seed: u64, direct_per_light: &mut [Vec<Vec3>]) -> Vec<f32> {
-    let scene = world.scene;
-    let numbering = Numbering::of(scene);
-    let second = direct::cpu::CpuDirect { world }.emitters(texels, BakeSettings::half_seed(seed), &|_| {});
-    let (mut a_sum, mut b_sum) = (
-        vec![Vec3::ZERO; texels.sample_count()],
-        vec![Vec3::ZERO; texels.sample_count()],
-    );
-    for (e, b) in second.into_iter().enumerate() {
-        let Some(i) = numbering.direct_index(crate::source::SourceId::Emitter(e)) else {
-            continue;
-        };
-        for s in 0..texels.sample_count() {
-            a_sum[s] += direct_per_light[i][s];
-            b_sum[s] += b[s];
-        }
-        let (mean, _) = crate::denoise::from_halves(&direct_per_light[i], &b);
-        direct_per_light[i] = mean;
-    }
-    crate::denoise::from_halves(&a_sum, &b_sum).1
 }
 
 /// The scene's BVH; `for_gpu` keeps the build the GPU's BVH2 shares.

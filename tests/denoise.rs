@@ -41,7 +41,7 @@ fn error(b: &Baked, r1: &Baked, r2: &Baked) -> (f64, f64) {
 /// first texels at a contact, README "Known limitations", outweighs the little noise it
 /// removes) and move the mean by under 1%. Where noise
 /// dominates (`vpl` with 16 samples on the default scene), it must cut the error by 2× or more
-/// and keep the mean within 1% (measured: 2.46×, the mean moved 0.6%).
+/// and keep the mean within 1% (measured: 2.42×, the mean moved 0.6%).
 #[test]
 fn denoising_lowers_the_error_and_keeps_the_mean() {
     let vpl = |d| BakeSettings {

@@ -115,6 +115,38 @@ pub fn irradiance_one_side(world: World, em: &Emitter, r: &Receiver, stream: Str
     }
 }
 
+/// `irradiance_one_side` as two estimates from the two halves of its k×k grid (cells with i + j
+/// even and odd), for the denoiser's variance at the cost of one: each half is the same
+/// estimator with half the samples, and their mean stands for the whole.
+pub fn irradiance_halves(world: World, em: &Emitter, r: &Receiver, stream: Stream) -> (Vec3, Vec3) {
+    let k = grid_size(em.area, (em.centroid - r.position).length_squared());
+    // (Σ L·g visible, Σ g visible, Σ g, samples) per half.
+    let mut half = [(Vec3::ZERO, 0.0f32, 0.0f32, 0u32); 2];
+    for j in 0..k {
+        for i in 0..k {
+            let c = j * k + i;
+            let u = Vec2::new(
+                (i as f32 + stream.get(c, 0)) / k as f32,
+                (j as f32 + stream.get(c, 1)) / k as f32,
+            );
+            let (radiance, g, visible) = sample(world, em, u, r);
+            let h = &mut half[((i + j) % 2) as usize];
+            h.2 += g;
+            h.3 += 1;
+            if visible {
+                h.0 += radiance * g;
+                h.1 += g;
+            }
+        }
+    }
+    let eu = unshadowed(world.scene, em, r.position, r.normal);
+    let estimate = |(lit, g_lit, g_all, n): (Vec3, f32, f32, u32)| match eu {
+        Some(eu) if g_all > 0.0 => eu * (g_lit / g_all),
+        _ => lit * (em.area / n.max(1) as f32),
+    };
+    (estimate(half[0]), estimate(half[1]))
+}
+
 /// An unbiased estimate of what `irradiance_one_side` estimates, for the reference path
 /// tracer: E_u less the samples' estimate of the light occluders take away,
 /// E = E_u − Σ (1 − V)·L·g·A/k² (a control variate with the analytic E_u), exact where nothing

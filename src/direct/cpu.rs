@@ -39,6 +39,34 @@ impl DirectLighter for CpuDirect<'_> {
 }
 
 impl CpuDirect<'_> {
+    /// Per emissive surface and texel sample, two half-grid estimates of its direct irradiance
+    /// (`area::irradiance_halves`), for the denoiser's variance.
+    pub fn emitter_halves(&self, texels: &Texels, seed: u64, progress: &dyn Fn(u64)) -> Vec<(Vec<Vec3>, Vec<Vec3>)> {
+        let scene = self.world.scene;
+        let numbering = Numbering::of(scene);
+        scene
+            .emitters
+            .iter()
+            .enumerate()
+            .map(|(e, em)| {
+                let key = numbering.key(SourceId::Emitter(e));
+                let per: Vec<(Vec3, Vec3)> = (0..texels.sample_count())
+                    .into_par_iter()
+                    .with_min_len(64)
+                    .map(|s| {
+                        texels.receivers(s).fold((Vec3::ZERO, Vec3::ZERO), |(a, b), r| {
+                            let stream = Stream::new(seed, purpose::AREA_DIRECT, key, r.key);
+                            let (ha, hb) = area::irradiance_halves(self.world, em, &r, stream);
+                            (a + ha, b + hb)
+                        })
+                    })
+                    .collect();
+                progress(texels.sample_count() as u64);
+                per.into_iter().unzip()
+            })
+            .collect()
+    }
+
     /// Per emissive surface, the direct irradiance of every texel sample.
     pub fn emitters(&self, texels: &Texels, seed: u64, progress: &dyn Fn(u64)) -> Vec<Vec<Vec3>> {
         let scene = self.world.scene;
