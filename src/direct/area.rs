@@ -76,10 +76,16 @@ pub fn unshadowed(scene: &Scene, em: &Emitter, x: Vec3, n: Vec3) -> Option<Vec3>
     Some(material.emissive * (std::f32::consts::PI * f))
 }
 
-/// The k×k jittered samples at receiver `r`: (Σ L·g over visible samples, Σ L·g over all,
-/// Σ g over visible, Σ g over all), each times the area per sample.
-fn sums(world: World, em: &Emitter, r: &Receiver, stream: Stream, k: u32) -> (Vec3, Vec3, f32, f32) {
-    let (mut lit, mut all, mut g_lit, mut g_all) = (Vec3::ZERO, Vec3::ZERO, 0.0, 0.0);
+/// The k×k jittered samples at receiver `r`, row by row: `each(parity, L, g, visible)` with
+/// the cell's parity (i + j) mod 2.
+fn grid(
+    world: World,
+    em: &Emitter,
+    r: &Receiver,
+    stream: Stream,
+    k: u32,
+    mut each: impl FnMut(usize, Vec3, f32, bool),
+) {
     for j in 0..k {
         for i in 0..k {
             let c = j * k + i;
@@ -88,14 +94,23 @@ fn sums(world: World, em: &Emitter, r: &Receiver, stream: Stream, k: u32) -> (Ve
                 (j as f32 + stream.get(c, 1)) / k as f32,
             );
             let (radiance, g, visible) = sample(world, em, u, r);
-            all += radiance * g;
-            g_all += g;
-            if visible {
-                lit += radiance * g;
-                g_lit += g;
-            }
+            each(((i + j) % 2) as usize, radiance, g, visible);
         }
     }
+}
+
+/// The k×k jittered samples at receiver `r`: (Σ L·g over visible samples, Σ L·g over all,
+/// Σ g over visible, Σ g over all), each times the area per sample.
+fn sums(world: World, em: &Emitter, r: &Receiver, stream: Stream, k: u32) -> (Vec3, Vec3, f32, f32) {
+    let (mut lit, mut all, mut g_lit, mut g_all) = (Vec3::ZERO, Vec3::ZERO, 0.0, 0.0);
+    grid(world, em, r, stream, k, |_, radiance, g, visible| {
+        all += radiance * g;
+        g_all += g;
+        if visible {
+            lit += radiance * g;
+            g_lit += g;
+        }
+    });
     let a = em.area / (k * k) as f32;
     (lit * a, all * a, g_lit * a, g_all * a)
 }
@@ -122,23 +137,15 @@ pub fn irradiance_halves(world: World, em: &Emitter, r: &Receiver, stream: Strea
     let k = grid_size(em.area, (em.centroid - r.position).length_squared());
     // (Σ L·g visible, Σ g visible, Σ g, samples) per half.
     let mut half = [(Vec3::ZERO, 0.0f32, 0.0f32, 0u32); 2];
-    for j in 0..k {
-        for i in 0..k {
-            let c = j * k + i;
-            let u = Vec2::new(
-                (i as f32 + stream.get(c, 0)) / k as f32,
-                (j as f32 + stream.get(c, 1)) / k as f32,
-            );
-            let (radiance, g, visible) = sample(world, em, u, r);
-            let h = &mut half[((i + j) % 2) as usize];
-            h.2 += g;
-            h.3 += 1;
-            if visible {
-                h.0 += radiance * g;
-                h.1 += g;
-            }
+    grid(world, em, r, stream, k, |parity, radiance, g, visible| {
+        let h = &mut half[parity];
+        h.2 += g;
+        h.3 += 1;
+        if visible {
+            h.0 += radiance * g;
+            h.1 += g;
         }
-    }
+    });
     let eu = unshadowed(world.scene, em, r.position, r.normal);
     let estimate = |(lit, g_lit, g_all, n): (Vec3, f32, f32, u32)| match eu {
         Some(eu) if g_all > 0.0 => eu * (g_lit / g_all),
