@@ -298,7 +298,7 @@ pub fn plan_methods(
     let mut per_light_cost = 0.0;
     for plan in plans.iter_mut().filter(|p| !p.skipped) {
         let own: Vec<Rsm> = rsms.iter().filter(|r| r.owner == plan.source).cloned().collect();
-        let occluded = leak_probe(bvh, &own, texels, eps, settings.seed);
+        let occluded = leak_probe(bvh, &own.iter().collect::<Vec<_>>(), texels, eps, settings.seed);
         plan.leak_occlusion = Some(occluded);
         let leaks = occluded > LEAK_THRESHOLD;
         plan.reasons.push(if leaks {
@@ -320,11 +320,7 @@ pub fn plan_methods(
             .iter()
             .map(|r| r.faces.iter().filter(|f| f.has_flux()).count() as f64 * r.share as f64)
             .sum();
-        let lit: f64 = own
-            .iter()
-            .flat_map(|r| &r.faces)
-            .map(|f| f.pixels.iter().filter(|p| p.flux.max_element() > 0.0).count() as f64)
-            .sum();
+        let lit: f64 = own.iter().map(|r| r.lit_pixels() as f64).sum();
         let mut candidates = Vec::new();
         let rel = pilot(&own, Method::Rsm, PILOT_SAMPLES, 0);
         let n = samples_for(rel, target);
@@ -421,15 +417,11 @@ pub fn fixed_methods(
     owners.dedup();
     let mut out = Vec::new();
     for owner in owners {
-        let own: Vec<Rsm> = rsms.iter().filter(|r| r.owner == owner).cloned().collect();
+        let own: Vec<&Rsm> = rsms.iter().filter(|r| r.owner == owner).collect();
         if leak_probe(world.bvh, &own, texels, eps, settings.seed) > 0.0 {
             continue;
         }
-        let lit: u64 = own
-            .iter()
-            .flat_map(|r| &r.faces)
-            .map(|f| f.pixels.iter().filter(|p| p.flux.max_element() > 0.0).count() as u64)
-            .sum();
+        let lit: u64 = own.iter().map(|r| r.lit_pixels()).sum();
         let params = GatherParams {
             method: settings.method,
             samples: settings.samples,
@@ -462,7 +454,7 @@ pub fn fixed_methods(
 
 /// Transfer-weighted share of occluded reflector→receiver rays, over pairs of flux-sampled RSM
 /// pixels and texel samples.
-fn leak_probe(bvh: &SceneBvh, rsms: &[Rsm], texels: &Texels, eps: f32, seed: u64) -> f32 {
+fn leak_probe(bvh: &SceneBvh, rsms: &[&Rsm], texels: &Texels, eps: f32, seed: u64) -> f32 {
     let pixels: Vec<(&crate::rsm::RsmFace, &crate::rsm::RsmPixel)> = rsms
         .iter()
         .flat_map(|r| r.faces.iter().flat_map(|f| f.pixels.iter().map(move |p| (&f.face, p))))

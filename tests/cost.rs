@@ -45,12 +45,7 @@ fn no_preset_spends_more_than_rsm_full_where_it_is_exact() {
         };
         let b = common::bake_scene(common::load_builder(&two_quads(), "quads.glb"), &settings);
         // What `rsm-full` evaluates at most: every lit pixel for every receiving face.
-        let lit: u64 = b
-            .rsms
-            .iter()
-            .flat_map(|r| &r.faces)
-            .map(|f| f.pixels.iter().filter(|p| p.flux.max_element() > 0.0).count() as u64)
-            .sum();
+        let lit: u64 = b.rsms.iter().map(|r| r.lit_pixels()).sum();
         let full = lit * b.texels.face_count();
         assert!(lit > 0);
         assert!(

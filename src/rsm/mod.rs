@@ -114,6 +114,14 @@ impl Rsm {
             .sum()
     }
 
+    /// Pixels with flux over every face: what `rsm-full` sums at each receiver.
+    pub fn lit_pixels(&self) -> u64 {
+        self.faces
+            .iter()
+            .map(|f| f.pixels.iter().filter(|p| p.flux.max_element() > 0.0).count() as u64)
+            .sum()
+    }
+
     /// Σ Φ_p: the flux the first bounce sends out.
     pub fn reflected_flux(&self) -> Vec3 {
         self.faces.iter().flat_map(|f| &f.pixels).map(|p| p.flux).sum()
