@@ -11,6 +11,7 @@
 pub mod cpu;
 pub mod emitter;
 pub mod gpu;
+pub mod lanes;
 pub mod reference;
 pub mod rsm;
 pub mod vpl;

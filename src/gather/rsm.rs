@@ -20,9 +20,9 @@
 use std::f32::consts::{PI, TAU};
 
 use glam::{Vec2, Vec3};
-use wide::f32x8;
 
 use super::GatherParams;
+use super::lanes::{self, Lanes, WithLanes};
 use crate::rsm::{Rsm, RsmImage};
 use crate::sampling::{Stream, purpose, r2};
 use crate::settings::{Method, SampleRadius};
@@ -235,9 +235,9 @@ pub(super) fn disc(face: &PreparedFace, cube: bool, radius: SampleRadius, x: Vec
 }
 
 /// Polar-sampled irradiance at one receiver from one face: Σ ξ₁·g(p) over the pattern, eight
-/// samples at a time (`f32x8`), the last N mod 8 one by one.
-#[inline]
-fn polar_face(
+/// samples at a time (`Lanes`), the last N mod 8 one by one.
+#[inline(always)]
+fn polar_face<L: Lanes>(
     face: &PreparedFace,
     cube: bool,
     pattern: &Pattern,
@@ -249,7 +249,7 @@ fn polar_face(
     let (c, r_pix) = disc(face, cube, radius, x);
     let (shift, rotation) = rot;
     let wide_end = pattern.xi1.len() / 8 * 8;
-    let mut sum = polar_wide(face, pattern, wide_end, (c, r_pix), rot, x, n);
+    let mut sum = polar_wide::<L>(face, pattern, wide_end, (c, r_pix), rot, x, n);
     for k in wide_end..pattern.xi1.len() {
         let mut xi1 = pattern.xi1[k] + shift;
         if xi1 >= 1.0 {
@@ -286,8 +286,8 @@ impl PreparedFace {
 /// Σ ξ₁·g(p) over the first `end` (a multiple of 8) pattern samples, 8 lanes at a time: the
 /// lanes' pixels are loaded one by one into lanes (their misses overlap), the far-field term
 /// runs in the lanes, and the rare lanes within the near field take `near_term`.
-#[inline]
-fn polar_wide(
+#[inline(always)]
+fn polar_wide<L: Lanes>(
     face: &PreparedFace,
     pattern: &Pattern,
     end: usize,
@@ -296,8 +296,8 @@ fn polar_wide(
     x: Vec3,
     n: Vec3,
 ) -> Vec3 {
-    let splat = f32x8::splat;
-    let (zero, one) = (f32x8::ZERO, f32x8::ONE);
+    let splat = L::splat;
+    let (zero, one) = (splat(0.0), splat(1.0));
     let size = face.size as usize;
     let size_f = splat(face.size as f32);
     let (cx, cy, r, sh) = (splat(c.x), splat(c.y), splat(r_pix), splat(shift));
@@ -305,25 +305,21 @@ fn polar_wide(
     let (xx, xy, xz) = (splat(x.x), splat(x.y), splat(x.z));
     let (nx, ny, nz) = (splat(n.x), splat(n.y), splat(n.z));
     let near_factor = splat(NEAR);
-    let lanes = |v: &[f32], k: usize| f32x8::from_array(v[k..k + 8].try_into().expect("8 lanes"));
     let mut acc = [zero; 3];
     let mut near = Vec3::ZERO;
     for k in (0..end).step_by(8) {
-        let mut xi1 = lanes(&pattern.xi1, k) + sh;
-        xi1 = xi1.simd_ge(one).select(xi1 - one, xi1);
-        let (dx, dy) = (lanes(&pattern.dx, k), lanes(&pattern.dy, k));
+        let mut xi1 = L::load(&pattern.xi1, k) + sh;
+        xi1 = xi1.ge(one).select(xi1 - one, xi1);
+        let (dx, dy) = (L::load(&pattern.dx, k), L::load(&pattern.dy, k));
         let t = r * xi1;
         let px = cx + t * (dx * rc + dy * rs);
         let py = cy + t * (dy * rc - dx * rs);
-        let inside = px.simd_ge(zero) & py.simd_ge(zero) & px.simd_lt(size_f) & py.simd_lt(size_f);
-        let mask = inside.to_bitmask();
+        let inside = px.ge(zero) & py.ge(zero) & px.lt(size_f) & py.lt(size_f);
+        let mask = inside.bits();
         if mask == 0 {
             continue;
         }
-        let (ix, iy) = (
-            inside.select(px, zero).trunc_int().to_array(),
-            inside.select(py, zero).trunc_int().to_array(),
-        );
+        let (ix, iy) = (inside.select(px, zero).trunc_int(), inside.select(py, zero).trunc_int());
         // Lanes outside the face keep an all-zero pixel: its zero normal zeroes the term.
         let mut g = [[0.0f32; 8]; 10];
         let mut index = [0usize; 8];
@@ -349,18 +345,18 @@ fn polar_wide(
                 lane[l] = v;
             }
         }
-        let [ppx, ppy, ppz, pnx, pny, pnz, fr, fg, fb, disc] = g.map(f32x8::from_array);
+        let [ppx, ppy, ppz, pnx, pny, pnz, fr, fg, fb, disc] = g.map(L::from_array);
         let (dx, dy, dz) = (xx - ppx, xy - ppy, xz - ppz);
         let d2 = dx * dx + dy * dy + dz * dz;
-        let near_lanes = d2.simd_lt(near_factor * disc) & inside;
+        let near_lanes = d2.lt(near_factor * disc) & inside;
         let cos_r = -(nx * dx + ny * dy + nz * dz);
         let cos_p = pnx * dx + pny * dy + pnz * dz;
-        let far = cos_r.simd_gt(zero) & cos_p.simd_gt(zero) & !near_lanes;
+        let far = cos_r.gt(zero) & cos_p.gt(zero) & !near_lanes;
         let q = far.select(cos_p * cos_r / (d2 * (d2 + disc)), zero);
-        acc[0] += xi1 * (fr * q);
-        acc[1] += xi1 * (fg * q);
-        acc[2] += xi1 * (fb * q);
-        let near_mask = near_lanes.to_bitmask();
+        acc[0] = acc[0] + xi1 * (fr * q);
+        acc[1] = acc[1] + xi1 * (fg * q);
+        acc[2] = acc[2] + xi1 * (fb * q);
+        let near_mask = near_lanes.bits();
         if near_mask != 0 {
             let xi = xi1.to_array();
             for l in 0..8 {
@@ -371,6 +367,37 @@ fn polar_wide(
         }
     }
     Vec3::new(acc[0].reduce_add(), acc[1].reduce_add(), acc[2].reduce_add()) + near
+}
+
+/// The polar pattern of every face of `rsm` at a block of receivers, on the CPU's best lanes.
+struct PolarBlock<'a> {
+    rsm: &'a PreparedRsm,
+    radius: SampleRadius,
+    receivers: &'a [Receiver],
+    streams: &'a [Stream],
+    e: &'a mut [Vec3],
+    evaluated: &'a mut u64,
+}
+
+impl WithLanes for PolarBlock<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn run<L: Lanes>(self) {
+        let rsm = self.rsm;
+        for (k, f) in rsm.faces.iter().enumerate() {
+            for ((r, e), stream) in self.receivers.iter().zip(&mut *self.e).zip(self.streams) {
+                let (x, n) = (r.position, r.normal);
+                if f.behind(x, n) {
+                    continue;
+                }
+                let shift = stream.get(k as u32, 0);
+                let angle = TAU * stream.get(k as u32, 1);
+                let rot = (shift, Vec2::new(angle.sin(), angle.cos()));
+                *e += polar_face::<L>(f, rsm.cube, &rsm.pattern, rot, self.radius, x, n);
+                *self.evaluated += rsm.pattern.xi1.len() as u64;
+            }
+        }
+    }
 }
 
 /// Indirect irradiance at receiver `r` from one light's RSM. The receiver's key seeds the
@@ -414,19 +441,14 @@ pub fn add_irradiance(
                 .iter()
                 .map(|r| Stream::new(params.seed, purpose::GATHER_ROTATION, rsm.key, r.key))
                 .collect();
-            for (k, f) in rsm.faces.iter().enumerate() {
-                for ((r, e), stream) in receivers.iter().zip(&mut e).zip(&streams) {
-                    let (x, n) = (r.position, r.normal);
-                    if f.behind(x, n) {
-                        continue;
-                    }
-                    let shift = stream.get(k as u32, 0);
-                    let angle = TAU * stream.get(k as u32, 1);
-                    let rot = (shift, Vec2::new(angle.sin(), angle.cos()));
-                    *e += polar_face(f, rsm.cube, &rsm.pattern, rot, params.radius, x, n);
-                    *evaluated += rsm.pattern.xi1.len() as u64;
-                }
-            }
+            lanes::dispatch(PolarBlock {
+                rsm,
+                radius: params.radius,
+                receivers,
+                streams: &streams,
+                e: &mut e,
+                evaluated,
+            });
         }
     }
     for (a, e) in acc.iter_mut().zip(e) {
@@ -501,6 +523,66 @@ mod tests {
             back: false,
         };
         irradiance_at(&prep, &params, &r, &mut 0).x
+    }
+
+    /// The AVX lanes and the baseline lanes give the same bits for the polar sums of a block
+    /// of receivers, near-field lanes (a receiver almost on the disc) included.
+    #[test]
+    fn avx_and_baseline_lanes_gather_the_same_bits() {
+        let rsm = disc_rsm(64);
+        let params = GatherParams {
+            method: Method::Rsm,
+            samples: 403,
+            radius: SampleRadius::COVER,
+            seed: 5,
+            bounces: crate::settings::Bounces::Fixed(1),
+        };
+        let prep = PreparedRsm::new(&rsm, &params);
+        let receivers: Vec<Receiver> = (0..64)
+            .map(|k| {
+                let (u, v) = ((k % 8) as f32 * 0.6 - 2.1, (k / 8) as f32 * 0.6 - 2.1);
+                let n = Vec3::new(0.3 * u, -1.0, 0.2 * v).normalize();
+                Receiver {
+                    position: Vec3::new(u, if k % 5 == 0 { 0.002 } else { 0.5 + 0.1 * v }, v),
+                    normal: n,
+                    geometric_normal: n,
+                    key: k,
+                    back: false,
+                }
+            })
+            .collect();
+        let streams: Vec<Stream> = receivers
+            .iter()
+            .map(|r| Stream::new(params.seed, purpose::GATHER_ROTATION, prep.key, r.key))
+            .collect();
+        let run = |baseline: bool| {
+            let (mut e, mut evaluated) = (vec![Vec3::ZERO; receivers.len()], 0);
+            let job = PolarBlock {
+                rsm: &prep,
+                radius: params.radius,
+                receivers: &receivers,
+                streams: &streams,
+                e: &mut e,
+                evaluated: &mut evaluated,
+            };
+            if baseline {
+                lanes::baseline(job)
+            } else {
+                lanes::dispatch(job)
+            }
+            e
+        };
+        let (fast, base) = (run(false), run(true));
+        let lit = base.iter().filter(|e| e.x > 0.0).count();
+        assert!(lit >= 48, "{lit} of 64 receivers see the disc");
+        for (k, (f, b)) in fast.iter().zip(&base).enumerate() {
+            assert_eq!(
+                f.to_array().map(f32::to_bits),
+                b.to_array().map(f32::to_bits),
+                "receiver {k} on {}",
+                lanes::kind()
+            );
+        }
     }
 
     /// Coaxial disc: E₁ = B·R²/(R² + H²) = 0.8 for R = 2, H = 1, B = 1.
