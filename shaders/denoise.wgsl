@@ -1,6 +1,8 @@
 // One level of the lightmap denoiser (src/denoise/mod.rs), the GPU half of src/denoise/cpu.rs
 // with the same weights: each texel blends its 3×3 chart neighbours at `step` texels with
-//   w = h_x·h_y · max(0, n_p·n_q)^σ_n · exp(−(n_p·(x_q − x_p)/t)²) · exp(−|l_p − l_q|/(σ_l·√Var_p + ε·max(l_p, l_q))) · V(p, q),
+//   w = h_x·h_y · max(0, n_p·n_q)^σ_n · exp(−(n_p·(x_q − x_p)/t)²)
+//       · exp(−|l_p − l_q|/(σ_l·√Var_p + ε·max(l_p, l_q))) · [exp(−(l_p·‖x_q − x_p‖/R_p)/(σ_l·√Var_p + ε·l_p))] · V(p, q),
+// the bracket only where q's mirror image across p is missing (src/denoise/reach.rs);
 // V from a shadow ray between the two texels; `prefilter` averages the variance alone.
 
 struct Params {
@@ -23,7 +25,8 @@ struct DenoiseTexel {
     page: u32,
     pixel: u32,
     instance: u32,
-    _pad: u32,
+    // R_p, Ward's harmonic mean distance (src/denoise/reach.rs)
+    reach: f32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -55,6 +58,26 @@ fn value(t: u32) -> vec3f {
     return sum;
 }
 
+const NONE: u32 = 0xffffffffu;
+
+// The texel of p's chart at offset (i − 1, j − 1)·step on its page, or NONE.
+fn neighbour(tp: DenoiseTexel, px: i32, py: i32, i: i32, j: i32) -> u32 {
+    let x = px + (i - 1) * params.step;
+    let y = py + (j - 1) * params.step;
+    if x < 0 || y < 0 || x >= i32(params.width) || y >= i32(params.height) {
+        return NONE;
+    }
+    let q = texel_of[tp.page * params.width * params.height + u32(y) * params.width + u32(x)];
+    if q == NONE {
+        return NONE;
+    }
+    let tq = texels[q];
+    if tq.chart != tp.chart || tq.instance != tp.instance {
+        return NONE;
+    }
+    return q;
+}
+
 @compute @workgroup_size(64)
 fn main(@builtin(global_invocation_id) id: vec3u) {
     let p = id.x;
@@ -73,19 +96,11 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
     var v_sum: array<vec3f, 4>;
     for (var j = 0; j < 3; j++) {
         for (var i = 0; i < 3; i++) {
-            let x = px + (i - 1) * params.step;
-            let y = py + (j - 1) * params.step;
-            if x < 0 || y < 0 || x >= i32(params.width) || y >= i32(params.height) {
-                continue;
-            }
-            let q = texel_of[tp.page * params.width * params.height + u32(y) * params.width + u32(x)];
-            if q == 0xffffffffu {
+            let q = neighbour(tp, px, py, i, j);
+            if q == NONE {
                 continue;
             }
             let tq = texels[q];
-            if tq.chart != tp.chart || tq.instance != tp.instance {
-                continue;
-            }
             var w = h[i] * h[j];
             if q != p {
                 let c = max(dot(tp.normal, tq.normal), 0.0);
@@ -95,6 +110,13 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
                     let lq = luminance(value(q));
                     let scale = SIGMA_L * sqrt(max(var_p, 0.0)) + EPSILON_L * max(lp, lq);
                     w *= select(0.0, exp(-abs(lp - lq) / scale), scale > 0.0);
+                    // A neighbour whose mirror image across p is missing averages one side
+                    // alone: Ward's predicted change l_p·‖x_q − x_p‖/R_p weighed against the noise.
+                    if neighbour(tp, px, py, 2 - i, 2 - j) == NONE {
+                        let change = lp * length(tq.position - tp.position) / tp.reach;
+                        let s = SIGMA_L * sqrt(max(var_p, 0.0)) + EPSILON_L * lp;
+                        w *= select(0.0, exp(-change / s), s > 0.0);
+                    }
                 }
                 if w > 0.0 {
                     let d = tq.position - tp.position;

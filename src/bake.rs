@@ -350,7 +350,7 @@ pub fn run(
     let mut indirect_texels = texels.resolve(&indirect);
     let denoised = if settings.denoise {
         let lookup = crate::texels::lookup::LightmapLookup::new(texels);
-        let guide = crate::denoise::Guide::new(texels, &lookup, atlas);
+        let guide = crate::denoise::Guide::new(world, texels, &lookup, atlas, settings.seed);
         let per_sample: Vec<f32> = variance.iter().zip(&emitter_variance).map(|(a, b)| a + b).collect();
         let emitted_texels = texels.resolve(&emitted);
         let noisy = crate::denoise::Noisy {

@@ -175,7 +175,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
         denoised: false,
     }];
     let lookup = crate::texels::lookup::LightmapLookup::new(&texels);
-    let guide = crate::denoise::Guide::new(&texels, &lookup, &atlas);
+    let guide = crate::denoise::Guide::new(world, &texels, &lookup, &atlas, opts.base.seed);
     let denoiser = CpuDenoiser { world };
     // The gather as two half-sample estimates, denoised: what `--denoise on` bakes.
     let filtered = |settings: &BakeSettings| -> Result<(Vec<Vec3>, u64, f64)> {

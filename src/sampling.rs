@@ -63,6 +63,7 @@ pub mod purpose {
     pub const LIGHTMAP_BOUNCE: u32 = 9;
     pub const BOUNCE_ROTATION: u32 = 10;
     pub const REFERENCE_PATH: u32 = 11;
+    pub const FILTER_REACH: u32 = 12;
 }
 
 /// Cosine-weighted direction around unit `n` (pdf cosθ/π) for a unit-square point `u`:

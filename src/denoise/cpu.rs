@@ -13,6 +13,14 @@ pub struct CpuDenoiser<'a> {
     pub world: World<'a>,
 }
 
+/// exp(−(l_p·‖x_q − x_p‖/R_p)/(σ_l·√Var_p + ε·l_p)): the luminance factor with Ward's
+/// predicted change in place of |l_p − l_q|.
+fn reach_factor(guide: &Guide, p: usize, q: usize, lp: f32, var_p: f32) -> f32 {
+    let change = lp * (guide.position[q] - guide.position[p]).length() / guide.reach[p];
+    let scale = SIGMA_L * var_p.max(0.0).sqrt() + EPSILON_L * lp;
+    if scale > 0.0 { (-change / scale).exp() } else { 0.0 }
+}
+
 impl CpuDenoiser<'_> {
     /// One level: the weighted blend of p's 3×3 chart neighbours at `step`. `prefilter` leaves
     /// the values and averages the variance alone (no luminance weight).
@@ -26,42 +34,62 @@ impl CpuDenoiser<'_> {
                 let (px, py) = ((t.pixel[p] % t.width) as i64, (t.pixel[p] / t.width) as i64);
                 let (lp, var_p) = (luminance(input.value(p)), input.variance[p]);
                 let (np, xp) = (guide.normal[p], guide.position[p]);
+                // Per neighbour k = 3j + i: the texel, its weight without the luminance factor,
+                // and that factor.
+                let mut near = [None; 9];
+                for (k, slot) in near.iter_mut().enumerate() {
+                    let (i, j) = (k % 3, k / 3);
+                    let (dx, dy) = (i as i64 - 1, j as i64 - 1);
+                    let Some(q) = guide.texel(t.page[p], px + dx * step, py + dy * step) else {
+                        continue;
+                    };
+                    if t.chart[q] != t.chart[p] || t.instance[q] != t.instance[p] {
+                        continue;
+                    }
+                    let mut w = H[i] * H[j];
+                    let mut lum = 1.0;
+                    if q != p {
+                        let cos = np.dot(guide.normal[q]).max(0.0);
+                        let plane = np.dot(guide.position[q] - xp) / guide.size[p].max(1e-12);
+                        w *= cos.powf(SIGMA_N) * (-plane * plane).exp();
+                        if !prefilter {
+                            let lq = luminance(input.value(q));
+                            let scale = SIGMA_L * var_p.max(0.0).sqrt() + EPSILON_L * lp.max(lq);
+                            lum = if scale > 0.0 {
+                                (-(lp - lq).abs() / scale).exp()
+                            } else {
+                                0.0
+                            };
+                        }
+                        if w * lum > 0.0 && self.blocked(guide, p, q) {
+                            w = 0.0;
+                        }
+                    }
+                    *slot = Some((q, w, lum));
+                }
                 let (mut w_sum, mut var_sum, mut var_mean) = (0.0f32, 0.0f32, 0.0f32);
                 let mut v_sum = vec![Vec3::ZERO; layers];
-                for (j, hy) in H.iter().enumerate() {
-                    for (i, hx) in H.iter().enumerate() {
-                        let (dx, dy) = (i as i64 - 1, j as i64 - 1);
-                        let Some(q) = guide.texel(t.page[p], px + dx * step, py + dy * step) else {
-                            continue;
+                for k in 0..9 {
+                    let Some((q, w, lum)) = near[k] else {
+                        continue;
+                    };
+                    // A neighbour whose mirror image across p is missing averages one side
+                    // alone: Ward's predicted change l_p·‖x_q − x_p‖/R_p, a slope's bias, is
+                    // weighed against the noise as a luminance difference is (`reach`).
+                    let one_sided = near[8 - k].is_none() && !prefilter;
+                    let w = w
+                        * lum
+                        * if one_sided {
+                            reach_factor(guide, p, q, lp, var_p)
+                        } else {
+                            1.0
                         };
-                        if t.chart[q] != t.chart[p] || t.instance[q] != t.instance[p] {
-                            continue;
-                        }
-                        let mut w = hx * hy;
-                        if q != p {
-                            let cos = np.dot(guide.normal[q]).max(0.0);
-                            let plane = np.dot(guide.position[q] - xp) / guide.size[p].max(1e-12);
-                            w *= cos.powf(SIGMA_N) * (-plane * plane).exp();
-                            if !prefilter {
-                                let lq = luminance(input.value(q));
-                                let scale = SIGMA_L * var_p.max(0.0).sqrt() + EPSILON_L * lp.max(lq);
-                                w *= if scale > 0.0 {
-                                    (-(lp - lq).abs() / scale).exp()
-                                } else {
-                                    0.0
-                                };
-                            }
-                            if w > 0.0 && self.blocked(guide, p, q) {
-                                w = 0.0;
-                            }
-                        }
-                        w_sum += w;
-                        for (v, l) in v_sum.iter_mut().zip(&input.layers) {
-                            *v += w * l[q];
-                        }
-                        var_sum += w * w * input.variance[q];
-                        var_mean += w * input.variance[q];
+                    w_sum += w;
+                    for (v, l) in v_sum.iter_mut().zip(&input.layers) {
+                        *v += w * l[q];
                     }
+                    var_sum += w * w * input.variance[q];
+                    var_mean += w * input.variance[q];
                 }
                 if prefilter {
                     return (input.layers.iter().map(|l| l[p]).collect(), var_mean / w_sum);

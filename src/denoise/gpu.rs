@@ -37,7 +37,7 @@ impl GpuDenoiser<'_> {
                 page: t.page[i],
                 pixel: t.pixel[i],
                 instance: t.instance[i],
-                _pad: 0,
+                reach: guide.reach[i],
             })
             .collect();
         let values: Vec<[f32; 4]> = input

@@ -5,12 +5,17 @@
 //! its page, with the B-spline weights h = (¼, ½, ¼) per axis and edge-stopping factors
 //!
 //!   w(p, q) = h_x·h_y · [chart_q = chart_p] · V(p, q) · max(0, n_p·n_q)^σ_n
-//!           · exp(−(n_p·(x_q − x_p) / t)²) · exp(−|l_p − l_q| / (σ_l·√Var_p + ε·l_p)),
+//!           · exp(−(n_p·(x_q − x_p) / t)²) · exp(−(|l_p − l_q| + [q one-sided]·l_p·‖x_q − x_p‖/R_p)
+//!                                                / (σ_l·√Var_p + ε·l_p)),
 //!
 //!   v'_p = Σ_q w·v_q / Σ_q w,   Var'_p = Σ_q w²·Var_q / (Σ_q w)²,
 //!
 //! with x, n the texel's world position and normal, t its world size, l the luminance and Var
-//! the variance of the texel's estimate. V(p, q) = 0 when a surface lies between the two
+//! the variance of the texel's estimate. q is one-sided when its mirror image across p is not
+//! on p's chart; R_p is p's harmonic mean distance to the surfaces around it (`reach`), so
+//! l_p·‖x_q − x_p‖/R_p is the change Ward's model predicts from p to q, the bias such a
+//! neighbour brings: near a contact it outweighs the noise and the first texels keep their
+//! light. V(p, q) = 0 when a surface lies between the two
 //! texels (a wall standing on a floor cuts the floor's chart in two rooms), so light never
 //! crosses a wall; other charts are never read. The variance comes from the gather and the
 //! bounces: each runs as two independent half-sample estimates A and B, whose mean is the
@@ -22,13 +27,15 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod reach;
 
 use glam::Vec3;
 
+use crate::bvh::World;
 use crate::error::Result;
 use crate::settings::Hardware;
 use crate::texels::Texels;
-use crate::texels::lookup::{LightmapLookup, texel_areas};
+use crate::texels::lookup::LightmapLookup;
 
 /// À-trous levels: steps 1, 2, 4, 8, 16 texels, a footprint of 31 texels across.
 pub const LEVELS: u32 = 5;
@@ -50,23 +57,38 @@ pub struct Guide<'a> {
     pub normal: Vec<Vec3>,
     /// Per texel: its world size, 1/density.
     pub size: Vec<f32>,
+    /// Per texel: R_p, Ward's harmonic mean distance to the surfaces around it (`reach`;
+    /// `f32::MAX` where nothing stands within the filter's footprint).
+    pub reach: Vec<f32>,
 }
 
 impl<'a> Guide<'a> {
-    pub fn new(texels: &'a Texels, lookup: &'a LightmapLookup, atlas: &crate::unwrap::Atlas) -> Self {
-        let position = texels.resolve(&texels.position);
-        let normal = texels
-            .resolve(&texels.normal)
+    /// The guide of `texels`, with each texel's reach traced through `world` (seeded by
+    /// `seed` and the texel).
+    pub fn new(
+        world: World,
+        texels: &'a Texels,
+        lookup: &'a LightmapLookup,
+        atlas: &crate::unwrap::Atlas,
+        seed: u64,
+    ) -> Self {
+        let frames = reach::TexelFrames::new(texels, atlas);
+        // The coarsest level's corner neighbour: Σ 2^i texels along both axes.
+        let texels_out = ((1 << LEVELS) - 1) as f32 * 1.5;
+        // Finite, so that a shader divides by it safely.
+        let reach = frames
+            .reach(world, texels_out, texels.epsilon, seed)
             .into_iter()
-            .map(|n| n.normalize_or_zero())
+            .map(|r| r.min(f32::MAX))
             .collect();
-        let size = texel_areas(atlas, texels).into_iter().map(f32::sqrt).collect();
+        let reach::TexelFrames { position, normal, size } = frames;
         Guide {
             texels,
             lookup,
             position,
             normal,
             size,
+            reach,
         }
     }
 

@@ -303,7 +303,8 @@ pub struct GpuDenoiseTexel {
     pub page: u32,
     pub pixel: u32,
     pub instance: u32,
-    pub _pad: u32,
+    /// R_p (`denoise::reach`).
+    pub reach: f32,
 }
 
 /// `BounceTriangle` (bounce.wgsl): one scene triangle's place in the lightmap.
@@ -476,7 +477,7 @@ pub fn layouts() -> Vec<Layout> {
             GpuDenoiseTexel,
             DENOISE_WGSL,
             "DenoiseTexel",
-            [position, size, normal, chart, page, pixel, instance]
+            [position, size, normal, chart, page, pixel, instance, reach]
         ),
     ]
 }
