@@ -212,11 +212,9 @@ impl Backends {
         cpu()
     }
 
-    /// Per direct source, the direct irradiance of every texel sample: punctual lights, then
-    /// emissive surfaces.
-    /// Direct light per punctual light, then per emitter; with `halves`, each emitter's as the
-    /// mean of two half-grid estimates, with those estimates' variance (summed over emitters;
-    /// zero without).
+    /// Per direct source (punctual lights, then emissive surfaces), the direct irradiance of
+    /// every texel sample; with `halves`, each emitter's as the mean of two half-grid estimates,
+    /// with those estimates' variance (summed over emitters; zero without).
     pub fn direct(
         &mut self,
         world: World,
@@ -303,9 +301,9 @@ impl Backends {
             true,
             |d, samples| {
                 let bouncer = GpuBouncer::new(&d.context, &d.scene, samples, world.scene, tile);
-                bounce::bounces(&bouncer, atlas, texels, first, settings, progress)
+                bounce::bounces(&bouncer, world, atlas, texels, first, settings, progress)
             },
-            || bounce::bounces(&CpuBouncer::new(world), atlas, texels, first, settings, progress),
+            || bounce::bounces(&CpuBouncer::new(world), world, atlas, texels, first, settings, progress),
         )
     }
 

@@ -77,19 +77,21 @@ impl std::fmt::Display for BenchReport {
         let gather_t = self.best.iter().find(|(s, _)| s == "gather").map_or(0.0, |(_, t)| *t);
         writeln!(
             f,
-            "gather: {} samples ({} per texel and face), {:.1} M samples/s",
+            "gather: {} samples ({} per texel and face), {:.1} M samples/s on {} lanes",
             baked.gather_samples,
             self.samples_per_texel,
-            baked.gather_samples as f64 / gather_t.max(1e-9) / 1e6
+            baked.gather_samples as f64 / gather_t.max(1e-9) / 1e6,
+            crate::gather::lanes::kind()
         )?;
         if let Some(b) = &baked.bounces {
             let rays: u64 = b.rays.iter().map(|r| *r as u64 * baked.texels.face_count()).sum();
             let t = self.best.iter().find(|(s, _)| s == "bounce").map_or(0.0, |(_, t)| *t);
             writeln!(
                 f,
-                "bounces: {} (ρ̄ {:.3}, tail bound {:.3}), {} rays, {:.1} M rays/s",
+                "bounces: {} (ρ̄ {:.3}, decay {:.3}, tail bound {:.3}), {} rays, {:.1} M rays/s",
                 b.count,
                 b.mean_albedo,
+                b.decay,
                 b.tail_bound,
                 rays,
                 rays as f64 / t.max(1e-9) / 1e6

@@ -260,7 +260,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
                     irradiance: first.irradiance.clone(),
                     back: first.back.clone(),
                 };
-                let bounced = crate::bounce::bounces(&bouncer, &atlas, &texels, &faces, &settings, &|_| {})?;
+                let bounced = crate::bounce::bounces(&bouncer, world, &atlas, &texels, &faces, &settings, &|_| {})?;
                 e.iter_mut().zip(&bounced.later).for_each(|(a, b)| *a += *b);
             }
             let seconds = first_seconds + start.elapsed().as_secs_f64();

@@ -102,12 +102,22 @@ fn bounces_lose_energy_and_black_rooms_get_none() {
     assert!(b.indirect.iter().all(|e| *e == Vec3::ZERO), "albedo 0 reflects nothing");
 }
 
-/// The point-lit Cornell room: `--quality auto` with `--bounces auto` against a multi-bounce
-/// path-traced reference, per object, within the 5% auto aims for. (The default scene's panel
-/// hangs millimetres under its ceiling, a gap no texel resolves; README, "Known limitations".)
+/// The built-in Cornell scenes: `--quality auto` with `--bounces auto` against a multi-bounce
+/// path-traced reference, per object. The point-lit room is within the 5% auto aims for
+/// (measured: within 4.4%). The default scene's panel hangs 0.9 units under its ceiling, and
+/// the texels in that gap (the panel's top, the ceiling over it) hold the light the two trade
+/// there, which no visible surface sees: the bounces read zero there
+/// (`bounce::hidden_texels`), and the comparison leaves out the texels within a texel of the
+/// panel's outline, whose values are the gap's. Before, every object got 1.78–1.79 times the
+/// reference's light, read through the bilinear taps beside the gap; now the boxes are 6% low
+/// and the room 11% low, which is what the bound of 12% asserts (issue 13's 5% is not met
+/// there: README "Known limitations").
 #[test]
 fn multi_bounce_bakes_agree_with_the_multi_bounce_reference() {
-    for (file, paths) in [("cornell_point/CornellPoint.glb", 1024)] {
+    for (file, paths, bound) in [
+        ("cornell_point/CornellPoint.glb", 1024, 0.05),
+        ("cornell_box_bevy/CornellBox.glb", 1024, 0.12),
+    ] {
         let scene = common::load_file(file);
         let fast = BakeSettings {
             resolution: 48,
@@ -123,8 +133,29 @@ fn multi_bounce_bakes_agree_with_the_multi_bounce_reference() {
         let a = common::bake_scene(scene.clone(), &fast);
         let r = common::bake_scene(scene, &reference);
         assert_eq!(a.texels.sample_count(), r.texels.sample_count());
+        let texel = 1.0 / a.atlas.texels_per_metre;
+        // The emissive panel's outline, grown by a texel.
+        let mut gap = lightbake::scene::Bounds::EMPTY;
+        for inst in a.scene.instances.iter().filter(|i| {
+            i.triangle_material
+                .iter()
+                .any(|&m| a.scene.materials[m as usize].emissive.max_element() > 0.0)
+        }) {
+            for t in 0..inst.triangles.len() {
+                for p in inst.triangle_positions(t) {
+                    gap.grow(p);
+                }
+            }
+        }
+        let in_gap = |p: Vec3| (p - gap.min).min_element() > -texel && (gap.max - p).min_element() > -texel;
         for inst in &a.scene.instances {
-            let samples = common::samples_of(&a, &inst.node_name);
+            let samples: Vec<usize> = common::samples_of(&a, &inst.node_name)
+                .into_iter()
+                .filter(|&s| !in_gap(a.texels.position[s]))
+                .collect();
+            if inst.node_name == "Light" {
+                continue;
+            }
             assert!(samples.len() >= 16, "{}", inst.node_name);
             let mean = |b: &Baked| {
                 samples
@@ -133,9 +164,13 @@ fn multi_bounce_bakes_agree_with_the_multi_bounce_reference() {
                     .sum::<f64>()
             };
             let (ma, mr) = (mean(&a), mean(&r));
-            eprintln!("{file} {}: fast {ma:.1} reference {mr:.1}", inst.node_name);
+            eprintln!(
+                "{file} {}: fast {ma:.1} reference {mr:.1} ({:.4})",
+                inst.node_name,
+                ma / mr
+            );
             assert!(
-                (ma / mr - 1.0).abs() < 0.05,
+                (ma / mr - 1.0).abs() < bound,
                 "{file} {}: {ma} against the reference's {mr}",
                 inst.node_name
             );
@@ -278,4 +313,48 @@ fn the_chart_charts_bounce_counts() {
     assert!(cost[0] < cost[2], "costs {cost:?}");
     let csv = std::fs::read_to_string(out.join("chart.csv")).unwrap();
     assert!(csv.lines().next().unwrap().ends_with(",bounces,denoised"));
+}
+
+/// Cost follows the scene: under a sun, a floor and a wall that meet at a right angle reflect
+/// most of their light into the sky, so each bounce carries about a fifth of the one before,
+/// far less than the albedo alone (0.5–0.7) says. `auto` measures that decay and stops after 3
+/// bounces where ρ̄ would ask for 8, and what it leaves out is within half the target error of
+/// a 12-bounce bake.
+#[test]
+fn auto_bounces_follow_the_light_an_open_scene_keeps() {
+    let b = lightbake::testing::scenes::two_quads();
+    let scene = common::load_builder(&b, "quads.glb");
+    let target = 0.05;
+    let settings = |bounces| BakeSettings {
+        resolution: 48,
+        bounces,
+        ..common::with_quality(Quality::Medium, target)
+    };
+    let auto = common::bake_scene(scene.clone(), &settings(Bounces::AUTO));
+    let long = common::bake_scene(scene, &settings(Bounces::Fixed(12)));
+    let report = auto.bounces.as_ref().expect("auto bounces");
+    let albedo_count = (1u32..)
+        .find(|k| report.mean_albedo.powi(*k as i32) <= 0.5 * target)
+        .unwrap();
+    eprintln!(
+        "ρ̄ {} (would stop after {albedo_count}), decay {}, {} bounces",
+        report.mean_albedo, report.decay, report.count
+    );
+    assert!(
+        report.decay < 0.5 * report.mean_albedo,
+        "decay {} against ρ̄ {}",
+        report.decay,
+        report.mean_albedo
+    );
+    assert!(report.count < albedo_count, "{} bounces", report.count);
+    assert!(report.tail_bound <= 0.5 * target);
+    let total = |b: &Baked| b.indirect.iter().map(|e| e.dot(Vec3::ONE) as f64).sum::<f64>();
+    let (a, l) = (total(&auto), total(&long));
+    eprintln!("auto keeps {:.4} of the 12-bounce light", a / l);
+    assert!(a < l, "the bounces left out add light");
+    assert!(
+        1.0 - a / l <= 0.5 * target as f64,
+        "auto keeps {} of the 12-bounce light",
+        a / l
+    );
 }

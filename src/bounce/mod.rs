@@ -9,9 +9,16 @@
 //! surfaces and misses return nothing; emissive surfaces return only what they reflect (their
 //! emission is direct light already).
 //!
-//! `--bounces auto` stops after bounce k once ρ̄^k ≤ target/2, ρ̄ the flux-weighted albedo of
-//! the surfaces the first bounce reached: bounce k carries about ρ̄^(k−1) of the first, so the
-//! bounces after k add ρ̄^k/(1−ρ̄) of it, a share ρ̄^k of the whole indirect light.
+//! `--bounces auto` stops after bounce k once q^k ≤ target/2, where bounce j carries about
+//! q^(j−1) of the first, so the bounces after k add q^k/(1−q) of it, a share q^k of the whole
+//! indirect light. Before the second bounce q is ρ̄, the flux-weighted albedo of the surfaces the
+//! first bounce reached; from then on it is the largest measured decay per bounce of the
+//! bounces' fluxes Φ_j: Φ_2/Φ_1, then √(Φ_j/Φ_(j−2)) (two surfaces that trade light, a panel
+//! and the ceiling just above it, make successive ratios alternate between their albedos).
+//! That decay is the flux-weighted ρ·h of the surfaces, h the share
+//! of a texel's reflected light that lands on a surface again: h = 1 in a closed room (q = ρ̄),
+//! and much less in an open scene, where most reflected light escapes and ρ̄ alone would ask
+//! for bounces that carry nothing.
 //!
 //! `Bouncer` is the interface a backend implements; `cpu` traces through the obvhs BVH, `gpu`
 //! (shaders/bounce.wgsl) through the BVH2 the direct pass uses.
@@ -23,6 +30,7 @@ pub mod lookup;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use crate::bvh::World;
 use crate::error::Result;
 use crate::settings::{BakeSettings, Bounces, Hardware};
 use crate::texels::Texels;
@@ -53,7 +61,10 @@ pub struct BounceReport {
     pub auto: bool,
     /// ρ̄: the flux-weighted albedo of the surfaces the first bounce reached.
     pub mean_albedo: f32,
-    /// ρ̄^count: the share of the whole indirect light the bounces left out could add, at most.
+    /// q: ρ̄ before the second bounce, then the largest measured decay of the flux per bounce.
+    #[serde(default)]
+    pub decay: f32,
+    /// q^count: the share of the whole indirect light the bounces left out could add.
     pub tail_bound: f32,
     /// Per bounce, the luminous flux it brings onto the lightmapped surfaces (lm).
     pub flux_lm: Vec<f32>,
@@ -70,6 +81,7 @@ fn luminance(c: Vec3) -> f32 {
 /// with `settings.bounce_layers`, and the report.
 pub fn bounces(
     bouncer: &dyn Bouncer,
+    world: World,
     atlas: &Atlas,
     texels: &Texels,
     first: &FaceIrradiance,
@@ -99,6 +111,7 @@ pub fn bounces(
         count: 1,
         auto: settings.bounces.fixed().is_none(),
         mean_albedo,
+        decay: mean_albedo,
         tail_bound: mean_albedo,
         flux_lm: vec![flux(&previous)],
         rays: Vec::new(),
@@ -108,11 +121,23 @@ pub fn bounces(
     let mut layers = Vec::new();
     let done =
         |r: &BounceReport| r.count >= limit || (r.auto && r.tail_bound <= goal) || r.flux_lm.last() == Some(&0.0);
+    // Traced only when a bounce runs.
+    let hidden = if done(&report) {
+        Vec::new()
+    } else {
+        hidden_texels(world, atlas, texels, settings.seed)
+    };
     while !done(&report) {
         let k = report.count + 1;
         let rays = settings.rays_for_bounce(k);
         // What a hit reads: each texel's radiosity ρ·E_k, per face.
-        let times_albedo = |e: &[Vec3]| -> Vec<Vec3> { e.iter().zip(&albedo).map(|(e, r)| *e * *r).collect() };
+        let times_albedo = |e: &[Vec3]| -> Vec<Vec3> {
+            e.iter()
+                .zip(&albedo)
+                .zip(&hidden)
+                .map(|((e, r), h)| if *h { Vec3::ZERO } else { *e * *r })
+                .collect()
+        };
         let (radiosity, radiosity_back) = (times_albedo(&previous), times_albedo(&previous_back));
         let lit = TexelIrradiance {
             atlas,
@@ -142,10 +167,22 @@ pub fn bounces(
             layers.push(e.irradiance);
         }
         previous_back = texels.resolve(&e.back);
-        report.flux_lm.push(flux(&previous));
+        let now = flux(&previous);
+        // Per bounce, over the last two bounces from the third on: where two surfaces of
+        // different albedo trade light (a panel and the ceiling just above it), the ratio of
+        // successive fluxes alternates between their albedos.
+        let steps = (k - 1).min(2) as usize;
+        let before = report.flux_lm[report.flux_lm.len() - steps];
+        let ratio = if before > 0.0 {
+            (now / before).powf(1.0 / steps as f32).min(1.0)
+        } else {
+            0.0
+        };
+        report.decay = if k == 2 { ratio } else { report.decay.max(ratio) };
+        report.flux_lm.push(now);
         report.rays.push(rays);
         report.count = k;
-        report.tail_bound = mean_albedo.powi(k as i32);
+        report.tail_bound = report.decay.powi(k as i32);
         progress(texels.sample_count() as u64);
     }
     Ok(Bounced {
@@ -154,6 +191,22 @@ pub fn bounces(
         layers,
         report,
     })
+}
+
+/// Texels in a gap much thinner than themselves: Ward's harmonic mean distance
+/// (`denoise::reach`, rays reaching two texels) below a quarter of a texel. Such a texel's
+/// value (the ceiling above a panel hung millimetres under it, lit by the panel's top) is not
+/// what the surface around its centre receives, and a hit beside the gap would read it through
+/// the bilinear taps; so what the bounces read there is zero. A contact's first texels are not hidden: half a texel from a wall,
+/// R ≈ 2.3 texels; only a centre within a twentieth of a texel of one is.
+fn hidden_texels(world: World, atlas: &Atlas, texels: &Texels, seed: u64) -> Vec<bool> {
+    let frames = crate::denoise::reach::TexelFrames::new(texels, atlas);
+    frames
+        .reach(world, 2.0, texels.epsilon, seed)
+        .into_iter()
+        .zip(&frames.size)
+        .map(|(r, s)| r < 0.25 * s)
+        .collect()
 }
 
 /// What the bounce pass adds.

@@ -78,6 +78,34 @@ pub fn cornell_box(light: Vec3, intensity: f32) -> SceneBuilder {
     b
 }
 
+/// A floor (albedo 0.5) and a wall (0.7) meeting at a right angle, lit by a slanted sun of
+/// 1000 lx: an open scene, where most reflected light escapes.
+pub fn two_quads() -> SceneBuilder {
+    let mut b = SceneBuilder::new();
+    let floor = b.material("floor", Vec3::splat(0.5), false);
+    let wall = b.material("wall", Vec3::splat(0.7), false);
+    b.object(
+        "floor",
+        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 2.0), Vec3::new(2.0, 0.0, 0.0)),
+        floor,
+    );
+    b.object(
+        "wall",
+        MeshData::quad(
+            Vec3::new(0.0, 1.0, -2.0),
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ),
+        wall,
+    );
+    b.light(SynthLight::Directional {
+        direction: Vec3::new(0.3, -1.0, -0.4).normalize(),
+        illuminance: 1000.0,
+        color: Vec3::ONE,
+    });
+    b
+}
+
 /// The leak scene: two closed 2 m rooms side by side that share a 2 cm wall, with a point light
 /// in the left room only. Without visibility, light bounced in the left room leaks into the
 /// right one; with it, the right room stays dark.
