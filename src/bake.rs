@@ -223,7 +223,7 @@ pub fn run(
             (shared, true)
         }
         None => {
-            let shared = share(&mut backends, world, settings, options.max_memory, &mut timer)?;
+            let shared = share(&mut backends, world, settings, options.max_memory, progress, &mut timer)?;
             if let Some(c) = cache {
                 c.store(&key, &shared)?;
                 timer.lap("cache-write");
@@ -425,7 +425,8 @@ pub fn run(
     })))
 }
 
-/// The passes every shard shares: unwrap, texels, (auto: direct light and the plans), RSMs.
+/// The passes every shard shares: unwrap, texels, direct light (but for `reference`), the
+/// noise floor and auto's plans, RSMs.
 /// Refuses, once the atlas is known and before the costly passes, a bake whose estimate exceeds
 /// `max_memory`.
 fn share(
@@ -433,6 +434,7 @@ fn share(
     world: World,
     settings: &BakeSettings,
     max_memory: Option<u64>,
+    progress: Progress,
     timer: &mut Timer,
 ) -> Result<Shared> {
     let scene = world.scene;
@@ -449,17 +451,19 @@ fn share(
     }
     timer.lap("texels");
 
-    // Auto plans every light from the direct light of every texel.
+    // Every preset skips the bounce of sources below the noise floor, and auto plans every
+    // light, from the direct light of every texel.
     let auto = settings.quality == Quality::Auto && settings.method != Method::Reference;
-    let direct = if auto {
-        let d = direct_light(backends, world, &texels, settings, Progress::hidden())?;
+    let direct = if settings.method != Method::Reference {
+        let d = direct_light(backends, world, &texels, settings, progress)?;
         timer.lap("direct");
         Some(d)
     } else {
         None
     };
     let (mut plans, rsm_plan) = match &direct {
-        Some(d) => plan_rsms(scene, &texels, &d.per_light, &atlas, settings),
+        Some(d) if auto => plan_rsms(scene, &texels, &d.per_light, &atlas, settings),
+        Some(d) => (Vec::new(), fixed_rsms(scene, &d.per_light, settings, &mut warnings)),
         None => (Vec::new(), RsmPlan::uniform(scene, settings.rsm_size)),
     };
     // The reference path tracer needs no RSM.
@@ -700,6 +704,30 @@ fn plan_rsms(
     let (plans, fits) = quality::plan_sizes(scene, texels, direct_per_light, atlas.texels_per_metre, settings);
     let sizes = plans.iter().map(|p| (!p.skipped).then_some(p.rsm_size)).collect();
     (plans, RsmPlan { sizes, fits })
+}
+
+/// A fixed preset's RSMs: every source at the preset's size, but those below the noise floor,
+/// each named in a warning.
+fn fixed_rsms(
+    scene: &Scene,
+    direct_per_light: &[Vec<Vec3>],
+    settings: &BakeSettings,
+    warnings: &mut Vec<String>,
+) -> RsmPlan {
+    let skipped = quality::below_noise_floor(direct_per_light, settings.target_error);
+    let numbering = Numbering::of(scene);
+    for (i, why) in skipped.iter().enumerate() {
+        if let Some(why) = why {
+            warnings.push(format!("{}: {why}", numbering.direct_source(i).name(scene)));
+        }
+    }
+    RsmPlan {
+        sizes: skipped
+            .iter()
+            .map(|s| s.is_none().then_some(settings.rsm_size))
+            .collect(),
+        fits: Vec::new(),
+    }
 }
 
 /// One gather per (method, samples, radius) group: every light under fixed quality, or auto's

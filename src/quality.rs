@@ -1,8 +1,9 @@
 //! `--quality auto`: a plan per light (and per emissive surface) that spends no more than the
 //! scene needs to meet `--target-error`, recorded in bake.json with the reason for each choice.
 //!
-//! 1. **Noise floor.** A light whose largest direct irradiance is below 0.1·E of the scene's
-//!    largest cannot bounce more than that (ρ ≤ 1), so its bounce is skipped.
+//! 1. **Noise floor** (under every preset, `below_noise_floor`). A light whose largest direct
+//!    irradiance is below 0.1·E of the scene's largest cannot bounce more than that (ρ ≤ 1),
+//!    so its bounce is skipped.
 //! 2. **RSM size** from the footprint of lightmap texels: the face is sized so that one RSM
 //!    pixel covers about one texel at the median distance of the light's lit receivers.
 //!    Directional faces are fitted to the lit geometry rather than the scene.
@@ -62,6 +63,26 @@ fn max_luminance(e: &[Vec3]) -> f32 {
     e.iter().map(|v| v.max_element()).fold(0.0, f32::max)
 }
 
+/// Step 1, under every preset: per source (light, then emitter), why its bounce is skipped, or
+/// `None` where it is modelled. A source whose largest direct irradiance is at most
+/// 0.1·target·(the scene's largest) reflects at most that (ρ ≤ 1), below the noise any preset
+/// leaves.
+pub fn below_noise_floor(direct_per_light: &[Vec<Vec3>], target_error: f32) -> Vec<Option<String>> {
+    let scene_max = direct_per_light.iter().map(|e| max_luminance(e)).fold(0.0, f32::max);
+    let floor = 0.1 * target_error * scene_max;
+    direct_per_light
+        .iter()
+        .map(|e| {
+            let peak = max_luminance(e);
+            (peak <= floor).then(|| {
+                format!(
+                    "largest direct irradiance {peak:.3e} lx is below the noise floor {floor:.3e} lx (0.1 × target error × scene maximum): bounce skipped"
+                )
+            })
+        })
+        .collect()
+}
+
 /// Step 1 and 2: which lights to model, at which RSM size, and the lit bounds of directional
 /// lights. `direct_per_light` is per light, then per emitter.
 pub fn plan_sizes(
@@ -71,7 +92,7 @@ pub fn plan_sizes(
     texels_per_metre: f32,
     settings: &BakeSettings,
 ) -> (Vec<LightPlan>, Vec<Option<Bounds>>) {
-    let scene_max = direct_per_light.iter().map(|e| max_luminance(e)).fold(0.0, f32::max);
+    let skipped = below_noise_floor(direct_per_light, settings.target_error);
     let texel = 1.0 / texels_per_metre.max(1e-12);
     let mut fits = vec![None; scene.lights.len()];
     let numbering = Numbering::of(scene);
@@ -105,13 +126,9 @@ pub fn plan_sizes(
                 candidates: Vec::new(),
                 reasons: Vec::new(),
             };
-            let peak = max_luminance(e);
-            if peak <= 0.1 * settings.target_error * scene_max {
+            if let Some(why) = &skipped[i] {
                 plan.skipped = true;
-                plan.reasons.push(format!(
-                    "largest direct irradiance {peak:.3e} lx is below the noise floor {:.3e} lx (0.1 × target error × scene maximum): bounce skipped",
-                    0.1 * settings.target_error * scene_max
-                ));
+                plan.reasons.push(why.clone());
                 return plan;
             }
             let lit: Vec<usize> = (0..e.len()).filter(|&s| e[s].max_element() > 0.0).collect();
@@ -132,10 +149,17 @@ pub fn plan_sizes(
                     let extent = crate::rsm::view::fit_directional(l, &b, &scene.bounds, 2)
                         .first()
                         .map_or(1.0, |f| 2.0 * f.ortho_pixel_area().sqrt());
-                    (extent / texel, "the fitted orthographic face's width over the texel size".to_string())
+                    (
+                        extent / texel,
+                        "the fitted orthographic face's width over the texel size".to_string(),
+                    )
                 }
                 _ => {
-                    let mut d: Vec<f32> = lit.iter().step_by((lit.len() / 4096).max(1)).map(|&s| (texels.position[s] - origin).length()).collect();
+                    let mut d: Vec<f32> = lit
+                        .iter()
+                        .step_by((lit.len() / 4096).max(1))
+                        .map(|&s| (texels.position[s] - origin).length())
+                        .collect();
                     d.sort_by(f32::total_cmp);
                     let median = d.get(d.len() / 2).copied().unwrap_or(1.0);
                     let tan_half = match light.map(|l| l.kind) {

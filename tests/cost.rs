@@ -6,34 +6,8 @@ mod common;
 
 use glam::Vec3;
 use lightbake::settings::{Method, Quality};
-use lightbake::testing::{MeshData, SceneBuilder, SynthLight, with_quality};
-
-/// A floor and a wall meeting at a right angle, lit by a slanted sun.
-fn two_quads() -> SceneBuilder {
-    let mut b = SceneBuilder::new();
-    let floor = b.material("floor", Vec3::splat(0.5), false);
-    let wall = b.material("wall", Vec3::splat(0.7), false);
-    b.object(
-        "floor",
-        MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 2.0), Vec3::new(2.0, 0.0, 0.0)),
-        floor,
-    );
-    b.object(
-        "wall",
-        MeshData::quad(
-            Vec3::new(0.0, 1.0, -2.0),
-            Vec3::new(2.0, 0.0, 0.0),
-            Vec3::new(0.0, 1.0, 0.0),
-        ),
-        wall,
-    );
-    b.light(SynthLight::Directional {
-        direction: Vec3::new(0.3, -1.0, -0.4).normalize(),
-        illuminance: 1000.0,
-        color: Vec3::ONE,
-    });
-    b
-}
+use lightbake::testing::scenes::two_quads;
+use lightbake::testing::{SynthLight, with_quality};
 
 #[test]
 fn no_preset_spends_more_than_rsm_full_where_it_is_exact() {
@@ -63,5 +37,50 @@ fn no_preset_spends_more_than_rsm_full_where_it_is_exact() {
                 b.warnings
             );
         }
+    }
+}
+
+/// A light below the noise floor costs next to nothing under every preset: beside the sun, a
+/// point light whose largest direct irradiance is 10⁻⁵ of the sun's gets no RSM and no gather
+/// (a warning line says so), while its direct light is still baked; the sun keeps its bounce.
+#[test]
+fn every_preset_skips_the_bounce_of_a_light_below_the_noise_floor() {
+    use lightbake::source::SourceId;
+    let mut b = two_quads();
+    b.light(SynthLight::Point {
+        position: Vec3::new(1.0, 0.5, 1.0),
+        intensity: 0.002,
+        color: Vec3::ONE,
+        range: None,
+    });
+    let scene = common::load_builder(&b, "quads.glb");
+    for quality in [Quality::Draft, Quality::Medium, Quality::High, Quality::Auto] {
+        let settings = lightbake::BakeSettings {
+            resolution: 48,
+            bounces: lightbake::settings::Bounces::Fixed(1),
+            ..with_quality(quality, 0.05)
+        };
+        let baked = common::bake_scene(scene.clone(), &settings);
+        let owned = |s: SourceId| baked.rsms.iter().filter(|r| r.owner == s).count();
+        assert_eq!(owned(SourceId::Punctual(1)), 0, "{quality:?}: the dim light has an RSM");
+        assert!(owned(SourceId::Punctual(0)) > 0, "{quality:?}: the sun lost its RSM");
+        if quality != Quality::Auto {
+            assert!(
+                baked.warnings.iter().any(|w| w.contains("below the noise floor")),
+                "{quality:?}: {:?}",
+                baked.warnings
+            );
+        }
+        // Its direct light is baked all the same: the floor under it gets I/d² = 0.008 lx more
+        // than the sun alone gives (1000 lx · cos of the sun's slant).
+        let sun = 1000.0 * Vec3::new(0.3, -1.0, -0.4).normalize().y.abs();
+        let peak = common::samples_of(&baked, "floor")
+            .into_iter()
+            .map(|s| baked.direct[s].x - sun)
+            .fold(0.0f32, f32::max);
+        assert!(
+            (peak / 0.008 - 1.0).abs() < 0.1,
+            "{quality:?}: the dim light adds {peak} lx"
+        );
     }
 }

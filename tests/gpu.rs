@@ -641,10 +641,10 @@ fn a_gpu_failure_mid_bake_falls_back_under_auto_and_stops_under_gpu() {
     let dir = tempfile::tempdir().unwrap();
     let cpu_out = dir.path().join("cpu");
     assert_eq!(cli_bake(&cpu_out, "cpu", &[]).0, 0);
-    // The passes' order: RSMs (shared by every shard), then each texel's direct light and gather.
+    // The passes' order: direct light (which the noise floor reads), RSMs, then the gather.
     for (stage, later) in [
-        (Stage::Rsm, &[Stage::Direct, Stage::Gather][..]),
-        (Stage::Direct, &[Stage::Gather][..]),
+        (Stage::Direct, &[Stage::Rsm, Stage::Gather][..]),
+        (Stage::Rsm, &[Stage::Gather][..]),
         (Stage::Gather, &[][..]),
     ] {
         let id = stage;

@@ -191,6 +191,11 @@ fn diff_reports_a_one_percent_chart_change_with_its_texel_count() {
     let dir = tempfile::tempdir().unwrap();
     let baked = bake_default(dir.path());
     let a = dir.path().join("out");
+    // The bake may store the page as halves, each channel rounded on its own (R,G,B is then not
+    // exactly direct + indirect read back); both sides go through the f32 rewrite below, so
+    // they differ by the change alone.
+    let original = a.join("lightmaps/CornellPoint-0.exr");
+    write_page(&original, &read_page(&original).unwrap(), true).unwrap();
     let b = dir.path().join("b");
     common::copy_dir(&a, &b);
     let t = Tolerance { rel: 0.005, abs: 0.0 };
