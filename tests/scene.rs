@@ -268,7 +268,13 @@ fn closed_double_sided_objects_do_not_receive_on_their_inside() {
         of("closed box").all(|s| t.faces[s] & BACK == 0),
         "the inside of the closed box is sealed"
     );
-    assert!(of("closed box").any(|s| t.faces[s] & FRONT != 0));
+    // Every outside face receives, those the sun misses too: the bottom, over the floor's
+    // shadow, and the side facing away, which sees the lit floor and the open sky.
+    assert!(
+        of("closed box").all(|s| t.faces[s] & FRONT != 0),
+        "{} of the closed box's outside faces are sealed",
+        of("closed box").filter(|&s| t.faces[s] & FRONT == 0).count()
+    );
     let panel = common::samples_of(&baked, "panel");
     assert!(
         panel.iter().all(|&s| t.faces[s] == FRONT | BACK),

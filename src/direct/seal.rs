@@ -1,6 +1,17 @@
 //! Closed faces: the inside of a closed double-sided object (the chair scene's sphere) can
 //! receive no light, yet the RSM estimators, which have no visibility, would gather light
 //! through the object's own shell. `seal_closed_faces` clears such faces before any light pass.
+//!
+//! A sample's face finds an opening when light reaches it directly, or one of its 16 probe
+//! rays reaches a directly lit point. A face is sealed chart by chart: where at least half
+//! the samples of a chart find an opening on one side, that side of the whole chart
+//! receives, else none of it. One sample's probes miss a narrow opening by chance (the
+//! default scene's short box looks out of the room's open side and sees the lit floor in
+//! only a few of them): sealed one by one, such samples came out as black specks on a face
+//! lit by bounced light. And one probe slipping out through a crack where a closed box's
+//! faces meet must not open the box's whole inside.
+
+use std::collections::HashMap;
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
@@ -55,11 +66,11 @@ fn open(world: World, r: &Receiver, eps: f32, seed: u64) -> bool {
     })
 }
 
-/// Clears the faces of double-sided samples that receive no direct light and whose 16 probe
-/// rays all miss directly lit surfaces.
+/// Clears the faces of double-sided charts where fewer than half the samples find an opening
+/// (`open`).
 pub fn seal_closed_faces(world: World, texels: &mut Texels, seed: u64) {
     let eps = texels.epsilon;
-    let sealed: Vec<u8> = (0..texels.sample_count())
+    let opened: Vec<u8> = (0..texels.sample_count())
         .into_par_iter()
         .map(|s| {
             if !texels.double_sided[s] {
@@ -86,5 +97,24 @@ pub fn seal_closed_faces(world: World, texels: &mut Texels, seed: u64) {
             faces
         })
         .collect();
-    texels.faces = sealed;
+    let chart_of = |s: usize| {
+        let t = texels.sample_texel[s] as usize;
+        (texels.instance[t], texels.chart[t])
+    };
+    // Per chart: its double-sided samples, and how many found an opening on each side.
+    let mut charts: HashMap<(u32, u32), [u32; 3]> = HashMap::new();
+    for (s, f) in opened.iter().enumerate() {
+        if texels.double_sided[s] {
+            let c = charts.entry(chart_of(s)).or_insert([0; 3]);
+            c[0] += 1;
+            c[1] += (f & FRONT != 0) as u32;
+            c[2] += (f & BACK != 0) as u32;
+        }
+    }
+    for s in 0..texels.sample_count() {
+        if texels.double_sided[s] {
+            let [n, front, back] = charts[&chart_of(s)];
+            texels.faces[s] = if 2 * front >= n { FRONT } else { 0 } | if 2 * back >= n { BACK } else { 0 };
+        }
+    }
 }
