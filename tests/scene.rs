@@ -281,3 +281,54 @@ fn closed_double_sided_objects_do_not_receive_on_their_inside() {
         "both faces of the open panel receive"
     );
 }
+
+/// The default scene's boxes are lit everywhere the bounce reaches: no texel of either box
+/// whose centre lies on its chart comes out below 60% of the median of its chart neighbours
+/// on the written pages (the short box's front, which looks out of the room's open side,
+/// showed black specks where single samples were sealed: 42 of its 2 140 such texels at
+/// 256², and 3 on the tall box).
+#[test]
+fn the_default_scenes_boxes_have_no_dark_specks() {
+    let scene = lightbake::scene::load_scene(None, None).unwrap();
+    let settings = lightbake::settings::BakeSettings {
+        resolution: 256,
+        ..Default::default()
+    };
+    let b = common::bake_scene(scene, &settings);
+    let t = &b.texels;
+    let lum = |v: Vec3| 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
+    let at: std::collections::HashMap<(u32, u32), usize> =
+        (0..t.texel_count()).map(|i| ((t.page[i], t.pixel[i]), i)).collect();
+    let (w, h) = (t.width as i64, t.height as i64);
+    for name in ["large.box", "small.box"] {
+        let inst = b.scene.instances.iter().position(|i| i.node_name == name).unwrap() as u32;
+        let (mut dark, mut count) = (0, 0);
+        for i in (0..t.texel_count()).filter(|&i| t.instance[i] == inst) {
+            let page = &b.pages[t.page[i] as usize];
+            let value = |p: usize| lum(page.direct[p] + page.indirect[p]);
+            let (x, y) = ((t.pixel[i] as i64) % w, (t.pixel[i] as i64) / w);
+            let mut near: Vec<f32> = (0..9)
+                .map(|k| (x + k % 3 - 1, y + k / 3 - 1))
+                .filter(|&(nx, ny)| (nx, ny) != (x, y) && nx >= 0 && ny >= 0 && nx < w && ny < h)
+                .filter_map(|(nx, ny)| at.get(&(t.page[i], (ny * w + nx) as u32)))
+                .filter(|&&j| t.chart[j] == t.chart[i])
+                .map(|&j| value(t.pixel[j] as usize))
+                .collect();
+            // Texels whose centre lies off the chart sample its edge, at the floor's contact
+            // (README "Known limitations"); this counts the others.
+            let tri = b.atlas.texel_triangle(inst as usize, t.triangle[i] as usize);
+            let centre = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+            if near.len() < 5 || lightbake::texels::raster::distance_squared(centre, tri) > 0.0 {
+                continue;
+            }
+            near.sort_by(f32::total_cmp);
+            count += 1;
+            dark += (value(t.pixel[i] as usize) < 0.6 * near[near.len() / 2]) as u32;
+        }
+        assert!(count > 1000, "{name}: {count} inner texels");
+        assert_eq!(
+            dark, 0,
+            "{name}: {dark} of {count} texels below 60% of their neighbours"
+        );
+    }
+}
