@@ -119,9 +119,13 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
                     }
                 }
                 if w > 0.0 {
-                    let d = tq.position - tp.position;
+                    // Each pair is traced one way, as the CPU does: from the texel whose
+                    // neighbour the other is at offset (1, 0), (−1, 1), (0, 1) or (1, 1).
+                    let forward = 3 * j + i > 4;
+                    let origin = select(tq.position, tp.position, forward);
+                    let d = select(tp.position, tq.position, forward) - origin;
                     let len = length(d);
-                    if len > 0.0 && occluded(tp.position, d / len, len - params.epsilon) {
+                    if len > 0.0 && occluded(origin, d / len, len - params.epsilon) {
                         w = 0.0;
                     }
                 }

@@ -24,7 +24,36 @@ fn reach_factor(guide: &Guide, p: usize, q: usize, lp: f32, var_p: f32) -> f32 {
 impl CpuDenoiser<'_> {
     /// One level: the weighted blend of p's 3×3 chart neighbours at `step`. `prefilter` leaves
     /// the values and averages the variance alone (no luminance weight).
-    fn level(&self, guide: &Guide, input: &Noisy, step: i64, prefilter: bool) -> Noisy {
+    /// Per texel p, whether a surface lies between p and its chart neighbour at offset
+    /// (1, 0), (−1, 1), (0, 1) and (1, 1) times `step` (`blocked`; false where there is none,
+    /// or it faces away). The other four offsets are these seen from the neighbour, so each
+    /// pair is traced once, and once for both passes at step 1.
+    fn walls(&self, guide: &Guide, step: i64) -> Vec<[bool; 4]> {
+        let t = guide.texels;
+        (0..t.texel_count())
+            .into_par_iter()
+            .with_min_len(64)
+            .map(|p| {
+                let (px, py) = ((t.pixel[p] % t.width) as i64, (t.pixel[p] / t.width) as i64);
+                let mut out = [false; 4];
+                for (slot, k) in out.iter_mut().zip(5..9) {
+                    let (dx, dy) = (k % 3 - 1, k / 3 - 1);
+                    let Some(q) = guide.texel(t.page[p], px + dx * step, py + dy * step) else {
+                        continue;
+                    };
+                    if t.chart[q] == t.chart[p]
+                        && t.instance[q] == t.instance[p]
+                        && guide.normal[p].dot(guide.normal[q]) > 0.0
+                    {
+                        *slot = self.blocked(guide, p, q);
+                    }
+                }
+                out
+            })
+            .collect()
+    }
+
+    fn level(&self, guide: &Guide, input: &Noisy, step: i64, prefilter: bool, walls: &[[bool; 4]]) -> Noisy {
         let t = guide.texels;
         let layers = input.layers.len();
         let (value, variance): (Vec<Vec<Vec3>>, Vec<f32>) = (0..t.texel_count())
@@ -61,7 +90,9 @@ impl CpuDenoiser<'_> {
                                 0.0
                             };
                         }
-                        if w * lum > 0.0 && self.blocked(guide, p, q) {
+                        // Neighbour k of p is neighbour 8 − k of q.
+                        let wall = if k > 4 { walls[p][k - 5] } else { walls[q][3 - k] };
+                        if w * lum > 0.0 && wall {
                             w = 0.0;
                         }
                     }
@@ -124,13 +155,16 @@ impl Denoiser for CpuDenoiser<'_> {
     }
 
     fn denoise(&self, guide: &Guide, input: &Noisy) -> Result<Noisy> {
-        let prefiltered = self.level(guide, input, 1, true);
+        let walls_1 = self.walls(guide, 1);
+        let prefiltered = self.level(guide, input, 1, true, &walls_1);
         let mut current = Noisy {
             layers: input.layers.clone(),
             variance: prefiltered.variance,
         };
         for level in 0..LEVELS {
-            current = self.level(guide, &current, 1 << level, false);
+            let step = 1 << level;
+            let walls = if step == 1 { None } else { Some(self.walls(guide, step)) };
+            current = self.level(guide, &current, step, false, walls.as_deref().unwrap_or(&walls_1));
         }
         Ok(current)
     }

@@ -197,9 +197,16 @@ mod avx {
     }
 }
 
-/// Which lanes `dispatch` runs on this CPU.
+/// Which lanes `dispatch` runs on this CPU: `wide::f32x8` is two SSE2 halves on x86-64 and
+/// the target's own vectors (NEON on aarch64) elsewhere.
 pub fn kind() -> &'static str {
-    if has_avx() { "avx" } else { "sse2" }
+    if has_avx() {
+        "avx"
+    } else if cfg!(target_arch = "x86_64") {
+        "sse2"
+    } else {
+        "wide"
+    }
 }
 
 #[inline]
