@@ -75,13 +75,22 @@ impl std::fmt::Display for BenchReport {
             writeln!(f, "{:<8} {:>10.2} {:>16.0}", stage, t * 1e3, texels / t.max(1e-9))?;
         }
         let gather_t = self.best.iter().find(|(s, _)| s == "gather").map_or(0.0, |(_, t)| *t);
+        // The lanes are the CPU gather's (`gather::lanes`).
+        let on = match baked
+            .backends
+            .stages
+            .iter()
+            .find(|(s, _)| *s == crate::backend::Stage::Gather)
+        {
+            Some((_, crate::settings::Hardware::Gpu)) => "the GPU".to_string(),
+            _ => format!("{} lanes", crate::gather::lanes::kind()),
+        };
         writeln!(
             f,
-            "gather: {} samples ({} per texel and face), {:.1} M samples/s on {} lanes",
+            "gather: {} samples ({} per texel and face), {:.1} M samples/s on {on}",
             baked.gather_samples,
             self.samples_per_texel,
             baked.gather_samples as f64 / gather_t.max(1e-9) / 1e6,
-            crate::gather::lanes::kind()
         )?;
         if let Some(b) = &baked.bounces {
             let rays: u64 = b.rays.iter().map(|r| *r as u64 * baked.texels.face_count()).sum();
