@@ -197,8 +197,9 @@ pub fn bounces(
 /// (`denoise::reach`, rays reaching two texels) below a quarter of a texel. Such a texel's
 /// value (the ceiling above a panel hung millimetres under it, lit by the panel's top) is not
 /// what the surface around its centre receives, and a hit beside the gap would read it through
-/// the bilinear taps; so what the bounces read there is zero. A contact's first texels are not hidden: half a texel from a wall,
-/// R ≈ 2.3 texels; only a centre within a twentieth of a texel of one is.
+/// the bilinear taps; so what the bounces read there is zero. A contact's first texels are not
+/// hidden: half a texel from a wall, R ≈ 2.3 texels; only a centre within a twentieth of a
+/// texel of one is.
 fn hidden_texels(world: World, atlas: &Atlas, texels: &Texels, seed: u64) -> Vec<bool> {
     let frames = crate::denoise::reach::TexelFrames::new(texels, atlas);
     frames
