@@ -1,9 +1,10 @@
 //! Eight f32 lanes, compiled for the CPU the gather runs on: `wide::f32x8` (two SSE2 halves on
 //! the baseline x86-64 target, `wide` picks its width when it is compiled) and, where the CPU
-//! has AVX, one 256-bit register (`Avx`). The gather's loop is generic over `Lanes` and is
-//! entered through `dispatch`. Every operation is one IEEE operation per lane (no fused
-//! multiply-add, no reassociation, the same ordered comparisons and the same reduction order),
-//! so both give the same bits: a bake does not depend on which one ran.
+//! has AVX, one 256-bit register (`Avx`), whose AVX2 form (`Avx2`) also loads the lanes' RSM
+//! pixels with hardware gathers. The gather's loop is generic over `Lanes` and is entered
+//! through `dispatch`. Every operation is one IEEE operation per lane (no fused multiply-add,
+//! no reassociation, the same ordered comparisons and the same reduction order) and a gather
+//! only loads, so all three give the same bits: a bake does not depend on which one ran.
 
 use std::ops::{Add, BitAnd, Div, Mul, Neg, Not, Sub};
 
@@ -34,6 +35,16 @@ pub trait Lanes:
     fn bits(self) -> u32;
     /// Truncation toward zero (lanes must hold values in i32 range).
     fn trunc_int(self) -> [i32; 8];
+    /// Record indices, one a lane, for `gather`.
+    type Rows: Copy;
+    /// ⌊y⌋·size + ⌊x⌋ in each lane where `mask` is set (x and y in [0, size), each clamped
+    /// below `size`), 0 elsewhere: the pixel under (x, y) of a size × size image.
+    fn rows(x: Self, y: Self, mask: Self, size: usize) -> Self::Rows;
+    /// Lane `l` of `rows`.
+    fn row(rows: Self::Rows, l: usize) -> usize;
+    /// The first F floats of record rows[l] of `table` (records of STRIDE floats) in lane l
+    /// where `mask` is set, zero elsewhere. Rows past the table's end read its last record.
+    fn gather<const STRIDE: usize, const F: usize>(table: &[f32], rows: Self::Rows, mask: Self) -> [Self; F];
     /// The lanes' sum, in one fixed order.
     #[inline(always)]
     fn reduce_add(self) -> f32 {
@@ -83,6 +94,51 @@ impl Lanes for f32x8 {
     fn trunc_int(self) -> [i32; 8] {
         f32x8::trunc_int(self).to_array()
     }
+    type Rows = [u32; 8];
+    #[inline(always)]
+    fn rows(x: Self, y: Self, mask: Self, size: usize) -> [u32; 8] {
+        scalar_rows(x, y, mask, size)
+    }
+    #[inline(always)]
+    fn row(rows: [u32; 8], l: usize) -> usize {
+        rows[l] as usize
+    }
+    #[inline(always)]
+    fn gather<const STRIDE: usize, const F: usize>(table: &[f32], rows: [u32; 8], mask: Self) -> [Self; F] {
+        scalar_gather::<Self, STRIDE, F>(table, rows, mask)
+    }
+}
+
+/// `Lanes::rows` one lane at a time.
+#[inline(always)]
+fn scalar_rows<L: Lanes>(x: L, y: L, mask: L, size: usize) -> [u32; 8] {
+    let zero = L::splat(0.0);
+    let (ix, iy) = (mask.select(x, zero).trunc_int(), mask.select(y, zero).trunc_int());
+    let last = size.max(1) as u32 - 1;
+    std::array::from_fn(|l| (iy[l] as u32).min(last) * size as u32 + (ix[l] as u32).min(last))
+}
+
+/// `Lanes::gather` one lane at a time: each lane's record is read whole, so lanes whose
+/// records miss the cache overlap their misses.
+#[inline(always)]
+fn scalar_gather<L: Lanes, const STRIDE: usize, const F: usize>(table: &[f32], rows: [u32; 8], mask: L) -> [L; F] {
+    const { assert!(F <= STRIDE) };
+    let mut g = [[0.0f32; 8]; F];
+    let (bits, last) = (mask.bits(), (table.len() / STRIDE).saturating_sub(1));
+    for l in 0..8 {
+        if bits & (1 << l) == 0 {
+            continue;
+        }
+        let record = &table[(rows[l] as usize).min(last) * STRIDE..][..F];
+        for (lane, &v) in g.iter_mut().zip(record) {
+            lane[l] = v;
+        }
+    }
+    let mut out = [L::splat(0.0); F];
+    for (o, g) in out.iter_mut().zip(&g) {
+        *o = L::from_array(*g);
+    }
+    out
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -98,94 +154,183 @@ mod avx {
     #[derive(Clone, Copy)]
     pub struct Avx(__m256);
 
+    /// `Avx` on a CPU with AVX2 too (the same check, for AVX2, makes its integer intrinsics
+    /// and gathers sound): the lanes' pixel rows are computed in one register and their
+    /// records loaded by `vgatherdps`.
+    #[derive(Clone, Copy)]
+    pub struct Avx2(__m256);
+
     macro_rules! avx {
         ($e:expr) => {
-            // SAFETY: an `Avx` exists only on a CPU with AVX (see the type's doc).
+            // SAFETY: an `Avx` or `Avx2` exists only on a CPU with its features (see the types' doc).
             unsafe { $e }
         };
     }
 
     macro_rules! binary {
-        ($trait:ident, $f:ident, $intrinsic:ident) => {
-            impl $trait for Avx {
-                type Output = Avx;
+        ($t:ident, $trait:ident, $f:ident, $intrinsic:ident) => {
+            impl $trait for $t {
+                type Output = $t;
                 #[inline(always)]
-                fn $f(self, o: Avx) -> Avx {
-                    Avx(avx!($intrinsic(self.0, o.0)))
+                fn $f(self, o: $t) -> $t {
+                    $t(avx!($intrinsic(self.0, o.0)))
                 }
             }
         };
     }
-    binary!(Add, add, _mm256_add_ps);
-    binary!(Sub, sub, _mm256_sub_ps);
-    binary!(Mul, mul, _mm256_mul_ps);
-    binary!(Div, div, _mm256_div_ps);
-    binary!(BitAnd, bitand, _mm256_and_ps);
 
-    impl Neg for Avx {
-        type Output = Avx;
-        #[inline(always)]
-        fn neg(self) -> Avx {
-            // Flips the sign bit, as −x does.
-            Avx(avx!(_mm256_xor_ps(self.0, _mm256_set1_ps(-0.0))))
-        }
+    /// The float operations both AVX types share: one AVX instruction each.
+    macro_rules! float_ops {
+        ($t:ident) => {
+            binary!($t, Add, add, _mm256_add_ps);
+            binary!($t, Sub, sub, _mm256_sub_ps);
+            binary!($t, Mul, mul, _mm256_mul_ps);
+            binary!($t, Div, div, _mm256_div_ps);
+            binary!($t, BitAnd, bitand, _mm256_and_ps);
+
+            impl Neg for $t {
+                type Output = $t;
+                #[inline(always)]
+                fn neg(self) -> $t {
+                    // Flips the sign bit, as −x does.
+                    $t(avx!(_mm256_xor_ps(self.0, _mm256_set1_ps(-0.0))))
+                }
+            }
+
+            impl Not for $t {
+                type Output = $t;
+                #[inline(always)]
+                fn not(self) -> $t {
+                    $t(avx!(_mm256_xor_ps(
+                        self.0,
+                        _mm256_castsi256_ps(_mm256_set1_epi32(-1))
+                    )))
+                }
+            }
+        };
     }
+    float_ops!(Avx);
+    float_ops!(Avx2);
 
-    impl Not for Avx {
-        type Output = Avx;
-        #[inline(always)]
-        fn not(self) -> Avx {
-            Avx(avx!(_mm256_xor_ps(self.0, _mm256_castsi256_ps(_mm256_set1_epi32(-1)))))
-        }
+    /// The `Lanes` methods both AVX types share.
+    macro_rules! lane_methods {
+        ($t:ident) => {
+            #[inline(always)]
+            fn splat(v: f32) -> Self {
+                $t(avx!(_mm256_set1_ps(v)))
+            }
+            #[inline(always)]
+            fn load(v: &[f32], k: usize) -> Self {
+                let s = &v[k..k + 8];
+                // SAFETY (bounds): `s` holds 8 floats.
+                $t(avx!(_mm256_loadu_ps(s.as_ptr())))
+            }
+            #[inline(always)]
+            fn from_array(v: [f32; 8]) -> Self {
+                $t(avx!(_mm256_loadu_ps(v.as_ptr())))
+            }
+            #[inline(always)]
+            fn to_array(self) -> [f32; 8] {
+                let mut v = [0.0f32; 8];
+                avx!(_mm256_storeu_ps(v.as_mut_ptr(), self.0));
+                v
+            }
+            // Ordered, quiet predicates: false for NaN, as SSE2's cmpps.
+            #[inline(always)]
+            fn ge(self, o: Self) -> Self {
+                $t(avx!(_mm256_cmp_ps::<_CMP_GE_OQ>(self.0, o.0)))
+            }
+            #[inline(always)]
+            fn lt(self, o: Self) -> Self {
+                $t(avx!(_mm256_cmp_ps::<_CMP_LT_OQ>(self.0, o.0)))
+            }
+            #[inline(always)]
+            fn gt(self, o: Self) -> Self {
+                $t(avx!(_mm256_cmp_ps::<_CMP_GT_OQ>(self.0, o.0)))
+            }
+            #[inline(always)]
+            fn select(self, a: Self, b: Self) -> Self {
+                $t(avx!(_mm256_blendv_ps(b.0, a.0, self.0)))
+            }
+            #[inline(always)]
+            fn bits(self) -> u32 {
+                avx!(_mm256_movemask_ps(self.0)) as u32
+            }
+            #[inline(always)]
+            fn trunc_int(self) -> [i32; 8] {
+                let mut v = [0i32; 8];
+                avx!(_mm256_storeu_si256(
+                    v.as_mut_ptr().cast(),
+                    _mm256_cvttps_epi32(self.0)
+                ));
+                v
+            }
+        };
     }
 
     impl Lanes for Avx {
+        lane_methods!(Avx);
+        type Rows = [u32; 8];
         #[inline(always)]
-        fn splat(v: f32) -> Self {
-            Avx(avx!(_mm256_set1_ps(v)))
+        fn rows(x: Self, y: Self, mask: Self, size: usize) -> [u32; 8] {
+            super::scalar_rows(x, y, mask, size)
         }
         #[inline(always)]
-        fn load(v: &[f32], k: usize) -> Self {
-            let s = &v[k..k + 8];
-            // SAFETY (bounds): `s` holds 8 floats.
-            Avx(avx!(_mm256_loadu_ps(s.as_ptr())))
+        fn row(rows: [u32; 8], l: usize) -> usize {
+            rows[l] as usize
         }
         #[inline(always)]
-        fn from_array(v: [f32; 8]) -> Self {
-            Avx(avx!(_mm256_loadu_ps(v.as_ptr())))
+        fn gather<const STRIDE: usize, const F: usize>(table: &[f32], rows: [u32; 8], mask: Self) -> [Self; F] {
+            super::scalar_gather::<Self, STRIDE, F>(table, rows, mask)
+        }
+    }
+
+    impl Lanes for Avx2 {
+        lane_methods!(Avx2);
+        type Rows = __m256i;
+        #[inline(always)]
+        fn rows(x: Self, y: Self, mask: Self, size: usize) -> __m256i {
+            let last = avx!(_mm256_set1_epi32(size.clamp(1, i32::MAX as usize) as i32 - 1));
+            // Lanes outside the mask truncate +0.0.
+            let ix = avx!(_mm256_min_epi32(_mm256_cvttps_epi32(_mm256_and_ps(x.0, mask.0)), last));
+            let iy = avx!(_mm256_min_epi32(_mm256_cvttps_epi32(_mm256_and_ps(y.0, mask.0)), last));
+            avx!(_mm256_add_epi32(
+                _mm256_mullo_epi32(iy, _mm256_set1_epi32(size as i32)),
+                ix
+            ))
         }
         #[inline(always)]
-        fn to_array(self) -> [f32; 8] {
-            let mut v = [0.0f32; 8];
-            avx!(_mm256_storeu_ps(v.as_mut_ptr(), self.0));
-            v
-        }
-        // Ordered, quiet predicates: false for NaN, as SSE2's cmpps.
-        #[inline(always)]
-        fn ge(self, o: Self) -> Self {
-            Avx(avx!(_mm256_cmp_ps::<_CMP_GE_OQ>(self.0, o.0)))
+        fn row(rows: __m256i, l: usize) -> usize {
+            let mut v = [0u32; 8];
+            avx!(_mm256_storeu_si256(v.as_mut_ptr().cast(), rows));
+            v[l] as usize
         }
         #[inline(always)]
-        fn lt(self, o: Self) -> Self {
-            Avx(avx!(_mm256_cmp_ps::<_CMP_LT_OQ>(self.0, o.0)))
-        }
-        #[inline(always)]
-        fn gt(self, o: Self) -> Self {
-            Avx(avx!(_mm256_cmp_ps::<_CMP_GT_OQ>(self.0, o.0)))
-        }
-        #[inline(always)]
-        fn select(self, a: Self, b: Self) -> Self {
-            Avx(avx!(_mm256_blendv_ps(b.0, a.0, self.0)))
-        }
-        #[inline(always)]
-        fn bits(self) -> u32 {
-            avx!(_mm256_movemask_ps(self.0)) as u32
-        }
-        #[inline(always)]
-        fn trunc_int(self) -> [i32; 8] {
-            let mut v = [0i32; 8];
-            avx!(_mm256_storeu_si256(v.as_mut_ptr().cast(), _mm256_cvttps_epi32(self.0)));
-            v
+        fn gather<const STRIDE: usize, const F: usize>(table: &[f32], rows: __m256i, mask: Self) -> [Self; F] {
+            const { assert!(F <= STRIDE) };
+            let records = table.len() / STRIDE;
+            if records == 0 || table.len() > i32::MAX as usize {
+                let rows = std::array::from_fn(|l| Self::row(rows, l) as u32);
+                return super::scalar_gather::<Self, STRIDE, F>(table, rows, mask);
+            }
+            // Clamped into the table, every offset below is in bounds and fits an i32.
+            let rows = avx!(_mm256_max_epi32(
+                _mm256_min_epi32(rows, _mm256_set1_epi32(records as i32 - 1)),
+                _mm256_setzero_si256()
+            ));
+            let offsets = avx!(_mm256_mullo_epi32(rows, _mm256_set1_epi32(STRIDE as i32)));
+            // A loop, not `from_fn`: a closure's intrinsics would not inline into AVX2 code.
+            let mut out = [Self::splat(0.0); F];
+            for (f, o) in out.iter_mut().enumerate() {
+                // SAFETY: lane offsets + f < records·STRIDE ≤ table.len(); masked lanes load nothing.
+                *o = Avx2(avx!(_mm256_mask_i32gather_ps::<4>(
+                    _mm256_setzero_ps(),
+                    table.as_ptr().add(f),
+                    offsets,
+                    mask.0
+                )));
+            }
+            out
         }
     }
 
@@ -195,17 +340,37 @@ mod avx {
     pub(super) fn run_avx<J: super::WithLanes>(job: J) -> J::Output {
         job.run::<Avx>()
     }
+
+    /// `run_avx` on `Avx2` lanes, compiled with AVX2 enabled.
+    #[target_feature(enable = "avx,avx2")]
+    pub(super) fn run_avx2<J: super::WithLanes>(job: J) -> J::Output {
+        job.run::<Avx2>()
+    }
 }
 
 /// Which lanes `dispatch` runs on this CPU: `wide::f32x8` is two SSE2 halves on x86-64 and
 /// the target's own vectors (NEON on aarch64) elsewhere.
 pub fn kind() -> &'static str {
-    if has_avx() {
+    if has_avx2() {
+        "avx2"
+    } else if has_avx() {
         "avx"
     } else if cfg!(target_arch = "x86_64") {
         "sse2"
     } else {
         "wide"
+    }
+}
+
+#[inline]
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 
@@ -228,9 +393,15 @@ pub trait WithLanes {
     fn run<L: Lanes>(self) -> Self::Output;
 }
 
-/// Runs `job` on `Avx` lanes where the CPU has AVX, else on `wide::f32x8`.
+/// Runs `job` on `Avx2` lanes where the CPU has AVX2, on `Avx` where it has AVX, else on
+/// `wide::f32x8`.
 #[inline]
 pub fn dispatch<J: WithLanes>(job: J) -> J::Output {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the CPU has AVX and AVX2, checked just above.
+        return unsafe { avx::run_avx2(job) };
+    }
     #[cfg(target_arch = "x86_64")]
     if has_avx() {
         // SAFETY: the CPU has AVX, checked just above.
@@ -239,10 +410,21 @@ pub fn dispatch<J: WithLanes>(job: J) -> J::Output {
     job.run::<f32x8>()
 }
 
-/// `dispatch` pinned to the baseline lanes, for tests that compare the two.
+/// `dispatch` pinned to the baseline lanes, for tests that compare the kinds.
 #[cfg(test)]
 pub fn baseline<J: WithLanes>(job: J) -> J::Output {
     job.run::<f32x8>()
+}
+
+/// `dispatch` pinned to the AVX lanes without AVX2's gathers, where the CPU has AVX.
+#[cfg(test)]
+pub fn avx_only<J: WithLanes>(job: J) -> Option<J::Output> {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx() {
+        // SAFETY: the CPU has AVX, checked just above.
+        return Some(unsafe { avx::run_avx(job) });
+    }
+    None
 }
 
 #[cfg(test)]
@@ -273,6 +455,17 @@ mod tests {
         out.push(a.gt(b).bits());
         out.push(bits(a.reduce_add()));
         out.extend(L::splat(7.9).trunc_int().map(|v| v as u32));
+        // Rows of a 4 × 4 image at in-face points (lane 6 on its far edge), and their
+        // records of 3 floats (the first 2 read) where the mask is set.
+        let x = L::from_array([0.0, 1.5, 3.99, 2.0, 0.5, 3.0, 4.0, 1.0]);
+        let y = L::from_array([0.0, 0.5, 3.99, 1.0, 2.5, 3.0, 4.0, 0.2]);
+        let mask = x.lt(L::splat(3.5)) & !L::splat(0.0).gt(L::splat(0.0));
+        let rows = L::rows(x, y, x.ge(L::splat(0.0)), 4);
+        out.extend((0..8).map(|l| L::row(rows, l) as u32));
+        let table: Vec<f32> = (0..48).map(|v| v as f32).collect();
+        for v in L::gather::<3, 2>(&table, rows, mask) {
+            out.extend(v.to_array().map(bits));
+        }
         out
     }
 
@@ -291,15 +484,17 @@ mod tests {
         }
     }
 
-    /// Both lane kinds give the same bits, NaN and signed zeros included, and the scalar
-    /// results per lane.
+    /// Every lane kind gives the same bits, NaN and signed zeros included, and the scalar
+    /// results per lane; rows and gathers read the records asked for.
     #[test]
-    fn both_lane_kinds_match_scalar_arithmetic() {
+    fn every_lane_kind_matches_scalar_arithmetic() {
         let a = [1.5, -0.0, 3.0, f32::NAN, 1e30, -2.0, 0.1, 7.0];
         let b = [0.5, 0.0, -3.0, 1.0, 1e-30, -2.0, 0.3, f32::INFINITY];
-        let fast = dispatch(Ops(a, b));
         let base = baseline(Ops(a, b));
-        assert_eq!(fast, base, "lanes {}", kind());
+        assert_eq!(dispatch(Ops(a, b)), base, "lanes {}", kind());
+        if let Some(avx) = avx_only(Ops(a, b)) {
+            assert_eq!(avx, base, "avx lanes");
+        }
         for l in 0..8 {
             let (x, y) = (a[l], b[l]);
             for (k, want) in [x + y, x - y, x * y, x / y, -x].into_iter().enumerate() {
@@ -309,6 +504,17 @@ mod tests {
             assert_eq!(base[65] >> l & 1 == 1, x < y, "lt lane {l}");
             assert_eq!(base[66] >> l & 1 == 1, x > y, "gt lane {l}");
         }
-        assert_eq!(&base[68..], &[7; 8]);
+        assert_eq!(&base[68..76], &[7; 8]);
+        // ⌊y⌋·4 + ⌊x⌋, clamped into the image at (4, 4).
+        assert_eq!(&base[76..84], &[0, 1, 15, 6, 8, 15, 15, 1]);
+        // Lanes 2 (x = 3.99), 6 (x = 4) are masked off: zero; others their record's floats.
+        let gathered: Vec<f32> = base[84..].iter().map(|&b| f32::from_bits(b)).collect();
+        let want = |field: usize| {
+            [0, 1, 15, 6, 8, 15, 15, 1]
+                .iter()
+                .enumerate()
+                .map(move |(l, &r)| if l == 2 || l == 6 { 0.0 } else { (3 * r + field) as f32 })
+        };
+        assert_eq!(gathered, want(0).chain(want(1)).collect::<Vec<_>>());
     }
 }

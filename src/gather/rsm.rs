@@ -31,7 +31,8 @@ use crate::texels::Receiver;
 /// An RSM pixel as a light: a small diffuse emitter, laid out for the gather loop with its
 /// flux pre-divided by π. (A 32-byte variant with an octahedral normal measured slower: the
 /// decode costs more than the bytes it saves.)
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
 pub(super) struct PixelLight {
     pub position: Vec3,
     pub normal: Vec3,
@@ -39,6 +40,9 @@ pub(super) struct PixelLight {
     /// A_p/π: the pixel's area on its surface over π, the disc that bounds the near field.
     pub disc: f32,
 }
+
+/// A `PixelLight`'s floats, the record the gather's lanes load.
+const PIXEL_FLOATS: usize = std::mem::size_of::<PixelLight>() / 4;
 
 impl PixelLight {
     pub fn from_pixel(face: &crate::rsm::RsmFace, p: &crate::rsm::RsmPixel) -> Self {
@@ -58,6 +62,10 @@ pub struct PreparedFace {
     pub(super) pixels: Vec<PixelLight>,
     /// Indices of pixels with flux, for `rsm-full`.
     pub(super) lit: Vec<u32>,
+    /// The lit pixels' records as structure of arrays (one `Vec` per float of `PixelLight`),
+    /// padded with empty records to a multiple of 8: `rsm-full`'s lanes. Empty but for
+    /// `rsm-full`.
+    lit_lanes: [Vec<f32>; PIXEL_FLOATS],
     /// Bounds of the lit pixels.
     pub(super) lo: Vec3,
     pub(super) hi: Vec3,
@@ -85,7 +93,13 @@ pub struct PreparedRsm {
 
 impl PreparedRsm {
     pub fn new(rsm: &Rsm, params: &GatherParams) -> Self {
-        let faces = rsm.faces.iter().filter(|f| f.has_flux()).map(prepare_face).collect();
+        let full = params.method == Method::RsmFull;
+        let faces = rsm
+            .faces
+            .iter()
+            .filter(|f| f.has_flux())
+            .map(|f| prepare_face(f, full))
+            .collect();
         // The polar pattern has at most `samples` points, u32::MAX among them.
         let n = params.samples_for(rsm.share);
         PreparedRsm {
@@ -97,7 +111,7 @@ impl PreparedRsm {
     }
 }
 
-fn prepare_face(img: &RsmImage) -> PreparedFace {
+fn prepare_face(img: &RsmImage, full: bool) -> PreparedFace {
     let pixels: Vec<PixelLight> = img
         .pixels
         .iter()
@@ -119,11 +133,23 @@ fn prepare_face(img: &RsmImage) -> PreparedFace {
             lit_rect[3].max(y + 1),
         ];
     }
+    let mut lit_lanes: [Vec<f32>; PIXEL_FLOATS] = Default::default();
+    if full {
+        let padded = lit.len().div_ceil(8) * 8;
+        let record = |k: usize| lit.get(k).map_or(PixelLight::default(), |&i| pixels[i as usize]);
+        for k in 0..padded {
+            let floats: [f32; PIXEL_FLOATS] = bytemuck::cast(record(k));
+            for (lane, v) in lit_lanes.iter_mut().zip(floats) {
+                lane.push(v);
+            }
+        }
+    }
     PreparedFace {
         face: img.face,
         size: img.face.size,
         pixels,
         lit,
+        lit_lanes,
         lo,
         hi,
         lit_rect,
@@ -284,8 +310,8 @@ impl PreparedFace {
 }
 
 /// Σ ξ₁·g(p) over the first `end` (a multiple of 8) pattern samples, 8 lanes at a time: the
-/// lanes' pixels are loaded one by one into lanes (their misses overlap), the far-field term
-/// runs in the lanes, and the rare lanes within the near field take `near_term`.
+/// lanes' pixel records are gathered together (their misses overlap), the far-field term runs
+/// in the lanes, and the rare lanes within the near field take `near_term`.
 #[inline(always)]
 fn polar_wide<L: Lanes>(
     face: &PreparedFace,
@@ -299,12 +325,11 @@ fn polar_wide<L: Lanes>(
     let splat = L::splat;
     let (zero, one) = (splat(0.0), splat(1.0));
     let size = face.size as usize;
+    let table: &[f32] = bytemuck::cast_slice(&face.pixels);
     let size_f = splat(face.size as f32);
     let (cx, cy, r, sh) = (splat(c.x), splat(c.y), splat(r_pix), splat(shift));
     let (rs, rc) = (splat(rotation.x), splat(rotation.y));
-    let (xx, xy, xz) = (splat(x.x), splat(x.y), splat(x.z));
-    let (nx, ny, nz) = (splat(n.x), splat(n.y), splat(n.z));
-    let near_factor = splat(NEAR);
+    let receiver = LaneReceiver::new(x, n);
     let mut acc = [zero; 3];
     let mut near = Vec3::ZERO;
     for k in (0..end).step_by(8) {
@@ -319,54 +344,115 @@ fn polar_wide<L: Lanes>(
         if mask == 0 {
             continue;
         }
-        let (ix, iy) = (inside.select(px, zero).trunc_int(), inside.select(py, zero).trunc_int());
-        // Lanes outside the face keep an all-zero pixel: its zero normal zeroes the term.
-        let mut g = [[0.0f32; 8]; 10];
-        let mut index = [0usize; 8];
-        for l in 0..8 {
-            if mask & (1 << l) == 0 {
-                continue;
-            }
-            let i = (iy[l] as usize).min(size - 1) * size + (ix[l] as usize).min(size - 1);
-            index[l] = i;
-            let e = &face.pixels[i];
-            for (lane, v) in g.iter_mut().zip([
-                e.position.x,
-                e.position.y,
-                e.position.z,
-                e.normal.x,
-                e.normal.y,
-                e.normal.z,
-                e.flux_over_pi.x,
-                e.flux_over_pi.y,
-                e.flux_over_pi.z,
-                e.disc,
-            ]) {
-                lane[l] = v;
-            }
-        }
-        let [ppx, ppy, ppz, pnx, pny, pnz, fr, fg, fb, disc] = g.map(L::from_array);
-        let (dx, dy, dz) = (xx - ppx, xy - ppy, xz - ppz);
-        let d2 = dx * dx + dy * dy + dz * dz;
-        let near_lanes = d2.lt(near_factor * disc) & inside;
-        let cos_r = -(nx * dx + ny * dy + nz * dz);
-        let cos_p = pnx * dx + pny * dy + pnz * dz;
-        let far = cos_r.gt(zero) & cos_p.gt(zero) & !near_lanes;
-        let q = far.select(cos_p * cos_r / (d2 * (d2 + disc)), zero);
+        // Lanes outside the face load nothing: their zero normal zeroes the term.
+        let rows = L::rows(px, py, inside, size);
+        let [ppx, ppy, ppz, pnx, pny, pnz, fr, fg, fb, disc] =
+            L::gather::<PIXEL_FLOATS, PIXEL_FLOATS>(table, rows, inside);
+        let (q, near_lanes) = lane_terms([ppx, ppy, ppz, pnx, pny, pnz, disc], &receiver, inside);
         acc[0] = acc[0] + xi1 * (fr * q);
         acc[1] = acc[1] + xi1 * (fg * q);
         acc[2] = acc[2] + xi1 * (fb * q);
         let near_mask = near_lanes.bits();
         if near_mask != 0 {
-            let xi = xi1.to_array();
-            for l in 0..8 {
+            for (l, xi) in xi1.to_array().into_iter().enumerate() {
                 if near_mask & (1 << l) != 0 {
-                    near += xi[l] * near_term(&face.pixels[index[l]], x, n);
+                    near += xi * near_term(&face.pixels[L::row(rows, l)], x, n);
                 }
             }
         }
     }
     Vec3::new(acc[0].reduce_add(), acc[1].reduce_add(), acc[2].reduce_add()) + near
+}
+
+/// A receiver (x, n) splatted into lanes.
+struct LaneReceiver<L> {
+    x: [L; 3],
+    n: [L; 3],
+}
+
+impl<L: Lanes> LaneReceiver<L> {
+    #[inline(always)]
+    fn new(x: Vec3, n: Vec3) -> Self {
+        LaneReceiver {
+            x: [L::splat(x.x), L::splat(x.y), L::splat(x.z)],
+            n: [L::splat(n.x), L::splat(n.y), L::splat(n.z)],
+        }
+    }
+}
+
+/// `term`'s far field in lanes, without the flux: q = [n_p·(x − x_p)]₊·[n·(x_p − x)]₊ /
+/// (d²·(d² + A_p/π)) from each lane's pixel (position, normal, disc), zero in the lanes within
+/// the near field, which the second value flags (within `mask`) for `near_term`.
+#[inline(always)]
+fn lane_terms<L: Lanes>(pixel: [L; 7], r: &LaneReceiver<L>, mask: L) -> (L, L) {
+    let [ppx, ppy, ppz, pnx, pny, pnz, disc] = pixel;
+    let zero = L::splat(0.0);
+    let (dx, dy, dz) = (r.x[0] - ppx, r.x[1] - ppy, r.x[2] - ppz);
+    let d2 = dx * dx + dy * dy + dz * dz;
+    let near_lanes = d2.lt(L::splat(NEAR) * disc) & mask;
+    let cos_r = -(r.n[0] * dx + r.n[1] * dy + r.n[2] * dz);
+    let cos_p = pnx * dx + pny * dy + pnz * dz;
+    let far = cos_r.gt(zero) & cos_p.gt(zero) & !near_lanes;
+    (far.select(cos_p * cos_r / (d2 * (d2 + disc)), zero), near_lanes)
+}
+
+/// `rsm-full` at one receiver from one face: Σ g(p) over every lit pixel, eight at a time from
+/// the face's `lit_lanes`, whose padding records (zero normal and disc) add nothing.
+#[inline(always)]
+fn full_face<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3) -> Vec3 {
+    let receiver = LaneReceiver::new(x, n);
+    let all = !L::splat(0.0).lt(L::splat(0.0));
+    let [ppx, ppy, ppz, pnx, pny, pnz, fr, fg, fb, disc] = &face.lit_lanes;
+    let mut acc = [L::splat(0.0); 3];
+    let mut near = Vec3::ZERO;
+    for k in (0..ppx.len()).step_by(8) {
+        // Loads written out: a closure's would not inline into the lanes' target features.
+        let pixel = [
+            L::load(ppx, k),
+            L::load(ppy, k),
+            L::load(ppz, k),
+            L::load(pnx, k),
+            L::load(pny, k),
+            L::load(pnz, k),
+            L::load(disc, k),
+        ];
+        let (q, near_lanes) = lane_terms(pixel, &receiver, all);
+        acc[0] = acc[0] + L::load(fr, k) * q;
+        acc[1] = acc[1] + L::load(fg, k) * q;
+        acc[2] = acc[2] + L::load(fb, k) * q;
+        let near_mask = near_lanes.bits();
+        if near_mask != 0 {
+            for l in (0..8).filter(|l| near_mask & (1 << l) != 0) {
+                near += near_term(&face.pixels[face.lit[k + l] as usize], x, n);
+            }
+        }
+    }
+    Vec3::new(acc[0].reduce_add(), acc[1].reduce_add(), acc[2].reduce_add()) + near
+}
+
+/// `rsm-full` over every face of `rsm` at a block of receivers, on the CPU's best lanes.
+struct FullBlock<'a> {
+    rsm: &'a PreparedRsm,
+    receivers: &'a [Receiver],
+    e: &'a mut [Vec3],
+    evaluated: &'a mut u64,
+}
+
+impl WithLanes for FullBlock<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn run<L: Lanes>(self) {
+        for f in &self.rsm.faces {
+            for (r, e) in self.receivers.iter().zip(&mut *self.e) {
+                let (x, n) = (r.position, r.normal);
+                if f.behind(x, n) {
+                    continue;
+                }
+                *e += full_face::<L>(f, x, n);
+                *self.evaluated += f.lit.len() as u64;
+            }
+        }
+    }
 }
 
 /// The polar pattern of every face of `rsm` at a block of receivers, on the CPU's best lanes.
@@ -422,20 +508,12 @@ pub fn add_irradiance(
 ) {
     let mut e = vec![Vec3::ZERO; receivers.len()];
     match params.method {
-        Method::RsmFull => {
-            for f in &rsm.faces {
-                for (r, e) in receivers.iter().zip(&mut e) {
-                    let (x, n) = (r.position, r.normal);
-                    if f.behind(x, n) {
-                        continue;
-                    }
-                    for &i in &f.lit {
-                        *e += term(&f.pixels[i as usize], x, n);
-                    }
-                    *evaluated += f.lit.len() as u64;
-                }
-            }
-        }
+        Method::RsmFull => lanes::dispatch(FullBlock {
+            rsm,
+            receivers,
+            e: &mut e,
+            evaluated,
+        }),
         _ => {
             let streams: Vec<Stream> = receivers
                 .iter()
@@ -525,20 +603,9 @@ mod tests {
         irradiance_at(&prep, &params, &r, &mut 0).x
     }
 
-    /// The AVX lanes and the baseline lanes give the same bits for the polar sums of a block
-    /// of receivers, near-field lanes (a receiver almost on the disc) included.
-    #[test]
-    fn avx_and_baseline_lanes_gather_the_same_bits() {
-        let rsm = disc_rsm(64);
-        let params = GatherParams {
-            method: Method::Rsm,
-            samples: 403,
-            radius: SampleRadius::COVER,
-            seed: 5,
-            bounces: crate::settings::Bounces::Fixed(1),
-        };
-        let prep = PreparedRsm::new(&rsm, &params);
-        let receivers: Vec<Receiver> = (0..64)
+    /// A block of receivers over `disc_rsm`, some within the near field (almost on the disc).
+    fn block_receivers() -> Vec<Receiver> {
+        (0..64)
             .map(|k| {
                 let (u, v) = ((k % 8) as f32 * 0.6 - 2.1, (k / 8) as f32 * 0.6 - 2.1);
                 let n = Vec3::new(0.3 * u, -1.0, 0.2 * v).normalize();
@@ -550,38 +617,102 @@ mod tests {
                     back: false,
                 }
             })
-            .collect();
+            .collect()
+    }
+
+    /// The block's sums on each lane kind this CPU has: baseline, AVX, and `dispatch`'s (AVX2
+    /// with its gathers, where the CPU has it).
+    fn on_every_kind(
+        prep: &PreparedRsm,
+        params: &GatherParams,
+        receivers: &[Receiver],
+    ) -> Vec<(&'static str, Vec<Vec3>)> {
         let streams: Vec<Stream> = receivers
             .iter()
             .map(|r| Stream::new(params.seed, purpose::GATHER_ROTATION, prep.key, r.key))
             .collect();
-        let run = |baseline: bool| {
+        let run = |kind: usize| {
             let (mut e, mut evaluated) = (vec![Vec3::ZERO; receivers.len()], 0);
-            let job = PolarBlock {
-                rsm: &prep,
-                radius: params.radius,
-                receivers: &receivers,
-                streams: &streams,
-                e: &mut e,
-                evaluated: &mut evaluated,
-            };
-            if baseline {
-                lanes::baseline(job)
-            } else {
-                lanes::dispatch(job)
+            // The job, run on lane kind `kind`: `None` where the CPU lacks it.
+            macro_rules! on_kind {
+                ($job:expr) => {
+                    match kind {
+                        0 => Some(lanes::baseline($job)),
+                        1 => lanes::avx_only($job),
+                        _ => Some(lanes::dispatch($job)),
+                    }
+                };
             }
-            e
+            let ran = if params.method == Method::RsmFull {
+                on_kind!(FullBlock {
+                    rsm: prep,
+                    receivers,
+                    e: &mut e,
+                    evaluated: &mut evaluated,
+                })
+            } else {
+                on_kind!(PolarBlock {
+                    rsm: prep,
+                    radius: params.radius,
+                    receivers,
+                    streams: &streams,
+                    e: &mut e,
+                    evaluated: &mut evaluated,
+                })
+            };
+            ran.map(|_| e)
         };
-        let (fast, base) = (run(false), run(true));
-        let lit = base.iter().filter(|e| e.x > 0.0).count();
-        assert!(lit >= 48, "{lit} of 64 receivers see the disc");
-        for (k, (f, b)) in fast.iter().zip(&base).enumerate() {
-            assert_eq!(
-                f.to_array().map(f32::to_bits),
-                b.to_array().map(f32::to_bits),
-                "receiver {k} on {}",
-                lanes::kind()
-            );
+        [(0, "baseline"), (1, "avx"), (2, lanes::kind())]
+            .into_iter()
+            .filter_map(|(k, name)| run(k).map(|e| (name, e)))
+            .collect()
+    }
+
+    /// Every lane kind gives the same bits for the polar sums and the `rsm-full` sums of a
+    /// block of receivers, near-field lanes (a receiver almost on the disc) included; and
+    /// `rsm-full`'s lanes give what the pixel-by-pixel sum of `term` does, up to rounding.
+    #[test]
+    fn every_lane_kind_gathers_the_same_bits() {
+        let rsm = disc_rsm(64);
+        let receivers = block_receivers();
+        for method in [Method::Rsm, Method::RsmFull] {
+            let params = GatherParams {
+                method,
+                samples: 403,
+                radius: SampleRadius::COVER,
+                seed: 5,
+                bounces: crate::settings::Bounces::Fixed(1),
+            };
+            let prep = PreparedRsm::new(&rsm, &params);
+            let kinds = on_every_kind(&prep, &params, &receivers);
+            let (_, base) = &kinds[0];
+            let lit = base.iter().filter(|e| e.x > 0.0).count();
+            assert!(lit >= 48, "{method}: {lit} of 64 receivers see the disc");
+            for (name, e) in &kinds[1..] {
+                for (k, (f, b)) in e.iter().zip(base).enumerate() {
+                    assert_eq!(
+                        f.to_array().map(f32::to_bits),
+                        b.to_array().map(f32::to_bits),
+                        "{method}: receiver {k} on {name}"
+                    );
+                }
+            }
+            if method == Method::RsmFull {
+                let face = &prep.faces[0];
+                for (r, b) in receivers.iter().zip(base) {
+                    let scalar: Vec3 = face
+                        .lit
+                        .iter()
+                        .map(|&i| term(&face.pixels[i as usize], r.position, r.normal))
+                        .sum();
+                    assert!(
+                        (b.x - scalar.x).abs() <= 1e-5 * scalar.x.max(1e-3),
+                        "rsm-full lanes {} vs pixel by pixel {}",
+                        b.x,
+                        scalar.x
+                    );
+                }
+            }
         }
     }
 
