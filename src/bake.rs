@@ -21,7 +21,7 @@ use crate::rsm::plan::RsmPlan;
 use crate::scene::Scene;
 use crate::settings::{Backend, BakeSettings, Hardware, Method, Quality, SampleRadius};
 use crate::shard::{DirectLight, Lit, Shared};
-use crate::source::Numbering;
+use crate::source::{Numbering, SourceId};
 use crate::texels::{self, Texels};
 use crate::unwrap::{self, Atlas};
 
@@ -483,18 +483,32 @@ fn share(
     if auto {
         timer.lap("plan");
     }
-    let methods = if auto {
-        Vec::new()
+    let (mut methods, clear) = if auto {
+        (Vec::new(), Vec::new())
     } else {
-        let methods = quality::fixed_methods(world, &texels, &rsms, settings);
+        let (methods, clear) = quality::fixed_methods(world, &texels, &rsms, settings);
         for (source, _, why) in &methods {
             warnings.push(format!("{}: {why}", source.name(scene)));
         }
-        methods
+        let methods = methods
             .into_iter()
             .map(|(source, method, _)| (source, method))
-            .collect()
+            .collect();
+        (methods, clear)
     };
+    let mut rsms = rsms;
+    let coarse = Coarse {
+        world,
+        texels: &texels,
+        settings,
+        rsm_plan: &rsm_plan,
+        scene_plan: scene_plan.as_ref(),
+        clear: &clear,
+    };
+    coarse.apply(backends, &mut rsms, &mut plans, &mut methods, &mut warnings)?;
+    if settings.method != Method::Reference {
+        timer.lap("coarse");
+    }
     Ok(Shared {
         atlas,
         texels,
@@ -506,6 +520,142 @@ fn share(
         warnings,
         stages: backends.stages.clone(),
     })
+}
+
+/// `quality::coarse`: the sources whose estimator `rsm-full` with far fields replaces, at no
+/// more error and less cost (their RSMs in `rsms` given the far fields).
+struct Coarse<'a> {
+    world: World<'a>,
+    texels: &'a Texels,
+    settings: &'a BakeSettings,
+    rsm_plan: &'a RsmPlan,
+    /// Auto's scene plan; `None` under a fixed preset.
+    scene_plan: Option<&'a quality::ScenePlan>,
+    /// Under a fixed preset, the sources the leak probe found nothing in the way of.
+    clear: &'a [SourceId],
+}
+
+impl Coarse<'_> {
+    /// Replaces in `rsms` the RSMs of every source whose estimator `rsm-full` with far fields
+    /// replaces, recording why in its plan (auto) or in `methods` and `warnings` (presets).
+    fn apply(
+        &self,
+        backends: &mut Backends,
+        rsms: &mut Vec<Rsm>,
+        plans: &mut [quality::LightPlan],
+        methods: &mut Vec<(SourceId, Method)>,
+        warnings: &mut Vec<String>,
+    ) -> Result<()> {
+        let (world, texels, settings) = (self.world, self.texels, self.settings);
+        let (scene_plan, clear) = (self.scene_plan, self.clear);
+        if settings.method == Method::Reference {
+            return Ok(());
+        }
+        // The GPU's `rsm-full` sums every pixel, far fields or not.
+        if backends.device.is_some() {
+            return Ok(());
+        }
+        let cost = quality::CostModel::for_backend(Hardware::Cpu);
+        let own = |rsms: &[Rsm], s: SourceId| rsms.iter().filter(|r| r.owner == s).cloned().collect::<Vec<_>>();
+        let faces = |own: &[Rsm]| -> f64 {
+            own.iter()
+                .map(|r| r.faces.iter().filter(|f| f.has_flux()).count() as f64 * r.share as f64)
+                .sum()
+        };
+        let points = texels.sample_count() as f64;
+        // (source, planned size, what it gathers with now)
+        let mut candidates: Vec<(SourceId, u32, quality::coarse::Current)> = Vec::new();
+        match scene_plan {
+            Some(p) if p.chosen == quality::Choice::Reference => return Ok(()),
+            Some(_) => {
+                for plan in plans.iter().filter(|p| !p.skipped && p.method == Method::Rsm) {
+                    let noise = quality::coarse::noise_at(plan.pilot_relative_error.unwrap_or(0.0), plan.samples);
+                    let current = quality::coarse::Current {
+                        noise,
+                        cost_s: plan.predicted_cost_s,
+                    };
+                    candidates.push((plan.source, plan.rsm_size, current));
+                }
+            }
+            None => {
+                for &source in clear {
+                    let method = methods
+                        .iter()
+                        .find(|(s, _)| *s == source)
+                        .map_or(settings.method, |m| m.1);
+                    if method != Method::Rsm {
+                        continue;
+                    }
+                    let mine = own(rsms, source);
+                    let noise = quality::coarse::noise(world, texels, &mine, method, settings.samples, settings.seed);
+                    let current = quality::coarse::Current {
+                        noise,
+                        cost_s: points * 0.5 * faces(&mine).max(1.0) * settings.samples as f64 * cost.term_s,
+                    };
+                    candidates.push((source, settings.rsm_size, current));
+                }
+            }
+        }
+        if candidates.is_empty() {
+            return Ok(());
+        }
+        // Every rung k of every candidate's ladder, drawn in one pass per rung.
+        let numbering = Numbering::of(world.scene);
+        let rungs = candidates
+            .iter()
+            .map(|c| quality::coarse::ladder(c.1).len())
+            .max()
+            .unwrap_or(0);
+        let mut drawn: Vec<Vec<(u32, Vec<Rsm>)>> = vec![Vec::new(); candidates.len()];
+        for k in 0..rungs {
+            let mut plan = RsmPlan {
+                sizes: vec![None; numbering.direct_count()],
+                fits: self.rsm_plan.fits.clone(),
+            };
+            for (source, size, _) in &candidates {
+                if let (Some(i), Some(&s)) = (numbering.direct_index(*source), quality::coarse::ladder(*size).get(k)) {
+                    plan.sizes[i] = Some(s);
+                }
+            }
+            let coarse = backends.rsms(world, texels, &plan)?;
+            for ((source, size, _), d) in candidates.iter().zip(&mut drawn) {
+                if let Some(&s) = quality::coarse::ladder(*size).get(k) {
+                    d.push((s, own(&coarse, *source)));
+                }
+            }
+        }
+        for ((source, _, current), coarser) in candidates.iter().zip(drawn) {
+            let planned = own(rsms, *source);
+            let Some(choice) =
+                quality::coarse::choose(world, texels, &planned, coarser, current, settings.target_error, &cost)
+            else {
+                continue;
+            };
+            // The coarse RSMs take the planned ones' place.
+            let at = rsms.iter().position(|r| r.owner == *source).unwrap_or(rsms.len());
+            rsms.retain(|r| r.owner != *source);
+            rsms.splice(at.min(rsms.len())..at.min(rsms.len()), choice.rsms.iter().cloned());
+            if let Some(plan) = plans.iter_mut().find(|p| p.source == *source) {
+                plan.candidates.push(quality::Candidate {
+                    method: Method::RsmFull,
+                    samples: choice.lit as u32,
+                    pilot_relative_error: Some(choice.bias),
+                    predicted_cost_s: choice.cost_s,
+                    admissible: true,
+                });
+                plan.method = Method::RsmFull;
+                plan.samples = choice.lit as u32;
+                plan.pilot_relative_error = None;
+                plan.predicted_cost_s = choice.cost_s;
+                plan.reasons.push(choice.reason.clone());
+            } else {
+                methods.retain(|(s, _)| s != source);
+                methods.push((*source, Method::RsmFull));
+                warnings.push(format!("{}: {}", source.name(world.scene), choice.reason));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Direct light of every sample of `texels`: punctual lights and emitters, with (denoiser on)

@@ -16,6 +16,8 @@
 //!    the estimator's bias and for what 256 receivers miss of the variance's tail:
 //!    N = 64·4σ²/E² (clamped to 16..=4096).
 
+pub mod coarse;
+
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
@@ -192,7 +194,11 @@ pub fn plan_sizes(
 pub struct CostModel {
     /// Where the RSM estimators gather.
     pub backend: Hardware,
+    /// One polar sample of `rsm`: a pixel record fetched from anywhere on the face.
     pub term_s: f64,
+    /// One term of `rsm-full`, read in order from the lit pixels' arrays: about a quarter of a
+    /// polar sample (1 200 against 280 M/s on two cores, `lightbake bench`).
+    pub full_term_s: f64,
     pub vpl_sample_s: f64,
     pub closest_ray_s: f64,
     pub shadow_ray_s: f64,
@@ -203,6 +209,7 @@ impl CostModel {
         let cpu = CostModel {
             backend: Hardware::Cpu,
             term_s: 2.5e-8,
+            full_term_s: 2.5e-8 / 4.0,
             vpl_sample_s: 2.0e-7,
             closest_ray_s: 3.0e-7,
             shadow_ray_s: 1.5e-7,
@@ -214,6 +221,7 @@ impl CostModel {
             CostModel {
                 backend: Hardware::Gpu,
                 term_s: cpu.term_s / 50.0,
+                full_term_s: cpu.full_term_s / 50.0,
                 vpl_sample_s: cpu.vpl_sample_s / 50.0,
                 ..cpu
             }
@@ -359,7 +367,7 @@ pub fn plan_methods(
             method: Method::RsmFull,
             samples: lit as u32,
             pilot_relative_error: None,
-            predicted_cost_s: texel_points * 0.5 * lit * cost.term_s,
+            predicted_cost_s: texel_points * 0.5 * lit * cost.full_term_s,
             admissible: !leaks,
         });
         let rel = pilot(&own, Method::Vpl, PILOT_SAMPLES, 0);
@@ -427,14 +435,17 @@ pub fn plan_methods(
 /// `rsm` at the same N; and where every lit pixel costs no more terms than the N samples of
 /// each face would, `rsm-full` sums them all, exactly. So a preset never spends more than
 /// `rsm-full` where `rsm-full` is exact.
+/// Also returns every source the leak probe found nothing in the way of (whose RSMs
+/// `coarse` may sum instead).
 pub fn fixed_methods(
     world: World,
     texels: &Texels,
     rsms: &[Rsm],
     settings: &BakeSettings,
-) -> Vec<(SourceId, Method, String)> {
+) -> (Vec<(SourceId, Method, String)>, Vec<SourceId>) {
+    let mut clear = Vec::new();
     if !matches!(settings.method, Method::Rsm | Method::Vpl) {
-        return Vec::new();
+        return (Vec::new(), clear);
     }
     let eps = world.scene.surface_epsilon();
     let mut owners: Vec<SourceId> = rsms.iter().map(|r| r.owner).collect();
@@ -445,6 +456,7 @@ pub fn fixed_methods(
         if leak_probe(world.bvh, &own, texels, eps, settings.seed) > 0.0 {
             continue;
         }
+        clear.push(owner);
         let lit: u64 = own.iter().map(|r| r.lit_pixels()).sum();
         let params = GatherParams {
             method: settings.method,
@@ -473,7 +485,7 @@ pub fn fixed_methods(
             ),
         ));
     }
-    out
+    (out, clear)
 }
 
 /// Transfer-weighted share of occluded reflector→receiver rays, over pairs of flux-sampled RSM

@@ -84,3 +84,60 @@ fn every_preset_skips_the_bounce_of_a_light_below_the_noise_floor() {
         );
     }
 }
+
+/// Where nothing occludes and the polar pattern a preset plans is noisy, `rsm-full` with a far
+/// field (`quality::coarse`) replaces it. On two quads under a sun (48² texels), `high`'s
+/// 4096-sample polar pattern over a 512² RSM gives way to it: it evaluates at most twice the
+/// polar pattern's terms, terms read in order that the cost model rates at a quarter to a half
+/// of a polar sample, so that it predicts at most half the polar pattern's cost. Its result has
+/// no noise (another seed gives the same bits) and stays within 2% (RMS over the texels) of
+/// `rsm-full` over every pixel of the 512² RSM.
+#[test]
+fn a_far_field_replaces_the_noisy_polar_pattern_at_no_more_error() {
+    use lightbake::quality::CostModel;
+    use lightbake::settings::Hardware;
+    let scene = common::load_builder(&two_quads(), "quads.glb");
+    let at = |seed: u64| lightbake::BakeSettings {
+        resolution: 48,
+        seed,
+        bounces: lightbake::settings::Bounces::Fixed(1),
+        ..with_quality(Quality::High, 0.05)
+    };
+    let settings = at(0);
+    let exact = common::bake_scene(
+        scene.clone(),
+        &lightbake::BakeSettings {
+            method: Method::RsmFull,
+            ..settings.clone()
+        },
+    );
+    assert!(exact.rsms.iter().all(|r| r.faces.iter().all(|f| f.far.is_none())));
+    let b = common::bake_scene(scene.clone(), &settings);
+    assert!(
+        b.rsms.iter().all(|r| r.faces.iter().all(|f| f.far.is_some())),
+        "no far field: {:?}",
+        b.warnings
+    );
+    let planned = settings.samples as u64 * b.texels.face_count();
+    assert!(
+        b.gather_samples <= 2 * planned,
+        "{} terms, the polar pattern {planned}",
+        b.gather_samples
+    );
+    let cost = CostModel::for_backend(Hardware::Cpu);
+    let (_, predicted) = lightbake::quality::coarse::full_cost(&b.rsms, &b.texels, &cost);
+    let polar = b.texels.sample_count() as f64 * 0.5 * settings.samples as f64 * cost.term_s;
+    assert!(
+        2.0 * predicted <= polar,
+        "{predicted} against the polar pattern's {polar} core-s"
+    );
+    let again = common::bake_scene(scene.clone(), &at(7));
+    assert_eq!(again.indirect, b.indirect, "the sum depends on the seed");
+    let (mut d2, mut e2) = (0.0f64, 0.0f64);
+    for (a, e) in b.indirect.iter().zip(&exact.indirect) {
+        d2 += ((a.x - e.x) as f64).powi(2);
+        e2 += (e.x as f64).powi(2);
+    }
+    let rms = (d2 / e2).sqrt();
+    assert!(rms < 0.02, "{:.2}% from rsm-full at 512²", 100.0 * rms);
+}

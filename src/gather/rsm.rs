@@ -23,7 +23,7 @@ use glam::{Vec2, Vec3};
 
 use super::GatherParams;
 use super::lanes::{self, Lanes, WithLanes};
-use crate::rsm::{Rsm, RsmImage};
+use crate::rsm::{Rsm, RsmFace, RsmImage};
 use crate::sampling::{Stream, purpose, r2};
 use crate::settings::{Method, SampleRadius};
 use crate::texels::Receiver;
@@ -71,7 +71,24 @@ pub struct PreparedFace {
     pub(super) hi: Vec3,
     /// Pixel rectangle [x0, x1) × [y0, y1) of the lit pixels, for `cover`.
     pub(super) lit_rect: [u32; 4],
+    /// `rsm-full`'s far field, where the face has one (`RsmImage::far`).
+    far: Option<Box<FarFace>>,
 }
+
+/// A face drawn at 1/f of the size, whose pixels `rsm-full` sums instead of the f × f pixels
+/// each covers, but within `NEAR_BLOCK` of its pixels around the receiver's projection.
+struct FarFace {
+    face: PreparedFace,
+    factor: u32,
+    /// Column and row of each of `face.lit_lanes`' records (padding: −1).
+    col: Vec<f32>,
+    row: Vec<f32>,
+}
+
+/// Far pixels on each side of the one the receiver projects into whose fine pixels are summed
+/// instead: at least √NEAR disc radii of a far pixel (3.2 pixel widths), so no far pixel is
+/// in its own near field there.
+pub const NEAR_BLOCK: i64 = 4;
 
 impl PreparedFace {
     /// True when no lit pixel lies in front of receiver (x, n), so every term would be zero.
@@ -112,6 +129,21 @@ impl PreparedRsm {
 }
 
 fn prepare_face(img: &RsmImage, full: bool) -> PreparedFace {
+    let far = img.far.as_deref().filter(|_| full).and_then(|far| {
+        let factor = img.face.size / far.face.size.max(1);
+        let same_view = RsmFace {
+            size: img.face.size,
+            ..far.face
+        } == img.face;
+        (same_view && factor >= 2 && far.face.size * factor == img.face.size).then(|| {
+            let face = prepare_face(far, true);
+            let n = face.lit_lanes[0].len();
+            let at = |k: usize, f: fn(u32, u32) -> u32| face.lit.get(k).map_or(-1.0, |&i| f(i, far.face.size) as f32);
+            let col = (0..n).map(|k| at(k, |i, s| i % s)).collect();
+            let row = (0..n).map(|k| at(k, |i, s| i / s)).collect();
+            Box::new(FarFace { face, factor, col, row })
+        })
+    });
     let pixels: Vec<PixelLight> = img
         .pixels
         .iter()
@@ -153,6 +185,7 @@ fn prepare_face(img: &RsmImage, full: bool) -> PreparedFace {
         lo,
         hi,
         lit_rect,
+        far,
     }
 }
 
@@ -382,27 +415,106 @@ impl<L: Lanes> LaneReceiver<L> {
 
 /// `term`'s far field in lanes, without the flux: q = [n_p·(x − x_p)]₊·[n·(x_p − x)]₊ /
 /// (d²·(d² + A_p/π)) from each lane's pixel (position, normal, disc), zero in the lanes within
-/// the near field, which the second value flags (within `mask`) for `near_term`.
+/// the near field, which the second value flags (within `mask`, and in front of the pixel)
+/// for `near_term`.
 #[inline(always)]
 fn lane_terms<L: Lanes>(pixel: [L; 7], r: &LaneReceiver<L>, mask: L) -> (L, L) {
     let [ppx, ppy, ppz, pnx, pny, pnz, disc] = pixel;
     let zero = L::splat(0.0);
     let (dx, dy, dz) = (r.x[0] - ppx, r.x[1] - ppy, r.x[2] - ppz);
     let d2 = dx * dx + dy * dy + dz * dz;
-    let near_lanes = d2.lt(L::splat(NEAR) * disc) & mask;
     let cos_r = -(r.n[0] * dx + r.n[1] * dy + r.n[2] * dz);
     let cos_p = pnx * dx + pny * dy + pnz * dz;
+    // `near_term` gives nothing behind the pixel's plane: those lanes need no call.
+    let near_lanes = d2.lt(L::splat(NEAR) * disc) & cos_p.gt(zero) & mask;
     let far = cos_r.gt(zero) & cos_p.gt(zero) & !near_lanes;
     (far.select(cos_p * cos_r / (d2 * (d2 + disc)), zero), near_lanes)
 }
 
-/// `rsm-full` at one receiver from one face: Σ g(p) over every lit pixel, eight at a time from
-/// the face's `lit_lanes`, whose padding records (zero normal and disc) add nothing.
+/// `rsm-full` at one receiver from one face: Σ g(p) over every lit pixel; with a far field,
+/// over its pixels but for the block around the receiver, and over the face's own pixels in
+/// that block. Adds the terms it evaluated to `evaluated`.
 #[inline(always)]
-fn full_face<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3) -> Vec3 {
+fn full_face<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3, evaluated: &mut u64) -> Vec3 {
+    let Some(far) = &face.far else {
+        *evaluated += face.lit.len() as u64;
+        return lit_sum::<L>(face, x, n, None);
+    };
+    let block = far.block(&face.face, x);
+    *evaluated += far.face.lit.len() as u64;
+    let mut e = lit_sum::<L>(&far.face, x, n, block.map(|b| (b, &far.col[..], &far.row[..])));
+    if let Some([c0, r0, c1, r1]) = block {
+        let f = far.factor as usize;
+        let cols = c0 as usize * f..(c1 as usize + 1) * f;
+        e += block_sum(face, cols, r0 as usize * f..(r1 as usize + 1) * f, x, n, evaluated);
+    }
+    e
+}
+
+/// Σ g(p) over the lit pixels of `face` in columns `cols` and rows `rows`, pixel by pixel
+/// (faster here than gathering a row's neighbours into lanes: `term` leaves most of them at
+/// its first test).
+#[inline(always)]
+fn block_sum(
+    face: &PreparedFace,
+    cols: std::ops::Range<usize>,
+    rows: std::ops::Range<usize>,
+    x: Vec3,
+    n: Vec3,
+    evaluated: &mut u64,
+) -> Vec3 {
+    let size = face.size as usize;
+    let mut e = Vec3::ZERO;
+    for j in rows {
+        for p in &face.pixels[j * size + cols.start..j * size + cols.end] {
+            if p.flux_over_pi.max_element() > 0.0 {
+                e += term(p, x, n);
+                *evaluated += 1;
+            }
+        }
+    }
+    e
+}
+
+impl FarFace {
+    /// The far pixels [c0, c1] × [r0, r1] within `NEAR_BLOCK` of the one `x` projects into on
+    /// `fine` (the face this one is far field of), `None` where it projects nowhere on it.
+    fn block(&self, fine: &RsmFace, x: Vec3) -> Option<[i64; 4]> {
+        let c = fine.project(x)? / self.factor as f32;
+        let last = self.face.size as i64 - 1;
+        let (ci, ri) = (c.x.floor() as i64, c.y.floor() as i64);
+        let b = [
+            (ci - NEAR_BLOCK).max(0),
+            (ri - NEAR_BLOCK).max(0),
+            (ci + NEAR_BLOCK).min(last),
+            (ri + NEAR_BLOCK).min(last),
+        ];
+        (c.is_finite() && b[0] <= b[2] && b[1] <= b[3]).then_some(b)
+    }
+}
+
+/// Σ g(p) over the lit pixels of `face`, eight at a time from its `lit_lanes`, whose padding
+/// records (zero normal and disc) add nothing; but for the pixels inside `skip` (a block of
+/// columns and rows, with each record's column and row).
+#[inline(always)]
+fn lit_sum<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3, skip: Option<([i64; 4], &[f32], &[f32])>) -> Vec3 {
     let receiver = LaneReceiver::new(x, n);
     let all = !L::splat(0.0).lt(L::splat(0.0));
     let [ppx, ppy, ppz, pnx, pny, pnz, fr, fg, fb, disc] = &face.lit_lanes;
+    let (block, cols, rows) = match skip {
+        Some((b, c, r)) => (b.map(|v| v as f32), c, r),
+        None => (
+            [f32::INFINITY, f32::INFINITY, f32::NEG_INFINITY, f32::NEG_INFINITY],
+            &[][..],
+            &[][..],
+        ),
+    };
+    let [c0, r0, c1, r1] = [
+        L::splat(block[0]),
+        L::splat(block[1]),
+        L::splat(block[2]),
+        L::splat(block[3]),
+    ];
     let mut acc = [L::splat(0.0); 3];
     let mut near = Vec3::ZERO;
     for k in (0..ppx.len()).step_by(8) {
@@ -416,7 +528,14 @@ fn full_face<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3) -> Vec3 {
             L::load(pnz, k),
             L::load(disc, k),
         ];
-        let (q, near_lanes) = lane_terms(pixel, &receiver, all);
+        let keep = if skip.is_some() {
+            let (c, r) = (L::load(cols, k), L::load(rows, k));
+            !(c.ge(c0) & !c.gt(c1) & r.ge(r0) & !r.gt(r1))
+        } else {
+            all
+        };
+        let (q, near_lanes) = lane_terms(pixel, &receiver, keep);
+        let q = q & keep;
         acc[0] = acc[0] + L::load(fr, k) * q;
         acc[1] = acc[1] + L::load(fg, k) * q;
         acc[2] = acc[2] + L::load(fb, k) * q;
@@ -448,8 +567,7 @@ impl WithLanes for FullBlock<'_> {
                 if f.behind(x, n) {
                     continue;
                 }
-                *e += full_face::<L>(f, x, n);
-                *self.evaluated += f.lit.len() as u64;
+                *e += full_face::<L>(f, x, n, self.evaluated);
             }
         }
     }

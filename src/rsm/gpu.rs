@@ -173,6 +173,7 @@ impl<'a> GpuRsmRenderer<'a> {
             face: *face,
             pixels,
             on_device,
+            far: None,
         })
     }
 

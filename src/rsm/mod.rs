@@ -57,6 +57,10 @@ pub struct RsmImage {
     /// them without a round trip; `None` for faces drawn on the CPU.
     #[serde(skip)]
     pub on_device: Option<wgpu::Buffer>,
+    /// The same face drawn at 1/f of its size (f a power of two, so each of its pixels covers
+    /// f × f of this face's), for `rsm-full`'s far field (`quality::coarse`); `None` elsewhere.
+    #[serde(default)]
+    pub far: Option<Box<RsmImage>>,
 }
 
 impl RsmImage {
@@ -66,6 +70,7 @@ impl RsmImage {
             face,
             pixels,
             on_device: None,
+            far: None,
         }
     }
 }

@@ -1,0 +1,212 @@
+//! `rsm-full` with a far field, where it costs less than the estimator it replaces and is as
+//! good (under every preset and auto, when the gather runs on the CPU).
+//!
+//! Where the leak probe finds nothing between a source's reflectors and its receivers,
+//! `rsm-full` is exact for the RSM it sums, and noiseless. With a far field, each face is also
+//! drawn at 1/f of its size (f = 2, 4, …, each far pixel covering f × f of the face's): a
+//! receiver sums the far pixels, but within `NEAR_BLOCK` far pixels of where it projects into
+//! the face, where it sums the face's own pixels instead. So contacts and near surfaces keep
+//! the planned resolution, and the rest costs f² times fewer terms, for a bias the pilot
+//! measures: the relative RMS difference, at the pilot receivers, from `rsm-full` over the
+//! planned faces alone. The far field replaces the planned estimator when that bias is at most
+//! the noise the estimator would leave at its N samples (its pilot error σ₆₄·√(64/N)) and at
+//! most (√3/2)·E, the share of `--target-error` the noisy estimators leave to bias, and when it
+//! is predicted cheaper. The error the user sees is then no larger, and has no noise for the
+//! denoiser to remove.
+
+use glam::Vec3;
+
+use super::{CostModel, PILOT_SAMPLES, pilot_receivers};
+use crate::bvh::World;
+use crate::gather::GatherParams;
+use crate::gather::cpu::CpuGatherer;
+use crate::gather::rsm::NEAR_BLOCK;
+use crate::rsm::Rsm;
+use crate::settings::{Method, SampleRadius};
+use crate::texels::Texels;
+
+/// Face sizes of the ladder under `size`: halving down to 16 pixels a side.
+pub fn ladder(size: u32) -> Vec<u32> {
+    std::iter::successors(Some(size / 2), |s| Some(s / 2))
+        .take_while(|&s| s >= MIN_SIZE)
+        .collect()
+}
+
+const MIN_SIZE: u32 = 16;
+
+/// What a source gathers with now, for `choose` to beat.
+pub struct Current {
+    /// Relative error per texel of its estimate: its noise (0 for `rsm-full`).
+    pub noise: f32,
+    /// Core-seconds its gather is predicted to take.
+    pub cost_s: f64,
+}
+
+/// The coarse `rsm-full` chosen for a source.
+#[derive(Clone, Debug)]
+pub struct Choice {
+    pub size: u32,
+    pub rsms: Vec<Rsm>,
+    pub lit: u64,
+    /// Measured relative RMS difference from `rsm-full` over the planned RSMs.
+    pub bias: f32,
+    pub cost_s: f64,
+    pub reason: String,
+}
+
+/// Relative RMS difference of `b` from `a` (luminance by the largest channel).
+fn relative_difference(a: &[Vec3], b: &[Vec3]) -> f32 {
+    let (mut diff2, mut ref2) = (0.0f64, 0.0f64);
+    for (x, y) in a.iter().zip(b) {
+        let (x, y) = (x.max_element() as f64, y.max_element() as f64);
+        diff2 += (x - y).powi(2);
+        ref2 += x * x;
+    }
+    if ref2 > 0.0 { (diff2 / ref2).sqrt() as f32 } else { 0.0 }
+}
+
+/// Terms `rsm-full` with far fields evaluates per receiver point, and the gather's predicted
+/// cost: every far pixel in the lanes, and the face's own pixels of the (2·NEAR_BLOCK + 1)²
+/// far pixels around the receiver one by one (about twice a lane term's cost). About half the
+/// faces face any receiver, as the planner assumes.
+pub fn full_cost(rsms: &[Rsm], texels: &Texels, cost: &CostModel) -> (u64, f64) {
+    let (mut far, mut block) = (0u64, 0.0f64);
+    for f in rsms.iter().flat_map(|r| &r.faces) {
+        let Some(c) = &f.far else { continue };
+        let lit = |img: &crate::rsm::RsmImage| img.pixels.iter().filter(|p| p.flux.max_element() > 0.0).count();
+        far += lit(c) as u64;
+        let factor = (f.face.size / c.face.size.max(1)) as f64;
+        let side = (2 * NEAR_BLOCK + 1) as f64 * factor;
+        let fill = lit(f) as f64 / f.pixels.len().max(1) as f64;
+        block += (side * side).min(f.pixels.len() as f64) * fill;
+    }
+    let points = texels.sample_count() as f64 * 0.5;
+    (
+        far,
+        points * (far as f64 * cost.full_term_s + block * 2.0 * cost.full_term_s),
+    )
+}
+
+/// The coarsest rung of `coarser` (each a face size and the source's RSMs at it) whose bias
+/// against `planned` is within budget and which costs less than `current`; `None` where none
+/// does.
+pub fn choose(
+    world: World,
+    texels: &Texels,
+    planned: &[Rsm],
+    coarser: Vec<(u32, Vec<Rsm>)>,
+    current: &Current,
+    target_error: f32,
+    cost: &CostModel,
+) -> Option<Choice> {
+    let allowed = current.noise.min(0.5 * 3f32.sqrt() * target_error);
+    if allowed <= 0.0 {
+        return None;
+    }
+    let receivers = pilot_receivers(texels);
+    let gatherer = CpuGatherer { world };
+    let params = GatherParams {
+        method: Method::RsmFull,
+        samples: 1,
+        radius: SampleRadius::COVER,
+        seed: 0,
+        bounces: crate::settings::Bounces::Fixed(1),
+    };
+    let reference = gatherer.at_points(planned, &params, &receivers);
+    let mut best: Option<Choice> = None;
+    for (size, coarse) in coarser {
+        let Some(rsms) = with_far_field(planned, &coarse) else {
+            continue;
+        };
+        let (lit, cost_s) = full_cost(&rsms, texels, cost);
+        if cost_s >= current.cost_s || lit == 0 {
+            continue;
+        }
+        let bias = relative_difference(&reference, &gatherer.at_points(&rsms, &params, &receivers));
+        if bias > allowed || best.as_ref().is_some_and(|b| b.cost_s <= cost_s) {
+            continue;
+        }
+        let reason = format!(
+            "`rsm-full` with a far field of {size}² faces ({lit} lit pixels, the planned faces' own within {NEAR_BLOCK} far pixels of each receiver): measured {:.1}% from `rsm-full` over the planned faces, within {:.1}% (the noise the estimator it replaces would leave, at most (√3/2)·target error), for {cost_s:.2} instead of {:.2} predicted core-s",
+            100.0 * bias,
+            100.0 * allowed,
+            current.cost_s
+        );
+        best = Some(Choice {
+            size,
+            rsms,
+            lit,
+            bias,
+            cost_s,
+            reason,
+        });
+    }
+    best
+}
+
+/// `planned` with each face's far field from `coarse` (the same lights' faces at a smaller
+/// size); `None` where they do not pair up.
+fn with_far_field(planned: &[Rsm], coarse: &[Rsm]) -> Option<Vec<Rsm>> {
+    if planned.len() != coarse.len() {
+        return None;
+    }
+    planned
+        .iter()
+        .zip(coarse)
+        .map(|(p, c)| {
+            if p.light != c.light || p.faces.len() != c.faces.len() {
+                return None;
+            }
+            let mut p = p.clone();
+            for (f, c) in p.faces.iter_mut().zip(&c.faces) {
+                let mut far = c.clone();
+                far.on_device = None;
+                f.far = Some(Box::new(far));
+            }
+            Some(p)
+        })
+        .collect()
+}
+
+/// The relative noise of a `samples`-sample estimate whose `PILOT_SAMPLES`-sample pilot had
+/// relative error `pilot`.
+pub fn noise_at(pilot: f32, samples: u32) -> f32 {
+    pilot * (PILOT_SAMPLES as f32 / samples.max(1) as f32).sqrt()
+}
+
+/// The relative noise of `method` (with `samples` samples) over `own`, from two independent
+/// pilots at the pilot receivers, as auto measures it.
+pub fn noise(world: World, texels: &Texels, own: &[Rsm], method: Method, samples: u32, seed: u64) -> f32 {
+    let receivers = pilot_receivers(texels);
+    let run = |salt: u64| {
+        let params = GatherParams {
+            method,
+            samples: PILOT_SAMPLES,
+            radius: SampleRadius::COVER,
+            seed: seed ^ salt,
+            bounces: crate::settings::Bounces::Fixed(1),
+        };
+        CpuGatherer { world }.at_points(own, &params, &receivers)
+    };
+    noise_at(super::pilot_error(&run(0x5eed_0001), &run(0x5eed_0002)), samples)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_ladder_halves_down_to_sixteen_pixels() {
+        assert_eq!(ladder(496), vec![248, 124, 62, 31]);
+        assert_eq!(ladder(256), vec![128, 64, 32, 16]);
+        assert!(ladder(31).is_empty());
+    }
+
+    #[test]
+    fn the_difference_is_relative_to_the_first() {
+        let a = [Vec3::splat(2.0), Vec3::splat(2.0)];
+        let b = [Vec3::splat(2.2), Vec3::splat(1.8)];
+        assert!((relative_difference(&a, &b) - 0.1).abs() < 1e-6);
+        assert_eq!(relative_difference(&[Vec3::ZERO], &[Vec3::ONE]), 0.0);
+    }
+}
