@@ -834,6 +834,46 @@ mod tests {
         }
     }
 
+    /// With a far field (the same disc drawn at 32²), `rsm-full` keeps the coaxial disc's
+    /// closed form E = B·R²/(R² + H²) = 0.8 at H = 1, and what every pixel gives 2 cm above the
+    /// disc, off its axis, where the near block's own pixels take over, for far fewer terms.
+    #[test]
+    fn a_far_field_keeps_the_coaxial_disc() {
+        let fine = disc_rsm(256);
+        let mut rsm = fine.clone();
+        rsm.faces[0].far = Some(Box::new(disc_rsm(32).faces[0].clone()));
+        let params = GatherParams {
+            method: Method::RsmFull,
+            samples: 1,
+            radius: SampleRadius::COVER,
+            seed: 3,
+            bounces: crate::settings::Bounces::Fixed(1),
+        };
+        let at = |rsm: &Rsm, position: Vec3| {
+            let prep = PreparedRsm::new(rsm, &params);
+            assert_eq!(prep.faces[0].far.is_some(), rsm.faces[0].far.is_some());
+            let r = Receiver {
+                position,
+                normal: Vec3::NEG_Y,
+                geometric_normal: Vec3::NEG_Y,
+                key: 0,
+                back: false,
+            };
+            let mut evaluated = 0;
+            (irradiance_at(&prep, &params, &r, &mut evaluated).x, evaluated)
+        };
+        let near = Vec3::new(0.3, 0.02, -0.2);
+        let (all, all_terms) = at(&fine, near);
+        let (with_far, far_terms) = at(&rsm, near);
+        assert!(far_terms * 4 < all_terms, "{far_terms} of {all_terms} terms");
+        assert!(
+            (with_far / all - 1.0).abs() < 0.005,
+            "far field {with_far}, every pixel {all}"
+        );
+        let (axis, _) = at(&rsm, Vec3::Y);
+        assert!((axis / 0.8 - 1.0).abs() < 0.005, "far field at H = 1: {axis}");
+    }
+
     /// Coaxial disc: E₁ = B·R²/(R² + H²) = 0.8 for R = 2, H = 1, B = 1.
     #[test]
     fn every_pixel_and_the_polar_pattern_meet_the_coaxial_disc() {
