@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::bounce::{self, cpu::CpuBouncer, gpu::GpuBouncer};
 use crate::bvh::World;
+use crate::denoise::reach::ReachRays;
 use crate::denoise::{self, Denoiser, cpu::CpuDenoiser, gpu::GpuDenoiser};
 use crate::direct::{DirectLighter, cpu::CpuDirect, gpu::GpuDirect};
 use crate::error::{BakeError, Result};
@@ -283,27 +284,26 @@ impl Backends {
         )
     }
 
-    /// Bounces 2..N on top of the first (`first`, per texel sample): their sum per sample, and
-    /// what bake.json records.
+    /// Bounces 2..N on top of the first (`first`, per texel sample of `reach`'s texels): their
+    /// sum per sample, and what bake.json records.
     pub fn bounces(
         &mut self,
         world: World,
-        atlas: &crate::unwrap::Atlas,
-        texels: &Texels,
         first: &bounce::FaceIrradiance,
+        reach: &ReachRays,
         settings: &crate::settings::BakeSettings,
         progress: &dyn Fn(u64),
     ) -> Result<bounce::Bounced> {
         let tile = self.tile;
         self.run(
             Stage::Bounce,
-            texels,
+            reach.texels(),
             true,
             |d, samples| {
                 let bouncer = GpuBouncer::new(&d.context, &d.scene, samples, world.scene, tile);
-                bounce::bounces(&bouncer, world, atlas, texels, first, settings, progress)
+                bounce::bounces(&bouncer, first, reach, settings, progress)
             },
-            || bounce::bounces(&CpuBouncer::new(world), world, atlas, texels, first, settings, progress),
+            || bounce::bounces(&CpuBouncer::new(world), first, reach, settings, progress),
         )
     }
 

@@ -314,6 +314,19 @@ pub fn run(
     let mut direct = direct::total(&direct_per_light, shared.texels.sample_count());
     let (atlas, texels) = (&shared.atlas, &shared.texels);
 
+    // Each texel's reach rays, traced once for the bounces' gap test and the denoiser: out to
+    // the denoiser's footprint when it runs, else the gap test's.
+    let reach_texels = if settings.denoise {
+        crate::denoise::REACH_TEXELS
+    } else {
+        crate::bounce::GAP_TEXELS
+    };
+    let reach = crate::denoise::reach::ReachRays::new(world, texels, atlas, settings.seed, reach_texels);
+    if settings.denoise {
+        reach.frames();
+        timer.lap("reach");
+    }
+
     // Bounces 2..N read the first from the lightmap; the reference traced its own.
     let samples = texels.sample_count() as u64;
     let mut bounce_layers: Vec<Vec<Vec3>> = Vec::new();
@@ -326,7 +339,7 @@ pub fn run(
             irradiance: indirect.clone(),
             back: indirect_back,
         };
-        let bounced = backends.bounces(world, atlas, texels, &first, settings, &|n| bar.inc(n))?;
+        let bounced = backends.bounces(world, &first, &reach, settings, &|n| bar.inc(n))?;
         bar.finish_and_clear();
         if settings.bounce_layers {
             bounce_layers.push(first.irradiance);
@@ -350,7 +363,7 @@ pub fn run(
     let mut indirect_texels = texels.resolve(&indirect);
     let denoised = if settings.denoise {
         let lookup = crate::texels::lookup::LightmapLookup::new(texels);
-        let guide = crate::denoise::Guide::new(world, texels, &lookup, atlas, settings.seed);
+        let guide = crate::denoise::Guide::new(texels, &lookup, &reach);
         let per_sample: Vec<f32> = variance.iter().zip(&emitter_variance).map(|(a, b)| a + b).collect();
         let emitted_texels = texels.resolve(&emitted);
         let noisy = crate::denoise::Noisy {

@@ -175,7 +175,9 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
         denoised: false,
     }];
     let lookup = crate::texels::lookup::LightmapLookup::new(&texels);
-    let guide = crate::denoise::Guide::new(world, &texels, &lookup, &atlas, opts.base.seed);
+    let reach =
+        crate::denoise::reach::ReachRays::new(world, &texels, &atlas, opts.base.seed, crate::denoise::REACH_TEXELS);
+    let guide = crate::denoise::Guide::new(&texels, &lookup, &reach);
     let denoiser = CpuDenoiser { world };
     // The gather as two half-sample estimates, denoised: what `--denoise on` bakes.
     let filtered = |settings: &BakeSettings| -> Result<(Vec<Vec3>, u64, f64)> {
@@ -260,7 +262,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
                     irradiance: first.irradiance.clone(),
                     back: first.back.clone(),
                 };
-                let bounced = crate::bounce::bounces(&bouncer, world, &atlas, &texels, &faces, &settings, &|_| {})?;
+                let bounced = crate::bounce::bounces(&bouncer, &faces, &reach, &settings, &|_| {})?;
                 e.iter_mut().zip(&bounced.later).for_each(|(a, b)| *a += *b);
             }
             let seconds = first_seconds + start.elapsed().as_secs_f64();

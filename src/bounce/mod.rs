@@ -30,12 +30,10 @@ pub mod lookup;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-use crate::bvh::World;
+use crate::denoise::reach::ReachRays;
 use crate::error::Result;
 use crate::settings::{BakeSettings, Bounces, Hardware};
-use crate::texels::Texels;
 pub use crate::texels::lookup::{LightmapLookup, texel_areas};
-use crate::unwrap::Atlas;
 pub use lookup::TexelIrradiance;
 
 /// Irradiance per texel sample, both faces together and the back face's part.
@@ -81,13 +79,12 @@ fn luminance(c: Vec3) -> f32 {
 /// with `settings.bounce_layers`, and the report.
 pub fn bounces(
     bouncer: &dyn Bouncer,
-    world: World,
-    atlas: &Atlas,
-    texels: &Texels,
     first: &FaceIrradiance,
+    reach: &ReachRays,
     settings: &BakeSettings,
     progress: &dyn Fn(u64),
 ) -> Result<Bounced> {
+    let (atlas, texels) = (reach.atlas(), reach.texels());
     let areas = texel_areas(atlas, texels);
     let flux = |e: &[Vec3]| -> f32 { e.iter().zip(&areas).map(|(v, a)| luminance(*v) * a).sum() };
     let mut previous = texels.resolve(&first.irradiance);
@@ -125,7 +122,7 @@ pub fn bounces(
     let hidden = if done(&report) {
         Vec::new()
     } else {
-        hidden_texels(world, atlas, texels, settings.seed)
+        hidden_texels(reach)
     };
     while !done(&report) {
         let k = report.count + 1;
@@ -200,15 +197,17 @@ pub fn bounces(
 /// the bilinear taps; so what the bounces read there is zero. A contact's first texels are not
 /// hidden: half a texel from a wall, R ≈ 2.3 texels; only a centre within a twentieth of a
 /// texel of one is.
-fn hidden_texels(world: World, atlas: &Atlas, texels: &Texels, seed: u64) -> Vec<bool> {
-    let frames = crate::denoise::reach::TexelFrames::new(texels, atlas);
-    frames
-        .reach(world, 2.0, texels.epsilon, seed)
+fn hidden_texels(reach: &ReachRays) -> Vec<bool> {
+    reach
+        .harmonic(GAP_TEXELS)
         .into_iter()
-        .zip(&frames.size)
+        .zip(&reach.frames().size)
         .map(|(r, s)| r < 0.25 * s)
         .collect()
 }
+
+/// How far the gap test's reach rays look, in texel sizes.
+pub const GAP_TEXELS: f32 = 2.0;
 
 /// What the bounce pass adds.
 pub struct Bounced {

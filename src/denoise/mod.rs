@@ -31,7 +31,6 @@ pub mod reach;
 
 use glam::Vec3;
 
-use crate::bvh::World;
 use crate::error::Result;
 use crate::settings::Hardware;
 use crate::texels::Texels;
@@ -39,6 +38,10 @@ use crate::texels::lookup::LightmapLookup;
 
 /// À-trous levels: steps 1, 2, 4, 8, 16 texels, a footprint of 31 texels across.
 pub const LEVELS: u32 = 5;
+
+/// How far the reach rays look, in texel sizes: the coarsest level's corner neighbour, Σ 2^i
+/// texels along both axes.
+pub const REACH_TEXELS: f32 = ((1 << LEVELS) - 1) as f32 * 1.5;
 /// σ_l: how many standard deviations of noise a luminance difference may span.
 pub const SIGMA_L: f32 = 4.0;
 /// σ_n: the normal weight's exponent.
@@ -63,32 +66,23 @@ pub struct Guide<'a> {
 }
 
 impl<'a> Guide<'a> {
-    /// The guide of `texels`, with each texel's reach traced through `world` (seeded by
-    /// `seed` and the texel).
-    pub fn new(
-        world: World,
-        texels: &'a Texels,
-        lookup: &'a LightmapLookup,
-        atlas: &crate::unwrap::Atlas,
-        seed: u64,
-    ) -> Self {
-        let frames = reach::TexelFrames::new(texels, atlas);
-        // The coarsest level's corner neighbour: Σ 2^i texels along both axes.
-        let texels_out = ((1 << LEVELS) - 1) as f32 * 1.5;
+    /// The guide of `texels`, with each texel's reach from `reach` (traced out to at least
+    /// `REACH_TEXELS`).
+    pub fn new(texels: &'a Texels, lookup: &'a LightmapLookup, reach: &reach::ReachRays) -> Self {
         // Finite, so that a shader divides by it safely.
-        let reach = frames
-            .reach(world, texels_out, texels.epsilon, seed)
+        let r = reach
+            .harmonic(REACH_TEXELS)
             .into_iter()
             .map(|r| r.min(f32::MAX))
             .collect();
-        let reach::TexelFrames { position, normal, size } = frames;
+        let frames = reach.frames();
         Guide {
             texels,
             lookup,
-            position,
-            normal,
-            size,
-            reach,
+            position: frames.position.clone(),
+            normal: frames.normal.clone(),
+            size: frames.size.clone(),
+            reach: r,
         }
     }
 

@@ -15,6 +15,8 @@
 //! larger the neighbour still helps, where it is smaller it is dropped. At a chart edge in the
 //! open, R_p is infinite and the filter is unchanged.
 
+use std::sync::OnceLock;
+
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
@@ -47,49 +49,122 @@ impl TexelFrames {
             size: texel_areas(atlas, texels).into_iter().map(f32::sqrt).collect(),
         }
     }
+}
 
-    /// R_p per texel, from rays that reach `texels_out` texel sizes.
-    pub fn reach(&self, world: World, texels_out: f32, epsilon: f32, seed: u64) -> Vec<f32> {
-        let footprint: Vec<f32> = self.size.iter().map(|s| texels_out * s).collect();
-        harmonic_distances(world, &self.position, &self.normal, &footprint, epsilon, seed)
+/// Every texel's reach rays, traced once (on first use) out to the farthest footprint a bake
+/// needs, for every pass that reads R_p: the bounces' gap test (2 texels) and the denoiser's
+/// guide (its whole footprint). A hit beyond a nearer footprint is what a ray that stopped
+/// there would have missed, so each gets the R_p its own rays would give, bit for bit.
+pub struct ReachRays<'a> {
+    world: World<'a>,
+    texels: &'a Texels,
+    atlas: &'a Atlas,
+    seed: u64,
+    /// The farthest footprint, in texel sizes.
+    texels_out: f32,
+    traced: OnceLock<(TexelFrames, Vec<[f32; RAYS as usize]>)>,
+}
+
+impl<'a> ReachRays<'a> {
+    pub fn new(world: World<'a>, texels: &'a Texels, atlas: &'a Atlas, seed: u64, texels_out: f32) -> Self {
+        ReachRays {
+            world,
+            texels,
+            atlas,
+            seed,
+            texels_out,
+            traced: OnceLock::new(),
+        }
+    }
+
+    fn traced(&self) -> &(TexelFrames, Vec<[f32; RAYS as usize]>) {
+        self.traced.get_or_init(|| {
+            let frames = TexelFrames::new(self.texels, self.atlas);
+            let footprint: Vec<f32> = frames.size.iter().map(|s| self.texels_out * s).collect();
+            let hits = hit_distances(
+                self.world,
+                &frames.position,
+                &frames.normal,
+                &footprint,
+                self.texels.epsilon,
+                self.seed,
+            );
+            (frames, hits)
+        })
+    }
+
+    /// The texels whose rays these are, and their atlas.
+    pub fn texels(&self) -> &'a Texels {
+        self.texels
+    }
+
+    pub fn atlas(&self) -> &'a Atlas {
+        self.atlas
+    }
+
+    /// Where the rays start (tracing them if no pass has yet).
+    pub fn frames(&self) -> &TexelFrames {
+        &self.traced().0
+    }
+
+    /// R_p per texel from the hits within `texels_out` texel sizes (at most the traced
+    /// footprint); `f32::INFINITY` where none is.
+    pub fn harmonic(&self, texels_out: f32) -> Vec<f32> {
+        assert!(
+            texels_out <= self.texels_out,
+            "reach rays stop at {} texels",
+            self.texels_out
+        );
+        let (frames, hits) = self.traced();
+        let epsilon = self.texels.epsilon;
+        hits.par_iter()
+            .zip(&frames.size)
+            .with_min_len(4096)
+            .map(|(d, s)| {
+                let footprint = texels_out * s;
+                // A closest-hit query stops short of t_max: a hit counts below it.
+                let inverse: f32 = d.iter().filter(|&&t| t < footprint).map(|t| 1.0 / t.max(epsilon)).sum();
+                if inverse > 0.0 {
+                    RAYS as f32 / inverse
+                } else {
+                    f32::INFINITY
+                }
+            })
+            .collect()
     }
 }
 
-/// R_p per texel at `position` facing `normal`, for a filter that reaches at most `footprint`
-/// (world units, per texel); `f32::INFINITY` where no ray hits within it.
-pub fn harmonic_distances(
+/// Per texel at `position` facing `normal`, each reach ray's distance to the nearest surface
+/// within `footprint` (world units, per texel): `f32::INFINITY` for a miss.
+fn hit_distances(
     world: World,
     position: &[Vec3],
     normal: &[Vec3],
     footprint: &[f32],
     epsilon: f32,
     seed: u64,
-) -> Vec<f32> {
+) -> Vec<[f32; RAYS as usize]> {
     let pattern: Vec<Vec2> = (0..RAYS).map(|i| r2(i).into()).collect();
     (0..position.len())
         .into_par_iter()
         .with_min_len(256)
         .map(|t| {
+            let mut d = [f32::INFINITY; RAYS as usize];
             let n = normal[t];
             if n == Vec3::ZERO {
-                return f32::INFINITY;
+                return d;
             }
             let stream = Stream::new(seed, purpose::FILTER_REACH, 0, t as u32);
             let shift = Vec2::new(stream.get(0, 0), stream.get(0, 1));
             let (a, b) = n.any_orthonormal_pair();
-            let mut inverse = 0.0f32;
-            for p in &pattern {
+            for (d, p) in d.iter_mut().zip(&pattern) {
                 let u = Vec2::new(wrap_unit(p.x + shift.x), wrap_unit(p.y + shift.y));
                 let dir = cosine_direction_in([a, b, n], u);
                 if let Some(hit) = world.bvh.closest_beyond(position[t], dir, epsilon, footprint[t]) {
-                    inverse += 1.0 / hit.t.max(epsilon);
+                    *d = hit.t;
                 }
             }
-            if inverse > 0.0 {
-                RAYS as f32 / inverse
-            } else {
-                f32::INFINITY
-            }
+            d
         })
         .collect()
 }
