@@ -570,12 +570,6 @@ impl Coarse<'_> {
         }
         let cost = quality::CostModel::for_backend(Hardware::Cpu);
         let own = |rsms: &[Rsm], s: SourceId| rsms.iter().filter(|r| r.owner == s).cloned().collect::<Vec<_>>();
-        let faces = |own: &[Rsm]| -> f64 {
-            own.iter()
-                .map(|r| r.faces.iter().filter(|f| f.has_flux()).count() as f64 * r.share as f64)
-                .sum()
-        };
-        let points = texels.sample_count() as f64;
         // (source, planned size, what it gathers with now)
         let mut candidates: Vec<(SourceId, u32, quality::coarse::Current)> = Vec::new();
         match scene_plan {
@@ -603,7 +597,7 @@ impl Coarse<'_> {
                     let noise = quality::coarse::noise(world, texels, &mine, method, settings.samples, settings.seed);
                     let current = quality::coarse::Current {
                         noise,
-                        cost_s: points * 0.5 * faces(&mine).max(1.0) * settings.samples as f64 * cost.term_s,
+                        cost_s: cost.polar_s(texels, mine.iter().map(Rsm::weighted_faces).sum(), settings.samples),
                     };
                     candidates.push((source, settings.rsm_size, current));
                 }
@@ -614,25 +608,22 @@ impl Coarse<'_> {
         }
         // Every rung k of every candidate's ladder, drawn in one pass per rung.
         let numbering = Numbering::of(world.scene);
-        let rungs = candidates
-            .iter()
-            .map(|c| quality::coarse::ladder(c.1).len())
-            .max()
-            .unwrap_or(0);
+        let ladders: Vec<Vec<u32>> = candidates.iter().map(|c| quality::coarse::ladder(c.1)).collect();
+        let rungs = ladders.iter().map(Vec::len).max().unwrap_or(0);
         let mut drawn: Vec<Vec<(u32, Vec<Rsm>)>> = vec![Vec::new(); candidates.len()];
         for k in 0..rungs {
             let mut plan = RsmPlan {
                 sizes: vec![None; numbering.direct_count()],
                 fits: self.rsm_plan.fits.clone(),
             };
-            for (source, size, _) in &candidates {
-                if let (Some(i), Some(&s)) = (numbering.direct_index(*source), quality::coarse::ladder(*size).get(k)) {
+            for ((source, _, _), ladder) in candidates.iter().zip(&ladders) {
+                if let (Some(i), Some(&s)) = (numbering.direct_index(*source), ladder.get(k)) {
                     plan.sizes[i] = Some(s);
                 }
             }
             let coarse = backends.rsms(world, texels, &plan)?;
-            for ((source, size, _), d) in candidates.iter().zip(&mut drawn) {
-                if let Some(&s) = quality::coarse::ladder(*size).get(k) {
+            for (((source, _, _), ladder), d) in candidates.iter().zip(&ladders).zip(&mut drawn) {
+                if let Some(&s) = ladder.get(k) {
                     d.push((s, own(&coarse, *source)));
                 }
             }

@@ -230,6 +230,17 @@ impl CostModel {
         }
     }
 
+    /// Core-seconds of the polar pattern at `samples` per face over `faces` (weighted, as
+    /// `Rsm::weighted_faces`) at every texel point: about half the faces face any receiver.
+    pub fn polar_s(&self, texels: &Texels, faces: f64, samples: u32) -> f64 {
+        texels.sample_count() as f64 * 0.5 * faces.max(1.0) * samples as f64 * self.term_s
+    }
+
+    /// Core-seconds of `terms` `rsm-full` terms per texel point, on the same half of the faces.
+    pub fn full_s(&self, texels: &Texels, terms: f64) -> f64 {
+        texels.sample_count() as f64 * 0.5 * terms * self.full_term_s
+    }
+
     /// Seconds per reference path in `scene`.
     fn path_s(&self, scene: &Scene) -> f64 {
         self.closest_ray_s + self.shadow_ray_s * (scene.lights.len() + 4 * scene.emitters.len()) as f64
@@ -287,6 +298,30 @@ fn pilot_error(a: &[Vec3], b: &[Vec3]) -> f32 {
     }
 }
 
+/// The relative error of one `samples`-sample estimate of `method` over `own` at `receivers`,
+/// from two independent ones (seeded from `seed`; a different `seed` keeps a second pilot of
+/// the same method independent of the first).
+fn pilot_relative_error(
+    gatherer: &CpuGatherer,
+    own: &[Rsm],
+    method: Method,
+    samples: u32,
+    receivers: &[(Vec3, Vec3)],
+    seed: u64,
+) -> f32 {
+    let run = |salt: u64| {
+        let params = GatherParams {
+            method,
+            samples,
+            radius: SampleRadius::COVER,
+            seed: seed ^ salt,
+            bounces: crate::settings::Bounces::Fixed(1),
+        };
+        gatherer.at_points(own, &params, receivers)
+    };
+    pilot_error(&run(0x5eed_0001), &run(0x5eed_0002))
+}
+
 /// Samples for noise `target/2`: the pilot's error falls as 1/√N (clamped to 16..=4096).
 fn samples_for(rel: f32, target: f32) -> u32 {
     ((PILOT_SAMPLES as f32 * 4.0 * (rel / target).powi(2)).ceil() as u32).clamp(16, MAX_SAMPLES)
@@ -312,20 +347,8 @@ pub fn plan_methods(
     let texel_points = texels.sample_count() as f64;
     let target = settings.target_error;
     let gatherer = CpuGatherer { world };
-    // The relative error of one `samples`-sample estimate, from two independent ones; `salt`
-    // keeps a second pilot of the same method independent of the first.
     let pilot = |own: &[Rsm], method: Method, samples: u32, salt: u64| {
-        let run = |seed: u64| {
-            let params = GatherParams {
-                method,
-                samples,
-                radius: SampleRadius::COVER,
-                seed: settings.seed ^ seed ^ salt,
-                bounces: crate::settings::Bounces::Fixed(1),
-            };
-            gatherer.at_points(own, &params, &receivers)
-        };
-        pilot_error(&run(0x5eed_0001), &run(0x5eed_0002))
+        pilot_relative_error(&gatherer, own, method, samples, &receivers, settings.seed ^ salt)
     };
     let mut per_light_cost = 0.0;
     for plan in plans.iter_mut().filter(|p| !p.skipped) {
@@ -348,10 +371,7 @@ pub fn plan_methods(
         });
         // Faces in front of a receiver, and lit pixels, per texel point (from the pilot's view:
         // about half the faces of a cube face any receiver).
-        let faces: f64 = own
-            .iter()
-            .map(|r| r.faces.iter().filter(|f| f.has_flux()).count() as f64 * r.share as f64)
-            .sum();
+        let faces: f64 = own.iter().map(Rsm::weighted_faces).sum();
         let lit: f64 = own.iter().map(|r| r.lit_pixels() as f64).sum();
         let mut candidates = Vec::new();
         let rel = pilot(&own, Method::Rsm, PILOT_SAMPLES, 0);
@@ -360,14 +380,14 @@ pub fn plan_methods(
             method: Method::Rsm,
             samples: n,
             pilot_relative_error: Some(rel),
-            predicted_cost_s: texel_points * 0.5 * faces.max(1.0) * n as f64 * cost.term_s,
+            predicted_cost_s: cost.polar_s(texels, faces, n),
             admissible: !leaks,
         });
         candidates.push(Candidate {
             method: Method::RsmFull,
             samples: lit as u32,
             pilot_relative_error: None,
-            predicted_cost_s: texel_points * 0.5 * lit * cost.full_term_s,
+            predicted_cost_s: cost.full_s(texels, lit),
             admissible: !leaks,
         });
         let rel = pilot(&own, Method::Vpl, PILOT_SAMPLES, 0);

@@ -64,7 +64,7 @@ pub struct PreparedFace {
     pub(super) lit: Vec<u32>,
     /// The lit pixels' records as structure of arrays (one `Vec` per float of `PixelLight`),
     /// padded with empty records to a multiple of 8: `rsm-full`'s lanes. Empty but for
-    /// `rsm-full`.
+    /// `rsm-full` on a face without a far field.
     lit_lanes: [Vec<f32>; PIXEL_FLOATS],
     /// Bounds of the lit pixels.
     pub(super) lo: Vec3,
@@ -165,8 +165,9 @@ fn prepare_face(img: &RsmImage, full: bool) -> PreparedFace {
             lit_rect[3].max(y + 1),
         ];
     }
+    // A face with a far field sums its own pixels only in the near block, one by one.
     let mut lit_lanes: [Vec<f32>; PIXEL_FLOATS] = Default::default();
-    if full {
+    if full && far.is_none() {
         let padded = lit.len().div_ceil(8) * 8;
         let record = |k: usize| lit.get(k).map_or(PixelLight::default(), |&i| pixels[i as usize]);
         for k in 0..padded {

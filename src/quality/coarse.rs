@@ -73,18 +73,13 @@ pub fn full_cost(rsms: &[Rsm], texels: &Texels, cost: &CostModel) -> (u64, f64) 
     let (mut far, mut block) = (0u64, 0.0f64);
     for f in rsms.iter().flat_map(|r| &r.faces) {
         let Some(c) = &f.far else { continue };
-        let lit = |img: &crate::rsm::RsmImage| img.pixels.iter().filter(|p| p.flux.max_element() > 0.0).count();
-        far += lit(c) as u64;
+        far += c.lit_pixels();
         let factor = (f.face.size / c.face.size.max(1)) as f64;
         let side = (2 * NEAR_BLOCK + 1) as f64 * factor;
-        let fill = lit(f) as f64 / f.pixels.len().max(1) as f64;
+        let fill = f.lit_pixels() as f64 / f.pixels.len().max(1) as f64;
         block += (side * side).min(f.pixels.len() as f64) * fill;
     }
-    let points = texels.sample_count() as f64 * 0.5;
-    (
-        far,
-        points * (far as f64 * cost.full_term_s + block * 2.0 * cost.full_term_s),
-    )
+    (far, cost.full_s(texels, far as f64 + 2.0 * block))
 }
 
 /// The coarsest rung of `coarser` (each a face size and the source's RSMs at it) whose bias
@@ -177,18 +172,9 @@ pub fn noise_at(pilot: f32, samples: u32) -> f32 {
 /// The relative noise of `method` (with `samples` samples) over `own`, from two independent
 /// pilots at the pilot receivers, as auto measures it.
 pub fn noise(world: World, texels: &Texels, own: &[Rsm], method: Method, samples: u32, seed: u64) -> f32 {
-    let receivers = pilot_receivers(texels);
-    let run = |salt: u64| {
-        let params = GatherParams {
-            method,
-            samples: PILOT_SAMPLES,
-            radius: SampleRadius::COVER,
-            seed: seed ^ salt,
-            bounces: crate::settings::Bounces::Fixed(1),
-        };
-        CpuGatherer { world }.at_points(own, &params, &receivers)
-    };
-    noise_at(super::pilot_error(&run(0x5eed_0001), &run(0x5eed_0002)), samples)
+    let gatherer = CpuGatherer { world };
+    let pilot = super::pilot_relative_error(&gatherer, own, method, PILOT_SAMPLES, &pilot_receivers(texels), seed);
+    noise_at(pilot, samples)
 }
 
 #[cfg(test)]

@@ -79,6 +79,11 @@ impl RsmImage {
     pub fn has_flux(&self) -> bool {
         self.pixels.iter().any(|p| p.flux.max_element() > 0.0)
     }
+
+    /// Pixels with flux.
+    pub fn lit_pixels(&self) -> u64 {
+        self.pixels.iter().filter(|p| p.flux.max_element() > 0.0).count() as u64
+    }
 }
 
 /// The RSM of one light: one face, or six for a cube.
@@ -121,10 +126,13 @@ impl Rsm {
 
     /// Pixels with flux over every face: what `rsm-full` sums at each receiver.
     pub fn lit_pixels(&self) -> u64 {
-        self.faces
-            .iter()
-            .map(|f| f.pixels.iter().filter(|p| p.flux.max_element() > 0.0).count() as u64)
-            .sum()
+        self.faces.iter().map(RsmImage::lit_pixels).sum()
+    }
+
+    /// Faces with flux, weighted by this RSM's share of the budget: the faces a gather samples
+    /// for one receiver point, in units of one light's.
+    pub fn weighted_faces(&self) -> f64 {
+        self.faces.iter().filter(|f| f.has_flux()).count() as f64 * self.share as f64
     }
 
     /// Σ Φ_p: the flux the first bounce sends out.
