@@ -1,8 +1,9 @@
 // One level of the lightmap denoiser (src/denoise/mod.rs), the GPU half of src/denoise/cpu.rs
 // with the same weights: each texel blends its 3×3 chart neighbours at `step` texels with
 //   w = h_x·h_y · max(0, n_p·n_q)^σ_n · exp(−(n_p·(x_q − x_p)/t)²)
-//       · exp(−|l_p − l_q|/(σ_l·√Var_p + ε·max(l_p, l_q))) · [exp(−(l_p·‖x_q − x_p‖/R_p)/(σ_l·√Var_p + ε·l_p))] · V(p, q),
-// the bracket only where q's mirror image across p is missing (src/denoise/reach.rs);
+//       · exp(−|l_p − l_q|/(σ_l·√Var_p + ε·max(l_p, l_q))) · exp(−Δ_q/(σ_l·√Var_p + ε·l_p)) · V(p, q),
+// Δ_q = l_p·(min(κ·r², 1) + [q one-sided]·r), r = ‖x_q − x_p‖/R_p, one-sided where q's mirror
+// image across p is missing (src/denoise/mod.rs, `predicted_change`);
 // V from a shadow ray between the two texels; `prefilter` averages the variance alone.
 
 struct Params {
@@ -42,6 +43,7 @@ struct DenoiseTexel {
 @group(0) @binding(8) var<storage, read_write> variance_out: array<f32>;
 
 const SIGMA_L: f32 = 4.0;
+const CURVATURE: f32 = 4.0;
 const SIGMA_N: f32 = 32.0;
 const EPSILON_L: f32 = 1e-3;
 const MAX_LAYERS: u32 = 4u;
@@ -110,13 +112,13 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
                     let lq = luminance(value(q));
                     let scale = SIGMA_L * sqrt(max(var_p, 0.0)) + EPSILON_L * max(lp, lq);
                     w *= select(0.0, exp(-abs(lp - lq) / scale), scale > 0.0);
-                    // A neighbour whose mirror image across p is missing averages one side
-                    // alone: Ward's predicted change l_p·‖x_q − x_p‖/R_p weighed against the noise.
-                    if neighbour(tp, px, py, 2 - i, 2 - j) == NONE {
-                        let change = lp * length(tq.position - tp.position) / tp.reach;
-                        let s = SIGMA_L * sqrt(max(var_p, 0.0)) + EPSILON_L * lp;
-                        w *= select(0.0, exp(-change / s), s > 0.0);
-                    }
+                    // Ward's predicted change: the curve a symmetric pair averages in, and the
+                    // slope where q's mirror image across p is missing, weighed against the noise.
+                    let r = length(tq.position - tp.position) / tp.reach;
+                    let one_sided = neighbour(tp, px, py, 2 - i, 2 - j) == NONE;
+                    let change = lp * (min(CURVATURE * r * r, 1.0) + select(0.0, r, one_sided));
+                    let s = SIGMA_L * sqrt(max(var_p, 0.0)) + EPSILON_L * lp;
+                    w *= select(0.0, exp(-change / s), s > 0.0);
                 }
                 if w > 0.0 {
                     // Each pair is traced one way, as the CPU does: from the texel whose

@@ -195,7 +195,7 @@ fn chart_writes_four_consistent_files_with_a_zero_error_reference() {
             "-o",
             out.to_str().unwrap(),
             "--resolution",
-            "32",
+            "64",
             "--reference-samples",
             "256",
             "--samples-ladder",
@@ -217,7 +217,10 @@ fn chart_writes_four_consistent_files_with_a_zero_error_reference() {
     // also denoised; plus the reference.
     assert_eq!(points.len(), 1 + 2 * (2 * 2 + 1 + 2 * 2) + 2 * 2);
     // Through the denoiser, the visibility-correct sampled methods come nearer the reference,
-    // over their ladder as a whole.
+    // over their ladder as a whole. (On 32² pages a texel is a third of a room, farther than
+    // the surfaces around it, and the filter rightly leaves most texels alone,
+    // `denoise::predicted_change`: there the two half-sample estimates' weaker stratification
+    // decided the comparison.)
     let (mut denoised, mut plain_sum) = (0.0f64, 0.0f64);
     for p in points.iter().filter(|p| p["denoised"] == true) {
         let plain = points

@@ -93,21 +93,17 @@ fn the_indirect_light_near_a_contact_matches_the_reference() {
     }
 }
 
-/// With the denoiser (the default): a one-sided neighbour's weight weighs Ward's predicted
-/// change against the noise (`denoise::reach`), so the first columns keep most of their light.
-/// Measured: 0.920, 0.963, 0.968, 0.994 of the reference in columns 0–3, where the filter
-/// without it gave 0.864, 0.926, 0.951, 0.983 (which fails the bounds below in columns 0 and 1);
-/// issue 14 asks for 2% from one texel out, which this does not reach yet (README "Known
-/// limitations"). Asserted: within 8% in the column at the wall, 5% from one texel out and 2%
-/// from four texels out.
+/// With the denoiser (the default): every neighbour's weight weighs the change Ward's model
+/// predicts from the texel to it (the curve of the light, and its slope where the neighbour is
+/// one-sided, `denoise::predicted_change`) against the noise, so the columns at the wall keep
+/// their light. Issue 14 asks for 2% from one texel out. Measured: 0.943, 0.981, 0.981, 0.998
+/// of the reference in columns 0–3 (0.920, 0.963, 0.968, 0.994 with the slope term alone,
+/// which fails columns 1 and 2). The column at the wall, half a texel out, is held to 6%: the
+/// unfiltered bake is 3% low there already (above).
 #[test]
 fn the_denoiser_keeps_most_of_the_light_at_a_contact() {
     for (k, ratio) in column_ratios(&fast(true)).into_iter().enumerate() {
-        let bound = match k {
-            0 => 0.08,
-            1..=3 => 0.05,
-            _ => 0.02,
-        };
+        let bound = if k == 0 { 0.06 } else { 0.02 };
         assert!(
             (ratio - 1.0).abs() < bound,
             "column {k} ({:.1} texels from the contact): {ratio} of the reference",

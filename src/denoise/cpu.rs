@@ -4,7 +4,7 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::{Denoiser, EPSILON_L, Guide, H, LEVELS, Noisy, SIGMA_L, SIGMA_N, luminance};
+use super::{Denoiser, EPSILON_L, Guide, H, LEVELS, Noisy, SIGMA_L, SIGMA_N, luminance, predicted_change};
 use crate::bvh::World;
 use crate::error::Result;
 use crate::settings::Hardware;
@@ -13,10 +13,11 @@ pub struct CpuDenoiser<'a> {
     pub world: World<'a>,
 }
 
-/// exp(−(l_p·‖x_q − x_p‖/R_p)/(σ_l·√Var_p + ε·l_p)): the luminance factor with Ward's
-/// predicted change in place of |l_p − l_q|.
-fn reach_factor(guide: &Guide, p: usize, q: usize, lp: f32, var_p: f32) -> f32 {
-    let change = lp * (guide.position[q] - guide.position[p]).length() / guide.reach[p];
+/// exp(−Δ_q/(σ_l·√Var_p + ε·l_p)), Δ_q the change Ward's model predicts from p to q
+/// (`super::predicted_change`), weighed against the noise as a luminance difference is.
+fn reach_factor(guide: &Guide, p: usize, q: usize, lp: f32, var_p: f32, one_sided: bool) -> f32 {
+    let distance = (guide.position[q] - guide.position[p]).length();
+    let change = predicted_change(lp, distance, guide.reach[p], one_sided);
     let scale = SIGMA_L * var_p.max(0.0).sqrt() + EPSILON_L * lp;
     if scale > 0.0 { (-change / scale).exp() } else { 0.0 }
 }
@@ -104,17 +105,14 @@ impl CpuDenoiser<'_> {
                     let Some((q, w, lum)) = near[k] else {
                         continue;
                     };
-                    // A neighbour whose mirror image across p is missing averages one side
-                    // alone: Ward's predicted change l_p·‖x_q − x_p‖/R_p, a slope's bias, is
-                    // weighed against the noise as a luminance difference is (`reach`).
-                    let one_sided = near[8 - k].is_none() && !prefilter;
-                    let w = w
-                        * lum
-                        * if one_sided {
-                            reach_factor(guide, p, q, lp, var_p)
-                        } else {
-                            1.0
-                        };
+                    // The bias a neighbour brings near a contact: the curve of the light between
+                    // p and q, and its slope too where q's mirror image across p is missing (one
+                    // side averaged alone), weighed against the noise (`predicted_change`).
+                    let w = if prefilter || q == p {
+                        w * lum
+                    } else {
+                        w * lum * reach_factor(guide, p, q, lp, var_p, near[8 - k].is_none())
+                    };
                     w_sum += w;
                     for (v, l) in v_sum.iter_mut().zip(&input.layers) {
                         *v += w * l[q];

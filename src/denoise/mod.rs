@@ -5,17 +5,20 @@
 //! its page, with the B-spline weights h = (¼, ½, ¼) per axis and edge-stopping factors
 //!
 //!   w(p, q) = h_x·h_y · [chart_q = chart_p] · V(p, q) · max(0, n_p·n_q)^σ_n
-//!           · exp(−(n_p·(x_q − x_p) / t)²) · exp(−(|l_p − l_q| + [q one-sided]·l_p·‖x_q − x_p‖/R_p)
-//!                                                / (σ_l·√Var_p + ε·l_p)),
+//!           · exp(−(n_p·(x_q − x_p) / t)²) · exp(−|l_p − l_q| / (σ_l·√Var_p + ε·l_p))
+//!           · exp(−Δ_q / (σ_l·√Var_p + ε·l_p)),
+//!
+//!   Δ_q = l_p·(min(κ·r², 1) + [q one-sided]·r),  r = ‖x_q − x_p‖/R_p,
 //!
 //!   v'_p = Σ_q w·v_q / Σ_q w,   Var'_p = Σ_q w²·Var_q / (Σ_q w)²,
 //!
 //! with x, n the texel's world position and normal, t its world size, l the luminance and Var
 //! the variance of the texel's estimate. q is one-sided when its mirror image across p is not
 //! on p's chart; R_p is p's harmonic mean distance to the surfaces around it (`reach`), so
-//! l_p·‖x_q − x_p‖/R_p is the change Ward's model predicts from p to q, the bias such a
-//! neighbour brings: near a contact it outweighs the noise and the first texels keep their
-//! light. V(p, q) = 0 when a surface lies between the two
+//! Δ_q is the change Ward's model predicts from p to q (`predicted_change`): the curve of the
+//! light that a symmetric pair averages in, and the slope that a one-sided neighbour adds, the
+//! biases such neighbours bring. Near a contact they outweigh the noise and the first texels
+//! keep their light. V(p, q) = 0 when a surface lies between the two
 //! texels (a wall standing on a floor cuts the floor's chart in two rooms), so light never
 //! crosses a wall; other charts are never read. The variance comes from the gather and the
 //! bounces: each runs as two independent half-sample estimates A and B, whose mean is the
@@ -48,6 +51,29 @@ pub const SIGMA_L: f32 = 4.0;
 pub const SIGMA_N: f32 = 32.0;
 /// ε: the relative luminance difference allowed where the variance is zero.
 pub const EPSILON_L: f32 = 1e-3;
+/// κ: the curvature term's weight in `predicted_change`. Ward's model scales the second
+/// derivative of the light as l/R²; κ = 4 keeps the lit corner of tests/contacts.rs within 2%
+/// from one texel out while the filter still halves the noise-dominated error of
+/// tests/denoise.rs.
+pub const CURVATURE: f32 = 4.0;
+
+/// Δ_q, the change of the light from texel p to a neighbour q at `distance` that Ward's model
+/// predicts from p's harmonic mean distance R_p to the surfaces around it (`reach`), r =
+/// ‖x_q − x_p‖/R_p:
+///
+///   Δ_q = l_p·(min(κ·r², 1) + [q one-sided]·r).
+///
+/// κ·r² is the curve a symmetric pair averages in; it is capped at 1 because beyond r ≈ 1 the
+/// model no longer holds and a darker neighbour cannot take more than l_p away (light is not
+/// negative), and uncapped it would leave every texel of a coarse lightmap unfiltered. r is the
+/// slope that a one-sided neighbour (its mirror image across p is not on p's chart) adds, one
+/// side averaged alone. Both are biases: far from any surface (R_p → ∞) they vanish, near a
+/// contact they outweigh the noise and p keeps its light.
+pub fn predicted_change(lp: f32, distance: f32, reach: f32, one_sided: bool) -> f32 {
+    let r = distance / reach;
+    lp * ((CURVATURE * r * r).min(1.0) + if one_sided { r } else { 0.0 })
+}
+
 /// The B-spline weights of offsets −1, 0, 1.
 pub const H: [f32; 3] = [0.25, 0.5, 0.25];
 

@@ -571,6 +571,28 @@ mod tests {
     }
 
     #[test]
+    fn the_denoisers_constants_match_its_wgsl() {
+        use crate::denoise::{CURVATURE, EPSILON_L, SIGMA_L, SIGMA_N};
+        let m = module(DENOISE_WGSL);
+        for (name, value) in [
+            ("SIGMA_L", SIGMA_L),
+            ("SIGMA_N", SIGMA_N),
+            ("EPSILON_L", EPSILON_L),
+            ("CURVATURE", CURVATURE),
+        ] {
+            let (_, c) = m
+                .constants
+                .iter()
+                .find(|(_, c)| c.name.as_deref() == Some(name))
+                .unwrap_or_else(|| panic!("denoise.wgsl has no constant {name}"));
+            let naga::Expression::Literal(naga::Literal::F32(v)) = m.global_expressions[c.init] else {
+                panic!("{name} is not an f32 literal");
+            };
+            assert_eq!(v, value, "{name}");
+        }
+    }
+
+    #[test]
     fn shared_wgsl_is_defined_once_in_every_pass() {
         // The hash's values are checked on the GPU by the gather tests against the CPU's.
         for src in [DIRECT_WGSL, RSM_WGSL, GATHER_WGSL, BOUNCE_WGSL, DENOISE_WGSL] {
