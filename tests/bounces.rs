@@ -109,16 +109,29 @@ fn bounces_lose_energy_and_black_rooms_get_none() {
 /// there, which no visible surface sees: the bounces read zero there
 /// (`bounce::hidden_texels`), and the comparison leaves out the texels within a texel of the
 /// panel's outline, whose values are the gap's. Before, every object got 1.78–1.79 times the
-/// reference's light, read through the bilinear taps beside the gap; now the boxes are 6% low
-/// and the room 11% low, which is what the bound of 12% asserts (issue 13's 5% is not met
-/// there: README "Known limitations").
+/// reference's light, read through the bilinear taps beside the gap; now the boxes are 5.7%
+/// and 5.0% low and the room 9.0% low (6%, 5% and 11% before texels off their chart were
+/// sampled inside it), which is what the bound of 10% asserts. Issue 13's 5% is not met there:
+/// the panel emits from both sides, and the light trapped in the gap that leaks out through its
+/// 0.9-unit slit, which the reference follows, is what the bounces miss (with a one-sided
+/// panel, the third case, every object comes within 4.5%; README "Known limitations").
 #[test]
 fn multi_bounce_bakes_agree_with_the_multi_bounce_reference() {
-    for (file, paths, bound) in [
-        ("cornell_point/CornellPoint.glb", 1024, 0.05),
-        ("cornell_box_bevy/CornellBox.glb", 1024, 0.12),
+    for (file, one_sided, paths, bound) in [
+        ("cornell_point/CornellPoint.glb", false, 1024, 0.05),
+        ("cornell_box_bevy/CornellBox.glb", false, 1024, 0.10),
+        ("cornell_box_bevy/CornellBox.glb", true, 1024, 0.05),
     ] {
-        let scene = common::load_file(file);
+        let mut scene = common::load_file(file);
+        if one_sided {
+            // The panel lights the room alone, not the gap above it too.
+            for m in scene.materials.iter_mut().filter(|m| m.emissive.max_element() > 0.0) {
+                m.double_sided = false;
+            }
+            for e in &mut scene.emitters {
+                e.two_sided = false;
+            }
+        }
         let fast = BakeSettings {
             resolution: 48,
             bounces: Bounces::AUTO,
@@ -165,7 +178,7 @@ fn multi_bounce_bakes_agree_with_the_multi_bounce_reference() {
             };
             let (ma, mr) = (mean(&a), mean(&r));
             eprintln!(
-                "{file} {}: fast {ma:.1} reference {mr:.1} ({:.4})",
+                "{file} (one-sided panel: {one_sided}) {}: fast {ma:.1} reference {mr:.1} ({:.4})",
                 inst.node_name,
                 ma / mr
             );

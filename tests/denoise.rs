@@ -37,10 +37,12 @@ fn error(b: &Baked, r1: &Baked, r2: &Baked) -> (f64, f64) {
 /// On the built-in Cornell scenes. At the default preset both are bias-dominated (the `rsm`
 /// estimator's leaks: the default scene's combined mean is 11% high, the point-lit room's 5%),
 /// so there no filter can halve the error; the denoiser must add at most 1% of it (measured:
-/// −3% on the default scene, −0.02% in the point-lit room) and move the mean by under 1%.
+/// −4% on the default scene, −0.02% in the point-lit room) and move the mean by under 1%.
 /// Where noise dominates (`vpl` with 16 samples on the default scene), it must cut the error by
-/// 2× or more and keep the mean within 1% (measured: 2.21×, the mean moved 0.47%; 2.38× and
-/// 0.84% before the filter weighed the curve of the light near contacts).
+/// 2× or more and keep the mean within 1% (measured: 2.29×, the mean moved 0.89%; 2.38× and
+/// 0.84% before the filter weighed the curve of the light near contacts and texels off their
+/// chart were sampled at the centroid of what it covers, which lit the contact texels the
+/// filter used to average up).
 #[test]
 fn denoising_lowers_the_error_and_keeps_the_mean() {
     let vpl = |d| BakeSettings {

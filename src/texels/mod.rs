@@ -298,9 +298,43 @@ pub fn rasterize(scene: &Scene, atlas: &Atlas, supersample: u32) -> Texels {
                 }
             }
             if samples.is_empty() {
-                let tri = atlas.texel_triangle(owner.instance as usize, owner.triangle as usize);
-                let w = raster::closest_barycentric(Vec2::new(x + 0.5, y + 0.5), tri);
-                samples.push(sample_at(&owner, w));
+                // No sample point lies on the chart: the texel stands for the part of its square
+                // the chart covers, so it is sampled at that part's centroid. The point nearest
+                // the centre, on the chart's edge, would sit in the corner itself where that
+                // edge is a contact, where the estimators' near field fails.
+                let own: Vec<&Claim> = cands
+                    .iter()
+                    .filter(|c| c.instance == owner.instance && chart_of(c) == owner_chart)
+                    .collect();
+                let (mut area, mut moment) = (0.0f32, Vec2::ZERO);
+                for c in &own {
+                    let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
+                    if let Some((a, centroid)) = raster::clip_to_square(x, y, tri) {
+                        area += a;
+                        moment += a * centroid;
+                    }
+                }
+                let target = if area > 0.0 {
+                    moment / area
+                } else {
+                    Vec2::new(x + 0.5, y + 0.5)
+                };
+                // The centroid of a non-convex cover may miss it: the nearest point of the
+                // nearest triangle then.
+                let (c, w) = own
+                    .iter()
+                    .map(|c| {
+                        let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
+                        (
+                            *c,
+                            raster::closest_barycentric(target, tri),
+                            raster::distance_squared(target, tri),
+                        )
+                    })
+                    .min_by(|a, b| a.2.total_cmp(&b.2))
+                    .map(|(c, w, _)| (c, w))
+                    .unwrap_or((&owner, Vec3::new(1.0, 0.0, 0.0)));
+                samples.push(sample_at(c, w));
             }
             TexelOut {
                 key,
@@ -352,6 +386,10 @@ mod tests {
 
     /// A 1 m square at y = 0, facing up, double-sided or not, baked at 32 texels per metre.
     fn square(double_sided: bool) -> (Scene, Atlas) {
+        square_at(double_sided, 32.0)
+    }
+
+    fn square_at(double_sided: bool, density: f32) -> (Scene, Atlas) {
         let mut b = SceneBuilder::new();
         let m = b.material("grey", Vec3::splat(0.5), double_sided);
         b.object(
@@ -367,7 +405,7 @@ mod tests {
         let scene = testing::load_builder(&b, "square.glb");
         let settings = crate::BakeSettings {
             resolution: 64,
-            texel_density: Some(32.0),
+            texel_density: Some(density),
             ..crate::BakeSettings::default()
         };
         let atlas = crate::unwrap::unwrap(&scene, &settings).unwrap();
@@ -388,6 +426,61 @@ mod tests {
             assert_eq!(t.normal[s], Vec3::Y);
             assert_eq!(t.faces[s], FRONT);
         }
+    }
+
+    /// A texel whose centre lies off its chart stands for the part of its square the chart
+    /// covers, and is sampled at that part's centroid, not on the chart's edge (where a contact
+    /// would put it in the corner itself). Oracle: the mean world position of a 64×64 grid of
+    /// points over the texel square that fall on the chart.
+    #[test]
+    fn texels_off_their_chart_are_sampled_at_the_centroid_of_what_it_covers() {
+        // 31.3 texels per metre: the square's edges cut texels.
+        let (scene, atlas) = square_at(false, 31.3);
+        let t = rasterize(&scene, &atlas, 1);
+        let inst = &scene.instances[0];
+        let tris: Vec<[Vec2; 3]> = (0..inst.triangles.len()).map(|k| atlas.texel_triangle(0, k)).collect();
+        let world = |p: Vec2| -> Option<Vec3> {
+            tris.iter().enumerate().find_map(|(k, tri)| {
+                raster::barycentric(p, *tri)
+                    .filter(|w| raster::inside(*w))
+                    .map(|w| inst.surface(&scene.materials, k, inst.bary_from_gltf_order(w)).position)
+            })
+        };
+        let mut checked = 0;
+        for i in 0..t.texel_count() {
+            let (x, y) = ((t.pixel[i] % t.width) as f32, (t.pixel[i] / t.width) as f32);
+            if world(Vec2::new(x + 0.5, y + 0.5)).is_some() {
+                continue;
+            }
+            let (mut sum, mut n) = (Vec3::ZERO, 0);
+            for j in 0..64 {
+                for k in 0..64 {
+                    let p = Vec2::new(x + (k as f32 + 0.5) / 64.0, y + (j as f32 + 0.5) / 64.0);
+                    if let Some(w) = world(p) {
+                        sum += w;
+                        n += 1;
+                    }
+                }
+            }
+            if n == 0 {
+                continue;
+            }
+            let sample = t.position[t.first_sample[i] as usize] - t.epsilon * Vec3::Y;
+            // Within a fiftieth of a texel (the grid's resolution), and off the edge.
+            let texel = 1.0 / 31.3;
+            assert!(
+                (sample - sum / n as f32).length() < texel / 50.0,
+                "texel {i}: {sample} vs {}",
+                sum / n as f32
+            );
+            assert!(
+                0.5 - sample.x.abs().max(sample.z.abs()) > texel / 200.0,
+                "texel {i}: {sample} on the edge"
+            );
+            checked += 1;
+        }
+        // The chart starts on a texel boundary, so its two far sides cut 31 texels each.
+        assert!(checked >= 2 * 31, "{checked} texels off the chart");
     }
 
     #[test]

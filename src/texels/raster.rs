@@ -93,6 +93,46 @@ pub fn square_overlaps(x: f32, y: f32, t: [Vec2; 3]) -> bool {
     true
 }
 
+/// The part of triangle `t` inside the texel square [x, x+1]×[y, y+1] (Sutherland–Hodgman
+/// against the square's four sides): its area and the centroid of that polygon, `None` where
+/// they do not overlap.
+pub fn clip_to_square(x: f32, y: f32, t: [Vec2; 3]) -> Option<(f32, Vec2)> {
+    // A triangle clipped by four half-planes has at most 7 vertices.
+    let mut poly: Vec<Vec2> = t.to_vec();
+    let sides: [(Vec2, f32); 4] = [
+        (Vec2::X, x),
+        (Vec2::NEG_X, -(x + 1.0)),
+        (Vec2::Y, y),
+        (Vec2::NEG_Y, -(y + 1.0)),
+    ];
+    for (n, c) in sides {
+        let inside = |p: Vec2| p.dot(n) >= c;
+        let mut out = Vec::with_capacity(poly.len() + 1);
+        for (k, &a) in poly.iter().enumerate() {
+            let b = poly[(k + 1) % poly.len()];
+            if inside(a) {
+                out.push(a);
+            }
+            if inside(a) != inside(b) {
+                let s = (c - a.dot(n)) / (b - a).dot(n);
+                out.push(a + s * (b - a));
+            }
+        }
+        poly = out;
+        if poly.len() < 3 {
+            return None;
+        }
+    }
+    // The polygon's area and centroid from its fan of triangles (shoelace).
+    let (mut area2, mut moment) = (0.0, Vec2::ZERO);
+    for k in 1..poly.len() - 1 {
+        let a = cross2(poly[0], poly[k], poly[k + 1]);
+        area2 += a;
+        moment += a * (poly[0] + poly[k] + poly[k + 1]);
+    }
+    (area2.abs() > 1e-12).then(|| (area2.abs() / 2.0, moment / (3.0 * area2)))
+}
+
 /// Calls `f(x, y)` for every texel of a `width × height` page that triangle `t` (in texel
 /// units) overlaps.
 pub fn for_each_texel(t: [Vec2; 3], width: u32, height: u32, mut f: impl FnMut(u32, u32)) {
@@ -130,6 +170,57 @@ mod tests {
             .filter(|(x, y)| x + y <= 3)
             .collect();
         assert_eq!(hits, expected);
+    }
+
+    #[test]
+    fn a_clipped_triangle_keeps_the_area_and_centroid_inside_the_square() {
+        // The square's lower-left half: area ½, centroid (⅓, ⅓) of the square's corner.
+        let half = [Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0), Vec2::new(0.0, 1.0)];
+        let (a, c) = clip_to_square(0.0, 0.0, half).unwrap();
+        assert!((a - 0.5).abs() < 1e-6 && (c - Vec2::splat(1.0 / 3.0)).length() < 1e-6);
+        // A large triangle covering the whole square: area 1, centroid at its centre, either
+        // winding.
+        let big = [Vec2::new(-5.0, -5.0), Vec2::new(10.0, -5.0), Vec2::new(-5.0, 10.0)];
+        for t in [big, [big[0], big[2], big[1]]] {
+            let (a, c) = clip_to_square(
+                2.0,
+                3.0,
+                [
+                    t[0] + Vec2::new(2.0, 3.0),
+                    t[1] + Vec2::new(2.0, 3.0),
+                    t[2] + Vec2::new(2.0, 3.0),
+                ],
+            )
+            .unwrap();
+            assert!(
+                (a - 1.0).abs() < 1e-5 && (c - Vec2::new(2.5, 3.5)).length() < 1e-5,
+                "{a} {c}"
+            );
+        }
+        // A strip y ≤ 0.25 across the square: area ¼, centroid (½, ⅛).
+        let strip = [Vec2::new(-4.0, -8.0), Vec2::new(4.0, 0.25), Vec2::new(-4.0, 0.25)];
+        let (a, c) = clip_to_square(0.0, 0.0, strip).unwrap();
+        let exact = {
+            // The part of the square under both y ≤ 0.25 and the triangle's slanted edge.
+            let mut n = 0usize;
+            let mut sum = Vec2::ZERO;
+            for i in 0..400 {
+                for j in 0..400 {
+                    let p = Vec2::new((i as f32 + 0.5) / 400.0, (j as f32 + 0.5) / 400.0);
+                    if barycentric(p, strip).is_some_and(inside) {
+                        n += 1;
+                        sum += p;
+                    }
+                }
+            }
+            (n as f32 / 160_000.0, sum / n as f32)
+        };
+        assert!(
+            (a - exact.0).abs() < 2e-3 && (c - exact.1).length() < 2e-3,
+            "{a} {c} {exact:?}"
+        );
+        // Disjoint: nothing.
+        assert!(clip_to_square(5.0, 5.0, half).is_none());
     }
 
     #[test]
