@@ -290,6 +290,7 @@ impl Backends {
         &mut self,
         world: World,
         first: &bounce::FaceIrradiance,
+        direct: &[Vec3],
         reach: &ReachRays,
         settings: &crate::settings::BakeSettings,
         progress: &dyn Fn(u64),
@@ -301,9 +302,9 @@ impl Backends {
             true,
             |d, samples| {
                 let bouncer = GpuBouncer::new(&d.context, &d.scene, samples, world.scene, tile);
-                bounce::bounces(&bouncer, first, reach, settings, progress)
+                bounce::bounces(&bouncer, first, direct, reach, settings, progress)
             },
-            || bounce::bounces(&CpuBouncer::new(world), first, reach, settings, progress),
+            || bounce::bounces(&CpuBouncer::new(world), first, direct, reach, settings, progress),
         )
     }
 

@@ -339,7 +339,7 @@ pub fn run(
             irradiance: indirect.clone(),
             back: indirect_back,
         };
-        let bounced = backends.bounces(world, &first, &reach, settings, &|n| bar.inc(n))?;
+        let bounced = backends.bounces(world, &first, &direct, &reach, settings, &|n| bar.inc(n))?;
         bar.finish_and_clear();
         if settings.bounce_layers {
             bounce_layers.push(first.irradiance);

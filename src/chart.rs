@@ -133,7 +133,8 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
     let lighter = CpuDirect { world };
     let mut direct_per_light = lighter.punctual(&scene.lights, &texels, &|_| {})?;
     direct_per_light.extend(lighter.emitters(&texels, opts.base.seed, &|_| {}));
-    let direct = texels.resolve(&direct::total(&direct_per_light, texels.sample_count()));
+    let direct_samples = direct::total(&direct_per_light, texels.sample_count());
+    let direct = texels.resolve(&direct_samples);
     let renderer = CpuRsmRenderer { bvh: &bvh };
     let gatherer = CpuGatherer { world };
     let indirect = |settings: &BakeSettings| -> Result<(crate::gather::GatherOutput, f64)> {
@@ -262,7 +263,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
                     irradiance: first.irradiance.clone(),
                     back: first.back.clone(),
                 };
-                let bounced = crate::bounce::bounces(&bouncer, &faces, &reach, &settings, &|_| {})?;
+                let bounced = crate::bounce::bounces(&bouncer, &faces, &direct_samples, &reach, &settings, &|_| {})?;
                 e.iter_mut().zip(&bounced.later).for_each(|(a, b)| *a += *b);
             }
             let seconds = first_seconds + start.elapsed().as_secs_f64();

@@ -255,7 +255,8 @@ pub struct BakeSettings {
     #[serde(default = "default_bounces")]
     pub bounces: Bounces,
     /// Rays per texel sample for the second bounce (later ones take half as many, at least
-    /// 16); `None` takes the preset's.
+    /// 16); `None` takes the preset's, scaled by each bounce's share of the light
+    /// (`bounce::rays_for_share`).
     #[serde(default)]
     pub bounce_rays: Option<u32>,
     /// Write each bounce's part of the indirect light as its own EXR layer, `bounce<k>.R/G/B`.
@@ -352,8 +353,9 @@ impl BakeSettings {
         self.padding.max(if self.bicubic { 2 } else { 1 })
     }
 
-    /// Rays per texel sample for bounce `k` ≥ 2: the preset's (draft 16, medium 64, high 256)
-    /// or `--bounce-rays` for the second, half as many for each later one, at least 16.
+    /// Rays per texel sample for bounce `k` ≥ 2 where it is all of a texel's light: the
+    /// preset's (draft 16, medium 64, high 256) or `--bounce-rays` for the second, half as many
+    /// for each later one, at least 16.
     pub fn rays_for_bounce(&self, k: u32) -> u32 {
         let base = self.bounce_rays.unwrap_or(match self.quality {
             Quality::Draft => 16,

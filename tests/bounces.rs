@@ -371,3 +371,68 @@ fn auto_bounces_follow_the_light_an_open_scene_keeps() {
         a / l
     );
 }
+
+/// Rays follow each bounce's share of the light (`bounce::rays_for_share`): a bounce's noise
+/// at a texel is cv·E_k/√N, so against the texel's whole light the preset's R_k rays, meant for
+/// a bounce that is all of it, come down to R_k·s_k². Under a sun the floor and the wall get
+/// most of their light directly and the bounces a fifth of it at most, so `high` traces 16 rays
+/// where its schedule says 256 and 128. The bake keeps the full schedule's light (indirect
+/// means within 1%; measured 0.4%, what the bounces' noise moves a mean by here), and per
+/// texel the two differ by no more than the rule allows, √(Σ_k s_k²/N_k) of the light with
+/// cv ≤ 1 (relative RMSE of the combined light; measured 0.44% against a bound of 4.8%).
+#[test]
+fn bounce_rays_follow_each_bounces_share_of_the_light() {
+    let scene = common::load_builder(&lightbake::testing::scenes::two_quads(), "quads.glb");
+    let settings = |bounce_rays| BakeSettings {
+        resolution: 48,
+        bounce_rays,
+        bounces: Bounces::AUTO,
+        denoise: false,
+        ..common::with_quality(Quality::High, 0.05)
+    };
+    let fast = common::bake_scene(scene.clone(), &settings(None));
+    let full = common::bake_scene(scene, &settings(Some(256)));
+    let (report, full_report) = (fast.bounces.as_ref().unwrap(), full.bounces.as_ref().unwrap());
+    eprintln!(
+        "shares {:?}, rays {:?} against {:?}",
+        report.share, report.rays, full_report.rays
+    );
+    let samples = fast.texels.sample_count();
+    assert_eq!(report.rays.len(), report.share.len());
+    for (k, (&rays, &share)) in report.rays.iter().zip(&report.share).enumerate() {
+        let preset = full_report.rays[k];
+        assert_eq!(
+            rays,
+            lightbake::bounce::rays_for_share(preset, share),
+            "bounce {}",
+            k + 2
+        );
+        // A bounce is at most q/(1 + q) of any texel's light.
+        assert!(share > 0.0 && share <= 0.63 / 1.63, "bounce {}: share {share}", k + 2);
+        assert!(rays < preset, "bounce {}: {rays} of {preset} rays", k + 2);
+    }
+    let combined = |b: &Baked, s: usize| (b.direct[s] + b.indirect[s]).dot(Vec3::ONE) as f64;
+    let (mut num, mut den, mut mf, mut ml) = (0.0, 0.0, 0.0, 0.0);
+    for s in 0..samples {
+        let (a, b) = (combined(&fast, s), combined(&full, s));
+        num += (a - b).powi(2);
+        den += b * b;
+        mf += fast.indirect[s].dot(Vec3::ONE) as f64;
+        ml += full.indirect[s].dot(Vec3::ONE) as f64;
+    }
+    let rmse = (num / den).sqrt();
+    eprintln!("relative RMSE {rmse:.4}, indirect means {:.4}", mf / ml);
+    assert!(
+        (mf / ml - 1.0).abs() < 0.01,
+        "indirect mean {} of the full count's",
+        mf / ml
+    );
+    let bound: f64 = report
+        .share
+        .iter()
+        .zip(&report.rays)
+        .map(|(&s, &n)| (s * s) as f64 / n as f64)
+        .sum::<f64>()
+        .sqrt();
+    assert!(rmse < bound, "relative RMSE {rmse} against the rule's {bound}");
+}

@@ -20,6 +20,16 @@
 //! and much less in an open scene, where most reflected light escapes and ρ̄ alone would ask
 //! for bounces that carry nothing.
 //!
+//! Rays follow each bounce's share of the light. The preset's count R_k (`--quality`; halved for
+//! each later bounce) is what a bounce needs where it is all of a texel's light; its noise at a
+//! texel is then cv·E_k/√N, so against the texel's whole light the same noise takes
+//!
+//!   N_k = R_k·s_k²,  s_k = max over texels of q·E_(k−1) / (E_direct + Σ_(j<k) E_j + q·E_(k−1)),
+//!
+//! at least 16. Since s_k ≤ q/(1 + q), in a room (q ≈ 0.5) a bounce is at most a third of any
+//! texel's light, and in an open scene (q ≈ 0.2) a sixth. An explicit `--bounce-rays` keeps its
+//! count.
+//!
 //! `Bouncer` is the interface a backend implements; `cpu` traces through the obvhs BVH, `gpu`
 //! (shaders/bounce.wgsl) through the BVH2 the direct pass uses.
 
@@ -68,6 +78,33 @@ pub struct BounceReport {
     pub flux_lm: Vec<f32>,
     /// Per bounce from the second, rays per texel sample face.
     pub rays: Vec<u32>,
+    /// Per bounce from the second, s_k: the largest share of a texel's light it was predicted
+    /// to carry, which set its rays (`rays_for_share`).
+    #[serde(default)]
+    pub share: Vec<f32>,
+}
+
+/// N_k = R_k·s², at least min(16, R_k) and at most R_k: the rays a bounce needs whose largest
+/// share of a texel's light is `share`, where the preset's `preset_rays` R_k is for a bounce that
+/// is all of it.
+pub fn rays_for_share(preset_rays: u32, share: f32) -> u32 {
+    let floor = 16.min(preset_rays);
+    let n = (preset_rays as f32 * share * share).ceil();
+    (n as u32).clamp(floor, preset_rays)
+}
+
+/// s_k: the largest share of a texel's light a bounce carrying `decay` times `previous` would
+/// have, against `total`, what the texel has before it (direct light and every earlier bounce).
+fn largest_share(previous: &[Vec3], total: &[Vec3], decay: f32) -> f32 {
+    previous
+        .iter()
+        .zip(total)
+        .map(|(e, t)| {
+            let next = decay * luminance(*e);
+            let all = luminance(*t) + next;
+            if all > 0.0 { next / all } else { 0.0 }
+        })
+        .fold(0.0, f32::max)
 }
 
 fn luminance(c: Vec3) -> f32 {
@@ -75,11 +112,13 @@ fn luminance(c: Vec3) -> f32 {
 }
 
 /// Bounces 2..N on top of `first` (the first bounce, per texel sample, with its back faces'
-/// part). Returns every bounce after the first, summed per sample, each bounce's own values
+/// part), `direct` being each sample's direct light (what sets the rays, with the bounces
+/// before). Returns every bounce after the first, summed per sample, each bounce's own values
 /// with `settings.bounce_layers`, and the report.
 pub fn bounces(
     bouncer: &dyn Bouncer,
     first: &FaceIrradiance,
+    direct: &[Vec3],
     reach: &ReachRays,
     settings: &BakeSettings,
     progress: &dyn Fn(u64),
@@ -112,7 +151,15 @@ pub fn bounces(
         tail_bound: mean_albedo,
         flux_lm: vec![flux(&previous)],
         rays: Vec::new(),
+        share: Vec::new(),
     };
+    // Each texel's light so far: direct, then every bounce computed.
+    let mut total: Vec<Vec3> = texels
+        .resolve(direct)
+        .iter()
+        .zip(&previous)
+        .map(|(d, e)| *d + *e)
+        .collect();
     let mut later = vec![Vec3::ZERO; texels.sample_count()];
     let mut variance = vec![0.0f32; texels.sample_count()];
     let mut layers = Vec::new();
@@ -126,7 +173,12 @@ pub fn bounces(
     };
     while !done(&report) {
         let k = report.count + 1;
-        let rays = settings.rays_for_bounce(k);
+        let share = largest_share(&previous, &total, report.decay);
+        let rays = if settings.bounce_rays.is_some() {
+            settings.rays_for_bounce(k)
+        } else {
+            rays_for_share(settings.rays_for_bounce(k), share)
+        };
         // What a hit reads: each texel's radiosity ρ·E_k, per face.
         let times_albedo = |e: &[Vec3]| -> Vec<Vec3> {
             e.iter()
@@ -160,6 +212,9 @@ pub fn bounces(
             *l += *v;
         }
         previous = texels.resolve(&e.irradiance);
+        for (t, e) in total.iter_mut().zip(&previous) {
+            *t += *e;
+        }
         if settings.bounce_layers {
             layers.push(e.irradiance);
         }
@@ -178,6 +233,7 @@ pub fn bounces(
         report.decay = if k == 2 { ratio } else { report.decay.max(ratio) };
         report.flux_lm.push(now);
         report.rays.push(rays);
+        report.share.push(share);
         report.count = k;
         report.tail_bound = report.decay.powi(k as i32);
         progress(texels.sample_count() as u64);

@@ -108,7 +108,9 @@ pub struct QualityArgs {
     #[arg(long, default_value = "auto")]
     pub bounces: crate::settings::Bounces,
     /// Rays per texel sample for the second bounce (later ones take half as many, at least
-    /// 16) [default from --quality: 16 draft, 64 medium, 256 high].
+    /// 16) [default from --quality, for a bounce that is all of a texel's light: 16 draft, 64
+    /// medium, 256 high, times the square of the largest share of a texel's light the bounce
+    /// carries, at least 16].
     #[arg(long)]
     pub bounce_rays: Option<u32>,
     /// Write each bounce's part of the indirect light as its own EXR layer (bounce1.R, ...).
