@@ -114,7 +114,8 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
                     w *= select(0.0, exp(-abs(lp - lq) / scale), scale > 0.0);
                     // Ward's predicted change: the curve a symmetric pair averages in, and the
                     // slope where q's mirror image across p is missing, weighed against the noise.
-                    let r = length(tq.position - tp.position) / tp.reach;
+                    // Nothing around (R_p at f32's largest value): no change.
+                    let r = select(length(tq.position - tp.position) / tp.reach, 0.0, tp.reach >= 3.40282347e38);
                     let one_sided = neighbour(tp, px, py, 2 - i, 2 - j) == NONE;
                     let change = lp * (min(CURVATURE * r * r, 1.0) + select(0.0, r, one_sided));
                     let s = SIGMA_L * sqrt(max(var_p, 0.0)) + EPSILON_L * lp;

@@ -13,13 +13,36 @@ pub struct CpuDenoiser<'a> {
     pub world: World<'a>,
 }
 
-/// exp(−Δ_q/(σ_l·√Var_p + ε·l_p)), Δ_q the change Ward's model predicts from p to q
-/// (`super::predicted_change`), weighed against the noise as a luminance difference is.
-fn reach_factor(guide: &Guide, p: usize, q: usize, lp: f32, var_p: f32, one_sided: bool) -> f32 {
+/// Δ_q/(σ_l·√Var_p + ε·l_p), Δ_q the change Ward's model predicts from p to q
+/// (`super::predicted_change`), weighed against the noise as a luminance difference is (∞
+/// where there is no noise and no light).
+fn reach_exponent(guide: &Guide, p: usize, q: usize, lp: f32, var_p: f32, one_sided: bool) -> f32 {
     let distance = (guide.position[q] - guide.position[p]).length();
     let change = predicted_change(lp, distance, guide.reach[p], one_sided);
     let scale = SIGMA_L * var_p.max(0.0).sqrt() + EPSILON_L * lp;
-    if scale > 0.0 { (-change / scale).exp() } else { 0.0 }
+    if scale > 0.0 { change / scale } else { f32::INFINITY }
+}
+
+/// c^σ_n for σ_n = 32 by five squarings (a libm `powf` per neighbour cost a third of a level).
+#[inline]
+fn pow_sigma_n(c: f32) -> f32 {
+    const _: () = assert!(SIGMA_N == 32.0);
+    let c2 = c * c;
+    let c4 = c2 * c2;
+    let c8 = c4 * c4;
+    let c16 = c8 * c8;
+    c16 * c16
+}
+
+/// One texel's blend at one level: its neighbours and their weights, in the order they are
+/// summed, the weights' sum and the variance the blend leaves.
+#[derive(Clone, Copy, Default)]
+struct Blend {
+    count: usize,
+    texel: [u32; 9],
+    weight: [f32; 9],
+    w_sum: f32,
+    variance: f32,
 }
 
 impl CpuDenoiser<'_> {
@@ -56,17 +79,24 @@ impl CpuDenoiser<'_> {
 
     fn level(&self, guide: &Guide, input: &Noisy, step: i64, prefilter: bool, walls: &[[bool; 4]]) -> Noisy {
         let t = guide.texels;
-        let layers = input.layers.len();
-        let (value, variance): (Vec<Vec<Vec3>>, Vec<f32>) = (0..t.texel_count())
+        // Each texel's luminance, read by every neighbour that weighs it.
+        let lum_in: Vec<f32> = (0..t.texel_count())
+            .into_par_iter()
+            .with_min_len(1024)
+            .map(|p| luminance(input.value(p)))
+            .collect();
+        // Per texel: its neighbours' weights (in the order they are summed), their sum and the
+        // variance left; then each layer is blended with the same weights.
+        let blends: Vec<Blend> = (0..t.texel_count())
             .into_par_iter()
             .with_min_len(64)
             .map(|p| {
                 let (px, py) = ((t.pixel[p] % t.width) as i64, (t.pixel[p] / t.width) as i64);
-                let (lp, var_p) = (luminance(input.value(p)), input.variance[p]);
+                let (lp, var_p) = (lum_in[p], input.variance[p]);
                 let (np, xp) = (guide.normal[p], guide.position[p]);
-                // Per neighbour k = 3j + i: the texel, its weight without the luminance factor,
-                // and that factor.
-                let mut near = [None; 9];
+                // Per neighbour k = 3j + i: the texel, its weight's product part and the
+                // exponent of its exponential factors, so each weight takes one exp.
+                let mut near: [Option<(usize, f32, f32)>; 9] = [None; 9];
                 for (k, slot) in near.iter_mut().enumerate() {
                     let (i, j) = (k % 3, k / 3);
                     let (dx, dy) = (i as i64 - 1, j as i64 - 1);
@@ -77,60 +107,78 @@ impl CpuDenoiser<'_> {
                         continue;
                     }
                     let mut w = H[i] * H[j];
-                    let mut lum = 1.0;
+                    let mut exponent = 0.0;
                     if q != p {
-                        let cos = np.dot(guide.normal[q]).max(0.0);
-                        let plane = np.dot(guide.position[q] - xp) / guide.size[p].max(1e-12);
-                        w *= cos.powf(SIGMA_N) * (-plane * plane).exp();
-                        if !prefilter {
-                            let lq = luminance(input.value(q));
-                            let scale = SIGMA_L * var_p.max(0.0).sqrt() + EPSILON_L * lp.max(lq);
-                            lum = if scale > 0.0 {
-                                (-(lp - lq).abs() / scale).exp()
-                            } else {
-                                0.0
-                            };
-                        }
                         // Neighbour k of p is neighbour 8 − k of q.
                         let wall = if k > 4 { walls[p][k - 5] } else { walls[q][3 - k] };
-                        if w * lum > 0.0 && wall {
-                            w = 0.0;
+                        let cos = np.dot(guide.normal[q]).max(0.0);
+                        let plane = np.dot(guide.position[q] - xp) / guide.size[p].max(1e-12);
+                        w *= if wall { 0.0 } else { pow_sigma_n(cos) };
+                        exponent = plane * plane;
+                        if !prefilter {
+                            let lq = lum_in[q];
+                            let scale = SIGMA_L * var_p.max(0.0).sqrt() + EPSILON_L * lp.max(lq);
+                            if scale > 0.0 {
+                                exponent += (lp - lq).abs() / scale;
+                            } else {
+                                w = 0.0;
+                            }
                         }
                     }
-                    *slot = Some((q, w, lum));
+                    *slot = Some((q, w, exponent));
                 }
-                let (mut w_sum, mut var_sum, mut var_mean) = (0.0f32, 0.0f32, 0.0f32);
-                let mut v_sum = vec![Vec3::ZERO; layers];
+                let mut blend = Blend::default();
+                let (mut var_sum, mut var_mean) = (0.0f32, 0.0f32);
                 for k in 0..9 {
-                    let Some((q, w, lum)) = near[k] else {
+                    let Some((q, w, mut exponent)) = near[k] else {
                         continue;
                     };
                     // The bias a neighbour brings near a contact: the curve of the light between
                     // p and q, and its slope too where q's mirror image across p is missing (one
                     // side averaged alone), weighed against the noise (`predicted_change`).
-                    let w = if prefilter || q == p {
-                        w * lum
-                    } else {
-                        w * lum * reach_factor(guide, p, q, lp, var_p, near[8 - k].is_none())
-                    };
-                    w_sum += w;
-                    for (v, l) in v_sum.iter_mut().zip(&input.layers) {
-                        *v += w * l[q];
+                    if !prefilter && q != p && w > 0.0 {
+                        exponent += reach_exponent(guide, p, q, lp, var_p, near[8 - k].is_none());
                     }
+                    let w = if w > 0.0 { w * (-exponent).exp() } else { 0.0 };
+                    blend.w_sum += w;
+                    blend.texel[blend.count] = q as u32;
+                    blend.weight[blend.count] = w;
+                    blend.count += 1;
                     var_sum += w * w * input.variance[q];
                     var_mean += w * input.variance[q];
                 }
-                if prefilter {
-                    return (input.layers.iter().map(|l| l[p]).collect(), var_mean / w_sum);
-                }
-                (
-                    v_sum.into_iter().map(|v| v / w_sum).collect(),
-                    var_sum / (w_sum * w_sum),
-                )
+                blend.variance = if prefilter {
+                    var_mean / blend.w_sum
+                } else {
+                    var_sum / (blend.w_sum * blend.w_sum)
+                };
+                blend
             })
-            .unzip();
-        // Per texel layers back to per layer texels.
-        let layers = (0..layers).map(|k| value.iter().map(|v| v[k]).collect()).collect();
+            .collect();
+        let variance = blends.iter().map(|b| b.variance).collect();
+        if prefilter {
+            return Noisy {
+                layers: input.layers.clone(),
+                variance,
+            };
+        }
+        let layers = input
+            .layers
+            .iter()
+            .map(|l| {
+                blends
+                    .par_iter()
+                    .with_min_len(1024)
+                    .map(|b| {
+                        let mut v = Vec3::ZERO;
+                        for (&q, &w) in b.texel[..b.count].iter().zip(&b.weight[..b.count]) {
+                            v += w * l[q as usize];
+                        }
+                        v / b.w_sum
+                    })
+                    .collect()
+            })
+            .collect();
         Noisy { layers, variance }
     }
 

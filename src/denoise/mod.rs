@@ -70,6 +70,11 @@ pub const CURVATURE: f32 = 4.0;
 /// side averaged alone. Both are biases: far from any surface (R_p → ∞) they vanish, near a
 /// contact they outweigh the noise and p keeps its light.
 pub fn predicted_change(lp: f32, distance: f32, reach: f32, one_sided: bool) -> f32 {
+    // Nothing around (R_p = f32::MAX): no change, and no subnormal r, whose arithmetic is a
+    // hundred times slower on x86.
+    if reach >= f32::MAX {
+        return 0.0;
+    }
     let r = distance / reach;
     lp * ((CURVATURE * r * r).min(1.0) + if one_sided { r } else { 0.0 })
 }
