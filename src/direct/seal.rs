@@ -67,54 +67,68 @@ fn open(world: World, r: &Receiver, eps: f32, seed: u64) -> bool {
 }
 
 /// Clears the faces of double-sided charts where fewer than half the samples find an opening
-/// (`open`).
+/// (`open`). Each chart's samples are probed in batches, in their order, until each side's vote
+/// is decided (half of them open, or too few left to make half): the same faces as probing
+/// every sample, for about half the rays.
 pub fn seal_closed_faces(world: World, texels: &mut Texels, seed: u64) {
     let eps = texels.epsilon;
-    let opened: Vec<u8> = (0..texels.sample_count())
-        .into_par_iter()
-        .map(|s| {
-            if !texels.double_sided[s] {
-                return texels.faces[s];
-            }
-            let front = Receiver {
-                position: texels.position[s],
-                normal: texels.normal[s],
-                geometric_normal: texels.geometric_normal[s],
-                key: 2 * (texels.sample_base + s as u32),
-                back: false,
-            };
-            let back = Receiver {
-                key: front.key + 1,
-                ..front.flipped(2.0 * eps)
-            };
-            let mut faces = 0;
-            if open(world, &front, eps, seed) {
-                faces |= FRONT;
-            }
-            if open(world, &back, eps, seed) {
-                faces |= BACK;
-            }
-            faces
-        })
-        .collect();
     let chart_of = |s: usize| {
         let t = texels.sample_texel[s] as usize;
         (texels.instance[t], texels.chart[t])
     };
-    // Per chart: its double-sided samples, and how many found an opening on each side.
-    let mut charts: HashMap<(u32, u32), [u32; 3]> = HashMap::new();
-    for (s, f) in opened.iter().enumerate() {
-        if texels.double_sided[s] {
-            let c = charts.entry(chart_of(s)).or_insert([0; 3]);
-            c[0] += 1;
-            c[1] += (f & FRONT != 0) as u32;
-            c[2] += (f & BACK != 0) as u32;
-        }
+    // Per chart, its double-sided samples in order.
+    let mut charts: HashMap<(u32, u32), Vec<usize>> = HashMap::new();
+    for s in (0..texels.sample_count()).filter(|&s| texels.double_sided[s]) {
+        charts.entry(chart_of(s)).or_default().push(s);
     }
+    let mut charts: Vec<((u32, u32), Vec<usize>)> = charts.into_iter().collect();
+    charts.sort_unstable_by_key(|(k, _)| *k);
+    let receiver = |s: usize, back: bool| {
+        let front = Receiver {
+            position: texels.position[s],
+            normal: texels.normal[s],
+            geometric_normal: texels.geometric_normal[s],
+            key: 2 * (texels.sample_base + s as u32),
+            back: false,
+        };
+        if back {
+            Receiver {
+                key: front.key + 1,
+                ..front.flipped(2.0 * eps)
+            }
+        } else {
+            front
+        }
+    };
+    // Whether at least half of `samples` find an opening on one side.
+    let vote = |samples: &[usize], back: bool| -> bool {
+        const BATCH: usize = 256;
+        let need = samples.len().div_ceil(2);
+        let mut opened = 0;
+        for (k, batch) in samples.chunks(BATCH).enumerate() {
+            opened += batch
+                .par_iter()
+                .filter(|&&s| open(world, &receiver(s, back), eps, seed))
+                .count();
+            let left = samples.len() - (k * BATCH + batch.len());
+            if opened >= need || opened + left < need {
+                break;
+            }
+        }
+        opened >= need
+    };
+    let faces: Vec<((u32, u32), u8)> = charts
+        .par_iter()
+        .map(|(chart, samples)| {
+            let front = if vote(samples, false) { FRONT } else { 0 };
+            let back = if vote(samples, true) { BACK } else { 0 };
+            (*chart, front | back)
+        })
+        .collect();
+    let faces: HashMap<(u32, u32), u8> = faces.into_iter().collect();
     for s in 0..texels.sample_count() {
         if texels.double_sided[s] {
-            let [n, front, back] = charts[&chart_of(s)];
-            texels.faces[s] = if 2 * front >= n { FRONT } else { 0 } | if 2 * back >= n { BACK } else { 0 };
+            texels.faces[s] = faces[&chart_of(s)];
         }
     }
 }
