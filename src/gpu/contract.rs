@@ -554,19 +554,24 @@ mod tests {
         }
     }
 
+    /// The literal WGSL constant `name` of `m` is set to.
+    fn constant(m: &naga::Module, name: &str) -> naga::Literal {
+        let (_, c) = m
+            .constants
+            .iter()
+            .find(|(_, c)| c.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("no WGSL constant {name}"));
+        match m.global_expressions[c.init] {
+            naga::Expression::Literal(l) => l,
+            _ => panic!("{name} is not a literal"),
+        }
+    }
+
     #[test]
     fn codes_match_common_wgsl() {
         let m = module(GATHER_WGSL);
         for (name, value) in codes() {
-            let (_, c) = m
-                .constants
-                .iter()
-                .find(|(_, c)| c.name.as_deref() == Some(name))
-                .unwrap_or_else(|| panic!("common.wgsl has no constant {name}"));
-            let naga::Expression::Literal(naga::Literal::U32(v)) = m.global_expressions[c.init] else {
-                panic!("{name} is not a u32 literal");
-            };
-            assert_eq!(v, value, "{name}");
+            assert_eq!(constant(&m, name), naga::Literal::U32(value), "{name}");
         }
     }
 
@@ -580,15 +585,7 @@ mod tests {
             ("EPSILON_L", EPSILON_L),
             ("CURVATURE", CURVATURE),
         ] {
-            let (_, c) = m
-                .constants
-                .iter()
-                .find(|(_, c)| c.name.as_deref() == Some(name))
-                .unwrap_or_else(|| panic!("denoise.wgsl has no constant {name}"));
-            let naga::Expression::Literal(naga::Literal::F32(v)) = m.global_expressions[c.init] else {
-                panic!("{name} is not an f32 literal");
-            };
-            assert_eq!(v, value, "{name}");
+            assert_eq!(constant(&m, name), naga::Literal::F32(value), "{name}");
         }
     }
 
