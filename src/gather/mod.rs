@@ -47,6 +47,18 @@ pub struct GatherOutput {
 }
 
 impl GatherParams {
+    /// `rsm-full` for one bounce: the exact sum over every lit pixel, which takes no samples
+    /// and no seed.
+    pub fn rsm_full() -> Self {
+        GatherParams {
+            method: crate::settings::Method::RsmFull,
+            samples: 1,
+            radius: crate::settings::SampleRadius::COVER,
+            seed: 0,
+            bounces: crate::settings::Bounces::Fixed(1),
+        }
+    }
+
     /// N for a source with `share` of a light's budget (`Rsm::share`): N·share rounded, at
     /// least 1 and at most N. `u32::MAX` (every pixel) stays as it is.
     pub fn samples_for(&self, share: f32) -> u32 {

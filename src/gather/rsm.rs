@@ -844,11 +844,8 @@ mod tests {
         let mut rsm = fine.clone();
         rsm.faces[0].far = Some(Box::new(disc_rsm(32).faces[0].clone()));
         let params = GatherParams {
-            method: Method::RsmFull,
-            samples: 1,
-            radius: SampleRadius::COVER,
             seed: 3,
-            bounces: crate::settings::Bounces::Fixed(1),
+            ..GatherParams::rsm_full()
         };
         let at = |rsm: &Rsm, position: Vec3| {
             let prep = PreparedRsm::new(rsm, &params);
@@ -892,13 +889,7 @@ mod tests {
     #[test]
     fn a_receiver_facing_away_gets_nothing() {
         let rsm = disc_rsm(64);
-        let params = GatherParams {
-            method: Method::RsmFull,
-            samples: 1,
-            radius: SampleRadius::COVER,
-            seed: 0,
-            bounces: crate::settings::Bounces::Fixed(1),
-        };
+        let params = GatherParams::rsm_full();
         let prep = PreparedRsm::new(&rsm, &params);
         let up = Receiver {
             position: Vec3::Y,

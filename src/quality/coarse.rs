@@ -22,7 +22,7 @@ use crate::gather::GatherParams;
 use crate::gather::cpu::CpuGatherer;
 use crate::gather::rsm::NEAR_BLOCK;
 use crate::rsm::Rsm;
-use crate::settings::{Method, SampleRadius};
+use crate::settings::Method;
 use crate::texels::Texels;
 
 /// Face sizes of the ladder under `size`: halving down to 16 pixels a side.
@@ -100,13 +100,7 @@ pub fn choose(
     }
     let receivers = pilot_receivers(texels);
     let gatherer = CpuGatherer { world };
-    let params = GatherParams {
-        method: Method::RsmFull,
-        samples: 1,
-        radius: SampleRadius::COVER,
-        seed: 0,
-        bounces: crate::settings::Bounces::Fixed(1),
-    };
+    let params = GatherParams::rsm_full();
     let reference = gatherer.at_points(planned, &params, &receivers);
     let mut best: Option<Choice> = None;
     for (size, coarse) in coarser {

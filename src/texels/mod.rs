@@ -264,6 +264,11 @@ pub fn rasterize(scene: &Scene, atlas: &Atlas, supersample: u32) -> Texels {
             let key = owner.key;
             let pixel = (key % page_texels) as u32;
             let (x, y) = ((pixel % w) as f32, (pixel / w) as f32);
+            // Only candidates of the owning chart, so a texel never mixes surfaces.
+            let own: Vec<&Claim> = cands
+                .iter()
+                .filter(|c| c.instance == owner.instance && chart_of(c) == owner_chart)
+                .collect();
             let mut samples = Vec::with_capacity((k * k) as usize);
             let sample_at = |c: &Claim, bary_gltf: Vec3| {
                 // Unwrapping keeps triangle order, and xref maps the output vertices of atlas
@@ -282,16 +287,12 @@ pub fn rasterize(scene: &Scene, atlas: &Atlas, supersample: u32) -> Texels {
             for sy in 0..k {
                 for sx in 0..k {
                     let p = Vec2::new(x + (sx as f32 + 0.5) / k as f32, y + (sy as f32 + 0.5) / k as f32);
-                    // Only candidates of the owning chart, so a texel never mixes surfaces.
-                    let hit = cands
-                        .iter()
-                        .filter(|c| c.instance == owner.instance && chart_of(c) == owner_chart)
-                        .find_map(|c| {
-                            let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
-                            raster::barycentric(p, tri)
-                                .filter(|w| raster::inside(*w))
-                                .map(|w| (c, w.max(Vec3::ZERO) / w.max(Vec3::ZERO).element_sum()))
-                        });
+                    let hit = own.iter().find_map(|c| {
+                        let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
+                        raster::barycentric(p, tri)
+                            .filter(|w| raster::inside(*w))
+                            .map(|w| (c, w.max(Vec3::ZERO) / w.max(Vec3::ZERO).element_sum()))
+                    });
                     if let Some((c, w)) = hit {
                         samples.push(sample_at(c, w));
                     }
@@ -302,10 +303,6 @@ pub fn rasterize(scene: &Scene, atlas: &Atlas, supersample: u32) -> Texels {
                 // the chart covers, so it is sampled at that part's centroid. The point nearest
                 // the centre, on the chart's edge, would sit in the corner itself where that
                 // edge is a contact, where the estimators' near field fails.
-                let own: Vec<&Claim> = cands
-                    .iter()
-                    .filter(|c| c.instance == owner.instance && chart_of(c) == owner_chart)
-                    .collect();
                 let (mut area, mut moment) = (0.0f32, Vec2::ZERO);
                 for c in &own {
                     let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
