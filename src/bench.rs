@@ -83,7 +83,7 @@ impl std::fmt::Display for BenchReport {
             .find(|(s, _)| *s == crate::backend::Stage::Gather)
         {
             Some((_, crate::settings::Hardware::Gpu)) => "the GPU".to_string(),
-            _ => format!("{} lanes", crate::gather::lanes::kind()),
+            _ => format!("{} lanes", crate::lanes::kind()),
         };
         writeln!(
             f,

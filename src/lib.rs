@@ -53,6 +53,7 @@ pub mod encoding;
 pub mod error;
 pub mod gather;
 pub mod gpu;
+pub mod lanes;
 pub mod light;
 pub mod output;
 pub mod post;

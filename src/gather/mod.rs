@@ -11,7 +11,6 @@
 pub mod cpu;
 pub mod emitter;
 pub mod gpu;
-pub mod lanes;
 pub mod reference;
 pub mod rsm;
 pub mod vpl;

@@ -22,7 +22,7 @@ use std::f32::consts::{PI, TAU};
 use glam::{Vec2, Vec3};
 
 use super::GatherParams;
-use super::lanes::{self, Lanes, WithLanes};
+use crate::lanes::{self, Lanes, WithLanes};
 use crate::rsm::{Rsm, RsmFace, RsmImage};
 use crate::sampling::{Stream, purpose, r2};
 use crate::settings::{Method, SampleRadius};

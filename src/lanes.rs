@@ -1,8 +1,8 @@
 //! Eight f32 lanes, compiled for the CPU the gather runs on: `wide::f32x8` (two SSE2 halves on
 //! the baseline x86-64 target, `wide` picks its width when it is compiled) and, where the CPU
 //! has AVX, one 256-bit register (`Avx`), whose AVX2 form (`Avx2`) also loads the lanes' RSM
-//! pixels with hardware gathers. The gather's loop is generic over `Lanes` and is entered
-//! through `dispatch`. Every operation is one IEEE operation per lane (no fused multiply-add,
+//! pixels with hardware gathers. The gather's loop and the BVH's traversal are generic over
+//! `Lanes` and are entered through `dispatch`. Every operation is one IEEE operation per lane (no fused multiply-add,
 //! no reassociation, the same ordered comparisons and the same reduction order) and a gather
 //! only loads, so all three give the same bits: a bake does not depend on which one ran.
 
@@ -31,6 +31,16 @@ pub trait Lanes:
     fn gt(self, o: Self) -> Self;
     /// `a` where the mask `self` is set, `b` elsewhere.
     fn select(self, a: Self, b: Self) -> Self;
+    /// `self` where it is below `o`, else `o` (x86's `minps`: `o` where either is NaN).
+    #[inline(always)]
+    fn min(self, o: Self) -> Self {
+        self.lt(o).select(self, o)
+    }
+    /// `self` where it is above `o`, else `o` (x86's `maxps`).
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        self.gt(o).select(self, o)
+    }
     /// Bit l set where mask lane l is.
     fn bits(self) -> u32;
     /// Truncation toward zero (lanes must hold values in i32 range).
@@ -251,6 +261,15 @@ mod avx {
             #[inline(always)]
             fn select(self, a: Self, b: Self) -> Self {
                 $t(avx!(_mm256_blendv_ps(b.0, a.0, self.0)))
+            }
+            // `minps` and `maxps` are the trait's select forms: `o` where either is NaN.
+            #[inline(always)]
+            fn min(self, o: Self) -> Self {
+                $t(avx!(_mm256_min_ps(self.0, o.0)))
+            }
+            #[inline(always)]
+            fn max(self, o: Self) -> Self {
+                $t(avx!(_mm256_max_ps(self.0, o.0)))
             }
             #[inline(always)]
             fn bits(self) -> u32 {

@@ -1,23 +1,27 @@
-//! Ray queries against the whole scene: an obvhs compressed wide BVH over every world-space
-//! triangle. Used for shadow rays, RSM rendering on the CPU and texel visibility.
+//! Ray queries against the whole scene: an eight-wide BVH over every world-space triangle
+//! (`wide`), collapsed from obvhs's BVH2 build. Used for shadow rays, bounce rays, RSM
+//! rendering on the CPU, texel visibility, and (`Tetrahedron`, `SceneBvh::any_in`) for
+//! whether anything stands between a receiver and an emitter.
 //!
-//! obvhs builds both its BVHs from one PLOC build refined by reinsertion: the CPU's CwBvh
-//! converts it, the GPU's BVH2 (shaders/bvh.wgsl) collapses its leaves and refines again. A
+//! obvhs builds both BVHs' start, one PLOC build refined by reinsertion: the CPU's wide BVH
+//! collapses it, the GPU's BVH2 (shaders/bvh.wgsl) collapses its leaves and refines again. A
 //! bake that may use the GPU keeps that shared build (`SceneBvh::build_for_gpu`), so the scene
-//! is built once, not once per BVH; each result is the same as obvhs's own builders give.
+//! is built once; the GPU's BVH2 is the same as obvhs's own builder gives.
 
 use glam::{Vec3, Vec3A};
 use obvhs::BvhBuildParams;
 use obvhs::bvh2::Bvh2;
 use obvhs::bvh2::leaf_collapser::collapse;
 use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
-use obvhs::cwbvh::CwBvh;
-use obvhs::cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh;
 use obvhs::ploc::PlocBuilder;
-use obvhs::ray::{Ray, RayHit};
 use obvhs::triangle::Triangle;
 
 use crate::scene::Scene;
+
+mod tetrahedron;
+mod wide;
+pub use tetrahedron::Tetrahedron;
+pub use wide::{Segment, WideBvh};
 
 /// The closest surface a ray hit.
 #[derive(Clone, Copy, Debug)]
@@ -37,8 +41,8 @@ pub struct World<'a> {
 }
 
 pub struct SceneBvh {
-    bvh: CwBvh,
-    /// Triangles in BVH primitive order, so the leaf index is the triangle.
+    bvh: WideBvh,
+    /// Every triangle, in `scene_triangles` order (the wide BVH's triangle indices).
     triangles: Vec<Triangle>,
     /// (instance, triangle) of each entry of `triangles`.
     owners: Vec<(u32, u32)>,
@@ -117,29 +121,43 @@ impl SceneBvh {
             .enumerate()
             .flat_map(|(i, inst)| (0..inst.triangles.len() as u32).map(move |t| (i as u32, t)))
             .collect();
-        // obvhs `build_cwbvh_from_tris`: the shared build, converted.
         let shared = shared_build(&tris);
-        let bvh = bvh2_to_cwbvh(&shared, PARAMS.max_prims_per_leaf.clamp(1, 3), true, false);
-        // Reorder once so leaves index triangles directly.
-        let triangles: Vec<Triangle> = bvh.primitive_indices.iter().map(|&i| tris[i as usize]).collect();
-        let owners = bvh.primitive_indices.iter().map(|&i| owners[i as usize]).collect();
+        let bvh = WideBvh::build(&shared, &tris);
         SceneBvh {
             bvh,
-            triangles,
+            triangles: tris,
             owners,
             shared: keep.then_some(shared),
         }
     }
 
-    /// True when anything lies on the segment origin + t·dir, t in (0, t_max).
+    /// True when anything lies on the segment origin + t·dir, t in [0, t_max].
     pub fn occluded(&self, origin: Vec3, dir: Vec3, t_max: f32) -> bool {
         if t_max <= 0.0 {
             return false;
         }
-        let ray = Ray::new(origin.into(), positive_zeros(dir).into(), 0.0, t_max);
-        !self
-            .bvh
-            .ray_traverse_miss(ray, |r, id| intersect(&self.triangles[id], r))
+        self.bvh.occluded(Segment {
+            origin,
+            dir,
+            t_min: 0.0,
+            t_max,
+        })
+    }
+
+    /// True when a triangle `skip` does not rule out lies within `margin` of one of `tets`.
+    pub fn any_in(&self, tets: &[Tetrahedron], margin: f32, skip: impl Fn(u32, u32) -> bool) -> bool {
+        self.bvh.any_triangle(
+            |lo, hi| tets.iter().any(|t| !t.misses_box(lo, hi, margin)),
+            |id| {
+                let (instance, triangle) = self.owners[id as usize];
+                if skip(instance, triangle) {
+                    return false;
+                }
+                let tri = &self.triangles[id as usize];
+                let corners = [tri.v0, tri.v1, tri.v2].map(Vec3::from);
+                tets.iter().any(|t| !t.misses_triangle(corners, margin))
+            },
+        )
     }
 
     /// The closest hit along origin + t·dir, t in [0, t_max].
@@ -150,65 +168,22 @@ impl SceneBvh {
     /// `closest`, ignoring hits nearer than `t_min`: a surface that touches the origin's (at a
     /// contact) would otherwise be hit at t ≈ 0 or missed, by the sign of a rounding error.
     pub fn closest_beyond(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
-        let ray = Ray::new(origin.into(), positive_zeros(dir).into(), t_min, t_max);
-        let mut hit = RayHit::none();
-        if !self
-            .bvh
-            .ray_traverse(ray, &mut hit, |r, id| intersect(&self.triangles[id], r))
-        {
-            return None;
-        }
-        let id = hit.primitive_id as usize;
-        let tri = &self.triangles[id];
-        let p: Vec3A = Vec3A::from(origin) + hit.t * Vec3A::from(dir);
+        let (t, id) = self.bvh.closest(Segment {
+            origin,
+            dir,
+            t_min,
+            t_max,
+        })?;
+        let tri = &self.triangles[id as usize];
+        let p: Vec3A = Vec3A::from(origin) + t * Vec3A::from(dir);
         let barycentrics = barycentric(p, tri.v0, tri.v1, tri.v2);
-        let (instance, triangle) = self.owners[id];
+        let (instance, triangle) = self.owners[id as usize];
         Some(Hit {
             instance,
             triangle,
-            t: hit.t,
+            t,
             barycentrics,
         })
-    }
-}
-
-/// Möller–Trumbore with closed edges: a ray through the edge two triangles share hits both, so
-/// RSM rays and shadow rays never slip through the diagonal of a quad (obvhs' own test rejects
-/// some exact edge hits).
-/// −0.0 components become +0.0: the CWBVH traversal orders children by the direction's sign
-/// bits while the slab test uses its inverse, and a −0.0 makes the two disagree, so rays along
-/// a cube face's centre row missed walls (whole RSM rows came out empty).
-#[inline]
-fn positive_zeros(d: Vec3) -> Vec3 {
-    d + Vec3::ZERO
-}
-
-#[inline]
-fn intersect(tri: &Triangle, ray: &Ray) -> f32 {
-    const EDGE: f32 = 1e-6;
-    let e1 = tri.v1 - tri.v0;
-    let e2 = tri.v2 - tri.v0;
-    let pvec = ray.direction.cross(e2);
-    let det = e1.dot(pvec);
-    if det.abs() < f32::MIN_POSITIVE {
-        return f32::INFINITY;
-    }
-    let inv = 1.0 / det;
-    let tvec = ray.origin - tri.v0;
-    let u = tvec.dot(pvec) * inv;
-    if !(-EDGE..=1.0 + EDGE).contains(&u) {
-        return f32::INFINITY;
-    }
-    let qvec = tvec.cross(e1);
-    let v = ray.direction.dot(qvec) * inv;
-    if v < -EDGE || u + v > 1.0 + EDGE {
-        return f32::INFINITY;
-    }
-    let t = e2.dot(qvec) * inv;
-    if t >= ray.tmin && t <= ray.tmax {
-        t
-    } else {
-        f32::INFINITY
     }
 }
 
@@ -230,19 +205,13 @@ fn barycentric(p: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> Vec3 {
 mod tests {
     use super::*;
 
-    /// The shared build gives exactly the BVHs obvhs's own builders give.
+    /// The shared build gives exactly the BVH2 obvhs's own builder gives the GPU.
     #[test]
-    fn one_build_gives_both_obvhs_bvhs() {
+    fn the_shared_build_gives_obvhs_bvh2() {
         use std::time::Duration;
         let scene = crate::testing::load_builder(&crate::testing::point_lit_room(), "room.glb");
         let tris = scene_triangles(&scene);
         let ours = SceneBvh::build_for_gpu(&scene);
-        let theirs = obvhs::cwbvh::builder::build_cwbvh_from_tris(&tris, PARAMS, &mut Duration::default());
-        assert_eq!(ours.bvh.primitive_indices, theirs.primitive_indices);
-        assert_eq!(
-            bytemuck::cast_slice::<_, u8>(&ours.bvh.nodes),
-            bytemuck::cast_slice::<_, u8>(&theirs.nodes)
-        );
         let gpu = gpu_bvh2(Some(&ours), &tris);
         let theirs = obvhs::bvh2::builder::build_bvh2_from_tris(&tris, PARAMS, &mut Duration::default());
         assert_eq!(gpu.primitive_indices, theirs.primitive_indices);
@@ -282,33 +251,6 @@ mod tests {
             let dir = dir.normalize();
             assert!(bvh.closest(origin, dir, f32::INFINITY).is_some(), "{dir:?} misses");
             assert!(bvh.occluded(origin, dir, f32::INFINITY), "{dir:?} unoccluded");
-        }
-    }
-
-    #[test]
-    fn rays_through_a_shared_edge_hit() {
-        let tris = [
-            Triangle {
-                v0: Vec3A::new(-1.0, 0.0, -1.0),
-                v1: Vec3A::new(1.0, 0.0, -1.0),
-                v2: Vec3A::new(1.0, 0.0, 1.0),
-            },
-            Triangle {
-                v0: Vec3A::new(-1.0, 0.0, -1.0),
-                v1: Vec3A::new(1.0, 0.0, 1.0),
-                v2: Vec3A::new(-1.0, 0.0, 1.0),
-            },
-        ];
-        for k in 0..32 {
-            let c = -1.0 + (k as f32 + 0.5) / 16.0;
-            let ray = Ray::new(
-                Vec3A::new(c, 2.0, c),
-                Vec3A::new(0.0, -1.0, -5.96e-8),
-                0.0,
-                f32::INFINITY,
-            );
-            let direct = tris.iter().map(|t| intersect(t, &ray)).fold(f32::INFINITY, f32::min);
-            assert!(direct.is_finite(), "ray {k} misses both triangles");
         }
     }
 }
