@@ -81,6 +81,50 @@ pub fn cosine_direction_in([t, b, n]: [glam::Vec3; 3], u: glam::Vec2) -> glam::V
     (t * (r * c) + b * (r * s) + n * (1.0 - u.x).max(0.0).sqrt()).normalize()
 }
 
+/// The first `count` R2 points as a cosine-weighted pattern, to be shifted per receiver
+/// (Cranley–Patterson: u = wrap(p + shift)) and mapped as `cosine_direction_in` maps them. The
+/// azimuth 2π(p₂ + s₂) needs no sine or cosine per ray: by angle addition from the pattern's,
+/// computed once, and the shift's, once per receiver.
+pub struct CosinePattern {
+    points: Vec<glam::Vec2>,
+    /// (cos 2πp₂, sin 2πp₂) per point.
+    azimuth: Vec<(f32, f32)>,
+}
+
+impl CosinePattern {
+    pub fn r2(count: u32) -> Self {
+        let points: Vec<glam::Vec2> = (0..count).map(|i| r2(i).into()).collect();
+        let azimuth = points
+            .iter()
+            .map(|p| {
+                let (s, c) = (std::f32::consts::TAU * p.y).sin_cos();
+                (c, s)
+            })
+            .collect();
+        CosinePattern { points, azimuth }
+    }
+
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The pattern's directions in frame [t, b, n] under `shift`, in pattern order.
+    #[inline]
+    pub fn directions(&self, [t, b, n]: [glam::Vec3; 3], shift: glam::Vec2) -> impl Iterator<Item = glam::Vec3> + '_ {
+        let (ss, cs) = (std::f32::consts::TAU * shift.y).sin_cos();
+        self.points.iter().zip(&self.azimuth).map(move |(p, &(cp, sp))| {
+            let x = wrap_unit(p.x + shift.x);
+            let r = x.sqrt();
+            let (c, s) = (cp * cs - sp * ss, sp * cs + cp * ss);
+            (t * (r * c) + b * (r * s) + n * (1.0 - x).max(0.0).sqrt()).normalize()
+        })
+    }
+}
+
 /// The fractional part of x ∈ [0, 2): a Cranley–Patterson shift of a unit point. The same
 /// value as `fract`, without its libm call on targets that lack a rounding instruction.
 #[inline]
@@ -126,5 +170,25 @@ mod tests {
         let c = Stream::new(1, 1, 0, 0).get(0, 0);
         assert_ne!(a, b);
         assert_ne!(a, c);
+    }
+
+    /// The pattern's directions are the shifted points' cosine directions (to rounding: the
+    /// azimuth comes by angle addition), unit, and cosine-distributed: E[cosθ] = 2/3.
+    #[test]
+    fn a_cosine_pattern_maps_its_shifted_points() {
+        let pattern = CosinePattern::r2(4096);
+        let n = glam::Vec3::new(0.3, -0.5, 0.8).normalize();
+        let (t, b) = n.any_orthonormal_pair();
+        let shift = glam::Vec2::new(0.71, 0.93);
+        let mut mean_cos = 0.0;
+        for (i, d) in pattern.directions([t, b, n], shift).enumerate() {
+            let (x, y) = r2(i as u32);
+            let u = glam::Vec2::new(wrap_unit(x + shift.x), wrap_unit(y + shift.y));
+            let expected = cosine_direction_in([t, b, n], u);
+            assert!((d - expected).length() < 2e-6, "{i}: {d} against {expected}");
+            assert!((d.length() - 1.0).abs() < 1e-6);
+            mean_cos += d.dot(n) as f64 / 4096.0;
+        }
+        assert!((mean_cos - 2.0 / 3.0).abs() < 2e-3, "{mean_cos}");
     }
 }

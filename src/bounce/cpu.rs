@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use super::{Bouncer, FaceIrradiance, LightmapLookup, TexelIrradiance};
 use crate::bvh::World;
 use crate::error::Result;
-use crate::sampling::{Stream, cosine_direction_in, purpose, r2, wrap_unit};
+use crate::sampling::{CosinePattern, Stream, purpose};
 use crate::settings::Hardware;
 use crate::texels::Receiver;
 use crate::texels::lookup::PageImage;
@@ -88,7 +88,7 @@ impl CpuBouncer<'_> {
         images: &FaceImages,
         previous: &TexelIrradiance,
         r: &Receiver,
-        pattern: &[Vec2],
+        pattern: &CosinePattern,
         stream: Stream,
     ) -> Vec3 {
         let bvh = self.world.bvh;
@@ -96,9 +96,7 @@ impl CpuBouncer<'_> {
         let (t, b) = r.normal.any_orthonormal_pair();
         let frame = [t, b, r.normal];
         let mut sum = Vec3::ZERO;
-        for &p in pattern {
-            let u = Vec2::new(wrap_unit(p.x + shift.x), wrap_unit(p.y + shift.y));
-            let dir = cosine_direction_in(frame, u);
+        for dir in pattern.directions(frame, shift) {
             // Rays below the geometric face would start inside the surface.
             if dir.dot(r.geometric_normal) <= 0.0 {
                 continue;
@@ -140,7 +138,7 @@ impl Bouncer for CpuBouncer<'_> {
             front: lookup.image(texels, |t| previous.face(t, false)),
             back: previous.back.map(|_| lookup.image(texels, |t| previous.face(t, true))),
         };
-        let pattern: Vec<Vec2> = (0..rays).map(|i| r2(i).into()).collect();
+        let pattern = CosinePattern::r2(rays);
         let per_sample: Vec<(Vec3, Vec3)> = (0..texels.sample_count())
             .into_par_iter()
             .with_min_len(64)

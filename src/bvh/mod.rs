@@ -8,7 +8,7 @@
 //! bake that may use the GPU keeps that shared build (`SceneBvh::build_for_gpu`), so the scene
 //! is built once; the GPU's BVH2 is the same as obvhs's own builder gives.
 
-use glam::{Vec3, Vec3A};
+use glam::Vec3;
 use obvhs::BvhBuildParams;
 use obvhs::bvh2::Bvh2;
 use obvhs::bvh2::leaf_collapser::collapse;
@@ -21,7 +21,7 @@ use crate::scene::Scene;
 mod tetrahedron;
 mod wide;
 pub use tetrahedron::Tetrahedron;
-pub use wide::{Segment, WideBvh};
+pub use wide::{Segment, TriangleHit, WideBvh};
 
 /// The closest surface a ray hit.
 #[derive(Clone, Copy, Debug)]
@@ -168,15 +168,17 @@ impl SceneBvh {
     /// `closest`, ignoring hits nearer than `t_min`: a surface that touches the origin's (at a
     /// contact) would otherwise be hit at t ≈ 0 or missed, by the sign of a rounding error.
     pub fn closest_beyond(&self, origin: Vec3, dir: Vec3, t_min: f32, t_max: f32) -> Option<Hit> {
-        let (t, id) = self.bvh.closest(Segment {
+        let hit = self.bvh.closest(Segment {
             origin,
             dir,
             t_min,
             t_max,
         })?;
-        let tri = &self.triangles[id as usize];
-        let p: Vec3A = Vec3A::from(origin) + t * Vec3A::from(dir);
-        let barycentrics = barycentric(p, tri.v0, tri.v1, tri.v2);
+        let (t, id) = (hit.t, hit.triangle);
+        // The triangle test's slack lets u and v stray 10⁻⁶ outside the triangle.
+        let (u, v) = (hit.u.clamp(0.0, 1.0), hit.v.clamp(0.0, 1.0));
+        let v = v.min(1.0 - u);
+        let barycentrics = Vec3::new(1.0 - u - v, u, v);
         let (instance, triangle) = self.owners[id as usize];
         Some(Hit {
             instance,
@@ -185,20 +187,6 @@ impl SceneBvh {
             barycentrics,
         })
     }
-}
-
-/// Barycentrics of `p` projected onto triangle (a, b, c), clamped into the triangle.
-fn barycentric(p: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> Vec3 {
-    let (e0, e1, ep) = (b - a, c - a, p - a);
-    let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
-    let (d20, d21) = (ep.dot(e0), ep.dot(e1));
-    let denom = d00 * d11 - d01 * d01;
-    if denom.abs() < f32::MIN_POSITIVE {
-        return Vec3::new(1.0, 0.0, 0.0);
-    }
-    let v = ((d11 * d20 - d01 * d21) / denom).clamp(0.0, 1.0);
-    let w = ((d00 * d21 - d01 * d20) / denom).clamp(0.0, 1.0 - v);
-    Vec3::new(1.0 - v - w, v, w)
 }
 
 #[cfg(test)]

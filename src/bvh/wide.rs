@@ -59,6 +59,15 @@ pub struct WideBvh {
     stack: usize,
 }
 
+/// The closest triangle a segment meets: origin + t·dir = (1 − u − v)·v₀ + u·v₁ + v·v₂.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TriangleHit {
+    pub t: f32,
+    pub triangle: u32,
+    pub u: f32,
+    pub v: f32,
+}
+
 /// A ray segment origin + t·dir, t in [t_min, t_max].
 #[derive(Clone, Copy, Debug)]
 pub struct Segment {
@@ -129,9 +138,9 @@ impl WideBvh {
         w as u32
     }
 
-    /// The closest triangle on `s` as (t, triangle index); of equal t, the lowest index.
+    /// The closest triangle on `s`; of equal t, the lowest index.
     #[inline]
-    pub fn closest(&self, s: Segment) -> Option<(f32, u32)> {
+    pub fn closest(&self, s: Segment) -> Option<TriangleHit> {
         lanes::dispatch(Closest { bvh: self, s })
     }
 
@@ -180,7 +189,7 @@ impl WideBvh {
 
     /// `closest` on the given lanes (tests compare the kinds).
     #[cfg(test)]
-    pub(crate) fn closest_on<L: Lanes>(&self, s: Segment) -> Option<(f32, u32)> {
+    pub(crate) fn closest_on<L: Lanes>(&self, s: Segment) -> Option<TriangleHit> {
         Closest { bvh: self, s }.run::<L>()
     }
 
@@ -190,14 +199,14 @@ impl WideBvh {
         Occluded { bvh: self, s }.run::<L>()
     }
 
-    /// Walks the tree for `s`. `leaf_hit` gets each leaf's hit mask, distances and triangles
-    /// and returns the new far end of the segment, or `None` to stop.
+    /// Walks the tree for `s`. `leaf_hit` gets each leaf's hits and triangles and returns the
+    /// new far end of the segment, or `None` to stop.
     #[inline(always)]
     fn traverse<L: Lanes, const SORTED: bool>(
         &self,
         s: &Segment,
         stack: &mut [(u32, f32)],
-        mut leaf_hit: impl FnMut(u32, [f32; 8], &[u32; 8]) -> Option<f32>,
+        mut leaf_hit: impl FnMut(&LeafHits, &[u32; 8]) -> Option<f32>,
     ) {
         if self.nodes.is_empty() {
             return;
@@ -214,9 +223,9 @@ impl WideBvh {
             }
             if child & LEAF != 0 {
                 let leaf = &self.leaves[(child & !LEAF) as usize];
-                let (bits, t) = ray.leaf(leaf, far);
-                if bits != 0 {
-                    match leaf_hit(bits, t, &leaf.triangle) {
+                let hits = ray.leaf(leaf, far);
+                if hits.bits != 0 {
+                    match leaf_hit(&hits, &leaf.triangle) {
                         Some(f) => far = f,
                         None => return,
                     }
@@ -245,6 +254,14 @@ impl WideBvh {
             }
         }
     }
+}
+
+/// A leaf's hits: bit l set where lane l's triangle is hit, at t, u and v.
+struct LeafHits {
+    bits: u32,
+    t: [f32; 8],
+    u: [f32; 8],
+    v: [f32; 8],
 }
 
 /// What the lanes need of one ray, splatted once.
@@ -305,9 +322,9 @@ impl<L: Lanes> Ray<L> {
         (exit.ge(enter).bits() & node.valid, enter.to_array())
     }
 
-    /// Möller–Trumbore on the leaf's eight triangles: the lanes hit within [t_min, far], and t.
+    /// Möller–Trumbore on the leaf's eight triangles: the lanes hit within [t_min, far].
     #[inline(always)]
-    fn leaf(&self, leaf: &Leaf, far: f32) -> (u32, [f32; 8]) {
+    fn leaf(&self, leaf: &Leaf, far: f32) -> LeafHits {
         let (v0, e1, e2) = (load3(&leaf.v0), load3(&leaf.e1), load3(&leaf.e2));
         let d = &self.dir;
         let p = cross(d, &e2);
@@ -328,7 +345,12 @@ impl<L: Lanes> Ray<L> {
             & hi.ge(u + v)
             & t.ge(self.t_min)
             & L::splat(far).ge(t);
-        (hit.bits(), t.to_array())
+        LeafHits {
+            bits: hit.bits(),
+            t: t.to_array(),
+            u: u.to_array(),
+            v: v.to_array(),
+        }
     }
 }
 
@@ -377,25 +399,28 @@ struct Closest<'a> {
 }
 
 impl WithLanes for Closest<'_> {
-    type Output = Option<(f32, u32)>;
+    type Output = Option<TriangleHit>;
     #[inline(always)]
-    fn run<L: Lanes>(self) -> Option<(f32, u32)> {
-        let mut best: Option<(f32, u32)> = None;
+    fn run<L: Lanes>(self) -> Option<TriangleHit> {
+        let mut best: Option<TriangleHit> = None;
         let (mut inline, mut heap) = ([(0, 0.0); INLINE_STACK], Vec::new());
         let stack = stack_for(self.bvh.stack, &mut inline, &mut heap);
-        self.bvh.traverse::<L, true>(&self.s, stack, |mut bits, t, triangle| {
+        self.bvh.traverse::<L, true>(&self.s, stack, |hits, triangle| {
+            let mut bits = hits.bits;
             while bits != 0 {
                 let l = bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                let better = match best {
-                    None => true,
-                    Some((bt, bi)) => t[l] < bt || (t[l] == bt && triangle[l] < bi),
-                };
-                if better {
-                    best = Some((t[l], triangle[l]));
+                let (t, i) = (hits.t[l], triangle[l]);
+                if best.is_none_or(|b| t < b.t || (t == b.t && i < b.triangle)) {
+                    best = Some(TriangleHit {
+                        t,
+                        triangle: i,
+                        u: hits.u[l],
+                        v: hits.v[l],
+                    });
                 }
             }
-            best.map(|b| b.0)
+            best.map(|b| b.t)
         });
         best
     }
@@ -413,7 +438,7 @@ impl WithLanes for Occluded<'_> {
         let mut hit = false;
         let (mut inline, mut heap) = ([(0, 0.0); INLINE_STACK], Vec::new());
         let stack = stack_for(self.bvh.stack, &mut inline, &mut heap);
-        self.bvh.traverse::<L, false>(&self.s, stack, |_, _, _| {
+        self.bvh.traverse::<L, false>(&self.s, stack, |_, _| {
             hit = true;
             None
         });
@@ -530,12 +555,12 @@ mod tests {
     use super::*;
 
     /// Möller–Trumbore one triangle at a time, with the lanes' operation order: the oracle.
-    fn brute_force(tris: &[Triangle], s: &Segment) -> Option<(f32, u32)> {
+    fn brute_force(tris: &[Triangle], s: &Segment) -> Option<TriangleHit> {
         let (o, d) = (Vec3A::from(s.origin), Vec3A::from(s.dir));
         let dot = |a: Vec3A, b: Vec3A| a.x * b.x + a.y * b.y + a.z * b.z;
         let cross =
             |a: Vec3A, b: Vec3A| Vec3A::new(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x);
-        let mut best: Option<(f32, u32)> = None;
+        let mut best: Option<TriangleHit> = None;
         for (i, tri) in tris.iter().enumerate() {
             let (e1, e2) = (tri.v1 - tri.v0, tri.v2 - tri.v0);
             let p = cross(d, e2);
@@ -552,8 +577,13 @@ mod tests {
                 && u + v <= 1.0 + EDGE
                 && t >= s.t_min
                 && t <= s.t_max;
-            if hit && best.is_none_or(|(bt, _)| t < bt) {
-                best = Some((t, i as u32));
+            if hit && best.is_none_or(|b| t < b.t) {
+                best = Some(TriangleHit {
+                    t,
+                    triangle: i as u32,
+                    u,
+                    v,
+                });
             }
         }
         best
@@ -613,7 +643,7 @@ mod tests {
     }
 
     /// The closest hit and the any-hit answer are the brute force's, bit for bit: the same
-    /// triangle (the lowest index of equal t) at the same t.
+    /// triangle (the lowest index of equal t) at the same t, u and v.
     #[test]
     fn the_wide_bvh_finds_what_testing_every_triangle_finds() {
         let tris = scene_triangles_with_soup();

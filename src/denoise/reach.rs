@@ -21,7 +21,7 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::bvh::World;
-use crate::sampling::{Stream, cosine_direction_in, purpose, r2, wrap_unit};
+use crate::sampling::{CosinePattern, Stream, purpose};
 use crate::texels::Texels;
 use crate::texels::lookup::texel_areas;
 use crate::unwrap::Atlas;
@@ -144,7 +144,7 @@ fn hit_distances(
     epsilon: f32,
     seed: u64,
 ) -> Vec<[f32; RAYS as usize]> {
-    let pattern: Vec<Vec2> = (0..RAYS).map(|i| r2(i).into()).collect();
+    let pattern = CosinePattern::r2(RAYS);
     (0..position.len())
         .into_par_iter()
         .with_min_len(256)
@@ -157,9 +157,7 @@ fn hit_distances(
             let stream = Stream::new(seed, purpose::FILTER_REACH, 0, t as u32);
             let shift = Vec2::new(stream.get(0, 0), stream.get(0, 1));
             let (a, b) = n.any_orthonormal_pair();
-            for (d, p) in d.iter_mut().zip(&pattern) {
-                let u = Vec2::new(wrap_unit(p.x + shift.x), wrap_unit(p.y + shift.y));
-                let dir = cosine_direction_in([a, b, n], u);
+            for (d, dir) in d.iter_mut().zip(pattern.directions([a, b, n], shift)) {
                 if let Some(hit) = world.bvh.closest_beyond(position[t], dir, epsilon, footprint[t]) {
                     *d = hit.t;
                 }
