@@ -90,6 +90,9 @@ struct FarFace {
 /// in its own near field there.
 pub const NEAR_BLOCK: i64 = 4;
 
+/// Far levels a face's chain may have (its ladder halves from at most 65536 down to 16).
+const MAX_LEVELS: usize = 16;
+
 impl PreparedFace {
     /// True when no lit pixel lies in front of receiver (x, n), so every term would be zero.
     fn behind(&self, x: Vec3, n: Vec3) -> bool {
@@ -434,40 +437,67 @@ fn lane_terms<L: Lanes>(pixel: [L; 7], r: &LaneReceiver<L>, mask: L) -> (L, L) {
 
 /// `rsm-full` at one receiver from one face: Σ g(p) over every lit pixel; with a far field,
 /// over its pixels but for the block around the receiver, and over the face's own pixels in
-/// that block. Adds the terms it evaluated to `evaluated`.
+/// that block; with a chain of far fields (each half the size of the one before), each level
+/// sums the ring between its block and the next coarser level's. Adds the terms it evaluated
+/// to `evaluated`.
 #[inline(always)]
 fn full_face<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3, evaluated: &mut u64) -> Vec3 {
-    let Some(far) = &face.far else {
+    let Some(first) = &face.far else {
         *evaluated += face.lit.len() as u64;
         return lit_sum::<L>(face, x, n, None);
     };
-    let block = far.block(&face.face, x);
-    *evaluated += far.face.lit.len() as u64;
-    let mut e = lit_sum::<L>(&far.face, x, n, block.map(|b| (b, &far.col[..], &far.row[..])));
-    if let Some([c0, r0, c1, r1]) = block {
-        let f = far.factor as usize;
-        let cols = c0 as usize * f..(c1 as usize + 1) * f;
-        e += block_sum(face, cols, r0 as usize * f..(r1 as usize + 1) * f, x, n, evaluated);
+    // The levels finest first, each with its block on the one before: a loop, not recursion,
+    // which would leave the lanes' operations outside the AVX code.
+    let mut levels = [(face, &**first, None); MAX_LEVELS];
+    let (mut fine, mut far, mut count) = (face, &**first, 0);
+    loop {
+        levels[count] = (fine, far, far.block(&fine.face, x));
+        count += 1;
+        match &far.face.far {
+            Some(next) if count < MAX_LEVELS => (fine, far) = (&far.face, next),
+            _ => break,
+        }
+    }
+    let levels = &levels[..count];
+    let (_, coarsest, block) = levels[count - 1];
+    *evaluated += coarsest.face.lit.len() as u64;
+    let mut e = lit_sum::<L>(
+        &coarsest.face,
+        x,
+        n,
+        block.map(|b| (b, &coarsest.col[..], &coarsest.row[..])),
+    );
+    // Each finer level: the pixels the coarser level's block covers, but its own block's.
+    for (k, &(fine, far, block)) in levels.iter().enumerate().rev() {
+        let Some(b) = block else { continue };
+        let skip = k.checked_sub(1).and_then(|j| levels[j].2);
+        e += block_sum(fine, far.fine_rect(b), skip, x, n, evaluated);
     }
     e
 }
 
-/// Σ g(p) over the lit pixels of `face` in columns `cols` and rows `rows`, pixel by pixel
-/// (faster here than gathering a row's neighbours into lanes: `term` leaves most of them at
-/// its first test).
+/// Σ g(p) over the lit pixels of `face` in the rectangle [c0, c1] × [r0, r1] but for those in
+/// `skip`, pixel by pixel (faster here than gathering a row's neighbours into lanes: `term`
+/// leaves most of them at its first test).
 #[inline(always)]
 fn block_sum(
     face: &PreparedFace,
-    cols: std::ops::Range<usize>,
-    rows: std::ops::Range<usize>,
+    [c0, r0, c1, r1]: [i64; 4],
+    skip: Option<[i64; 4]>,
     x: Vec3,
     n: Vec3,
     evaluated: &mut u64,
 ) -> Vec3 {
-    let size = face.size as usize;
+    let size = face.size as i64;
+    let (c1, r1) = (c1.min(size - 1), r1.min(size - 1));
     let mut e = Vec3::ZERO;
-    for j in rows {
-        for p in &face.pixels[j * size + cols.start..j * size + cols.end] {
+    for j in r0.max(0)..=r1 {
+        let row = (j * size) as usize;
+        for i in c0.max(0)..=c1 {
+            if skip.is_some_and(|[s0, t0, s1, t1]| (s0..=s1).contains(&i) && (t0..=t1).contains(&j)) {
+                continue;
+            }
+            let p = &face.pixels[row + i as usize];
             if p.flux_over_pi.max_element() > 0.0 {
                 e += term(p, x, n);
                 *evaluated += 1;
@@ -478,6 +508,12 @@ fn block_sum(
 }
 
 impl FarFace {
+    /// Block `b` of this level's pixels as the finer level's pixels it covers.
+    fn fine_rect(&self, [c0, r0, c1, r1]: [i64; 4]) -> [i64; 4] {
+        let f = self.factor as i64;
+        [c0 * f, r0 * f, (c1 + 1) * f - 1, (r1 + 1) * f - 1]
+    }
+
     /// The far pixels [c0, c1] × [r0, r1] within `NEAR_BLOCK` of the one `x` projects into on
     /// `fine` (the face this one is far field of), `None` where it projects nowhere on it.
     fn block(&self, fine: &RsmFace, x: Vec3) -> Option<[i64; 4]> {
@@ -870,6 +906,60 @@ mod tests {
         );
         let (axis, _) = at(&rsm, Vec3::Y);
         assert!((axis / 0.8 - 1.0).abs() < 0.005, "far field at H = 1: {axis}");
+    }
+
+    /// A chain of far fields (the disc at 128², 64², 32² and 16², each the next's fine level)
+    /// keeps the closed form and the all-pixel sum near the disc as one level of 16² does, and
+    /// evaluates far fewer terms than the one level of 32² of the test above: the finest
+    /// block covers 9 × 2 of the face's pixels a side instead of 9 × 8.
+    #[test]
+    fn a_chain_of_far_fields_keeps_the_coaxial_disc() {
+        let fine = disc_rsm(256);
+        let mut chain = fine.clone();
+        let mut far = None;
+        for size in [16, 32, 64, 128] {
+            let mut level = disc_rsm(size).faces[0].clone();
+            level.far = far.map(Box::new);
+            far = Some(level);
+        }
+        chain.faces[0].far = far.map(Box::new);
+        let mut single = fine.clone();
+        single.faces[0].far = Some(Box::new(disc_rsm(32).faces[0].clone()));
+        let params = GatherParams {
+            seed: 3,
+            ..GatherParams::rsm_full()
+        };
+        let at = |rsm: &Rsm, position: Vec3| {
+            let prep = PreparedRsm::new(rsm, &params);
+            let r = Receiver {
+                position,
+                normal: Vec3::NEG_Y,
+                geometric_normal: Vec3::NEG_Y,
+                key: 0,
+                back: false,
+            };
+            let mut evaluated = 0;
+            (irradiance_at(&prep, &params, &r, &mut evaluated).x, evaluated)
+        };
+        for near in [
+            Vec3::new(0.3, 0.02, -0.2),
+            Vec3::new(-1.1, 0.05, 0.9),
+            Vec3::new(1.7, 0.01, 0.0),
+        ] {
+            let (all, _) = at(&fine, near);
+            let (with_chain, chain_terms) = at(&chain, near);
+            let (_, single_terms) = at(&single, near);
+            assert!(
+                chain_terms * 3 < single_terms,
+                "{chain_terms} against {single_terms} terms"
+            );
+            assert!(
+                (with_chain / all - 1.0).abs() < 0.01,
+                "at {near}: chain {with_chain}, every pixel {all}"
+            );
+        }
+        let (axis, _) = at(&chain, Vec3::Y);
+        assert!((axis / 0.8 - 1.0).abs() < 0.005, "chain at H = 1: {axis}");
     }
 
     /// Coaxial disc: E₁ = B·R²/(R² + H²) = 0.8 for R = 2, H = 1, B = 1.

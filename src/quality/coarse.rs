@@ -3,10 +3,13 @@
 //!
 //! Where the leak probe finds nothing between a source's reflectors and its receivers,
 //! `rsm-full` is exact for the RSM it sums, and noiseless. With a far field, each face is also
-//! drawn at 1/f of its size (f = 2, 4, …, each far pixel covering f × f of the face's): a
-//! receiver sums the far pixels, but within `NEAR_BLOCK` far pixels of where it projects into
-//! the face, where it sums the face's own pixels instead. So contacts and near surfaces keep
-//! the planned resolution, and the rest costs f² times fewer terms, for a bias the pilot
+//! drawn at 1/f of its size (f = 2, 4, …, each far pixel covering f × f of the face's) and at
+//! every size in between, a chain of levels: a receiver sums the coarsest level's pixels, but
+//! within `NEAR_BLOCK` pixels of where it projects into that level, where it sums the next
+//! finer level's instead, and so on down to the face's own pixels. So contacts and near
+//! surfaces keep the planned resolution, every level's pixels are at least `NEAR_BLOCK` of
+//! their own widths from the receiver, and the rest costs about f² times fewer terms (plus a
+//! ring per level), for a bias the pilot
 //! measures: the relative RMS difference, at the pilot receivers, from `rsm-full` over the
 //! planned faces alone. The far field replaces the planned estimator when that bias is at most
 //! the noise the estimator would leave at its N samples (its pilot error σ₆₄·√(64/N)) and at
@@ -66,18 +69,26 @@ fn relative_difference(a: &[Vec3], b: &[Vec3]) -> f32 {
 }
 
 /// Terms `rsm-full` with far fields evaluates per receiver point, and the gather's predicted
-/// cost: every far pixel in the lanes, and the face's own pixels of the (2·NEAR_BLOCK + 1)²
-/// far pixels around the receiver one by one (about twice a lane term's cost). About half the
-/// faces face any receiver, as the planner assumes.
+/// cost: every pixel of the coarsest level in the lanes, and one by one (about twice a lane
+/// term's cost) each finer level's pixels in the ring between its own block and the next
+/// coarser level's, (2·NEAR_BLOCK + 1)² of that level's pixels, and the face's own pixels in
+/// the finest block. About half the faces face any receiver, as the planner assumes.
 pub fn full_cost(rsms: &[Rsm], texels: &Texels, cost: &CostModel) -> (u64, f64) {
     let (mut far, mut block) = (0u64, 0.0f64);
+    let side = (2 * NEAR_BLOCK + 1) as f64;
     for f in rsms.iter().flat_map(|r| &r.faces) {
-        let Some(c) = &f.far else { continue };
-        far += c.lit_pixels();
-        let factor = (f.face.size / c.face.size.max(1)) as f64;
-        let side = (2 * NEAR_BLOCK + 1) as f64 * factor;
-        let fill = f.lit_pixels() as f64 / f.pixels.len().max(1) as f64;
-        block += (side * side).min(f.pixels.len() as f64) * fill;
+        let (mut level, mut inner) = (f, 0.0);
+        while let Some(c) = &level.far {
+            let factor = (level.face.size / c.face.size.max(1)) as f64;
+            let fill = level.lit_pixels() as f64 / level.pixels.len().max(1) as f64;
+            let region = (side * factor).powi(2).min(level.pixels.len() as f64);
+            block += (region - inner).max(0.0) * fill;
+            inner = side * side;
+            level = c;
+        }
+        if !std::ptr::eq(level, f) {
+            far += level.lit_pixels();
+        }
     }
     (far, cost.full_s(texels, far as f64 + 2.0 * block))
 }
@@ -103,8 +114,9 @@ pub fn choose(
     let params = GatherParams::rsm_full();
     let reference = gatherer.at_points(planned, &params, &receivers);
     let mut best: Option<Choice> = None;
-    for (size, coarse) in coarser {
-        let Some(rsms) = with_far_field(planned, &coarse) else {
+    for rung in 0..coarser.len() {
+        let size = coarser[rung].0;
+        let Some(rsms) = with_far_field(planned, &coarser[..=rung]) else {
             continue;
         };
         let (lit, cost_s) = full_cost(&rsms, texels, cost);
@@ -116,7 +128,7 @@ pub fn choose(
             continue;
         }
         let reason = format!(
-            "`rsm-full` with a far field of {size}² faces ({lit} lit pixels, the planned faces' own within {NEAR_BLOCK} far pixels of each receiver): measured {:.1}% from `rsm-full` over the planned faces, within {:.1}% (the noise the estimator it replaces would leave, at most (√3/2)·target error), for {cost_s:.2} instead of {:.2} predicted core-s",
+            "`rsm-full` with far fields halving down to {size}² faces ({lit} lit pixels at the coarsest, each finer level's own within {NEAR_BLOCK} of its pixels of each receiver): measured {:.1}% from `rsm-full` over the planned faces, within {:.1}% (the noise the estimator it replaces would leave, at most (√3/2)·target error), for {cost_s:.2} instead of {:.2} predicted core-s",
             100.0 * bias,
             100.0 * allowed,
             current.cost_s
@@ -133,28 +145,31 @@ pub fn choose(
     best
 }
 
-/// `planned` with each face's far field from `coarse` (the same lights' faces at a smaller
-/// size); `None` where they do not pair up.
-fn with_far_field(planned: &[Rsm], coarse: &[Rsm]) -> Option<Vec<Rsm>> {
-    if planned.len() != coarse.len() {
-        return None;
-    }
+/// `planned` with each face's chain of far fields from `chain` (the same lights' faces at each
+/// smaller size, largest first): each level's far field is the next; `None` where they do
+/// not pair up.
+fn with_far_field(planned: &[Rsm], chain: &[(u32, Vec<Rsm>)]) -> Option<Vec<Rsm>> {
     planned
         .iter()
-        .zip(coarse)
-        .map(|(p, c)| {
-            if p.light != c.light || p.faces.len() != c.faces.len() {
-                return None;
-            }
+        .enumerate()
+        .map(|(r, p)| {
             let mut p = p.clone();
-            for (f, c) in p.faces.iter_mut().zip(&c.faces) {
-                let mut far = c.clone();
-                far.on_device = None;
-                f.far = Some(Box::new(far));
+            let (light, faces) = (p.light, p.faces.len());
+            for (i, face) in p.faces.iter_mut().enumerate() {
+                let mut far = None;
+                for (_, coarse) in chain.iter().rev() {
+                    let c = coarse.get(r).filter(|c| c.light == light && c.faces.len() == faces)?;
+                    let mut level = c.faces[i].clone();
+                    level.on_device = None;
+                    level.far = far.map(Box::new);
+                    far = Some(level);
+                }
+                face.far = far.map(Box::new);
             }
             Some(p)
         })
-        .collect()
+        .collect::<Option<Vec<_>>>()
+        .filter(|_| chain.iter().all(|(_, c)| c.len() == planned.len()))
 }
 
 /// The relative noise of a `samples`-sample estimate whose `PILOT_SAMPLES`-sample pilot had
