@@ -69,8 +69,9 @@ fn relative_difference(a: &[Vec3], b: &[Vec3]) -> f32 {
 }
 
 /// Terms `rsm-full` with far fields evaluates per receiver point, and the gather's predicted
-/// cost: every pixel of the coarsest level in the lanes, and one by one (about twice a lane
-/// term's cost) each finer level's pixels in the ring between its own block and the next
+/// cost: every pixel of the coarsest level in the lanes, and one by one (four lane terms each,
+/// about a polar sample: measured 6.2 ns a term against 7.3 ns a polar sample on two quads)
+/// each finer level's pixels in the ring between its own block and the next
 /// coarser level's, (2·NEAR_BLOCK + 1)² of that level's pixels, and the face's own pixels in
 /// the finest block. About half the faces face any receiver, as the planner assumes.
 pub fn full_cost(rsms: &[Rsm], texels: &Texels, cost: &CostModel) -> (u64, f64) {
@@ -90,7 +91,7 @@ pub fn full_cost(rsms: &[Rsm], texels: &Texels, cost: &CostModel) -> (u64, f64) 
             far += level.lit_pixels();
         }
     }
-    (far, cost.full_s(texels, far as f64 + 2.0 * block))
+    (far, cost.full_s(texels, far as f64 + 4.0 * block))
 }
 
 /// The coarsest rung of `coarser` (each a face size and the source's RSMs at it) whose bias
