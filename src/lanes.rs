@@ -52,7 +52,7 @@ pub trait Lanes:
     fn rows(x: Self, y: Self, mask: Self, size: usize) -> Self::Rows;
     /// Lane `l` of `rows`.
     fn row(rows: Self::Rows, l: usize) -> usize;
-    /// The first F floats of record rows[l] of `table` (records of STRIDE floats) in lane l
+    /// The first F floats of record `rows[l]` of `table` (records of STRIDE floats) in lane l
     /// where `mask` is set, zero elsewhere. Rows past the table's end read its last record.
     fn gather<const STRIDE: usize, const F: usize>(table: &[f32], rows: Self::Rows, mask: Self) -> [Self; F];
     /// The lanes' sum, in one fixed order.

@@ -1,6 +1,6 @@
 //! `lightbake preview BAKED.gltf -o preview.png`: renders a baked scene the way an engine shows
 //! it, from the files the bake wrote (the patched glTF and its EXR pages), never from bake
-//! state. Primary rays go through the obvhs BVH; each hit looks its lightmap up bilinearly at
+//! state. Primary rays go through the scene BVH (`bvh`); each hit looks its lightmap up bilinearly at
 //! TEXCOORD_1 (clamped at the page edge).
 //!
 //! Views: `lit` shows diffuse radiance L = ρ·E/π; `irradiance`, `direct` and `indirect` show E

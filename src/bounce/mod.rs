@@ -30,7 +30,7 @@
 //! texel's light, and in an open scene (q ≈ 0.2) a sixth. An explicit `--bounce-rays` keeps its
 //! count.
 //!
-//! `Bouncer` is the interface a backend implements; `cpu` traces through the obvhs BVH, `gpu`
+//! `Bouncer` is the interface a backend implements; `cpu` traces through the scene BVH (`bvh`), `gpu`
 //! (shaders/bounce.wgsl) through the BVH2 the direct pass uses.
 
 pub mod cpu;

@@ -1,4 +1,4 @@
-//! The à-trous filter on the CPU: texels in parallel, V(p, q) from obvhs shadow rays between
+//! The à-trous filter on the CPU: texels in parallel, V(p, q) from BVH shadow rays between
 //! the two texels' lifted positions.
 
 use glam::Vec3;

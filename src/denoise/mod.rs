@@ -25,7 +25,7 @@
 //! result and whose Var = ((l_A − l_B)/2)² is its variance, smoothed over the texel's 3×3 chart
 //! neighbours before the first level (a single pair's estimate is itself noisy).
 //!
-//! `Denoiser` is the interface a backend implements; `cpu` traces V through the obvhs BVH,
+//! `Denoiser` is the interface a backend implements; `cpu` traces V through the scene BVH (`bvh`),
 //! `gpu` (shaders/denoise.wgsl) through the BVH2 the other passes use.
 
 pub mod cpu;

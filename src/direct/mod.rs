@@ -1,6 +1,6 @@
 //! Pass 4, direct light: the irradiance every texel sample receives straight from each light,
 //! with shadow rays for visibility. `DirectLighter` is the interface; `cpu` traces through the
-//! obvhs BVH, `gpu` (shaders/direct.wgsl) traces the same rays through a BVH2 in WGSL.
+//! scene BVH (`bvh`), `gpu` (shaders/direct.wgsl) traces the same rays through a BVH2 in WGSL.
 //! Emissive surfaces (`area`) and the probe that seals closed faces (`seal`) run on the CPU.
 //!
 //! Formulas (the crate's [physics](crate::physics) page, "Direct irradiance"), for a receiver at
