@@ -193,8 +193,31 @@ pub fn stitch(pages: &mut [Page], edges: usize, samples: &[SeamSample]) -> SeamR
     }
 }
 
-/// (Σ_k c_k c_kᵀ + λI)·x = λ·x⁰ by conjugate gradients over the texels the rows touch.
+/// (Σ_k c_k c_kᵀ + λI)·x = λ·x⁰ by conjugate gradients over the texels the rows touch. Every
+/// other texel's equation is λ·x = λ·x⁰, and its residual, search direction and update stay
+/// exactly zero, so the solve runs on the touched texels alone (in index order, so every dot
+/// product adds the same terms in the same order: the same bits as over the whole page).
 fn solve(x0: &[Vec3], rows: &[(Taps, Taps)]) -> Vec<Vec3> {
+    let mut touched: Vec<usize> = rows.iter().flat_map(|(a, b)| a.iter().chain(b).map(|t| t.0)).collect();
+    touched.sort_unstable();
+    touched.dedup();
+    let mut compact = vec![usize::MAX; x0.len()];
+    for (k, &i) in touched.iter().enumerate() {
+        compact[i] = k;
+    }
+    let remap = |t: &Taps| t.map(|(i, w)| (compact[i], w));
+    let rows: Vec<(Taps, Taps)> = rows.iter().map(|(a, b)| (remap(a), remap(b))).collect();
+    let local: Vec<Vec3> = touched.iter().map(|&i| x0[i]).collect();
+    let solved = solve_touched(&local, &rows);
+    let mut x = x0.to_vec();
+    for (&i, v) in touched.iter().zip(solved) {
+        x[i] = v;
+    }
+    x
+}
+
+/// `solve` over the texels `x0` holds, which `rows` index.
+fn solve_touched(x0: &[Vec3], rows: &[(Taps, Taps)]) -> Vec<Vec3> {
     let apply = |x: &[Vec3]| -> Vec<Vec3> {
         let mut y: Vec<Vec3> = x.iter().map(|v| *v * LAMBDA).collect();
         for (a, b) in rows {
@@ -235,4 +258,41 @@ fn solve(x0: &[Vec3], rows: &[(Taps, Taps)]) -> Vec<Vec3> {
         rr = rr_next;
     }
     x
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The solve over the touched texels gives the bits of the same conjugate gradients over
+    /// the whole page, and it moves only the touched texels.
+    #[test]
+    fn solving_on_the_touched_texels_alone_changes_no_bit() {
+        let (w, h) = (64u32, 48u32);
+        let mut state = 11u64;
+        let mut rand = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let x0: Vec<Vec3> = (0..w * h).map(|_| Vec3::new(rand(), rand(), rand()) * 10.0).collect();
+        let rows: Vec<(Taps, Taps)> = (0..300)
+            .map(|_| {
+                let a = Vec2::new(rand(), rand()) * 0.3;
+                let b = Vec2::new(0.6, 0.5) + Vec2::new(rand(), rand()) * 0.3;
+                (taps(w, h, 0, a), taps(w, h, 0, b))
+            })
+            .collect();
+        let whole = solve_touched(&x0, &rows);
+        let compact = solve(&x0, &rows);
+        assert!(
+            whole
+                .iter()
+                .zip(&compact)
+                .all(|(a, b)| a.to_array().map(f32::to_bits) == b.to_array().map(f32::to_bits))
+        );
+        let moved = compact.iter().zip(&x0).filter(|(a, b)| a != b).count();
+        assert!(moved > 100 && moved < 800, "{moved} texels moved");
+    }
 }

@@ -871,6 +871,25 @@ mod tests {
         }
     }
 
+    /// `rsm-full`'s irradiance (red) at `position`, facing down, and the terms it evaluated.
+    fn full_at(rsm: &Rsm, position: Vec3) -> (f32, u64) {
+        let params = GatherParams {
+            seed: 3,
+            ..GatherParams::rsm_full()
+        };
+        let prep = PreparedRsm::new(rsm, &params);
+        assert_eq!(prep.faces[0].far.is_some(), rsm.faces[0].far.is_some());
+        let r = Receiver {
+            position,
+            normal: Vec3::NEG_Y,
+            geometric_normal: Vec3::NEG_Y,
+            key: 0,
+            back: false,
+        };
+        let mut evaluated = 0;
+        (irradiance_at(&prep, &params, &r, &mut evaluated).x, evaluated)
+    }
+
     /// With a far field (the same disc drawn at 32²), `rsm-full` keeps the coaxial disc's
     /// closed form E = B·R²/(R² + H²) = 0.8 at H = 1, and what every pixel gives 2 cm above the
     /// disc, off its axis, where the near block's own pixels take over, for far fewer terms.
@@ -879,23 +898,7 @@ mod tests {
         let fine = disc_rsm(256);
         let mut rsm = fine.clone();
         rsm.faces[0].far = Some(Box::new(disc_rsm(32).faces[0].clone()));
-        let params = GatherParams {
-            seed: 3,
-            ..GatherParams::rsm_full()
-        };
-        let at = |rsm: &Rsm, position: Vec3| {
-            let prep = PreparedRsm::new(rsm, &params);
-            assert_eq!(prep.faces[0].far.is_some(), rsm.faces[0].far.is_some());
-            let r = Receiver {
-                position,
-                normal: Vec3::NEG_Y,
-                geometric_normal: Vec3::NEG_Y,
-                key: 0,
-                back: false,
-            };
-            let mut evaluated = 0;
-            (irradiance_at(&prep, &params, &r, &mut evaluated).x, evaluated)
-        };
+        let at = full_at;
         let near = Vec3::new(0.3, 0.02, -0.2);
         let (all, all_terms) = at(&fine, near);
         let (with_far, far_terms) = at(&rsm, near);
@@ -925,22 +928,7 @@ mod tests {
         chain.faces[0].far = far.map(Box::new);
         let mut single = fine.clone();
         single.faces[0].far = Some(Box::new(disc_rsm(32).faces[0].clone()));
-        let params = GatherParams {
-            seed: 3,
-            ..GatherParams::rsm_full()
-        };
-        let at = |rsm: &Rsm, position: Vec3| {
-            let prep = PreparedRsm::new(rsm, &params);
-            let r = Receiver {
-                position,
-                normal: Vec3::NEG_Y,
-                geometric_normal: Vec3::NEG_Y,
-                key: 0,
-                back: false,
-            };
-            let mut evaluated = 0;
-            (irradiance_at(&prep, &params, &r, &mut evaluated).x, evaluated)
-        };
+        let at = full_at;
         for near in [
             Vec3::new(0.3, 0.02, -0.2),
             Vec3::new(-1.1, 0.05, 0.9),
