@@ -269,13 +269,7 @@ mod tests {
     #[test]
     fn solving_on_the_touched_texels_alone_changes_no_bit() {
         let (w, h) = (64u32, 48u32);
-        let mut state = 11u64;
-        let mut rand = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut rand = crate::testing::uniforms(11);
         let x0: Vec<Vec3> = (0..w * h).map(|_| Vec3::new(rand(), rand(), rand()) * 10.0).collect();
         let rows: Vec<(Taps, Taps)> = (0..300)
             .map(|_| {

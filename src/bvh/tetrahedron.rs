@@ -150,13 +150,7 @@ mod tests {
     fn no_overlapping_triangle_is_missed() {
         let tet = unit();
         let strictly_inside = |p: Vec3| p.min_element() > 1e-4 && p.x + p.y + p.z < 1.0 - 1e-4;
-        let mut state = 5u64;
-        let mut rand = || {
-            state ^= state << 13;
-            state ^= state >> 7;
-            state ^= state << 17;
-            (state >> 40) as f32 / (1u64 << 24) as f32
-        };
+        let mut rand = crate::testing::uniforms(5);
         let (mut by_edges, mut overlapping) = (0, 0);
         for _ in 0..4000 {
             let c = Vec3::new(rand(), rand(), rand()) * 1.6 - Vec3::splat(0.3);

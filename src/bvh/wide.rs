@@ -160,9 +160,13 @@ impl WideBvh {
         if self.nodes.is_empty() {
             return false;
         }
-        let mut stack = vec![0u32];
-        while let Some(n) = stack.pop() {
-            let node = &self.nodes[n as usize];
+        let mut storage = Stack::new();
+        let stack = storage.slice(self.stack);
+        stack[0] = 0u32;
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let node = &self.nodes[stack[top] as usize];
             let mut valid = node.valid;
             while valid != 0 {
                 let c = valid.trailing_zeros() as usize;
@@ -175,7 +179,8 @@ impl WideBvh {
                 }
                 let child = node.child[c];
                 if child & LEAF == 0 {
-                    stack.push(child);
+                    stack[top] = child;
+                    top += 1;
                     continue;
                 }
                 let leaf = &self.leaves[(child & !LEAF) as usize];
@@ -205,12 +210,13 @@ impl WideBvh {
     fn traverse<L: Lanes, const SORTED: bool>(
         &self,
         s: &Segment,
-        stack: &mut [(u32, f32)],
         mut leaf_hit: impl FnMut(&LeafHits, &[u32; 8]) -> Option<f32>,
     ) {
         if self.nodes.is_empty() {
             return;
         }
+        let mut storage = Stack::new();
+        let stack = storage.slice(self.stack);
         let ray = Ray::<L>::new(s);
         let mut far = s.t_max;
         stack[0] = (0, s.t_min);
@@ -378,18 +384,31 @@ fn dot<L: Lanes>(a: &[L; 3], b: &[L; 3]) -> L {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-/// The inline stack where the tree is shallow enough for it, else a heap one.
-#[inline(always)]
-fn stack_for<'s>(
-    entries: usize,
-    inline: &'s mut [(u32, f32); INLINE_STACK],
-    heap: &'s mut Vec<(u32, f32)>,
-) -> &'s mut [(u32, f32)] {
-    if entries <= INLINE_STACK {
-        inline
-    } else {
-        heap.resize(entries, (0, 0.0));
-        heap
+/// A traversal stack: on the call stack where the tree is shallow enough for it, else on the
+/// heap.
+struct Stack<T> {
+    inline: [T; INLINE_STACK],
+    heap: Vec<T>,
+}
+
+impl<T: Copy + Default> Stack<T> {
+    #[inline(always)]
+    fn new() -> Self {
+        Stack {
+            inline: [T::default(); INLINE_STACK],
+            heap: Vec::new(),
+        }
+    }
+
+    /// Room for `entries`.
+    #[inline(always)]
+    fn slice(&mut self, entries: usize) -> &mut [T] {
+        if entries <= INLINE_STACK {
+            &mut self.inline
+        } else {
+            self.heap.resize(entries, T::default());
+            &mut self.heap
+        }
     }
 }
 
@@ -403,9 +422,7 @@ impl WithLanes for Closest<'_> {
     #[inline(always)]
     fn run<L: Lanes>(self) -> Option<TriangleHit> {
         let mut best: Option<TriangleHit> = None;
-        let (mut inline, mut heap) = ([(0, 0.0); INLINE_STACK], Vec::new());
-        let stack = stack_for(self.bvh.stack, &mut inline, &mut heap);
-        self.bvh.traverse::<L, true>(&self.s, stack, |hits, triangle| {
+        self.bvh.traverse::<L, true>(&self.s, |hits, triangle| {
             let mut bits = hits.bits;
             while bits != 0 {
                 let l = bits.trailing_zeros() as usize;
@@ -436,9 +453,7 @@ impl WithLanes for Occluded<'_> {
     #[inline(always)]
     fn run<L: Lanes>(self) -> bool {
         let mut hit = false;
-        let (mut inline, mut heap) = ([(0, 0.0); INLINE_STACK], Vec::new());
-        let stack = stack_for(self.bvh.stack, &mut inline, &mut heap);
-        self.bvh.traverse::<L, false>(&self.s, stack, |_, _| {
+        self.bvh.traverse::<L, false>(&self.s, |_, _| {
             hit = true;
             None
         });
@@ -589,21 +604,14 @@ mod tests {
         best
     }
 
-    fn random(state: &mut u64) -> f32 {
-        *state ^= *state << 13;
-        *state ^= *state >> 7;
-        *state ^= *state << 17;
-        (*state >> 40) as f32 / (1u64 << 24) as f32
-    }
-
     /// A room (the point-lit test room) plus a soup of small random triangles inside it.
     fn scene_triangles_with_soup() -> Vec<Triangle> {
         let scene = crate::testing::load_builder(&crate::testing::point_lit_room(), "room.glb");
         let mut tris = super::super::scene_triangles(&scene);
-        let mut s = 7u64;
+        let mut random = crate::testing::uniforms(7);
         for _ in 0..3000 {
-            let c = Vec3A::new(random(&mut s), random(&mut s), random(&mut s)) * 4.0 - Vec3A::splat(2.0);
-            let mut corner = || c + Vec3A::new(random(&mut s), random(&mut s), random(&mut s)) * 0.3;
+            let c = Vec3A::new(random(), random(), random()) * 4.0 - Vec3A::splat(2.0);
+            let mut corner = || c + Vec3A::new(random(), random(), random()) * 0.3;
             tris.push(Triangle {
                 v0: corner(),
                 v1: corner(),
@@ -618,12 +626,12 @@ mod tests {
         for t in tris {
             aabb.extend(t.v0).extend(t.v1).extend(t.v2);
         }
-        let mut s = 99u64;
+        let mut random = crate::testing::uniforms(99);
         (0..n)
             .map(|i| {
-                let f = Vec3A::new(random(&mut s), random(&mut s), random(&mut s));
+                let f = Vec3A::new(random(), random(), random());
                 let origin = Vec3::from(aabb.min + f * aabb.diagonal());
-                let mut dir = Vec3::new(random(&mut s), random(&mut s), random(&mut s)) - 0.5;
+                let mut dir = Vec3::new(random(), random(), random()) - 0.5;
                 // Every eighth ray runs along an axis plane, with a zero (or −0.0) component.
                 if i % 8 == 0 {
                     dir[i % 3] = if i % 16 == 0 { 0.0 } else { -0.0 };

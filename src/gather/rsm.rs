@@ -90,8 +90,8 @@ struct FarFace {
 /// in its own near field there.
 pub const NEAR_BLOCK: i64 = 4;
 
-/// Far levels a face's chain may have (its ladder halves from at most 65536 down to 16).
-const MAX_LEVELS: usize = 16;
+/// Far levels a face's chain may have: each halves a u32 size at least once.
+const MAX_LEVELS: usize = 32;
 
 impl PreparedFace {
     /// True when no lit pixel lies in front of receiver (x, n), so every term would be zero.

@@ -91,3 +91,14 @@ pub fn samples_of(baked: &Baked, node_name: &str) -> Vec<usize> {
         .filter(|&s| t.instance[t.sample_texel[s] as usize] == inst)
         .collect()
 }
+
+/// Uniform numbers in [0, 1), one after another, from the baker's own hash
+/// (`sampling::Stream`): test data that is the same on every run.
+pub fn uniforms(seed: u64) -> impl FnMut() -> f32 {
+    let stream = crate::sampling::Stream::new(seed, 0, 0, 0);
+    let mut i = 0;
+    move || {
+        i += 1;
+        stream.get(i - 1, 0)
+    }
+}
