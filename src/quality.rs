@@ -511,26 +511,34 @@ pub fn fixed_methods(
 /// Transfer-weighted share of occluded reflector→receiver rays, over pairs of flux-sampled RSM
 /// pixels and texel samples.
 fn leak_probe(bvh: &SceneBvh, rsms: &[&Rsm], texels: &Texels, eps: f32, seed: u64) -> f32 {
-    let pixels: Vec<(&crate::rsm::RsmFace, &crate::rsm::RsmPixel)> = rsms
+    // Pixels weighed by the flux the RSM estimators sum: what escapes an emitter's view.
+    let pixels: Vec<(&crate::rsm::RsmFace, &crate::rsm::RsmPixel, f32)> = rsms
         .iter()
-        .flat_map(|r| r.faces.iter().flat_map(|f| f.pixels.iter().map(move |p| (&f.face, p))))
-        .filter(|(_, p)| p.flux.max_element() > 0.0)
+        .flat_map(|r| {
+            r.faces.iter().flat_map(|f| {
+                f.pixels
+                    .iter()
+                    .enumerate()
+                    .map(move |(k, p)| (&f.face, p, p.flux.max_element() * f.escape(k)))
+            })
+        })
+        .filter(|(_, _, w)| *w > 0.0)
         .collect();
     if pixels.is_empty() || texels.sample_count() == 0 {
         return 0.0;
     }
-    let total: f64 = pixels.iter().map(|(_, p)| p.flux.max_element() as f64).sum();
+    let total: f64 = pixels.iter().map(|(_, _, w)| *w as f64).sum();
     let mut cdf = Vec::with_capacity(pixels.len());
     let mut acc = 0.0;
-    for (_, p) in &pixels {
-        acc += p.flux.max_element() as f64 / total;
+    for (_, _, w) in &pixels {
+        acc += *w as f64 / total;
         cdf.push(acc);
     }
     let stream = crate::sampling::Stream::new(seed, crate::sampling::purpose::LEAK_PROBE, 0, 0);
     let (mut all, mut blocked) = (0.0f64, 0.0f64);
     for i in 0..PROBE_PAIRS as u32 {
         let u = stream.get(i, 0) as f64;
-        let (face, p) = pixels[cdf.partition_point(|&c| c <= u).min(pixels.len() - 1)];
+        let (face, p, _) = pixels[cdf.partition_point(|&c| c <= u).min(pixels.len() - 1)];
         let s = ((stream.get(i, 1) * texels.sample_count() as f32) as usize).min(texels.sample_count() - 1);
         let (x, n) = (texels.position[s], texels.normal[s]);
         let d = x - p.position;

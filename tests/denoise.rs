@@ -34,15 +34,27 @@ fn error(b: &Baked, r1: &Baked, r2: &Baked) -> (f64, f64) {
     ((num.max(0.0) / den).sqrt(), mean_b / mean_r)
 }
 
-/// On the built-in Cornell scenes. At the default preset both are bias-dominated (the `rsm`
-/// estimator's leaks: the default scene's combined mean is 11% high, the point-lit room's 5%),
-/// so there no filter can halve the error; the denoiser must add at most 1% of it (measured:
-/// −4% on the default scene, −0.02% in the point-lit room) and move the mean by under 1%.
-/// Where noise dominates (`vpl` with 16 samples on the default scene), it must cut the error by
-/// 2× or more and keep the mean within 1% (measured: 2.29×, the mean moved 0.89%; 2.38× and
-/// 0.84% before the filter weighed the curve of the light near contacts and texels off their
-/// chart were sampled at the centroid of what it covers, which lit the contact texels the
-/// filter used to average up).
+/// What the filter must do to one case's error.
+#[derive(Clone, Copy, Debug)]
+enum Expect {
+    /// Noise dominates: the error falls by 2× or more.
+    Halved,
+    /// `rsm`'s leaks dominate, which no filter can remove: the filter adds at most 1% of it.
+    Kept,
+    /// Nothing left to remove: below 1% either way, and the filter moves it by under 0.1% of
+    /// the irradiance.
+    Converged,
+}
+
+/// On the built-in Cornell scenes, and every case must keep the mean within 1%.
+/// - The default scene at the default preset (`rsm`, 400 samples): converged, 0.61% → 0.62%,
+///   mean 0.8% high. It was 4.2% and 11% high while an emitter's view put the light trapped
+///   between the panel and the ceiling, and grazing pixels' stretched footprints, into `rsm`'s
+///   leak-prone sum (`rsm::area_flux`).
+/// - The point-lit room at the default preset: `rsm`'s leaks behind the boxes, 5% high; the
+///   filter changes 0.0520 by −0.02%.
+/// - `vpl` with 16 samples on the default scene, noise-dominated: cut 2.57× (0.0304 → 0.0118),
+///   the mean moved 0.16% (2.29× and 0.89% before the emitters' views changed).
 #[test]
 fn denoising_lowers_the_error_and_keeps_the_mean() {
     let vpl = |d| BakeSettings {
@@ -51,12 +63,12 @@ fn denoising_lowers_the_error_and_keeps_the_mean() {
         ..preset(d)
     };
     type Settings<'a> = &'a dyn Fn(bool) -> BakeSettings;
-    let cases: [(&str, u32, bool, Settings); 3] = [
-        ("cornell_box_bevy/CornellBox.glb", 2048, false, &preset),
-        ("cornell_point/CornellPoint.glb", 1024, false, &preset),
-        ("cornell_box_bevy/CornellBox.glb", 2048, true, &vpl),
+    let cases: [(&str, u32, Expect, Settings); 3] = [
+        ("cornell_box_bevy/CornellBox.glb", 2048, Expect::Converged, &preset),
+        ("cornell_point/CornellPoint.glb", 1024, Expect::Kept, &preset),
+        ("cornell_box_bevy/CornellBox.glb", 2048, Expect::Halved, &vpl),
     ];
-    for (file, paths, noise_dominated, settings) in cases {
+    for (file, paths, expect, settings) in cases {
         let scene = common::load_file(file);
         let noisy = common::bake_scene(scene.clone(), &settings(false));
         let filtered = common::bake_scene(scene.clone(), &settings(true));
@@ -74,16 +86,19 @@ fn denoising_lowers_the_error_and_keeps_the_mean() {
         eprintln!(
             "{file} ({method:?}): relative RMSE {e_noisy:.5} → {e_filtered:.5}; means {m_noisy:.4}, {m_filtered:.4}"
         );
-        if noise_dominated {
-            assert!(
+        match expect {
+            Expect::Halved => assert!(
                 e_filtered * 2.0 <= e_noisy,
                 "{file} ({method:?}): the denoiser takes the error from {e_noisy} only to {e_filtered}"
-            );
-        } else {
-            assert!(
+            ),
+            Expect::Kept => assert!(
                 e_filtered <= 1.01 * e_noisy,
                 "{file} ({method:?}): the error grows from {e_noisy} to {e_filtered}"
-            );
+            ),
+            Expect::Converged => assert!(
+                e_noisy < 0.01 && e_filtered < 0.01 && (e_filtered - e_noisy).abs() < 0.001,
+                "{file} ({method:?}): the error goes from {e_noisy} to {e_filtered}"
+            ),
         }
         assert!(
             (m_filtered / m_noisy - 1.0).abs() < 0.01,

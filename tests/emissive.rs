@@ -451,3 +451,59 @@ fn the_default_panels_own_texels_match_a_converged_reference() {
         assert!(e <= target as f64, "{quality:?}: panel texels off by {e}");
     }
 }
+
+/// The default scene's panel hangs 0.9 mm under its ceiling and emits from both sides. Its top
+/// view sees the ceiling in the gap at F ≈ 1, and just outside the rim through the slit; a
+/// pixel there, seen at grazing, used to stand for the hundreds of mm² of ceiling its footprint
+/// stretches over (`rsm::area_flux`), and the gap's light, which only the panel receives, went
+/// into every receiver's sum. Bounce 1 per box against the path-traced reference, with RSM faces
+/// of 64² on 96² pages: `vpl` (visibility) within 3% (measured 0.8% and 1.1% low; it was 13.8%
+/// high), and the default preset (`rsm`, no visibility, 256² faces) within 12% (0.3% low and
+/// 8.5% high, the leaks `rsm` has behind the boxes; at 128² pages it was 2.2 to 2.3 times the
+/// reference). Each of the two corrections alone fails one of the two cases.
+#[test]
+fn the_light_between_a_panel_and_its_ceiling_stays_there() {
+    use lightbake::settings::{Bounces, Quality};
+    let scene = common::load_file("cornell_box_bevy/CornellBox.glb");
+    let base = BakeSettings {
+        resolution: 96,
+        bounces: Bounces::Fixed(1),
+        denoise: false,
+        ..BakeSettings::default()
+    };
+    let reference = common::bake_scene(
+        scene.clone(),
+        &BakeSettings {
+            method: Method::Reference,
+            samples: 1024,
+            seed: 7,
+            quality: Quality::Auto,
+            ..base.clone()
+        },
+    );
+    let vpl = BakeSettings {
+        method: Method::Vpl,
+        samples: 4096,
+        rsm_size: 64,
+        ..base.clone()
+    };
+    for (settings, bound) in [(vpl, 0.03), (base, 0.12)] {
+        let fast = common::bake_scene(scene.clone(), &settings);
+        for name in ["large.box", "small.box"] {
+            let samples = common::samples_of(&fast, name);
+            let sum = |b: &lightbake::bake::Baked| {
+                samples
+                    .iter()
+                    .map(|&s| b.indirect[s].dot(Vec3::ONE) as f64)
+                    .sum::<f64>()
+            };
+            let ratio = sum(&fast) / sum(&reference);
+            eprintln!("{:?} {name}: {ratio:.4} of the reference", settings.method);
+            assert!(
+                (ratio - 1.0).abs() < bound,
+                "{:?} {name}: {ratio} of the reference",
+                settings.method
+            );
+        }
+    }
+}

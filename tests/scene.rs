@@ -283,10 +283,13 @@ fn closed_double_sided_objects_do_not_receive_on_their_inside() {
 }
 
 /// The default scene's boxes are lit everywhere the bounce reaches: no texel of either box
-/// whose centre lies on its chart comes out below 60% of the median of its chart neighbours
-/// on the written pages (the short box's front, which looks out of the room's open side,
-/// showed black specks where single samples were sealed: 42 of its 2 140 such texels at
-/// 256², and 3 on the tall box).
+/// whose centre lies on its chart is a speck, darker than each of its chart neighbours and below
+/// 60% of their median, on the written pages (the short box's front, which looks out of the
+/// room's open side, showed black specks where single samples were sealed: 42 of its 2 140
+/// such texels at 256², and 3 on the tall box). Near the floor the light itself can fall that
+/// fast: at the short box's foot, where the floor in front lies in the box's shadow, a
+/// 512-path reference has one texel at 0.135 against its neighbours' median 0.254, with a
+/// neighbour darker still (0.078); the bake there has 0.18 against 0.315 and 0.13.
 #[test]
 fn the_default_scenes_boxes_have_no_dark_specks() {
     let scene = lightbake::scene::load_scene(None, None).unwrap();
@@ -323,7 +326,8 @@ fn the_default_scenes_boxes_have_no_dark_specks() {
             }
             near.sort_by(f32::total_cmp);
             count += 1;
-            dark += (value(t.pixel[i] as usize) < 0.6 * near[near.len() / 2]) as u32;
+            let v = value(t.pixel[i] as usize);
+            dark += (v < near[0] && v < 0.6 * near[near.len() / 2]) as u32;
         }
         assert!(count > 1000, "{name}: {count} inner texels");
         assert_eq!(

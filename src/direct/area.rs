@@ -62,12 +62,18 @@ fn contribution(world: World, em: &Emitter, u: Vec2, r: &Receiver) -> Vec3 {
 
 /// E_u, the irradiance at x (normal n) from `em` without occluders, by Lambert's formula over
 /// its triangles (each clipped to r's hemisphere; a one-sided emitter's only where r lies in
-/// front of it): π·L·Σ F. `None` unless `Emitter::is_analytic`.
+/// front of it): π·L·F, F = `form_factor`. `None` unless `Emitter::is_analytic`.
 pub fn unshadowed(scene: &Scene, em: &Emitter, x: Vec3, n: Vec3) -> Option<Vec3> {
+    let f = form_factor(scene, em, x, n)?;
+    Some(scene.materials[em.material as usize].emissive * (std::f32::consts::PI * f))
+}
+
+/// F, the form factor from x (normal n) to the emitting side(s) of `em` it faces: the share of
+/// x's cosine-weighted hemisphere the emitter covers. `None` unless `Emitter::is_analytic`.
+pub fn form_factor(scene: &Scene, em: &Emitter, x: Vec3, n: Vec3) -> Option<f32> {
     if !em.is_analytic(scene) {
         return None;
     }
-    let material = &scene.materials[em.material as usize];
     let inst = &scene.instances[em.instance as usize];
     let mut f = 0.0;
     for &t in &em.triangles {
@@ -77,7 +83,7 @@ pub fn unshadowed(scene: &Scene, em: &Emitter, x: Vec3, n: Vec3) -> Option<Vec3>
         }
         f += super::polygon::form_factor(&[a - x, b - x, c - x], n);
     }
-    Some(material.emissive * (std::f32::consts::PI * f))
+    Some(f)
 }
 
 /// Flat emitters of at most this many triangles are checked for occluders (`unoccluded`).

@@ -53,6 +53,14 @@ impl PixelLight {
             disc: face.disc(p),
         }
     }
+
+    /// The same light with its flux times `share`.
+    pub fn escaping(self, share: f32) -> Self {
+        PixelLight {
+            flux_over_pi: self.flux_over_pi * share,
+            ..self
+        }
+    }
 }
 
 /// One RSM face prepared for gathering.
@@ -147,13 +155,15 @@ fn prepare_face(img: &RsmImage, full: bool) -> PreparedFace {
             Box::new(FarFace { face, factor, col, row })
         })
     });
+    // Without visibility, only the flux that escapes the emitter (`RsmImage::escape`) is summed.
     let pixels: Vec<PixelLight> = img
         .pixels
         .iter()
-        .map(|p| PixelLight::from_pixel(&img.face, p))
+        .enumerate()
+        .map(|(k, p)| PixelLight::from_pixel(&img.face, p).escaping(img.escape(k)))
         .collect();
     let lit: Vec<u32> = (0..pixels.len() as u32)
-        .filter(|&i| img.pixels[i as usize].flux.max_element() > 0.0)
+        .filter(|&i| pixels[i as usize].flux_over_pi.max_element() > 0.0)
         .collect();
     let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
     let mut lit_rect = [u32::MAX, u32::MAX, 0, 0];

@@ -1,6 +1,6 @@
 //! `vpl`: RSM pixels as virtual point lights with visibility (instant radiosity, [physics](crate::physics),
-//! "Adding visibility"). Each receiver draws N pixels with probability q_p ∝ luminance(Φ_p),
-//! stratified over the cumulative distribution, weights each by 1/(N·q_p), and traces a BVH
+//! "Adding visibility"). Each receiver draws N pixels with probability q_p ∝ luminance(Φ_p)
+//! times the share of Φ_p that does not fall back on an emitter (`RsmImage::escape`), stratified over the cumulative distribution, weights each by 1/(N·q_p), and traces a BVH
 //! shadow ray to it. The geometry term carries the same disc regularisation as the RSM methods. When N
 //! is at least the number of lit pixels, every pixel is used once instead (no sampling noise).
 
@@ -34,20 +34,29 @@ pub struct VplSet {
 
 impl VplSet {
     pub fn new(rsm: &Rsm) -> Self {
-        let (pixel, vpls): (Vec<u32>, Vec<PixelLight>) = rsm
+        // A pixel is drawn by the flux that can reach the receivers (`RsmImage::escape`), and
+        // weighed by its whole flux: the shadow rays find what falls back on the emitter.
+        let mut pixel = Vec::new();
+        let mut vpls = Vec::new();
+        let mut weight = Vec::new();
+        let all = rsm
             .faces
             .iter()
-            .flat_map(|f| f.pixels.iter().map(move |p| (&f.face, p)))
-            .enumerate()
-            .filter(|(_, (_, p))| luminance(p.flux) > 0.0)
-            .map(|(i, (face, p))| (i as u32, PixelLight::from_pixel(face, p)))
-            .unzip();
-        let total: f64 = vpls.iter().map(|v| luminance(v.flux_over_pi) as f64).sum();
+            .flat_map(|f| f.pixels.iter().enumerate().map(move |(k, p)| (f, k, p)));
+        for (i, (f, k, p)) in all.enumerate() {
+            let w = luminance(p.flux) * f.escape(k);
+            if w > 0.0 {
+                pixel.push(i as u32);
+                vpls.push(PixelLight::from_pixel(&f.face, p));
+                weight.push(w);
+            }
+        }
+        let total: f64 = weight.iter().map(|&w| w as f64).sum();
         let mut acc = 0.0f64;
         let mut cdf = Vec::with_capacity(vpls.len());
         let mut pdf = Vec::with_capacity(vpls.len());
-        for v in &vpls {
-            let q = luminance(v.flux_over_pi) as f64 / total;
+        for &w in &weight {
+            let q = w as f64 / total;
             acc += q;
             cdf.push(acc as f32);
             pdf.push(q as f32);

@@ -174,6 +174,7 @@ impl<'a> GpuRsmRenderer<'a> {
             pixels,
             on_device,
             far: None,
+            escape: None,
         })
     }
 

@@ -61,6 +61,10 @@ pub struct RsmImage {
     /// f × f of this face's), for `rsm-full`'s far field (`quality::coarse`); `None` elsewhere.
     #[serde(default)]
     pub far: Option<Box<RsmImage>>,
+    /// Per pixel, the share 1 − F of its reflected flux that does not fall back on the emitter
+    /// whose view this is (`area_flux::relight`); `None` (all 1) for other lights' faces.
+    #[serde(default)]
+    pub escape: Option<Vec<f32>>,
 }
 
 impl RsmImage {
@@ -71,6 +75,7 @@ impl RsmImage {
             pixels,
             on_device: None,
             far: None,
+            escape: None,
         }
     }
 }
@@ -78,6 +83,11 @@ impl RsmImage {
 impl RsmImage {
     pub fn has_flux(&self) -> bool {
         self.pixels.iter().any(|p| p.flux.max_element() > 0.0)
+    }
+
+    /// The share of pixel `k`'s flux that can reach a receiver the gather serves (`escape`).
+    pub fn escape(&self, k: usize) -> f32 {
+        self.escape.as_ref().map_or(1.0, |e| e[k])
     }
 
     /// Pixels with flux.

@@ -91,6 +91,17 @@ impl Emitter {
         radiance * (std::f32::consts::PI * self.area * if self.two_sided { 2.0 } else { 1.0 })
     }
 
+    /// Distance from `x` to the nearest point of the emitter's triangles.
+    pub fn distance(&self, inst: &Instance, x: Vec3) -> f32 {
+        self.triangles
+            .iter()
+            .map(|&t| {
+                let [a, b, c] = inst.triangle_positions(t as usize);
+                closest_on_triangle(x, a, b, c).distance(x)
+            })
+            .fold(f32::INFINITY, f32::min)
+    }
+
     /// The point at unit-square coordinates `u`, area-uniform over the emitter: u.x picks the
     /// triangle through the area CDF and, rescaled within it, the point with u.y.
     pub fn point(&self, inst: &Instance, materials: &[Material], u: Vec2) -> EmitterPoint {
@@ -201,5 +212,74 @@ impl Emitter {
             }
         }
         out
+    }
+}
+
+/// The point of triangle abc nearest `p`, by the Voronoi region of `p` (Ericson, *Real-Time
+/// Collision Detection*, 5.1.5): a vertex, a point on an edge, or the projection inside.
+fn closest_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = 1.0 / (va + vb + vc);
+    a + ab * (vb * denom) + ac * (vc * denom)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Against the nearest of a dense grid of points over the triangle, for points around it
+    /// in every Voronoi region.
+    #[test]
+    fn the_closest_point_on_a_triangle_is_the_nearest_of_its_points() {
+        let (a, b, c) = (
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(0.5, 1.5, 0.0),
+        );
+        let n = 400;
+        let grid: Vec<Vec3> = (0..=n)
+            .flat_map(|i| (0..=n - i).map(move |j| (i, j)))
+            .map(|(i, j)| {
+                let (u, v) = (i as f32 / n as f32, j as f32 / n as f32);
+                a + u * (b - a) + v * (c - a)
+            })
+            .collect();
+        let mut u = crate::testing::uniforms(3);
+        for _ in 0..200 {
+            let p = Vec3::new(4.0 * u() - 1.0, 4.0 * u() - 1.0, 2.0 * u() - 1.0);
+            let brute = grid.iter().map(|g| g.distance(p)).fold(f32::INFINITY, f32::min);
+            let exact = closest_on_triangle(p, a, b, c).distance(p);
+            // The grid's spacing bounds how far its nearest point can be from the true one.
+            assert!(
+                exact <= brute + 1e-5 && brute - exact < 4e-3,
+                "{p}: {exact} against {brute}"
+            );
+        }
     }
 }
