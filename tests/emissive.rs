@@ -507,3 +507,34 @@ fn the_light_between_a_panel_and_its_ceiling_stays_there() {
         }
     }
 }
+
+/// The samples follow the light: of the default scene's two panel views, the one looking down
+/// into the room keeps the whole budget, and the one looking up into the 0.9 mm gap under the
+/// ceiling gets N·Φ_v/Φ_max, Φ_v the light each sends to the receivers (`escaping_flux`).
+#[test]
+fn each_side_of_a_panel_gets_samples_by_the_light_it_sends_out() {
+    let baked = common::bake_scene(
+        common::load_file("cornell_box_bevy/CornellBox.glb"),
+        &common::tiny_settings(),
+    );
+    let views: Vec<_> = baked
+        .rsms
+        .iter()
+        .filter(|r| r.owner == lightbake::source::SourceId::Emitter(0))
+        .collect();
+    assert_eq!(views.len(), 2);
+    let flux: Vec<f64> = views
+        .iter()
+        .map(|r| lightbake::rsm::area_flux::escaping_flux(&r.faces))
+        .collect();
+    let (down, up) = if flux[0] >= flux[1] { (0, 1) } else { (1, 0) };
+    assert_eq!(views[down].share, 1.0);
+    let ratio = flux[up] / flux[down];
+    eprintln!("the upward view sends {ratio:.3e} of the downward view's light");
+    assert!(ratio < 0.1, "the gap's view sends {ratio} of the room's");
+    assert!(
+        (views[up].share as f64 - ratio).abs() < 1e-6,
+        "share {} against the light's ratio {ratio}",
+        views[up].share
+    );
+}

@@ -68,3 +68,18 @@ pub fn relight(scene: &Scene, em: &Emitter, images: &mut [RsmImage]) {
         img.escape = Some(escape);
     }
 }
+
+/// Σ luminance(Φ_p)·(1 − F_p) over `images`: the light a view sends to the receivers the
+/// gather serves.
+pub fn escaping_flux(images: &[RsmImage]) -> f64 {
+    images
+        .iter()
+        .map(|img| {
+            img.pixels
+                .iter()
+                .enumerate()
+                .map(|(k, p)| (0.2126 * p.flux.x + 0.7152 * p.flux.y + 0.0722 * p.flux.z) as f64 * img.escape(k) as f64)
+                .sum::<f64>()
+        })
+        .sum()
+}

@@ -71,6 +71,8 @@ pub fn render_planned(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels
             rsms.push(renderer.render(scene, l, &faces)?);
         }
     }
+    // Each emitter's views drawn by Lambert's formula: (index in `rsms`, emitter).
+    let mut area_views: Vec<(usize, usize)> = Vec::new();
     for (v, vl) in virtual_lights(scene, texels).into_iter().enumerate() {
         let Some(size) = size_of(vl.owner) else {
             continue;
@@ -84,6 +86,7 @@ pub fn render_planned(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels
         let mut images = renderer.render_faces(scene, &vl.light, &faces)?;
         if let (Flux::Area, SourceId::Emitter(e)) = (vl.flux, vl.owner) {
             super::area_flux::relight(scene, &scene.emitters[e], &mut images);
+            area_views.push((rsms.len(), e));
         }
         rsms.push(Rsm {
             light: id,
@@ -92,6 +95,25 @@ pub fn render_planned(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels
             faces: images,
             share: vl.share,
         });
+    }
+    // The samples follow the light: the view of an emitter's side that sends the most light to
+    // the receivers keeps the budget, and the other side's view gets N·Φ_v/Φ_max of it (the
+    // default scene's panel sends up into the 0.9 mm gap under the ceiling a few percent of
+    // what it sends down, and that view cost as much as the room's).
+    let escaping: Vec<f64> = area_views
+        .iter()
+        .map(|&(i, _)| super::area_flux::escaping_flux(&rsms[i].faces))
+        .collect();
+    for (k, &(i, e)) in area_views.iter().enumerate() {
+        let most = area_views
+            .iter()
+            .zip(&escaping)
+            .filter(|((_, o), _)| *o == e)
+            .map(|(_, &f)| f)
+            .fold(0.0f64, f64::max);
+        if most > 0.0 {
+            rsms[i].share *= (escaping[k] / most) as f32;
+        }
     }
     Ok(rsms)
 }
