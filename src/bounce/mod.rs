@@ -40,6 +40,7 @@ pub mod lookup;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use crate::denoise::luminance;
 use crate::denoise::reach::ReachRays;
 use crate::error::Result;
 use crate::settings::{BakeSettings, Bounces, Hardware};
@@ -105,10 +106,6 @@ fn largest_share(previous: &[Vec3], total: &[Vec3], decay: f32) -> f32 {
             if all > 0.0 { next / all } else { 0.0 }
         })
         .fold(0.0, f32::max)
-}
-
-fn luminance(c: Vec3) -> f32 {
-    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
 }
 
 /// Bounces 2..N on top of `first` (the first bounce, per texel sample, with its back faces'

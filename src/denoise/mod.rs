@@ -171,6 +171,7 @@ pub fn from_halves(a: &[Vec3], b: &[Vec3]) -> (Vec<Vec3>, Vec<f32>) {
     (value, variance)
 }
 
+/// Rec. 709 luminance of a linear RGB value.
 pub fn luminance(c: Vec3) -> f32 {
     0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
 }

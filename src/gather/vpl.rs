@@ -1,6 +1,7 @@
 //! `vpl`: RSM pixels as virtual point lights with visibility (instant radiosity, [physics](crate::physics),
 //! "Adding visibility"). Each receiver draws N pixels with probability q_p ∝ luminance(Φ_p)
-//! times the share of Φ_p that does not fall back on an emitter (`RsmImage::escape`), stratified over the cumulative distribution, weights each by 1/(N·q_p), and traces a BVH
+//! times the share of Φ_p that does not fall back on an emitter (`RsmImage::escape`),
+//! stratified over the cumulative distribution, weights each by 1/(N·q_p), and traces a BVH
 //! shadow ray to it. The geometry term carries the same disc regularisation as the RSM methods. When N
 //! is at least the number of lit pixels, every pixel is used once instead (no sampling noise).
 
@@ -9,13 +10,10 @@ use glam::Vec3;
 use super::GatherParams;
 use super::rsm::{PixelLight, term};
 use crate::bvh::SceneBvh;
+use crate::denoise::luminance;
 use crate::rsm::Rsm;
 use crate::sampling::{Stream, purpose};
 use crate::texels::Receiver;
-
-fn luminance(c: Vec3) -> f32 {
-    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
-}
 
 /// The lit pixels of one light, with their sampling distribution.
 pub struct VplSet {

@@ -78,7 +78,7 @@ pub fn escaping_flux(images: &[RsmImage]) -> f64 {
             img.pixels
                 .iter()
                 .enumerate()
-                .map(|(k, p)| (0.2126 * p.flux.x + 0.7152 * p.flux.y + 0.0722 * p.flux.z) as f64 * img.escape(k) as f64)
+                .map(|(k, p)| crate::denoise::luminance(p.flux) as f64 * img.escape(k) as f64)
                 .sum::<f64>()
         })
         .sum()

@@ -98,8 +98,8 @@ pub fn render_planned(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels
     }
     // The samples follow the light: the view of an emitter's side that sends the most light to
     // the receivers keeps the budget, and the other side's view gets N·Φ_v/Φ_max of it (the
-    // default scene's panel sends up into the 0.9 mm gap under the ceiling a few percent of
-    // what it sends down, and that view cost as much as the room's).
+    // default scene's panel sends up into the 0.9 mm gap under the ceiling 3.5·10⁻⁶ of what it
+    // sends down, and that view cost as much as the room's).
     let escaping: Vec<f64> = area_views
         .iter()
         .map(|&(i, _)| super::area_flux::escaping_flux(&rsms[i].faces))
