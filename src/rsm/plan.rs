@@ -104,15 +104,13 @@ pub fn render_planned(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels
         .iter()
         .map(|&(i, _)| super::area_flux::escaping_flux(&rsms[i].faces))
         .collect();
-    for (k, &(i, e)) in area_views.iter().enumerate() {
-        let most = area_views
-            .iter()
-            .zip(&escaping)
-            .filter(|((_, o), _)| *o == e)
-            .map(|(_, &f)| f)
-            .fold(0.0f64, f64::max);
-        if most > 0.0 {
-            rsms[i].share *= (escaping[k] / most) as f32;
+    let mut most = vec![0.0f64; scene.emitters.len()];
+    for (&(_, e), &f) in area_views.iter().zip(&escaping) {
+        most[e] = most[e].max(f);
+    }
+    for (&(i, e), &f) in area_views.iter().zip(&escaping) {
+        if most[e] > 0.0 {
+            rsms[i].share *= (f / most[e]) as f32;
         }
     }
     Ok(rsms)

@@ -22,10 +22,16 @@ pub struct Cache {
     held: Mutex<Option<PathBuf>>,
 }
 
+/// What the shared passes store, beyond the tool version: raised whenever an entry's content
+/// changes meaning without the version changing (2: emitters' views record each pixel's
+/// escape and cap grazing footprints, which an older entry would silently lack).
+const FORMAT: u32 = 2;
+
 /// The key of the shared passes of `scene` under `settings`.
 pub fn key(scene: &Scene, settings: &BakeSettings, hardware: crate::settings::Hardware) -> String {
     let what = serde_json::json!({
         "tool": env!("CARGO_PKG_VERSION"),
+        "format": FORMAT,
         "settings": settings,
         "inputs": scene.sources,
         "hardware": hardware,
