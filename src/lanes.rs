@@ -1,14 +1,18 @@
 //! Eight f32 lanes, compiled for the CPU the gather runs on: `wide::f32x8` (two SSE2 halves on
 //! the baseline x86-64 target, `wide` picks its width when it is compiled) and, where the CPU
-//! has AVX, one 256-bit register (`Avx`), whose AVX2 form (`Avx2`) also loads the lanes' RSM
-//! pixels with hardware gathers. The gather's loop and the BVH's traversal are generic over
-//! `Lanes` and are entered through `dispatch`. Every operation is one IEEE operation per lane (no fused multiply-add,
-//! no reassociation, the same ordered comparisons and the same reduction order) and a gather
-//! only loads, so all three give the same bits: a bake does not depend on which one ran.
+//! has AVX, one 256-bit register (`Avx`), whose AVX2 form (`Avx2`) also computes the lanes'
+//! RSM pixel rows and transposes their records in registers. The gather's loop and the
+//! BVH's traversal are generic over `Lanes` and are entered through `dispatch`. Every
+//! operation is one IEEE operation per lane (no fused multiply-add, no reassociation, the same
+//! ordered comparisons and the same reduction order), and loading a record or converting a
+//! 16-bit integer is exact, so all three give the same bits: a bake does not depend on which one ran.
 
 use std::ops::{Add, BitAnd, Div, Mul, Neg, Not, Sub};
 
 use wide::f32x8;
+
+/// The step of a signed normalised 16-bit value (`Lanes::snorms`).
+pub const SNORM16: f32 = 1.0 / 32767.0;
 
 /// Eight lanes and their masks (a mask is a lane value with all bits set or clear).
 pub trait Lanes:
@@ -45,16 +49,33 @@ pub trait Lanes:
     fn bits(self) -> u32;
     /// Truncation toward zero (lanes must hold values in i32 range).
     fn trunc_int(self) -> [i32; 8];
-    /// Record indices, one a lane, for `gather`.
+    /// Record indices, one a lane, for `records`.
     type Rows: Copy;
-    /// ⌊y⌋·size + ⌊x⌋ in each lane where `mask` is set (x and y in [0, size), each clamped
-    /// below `size`), 0 elsewhere: the pixel under (x, y) of a size × size image.
-    fn rows(x: Self, y: Self, mask: Self, size: usize) -> Self::Rows;
+    /// ⌊y⌋·pitch + ⌊x⌋ in each lane where `mask` is set (x and y in [0, size), each clamped
+    /// below `size`), 0 elsewhere: the pixel under (x, y) of a size × size image whose rows
+    /// lie `pitch` records apart.
+    fn rows(x: Self, y: Self, mask: Self, size: usize, pitch: usize) -> Self::Rows;
     /// Lane `l` of `rows`.
     fn row(rows: Self::Rows, l: usize) -> usize;
-    /// The first F floats of record `rows[l]` of `table` (records of STRIDE floats) in lane l
-    /// where `mask` is set, zero elsewhere. Rows past the table's end read its last record.
-    fn gather<const STRIDE: usize, const F: usize>(table: &[f32], rows: Self::Rows, mask: Self) -> [Self; F];
+    /// The eight floats from the start of record `rows[l]` of `table` (records of STRIDE
+    /// floats, the last followed by at least 8 − STRIDE more) in lane l where `mask` is set,
+    /// zero elsewhere. Rows past the last such record read it.
+    fn records<const STRIDE: usize>(table: &[f32], rows: Self::Rows, mask: Self) -> [Self; 8];
+    /// Asks the cache for the start of each lane's record (as `records` reads them), where
+    /// the CPU can; loads nothing.
+    #[inline(always)]
+    fn prefetch<const STRIDE: usize>(_table: &[f32], _rows: Self::Rows) {}
+    /// Each lane's bits as two i16 (low 16 bits, high 16 bits), each times 1/32767: a pair
+    /// of signed normalised values.
+    #[inline(always)]
+    fn snorms(self) -> (Self, Self) {
+        let bits = self.to_array().map(f32::to_bits);
+        let snorm = |b: u32| b as u16 as i16 as f32 * SNORM16;
+        (
+            Self::from_array(bits.map(snorm)),
+            Self::from_array(bits.map(|b| snorm(b >> 16))),
+        )
+    }
     /// The lanes' sum, in one fixed order.
     #[inline(always)]
     fn reduce_add(self) -> f32 {
@@ -106,45 +127,53 @@ impl Lanes for f32x8 {
     }
     type Rows = [u32; 8];
     #[inline(always)]
-    fn rows(x: Self, y: Self, mask: Self, size: usize) -> [u32; 8] {
-        scalar_rows(x, y, mask, size)
+    fn rows(x: Self, y: Self, mask: Self, size: usize, pitch: usize) -> [u32; 8] {
+        scalar_rows(x, y, mask, size, pitch)
     }
     #[inline(always)]
     fn row(rows: [u32; 8], l: usize) -> usize {
         rows[l] as usize
     }
     #[inline(always)]
-    fn gather<const STRIDE: usize, const F: usize>(table: &[f32], rows: [u32; 8], mask: Self) -> [Self; F] {
-        scalar_gather::<Self, STRIDE, F>(table, rows, mask)
+    fn records<const STRIDE: usize>(table: &[f32], rows: [u32; 8], mask: Self) -> [Self; 8] {
+        scalar_records::<Self, STRIDE>(table, rows, mask)
     }
 }
 
 /// `Lanes::rows` one lane at a time.
 #[inline(always)]
-fn scalar_rows<L: Lanes>(x: L, y: L, mask: L, size: usize) -> [u32; 8] {
+fn scalar_rows<L: Lanes>(x: L, y: L, mask: L, size: usize, pitch: usize) -> [u32; 8] {
     let zero = L::splat(0.0);
     let (ix, iy) = (mask.select(x, zero).trunc_int(), mask.select(y, zero).trunc_int());
     let last = size.max(1) as u32 - 1;
-    std::array::from_fn(|l| (iy[l] as u32).min(last) * size as u32 + (ix[l] as u32).min(last))
+    std::array::from_fn(|l| (iy[l] as u32).min(last) * pitch as u32 + (ix[l] as u32).min(last))
 }
 
-/// `Lanes::gather` one lane at a time: each lane's record is read whole, so lanes whose
+/// The last record of `table` (records of STRIDE floats) that 8 floats follow, `None` if none.
+#[inline(always)]
+fn last_record<const STRIDE: usize>(table: &[f32]) -> Option<usize> {
+    const { assert!(STRIDE > 0) };
+    table.len().checked_sub(8).map(|end| end / STRIDE)
+}
+
+/// `Lanes::records` one lane at a time: each lane's record is read whole, so lanes whose
 /// records miss the cache overlap their misses.
 #[inline(always)]
-fn scalar_gather<L: Lanes, const STRIDE: usize, const F: usize>(table: &[f32], rows: [u32; 8], mask: L) -> [L; F] {
-    const { assert!(F <= STRIDE) };
-    let mut g = [[0.0f32; 8]; F];
-    let (bits, last) = (mask.bits(), (table.len() / STRIDE).saturating_sub(1));
-    for l in 0..8 {
-        if bits & (1 << l) == 0 {
-            continue;
-        }
-        let record = &table[(rows[l] as usize).min(last) * STRIDE..][..F];
-        for (lane, &v) in g.iter_mut().zip(record) {
-            lane[l] = v;
+fn scalar_records<L: Lanes, const STRIDE: usize>(table: &[f32], rows: [u32; 8], mask: L) -> [L; 8] {
+    let mut g = [[0.0f32; 8]; 8];
+    let bits = mask.bits();
+    if let Some(last) = last_record::<STRIDE>(table) {
+        for l in 0..8 {
+            if bits & (1 << l) == 0 {
+                continue;
+            }
+            let record = &table[(rows[l] as usize).min(last) * STRIDE..][..8];
+            for (lane, &v) in g.iter_mut().zip(record) {
+                lane[l] = v;
+            }
         }
     }
-    let mut out = [L::splat(0.0); F];
+    let mut out = [L::splat(0.0); 8];
     for (o, g) in out.iter_mut().zip(&g) {
         *o = L::from_array(*g);
     }
@@ -165,8 +194,8 @@ mod avx {
     pub struct Avx(__m256);
 
     /// `Avx` on a CPU with AVX2 too (the same check, for AVX2, makes its integer intrinsics
-    /// and gathers sound): the lanes' pixel rows are computed in one register and their
-    /// records loaded by `vgatherdps`.
+    /// sound): the lanes' pixel rows are computed in one register and their records loaded by
+    /// one load a lane and transposed in registers.
     #[derive(Clone, Copy)]
     pub struct Avx2(__m256);
 
@@ -291,16 +320,16 @@ mod avx {
         lane_methods!(Avx);
         type Rows = [u32; 8];
         #[inline(always)]
-        fn rows(x: Self, y: Self, mask: Self, size: usize) -> [u32; 8] {
-            super::scalar_rows(x, y, mask, size)
+        fn rows(x: Self, y: Self, mask: Self, size: usize, pitch: usize) -> [u32; 8] {
+            super::scalar_rows(x, y, mask, size, pitch)
         }
         #[inline(always)]
         fn row(rows: [u32; 8], l: usize) -> usize {
             rows[l] as usize
         }
         #[inline(always)]
-        fn gather<const STRIDE: usize, const F: usize>(table: &[f32], rows: [u32; 8], mask: Self) -> [Self; F] {
-            super::scalar_gather::<Self, STRIDE, F>(table, rows, mask)
+        fn records<const STRIDE: usize>(table: &[f32], rows: [u32; 8], mask: Self) -> [Self; 8] {
+            super::scalar_records::<Self, STRIDE>(table, rows, mask)
         }
     }
 
@@ -308,13 +337,13 @@ mod avx {
         lane_methods!(Avx2);
         type Rows = __m256i;
         #[inline(always)]
-        fn rows(x: Self, y: Self, mask: Self, size: usize) -> __m256i {
+        fn rows(x: Self, y: Self, mask: Self, size: usize, pitch: usize) -> __m256i {
             let last = avx!(_mm256_set1_epi32(size.clamp(1, i32::MAX as usize) as i32 - 1));
             // Lanes outside the mask truncate +0.0.
             let ix = avx!(_mm256_min_epi32(_mm256_cvttps_epi32(_mm256_and_ps(x.0, mask.0)), last));
             let iy = avx!(_mm256_min_epi32(_mm256_cvttps_epi32(_mm256_and_ps(y.0, mask.0)), last));
             avx!(_mm256_add_epi32(
-                _mm256_mullo_epi32(iy, _mm256_set1_epi32(size as i32)),
+                _mm256_mullo_epi32(iy, _mm256_set1_epi32(pitch as i32)),
                 ix
             ))
         }
@@ -325,31 +354,92 @@ mod avx {
             v[l] as usize
         }
         #[inline(always)]
-        fn gather<const STRIDE: usize, const F: usize>(table: &[f32], rows: __m256i, mask: Self) -> [Self; F] {
-            const { assert!(F <= STRIDE) };
-            let records = table.len() / STRIDE;
-            if records == 0 || table.len() > i32::MAX as usize {
+        fn records<const STRIDE: usize>(table: &[f32], rows: __m256i, mask: Self) -> [Self; 8] {
+            let last = super::last_record::<STRIDE>(table);
+            let Some(last) = last.filter(|_| table.len() <= i32::MAX as usize) else {
                 let rows = std::array::from_fn(|l| Self::row(rows, l) as u32);
-                return super::scalar_gather::<Self, STRIDE, F>(table, rows, mask);
-            }
-            // Clamped into the table, every offset below is in bounds and fits an i32.
+                return super::scalar_records::<Self, STRIDE>(table, rows, mask);
+            };
+            // Clamped to the last record 8 floats follow, every load below is in bounds.
             let rows = avx!(_mm256_max_epi32(
-                _mm256_min_epi32(rows, _mm256_set1_epi32(records as i32 - 1)),
+                _mm256_min_epi32(rows, _mm256_set1_epi32(last as i32)),
                 _mm256_setzero_si256()
             ));
-            let offsets = avx!(_mm256_mullo_epi32(rows, _mm256_set1_epi32(STRIDE as i32)));
-            // A loop, not `from_fn`: a closure's intrinsics would not inline into AVX2 code.
-            let mut out = [Self::splat(0.0); F];
-            for (f, o) in out.iter_mut().enumerate() {
-                // SAFETY: lane offsets + f < records·STRIDE ≤ table.len(); masked lanes load nothing.
-                *o = Avx2(avx!(_mm256_mask_i32gather_ps::<4>(
-                    _mm256_setzero_ps(),
-                    table.as_ptr().add(f),
-                    offsets,
-                    mask.0
-                )));
+            // A stride of 8 (the gather's) is a shift, 10 cycles shorter than `vpmulld`.
+            let offsets = if STRIDE == 8 {
+                avx!(_mm256_slli_epi32::<3>(rows))
+            } else {
+                avx!(_mm256_mullo_epi32(rows, _mm256_set1_epi32(STRIDE as i32)))
+            };
+            let mut at = [0u32; 8];
+            avx!(_mm256_storeu_si256(at.as_mut_ptr().cast(), offsets));
+            // One load a lane and an 8 × 8 transpose cost less than eight `vgatherdps`. Written
+            // out: a closure's intrinsics would not inline into AVX2 code.
+            let p = table.as_ptr();
+            // SAFETY: at[l] + 8 ≤ table.len() for every lane (the clamp above).
+            let r = avx!([
+                _mm256_loadu_ps(p.add(at[0] as usize)),
+                _mm256_loadu_ps(p.add(at[1] as usize)),
+                _mm256_loadu_ps(p.add(at[2] as usize)),
+                _mm256_loadu_ps(p.add(at[3] as usize)),
+                _mm256_loadu_ps(p.add(at[4] as usize)),
+                _mm256_loadu_ps(p.add(at[5] as usize)),
+                _mm256_loadu_ps(p.add(at[6] as usize)),
+                _mm256_loadu_ps(p.add(at[7] as usize)),
+            ]);
+            let t = avx!([
+                _mm256_unpacklo_ps(r[0], r[1]),
+                _mm256_unpackhi_ps(r[0], r[1]),
+                _mm256_unpacklo_ps(r[2], r[3]),
+                _mm256_unpackhi_ps(r[2], r[3]),
+                _mm256_unpacklo_ps(r[4], r[5]),
+                _mm256_unpackhi_ps(r[4], r[5]),
+                _mm256_unpacklo_ps(r[6], r[7]),
+                _mm256_unpackhi_ps(r[6], r[7]),
+            ]);
+            let u = avx!([
+                _mm256_shuffle_ps::<0x44>(t[0], t[2]),
+                _mm256_shuffle_ps::<0xEE>(t[0], t[2]),
+                _mm256_shuffle_ps::<0x44>(t[1], t[3]),
+                _mm256_shuffle_ps::<0xEE>(t[1], t[3]),
+                _mm256_shuffle_ps::<0x44>(t[4], t[6]),
+                _mm256_shuffle_ps::<0xEE>(t[4], t[6]),
+                _mm256_shuffle_ps::<0x44>(t[5], t[7]),
+                _mm256_shuffle_ps::<0xEE>(t[5], t[7]),
+            ]);
+            let m = mask.0;
+            avx!([
+                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x20>(u[0], u[4]), m)),
+                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x20>(u[1], u[5]), m)),
+                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x20>(u[2], u[6]), m)),
+                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x20>(u[3], u[7]), m)),
+                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x31>(u[0], u[4]), m)),
+                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x31>(u[1], u[5]), m)),
+                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x31>(u[2], u[6]), m)),
+                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x31>(u[3], u[7]), m)),
+            ])
+        }
+        #[inline(always)]
+        fn prefetch<const STRIDE: usize>(table: &[f32], rows: __m256i) {
+            let mut at = [0u32; 8];
+            avx!(_mm256_storeu_si256(at.as_mut_ptr().cast(), rows));
+            let last = table.len().saturating_sub(1);
+            for row in at {
+                let i = (row as usize).saturating_mul(STRIDE).min(last);
+                // SAFETY: a prefetch loads nothing; `i` is inside the table (or 0 when empty).
+                avx!(_mm_prefetch::<_MM_HINT_T0>(table.as_ptr().wrapping_add(i).cast()));
             }
-            out
+        }
+        #[inline(always)]
+        fn snorms(self) -> (Self, Self) {
+            let w = avx!(_mm256_castps_si256(self.0));
+            let step = avx!(_mm256_set1_ps(super::SNORM16));
+            let lo = avx!(_mm256_srai_epi32::<16>(_mm256_slli_epi32::<16>(w)));
+            let hi = avx!(_mm256_srai_epi32::<16>(w));
+            (
+                Avx2(avx!(_mm256_mul_ps(_mm256_cvtepi32_ps(lo), step))),
+                Avx2(avx!(_mm256_mul_ps(_mm256_cvtepi32_ps(hi), step))),
+            )
         }
     }
 
@@ -435,7 +525,7 @@ pub fn baseline<J: WithLanes>(job: J) -> J::Output {
     job.run::<f32x8>()
 }
 
-/// `dispatch` pinned to the AVX lanes without AVX2's gathers, where the CPU has AVX.
+/// `dispatch` pinned to the AVX lanes without AVX2's integer operations, where the CPU has AVX.
 #[cfg(test)]
 pub fn avx_only<J: WithLanes>(job: J) -> Option<J::Output> {
     #[cfg(target_arch = "x86_64")]
@@ -475,16 +565,29 @@ mod tests {
         out.push(bits(a.reduce_add()));
         out.extend(L::splat(7.9).trunc_int().map(|v| v as u32));
         // Rows of a 4 × 4 image at in-face points (lane 6 on its far edge), and their
-        // records of 3 floats (the first 2 read) where the mask is set.
+        // records of 3 floats (8 read) where the mask is set; then 16-bit pairs.
         let x = L::from_array([0.0, 1.5, 3.99, 2.0, 0.5, 3.0, 4.0, 1.0]);
         let y = L::from_array([0.0, 0.5, 3.99, 1.0, 2.5, 3.0, 4.0, 0.2]);
         let mask = x.lt(L::splat(3.5)) & !L::splat(0.0).gt(L::splat(0.0));
-        let rows = L::rows(x, y, x.ge(L::splat(0.0)), 4);
+        let rows = L::rows(x, y, x.ge(L::splat(0.0)), 4, 4);
         out.extend((0..8).map(|l| L::row(rows, l) as u32));
         let table: Vec<f32> = (0..48).map(|v| v as f32).collect();
-        for v in L::gather::<3, 2>(&table, rows, mask) {
+        for v in L::records::<3>(&table, rows, mask) {
             out.extend(v.to_array().map(bits));
         }
+        let pairs = [
+            0x7fff_8001u32,
+            0x0001_ffff,
+            0,
+            0x8000_7fff,
+            0x1234_4321,
+            1,
+            0x10000,
+            0xffff_ffff,
+        ];
+        let (lo, hi) = L::from_array(pairs.map(f32::from_bits)).snorms();
+        out.extend(lo.to_array().map(bits));
+        out.extend(hi.to_array().map(bits));
         out
     }
 
@@ -504,7 +607,7 @@ mod tests {
     }
 
     /// Every lane kind gives the same bits, NaN and signed zeros included, and the scalar
-    /// results per lane; rows and gathers read the records asked for.
+    /// results per lane; rows and records read what was asked for, and 16-bit pairs widen.
     #[test]
     fn every_lane_kind_matches_scalar_arithmetic() {
         let a = [1.5, -0.0, 3.0, f32::NAN, 1e30, -2.0, 0.1, 7.0];
@@ -526,14 +629,31 @@ mod tests {
         assert_eq!(&base[68..76], &[7; 8]);
         // ⌊y⌋·4 + ⌊x⌋, clamped into the image at (4, 4).
         assert_eq!(&base[76..84], &[0, 1, 15, 6, 8, 15, 15, 1]);
-        // Lanes 2 (x = 3.99), 6 (x = 4) are masked off: zero; others their record's floats.
-        let gathered: Vec<f32> = base[84..].iter().map(|&b| f32::from_bits(b)).collect();
+        // Lanes 2 (x = 3.99), 6 (x = 4) are masked off: zero; others their record's floats,
+        // record 15 clamped to 13, the last one 8 floats follow.
+        let gathered: Vec<f32> = base[84..148].iter().map(|&b| f32::from_bits(b)).collect();
         let want = |field: usize| {
-            [0, 1, 15, 6, 8, 15, 15, 1]
+            [0, 1, 13, 6, 8, 13, 13, 1]
                 .iter()
                 .enumerate()
                 .map(move |(l, &r)| if l == 2 || l == 6 { 0.0 } else { (3 * r + field) as f32 })
         };
-        assert_eq!(gathered, want(0).chain(want(1)).collect::<Vec<_>>());
+        assert_eq!(gathered, (0..8).flat_map(want).collect::<Vec<_>>());
+        let snorms: Vec<f32> = base[148..].iter().map(|&b| f32::from_bits(b)).collect();
+        let pairs = [
+            0x7fff_8001u32,
+            0x0001_ffff,
+            0,
+            0x8000_7fff,
+            0x1234_4321,
+            1,
+            0x10000,
+            0xffff_ffff,
+        ];
+        let want: Vec<f32> = [0u32, 16]
+            .iter()
+            .flat_map(|&s| pairs.map(|p| (p >> s) as u16 as i16 as f32 * SNORM16))
+            .collect();
+        assert_eq!(snorms, want);
     }
 }

@@ -16,7 +16,8 @@
 //! short. Every receiver's value depends only on its own index, so neither cut changes the
 //! result beyond float rounding of the partial sums.
 
-use super::rsm::{PixelLight, PreparedRsm};
+use super::light::PixelLight;
+use super::rsm::PreparedRsm;
 use super::vpl::VplSet;
 use super::{GatherOutput, GatherParams, Gatherer};
 use crate::error::{BakeError, Result};

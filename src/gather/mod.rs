@@ -11,6 +11,8 @@
 pub mod cpu;
 pub mod emitter;
 pub mod gpu;
+mod light;
+mod packed;
 pub mod reference;
 pub mod rsm;
 pub mod vpl;

@@ -22,46 +22,16 @@ use std::f32::consts::{PI, TAU};
 use glam::{Vec2, Vec3};
 
 use super::GatherParams;
+use super::light::PixelLight;
+use super::packed::{PACKED_FLOATS, PackedFace, unpack_lanes};
 use crate::lanes::{self, Lanes, WithLanes};
 use crate::rsm::{Rsm, RsmFace, RsmImage};
 use crate::sampling::{Stream, purpose, r2};
 use crate::settings::{Method, SampleRadius};
 use crate::texels::Receiver;
 
-/// An RSM pixel as a light: a small diffuse emitter, laid out for the gather loop with its
-/// flux pre-divided by π. (A 32-byte variant with an octahedral normal measured slower: the
-/// decode costs more than the bytes it saves.)
-#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
-#[repr(C)]
-pub(super) struct PixelLight {
-    pub position: Vec3,
-    pub normal: Vec3,
-    pub flux_over_pi: Vec3,
-    /// A_p/π: the pixel's area on its surface over π, the disc that bounds the near field.
-    pub disc: f32,
-}
-
-/// A `PixelLight`'s floats, the record the gather's lanes load.
+/// A `PixelLight`'s floats, the record `rsm-full`'s lanes load.
 const PIXEL_FLOATS: usize = std::mem::size_of::<PixelLight>() / 4;
-
-impl PixelLight {
-    pub fn from_pixel(face: &crate::rsm::RsmFace, p: &crate::rsm::RsmPixel) -> Self {
-        PixelLight {
-            position: p.position,
-            normal: p.normal,
-            flux_over_pi: p.flux / PI,
-            disc: face.disc(p),
-        }
-    }
-
-    /// The same light with its flux times `share`.
-    pub fn escaping(self, share: f32) -> Self {
-        PixelLight {
-            flux_over_pi: self.flux_over_pi * share,
-            ..self
-        }
-    }
-}
 
 /// One RSM face prepared for gathering.
 pub struct PreparedFace {
@@ -70,6 +40,8 @@ pub struct PreparedFace {
     pub(super) pixels: Vec<PixelLight>,
     /// Indices of pixels with flux, for `rsm-full`.
     pub(super) lit: Vec<u32>,
+    /// `pixels` packed for the polar pattern's loads; empty for `rsm-full`.
+    packed: PackedFace,
     /// The lit pixels' records as structure of arrays (one `Vec` per float of `PixelLight`),
     /// padded with empty records to a multiple of 8: `rsm-full`'s lanes. Empty but for
     /// `rsm-full` on a face without a far field.
@@ -190,11 +162,13 @@ fn prepare_face(img: &RsmImage, full: bool) -> PreparedFace {
             }
         }
     }
+    let packed = PackedFace::new(if full { &[] } else { &pixels }, img.face.size as usize);
     PreparedFace {
         face: img.face,
         size: img.face.size,
         pixels,
         lit,
+        packed,
         lit_lanes,
         lo,
         hi,
@@ -332,8 +306,8 @@ fn polar_face<L: Lanes>(
         // Rotate the pattern direction by the receiver's angle shift.
         let dir = Vec2::new(dx * rotation.y + dy * rotation.x, dy * rotation.y - dx * rotation.x);
         let p = c + (r_pix * xi1) * dir;
-        if let Some(e) = face.pixel_at(p.x, p.y) {
-            sum += xi1 * term(e, x, n);
+        if let Some(i) = face.pixel_at(p.x, p.y) {
+            sum += xi1 * packed_term(face, i, x, n);
         }
     }
     // a_pix = 1 in pixel units.
@@ -345,15 +319,35 @@ impl PreparedFace {
     /// NaN). Inside, truncation is the floor, without libm's `floorf` (baseline x86-64 has no
     /// rounding instruction).
     #[inline(always)]
-    fn pixel_at(&self, px: f32, py: f32) -> Option<&PixelLight> {
+    fn pixel_at(&self, px: f32, py: f32) -> Option<usize> {
         let n = self.size as f32;
         if !(px >= 0.0 && py >= 0.0 && px < n && py < n) {
             return None;
         }
         let size = self.size as usize;
         let (i, j) = ((px as usize).min(size - 1), (py as usize).min(size - 1));
-        Some(&self.pixels[j * size + i])
+        Some(j * size + i)
     }
+}
+
+/// `term` of pixel `i` of `face` from its packed record, as the lanes take it (`lane_terms`):
+/// the far field from the record, the near field from the exact pixel.
+#[inline(always)]
+fn packed_term(face: &PreparedFace, i: usize, x: Vec3, n: Vec3) -> Vec3 {
+    let e = face.packed.unpack(face.packed.record(i));
+    let d = x - e.position;
+    let d2 = d.length_squared();
+    let (cos_r, cos_p) = (-n.dot(d), e.normal.dot(d));
+    if cos_p <= 0.0 {
+        return Vec3::ZERO;
+    }
+    if d2 < NEAR * e.disc {
+        return near_term(&face.pixels[i], x, n);
+    }
+    if cos_r <= 0.0 {
+        return Vec3::ZERO;
+    }
+    e.flux_over_pi * (cos_p * cos_r / (d2 * (d2 + e.disc)))
 }
 
 /// Σ ξ₁·g(p) over the first `end` (a multiple of 8) pattern samples, 8 lanes at a time: the
@@ -372,44 +366,61 @@ fn polar_wide<L: Lanes>(
     let splat = L::splat;
     let (zero, one) = (splat(0.0), splat(1.0));
     let size = face.size as usize;
-    let table: &[f32] = bytemuck::cast_slice(&face.pixels);
+    let table = face.packed.words();
     let size_f = splat(face.size as f32);
     let (cx, cy, r, sh) = (splat(c.x), splat(c.y), splat(r_pix), splat(shift));
     let (rs, rc) = (splat(rotation.x), splat(rotation.y));
     let receiver = LaneReceiver::new(x, n);
     let mut acc = [zero; 3];
     let mut near = Vec3::ZERO;
-    for k in (0..end).step_by(8) {
-        let mut xi1 = L::load(&pattern.xi1, k) + sh;
-        xi1 = xi1.ge(one).select(xi1 - one, xi1);
-        let (dx, dy) = (L::load(&pattern.dx, k), L::load(&pattern.dy, k));
-        let t = r * xi1;
-        let px = cx + t * (dx * rc + dy * rs);
-        let py = cy + t * (dy * rc - dx * rs);
-        let inside = px.ge(zero) & py.ge(zero) & px.lt(size_f) & py.lt(size_f);
-        let mask = inside.bits();
-        if mask == 0 {
-            continue;
+    // Each chunk first finds its samples' records and prefetches them, then loads them: the
+    // loop with the loads holds too few iterations in flight to overlap their cache misses.
+    let (mut xis, mut masks, mut rows) = ([zero; CHUNK], [zero; CHUNK], [L::rows(zero, zero, zero, 1, 1); CHUNK]);
+    for start in (0..end).step_by(8 * CHUNK) {
+        let count = (end - start).min(8 * CHUNK) / 8;
+        for j in 0..count {
+            let k = start + 8 * j;
+            let mut xi1 = L::load(&pattern.xi1, k) + sh;
+            xi1 = xi1.ge(one).select(xi1 - one, xi1);
+            let (dx, dy) = (L::load(&pattern.dx, k), L::load(&pattern.dy, k));
+            let t = r * xi1;
+            let px = cx + t * (dx * rc + dy * rs);
+            let py = cy + t * (dy * rc - dx * rs);
+            let inside = px.ge(zero) & py.ge(zero) & px.lt(size_f) & py.lt(size_f);
+            // Lanes outside the face load nothing: their zero flux zeroes the term.
+            let at = L::rows(px, py, inside, size, face.packed.pitch);
+            if inside.bits() != 0 {
+                L::prefetch::<PACKED_FLOATS>(table, at);
+            }
+            (xis[j], masks[j], rows[j]) = (xi1, inside, at);
         }
-        // Lanes outside the face load nothing: their zero normal zeroes the term.
-        let rows = L::rows(px, py, inside, size);
-        let [ppx, ppy, ppz, pnx, pny, pnz, fr, fg, fb, disc] =
-            L::gather::<PIXEL_FLOATS, PIXEL_FLOATS>(table, rows, inside);
-        let (q, near_lanes) = lane_terms([ppx, ppy, ppz, pnx, pny, pnz, disc], &receiver, inside);
-        acc[0] = acc[0] + xi1 * (fr * q);
-        acc[1] = acc[1] + xi1 * (fg * q);
-        acc[2] = acc[2] + xi1 * (fb * q);
-        let near_mask = near_lanes.bits();
-        if near_mask != 0 {
-            for (l, xi) in xi1.to_array().into_iter().enumerate() {
-                if near_mask & (1 << l) != 0 {
-                    near += xi * near_term(&face.pixels[L::row(rows, l)], x, n);
+        for j in 0..count {
+            let (xi1, inside, at) = (xis[j], masks[j], rows[j]);
+            if inside.bits() == 0 {
+                continue;
+            }
+            let words = L::records::<PACKED_FLOATS>(table, at, inside);
+            let ([ppx, ppy, ppz], [pnx, pny, pnz], [fr, fg, fb], disc) = unpack_lanes(words);
+            let (q, near_lanes) = lane_terms([ppx, ppy, ppz, pnx, pny, pnz, disc], &receiver, inside);
+            let q = q & inside;
+            acc[0] = acc[0] + xi1 * (fr * q);
+            acc[1] = acc[1] + xi1 * (fg * q);
+            acc[2] = acc[2] + xi1 * (fb * q);
+            let near_mask = near_lanes.bits();
+            if near_mask != 0 {
+                for (l, xi) in xi1.to_array().into_iter().enumerate() {
+                    if near_mask & (1 << l) != 0 {
+                        near += xi * near_term(&face.pixels[face.packed.pixel(L::row(at, l))], x, n);
+                    }
                 }
             }
         }
     }
     Vec3::new(acc[0].reduce_add(), acc[1].reduce_add(), acc[2].reduce_add()) + near
 }
+
+/// Groups of 8 polar samples whose records `polar_wide` prefetches before it loads them.
+const CHUNK: usize = 16;
 
 /// A receiver (x, n) splatted into lanes.
 struct LaneReceiver<L> {

@@ -8,7 +8,8 @@
 use glam::Vec3;
 
 use super::GatherParams;
-use super::rsm::{PixelLight, term};
+use super::light::PixelLight;
+use super::rsm::term;
 use crate::bvh::SceneBvh;
 use crate::denoise::luminance;
 use crate::rsm::Rsm;
