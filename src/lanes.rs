@@ -57,14 +57,34 @@ pub trait Lanes:
     fn rows(x: Self, y: Self, mask: Self, size: usize, pitch: usize) -> Self::Rows;
     /// Lane `l` of `rows`.
     fn row(rows: Self::Rows, l: usize) -> usize;
-    /// The eight floats from the start of record `rows[l]` of `table` (records of STRIDE
-    /// floats, the last followed by at least 8 − STRIDE more) in lane l where `mask` is set,
-    /// zero elsewhere. Rows past the last such record read it.
-    fn records<const STRIDE: usize>(table: &[f32], rows: Self::Rows, mask: Self) -> [Self; 8];
-    /// Asks the cache for the start of each lane's record (as `records` reads them), where
-    /// the CPU can; loads nothing.
+    /// Where each lane's record `rows[l]` of `table` starts (records of STRIDE floats).
     #[inline(always)]
-    fn prefetch<const STRIDE: usize>(_table: &[f32], _rows: Self::Rows) {}
+    fn locate<const STRIDE: usize>(table: &[f32], rows: Self::Rows) -> Located<'_, STRIDE> {
+        Located::new(table, std::array::from_fn(|l| Self::row(rows, l) as u32))
+    }
+    /// Asks the cache for the start of each lane's record, where the CPU can; loads nothing.
+    #[inline(always)]
+    fn prefetch<const STRIDE: usize>(_at: &Located<STRIDE>) {}
+    /// The eight floats from the start of each lane's record in lane l where `mask` is set,
+    /// zero elsewhere.
+    #[inline(always)]
+    fn records<const STRIDE: usize>(at: &Located<STRIDE>, mask: Self) -> [Self; 8] {
+        let mut g = [[0.0f32; 8]; 8];
+        let bits = mask.bits();
+        for l in 0..8 {
+            if bits & (1 << l) == 0 || at.table.len() < 8 {
+                continue;
+            }
+            for (lane, &v) in g.iter_mut().zip(&at.table[at.at[l] as usize..][..8]) {
+                lane[l] = v;
+            }
+        }
+        let mut out = [Self::splat(0.0); 8];
+        for (o, g) in out.iter_mut().zip(&g) {
+            *o = Self::from_array(*g);
+        }
+        out
+    }
     /// Each lane's bits as two i16 (low 16 bits, high 16 bits), each times 1/32767: a pair
     /// of signed normalised values.
     #[inline(always)]
@@ -134,10 +154,6 @@ impl Lanes for f32x8 {
     fn row(rows: [u32; 8], l: usize) -> usize {
         rows[l] as usize
     }
-    #[inline(always)]
-    fn records<const STRIDE: usize>(table: &[f32], rows: [u32; 8], mask: Self) -> [Self; 8] {
-        scalar_records::<Self, STRIDE>(table, rows, mask)
-    }
 }
 
 /// `Lanes::rows` one lane at a time.
@@ -149,35 +165,36 @@ fn scalar_rows<L: Lanes>(x: L, y: L, mask: L, size: usize, pitch: usize) -> [u32
     std::array::from_fn(|l| (iy[l] as u32).min(last) * pitch as u32 + (ix[l] as u32).min(last))
 }
 
-/// The last record of `table` (records of STRIDE floats) that 8 floats follow, `None` if none.
-#[inline(always)]
-fn last_record<const STRIDE: usize>(table: &[f32]) -> Option<usize> {
-    const { assert!(STRIDE > 0) };
-    table.len().checked_sub(8).map(|end| end / STRIDE)
+/// The float each lane's record starts at in `table` (records of STRIDE floats), each row
+/// clamped to the last record that 8 floats follow, so that 8 floats from any of them lie in
+/// the table; for a table of fewer than 8 floats, none (`records` loads nothing).
+#[derive(Clone, Copy)]
+pub struct Located<'t, const STRIDE: usize> {
+    table: &'t [f32],
+    at: [u32; 8],
 }
 
-/// `Lanes::records` one lane at a time: each lane's record is read whole, so lanes whose
-/// records miss the cache overlap their misses.
-#[inline(always)]
-fn scalar_records<L: Lanes, const STRIDE: usize>(table: &[f32], rows: [u32; 8], mask: L) -> [L; 8] {
-    let mut g = [[0.0f32; 8]; 8];
-    let bits = mask.bits();
-    if let Some(last) = last_record::<STRIDE>(table) {
-        for l in 0..8 {
-            if bits & (1 << l) == 0 {
-                continue;
+impl<'t, const STRIDE: usize> Located<'t, STRIDE> {
+    #[inline(always)]
+    fn new(table: &'t [f32], rows: [u32; 8]) -> Self {
+        const { assert!(STRIDE > 0) };
+        match table.len().checked_sub(8).filter(|_| table.len() <= u32::MAX as usize) {
+            Some(end) => {
+                let last = (end / STRIDE) as u32;
+                Located {
+                    table,
+                    at: rows.map(|r| r.min(last) * STRIDE as u32),
+                }
             }
-            let record = &table[(rows[l] as usize).min(last) * STRIDE..][..8];
-            for (lane, &v) in g.iter_mut().zip(record) {
-                lane[l] = v;
-            }
+            None => Located { table: &[], at: [0; 8] },
         }
     }
-    let mut out = [L::splat(0.0); 8];
-    for (o, g) in out.iter_mut().zip(&g) {
-        *o = L::from_array(*g);
+
+    /// The record lane `l` reads.
+    #[inline(always)]
+    pub fn row(&self, l: usize) -> usize {
+        self.at[l] as usize / STRIDE
     }
-    out
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -185,7 +202,7 @@ mod avx {
     use std::arch::x86_64::*;
     use std::ops::{Add, BitAnd, Div, Mul, Neg, Not, Sub};
 
-    use super::Lanes;
+    use super::{Lanes, Located};
 
     /// Eight lanes in one AVX register. Only `dispatch` makes them, after checking that the CPU
     /// has AVX, and only inside its AVX-enabled function, into which these `inline(always)`
@@ -327,10 +344,6 @@ mod avx {
         fn row(rows: [u32; 8], l: usize) -> usize {
             rows[l] as usize
         }
-        #[inline(always)]
-        fn records<const STRIDE: usize>(table: &[f32], rows: [u32; 8], mask: Self) -> [Self; 8] {
-            super::scalar_records::<Self, STRIDE>(table, rows, mask)
-        }
     }
 
     impl Lanes for Avx2 {
@@ -354,15 +367,13 @@ mod avx {
             v[l] as usize
         }
         #[inline(always)]
-        fn records<const STRIDE: usize>(table: &[f32], rows: __m256i, mask: Self) -> [Self; 8] {
-            let last = super::last_record::<STRIDE>(table);
-            let Some(last) = last.filter(|_| table.len() <= i32::MAX as usize) else {
-                let rows = std::array::from_fn(|l| Self::row(rows, l) as u32);
-                return super::scalar_records::<Self, STRIDE>(table, rows, mask);
+        fn locate<const STRIDE: usize>(table: &[f32], rows: __m256i) -> Located<'_, STRIDE> {
+            const { assert!(STRIDE > 0) };
+            let Some(end) = table.len().checked_sub(8).filter(|_| table.len() <= i32::MAX as usize) else {
+                return Located::new(&[], [0; 8]);
             };
-            // Clamped to the last record 8 floats follow, every load below is in bounds.
             let rows = avx!(_mm256_max_epi32(
-                _mm256_min_epi32(rows, _mm256_set1_epi32(last as i32)),
+                _mm256_min_epi32(rows, _mm256_set1_epi32((end / STRIDE) as i32)),
                 _mm256_setzero_si256()
             ));
             // A stride of 8 (the gather's) is a shift, 10 cycles shorter than `vpmulld`.
@@ -373,10 +384,26 @@ mod avx {
             };
             let mut at = [0u32; 8];
             avx!(_mm256_storeu_si256(at.as_mut_ptr().cast(), offsets));
+            Located { table, at }
+        }
+        #[inline(always)]
+        fn prefetch<const STRIDE: usize>(at: &Located<STRIDE>) {
+            for &a in &at.at {
+                // SAFETY: a prefetch loads nothing, and `a` is inside the table or 0.
+                avx!(_mm_prefetch::<_MM_HINT_T0>(
+                    at.table.as_ptr().wrapping_add(a as usize).cast()
+                ));
+            }
+        }
+        #[inline(always)]
+        fn records<const STRIDE: usize>(at: &Located<STRIDE>, mask: Self) -> [Self; 8] {
+            if at.table.len() < 8 {
+                return [Self::splat(0.0); 8];
+            }
+            let (p, at) = (at.table.as_ptr(), &at.at);
             // One load a lane and an 8 × 8 transpose cost less than eight `vgatherdps`. Written
             // out: a closure's intrinsics would not inline into AVX2 code.
-            let p = table.as_ptr();
-            // SAFETY: at[l] + 8 ≤ table.len() for every lane (the clamp above).
+            // SAFETY: at[l] + 8 ≤ table.len() for every lane (`Located`'s clamp).
             let r = avx!([
                 _mm256_loadu_ps(p.add(at[0] as usize)),
                 _mm256_loadu_ps(p.add(at[1] as usize)),
@@ -418,17 +445,6 @@ mod avx {
                 Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x31>(u[2], u[6]), m)),
                 Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x31>(u[3], u[7]), m)),
             ])
-        }
-        #[inline(always)]
-        fn prefetch<const STRIDE: usize>(table: &[f32], rows: __m256i) {
-            let mut at = [0u32; 8];
-            avx!(_mm256_storeu_si256(at.as_mut_ptr().cast(), rows));
-            let last = table.len().saturating_sub(1);
-            for row in at {
-                let i = (row as usize).saturating_mul(STRIDE).min(last);
-                // SAFETY: a prefetch loads nothing; `i` is inside the table (or 0 when empty).
-                avx!(_mm_prefetch::<_MM_HINT_T0>(table.as_ptr().wrapping_add(i).cast()));
-            }
         }
         #[inline(always)]
         fn snorms(self) -> (Self, Self) {
@@ -572,7 +588,7 @@ mod tests {
         let rows = L::rows(x, y, x.ge(L::splat(0.0)), 4, 4);
         out.extend((0..8).map(|l| L::row(rows, l) as u32));
         let table: Vec<f32> = (0..48).map(|v| v as f32).collect();
-        for v in L::records::<3>(&table, rows, mask) {
+        for v in L::records(&L::locate::<3>(&table, rows), mask) {
             out.extend(v.to_array().map(bits));
         }
         let pairs = [

@@ -52,18 +52,17 @@ fn octahedral(n: Vec3) -> u32 {
     q(u) | (q(v) << 16)
 }
 
-/// The normal an octahedral code decodes to, as the lanes decode it (not of unit length).
+/// The normal an octahedral code decodes to, as the lanes decode it (not of unit length):
+/// (u, v, z = 1 − |u| − |v|), and where z < 0 the fold undone by moving u and v toward zero
+/// by −z (u − sign(u)·(|u| + |v| − 1) = sign(u)·(1 − |v|)).
 fn unfold(code: u32) -> Vec3 {
     let snorm = |b: u32| b as u16 as i16 as f32 * SNORM16;
     let (u, v) = (snorm(code), snorm(code >> 16));
-    let (au, av) = (u.abs(), v.abs());
-    let z = 1.0 - au - av;
-    if z < 0.0 {
-        let (fu, fv) = (1.0 - av, 1.0 - au);
-        Vec3::new(if u >= 0.0 { fu } else { -fu }, if v >= 0.0 { fv } else { -fv }, z)
-    } else {
-        Vec3::new(u, v, z)
-    }
+    let z = 1.0 - u.abs() - v.abs();
+    // maxps(−z, 0): 0 unless −z is above it.
+    let t = if -z > 0.0 { -z } else { 0.0 };
+    let toward_zero = |a: f32| a + if a >= 0.0 { -t } else { t };
+    Vec3::new(toward_zero(u), toward_zero(v), z)
 }
 
 impl PackedFace {
@@ -119,12 +118,10 @@ pub(super) fn unpack_lanes<L: Lanes>(words: [L; 8]) -> ([L; 3], [L; 3], [L; 3], 
     let [px, py, pz, code, r, g, b, disc] = words;
     let (zero, one) = (L::splat(0.0), L::splat(1.0));
     let (u, v) = code.snorms();
-    let (au, av) = (u.ge(zero).select(u, -u), v.ge(zero).select(v, -v));
-    let z = one - au - av;
-    let fold = z.lt(zero);
-    let (fu, fv) = (one - av, one - au);
-    let nx = fold.select(u.ge(zero).select(fu, -fu), u);
-    let ny = fold.select(v.ge(zero).select(fv, -fv), v);
+    let z = one - u.max(-u) - v.max(-v);
+    let t = (-z).max(zero);
+    let nx = u + u.ge(zero).select(-t, t);
+    let ny = v + v.ge(zero).select(-t, t);
     ([px, py, pz], [nx, ny, z], [r, g, b], disc)
 }
 
@@ -211,7 +208,8 @@ mod tests {
             let rows = L::from_array(std::array::from_fn(|l| (first as usize + l) as f32));
             let n = face.records.len();
             let rows = L::rows(rows, L::splat(0.0), rows.ge(L::splat(0.0)), n, n);
-            let words = L::records::<PACKED_FLOATS>(face.words(), rows, L::splat(0.0).ge(L::splat(0.0)));
+            let at = L::locate::<PACKED_FLOATS>(face.words(), rows);
+            let words = L::records(&at, L::splat(0.0).ge(L::splat(0.0)));
             let (p, n, f, d) = unpack_lanes(words);
             let lanes = [p[0], p[1], p[2], n[0], n[1], n[2], f[0], f[1], f[2], d].map(L::to_array);
             (0..8).map(|l| lanes.map(|v| v[l])).collect()

@@ -375,7 +375,8 @@ fn polar_wide<L: Lanes>(
     let mut near = Vec3::ZERO;
     // Each chunk first finds its samples' records and prefetches them, then loads them: the
     // loop with the loads holds too few iterations in flight to overlap their cache misses.
-    let (mut xis, mut masks, mut rows) = ([zero; CHUNK], [zero; CHUNK], [L::rows(zero, zero, zero, 1, 1); CHUNK]);
+    let nowhere = L::locate::<PACKED_FLOATS>(table, L::rows(zero, zero, zero, 1, 1));
+    let (mut xis, mut masks, mut records) = ([zero; CHUNK], [zero; CHUNK], [nowhere; CHUNK]);
     for start in (0..end).step_by(8 * CHUNK) {
         let count = (end - start).min(8 * CHUNK) / 8;
         for j in 0..count {
@@ -388,18 +389,18 @@ fn polar_wide<L: Lanes>(
             let py = cy + t * (dy * rc - dx * rs);
             let inside = px.ge(zero) & py.ge(zero) & px.lt(size_f) & py.lt(size_f);
             // Lanes outside the face load nothing: their zero flux zeroes the term.
-            let at = L::rows(px, py, inside, size, face.packed.pitch);
+            let at = L::locate::<PACKED_FLOATS>(table, L::rows(px, py, inside, size, face.packed.pitch));
             if inside.bits() != 0 {
-                L::prefetch::<PACKED_FLOATS>(table, at);
+                L::prefetch(&at);
             }
-            (xis[j], masks[j], rows[j]) = (xi1, inside, at);
+            (xis[j], masks[j], records[j]) = (xi1, inside, at);
         }
         for j in 0..count {
-            let (xi1, inside, at) = (xis[j], masks[j], rows[j]);
+            let (xi1, inside, at) = (xis[j], masks[j], &records[j]);
             if inside.bits() == 0 {
                 continue;
             }
-            let words = L::records::<PACKED_FLOATS>(table, at, inside);
+            let words = L::records(at, inside);
             let ([ppx, ppy, ppz], [pnx, pny, pnz], [fr, fg, fb], disc) = unpack_lanes(words);
             let (q, near_lanes) = lane_terms([ppx, ppy, ppz, pnx, pny, pnz, disc], &receiver, inside);
             let q = q & inside;
@@ -410,7 +411,7 @@ fn polar_wide<L: Lanes>(
             if near_mask != 0 {
                 for (l, xi) in xi1.to_array().into_iter().enumerate() {
                     if near_mask & (1 << l) != 0 {
-                        near += xi * near_term(&face.pixels[face.packed.pixel(L::row(at, l))], x, n);
+                        near += xi * near_term(&face.pixels[face.packed.pixel(at.row(l))], x, n);
                     }
                 }
             }
