@@ -65,14 +65,12 @@ pub trait Lanes:
     /// Asks the cache for the start of each lane's record, where the CPU can; loads nothing.
     #[inline(always)]
     fn prefetch<const STRIDE: usize>(_at: &Located<STRIDE>) {}
-    /// The eight floats from the start of each lane's record in lane l where `mask` is set,
-    /// zero elsewhere.
+    /// The eight floats from the start of each lane's record (zero for an empty `Located`).
     #[inline(always)]
-    fn records<const STRIDE: usize>(at: &Located<STRIDE>, mask: Self) -> [Self; 8] {
+    fn records<const STRIDE: usize>(at: &Located<STRIDE>) -> [Self; 8] {
         let mut g = [[0.0f32; 8]; 8];
-        let bits = mask.bits();
         for l in 0..8 {
-            if bits & (1 << l) == 0 || at.table.len() < 8 {
+            if at.table.len() < 8 {
                 continue;
             }
             for (lane, &v) in g.iter_mut().zip(&at.table[at.at[l] as usize..][..8]) {
@@ -396,7 +394,7 @@ mod avx {
             }
         }
         #[inline(always)]
-        fn records<const STRIDE: usize>(at: &Located<STRIDE>, mask: Self) -> [Self; 8] {
+        fn records<const STRIDE: usize>(at: &Located<STRIDE>) -> [Self; 8] {
             if at.table.len() < 8 {
                 return [Self::splat(0.0); 8];
             }
@@ -434,16 +432,15 @@ mod avx {
                 _mm256_shuffle_ps::<0x44>(t[5], t[7]),
                 _mm256_shuffle_ps::<0xEE>(t[5], t[7]),
             ]);
-            let m = mask.0;
             avx!([
-                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x20>(u[0], u[4]), m)),
-                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x20>(u[1], u[5]), m)),
-                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x20>(u[2], u[6]), m)),
-                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x20>(u[3], u[7]), m)),
-                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x31>(u[0], u[4]), m)),
-                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x31>(u[1], u[5]), m)),
-                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x31>(u[2], u[6]), m)),
-                Avx2(_mm256_and_ps(_mm256_permute2f128_ps::<0x31>(u[3], u[7]), m)),
+                Avx2(_mm256_permute2f128_ps::<0x20>(u[0], u[4])),
+                Avx2(_mm256_permute2f128_ps::<0x20>(u[1], u[5])),
+                Avx2(_mm256_permute2f128_ps::<0x20>(u[2], u[6])),
+                Avx2(_mm256_permute2f128_ps::<0x20>(u[3], u[7])),
+                Avx2(_mm256_permute2f128_ps::<0x31>(u[0], u[4])),
+                Avx2(_mm256_permute2f128_ps::<0x31>(u[1], u[5])),
+                Avx2(_mm256_permute2f128_ps::<0x31>(u[2], u[6])),
+                Avx2(_mm256_permute2f128_ps::<0x31>(u[3], u[7])),
             ])
         }
         #[inline(always)]
@@ -588,7 +585,8 @@ mod tests {
         let rows = L::rows(x, y, x.ge(L::splat(0.0)), 4, 4);
         out.extend((0..8).map(|l| L::row(rows, l) as u32));
         let table: Vec<f32> = (0..48).map(|v| v as f32).collect();
-        for v in L::records(&L::locate::<3>(&table, rows), mask) {
+        let masked = L::rows(x, y, mask, 4, 4);
+        for v in L::records(&L::locate::<3>(&table, masked)) {
             out.extend(v.to_array().map(bits));
         }
         let pairs = [
@@ -645,15 +643,10 @@ mod tests {
         assert_eq!(&base[68..76], &[7; 8]);
         // ⌊y⌋·4 + ⌊x⌋, clamped into the image at (4, 4).
         assert_eq!(&base[76..84], &[0, 1, 15, 6, 8, 15, 15, 1]);
-        // Lanes 2 (x = 3.99), 6 (x = 4) are masked off: zero; others their record's floats,
-        // record 15 clamped to 13, the last one 8 floats follow.
+        // Lanes 2 (x = 3.99), 6 (x = 4) are masked off: row 0; others their own record's
+        // floats, record 15 clamped to 13, the last one 8 floats follow.
         let gathered: Vec<f32> = base[84..148].iter().map(|&b| f32::from_bits(b)).collect();
-        let want = |field: usize| {
-            [0, 1, 13, 6, 8, 13, 13, 1]
-                .iter()
-                .enumerate()
-                .map(move |(l, &r)| if l == 2 || l == 6 { 0.0 } else { (3 * r + field) as f32 })
-        };
+        let want = |field: usize| [0, 1, 0, 6, 8, 13, 0, 1].iter().map(move |&r| (3 * r + field) as f32);
         assert_eq!(gathered, (0..8).flat_map(want).collect::<Vec<_>>());
         let snorms: Vec<f32> = base[148..].iter().map(|&b| f32::from_bits(b)).collect();
         let pairs = [

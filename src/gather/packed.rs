@@ -209,7 +209,7 @@ mod tests {
             let n = face.records.len();
             let rows = L::rows(rows, L::splat(0.0), rows.ge(L::splat(0.0)), n, n);
             let at = L::locate::<PACKED_FLOATS>(face.words(), rows);
-            let words = L::records(&at, L::splat(0.0).ge(L::splat(0.0)));
+            let words = L::records(&at);
             let (p, n, f, d) = unpack_lanes(words);
             let lanes = [p[0], p[1], p[2], n[0], n[1], n[2], f[0], f[1], f[2], d].map(L::to_array);
             (0..8).map(|l| lanes.map(|v| v[l])).collect()

@@ -388,7 +388,6 @@ fn polar_wide<L: Lanes>(
             let px = cx + t * (dx * rc + dy * rs);
             let py = cy + t * (dy * rc - dx * rs);
             let inside = px.ge(zero) & py.ge(zero) & px.lt(size_f) & py.lt(size_f);
-            // Lanes outside the face load nothing: their zero flux zeroes the term.
             let at = L::locate::<PACKED_FLOATS>(table, L::rows(px, py, inside, size, face.packed.pitch));
             if inside.bits() != 0 {
                 L::prefetch(&at);
@@ -400,13 +399,14 @@ fn polar_wide<L: Lanes>(
             if inside.bits() == 0 {
                 continue;
             }
-            let words = L::records(at, inside);
+            // Lanes outside the face read row 0 (`Lanes::rows`); the mask zeroes their term.
+            let words = L::records(at);
             let ([ppx, ppy, ppz], [pnx, pny, pnz], [fr, fg, fb], disc) = unpack_lanes(words);
             let (q, near_lanes) = lane_terms([ppx, ppy, ppz, pnx, pny, pnz, disc], &receiver, inside);
-            let q = q & inside;
-            acc[0] = acc[0] + xi1 * (fr * q);
-            acc[1] = acc[1] + xi1 * (fg * q);
-            acc[2] = acc[2] + xi1 * (fb * q);
+            let w = xi1 * q;
+            acc[0] = acc[0] + fr * w;
+            acc[1] = acc[1] + fg * w;
+            acc[2] = acc[2] + fb * w;
             let near_mask = near_lanes.bits();
             if near_mask != 0 {
                 for (l, xi) in xi1.to_array().into_iter().enumerate() {
@@ -426,7 +426,8 @@ const CHUNK: usize = 16;
 /// A receiver (x, n) splatted into lanes.
 struct LaneReceiver<L> {
     x: [L; 3],
-    n: [L; 3],
+    /// −n.
+    minus_n: [L; 3],
 }
 
 impl<L: Lanes> LaneReceiver<L> {
@@ -434,27 +435,30 @@ impl<L: Lanes> LaneReceiver<L> {
     fn new(x: Vec3, n: Vec3) -> Self {
         LaneReceiver {
             x: [L::splat(x.x), L::splat(x.y), L::splat(x.z)],
-            n: [L::splat(n.x), L::splat(n.y), L::splat(n.z)],
+            minus_n: [L::splat(-n.x), L::splat(-n.y), L::splat(-n.z)],
         }
     }
 }
 
 /// `term`'s far field in lanes, without the flux: q = [n_p·(x − x_p)]₊·[n·(x_p − x)]₊ /
-/// (d²·(d² + A_p/π)) from each lane's pixel (position, normal, disc), zero in the lanes within
-/// the near field, which the second value flags (within `mask`, and in front of the pixel)
-/// for `near_term`.
+/// (d²·(d² + A_p/π)) from each lane's pixel (position, normal, disc), zero outside `mask` and
+/// in the lanes within the near field, which the second value flags (within `mask`, and in
+/// front of the pixel) for `near_term`.
 #[inline(always)]
 fn lane_terms<L: Lanes>(pixel: [L; 7], r: &LaneReceiver<L>, mask: L) -> (L, L) {
     let [ppx, ppy, ppz, pnx, pny, pnz, disc] = pixel;
     let zero = L::splat(0.0);
     let (dx, dy, dz) = (r.x[0] - ppx, r.x[1] - ppy, r.x[2] - ppz);
     let d2 = dx * dx + dy * dy + dz * dz;
-    let cos_r = -(r.n[0] * dx + r.n[1] * dy + r.n[2] * dz);
+    // −(n·d) as (−n)·d: the same bits, one operation fewer.
+    let cos_r = r.minus_n[0] * dx + r.minus_n[1] * dy + r.minus_n[2] * dz;
     let cos_p = pnx * dx + pny * dy + pnz * dz;
+    let front = cos_p.gt(zero) & mask;
     // `near_term` gives nothing behind the pixel's plane: those lanes need no call.
-    let near_lanes = d2.lt(L::splat(NEAR) * disc) & cos_p.gt(zero) & mask;
-    let far = cos_r.gt(zero) & cos_p.gt(zero) & !near_lanes;
-    (far.select(cos_p * cos_r / (d2 * (d2 + disc)), zero), near_lanes)
+    let near_lanes = d2.lt(L::splat(NEAR) * disc) & front;
+    let far = cos_r.gt(zero) & front & !near_lanes;
+    // A mask's bits zero the lanes outside it, as a select of +0 would.
+    ((cos_p * cos_r / (d2 * (d2 + disc))) & far, near_lanes)
 }
 
 /// `rsm-full` at one receiver from one face: Σ g(p) over every lit pixel; with a far field,
@@ -594,7 +598,6 @@ fn lit_sum<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3, skip: Option<([i64; 
             all
         };
         let (q, near_lanes) = lane_terms(pixel, &receiver, keep);
-        let q = q & keep;
         acc[0] = acc[0] + L::load(fr, k) * q;
         acc[1] = acc[1] + L::load(fg, k) * q;
         acc[2] = acc[2] + L::load(fb, k) * q;
