@@ -553,6 +553,18 @@ pub fn avx_only<J: WithLanes>(job: J) -> Option<J::Output> {
 mod tests {
     use super::*;
 
+    /// 16-bit pairs for `Lanes::snorms`: the extremes, zero and both signs in each half.
+    const PAIRS: [u32; 8] = [
+        0x7fff_8001,
+        0x0001_ffff,
+        0,
+        0x8000_7fff,
+        0x1234_4321,
+        1,
+        0x10000,
+        0xffff_ffff,
+    ];
+
     #[inline(always)]
     fn ops<L: Lanes>(a: [f32; 8], b: [f32; 8]) -> Vec<u32> {
         let (a, b) = (
@@ -589,17 +601,7 @@ mod tests {
         for v in L::records(&L::locate::<3>(&table, masked)) {
             out.extend(v.to_array().map(bits));
         }
-        let pairs = [
-            0x7fff_8001u32,
-            0x0001_ffff,
-            0,
-            0x8000_7fff,
-            0x1234_4321,
-            1,
-            0x10000,
-            0xffff_ffff,
-        ];
-        let (lo, hi) = L::from_array(pairs.map(f32::from_bits)).snorms();
+        let (lo, hi) = L::from_array(PAIRS.map(f32::from_bits)).snorms();
         out.extend(lo.to_array().map(bits));
         out.extend(hi.to_array().map(bits));
         out
@@ -649,19 +651,9 @@ mod tests {
         let want = |field: usize| [0, 1, 0, 6, 8, 13, 0, 1].iter().map(move |&r| (3 * r + field) as f32);
         assert_eq!(gathered, (0..8).flat_map(want).collect::<Vec<_>>());
         let snorms: Vec<f32> = base[148..].iter().map(|&b| f32::from_bits(b)).collect();
-        let pairs = [
-            0x7fff_8001u32,
-            0x0001_ffff,
-            0,
-            0x8000_7fff,
-            0x1234_4321,
-            1,
-            0x10000,
-            0xffff_ffff,
-        ];
         let want: Vec<f32> = [0u32, 16]
             .iter()
-            .flat_map(|&s| pairs.map(|p| (p >> s) as u16 as i16 as f32 * SNORM16))
+            .flat_map(|&s| PAIRS.map(|p| (p >> s) as u16 as i16 as f32 * SNORM16))
             .collect();
         assert_eq!(snorms, want);
     }

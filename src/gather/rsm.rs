@@ -351,8 +351,9 @@ fn packed_term(face: &PreparedFace, i: usize, x: Vec3, n: Vec3) -> Vec3 {
 }
 
 /// Σ ξ₁·g(p) over the first `end` (a multiple of 8) pattern samples, 8 lanes at a time: the
-/// lanes' pixel records are gathered together (their misses overlap), the far-field term runs
-/// in the lanes, and the rare lanes within the near field take `near_term`.
+/// lanes' packed records (`packed`) are prefetched a chunk ahead and loaded together, the
+/// far-field term runs in the lanes, and the rare lanes within the near field take
+/// `near_term` on the exact pixel.
 #[inline(always)]
 fn polar_wide<L: Lanes>(
     face: &PreparedFace,
@@ -450,7 +451,8 @@ fn lane_terms<L: Lanes>(pixel: [L; 7], r: &LaneReceiver<L>, mask: L) -> (L, L) {
     let zero = L::splat(0.0);
     let (dx, dy, dz) = (r.x[0] - ppx, r.x[1] - ppy, r.x[2] - ppz);
     let d2 = dx * dx + dy * dy + dz * dz;
-    // −(n·d) as (−n)·d: the same bits, one operation fewer.
+    // −(n·d) as (−n)·d: the same value (a zero's sign aside, which `far` drops), one
+    // operation fewer.
     let cos_r = r.minus_n[0] * dx + r.minus_n[1] * dy + r.minus_n[2] * dz;
     let cos_p = pnx * dx + pny * dy + pnz * dz;
     let front = cos_p.gt(zero) & mask;
@@ -894,6 +896,60 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The polar estimate from the packed records (every lane kind, the tail of N mod 8
+    /// samples and chunks of prefetched samples included) is the estimate from the exact
+    /// pixels at the same samples, to within the octahedral normal's 1e-4 rad: pixels with
+    /// tilted normals, pixel by pixel with `term`.
+    #[test]
+    fn the_packed_polar_gather_keeps_the_exact_pixels_estimate() {
+        let mut rsm = disc_rsm(64);
+        let mut uniform = crate::testing::uniforms(0x71);
+        for p in &mut rsm.faces[0].pixels {
+            p.normal = Vec3::new(0.6 * uniform() - 0.3, 1.0, 0.6 * uniform() - 0.3).normalize();
+        }
+        let params = GatherParams {
+            method: Method::Rsm,
+            samples: 403,
+            radius: SampleRadius::COVER,
+            seed: 9,
+            bounces: crate::settings::Bounces::Fixed(1),
+        };
+        let prep = PreparedRsm::new(&rsm, &params);
+        let receivers = block_receivers();
+        let (_, packed) = &on_every_kind(&prep, &params, &receivers)[0];
+        let (face, pattern, n) = (&prep.faces[0], &prep.pattern, prep.pattern.xi1.len());
+        let mut compared = 0;
+        for (r, got) in receivers.iter().zip(packed) {
+            if face.behind(r.position, r.normal) {
+                continue;
+            }
+            let stream = Stream::new(params.seed, purpose::GATHER_ROTATION, prep.key, r.key);
+            let (shift, angle) = (stream.get(0, 0), TAU * stream.get(0, 1));
+            let (sin, cos) = angle.sin_cos();
+            let (c, r_pix) = disc(face, prep.cube, params.radius, r.position);
+            let mut exact = Vec3::ZERO;
+            for k in 0..n {
+                let xi1 = (pattern.xi1[k] + shift).fract();
+                let (dx, dy) = (pattern.dx[k], pattern.dy[k]);
+                let dir = Vec2::new(dx * cos + dy * sin, dy * cos - dx * sin);
+                let p = c + (r_pix * xi1) * dir;
+                if let Some(i) = face.pixel_at(p.x, p.y) {
+                    exact += xi1 * term(&face.pixels[i], r.position, r.normal);
+                }
+            }
+            exact *= TAU * r_pix * r_pix / n as f32;
+            assert!(
+                (got.x - exact.x).abs() <= 3e-4 * exact.x + 1e-9,
+                "receiver {}: packed {} against exact {}",
+                r.key,
+                got.x,
+                exact.x
+            );
+            compared += (exact.x > 0.0) as usize;
+        }
+        assert!(compared >= 48, "{compared} receivers compared");
     }
 
     /// `rsm-full`'s irradiance (red) at `position`, facing down, and the terms it evaluated.
