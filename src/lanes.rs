@@ -69,12 +69,11 @@ pub trait Lanes:
     #[inline(always)]
     fn records<const STRIDE: usize>(at: &Located<STRIDE>) -> [Self; 8] {
         let mut g = [[0.0f32; 8]; 8];
-        for l in 0..8 {
-            if at.table.len() < 8 {
-                continue;
-            }
-            for (lane, &v) in g.iter_mut().zip(&at.table[at.at[l] as usize..][..8]) {
-                lane[l] = v;
+        if at.table.len() >= 8 {
+            for l in 0..8 {
+                for (lane, &v) in g.iter_mut().zip(&at.table[at.at[l] as usize..][..8]) {
+                    lane[l] = v;
+                }
             }
         }
         let mut out = [Self::splat(0.0); 8];
@@ -165,7 +164,8 @@ fn scalar_rows<L: Lanes>(x: L, y: L, mask: L, size: usize, pitch: usize) -> [u32
 
 /// The float each lane's record starts at in `table` (records of STRIDE floats), each row
 /// clamped to the last record that 8 floats follow, so that 8 floats from any of them lie in
-/// the table; for a table of fewer than 8 floats, none (`records` loads nothing).
+/// the table; for a table of fewer than 8 floats, or of more than u32::MAX (beyond any RSM
+/// face `--rsm-size` allows), none (`records` loads nothing).
 #[derive(Clone, Copy)]
 pub struct Located<'t, const STRIDE: usize> {
     table: &'t [f32],
@@ -366,9 +366,9 @@ mod avx {
         }
         #[inline(always)]
         fn locate<const STRIDE: usize>(table: &[f32], rows: __m256i) -> Located<'_, STRIDE> {
-            const { assert!(STRIDE > 0) };
+            // Offsets past i32 (and tables too short for a record) take the scalar clamp.
             let Some(end) = table.len().checked_sub(8).filter(|_| table.len() <= i32::MAX as usize) else {
-                return Located::new(&[], [0; 8]);
+                return Located::new(table, std::array::from_fn(|l| Self::row(rows, l) as u32));
             };
             let rows = avx!(_mm256_max_epi32(
                 _mm256_min_epi32(rows, _mm256_set1_epi32((end / STRIDE) as i32)),

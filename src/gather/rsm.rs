@@ -40,7 +40,7 @@ pub struct PreparedFace {
     pub(super) pixels: Vec<PixelLight>,
     /// Indices of pixels with flux, for `rsm-full`.
     pub(super) lit: Vec<u32>,
-    /// `pixels` packed for the polar pattern's loads; empty for `rsm-full`.
+    /// `pixels` packed for the polar pattern's loads; none for `rsm-full`.
     packed: PackedFace,
     /// The lit pixels' records as structure of arrays (one `Vec` per float of `PixelLight`),
     /// padded with empty records to a multiple of 8: `rsm-full`'s lanes. Empty but for
@@ -162,7 +162,10 @@ fn prepare_face(img: &RsmImage, full: bool) -> PreparedFace {
             }
         }
     }
-    let packed = PackedFace::new(if full { &[] } else { &pixels }, img.face.size as usize);
+    let packed = match full {
+        true => PackedFace::new(&[], 0),
+        false => PackedFace::new(&pixels, img.face.size as usize),
+    };
     PreparedFace {
         face: img.face,
         size: img.face.size,
