@@ -1,11 +1,14 @@
 //! Eight f32 lanes, compiled for the CPU the gather runs on: `wide::f32x8` (two SSE2 halves on
 //! the baseline x86-64 target, `wide` picks its width when it is compiled) and, where the CPU
-//! has AVX, one 256-bit register (`Avx`), whose AVX2 form (`Avx2`) also computes the lanes'
-//! RSM pixel rows and transposes their records in registers. The gather's loop and the
-//! BVH's traversal are generic over `Lanes` and are entered through `dispatch`. Every
-//! operation is one IEEE operation per lane (no fused multiply-add, no reassociation, the same
-//! ordered comparisons and the same reduction order), and loading a record or converting a
-//! 16-bit integer is exact, so all three give the same bits: a bake does not depend on which one ran.
+//! has AVX, one 256-bit register (`Avx`), whose AVX2 + FMA form (`Avx2`) also computes the
+//! lanes' RSM pixel rows, transposes their records in registers and fuses `mul_add`. The
+//! gather's loop and the BVH's traversal are generic over `Lanes` and are entered through
+//! `dispatch`. Every other operation is one IEEE operation per lane (no reassociation, the
+//! same ordered comparisons and the same reduction order), and loading a record or converting a
+//! 16-bit integer is exact. So the baseline and `Avx` give the same bits, and `Avx2` the same
+//! but for `mul_add`'s single rounding, which only the gather's terms use (a few ulps a term;
+//! `kind` names the lanes a bake ran on, and bake.json records it). The BVH uses no
+//! `mul_add`: its hits are the same on every kind.
 
 use std::ops::{Add, BitAnd, Div, Mul, Neg, Not, Sub};
 
@@ -44,6 +47,11 @@ pub trait Lanes:
     #[inline(always)]
     fn max(self, o: Self) -> Self {
         self.gt(o).select(self, o)
+    }
+    /// self·b + c: rounded once on `Avx2` (FMA), twice (`*` then `+`) on the other kinds.
+    #[inline(always)]
+    fn mul_add(self, b: Self, c: Self) -> Self {
+        self * b + c
     }
     /// Bit l set where mask lane l is.
     fn bits(self) -> u32;
@@ -208,9 +216,9 @@ mod avx {
     #[derive(Clone, Copy)]
     pub struct Avx(__m256);
 
-    /// `Avx` on a CPU with AVX2 too (the same check, for AVX2, makes its integer intrinsics
-    /// sound): the lanes' pixel rows are computed in one register and their records loaded by
-    /// one load a lane and transposed in registers.
+    /// `Avx` on a CPU with AVX2 and FMA too (the same check, for both, makes their intrinsics
+    /// sound): the lanes' pixel rows are computed in one register, their records loaded by
+    /// one load a lane and transposed in registers, and `mul_add` is one `vfmadd`.
     #[derive(Clone, Copy)]
     pub struct Avx2(__m256);
 
@@ -444,6 +452,11 @@ mod avx {
             ])
         }
         #[inline(always)]
+        fn mul_add(self, b: Self, c: Self) -> Self {
+            // One rounding: 5% of the point-lit room's gather, against a multiply and an add.
+            Avx2(avx!(_mm256_fmadd_ps(self.0, b.0, c.0)))
+        }
+        #[inline(always)]
         fn snorms(self) -> (Self, Self) {
             let w = avx!(_mm256_castps_si256(self.0));
             let step = avx!(_mm256_set1_ps(super::SNORM16));
@@ -463,8 +476,8 @@ mod avx {
         job.run::<Avx>()
     }
 
-    /// `run_avx` on `Avx2` lanes, compiled with AVX2 enabled.
-    #[target_feature(enable = "avx,avx2")]
+    /// `run_avx` on `Avx2` lanes, compiled with AVX2 and FMA enabled.
+    #[target_feature(enable = "avx,avx2,fma")]
     pub(super) fn run_avx2<J: super::WithLanes>(job: J) -> J::Output {
         job.run::<Avx2>()
     }
@@ -474,7 +487,7 @@ mod avx {
 /// the target's own vectors (NEON on aarch64) elsewhere.
 pub fn kind() -> &'static str {
     if has_avx2() {
-        "avx2"
+        "avx2+fma"
     } else if has_avx() {
         "avx"
     } else if cfg!(target_arch = "x86_64") {
@@ -484,11 +497,12 @@ pub fn kind() -> &'static str {
     }
 }
 
+/// AVX2 and FMA: every CPU with AVX2 so far has FMA too.
 #[inline]
 fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
     {
-        std::arch::is_x86_feature_detected!("avx2")
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
     }
     #[cfg(not(target_arch = "x86_64"))]
     {
@@ -515,13 +529,13 @@ pub trait WithLanes {
     fn run<L: Lanes>(self) -> Self::Output;
 }
 
-/// Runs `job` on `Avx2` lanes where the CPU has AVX2, on `Avx` where it has AVX, else on
+/// Runs `job` on `Avx2` lanes where the CPU has AVX2 and FMA, on `Avx` where it has AVX, else on
 /// `wide::f32x8`.
 #[inline]
 pub fn dispatch<J: WithLanes>(job: J) -> J::Output {
     #[cfg(target_arch = "x86_64")]
     if has_avx2() {
-        // SAFETY: the CPU has AVX and AVX2, checked just above.
+        // SAFETY: the CPU has AVX, AVX2 and FMA, checked just above.
         return unsafe { avx::run_avx2(job) };
     }
     #[cfg(target_arch = "x86_64")]
@@ -604,8 +618,13 @@ mod tests {
         let (lo, hi) = L::from_array(PAIRS.map(f32::from_bits)).snorms();
         out.extend(lo.to_array().map(bits));
         out.extend(hi.to_array().map(bits));
+        // Last: a·b + b, fused or not (`MUL_ADD`).
+        out.extend(a.mul_add(b, b).to_array().map(bits));
         out
     }
+
+    /// Where `ops` puts `mul_add`'s lanes.
+    const MUL_ADD: usize = 164;
 
     /// A float's bits, every NaN as one (which NaN an invalid operation gives is the
     /// hardware's or the constant folder's, and nothing reads it).
@@ -626,13 +645,24 @@ mod tests {
     /// results per lane; rows and records read what was asked for, and 16-bit pairs widen.
     #[test]
     fn every_lane_kind_matches_scalar_arithmetic() {
-        let a = [1.5, -0.0, 3.0, f32::NAN, 1e30, -2.0, 0.1, 7.0];
-        let b = [0.5, 0.0, -3.0, 1.0, 1e-30, -2.0, 0.3, f32::INFINITY];
+        let a = [1.5, -0.0, 3.0, f32::NAN, 1e30, -2.0, 0.3, 7.0];
+        let b = [0.5, 0.0, -3.0, 1.0, 1e-30, -2.0, 0.1, f32::INFINITY];
         let base = baseline(Ops(a, b));
-        assert_eq!(dispatch(Ops(a, b)), base, "lanes {}", kind());
+        let best = dispatch(Ops(a, b));
+        assert_eq!(best[..MUL_ADD], base[..MUL_ADD], "lanes {}", kind());
         if let Some(avx) = avx_only(Ops(a, b)) {
             assert_eq!(avx, base, "avx lanes");
         }
+        // Rounded once on AVX2 + FMA, as f32::mul_add is; twice elsewhere. Lane 6's
+        // 0.3·0.1 + 0.1 tells the two apart.
+        let fused = kind() == "avx2+fma";
+        for l in 0..8 {
+            let (x, y) = (a[l], b[l]);
+            assert_eq!(base[MUL_ADD + l], bits(x * y + y), "unfused mul_add lane {l}");
+            let want = if fused { x.mul_add(y, y) } else { x * y + y };
+            assert_eq!(best[MUL_ADD + l], bits(want), "mul_add lane {l} on {}", kind());
+        }
+        assert_ne!(bits(a[6].mul_add(b[6], b[6])), bits(a[6] * b[6] + b[6]));
         for l in 0..8 {
             let (x, y) = (a[l], b[l]);
             for (k, want) in [x + y, x - y, x * y, x / y, -x].into_iter().enumerate() {
@@ -650,7 +680,7 @@ mod tests {
         let gathered: Vec<f32> = base[84..148].iter().map(|&b| f32::from_bits(b)).collect();
         let want = |field: usize| [0, 1, 0, 6, 8, 13, 0, 1].iter().map(move |&r| (3 * r + field) as f32);
         assert_eq!(gathered, (0..8).flat_map(want).collect::<Vec<_>>());
-        let snorms: Vec<f32> = base[148..].iter().map(|&b| f32::from_bits(b)).collect();
+        let snorms: Vec<f32> = base[148..MUL_ADD].iter().map(|&b| f32::from_bits(b)).collect();
         let want: Vec<f32> = [0u32, 16]
             .iter()
             .flat_map(|&s| PAIRS.map(|p| (p >> s) as u16 as i16 as f32 * SNORM16))

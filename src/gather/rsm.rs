@@ -389,8 +389,8 @@ fn polar_wide<L: Lanes>(
             xi1 = xi1.ge(one).select(xi1 - one, xi1);
             let (dx, dy) = (L::load(&pattern.dx, k), L::load(&pattern.dy, k));
             let t = r * xi1;
-            let px = cx + t * (dx * rc + dy * rs);
-            let py = cy + t * (dy * rc - dx * rs);
+            let px = t.mul_add(dx.mul_add(rc, dy * rs), cx);
+            let py = t.mul_add(dy.mul_add(rc, -(dx * rs)), cy);
             let inside = px.ge(zero) & py.ge(zero) & px.lt(size_f) & py.lt(size_f);
             let at = L::locate::<PACKED_FLOATS>(table, L::rows(px, py, inside, size, face.packed.pitch));
             if inside.bits() != 0 {
@@ -408,9 +408,9 @@ fn polar_wide<L: Lanes>(
             let ([ppx, ppy, ppz], [pnx, pny, pnz], [fr, fg, fb], disc) = unpack_lanes(words);
             let (q, near_lanes) = lane_terms([ppx, ppy, ppz, pnx, pny, pnz, disc], &receiver, inside);
             let w = xi1 * q;
-            acc[0] = acc[0] + fr * w;
-            acc[1] = acc[1] + fg * w;
-            acc[2] = acc[2] + fb * w;
+            acc[0] = fr.mul_add(w, acc[0]);
+            acc[1] = fg.mul_add(w, acc[1]);
+            acc[2] = fb.mul_add(w, acc[2]);
             let near_mask = near_lanes.bits();
             if near_mask != 0 {
                 for (l, xi) in xi1.to_array().into_iter().enumerate() {
@@ -453,11 +453,11 @@ fn lane_terms<L: Lanes>(pixel: [L; 7], r: &LaneReceiver<L>, mask: L) -> (L, L) {
     let [ppx, ppy, ppz, pnx, pny, pnz, disc] = pixel;
     let zero = L::splat(0.0);
     let (dx, dy, dz) = (r.x[0] - ppx, r.x[1] - ppy, r.x[2] - ppz);
-    let d2 = dx * dx + dy * dy + dz * dz;
+    let d2 = dx.mul_add(dx, dy.mul_add(dy, dz * dz));
     // −(n·d) as (−n)·d: the same value (a zero's sign aside, which `far` drops), one
     // operation fewer.
-    let cos_r = r.minus_n[0] * dx + r.minus_n[1] * dy + r.minus_n[2] * dz;
-    let cos_p = pnx * dx + pny * dy + pnz * dz;
+    let cos_r = r.minus_n[0].mul_add(dx, r.minus_n[1].mul_add(dy, r.minus_n[2] * dz));
+    let cos_p = pnx.mul_add(dx, pny.mul_add(dy, pnz * dz));
     let front = cos_p.gt(zero) & mask;
     // `near_term` gives nothing behind the pixel's plane: those lanes need no call.
     let near_lanes = d2.lt(L::splat(NEAR) * disc) & front;
@@ -603,9 +603,9 @@ fn lit_sum<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3, skip: Option<([i64; 
             all
         };
         let (q, near_lanes) = lane_terms(pixel, &receiver, keep);
-        acc[0] = acc[0] + L::load(fr, k) * q;
-        acc[1] = acc[1] + L::load(fg, k) * q;
-        acc[2] = acc[2] + L::load(fb, k) * q;
+        acc[0] = L::load(fr, k).mul_add(q, acc[0]);
+        acc[1] = L::load(fg, k).mul_add(q, acc[1]);
+        acc[2] = L::load(fb, k).mul_add(q, acc[2]);
         let near_mask = near_lanes.bits();
         if near_mask != 0 {
             for l in (0..8).filter(|l| near_mask & (1 << l) != 0) {
@@ -854,10 +854,11 @@ mod tests {
     }
 
     /// Every lane kind gives the same bits for the polar sums and the `rsm-full` sums of a
-    /// block of receivers, near-field lanes (a receiver almost on the disc) included; and
+    /// block of receivers, near-field lanes (a receiver almost on the disc) included, but
+    /// AVX2 + FMA, whose fused multiply-adds keep them within 1e-5; and
     /// `rsm-full`'s lanes give what the pixel-by-pixel sum of `term` does, up to rounding.
     #[test]
-    fn every_lane_kind_gathers_the_same_bits() {
+    fn every_lane_kind_gathers_the_same_sums() {
         let rsm = disc_rsm(64);
         let receivers = block_receivers();
         for method in [Method::Rsm, Method::RsmFull] {
@@ -875,11 +876,19 @@ mod tests {
             assert!(lit >= 48, "{method}: {lit} of 64 receivers see the disc");
             for (name, e) in &kinds[1..] {
                 for (k, (f, b)) in e.iter().zip(base).enumerate() {
-                    assert_eq!(
-                        f.to_array().map(f32::to_bits),
-                        b.to_array().map(f32::to_bits),
-                        "{method}: receiver {k} on {name}"
-                    );
+                    if *name == "avx2+fma" {
+                        // Its fused multiply-adds round once where the others round twice.
+                        assert!(
+                            (*f - *b).abs().max_element() <= 1e-5 * b.max_element(),
+                            "{method}: receiver {k} on {name}: {f} against {b}"
+                        );
+                    } else {
+                        assert_eq!(
+                            f.to_array().map(f32::to_bits),
+                            b.to_array().map(f32::to_bits),
+                            "{method}: receiver {k} on {name}"
+                        );
+                    }
                 }
             }
             if method == Method::RsmFull {

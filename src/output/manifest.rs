@@ -38,6 +38,10 @@ pub struct Manifest {
     /// Why `--backend auto` baked on the CPU (no GPU, or only a software one).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub backend_choice: Option<String>,
+    /// The CPU lanes the gather ran on (`lanes::kind`): `avx2+fma` rounds its multiply-adds
+    /// once, so its lightmaps differ from `avx`'s and `sse2`'s in the last bits.
+    #[serde(default)]
+    pub cpu_lanes: String,
     /// `--quality auto`'s plans; absent otherwise.
     pub auto: Option<AutoSummary>,
     /// Bounces after the first: the count, each one's flux and the bound on what was left out.
@@ -281,6 +285,7 @@ impl Manifest {
             adapter: baked.backends.adapter.clone(),
             gpu_fallback: baked.backends.fallback.clone(),
             backend_choice: baked.backends.choice.clone(),
+            cpu_lanes: crate::lanes::kind().to_string(),
             auto: (!baked.plans.is_empty()).then(|| AutoSummary {
                 target_error: settings.target_error,
                 scene: baked.scene_plan.clone(),
