@@ -94,9 +94,10 @@ pub fn full_cost(rsms: &[Rsm], texels: &Texels, cost: &CostModel) -> (u64, f64) 
     (far, cost.full_s(texels, far as f64 + 4.0 * block))
 }
 
-/// The coarsest rung of `coarser` (each a face size and the source's RSMs at it) whose bias
+/// The cheapest rung of `coarser` (each a face size and the source's RSMs at it) whose bias
 /// against `planned` is within budget and which costs less than `current`; `None` where none
-/// does.
+/// does. The rungs' biases are measured cheapest first, so only the rungs up to the choice are
+/// prepared and gathered; of two rungs of equal cost the finer one is measured first.
 pub fn choose(
     world: World,
     texels: &Texels,
@@ -110,40 +111,43 @@ pub fn choose(
     if allowed <= 0.0 {
         return None;
     }
+    // Each rung's chain is built again where it is measured: one at a time in memory.
+    let chain = |rung: usize| with_far_field(planned, &coarser[..=rung]);
+    let mut rungs: Vec<(usize, u64, f64)> = (0..coarser.len())
+        .filter_map(|rung| {
+            let (lit, cost_s) = full_cost(&chain(rung)?, texels, cost);
+            (cost_s < current.cost_s && lit > 0).then_some((rung, lit, cost_s))
+        })
+        .collect();
+    if rungs.is_empty() {
+        return None;
+    }
+    // A stable sort: equal costs keep the ladder's order, finest first.
+    rungs.sort_by(|a, b| a.2.total_cmp(&b.2));
     let receivers = pilot_receivers(texels);
     let gatherer = CpuGatherer { world };
     let params = GatherParams::rsm_full();
     let reference = gatherer.at_points(planned, &params, &receivers);
-    let mut best: Option<Choice> = None;
-    for rung in 0..coarser.len() {
-        let size = coarser[rung].0;
-        let Some(rsms) = with_far_field(planned, &coarser[..=rung]) else {
-            continue;
-        };
-        let (lit, cost_s) = full_cost(&rsms, texels, cost);
-        if cost_s >= current.cost_s || lit == 0 {
-            continue;
-        }
+    rungs.into_iter().find_map(|(rung, lit, cost_s)| {
+        let (size, rsms) = (coarser[rung].0, chain(rung)?);
         let bias = relative_difference(&reference, &gatherer.at_points(&rsms, &params, &receivers));
-        if bias > allowed || best.as_ref().is_some_and(|b| b.cost_s <= cost_s) {
-            continue;
-        }
-        let reason = format!(
-            "`rsm-full` with far fields halving down to {size}² faces ({lit} lit pixels at the coarsest, each finer level's own within {NEAR_BLOCK} of its pixels of each receiver): measured {:.1}% from `rsm-full` over the planned faces, within {:.1}% (the noise the estimator it replaces would leave, at most (√3/2)·target error), for {cost_s:.2} instead of {:.2} predicted core-s",
-            100.0 * bias,
-            100.0 * allowed,
-            current.cost_s
-        );
-        best = Some(Choice {
-            size,
-            rsms,
-            lit,
-            bias,
-            cost_s,
-            reason,
-        });
-    }
-    best
+        (bias <= allowed).then(|| {
+            let reason = format!(
+                "`rsm-full` with far fields halving down to {size}² faces ({lit} lit pixels at the coarsest, each finer level's own within {NEAR_BLOCK} of its pixels of each receiver): measured {:.1}% from `rsm-full` over the planned faces, within {:.1}% (the noise the estimator it replaces would leave, at most (√3/2)·target error), for {cost_s:.2} instead of {:.2} predicted core-s",
+                100.0 * bias,
+                100.0 * allowed,
+                current.cost_s
+            );
+            Choice {
+                size,
+                rsms,
+                lit,
+                bias,
+                cost_s,
+                reason,
+            }
+        })
+    })
 }
 
 /// `planned` with each face's chain of far fields from `chain` (the same lights' faces at each
