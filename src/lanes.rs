@@ -10,7 +10,7 @@
 //! `kind` names the lanes a bake ran on, and bake.json records it). The BVH uses no
 //! `mul_add`: its hits are the same on every kind.
 
-use std::ops::{Add, BitAnd, Div, Mul, Neg, Not, Sub};
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
 use wide::f32x8;
 
@@ -26,6 +26,7 @@ pub trait Lanes:
     + Div<Output = Self>
     + Neg<Output = Self>
     + BitAnd<Output = Self>
+    + BitOr<Output = Self>
     + Not<Output = Self>
 {
     fn splat(v: f32) -> Self;
@@ -47,6 +48,11 @@ pub trait Lanes:
     #[inline(always)]
     fn max(self, o: Self) -> Self {
         self.gt(o).select(self, o)
+    }
+    /// The lanes with their sign bits cleared: one `and` with a constant.
+    #[inline(always)]
+    fn abs(self) -> Self {
+        self & !Self::splat(-0.0)
     }
     /// self·b + c: rounded once on `Avx2` (FMA), twice (`*` then `+`) on the other kinds.
     #[inline(always)]
@@ -206,7 +212,7 @@ impl<'t, const STRIDE: usize> Located<'t, STRIDE> {
 #[cfg(target_arch = "x86_64")]
 mod avx {
     use std::arch::x86_64::*;
-    use std::ops::{Add, BitAnd, Div, Mul, Neg, Not, Sub};
+    use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
     use super::{Lanes, Located};
 
@@ -249,6 +255,7 @@ mod avx {
             binary!($t, Mul, mul, _mm256_mul_ps);
             binary!($t, Div, div, _mm256_div_ps);
             binary!($t, BitAnd, bitand, _mm256_and_ps);
+            binary!($t, BitOr, bitor, _mm256_or_ps);
 
             impl Neg for $t {
                 type Output = $t;

@@ -116,12 +116,14 @@ impl PackedFace {
 #[inline(always)]
 pub(super) fn unpack_lanes<L: Lanes>(words: [L; 8]) -> ([L; 3], [L; 3], [L; 3], L) {
     let [px, py, pz, code, r, g, b, disc] = words;
-    let (zero, one) = (L::splat(0.0), L::splat(1.0));
+    let (zero, one, sign) = (L::splat(0.0), L::splat(1.0), L::splat(-0.0));
     let (u, v) = code.snorms();
-    let z = one - u.max(-u) - v.max(-v);
+    let z = one - u.abs() - v.abs();
     let t = (-z).max(zero);
-    let nx = u + u.ge(zero).select(-t, t);
-    let ny = v + v.ge(zero).select(-t, t);
+    // u − sign(u)·t, as `unfold`'s u + (−t or t): t ≥ 0 takes u's sign bit by an `or`
+    // (a 16-bit code's u is never −0).
+    let nx = u - (t | (u & sign));
+    let ny = v - (t | (v & sign));
     ([px, py, pz], [nx, ny, z], [r, g, b], disc)
 }
 
