@@ -104,7 +104,7 @@ fn bounces_lose_energy_and_black_rooms_get_none() {
 
 /// The built-in Cornell scenes: `--quality auto` with `--bounces auto` against a multi-bounce
 /// path-traced reference, per object. The point-lit room is within the 5% auto aims for
-/// (measured: within 4.4%). The default scene's panel hangs 0.9 units under its ceiling, and
+/// (measured: within 4.9%, the short box). The default scene's panel hangs 0.9 units under its ceiling, and
 /// the texels in that gap (the panel's top, the ceiling over it) hold the light the two trade
 /// there, which no visible surface sees: the bounces read zero there
 /// (`bounce::hidden_texels`), and the comparison leaves out the texels within a texel of the
@@ -375,11 +375,12 @@ fn auto_bounces_follow_the_light_an_open_scene_keeps() {
 /// Rays follow each bounce's share of the light (`bounce::rays_for_share`): a bounce's noise
 /// at a texel is cv·E_k/√N, so against the texel's whole light the preset's R_k rays, meant for
 /// a bounce that is all of it, come down to R_k·s_k². Under a sun the floor and the wall get
-/// most of their light directly and the bounces a fifth of it at most, so `high` traces 16 rays
-/// where its schedule says 256 and 128. The bake keeps the full schedule's light (indirect
-/// means within 1%; measured 0.4%, what the bounces' noise moves a mean by here), and per
-/// texel the two differ by no more than the rule allows, √(Σ_k s_k²/N_k) of the light with
-/// cv ≤ 1 (relative RMSE of the combined light; measured 0.44% against a bound of 4.8%).
+/// most of their light directly and the bounces a fifth of it at most, so `high` traces 10 and
+/// 8 rays (the floor, `bounce::MIN_RAYS`) where its schedule says 256 and 128. The bake keeps
+/// the full schedule's light (indirect means within 1%; measured 0.1%, what the bounces' noise
+/// moves a mean by here), and per texel the two differ by no more than the rule allows,
+/// √(Σ_k s_k²/N_k) of the light with cv ≤ 1 (relative RMSE of the combined light; measured
+/// 0.66% against a bound of 6.0%).
 #[test]
 fn bounce_rays_follow_each_bounces_share_of_the_light() {
     let scene = common::load_builder(&lightbake::testing::scenes::two_quads(), "quads.glb");

@@ -26,8 +26,8 @@
 //!
 //!   N_k = R_k·s_k²,  s_k = max over texels of q·E_(k−1) / (E_direct + Σ_(j<k) E_j + q·E_(k−1)),
 //!
-//! at least 16. Since s_k ≤ q/(1 + q), in a room (q ≈ 0.5) a bounce is at most a third of any
-//! texel's light, and in an open scene (q ≈ 0.2) a sixth. An explicit `--bounce-rays` keeps its
+//! at least `MIN_RAYS`. Since s_k ≤ q/(1 + q), in a room (q ≈ 0.5) a bounce is at most a third
+//! of any texel's light, and in an open scene (q ≈ 0.2) a sixth. An explicit `--bounce-rays` keeps its
 //! count.
 //!
 //! `Bouncer` is the interface a backend implements; `cpu` traces through the scene BVH (`bvh`), `gpu`
@@ -85,11 +85,11 @@ pub struct BounceReport {
     pub share: Vec<f32>,
 }
 
-/// N_k = R_k·s², at least min(16, R_k) and at most R_k: the rays a bounce needs whose largest
-/// share of a texel's light is `share`, where the preset's `preset_rays` R_k is for a bounce that
-/// is all of it.
+/// N_k = R_k·s², at least min(`MIN_RAYS`, R_k) and at most R_k: the rays a bounce needs whose
+/// largest share of a texel's light is `share`, where the preset's `preset_rays` R_k is for a
+/// bounce that is all of it.
 pub fn rays_for_share(preset_rays: u32, share: f32) -> u32 {
-    let floor = 16.min(preset_rays);
+    let floor = MIN_RAYS.min(preset_rays);
     let n = (preset_rays as f32 * share * share).ceil();
     (n as u32).clamp(floor, preset_rays)
 }
@@ -258,6 +258,13 @@ fn hidden_texels(reach: &ReachRays) -> Vec<bool> {
         .map(|(r, s)| r < 0.25 * s)
         .collect()
 }
+
+/// The fewest rays `rays_for_share` gives a bounce, against a share predicted too small: each of
+/// the denoiser's halves keeps four. Measured at 64² pages against the multi-bounce reference
+/// (default preset, `--bounces auto`): the point-lit room's combined error 0.0585 with 16,
+/// 0.0591 with 8 and 0.0595 with 4, for 80, 41 and 25 rays a texel over its five bounces (the
+/// default scene's 0.2108 with each, its gap's bias, README "Known limitations").
+pub const MIN_RAYS: u32 = 8;
 
 /// How far the gap test's reach rays look, in texel sizes.
 pub const GAP_TEXELS: f32 = 2.0;
