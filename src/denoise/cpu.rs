@@ -23,6 +23,29 @@ fn reach_exponent(guide: &Guide, p: usize, q: usize, lp: f32, var_p: f32, one_si
     if scale > 0.0 { change / scale } else { f32::INFINITY }
 }
 
+/// How far from the segment p → q, as a share of its length, the texel halfway may lie for the
+/// two half-step walls to stand for the segment's (a surface would have to cross the sliver
+/// between the three points to be missed).
+const COLLINEAR: f32 = 1e-4;
+
+/// True when texels p and q lie on one chart, facing the same way: a pair whose wall is traced.
+fn same_side(guide: &Guide, p: usize, q: usize) -> bool {
+    let t = guide.texels;
+    t.chart[q] == t.chart[p] && t.instance[q] == t.instance[p] && guide.normal[p].dot(guide.normal[q]) > 0.0
+}
+
+/// The texel m halfway from p to q (q at `offset` times `step` from p, `step` even) where it
+/// lies on the segment between them within `COLLINEAR` of its length and pairs with both, so
+/// that the walls p → m and m → q stand for the wall p → q.
+fn midpoint(guide: &Guide, p: usize, q: usize, (dx, dy): (i64, i64), step: i64) -> Option<usize> {
+    let t = guide.texels;
+    let (px, py) = ((t.pixel[p] % t.width) as i64, (t.pixel[p] / t.width) as i64);
+    let m = guide.texel(t.page[p], px + dx * step / 2, py + dy * step / 2)?;
+    let (a, b) = (guide.position[p], guide.position[q]);
+    let off = (guide.position[m] - 0.5 * (a + b)).length();
+    (same_side(guide, p, m) && same_side(guide, m, q) && off <= COLLINEAR * (b - a).length()).then_some(m)
+}
+
 /// c^σ_n for σ_n = 32 by five squarings (a libm `powf` per neighbour cost a third of a level).
 #[inline]
 fn pow_sigma_n(c: f32) -> f32 {
@@ -51,8 +74,11 @@ impl CpuDenoiser<'_> {
     /// Per texel p, whether a surface lies between p and its chart neighbour at offset
     /// (1, 0), (−1, 1), (0, 1) and (1, 1) times `step` (`blocked`; false where there is none,
     /// or it faces away). The other four offsets are these seen from the neighbour, so each
-    /// pair is traced once, and once for both passes at step 1.
-    fn walls(&self, guide: &Guide, step: i64) -> Vec<[bool; 4]> {
+    /// pair is traced once, and once for both passes at step 1. With `half`, the walls at
+    /// step/2: where the texel m halfway lies on the segment from p to q (within
+    /// `COLLINEAR` of its length, as on a flat chart), the segment is the two halves
+    /// p → m → q, blocked where either is, and needs no ray.
+    fn walls(&self, guide: &Guide, step: i64, half: Option<&[[bool; 4]]>) -> Vec<[bool; 4]> {
         let t = guide.texels;
         (0..t.texel_count())
             .into_par_iter()
@@ -60,17 +86,19 @@ impl CpuDenoiser<'_> {
             .map(|p| {
                 let (px, py) = ((t.pixel[p] % t.width) as i64, (t.pixel[p] / t.width) as i64);
                 let mut out = [false; 4];
-                for (slot, k) in out.iter_mut().zip(5..9) {
+                for (slot, (wall, k)) in out.iter_mut().zip(5..9).enumerate() {
                     let (dx, dy) = (k % 3 - 1, k / 3 - 1);
                     let Some(q) = guide.texel(t.page[p], px + dx * step, py + dy * step) else {
                         continue;
                     };
-                    if t.chart[q] == t.chart[p]
-                        && t.instance[q] == t.instance[p]
-                        && guide.normal[p].dot(guide.normal[q]) > 0.0
-                    {
-                        *slot = self.blocked(guide, p, q);
+                    if !same_side(guide, p, q) {
+                        continue;
                     }
+                    let halves = half.and_then(|h| {
+                        let m = midpoint(guide, p, q, (dx, dy), step)?;
+                        Some(h[p][slot] || h[m][slot])
+                    });
+                    *wall = halves.unwrap_or_else(|| self.blocked(guide, p, q));
                 }
                 out
             })
@@ -201,17 +229,79 @@ impl Denoiser for CpuDenoiser<'_> {
     }
 
     fn denoise(&self, guide: &Guide, input: &Noisy) -> Result<Noisy> {
-        let walls_1 = self.walls(guide, 1);
+        let walls_1 = self.walls(guide, 1, None);
         let prefiltered = self.level(guide, input, 1, true, &walls_1);
         let mut current = Noisy {
             layers: input.layers.clone(),
             variance: prefiltered.variance,
         };
+        let mut walls = walls_1;
         for level in 0..LEVELS {
             let step = 1 << level;
-            let walls = if step == 1 { None } else { Some(self.walls(guide, step)) };
-            current = self.level(guide, &current, step, false, walls.as_deref().unwrap_or(&walls_1));
+            if step > 1 {
+                walls = self.walls(guide, step, Some(&walls));
+            }
+            current = self.level(guide, &current, step, false, &walls);
         }
         Ok(current)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+
+    use super::*;
+    use crate::bvh::SceneBvh;
+    use crate::denoise::reach::ReachRays;
+    use crate::testing::{bake_scene, cornell_box, load_builder, quick_settings, two_rooms};
+    use crate::texels::lookup::LightmapLookup;
+
+    /// The walls at steps 2 to 16 from the half steps' are the walls traced pair by pair: in
+    /// the two rooms (a wall standing across one floor chart) and the Cornell box (boxes on
+    /// the floor), where most pairs (all in the box) have a flat midpoint and some are blocked.
+    #[test]
+    fn walls_from_half_steps_are_the_traced_walls() {
+        for (name, builder) in [
+            ("rooms", two_rooms()),
+            ("box", cornell_box(Vec3::new(0.0, 1.9, 0.0), 10.0)),
+        ] {
+            let scene = load_builder(&builder, "walls.glb");
+            let baked = bake_scene(scene.clone(), &quick_settings());
+            let bvh = SceneBvh::build(&scene);
+            let world = World {
+                scene: &scene,
+                bvh: &bvh,
+            };
+            let lookup = LightmapLookup::new(&baked.texels);
+            let reach = ReachRays::new(world, &baked.texels, &baked.atlas, 7, crate::denoise::REACH_TEXELS);
+            let guide = Guide::new(&baked.texels, &lookup, &reach);
+            let denoiser = CpuDenoiser { world };
+            let mut half = denoiser.walls(&guide, 1, None);
+            let (mut blocked, mut flat, mut pairs) = (0, 0, 0);
+            for step in [2, 4, 8, 16] {
+                let traced = denoiser.walls(&guide, step, None);
+                let from_half = denoiser.walls(&guide, step, Some(&half));
+                assert!(traced == from_half, "{name}: the walls at step {step} differ");
+                blocked += traced.iter().flatten().filter(|&&b| b).count();
+                let t = guide.texels;
+                for p in 0..t.texel_count() {
+                    let (px, py) = ((t.pixel[p] % t.width) as i64, (t.pixel[p] / t.width) as i64);
+                    for k in 5..9 {
+                        let (dx, dy) = (k % 3 - 1, k / 3 - 1);
+                        let Some(q) = guide.texel(t.page[p], px + dx * step, py + dy * step) else {
+                            continue;
+                        };
+                        if same_side(&guide, p, q) {
+                            pairs += 1;
+                            flat += usize::from(midpoint(&guide, p, q, (dx, dy), step).is_some());
+                        }
+                    }
+                }
+                half = from_half;
+            }
+            assert!(blocked > 0, "{name}: no pair is blocked");
+            assert!(flat * 2 > pairs, "{name}: {flat} of {pairs} pairs flat");
+        }
     }
 }
