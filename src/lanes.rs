@@ -504,6 +504,11 @@ pub fn kind() -> &'static str {
     }
 }
 
+/// True where `dispatch` runs lanes whose `mul_add` rounds once (AVX2 + FMA).
+pub fn fuses_mul_add() -> bool {
+    has_avx2()
+}
+
 /// AVX2 and FMA: every CPU with AVX2 so far has FMA too.
 #[inline]
 fn has_avx2() -> bool {
@@ -662,7 +667,7 @@ mod tests {
         }
         // Rounded once on AVX2 + FMA, as f32::mul_add is; twice elsewhere. Lane 6's
         // 0.3·0.1 + 0.1 tells the two apart.
-        let fused = kind() == "avx2+fma";
+        let fused = fuses_mul_add();
         for l in 0..8 {
             let (x, y) = (a[l], b[l]);
             assert_eq!(base[MUL_ADD + l], bits(x * y + y), "unfused mul_add lane {l}");

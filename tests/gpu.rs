@@ -574,6 +574,8 @@ fn auto_skips_a_software_adapter_and_gpu_takes_it() {
     assert_eq!(notes.len(), 1, "one line says why: {err}");
     let m = manifest(&dir.path().join("auto"));
     assert!(m.backend.values().all(|h| *h == Hardware::Cpu), "{:?}", m.backend);
+    // Which CPU lanes the gather ran on (their last bits differ).
+    assert_eq!(m.cpu_lanes, lightbake::lanes::kind());
     assert!(
         m.backend_choice.as_deref().is_some_and(|c| c.contains("software")),
         "{:?}",

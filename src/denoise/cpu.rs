@@ -34,12 +34,30 @@ fn same_side(guide: &Guide, p: usize, q: usize) -> bool {
     t.chart[q] == t.chart[p] && t.instance[q] == t.instance[p] && guide.normal[p].dot(guide.normal[q]) > 0.0
 }
 
+/// Texel p's column and row on its page.
+fn page_xy(guide: &Guide, p: usize) -> (i64, i64) {
+    let t = guide.texels;
+    ((t.pixel[p] % t.width) as i64, (t.pixel[p] / t.width) as i64)
+}
+
+/// p's pairs whose walls `walls` holds: per forward offset k = 5..8 of the 3 × 3 neighbours
+/// ((1, 0), (−1, 1), (0, 1), (1, 1)), its slot k − 5, the offset and the texel q at it times
+/// `step`, where q pairs with p (`same_side`).
+fn pairs<'g>(guide: &'g Guide, p: usize, step: i64) -> impl Iterator<Item = (usize, (i64, i64), usize)> + 'g {
+    let (px, py) = page_xy(guide, p);
+    (5..9i64).enumerate().filter_map(move |(slot, k)| {
+        let (dx, dy) = (k % 3 - 1, k / 3 - 1);
+        let q = guide.texel(guide.texels.page[p], px + dx * step, py + dy * step)?;
+        same_side(guide, p, q).then_some((slot, (dx, dy), q))
+    })
+}
+
 /// The texel m halfway from p to q (q at `offset` times `step` from p, `step` even) where it
 /// lies on the segment between them within `COLLINEAR` of its length and pairs with both, so
 /// that the walls p → m and m → q stand for the wall p → q.
 fn midpoint(guide: &Guide, p: usize, q: usize, (dx, dy): (i64, i64), step: i64) -> Option<usize> {
     let t = guide.texels;
-    let (px, py) = ((t.pixel[p] % t.width) as i64, (t.pixel[p] / t.width) as i64);
+    let (px, py) = page_xy(guide, p);
     let m = guide.texel(t.page[p], px + dx * step / 2, py + dy * step / 2)?;
     let (a, b) = (guide.position[p], guide.position[q]);
     let off = (guide.position[m] - 0.5 * (a + b)).length();
@@ -79,26 +97,17 @@ impl CpuDenoiser<'_> {
     /// `COLLINEAR` of its length, as on a flat chart), the segment is the two halves
     /// p → m → q, blocked where either is, and needs no ray.
     fn walls(&self, guide: &Guide, step: i64, half: Option<&[[bool; 4]]>) -> Vec<[bool; 4]> {
-        let t = guide.texels;
-        (0..t.texel_count())
+        (0..guide.texels.texel_count())
             .into_par_iter()
             .with_min_len(64)
             .map(|p| {
-                let (px, py) = ((t.pixel[p] % t.width) as i64, (t.pixel[p] / t.width) as i64);
                 let mut out = [false; 4];
-                for (slot, (wall, k)) in out.iter_mut().zip(5..9).enumerate() {
-                    let (dx, dy) = (k % 3 - 1, k / 3 - 1);
-                    let Some(q) = guide.texel(t.page[p], px + dx * step, py + dy * step) else {
-                        continue;
-                    };
-                    if !same_side(guide, p, q) {
-                        continue;
-                    }
+                for (slot, offset, q) in pairs(guide, p, step) {
                     let halves = half.and_then(|h| {
-                        let m = midpoint(guide, p, q, (dx, dy), step)?;
+                        let m = midpoint(guide, p, q, offset, step)?;
                         Some(h[p][slot] || h[m][slot])
                     });
-                    *wall = halves.unwrap_or_else(|| self.blocked(guide, p, q));
+                    out[slot] = halves.unwrap_or_else(|| self.blocked(guide, p, q));
                 }
                 out
             })
@@ -119,7 +128,7 @@ impl CpuDenoiser<'_> {
             .into_par_iter()
             .with_min_len(64)
             .map(|p| {
-                let (px, py) = ((t.pixel[p] % t.width) as i64, (t.pixel[p] / t.width) as i64);
+                let (px, py) = page_xy(guide, p);
                 let (lp, var_p) = (lum_in[p], input.variance[p]);
                 let (np, xp) = (guide.normal[p], guide.position[p]);
                 // Per neighbour k = 3j + i: the texel, its weight's product part and the
@@ -278,30 +287,22 @@ mod tests {
             let guide = Guide::new(&baked.texels, &lookup, &reach);
             let denoiser = CpuDenoiser { world };
             let mut half = denoiser.walls(&guide, 1, None);
-            let (mut blocked, mut flat, mut pairs) = (0, 0, 0);
+            let (mut blocked, mut flat, mut paired) = (0, 0, 0);
             for step in [2, 4, 8, 16] {
                 let traced = denoiser.walls(&guide, step, None);
                 let from_half = denoiser.walls(&guide, step, Some(&half));
                 assert!(traced == from_half, "{name}: the walls at step {step} differ");
                 blocked += traced.iter().flatten().filter(|&&b| b).count();
-                let t = guide.texels;
-                for p in 0..t.texel_count() {
-                    let (px, py) = ((t.pixel[p] % t.width) as i64, (t.pixel[p] / t.width) as i64);
-                    for k in 5..9 {
-                        let (dx, dy) = (k % 3 - 1, k / 3 - 1);
-                        let Some(q) = guide.texel(t.page[p], px + dx * step, py + dy * step) else {
-                            continue;
-                        };
-                        if same_side(&guide, p, q) {
-                            pairs += 1;
-                            flat += usize::from(midpoint(&guide, p, q, (dx, dy), step).is_some());
-                        }
+                for p in 0..guide.texels.texel_count() {
+                    for (_, offset, q) in pairs(&guide, p, step) {
+                        paired += 1;
+                        flat += usize::from(midpoint(&guide, p, q, offset, step).is_some());
                     }
                 }
                 half = from_half;
             }
             assert!(blocked > 0, "{name}: no pair is blocked");
-            assert!(flat * 2 > pairs, "{name}: {flat} of {pairs} pairs flat");
+            assert!(flat * 2 > paired, "{name}: {flat} of {paired} pairs flat");
         }
     }
 }

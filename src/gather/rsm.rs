@@ -40,7 +40,7 @@ pub struct PreparedFace {
     pub(super) pixels: Vec<PixelLight>,
     /// Indices of pixels with flux, for `rsm-full`.
     pub(super) lit: Vec<u32>,
-    /// `pixels` packed for the polar pattern's loads; none for `rsm-full`.
+    /// `pixels` packed for the polar pattern's loads; empty for `rsm-full`.
     packed: PackedFace,
     /// The lit pixels' records as structure of arrays (one `Vec` per float of `PixelLight`),
     /// padded with empty records to a multiple of 8: `rsm-full`'s lanes. Empty but for
@@ -162,9 +162,10 @@ fn prepare_face(img: &RsmImage, full: bool) -> PreparedFace {
             }
         }
     }
-    let packed = match full {
-        true => PackedFace::new(&[], 0),
-        false => PackedFace::new(&pixels, img.face.size as usize),
+    let packed = if full {
+        PackedFace::new(&[], 0)
+    } else {
+        PackedFace::new(&pixels, img.face.size as usize)
     };
     PreparedFace {
         face: img.face,
@@ -876,7 +877,7 @@ mod tests {
             assert!(lit >= 48, "{method}: {lit} of 64 receivers see the disc");
             for (name, e) in &kinds[1..] {
                 for (k, (f, b)) in e.iter().zip(base).enumerate() {
-                    if *name == "avx2+fma" {
+                    if *name == lanes::kind() && lanes::fuses_mul_add() {
                         // Its fused multiply-adds round once where the others round twice.
                         assert!(
                             (*f - *b).abs().max_element() <= 1e-5 * b.max_element(),
