@@ -279,3 +279,20 @@ pub struct Bounced {
     pub layers: Vec<Vec<Vec3>>,
     pub report: BounceReport,
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// N = ⌈R·s²⌉ between min(MIN_RAYS, R) and R: the default room's second bounce (s = 0.35
+    /// of 64), a sun's (s = 0.19 of 256), a share too small for the floor, and presets at or
+    /// under the floor.
+    #[test]
+    fn rays_follow_the_share_squared_down_to_the_floor() {
+        assert_eq!(rays_for_share(64, 0.36), 9);
+        assert_eq!(rays_for_share(256, 0.19), 10);
+        assert_eq!(rays_for_share(128, 0.0175), MIN_RAYS);
+        assert_eq!(rays_for_share(64, 1.0), 64);
+        assert_eq!(rays_for_share(4, 0.0), 4);
+    }
+}
