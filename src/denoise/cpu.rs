@@ -13,16 +13,6 @@ pub struct CpuDenoiser<'a> {
     pub world: World<'a>,
 }
 
-/// Δ_q/(σ_l·√Var_p + ε·l_p), Δ_q the change Ward's model predicts from p to q
-/// (`super::predicted_change`), weighed against the noise as a luminance difference is (∞
-/// where there is no noise and no light).
-fn reach_exponent(guide: &Guide, p: usize, q: usize, lp: f32, var_p: f32, one_sided: bool) -> f32 {
-    let distance = (guide.position[q] - guide.position[p]).length();
-    let change = predicted_change(lp, distance, guide.reach[p], one_sided);
-    let scale = SIGMA_L * var_p.max(0.0).sqrt() + EPSILON_L * lp;
-    if scale > 0.0 { change / scale } else { f32::INFINITY }
-}
-
 /// How far from the segment p → q, as a share of its length, the texel halfway may lie for the
 /// two half-step walls to stand for the segment's (a surface would have to cross the sliver
 /// between the three points to be missed).
@@ -57,8 +47,11 @@ fn pairs<'g>(guide: &'g Guide, p: usize, step: i64) -> impl Iterator<Item = (usi
 /// that the walls p → m and m → q stand for the wall p → q.
 fn midpoint(guide: &Guide, p: usize, q: usize, (dx, dy): (i64, i64), step: i64) -> Option<usize> {
     let t = guide.texels;
-    let (px, py) = page_xy(guide, p);
-    let m = guide.texel(t.page[p], px + dx * step / 2, py + dy * step / 2)?;
+    // q lies on the page, so the pixel halfway does too: its index needs no division.
+    let half = (dy * t.width as i64 + dx) * (step / 2);
+    let m = guide
+        .lookup
+        .texel_of_pixel(t.page[p], (t.pixel[p] as i64 + half) as u32)?;
     let (a, b) = (guide.position[p], guide.position[q]);
     let off = (guide.position[m] - 0.5 * (a + b)).length();
     (same_side(guide, p, m) && same_side(guide, m, q) && off <= COLLINEAR * (b - a).length()).then_some(m)
@@ -87,8 +80,6 @@ struct Blend {
 }
 
 impl CpuDenoiser<'_> {
-    /// One level: the weighted blend of p's 3×3 chart neighbours at `step`. `prefilter` leaves
-    /// the values and averages the variance alone (no luminance weight).
     /// Per texel p, whether a surface lies between p and its chart neighbour at offset
     /// (1, 0), (−1, 1), (0, 1) and (1, 1) times `step` (`blocked`; false where there is none,
     /// or it faces away). The other four offsets are these seen from the neighbour, so each
@@ -114,109 +105,146 @@ impl CpuDenoiser<'_> {
             .collect()
     }
 
+    /// One level: the weighted blend of p's 3×3 chart neighbours at `step`. `prefilter` leaves
+    /// the values and averages the variance alone (no luminance weight).
     fn level(&self, guide: &Guide, input: &Noisy, step: i64, prefilter: bool, walls: &[[bool; 4]]) -> Noisy {
-        let t = guide.texels;
+        let n = guide.texels.texel_count();
         // Each texel's luminance, read by every neighbour that weighs it.
-        let lum_in: Vec<f32> = (0..t.texel_count())
+        let lum_in: Vec<f32> = (0..n)
             .into_par_iter()
             .with_min_len(1024)
             .map(|p| luminance(input.value(p)))
             .collect();
-        // Per texel: its neighbours' weights (in the order they are summed), their sum and the
-        // variance left; then each layer is blended with the same weights.
-        let blends: Vec<Blend> = (0..t.texel_count())
-            .into_par_iter()
-            .with_min_len(64)
-            .map(|p| {
-                let (px, py) = page_xy(guide, p);
-                let (lp, var_p) = (lum_in[p], input.variance[p]);
-                let (np, xp) = (guide.normal[p], guide.position[p]);
-                // Per neighbour k = 3j + i: the texel, its weight's product part and the
-                // exponent of its exponential factors, so each weight takes one exp.
-                let mut near: [Option<(usize, f32, f32)>; 9] = [None; 9];
-                for (k, slot) in near.iter_mut().enumerate() {
-                    let (i, j) = (k % 3, k / 3);
-                    let (dx, dy) = (i as i64 - 1, j as i64 - 1);
-                    let Some(q) = guide.texel(t.page[p], px + dx * step, py + dy * step) else {
-                        continue;
-                    };
-                    if t.chart[q] != t.chart[p] || t.instance[q] != t.instance[p] {
-                        continue;
-                    }
-                    let mut w = H[i] * H[j];
-                    let mut exponent = 0.0;
-                    if q != p {
-                        // Neighbour k of p is neighbour 8 − k of q.
-                        let wall = if k > 4 { walls[p][k - 5] } else { walls[q][3 - k] };
-                        let cos = np.dot(guide.normal[q]).max(0.0);
-                        let plane = np.dot(guide.position[q] - xp) / guide.size[p].max(1e-12);
-                        w *= if wall { 0.0 } else { pow_sigma_n(cos) };
-                        exponent = plane * plane;
-                        if !prefilter {
-                            let lq = lum_in[q];
-                            let scale = SIGMA_L * var_p.max(0.0).sqrt() + EPSILON_L * lp.max(lq);
-                            if scale > 0.0 {
-                                exponent += (lp - lq).abs() / scale;
-                            } else {
-                                w = 0.0;
-                            }
-                        }
-                    }
-                    *slot = Some((q, w, exponent));
-                }
-                let mut blend = Blend::default();
-                let (mut var_sum, mut var_mean) = (0.0f32, 0.0f32);
-                for k in 0..9 {
-                    let Some((q, w, mut exponent)) = near[k] else {
-                        continue;
-                    };
-                    // The bias a neighbour brings near a contact: the curve of the light between
-                    // p and q, and its slope too where q's mirror image across p is missing (one
-                    // side averaged alone), weighed against the noise (`predicted_change`).
-                    if !prefilter && q != p && w > 0.0 {
-                        exponent += reach_exponent(guide, p, q, lp, var_p, near[8 - k].is_none());
-                    }
-                    let w = if w > 0.0 { w * (-exponent).exp() } else { 0.0 };
-                    blend.w_sum += w;
-                    blend.texel[blend.count] = q as u32;
-                    blend.weight[blend.count] = w;
-                    blend.count += 1;
-                    var_sum += w * w * input.variance[q];
-                    var_mean += w * input.variance[q];
-                }
-                blend.variance = if prefilter {
-                    var_mean / blend.w_sum
-                } else {
-                    var_sum / (blend.w_sum * blend.w_sum)
-                };
-                blend
-            })
-            .collect();
-        let variance = blends.iter().map(|b| b.variance).collect();
-        if prefilter {
+        let blend = |p| self.blend(guide, input, &lum_in, step, prefilter, walls, p);
+        let count = input.layers.len();
+        if prefilter || count == 0 {
+            let variance = (0..n)
+                .into_par_iter()
+                .with_min_len(64)
+                .map(|p| blend(p).variance)
+                .collect();
             return Noisy {
                 layers: input.layers.clone(),
                 variance,
             };
         }
-        let layers = input
-            .layers
-            .iter()
-            .map(|l| {
-                blends
-                    .par_iter()
-                    .with_min_len(1024)
-                    .map(|b| {
-                        let mut v = Vec3::ZERO;
-                        for (&q, &w) in b.texel[..b.count].iter().zip(&b.weight[..b.count]) {
-                            v += w * l[q as usize];
-                        }
-                        v / b.w_sum
-                    })
-                    .collect()
-            })
+        // Each layer is blended with the texel's weights as soon as they are known, while its
+        // neighbours are in cache: the layers' values interleaved, a texel's together.
+        let mut variance = vec![0.0; n];
+        let mut values = vec![Vec3::ZERO; n * count];
+        variance
+            .par_iter_mut()
+            .zip(values.par_chunks_mut(count))
+            .enumerate()
+            .with_min_len(64)
+            .for_each(|(p, (var, out))| {
+                let b = blend(p);
+                *var = b.variance;
+                for (o, layer) in out.iter_mut().zip(&input.layers) {
+                    let mut v = Vec3::ZERO;
+                    for (&q, &w) in b.texel[..b.count].iter().zip(&b.weight[..b.count]) {
+                        v += w * layer[q as usize];
+                    }
+                    *o = v / b.w_sum;
+                }
+            });
+        let layers = (0..count)
+            .into_par_iter()
+            .map(|l| values.iter().skip(l).step_by(count).copied().collect())
             .collect();
         Noisy { layers, variance }
+    }
+
+    /// Texel p's blend at one level (`level`).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn blend(
+        &self,
+        guide: &Guide,
+        input: &Noisy,
+        lum_in: &[f32],
+        step: i64,
+        prefilter: bool,
+        walls: &[[bool; 4]],
+        p: usize,
+    ) -> Blend {
+        let t = guide.texels;
+        let (px, py) = page_xy(guide, p);
+        let (page, chart, instance) = (t.page[p], t.chart[p], t.instance[p]);
+        let (lp, var_p) = (lum_in[p], input.variance[p]);
+        let (np, xp, size) = (guide.normal[p], guide.position[p], guide.size[p].max(1e-12));
+        // σ_l·√Var_p, shared by the luminance weight's scale and the reach's.
+        let noise = SIGMA_L * var_p.max(0.0).sqrt();
+        // The reach exponent Δ_q/(σ_l·√Var_p + ε·l_p), Δ_q the change Ward's model predicts
+        // from p to q (`super::predicted_change`), weighed against the noise as a luminance
+        // difference is (∞ where there is no noise and no light).
+        let reach_scale = noise + EPSILON_L * lp;
+        // Per neighbour k = 3j + i: the texel, its weight's product part, the exponent of its
+        // exponential factors (so each weight takes one exp) and its distance from p.
+        let mut near: [Option<(usize, f32, f32, f32)>; 9] = [None; 9];
+        for (k, slot) in near.iter_mut().enumerate() {
+            let (i, j) = (k % 3, k / 3);
+            let (dx, dy) = (i as i64 - 1, j as i64 - 1);
+            let Some(q) = guide.texel(page, px + dx * step, py + dy * step) else {
+                continue;
+            };
+            if t.chart[q] != chart || t.instance[q] != instance {
+                continue;
+            }
+            let mut w = H[i] * H[j];
+            let (mut exponent, mut distance) = (0.0, 0.0);
+            if q != p {
+                // Neighbour k of p is neighbour 8 − k of q.
+                let wall = if k > 4 { walls[p][k - 5] } else { walls[q][3 - k] };
+                let cos = np.dot(guide.normal[q]).max(0.0);
+                let d = guide.position[q] - xp;
+                let plane = np.dot(d) / size;
+                distance = d.length();
+                w *= if wall { 0.0 } else { pow_sigma_n(cos) };
+                exponent = plane * plane;
+                if !prefilter {
+                    let lq = lum_in[q];
+                    let scale = noise + EPSILON_L * lp.max(lq);
+                    if scale > 0.0 {
+                        exponent += (lp - lq).abs() / scale;
+                    } else {
+                        w = 0.0;
+                    }
+                }
+            }
+            *slot = Some((q, w, exponent, distance));
+        }
+        let mut blend = Blend::default();
+        let (mut var_sum, mut var_mean) = (0.0f32, 0.0f32);
+        for k in 0..9 {
+            let Some((q, w, mut exponent, distance)) = near[k] else {
+                continue;
+            };
+            // The bias a neighbour brings near a contact: the curve of the light between p and
+            // q, and its slope too where q's mirror image across p is missing (one side
+            // averaged alone), weighed against the noise (`predicted_change`).
+            if !prefilter && q != p && w > 0.0 {
+                let change = predicted_change(lp, distance, guide.reach[p], near[8 - k].is_none());
+                exponent += if reach_scale > 0.0 {
+                    change / reach_scale
+                } else {
+                    f32::INFINITY
+                };
+            }
+            let w = if w > 0.0 { w * (-exponent).exp() } else { 0.0 };
+            blend.w_sum += w;
+            blend.texel[blend.count] = q as u32;
+            blend.weight[blend.count] = w;
+            blend.count += 1;
+            var_sum += w * w * input.variance[q];
+            var_mean += w * input.variance[q];
+        }
+        blend.variance = if prefilter {
+            var_mean / blend.w_sum
+        } else {
+            var_sum / (blend.w_sum * blend.w_sum)
+        };
+        blend
     }
 
     /// True when a surface lies between texels p and q.
@@ -239,11 +267,8 @@ impl Denoiser for CpuDenoiser<'_> {
 
     fn denoise(&self, guide: &Guide, input: &Noisy) -> Result<Noisy> {
         let walls_1 = self.walls(guide, 1, None);
-        let prefiltered = self.level(guide, input, 1, true, &walls_1);
-        let mut current = Noisy {
-            layers: input.layers.clone(),
-            variance: prefiltered.variance,
-        };
+        // The prefilter keeps the values and averages the variance.
+        let mut current = self.level(guide, input, 1, true, &walls_1);
         let mut walls = walls_1;
         for level in 0..LEVELS {
             let step = 1 << level;

@@ -46,6 +46,12 @@ impl LightmapLookup {
         (t != u32::MAX).then_some(t as usize)
     }
 
+    /// The texel at pixel index `pixel` (y·width + x) of `page`, `None` where no texel lies.
+    pub fn texel_of_pixel(&self, page: u32, pixel: u32) -> Option<usize> {
+        let t = self.texel[(page * self.width * self.height + pixel) as usize];
+        (t != u32::MAX).then_some(t as usize)
+    }
+
     /// The texel under lightmap point `uv` of `page`.
     pub fn at(&self, page: u32, uv: Vec2) -> Option<usize> {
         let x = ((uv.x * self.width as f32) as i64).clamp(0, self.width as i64 - 1) as u32;
