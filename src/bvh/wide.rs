@@ -21,7 +21,7 @@ use crate::lanes::{self, Lanes, WithLanes};
 /// A child index with this bit set is a leaf.
 const LEAF: u32 = 1 << 31;
 /// Subtrees of at most this many triangles become one leaf.
-const LEAF_MAX: u32 = 4;
+const LEAF_MAX: u32 = 8;
 /// Barycentric slack of the triangle test: a ray through the edge two triangles share hits both,
 /// so rays never slip through the diagonal of a quad.
 const EDGE: f32 = 1e-6;
