@@ -110,12 +110,19 @@ impl CpuDenoiser<'_> {
     fn level(&self, guide: &Guide, input: &Noisy, step: i64, prefilter: bool, walls: &[[bool; 4]]) -> Noisy {
         let n = guide.texels.texel_count();
         // Each texel's luminance, read by every neighbour that weighs it.
-        let lum_in: Vec<f32> = (0..n)
-            .into_par_iter()
-            .with_min_len(1024)
-            .map(|p| luminance(input.value(p)))
-            .collect();
-        let blend = |p| self.blend(guide, input, &lum_in, step, prefilter, walls, p);
+        let level = Level {
+            guide,
+            input,
+            luminance: (0..n)
+                .into_par_iter()
+                .with_min_len(1024)
+                .map(|p| luminance(input.value(p)))
+                .collect(),
+            step,
+            prefilter,
+            walls,
+        };
+        let blend = |p| level.blend(p);
         let count = input.layers.len();
         if prefilter || count == 0 {
             let variance = (0..n)
@@ -155,19 +162,36 @@ impl CpuDenoiser<'_> {
         Noisy { layers, variance }
     }
 
-    /// Texel p's blend at one level (`level`).
-    #[allow(clippy::too_many_arguments)]
+    /// True when a surface lies between texels p and q.
+    fn blocked(&self, guide: &Guide, p: usize, q: usize) -> bool {
+        let (a, b) = (guide.position[p], guide.position[q]);
+        let d = b - a;
+        let len = d.length();
+        if len <= 0.0 {
+            return false;
+        }
+        let eps = guide.texels.epsilon;
+        self.world.bvh.occluded(a, d / len, len - eps)
+    }
+}
+
+/// What one level reads: the guide, the level's input and its luminance per texel, the step,
+/// the walls at that step, and whether it is the prefilter.
+struct Level<'a> {
+    guide: &'a Guide<'a>,
+    input: &'a Noisy,
+    luminance: Vec<f32>,
+    step: i64,
+    prefilter: bool,
+    walls: &'a [[bool; 4]],
+}
+
+impl Level<'_> {
+    /// Texel p's blend.
     #[inline]
-    fn blend(
-        &self,
-        guide: &Guide,
-        input: &Noisy,
-        lum_in: &[f32],
-        step: i64,
-        prefilter: bool,
-        walls: &[[bool; 4]],
-        p: usize,
-    ) -> Blend {
+    fn blend(&self, p: usize) -> Blend {
+        let (guide, input, lum_in) = (self.guide, self.input, &self.luminance);
+        let (step, prefilter, walls) = (self.step, self.prefilter, self.walls);
         let t = guide.texels;
         let (px, py) = page_xy(guide, p);
         let (page, chart, instance) = (t.page[p], t.chart[p], t.instance[p]);
@@ -245,18 +269,6 @@ impl CpuDenoiser<'_> {
             var_sum / (blend.w_sum * blend.w_sum)
         };
         blend
-    }
-
-    /// True when a surface lies between texels p and q.
-    fn blocked(&self, guide: &Guide, p: usize, q: usize) -> bool {
-        let (a, b) = (guide.position[p], guide.position[q]);
-        let d = b - a;
-        let len = d.length();
-        if len <= 0.0 {
-            return false;
-        }
-        let eps = guide.texels.epsilon;
-        self.world.bvh.occluded(a, d / len, len - eps)
     }
 }
 
