@@ -65,6 +65,36 @@ pub struct Device {
     samples: Option<(usize, GpuTexels)>,
 }
 
+/// The GPU probe on a thread of its own: creating the instance loads every installed driver
+/// (30–60 ms with Mesa's), which the CPU-only passes before the first GPU-capable one
+/// (unwrap, texels) hide.
+pub struct Probe(Option<std::thread::JoinHandle<crate::gpu::GpuResult<GpuContext>>>);
+
+impl Probe {
+    /// Starts opening the GPU, unless `mode` is the CPU alone.
+    pub fn start(mode: Backend) -> Probe {
+        if mode == Backend::Cpu {
+            return Probe(None);
+        }
+        Probe(
+            std::thread::Builder::new()
+                .name("gpu-probe".into())
+                .spawn(GpuContext::new)
+                .ok(),
+        )
+    }
+
+    /// The opened device, or why there is none (probed here where no thread could start).
+    fn join(self) -> crate::gpu::GpuResult<GpuContext> {
+        match self.0 {
+            Some(thread) => thread
+                .join()
+                .unwrap_or_else(|p| Err(crate::gpu::GpuError(crate::error::panic_message(&*p)))),
+            None => GpuContext::new(),
+        }
+    }
+}
+
 pub struct Backends {
     mode: Backend,
     pub device: Option<Device>,
@@ -78,7 +108,7 @@ pub struct Backends {
 }
 
 impl Backends {
-    pub fn open(mode: Backend, world: World, tile: Option<usize>) -> Self {
+    pub fn open(probe: Probe, mode: Backend, world: World, tile: Option<usize>) -> Self {
         let mut s = Backends {
             mode,
             device: None,
@@ -92,7 +122,7 @@ impl Backends {
         if mode == Backend::Cpu {
             return s;
         }
-        let context = match GpuContext::new() {
+        let context = match probe.join() {
             // lavapipe and other software rasterisers: the CPU backend is faster on the same cores
             // (LIGHTBAKE_SOFTWARE_GPU=1 lets `auto` take one, for testing the fallback paths).
             Ok(c)

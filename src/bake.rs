@@ -8,6 +8,7 @@ use std::time::Instant;
 
 use glam::Vec3;
 
+use crate::backend::Probe;
 pub use crate::backend::{BackendReport, Backends};
 use crate::bvh::{SceneBvh, World};
 use crate::direct;
@@ -197,13 +198,20 @@ pub fn run(
     let mut timer = Timer(Vec::new(), Instant::now());
     let mut warnings = scene.warnings.clone();
 
+    // The GPU opens on a thread of its own while the passes before the first that may use it
+    // run; with a cache the hardware is part of the cache's key, so it is waited for first.
+    let probe = Probe::start(options.backend);
     let bvh = build_bvh(&scene, options.backend != Backend::Cpu)?;
     timer.lap("bvh");
     let world = World {
         scene: &scene,
         bvh: &bvh,
     };
-    let mut backends = Backends::open(options.backend, world, options.gpu_tile);
+    let mut layout = match cache {
+        None => Some(lay_out(world, settings, options.max_memory, &mut timer)?),
+        Some(_) => None,
+    };
+    let mut backends = Backends::open(probe, options.backend, world, options.gpu_tile);
     warnings.extend(backends.unavailable());
     backends.error()?;
     if options.backend != Backend::Cpu {
@@ -223,7 +231,11 @@ pub fn run(
             (shared, true)
         }
         None => {
-            let shared = share(&mut backends, world, settings, options.max_memory, progress, &mut timer)?;
+            let layout = match layout.take() {
+                Some(layout) => layout,
+                None => lay_out(world, settings, options.max_memory, &mut timer)?,
+            };
+            let shared = share(layout, &mut backends, world, settings, progress, &mut timer)?;
             if let Some(c) = cache {
                 c.store(&key, &shared)?;
                 timer.lap("cache-write");
@@ -438,18 +450,17 @@ pub fn run(
     })))
 }
 
-/// The passes every shard shares: unwrap, texels, direct light (but for `reference`), the
-/// noise floor and auto's plans, RSMs.
-/// Refuses, once the atlas is known and before the costly passes, a bake whose estimate exceeds
-/// `max_memory`.
-fn share(
-    backends: &mut Backends,
-    world: World,
-    settings: &BakeSettings,
-    max_memory: Option<u64>,
-    progress: Progress,
-    timer: &mut Timer,
-) -> Result<Shared> {
+/// The atlas and its texels, with the warnings they gave: the passes every shard shares
+/// that run on the CPU alone.
+struct Layout {
+    atlas: unwrap::Atlas,
+    texels: Texels,
+    warnings: Vec<String>,
+}
+
+/// Unwraps and rasterizes. Refuses, once the atlas is known and before the costly passes, a
+/// bake whose estimate exceeds `max_memory`.
+fn lay_out(world: World, settings: &BakeSettings, max_memory: Option<u64>, timer: &mut Timer) -> Result<Layout> {
     let scene = world.scene;
     let mut warnings = Vec::new();
     let atlas = unwrap::unwrap(scene, settings)?;
@@ -463,6 +474,29 @@ fn share(
         warnings.push(format!("{} texels are shared by more than one chart", texels.conflicts));
     }
     timer.lap("texels");
+    Ok(Layout {
+        atlas,
+        texels,
+        warnings,
+    })
+}
+
+/// The rest of the passes every shard shares: direct light (but for `reference`), the noise
+/// floor and auto's plans, RSMs.
+fn share(
+    layout: Layout,
+    backends: &mut Backends,
+    world: World,
+    settings: &BakeSettings,
+    progress: Progress,
+    timer: &mut Timer,
+) -> Result<Shared> {
+    let scene = world.scene;
+    let Layout {
+        atlas,
+        texels,
+        mut warnings,
+    } = layout;
 
     // Every preset skips the bounce of sources below the noise floor, and auto plans every
     // light, from the direct light of every texel.
