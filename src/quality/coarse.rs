@@ -24,7 +24,7 @@ use crate::bvh::World;
 use crate::gather::GatherParams;
 use crate::gather::cpu::CpuGatherer;
 use crate::gather::rsm::NEAR_BLOCK;
-use crate::rsm::Rsm;
+use crate::rsm::{Rsm, RsmImage};
 use crate::settings::Method;
 use crate::texels::Texels;
 
@@ -75,20 +75,53 @@ fn relative_difference(a: &[Vec3], b: &[Vec3]) -> f32 {
 /// coarser level's, (2·NEAR_BLOCK + 1)² of that level's pixels, and the face's own pixels in
 /// the finest block. About half the faces face any receiver, as the planner assumes.
 pub fn full_cost(rsms: &[Rsm], texels: &Texels, cost: &CostModel) -> (u64, f64) {
+    let chains = rsms.iter().flat_map(|r| &r.faces).map(|f| {
+        let mut levels = vec![f];
+        while let Some(c) = &levels[levels.len() - 1].far {
+            levels.push(c);
+        }
+        levels
+    });
+    chains_cost(chains, texels, cost)
+}
+
+/// `full_cost` of `planned` with the far fields `with_far_field(planned, chain)` would give
+/// them, read from where they lie (no face copied); `None` where they do not pair up.
+fn chain_cost(planned: &[Rsm], chain: &[(u32, Vec<Rsm>)], texels: &Texels, cost: &CostModel) -> Option<(u64, f64)> {
+    let pairs = |r: usize, p: &Rsm| {
+        chain
+            .iter()
+            .all(|(_, c)| c.len() == planned.len() && c[r].light == p.light && c[r].faces.len() == p.faces.len())
+    };
+    if !planned.iter().enumerate().all(|(r, p)| pairs(r, p)) {
+        return None;
+    }
+    let chains = planned.iter().enumerate().flat_map(|(r, p)| {
+        (0..p.faces.len()).map(move |i| {
+            let mut levels = vec![&p.faces[i]];
+            levels.extend(chain.iter().map(|(_, c)| &c[r].faces[i]));
+            levels
+        })
+    });
+    Some(chains_cost(chains, texels, cost))
+}
+
+/// `full_cost` over each face's levels, finest (the face itself) first.
+fn chains_cost<'a>(chains: impl Iterator<Item = Vec<&'a RsmImage>>, texels: &Texels, cost: &CostModel) -> (u64, f64) {
     let (mut far, mut block) = (0u64, 0.0f64);
     let side = (2 * NEAR_BLOCK + 1) as f64;
-    for f in rsms.iter().flat_map(|r| &r.faces) {
-        let (mut level, mut inner) = (f, 0.0);
-        while let Some(c) = &level.far {
+    for levels in chains {
+        let mut inner = 0.0;
+        for pair in levels.windows(2) {
+            let (level, c) = (pair[0], pair[1]);
             let factor = (level.face.size / c.face.size.max(1)) as f64;
             let fill = level.lit_pixels() as f64 / level.pixels.len().max(1) as f64;
             let region = (side * factor).powi(2).min(level.pixels.len() as f64);
             block += (region - inner).max(0.0) * fill;
             inner = side * side;
-            level = c;
         }
-        if !std::ptr::eq(level, f) {
-            far += level.lit_pixels();
+        if levels.len() > 1 {
+            far += levels[levels.len() - 1].lit_pixels();
         }
     }
     (far, cost.full_s(texels, far as f64 + 4.0 * block))
@@ -115,7 +148,7 @@ pub fn choose(
     let chain = |rung: usize| with_far_field(planned, &coarser[..=rung]);
     let mut rungs: Vec<(usize, u64, f64)> = (0..coarser.len())
         .filter_map(|rung| {
-            let (lit, cost_s) = full_cost(&chain(rung)?, texels, cost);
+            let (lit, cost_s) = chain_cost(planned, &coarser[..=rung], texels, cost)?;
             (cost_s < current.cost_s && lit > 0).then_some((rung, lit, cost_s))
         })
         .collect();
@@ -194,6 +227,64 @@ pub fn noise(world: World, texels: &Texels, own: &[Rsm], method: Method, samples
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::source::SourceId;
+
+    /// A light's RSM of `faces` faces at `size`², pixel k lit where `lit(face, k)` holds.
+    fn rsm(light: usize, faces: usize, size: u32, lit: impl Fn(usize, usize) -> bool) -> Rsm {
+        use crate::rsm::{Projection, RsmFace, RsmImage, RsmPixel};
+        let face = RsmFace {
+            origin: Vec3::Y,
+            forward: Vec3::NEG_Y,
+            right: Vec3::X,
+            up: Vec3::NEG_Z,
+            projection: Projection::Orthographic { half_extent: 1.0 },
+            size,
+        };
+        let image = |f: usize| {
+            let pixels = (0..(size * size) as usize)
+                .map(|k| RsmPixel {
+                    flux: Vec3::splat(if lit(f, k) { 1.0 } else { 0.0 }),
+                    ..Default::default()
+                })
+                .collect();
+            RsmImage::new(face, pixels)
+        };
+        Rsm {
+            light: SourceId::Punctual(light),
+            owner: SourceId::Punctual(light),
+            key: light as u32,
+            faces: (0..faces).map(image).collect(),
+            share: 1.0,
+        }
+    }
+
+    /// A rung is priced from the faces where they lie as from the chain `with_far_field` builds
+    /// (the copies the planner no longer makes): the same terms and seconds at every rung, and
+    /// no price where the rungs' lights do not pair with the planned ones.
+    #[test]
+    fn a_rung_costs_what_its_built_chain_costs() {
+        let lit = |seed: usize| move |f: usize, k: usize| (k * 7 + f * 3 + seed) % 5 < 2;
+        let planned = vec![rsm(0, 1, 64, lit(0)), rsm(1, 2, 64, lit(1))];
+        let coarser: Vec<(u32, Vec<Rsm>)> = [32, 16, 8]
+            .into_iter()
+            .map(|size| (size, vec![rsm(0, 1, size, lit(2)), rsm(1, 2, size, lit(size as usize))]))
+            .collect();
+        let texels = Texels {
+            position: vec![Vec3::ZERO; 1000],
+            ..Default::default()
+        };
+        let cost = CostModel::for_backend(crate::settings::Hardware::Cpu);
+        for rung in 0..coarser.len() {
+            let built = with_far_field(&planned, &coarser[..=rung]).unwrap();
+            let priced = chain_cost(&planned, &coarser[..=rung], &texels, &cost).unwrap();
+            assert_eq!(priced, full_cost(&built, &texels, &cost), "rung {rung}");
+            assert!(priced.0 > 0 && priced.1 > 0.0);
+        }
+        let mut other = coarser.clone();
+        other[1].1[1].light = SourceId::Punctual(5);
+        assert!(with_far_field(&planned, &other).is_none());
+        assert_eq!(chain_cost(&planned, &other, &texels, &cost), None);
+    }
 
     #[test]
     fn the_ladder_halves_down_to_sixteen_pixels() {
