@@ -46,6 +46,10 @@ pub struct PreparedFace {
     /// padded with empty records to a multiple of 8: `rsm-full`'s lanes. Empty but for
     /// `rsm-full` on a face without a far field.
     lit_lanes: [Vec<f32>; PIXEL_FLOATS],
+    /// Every pixel's record as structure of arrays in row-major order, with 8 empty records
+    /// after the last: the rows `block_sum` reads 8 at a time. Empty but for `rsm-full` on a
+    /// face with a far field.
+    row_lanes: [Vec<f32>; PIXEL_FLOATS],
     /// Bounds of the lit pixels.
     pub(super) lo: Vec3,
     pub(super) hi: Vec3,
@@ -162,6 +166,16 @@ fn prepare_face(img: &RsmImage, full: bool) -> PreparedFace {
             }
         }
     }
+    let mut row_lanes: [Vec<f32>; PIXEL_FLOATS] = Default::default();
+    if full && far.is_some() {
+        let empty = std::iter::repeat_n(PixelLight::default(), 8);
+        for p in pixels.iter().copied().chain(empty) {
+            let floats: [f32; PIXEL_FLOATS] = bytemuck::cast(p);
+            for (lane, v) in row_lanes.iter_mut().zip(floats) {
+                lane.push(v);
+            }
+        }
+    }
     let packed = if full {
         PackedFace::new(&[], 0)
     } else {
@@ -174,6 +188,7 @@ fn prepare_face(img: &RsmImage, full: bool) -> PreparedFace {
         lit,
         packed,
         lit_lanes,
+        row_lanes,
         lo,
         hi,
         lit_rect,
@@ -503,16 +518,17 @@ fn full_face<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3, evaluated: &mut u6
     for (k, &(fine, far, block)) in levels.iter().enumerate().rev() {
         let Some(b) = block else { continue };
         let skip = k.checked_sub(1).and_then(|j| levels[j].2);
-        e += block_sum(fine, far.fine_rect(b), skip, x, n, evaluated);
+        e += block_sum::<L>(fine, far.fine_rect(b), skip, x, n, evaluated);
     }
     e
 }
 
 /// Σ g(p) over the lit pixels of `face` in the rectangle [c0, c1] × [r0, r1] but for those in
-/// `skip`, pixel by pixel (faster here than gathering a row's neighbours into lanes: `term`
-/// leaves most of them at its first test).
+/// `skip`, eight neighbours of a row at a time from `row_lanes`: each row is one run of
+/// columns, or two beside `skip`. Unlit pixels (zero flux) and lanes past a run's end add
+/// nothing and are not counted in `evaluated`.
 #[inline(always)]
-fn block_sum(
+fn block_sum<L: Lanes>(
     face: &PreparedFace,
     [c0, r0, c1, r1]: [i64; 4],
     skip: Option<[i64; 4]>,
@@ -521,22 +537,51 @@ fn block_sum(
     evaluated: &mut u64,
 ) -> Vec3 {
     let size = face.size as i64;
-    let (c1, r1) = (c1.min(size - 1), r1.min(size - 1));
-    let mut e = Vec3::ZERO;
-    for j in r0.max(0)..=r1 {
-        let row = (j * size) as usize;
-        for i in c0.max(0)..=c1 {
-            if skip.is_some_and(|[s0, t0, s1, t1]| (s0..=s1).contains(&i) && (t0..=t1).contains(&j)) {
-                continue;
-            }
-            let p = &face.pixels[row + i as usize];
-            if p.flux_over_pi.max_element() > 0.0 {
-                e += term(p, x, n);
-                *evaluated += 1;
+    let (c0, r0, c1, r1) = (c0.max(0), r0.max(0), c1.min(size - 1), r1.min(size - 1));
+    let receiver = LaneReceiver::new(x, n);
+    let lane = L::from_array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
+    let zero = L::splat(0.0);
+    let [ppx, ppy, ppz, pnx, pny, pnz, fr, fg, fb, disc] = &face.row_lanes;
+    let mut acc = [zero; 3];
+    let mut near = Vec3::ZERO;
+    for j in r0..=r1 {
+        let runs = match skip {
+            Some([s0, t0, s1, t1]) if (t0..=t1).contains(&j) => [(c0, c1.min(s0 - 1)), (c0.max(s1 + 1), c1)],
+            _ => [(c0, c1), (1, 0)],
+        };
+        for (a, b) in runs {
+            let mut i = a;
+            while i <= b {
+                let k = (j * size + i) as usize;
+                let inside = lane.lt(L::splat((b - i + 1) as f32));
+                // Loads written out: a closure's would not inline into the lanes' target features.
+                let flux = [L::load(fr, k), L::load(fg, k), L::load(fb, k)];
+                let lit = (flux[0].gt(zero) | flux[1].gt(zero) | flux[2].gt(zero)) & inside;
+                let pixel = [
+                    L::load(ppx, k),
+                    L::load(ppy, k),
+                    L::load(ppz, k),
+                    L::load(pnx, k),
+                    L::load(pny, k),
+                    L::load(pnz, k),
+                    L::load(disc, k),
+                ];
+                let (q, near_lanes) = lane_terms(pixel, &receiver, lit);
+                acc[0] = flux[0].mul_add(q, acc[0]);
+                acc[1] = flux[1].mul_add(q, acc[1]);
+                acc[2] = flux[2].mul_add(q, acc[2]);
+                let near_mask = near_lanes.bits();
+                if near_mask != 0 {
+                    for l in (0..8).filter(|l| near_mask & (1 << l) != 0) {
+                        near += near_term(&face.pixels[k + l], x, n);
+                    }
+                }
+                *evaluated += lit.bits().count_ones() as u64;
+                i += 8;
             }
         }
     }
-    e
+    Vec3::new(acc[0].reduce_add(), acc[1].reduce_add(), acc[2].reduce_add()) + near
 }
 
 impl FarFace {
@@ -1003,6 +1048,84 @@ mod tests {
         );
         let (axis, _) = at(&rsm, Vec3::Y);
         assert!((axis / 0.8 - 1.0).abs() < 0.005, "far field at H = 1: {axis}");
+    }
+
+    /// `block_sum` on the best lanes and the baseline's for one rectangle, with the lit pixels
+    /// it counted.
+    struct Rows<'a> {
+        face: &'a PreparedFace,
+        rect: [i64; 4],
+        skip: Option<[i64; 4]>,
+        x: Vec3,
+        n: Vec3,
+    }
+
+    impl WithLanes for Rows<'_> {
+        type Output = (Vec3, u64);
+        fn run<L: Lanes>(self) -> (Vec3, u64) {
+            let mut count = 0;
+            let e = block_sum::<L>(self.face, self.rect, self.skip, self.x, self.n, &mut count);
+            (e, count)
+        }
+    }
+
+    /// The rows in lanes sum what summing the lit pixels one by one with `term` sums (the loop
+    /// they replaced, here in f64): within 10⁻⁵ on every lane kind and with the same count, over
+    /// rectangles that run off the face, beside and around a skipped block, at receivers above
+    /// the disc and within its pixels' near field. Fails when a run beside the block is left out.
+    #[test]
+    fn block_rows_in_lanes_sum_what_the_pixels_sum() {
+        let mut rsm = disc_rsm(64);
+        for (k, p) in rsm.faces[0].pixels.iter_mut().enumerate() {
+            p.normal = Vec3::new(0.2 * ((k % 7) as f32 - 3.0) / 3.0, 1.0, 0.1 * ((k % 5) as f32 - 2.0)).normalize();
+        }
+        rsm.faces[0].far = Some(Box::new(disc_rsm(32).faces[0].clone()));
+        let prep = PreparedRsm::new(&rsm, &GatherParams::rsm_full());
+        let face = &prep.faces[0];
+        let size = face.size as i64;
+        let pixels = |[c0, r0, c1, r1]: [i64; 4], skip: Option<[i64; 4]>, x: Vec3, n: Vec3| {
+            let (mut e, mut count) = (glam::DVec3::ZERO, 0u64);
+            for j in r0.max(0)..=r1.min(size - 1) {
+                for i in c0.max(0)..=c1.min(size - 1) {
+                    let skipped = skip.is_some_and(|[s0, t0, s1, t1]| (s0..=s1).contains(&i) && (t0..=t1).contains(&j));
+                    let p = &face.pixels[(j * size + i) as usize];
+                    if !skipped && p.flux_over_pi.max_element() > 0.0 {
+                        e += term(p, x, n).as_dvec3();
+                        count += 1;
+                    }
+                }
+            }
+            (e.as_vec3(), count)
+        };
+        let mut cases = 0;
+        for x in [
+            Vec3::new(0.3, 0.5, -0.2),
+            Vec3::new(-0.7, 0.01, 0.4),
+            Vec3::new(1.9, 0.002, 0.1),
+        ] {
+            let n = Vec3::new(0.1, -1.0, 0.2).normalize();
+            for (rect, skip) in [
+                ([-3, -3, 20, 20], None),
+                ([-3, -3, 20, 20], Some([5, 4, 9, 11])),
+                ([10, 12, 47, 30], Some([22, 15, 30, 21])),
+                ([40, 20, 70, 70], Some([50, 30, 60, 40])),
+                ([0, 0, 63, 63], Some([30, 30, 33, 33])),
+            ] {
+                let (want, count) = pixels(rect, skip, x, n);
+                let row = || Rows { face, rect, skip, x, n };
+                for (kind, (got, got_count)) in [("best", lanes::dispatch(row())), ("baseline", lanes::baseline(row()))]
+                {
+                    assert_eq!(got_count, count, "{kind} at {x}, {rect:?} but {skip:?}");
+                    let scale = want.max_element().max(1e-12);
+                    assert!(
+                        (got - want).abs().max_element() <= 1e-5 * scale,
+                        "{kind} at {x}, {rect:?} but {skip:?}: {got} against {want}"
+                    );
+                }
+                cases += usize::from(want.max_element() > 0.0);
+            }
+        }
+        assert!(cases >= 10, "{cases} cases with light");
     }
 
     /// A chain of far fields (the disc at 128², 64², 32² and 16², each the next's fine level)
