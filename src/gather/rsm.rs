@@ -237,9 +237,21 @@ fn near_term(e: &PixelLight, x: Vec3, n: Vec3) -> Vec3 {
     if e.normal.dot(x - e.position) <= rounding || e.disc <= 0.0 {
         return Vec3::ZERO;
     }
-    let (t, b) = e.normal.any_orthonormal_pair();
     // Half the side of a square of area A_p = π·disc.
     let h = 0.5 * (PI * e.disc).sqrt();
+    // A square wholly behind the receiver's plane (a receiver just above its own surface's
+    // pixels) has nothing left after the clip: its corners reach at most
+    // h·(|n·t| + |n·b|) ≤ √2·h·√(1 − (n·n_p)²) in front of its centre, 1.5 for the rounding.
+    let tilt = (1.0 - n.dot(e.normal).powi(2)).max(0.0).sqrt();
+    if n.dot(e.position - x) + 1.5 * h * tilt < -2.0 * rounding {
+        return Vec3::ZERO;
+    }
+    near_square(e, x, n, h)
+}
+
+/// `near_term`'s square of half side `h` by Lambert's polygon formula.
+fn near_square(e: &PixelLight, x: Vec3, n: Vec3, h: f32) -> Vec3 {
+    let (t, b) = e.normal.any_orthonormal_pair();
     let square = [(-h, -h), (h, -h), (h, h), (-h, h)].map(|(u, v)| e.position + u * t + v * b - x);
     // B = (Φ/π)/disc over the square's form factor.
     e.flux_over_pi * (crate::direct::polygon::form_factor(&square, n) / e.disc)
@@ -1048,6 +1060,49 @@ mod tests {
         );
         let (axis, _) = at(&rsm, Vec3::Y);
         assert!((axis / 0.8 - 1.0).abs() < 0.005, "far field at H = 1: {axis}");
+    }
+
+    /// `near_term`'s early zero for a square wholly behind the receiver's plane gives what the
+    /// clipped polygon gives, bit for bit: over receivers lifted a little above pixels of their
+    /// own plane (where it fires) and tilted ones whose plane cuts the square (where it must
+    /// not), in a scene 100 units across. Fails with the bound's 1.5 taken as 0.5.
+    #[test]
+    fn the_near_terms_early_zero_is_the_clipped_squares() {
+        let mut random = crate::testing::uniforms(11);
+        let (mut zeros, mut lit) = (0, 0);
+        for k in 0..4000 {
+            let centre = Vec3::new(random(), random(), random()) * 100.0 - 50.0;
+            let normal = Vec3::new(random() - 0.5, random() - 0.5, random() - 0.5).normalize();
+            let e = PixelLight {
+                position: centre,
+                normal,
+                flux_over_pi: Vec3::ONE,
+                disc: 1e-4 * (0.5 + random()),
+            };
+            let h = 0.5 * (PI * e.disc).sqrt();
+            let (t, b) = normal.any_orthonormal_pair();
+            let lift = h * 10f32.powf(-3.0 * random());
+            let x =
+                centre + (2.0 * random() - 1.0) * 3.0 * h * t + (2.0 * random() - 1.0) * 3.0 * h * b + lift * normal;
+            // Every other receiver faces away from its own plane, tilted by up to 0.3 rad.
+            let tilt = if k % 2 == 0 { 0.0 } else { 0.3 * random() };
+            let n = (-normal * tilt.cos() + t * tilt.sin()).normalize();
+            let n = if k % 4 == 1 { -n } else { n };
+            let got = near_term(&e, x, n);
+            let want = if e.normal.dot(x - e.position) <= ROUNDING * x.abs().max(e.position.abs()).max_element() {
+                Vec3::ZERO
+            } else {
+                near_square(&e, x, n, h)
+            };
+            assert_eq!(
+                got.to_array().map(f32::to_bits),
+                want.to_array().map(f32::to_bits),
+                "case {k}"
+            );
+            zeros += usize::from(want == Vec3::ZERO);
+            lit += usize::from(want.max_element() > 0.0);
+        }
+        assert!(zeros > 1000 && lit > 1000, "{zeros} zero, {lit} lit");
     }
 
     /// `block_sum` on the best lanes and the baseline's for one rectangle, with the lit pixels
