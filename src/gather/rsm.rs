@@ -472,6 +472,32 @@ impl<L: Lanes> LaneReceiver<L> {
     }
 }
 
+/// Records k..k + 8 of a structure-of-arrays table of `PixelLight`s (`lit_lanes`,
+/// `row_lanes`): the pixel as `lane_terms` takes it (position, normal, disc), and the flux.
+#[inline(always)]
+fn records<L: Lanes>(table: &[Vec<f32>; PIXEL_FLOATS], k: usize) -> ([L; 7], [L; 3]) {
+    // Loads written out: a closure's would not inline into the lanes' target features.
+    let [ppx, ppy, ppz, pnx, pny, pnz, fr, fg, fb, disc] = table;
+    let pixel = [
+        L::load(ppx, k),
+        L::load(ppy, k),
+        L::load(ppz, k),
+        L::load(pnx, k),
+        L::load(pny, k),
+        L::load(pnz, k),
+        L::load(disc, k),
+    ];
+    (pixel, [L::load(fr, k), L::load(fg, k), L::load(fb, k)])
+}
+
+/// acc += flux·q, per channel.
+#[inline(always)]
+fn accumulate<L: Lanes>(acc: &mut [L; 3], flux: [L; 3], q: L) {
+    for (a, f) in acc.iter_mut().zip(flux) {
+        *a = f.mul_add(q, *a);
+    }
+}
+
 /// `term`'s far field in lanes, without the flux: q = [n_p·(x − x_p)]₊·[n·(x_p − x)]₊ /
 /// (d²·(d² + A_p/π)) from each lane's pixel (position, normal, disc), zero outside `mask` and
 /// in the lanes within the near field, which the second value flags (within `mask`, and in
@@ -553,7 +579,6 @@ fn block_sum<L: Lanes>(
     let receiver = LaneReceiver::new(x, n);
     let lane = L::from_array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]);
     let zero = L::splat(0.0);
-    let [ppx, ppy, ppz, pnx, pny, pnz, fr, fg, fb, disc] = &face.row_lanes;
     let mut acc = [zero; 3];
     let mut near = Vec3::ZERO;
     for j in r0..=r1 {
@@ -566,22 +591,10 @@ fn block_sum<L: Lanes>(
             while i <= b {
                 let k = (j * size + i) as usize;
                 let inside = lane.lt(L::splat((b - i + 1) as f32));
-                // Loads written out: a closure's would not inline into the lanes' target features.
-                let flux = [L::load(fr, k), L::load(fg, k), L::load(fb, k)];
+                let (pixel, flux) = records::<L>(&face.row_lanes, k);
                 let lit = (flux[0].gt(zero) | flux[1].gt(zero) | flux[2].gt(zero)) & inside;
-                let pixel = [
-                    L::load(ppx, k),
-                    L::load(ppy, k),
-                    L::load(ppz, k),
-                    L::load(pnx, k),
-                    L::load(pny, k),
-                    L::load(pnz, k),
-                    L::load(disc, k),
-                ];
                 let (q, near_lanes) = lane_terms(pixel, &receiver, lit);
-                acc[0] = flux[0].mul_add(q, acc[0]);
-                acc[1] = flux[1].mul_add(q, acc[1]);
-                acc[2] = flux[2].mul_add(q, acc[2]);
+                accumulate(&mut acc, flux, q);
                 let near_mask = near_lanes.bits();
                 if near_mask != 0 {
                     for l in (0..8).filter(|l| near_mask & (1 << l) != 0) {
@@ -626,7 +639,6 @@ impl FarFace {
 fn lit_sum<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3, skip: Option<([i64; 4], &[f32], &[f32])>) -> Vec3 {
     let receiver = LaneReceiver::new(x, n);
     let all = !L::splat(0.0).lt(L::splat(0.0));
-    let [ppx, ppy, ppz, pnx, pny, pnz, fr, fg, fb, disc] = &face.lit_lanes;
     let (block, cols, rows) = match skip {
         Some((b, c, r)) => (b.map(|v| v as f32), c, r),
         None => (
@@ -643,17 +655,8 @@ fn lit_sum<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3, skip: Option<([i64; 
     ];
     let mut acc = [L::splat(0.0); 3];
     let mut near = Vec3::ZERO;
-    for k in (0..ppx.len()).step_by(8) {
-        // Loads written out: a closure's would not inline into the lanes' target features.
-        let pixel = [
-            L::load(ppx, k),
-            L::load(ppy, k),
-            L::load(ppz, k),
-            L::load(pnx, k),
-            L::load(pny, k),
-            L::load(pnz, k),
-            L::load(disc, k),
-        ];
+    for k in (0..face.lit_lanes[0].len()).step_by(8) {
+        let (pixel, flux) = records::<L>(&face.lit_lanes, k);
         let keep = if skip.is_some() {
             let (c, r) = (L::load(cols, k), L::load(rows, k));
             !(c.ge(c0) & !c.gt(c1) & r.ge(r0) & !r.gt(r1))
@@ -661,9 +664,7 @@ fn lit_sum<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3, skip: Option<([i64; 
             all
         };
         let (q, near_lanes) = lane_terms(pixel, &receiver, keep);
-        acc[0] = L::load(fr, k).mul_add(q, acc[0]);
-        acc[1] = L::load(fg, k).mul_add(q, acc[1]);
-        acc[2] = L::load(fb, k).mul_add(q, acc[2]);
+        accumulate(&mut acc, flux, q);
         let near_mask = near_lanes.bits();
         if near_mask != 0 {
             for l in (0..8).filter(|l| near_mask & (1 << l) != 0) {
