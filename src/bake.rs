@@ -603,7 +603,6 @@ impl Coarse<'_> {
             return Ok(());
         }
         let cost = quality::CostModel::for_backend(Hardware::Cpu);
-        let own = |rsms: &[Rsm], s: SourceId| rsms.iter().filter(|r| r.owner == s).cloned().collect::<Vec<_>>();
         // (source, planned size, what it gathers with now)
         let mut candidates: Vec<(SourceId, u32, quality::coarse::Current)> = Vec::new();
         match scene_plan {
@@ -627,8 +626,8 @@ impl Coarse<'_> {
                     if method != Method::Rsm {
                         continue;
                     }
-                    let mine = own(rsms, source);
-                    let noise = quality::coarse::noise(world, texels, &mine, method, settings.samples, settings.seed);
+                    let mine = owned_by(rsms, source);
+                    let noise = quality::coarse::noise(world, texels, mine, method, settings.samples, settings.seed);
                     let current = quality::coarse::Current {
                         noise,
                         cost_s: cost.polar_s(texels, mine.iter().map(Rsm::weighted_faces).sum(), settings.samples),
@@ -658,21 +657,19 @@ impl Coarse<'_> {
             let coarse = backends.rsms(world, texels, &plan)?;
             for (((source, _, _), ladder), d) in candidates.iter().zip(&ladders).zip(&mut drawn) {
                 if let Some(&s) = ladder.get(k) {
-                    d.push((s, own(&coarse, *source)));
+                    d.push((s, owned_by(&coarse, *source).to_vec()));
                 }
             }
         }
         for ((source, _, current), coarser) in candidates.iter().zip(drawn) {
-            let planned = own(rsms, *source);
-            let Some(choice) =
-                quality::coarse::choose(world, texels, &planned, coarser, current, settings.target_error, &cost)
+            let planned = owned_by(rsms, *source);
+            let Some(mut choice) =
+                quality::coarse::choose(world, texels, planned, coarser, current, settings.target_error, &cost)
             else {
                 continue;
             };
             // The coarse RSMs take the planned ones' place.
-            let at = rsms.iter().position(|r| r.owner == *source).unwrap_or(rsms.len());
-            rsms.retain(|r| r.owner != *source);
-            rsms.splice(at.min(rsms.len())..at.min(rsms.len()), choice.rsms.iter().cloned());
+            rsms.splice(owned_range(rsms, *source), std::mem::take(&mut choice.rsms));
             if let Some(plan) = plans.iter_mut().find(|p| p.source == *source) {
                 plan.candidates.push(quality::Candidate {
                     method: Method::RsmFull,
@@ -694,6 +691,22 @@ impl Coarse<'_> {
         }
         Ok(())
     }
+}
+
+/// The RSMs `source` owns: `render_planned` draws each source's side by side.
+fn owned_by(rsms: &[Rsm], source: SourceId) -> &[Rsm] {
+    &rsms[owned_range(rsms, source)]
+}
+
+fn owned_range(rsms: &[Rsm], source: SourceId) -> std::ops::Range<usize> {
+    let start = rsms.iter().position(|r| r.owner == source).unwrap_or(rsms.len());
+    let len = rsms[start..].iter().take_while(|r| r.owner == source).count();
+    debug_assert_eq!(
+        len,
+        rsms.iter().filter(|r| r.owner == source).count(),
+        "{source:?}'s RSMs apart"
+    );
+    start..start + len
 }
 
 /// Direct light of every sample of `texels`: punctual lights and emitters, with (denoiser on)

@@ -309,17 +309,15 @@ fn pilot_relative_error(
     receivers: &[(Vec3, Vec3)],
     seed: u64,
 ) -> f32 {
-    let run = |salt: u64| {
-        let params = GatherParams {
-            method,
-            samples,
-            radius: SampleRadius::COVER,
-            seed: seed ^ salt,
-            bounces: crate::settings::Bounces::Fixed(1),
-        };
-        gatherer.at_points(own, &params, receivers)
+    let params = GatherParams {
+        method,
+        samples,
+        radius: SampleRadius::COVER,
+        seed,
+        bounces: crate::settings::Bounces::Fixed(1),
     };
-    pilot_error(&run(0x5eed_0001), &run(0x5eed_0002))
+    let runs = gatherer.at_points_seeded(own, &params, &[seed ^ 0x5eed_0001, seed ^ 0x5eed_0002], receivers);
+    pilot_error(&runs[0], &runs[1])
 }
 
 /// Samples for noise `target/2`: the pilot's error falls as 1/√N (clamped to 16..=4096).

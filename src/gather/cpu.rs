@@ -78,7 +78,26 @@ impl CpuGatherer<'_> {
 
     /// Indirect irradiance at arbitrary points with normals (the i-th keyed i), e.g. for tests.
     pub fn at_points(&self, rsms: &[Rsm], params: &GatherParams, points: &[(Vec3, Vec3)]) -> Vec<Vec3> {
+        self.points(&self.prepare(rsms, params), params, points)
+    }
+
+    /// `at_points` once per seed in `seeds`, the RSMs prepared once: the seed moves only the
+    /// samples, not what is prepared.
+    pub fn at_points_seeded(
+        &self,
+        rsms: &[Rsm],
+        params: &GatherParams,
+        seeds: &[u64],
+        points: &[(Vec3, Vec3)],
+    ) -> Vec<Vec<Vec3>> {
         let prep = self.prepare(rsms, params);
+        seeds
+            .iter()
+            .map(|&seed| self.points(&prep, &GatherParams { seed, ..*params }, points))
+            .collect()
+    }
+
+    fn points(&self, prep: &Prepared, params: &GatherParams, points: &[(Vec3, Vec3)]) -> Vec<Vec3> {
         points
             .par_iter()
             .enumerate()
@@ -90,7 +109,7 @@ impl CpuGatherer<'_> {
                     key: i as u32,
                     back: false,
                 };
-                self.receiver(&prep, params, &r, &mut 0)
+                self.receiver(prep, params, &r, &mut 0)
             })
             .collect()
     }
@@ -132,5 +151,51 @@ impl Gatherer for CpuGatherer<'_> {
             samples,
             back,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bvh::SceneBvh;
+    use crate::rsm::cpu::CpuRsmRenderer;
+    use crate::rsm::{RsmRenderer, faces_for_light};
+    use crate::settings::{Bounces, SampleRadius};
+
+    /// Preparing once for several seeds gives what one `at_points` per seed gives, bit for bit,
+    /// for each estimator (and the seeds do give different estimates where they sample).
+    #[test]
+    fn seeded_points_are_one_gather_per_seed() {
+        let scene = crate::testing::scenes::point_plane_scene();
+        let bvh = SceneBvh::build(&scene);
+        let faces = faces_for_light(&scene.lights[0], &scene.bounds, 32);
+        let rsm = CpuRsmRenderer { bvh: &bvh }.render(&scene, 0, &faces).unwrap();
+        let gatherer = CpuGatherer {
+            world: World {
+                scene: &scene,
+                bvh: &bvh,
+            },
+        };
+        let points: Vec<(Vec3, Vec3)> = (0..16)
+            .map(|i| (Vec3::new(i as f32 * 0.3 - 2.0, 0.5, 0.2 * i as f32 - 1.0), Vec3::NEG_Y))
+            .collect();
+        let seeds = [7, 11];
+        for method in [Method::Rsm, Method::RsmFull, Method::Vpl] {
+            let params = GatherParams {
+                method,
+                samples: 16,
+                radius: SampleRadius::COVER,
+                seed: 0,
+                bounces: Bounces::Fixed(1),
+            };
+            let seeded = gatherer.at_points_seeded(std::slice::from_ref(&rsm), &params, &seeds, &points);
+            assert_eq!(seeded.len(), seeds.len());
+            for (run, &seed) in seeded.iter().zip(&seeds) {
+                let one = gatherer.at_points(std::slice::from_ref(&rsm), &GatherParams { seed, ..params }, &points);
+                assert_eq!(run, &one, "{method:?}, seed {seed}");
+                assert!(one.iter().all(|e| e.x > 0.0), "{method:?}: no light gathered");
+            }
+            assert_eq!(seeded[0] != seeded[1], method != Method::RsmFull, "{method:?}");
+        }
     }
 }

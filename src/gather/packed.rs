@@ -9,6 +9,7 @@
 //! unit normal, without a square root in the loop.
 
 use glam::Vec3;
+use rayon::prelude::*;
 
 use super::light::PixelLight;
 use crate::lanes::{Lanes, SNORM16};
@@ -70,16 +71,21 @@ impl PackedFace {
     pub(super) fn new(pixels: &[PixelLight], size: usize) -> Self {
         let pitch = size | 1;
         let mut records = vec![PackedPixel::default(); pitch * size];
-        for (k, p) in pixels.iter().enumerate().take(size * size) {
-            let code = octahedral(p.normal);
-            let len = unfold(code).length();
-            records[k / size * pitch + k % size] = PackedPixel {
-                position: p.position.to_array(),
-                normal: code,
-                flux: if len > 0.0 { p.flux_over_pi / len } else { Vec3::ZERO }.to_array(),
-                disc: p.disc,
-            };
-        }
+        records
+            .par_chunks_mut(pitch.max(1))
+            .zip(pixels.par_chunks(size.max(1)))
+            .for_each(|(row, from)| {
+                for (r, p) in row.iter_mut().zip(from) {
+                    let code = octahedral(p.normal);
+                    let len = unfold(code).length();
+                    *r = PackedPixel {
+                        position: p.position.to_array(),
+                        normal: code,
+                        flux: if len > 0.0 { p.flux_over_pi / len } else { Vec3::ZERO }.to_array(),
+                        disc: p.disc,
+                    };
+                }
+            });
         PackedFace { records, size, pitch }
     }
 

@@ -20,6 +20,7 @@
 use std::f32::consts::{PI, TAU};
 
 use glam::{Vec2, Vec3};
+use rayon::prelude::*;
 
 use super::GatherParams;
 use super::light::PixelLight;
@@ -115,6 +116,30 @@ impl PreparedRsm {
     }
 }
 
+/// Records `0..n` as structure of arrays, one `Vec` per float of `PixelLight`: each block of
+/// records is written by one task into its block of every lane.
+fn lanes_of(n: usize, record: impl Fn(usize) -> PixelLight + Sync) -> [Vec<f32>; PIXEL_FLOATS] {
+    const BLOCK: usize = 4096;
+    let mut lanes: [Vec<f32>; PIXEL_FLOATS] = std::array::from_fn(|_| vec![0.0; n]);
+    let mut blocks: Vec<Vec<&mut [f32]>> = (0..n.div_ceil(BLOCK))
+        .map(|_| Vec::with_capacity(PIXEL_FLOATS))
+        .collect();
+    for lane in &mut lanes {
+        for (block, run) in blocks.iter_mut().zip(lane.chunks_mut(BLOCK)) {
+            block.push(run);
+        }
+    }
+    blocks.into_par_iter().enumerate().for_each(|(b, mut block)| {
+        for k in 0..block[0].len() {
+            let floats: [f32; PIXEL_FLOATS] = bytemuck::cast(record(b * BLOCK + k));
+            for (lane, v) in block.iter_mut().zip(floats) {
+                lane[k] = v;
+            }
+        }
+    });
+    lanes
+}
+
 fn prepare_face(img: &RsmImage, full: bool) -> PreparedFace {
     let far = img.far.as_deref().filter(|_| full).and_then(|far| {
         let factor = img.face.size / far.face.size.max(1);
@@ -134,48 +159,45 @@ fn prepare_face(img: &RsmImage, full: bool) -> PreparedFace {
     // Without visibility, only the flux that escapes the emitter (`RsmImage::escape`) is summed.
     let pixels: Vec<PixelLight> = img
         .pixels
-        .iter()
+        .par_iter()
         .enumerate()
         .map(|(k, p)| PixelLight::from_pixel(&img.face, p).escaping(img.escape(k)))
         .collect();
     let lit: Vec<u32> = (0..pixels.len() as u32)
+        .into_par_iter()
         .filter(|&i| pixels[i as usize].flux_over_pi.max_element() > 0.0)
         .collect();
-    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-    let mut lit_rect = [u32::MAX, u32::MAX, 0, 0];
-    for &i in &lit {
-        lo = lo.min(pixels[i as usize].position);
-        hi = hi.max(pixels[i as usize].position);
-        let (x, y) = (i % img.face.size, i / img.face.size);
-        lit_rect = [
-            lit_rect[0].min(x),
-            lit_rect[1].min(y),
-            lit_rect[2].max(x + 1),
-            lit_rect[3].max(y + 1),
+    let size = img.face.size;
+    let bounds = |i: u32| {
+        let (p, x, y) = (pixels[i as usize].position, i % size, i / size);
+        (p, p, [x, y, x + 1, y + 1])
+    };
+    // Min and max are exact, so the reduction's order does not matter.
+    let empty = || (Vec3::INFINITY, Vec3::NEG_INFINITY, [u32::MAX, u32::MAX, 0, 0]);
+    let (lo, hi, lit_rect) = lit.par_iter().map(|&i| bounds(i)).reduce(empty, |a, b| {
+        let rect = [
+            a.2[0].min(b.2[0]),
+            a.2[1].min(b.2[1]),
+            a.2[2].max(b.2[2]),
+            a.2[3].max(b.2[3]),
         ];
-    }
+        (a.0.min(b.0), a.1.max(b.1), rect)
+    });
     // A face with a far field sums its own pixels only in the near block, one by one.
-    let mut lit_lanes: [Vec<f32>; PIXEL_FLOATS] = Default::default();
-    if full && far.is_none() {
+    let none = || Default::default();
+    let lit_lanes = if full && far.is_none() {
         let padded = lit.len().div_ceil(8) * 8;
-        let record = |k: usize| lit.get(k).map_or(PixelLight::default(), |&i| pixels[i as usize]);
-        for k in 0..padded {
-            let floats: [f32; PIXEL_FLOATS] = bytemuck::cast(record(k));
-            for (lane, v) in lit_lanes.iter_mut().zip(floats) {
-                lane.push(v);
-            }
-        }
-    }
-    let mut row_lanes: [Vec<f32>; PIXEL_FLOATS] = Default::default();
-    if full && far.is_some() {
-        let empty = std::iter::repeat_n(PixelLight::default(), 8);
-        for p in pixels.iter().copied().chain(empty) {
-            let floats: [f32; PIXEL_FLOATS] = bytemuck::cast(p);
-            for (lane, v) in row_lanes.iter_mut().zip(floats) {
-                lane.push(v);
-            }
-        }
-    }
+        lanes_of(padded, |k| {
+            lit.get(k).map_or(PixelLight::default(), |&i| pixels[i as usize])
+        })
+    } else {
+        none()
+    };
+    let row_lanes = if full && far.is_some() {
+        lanes_of(pixels.len() + 8, |k| pixels.get(k).copied().unwrap_or_default())
+    } else {
+        none()
+    };
     let packed = if full {
         PackedFace::new(&[], 0)
     } else {
@@ -826,6 +848,31 @@ mod tests {
             faces: vec![crate::rsm::RsmImage::new(face, pixels)],
             share: 1.0,
         }
+    }
+
+    /// The lanes hold record k's floats at k in every lane, across the tasks' block boundaries
+    /// (records 0..n for n just past two blocks, and none).
+    #[test]
+    fn the_lanes_hold_each_record_where_it_lies() {
+        let record = |k: usize| {
+            let f = k as f32;
+            PixelLight {
+                position: Vec3::new(f, f + 0.25, f + 0.5),
+                normal: Vec3::new(-f, 1.0, 2.0 * f),
+                flux_over_pi: Vec3::new(3.0 * f, 0.125, f * f),
+                disc: 1.0 / (f + 1.0),
+            }
+        };
+        let n = 2 * 4096 + 37;
+        let lanes = lanes_of(n, record);
+        for (j, lane) in lanes.iter().enumerate() {
+            assert_eq!(lane.len(), n);
+            for (k, v) in lane.iter().enumerate() {
+                let floats: [f32; PIXEL_FLOATS] = bytemuck::cast(record(k));
+                assert_eq!(v.to_bits(), floats[j].to_bits(), "lane {j}, record {k}");
+            }
+        }
+        assert!(lanes_of(0, record).iter().all(Vec::is_empty));
     }
 
     fn at_height_one(rsm: &Rsm, method: Method, samples: u32, radius: SampleRadius) -> f32 {
