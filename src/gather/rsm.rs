@@ -482,6 +482,8 @@ struct LaneReceiver<L> {
     x: [L; 3],
     /// −n.
     minus_n: [L; 3],
+    /// x's largest coordinate in magnitude, for `ROUNDING`.
+    extent: L,
 }
 
 impl<L: Lanes> LaneReceiver<L> {
@@ -490,8 +492,29 @@ impl<L: Lanes> LaneReceiver<L> {
         LaneReceiver {
             x: [L::splat(x.x), L::splat(x.y), L::splat(x.z)],
             minus_n: [L::splat(-n.x), L::splat(-n.y), L::splat(-n.z)],
+            extent: L::splat(x.abs().max_element()),
         }
     }
+}
+
+/// The lanes whose pixel square lies wholly behind the receiver's plane, which `near_term`
+/// returns zero for at once: its bound n·(x_p − x) + 1.5·h·√(1 − (n·n_p)²) < −2·rounding,
+/// with h² = π·(A_p/π)/4, taken in squares (m > 0 and 2.25·h²·(1 − (n·n_p)²) < m², m =
+/// −2·rounding − n·(x_p − x)) so there are no roots. Where rounding parts the two forms, the
+/// 1.5's margin over √2 still leaves the square behind the plane, and the clip gives zero too.
+#[inline(always)]
+fn near_behind<L: Lanes>(pixel: [L; 7], r: &LaneReceiver<L>) -> L {
+    let [ppx, ppy, ppz, pnx, pny, pnz, disc] = pixel;
+    let extent = r.extent.max(ppx.abs().max(ppy.abs()).max(ppz.abs()));
+    let rounding = L::splat(ROUNDING) * extent;
+    let (dx, dy, dz) = (ppx - r.x[0], ppy - r.x[1], ppz - r.x[2]);
+    // −n·(x_p − x) and (−n)·n_p, whose square is (n·n_p)².
+    let ahead = r.minus_n[0].mul_add(dx, r.minus_n[1].mul_add(dy, r.minus_n[2] * dz));
+    let c = r.minus_n[0].mul_add(pnx, r.minus_n[1].mul_add(pny, r.minus_n[2] * pnz));
+    let m = ahead - L::splat(2.0) * rounding;
+    let one = L::splat(1.0);
+    let reach2 = L::splat(2.25 * 0.25 * PI) * disc * (one - c * c).max(L::splat(0.0));
+    m.gt(L::splat(0.0)) & reach2.lt(m * m)
 }
 
 /// Records k..k + 8 of a structure-of-arrays table of `PixelLight`s (`lit_lanes`,
@@ -617,9 +640,9 @@ fn block_sum<L: Lanes>(
                 let lit = (flux[0].gt(zero) | flux[1].gt(zero) | flux[2].gt(zero)) & inside;
                 let (q, near_lanes) = lane_terms(pixel, &receiver, lit);
                 accumulate(&mut acc, flux, q);
-                let near_mask = near_lanes.bits();
-                if near_mask != 0 {
-                    for l in (0..8).filter(|l| near_mask & (1 << l) != 0) {
+                if near_lanes.bits() != 0 {
+                    let calls = (near_lanes & !near_behind(pixel, &receiver)).bits();
+                    for l in (0..8).filter(|l| calls & (1 << l) != 0) {
                         near += near_term(&face.pixels[k + l], x, n);
                     }
                 }
@@ -687,9 +710,9 @@ fn lit_sum<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3, skip: Option<([i64; 
         };
         let (q, near_lanes) = lane_terms(pixel, &receiver, keep);
         accumulate(&mut acc, flux, q);
-        let near_mask = near_lanes.bits();
-        if near_mask != 0 {
-            for l in (0..8).filter(|l| near_mask & (1 << l) != 0) {
+        if near_lanes.bits() != 0 {
+            let calls = (near_lanes & !near_behind(pixel, &receiver)).bits();
+            for l in (0..8).filter(|l| calls & (1 << l) != 0) {
                 near += near_term(&face.pixels[face.lit[k + l] as usize], x, n);
             }
         }
@@ -1117,7 +1140,7 @@ mod tests {
     #[test]
     fn the_near_terms_early_zero_is_the_clipped_squares() {
         let mut random = crate::testing::uniforms(11);
-        let (mut zeros, mut lit) = (0, 0);
+        let (mut zeros, mut lit, mut skips, mut bound) = (0, 0, 0, 0);
         for k in 0..4000 {
             let centre = Vec3::new(random(), random(), random()) * 100.0 - 50.0;
             let normal = Vec3::new(random() - 0.5, random() - 0.5, random() - 0.5).normalize();
@@ -1149,8 +1172,45 @@ mod tests {
             );
             zeros += usize::from(want == Vec3::ZERO);
             lit += usize::from(want.max_element() > 0.0);
+            // The lanes' form of the bound, on every lane kind: where it skips the call, the
+            // clipped square gives nothing.
+            let floats: [f32; PIXEL_FLOATS] = bytemuck::cast(e);
+            let pixel = [0, 1, 2, 3, 4, 5, 9].map(|j| floats[j]);
+            for (kind, skipped) in [
+                ("best", lanes::dispatch(Behind { pixel, x, n })),
+                ("baseline", lanes::baseline(Behind { pixel, x, n })),
+            ] {
+                if skipped {
+                    assert_eq!(want, Vec3::ZERO, "case {k} on {kind}: skipped a lit square");
+                }
+                skips += usize::from(skipped);
+            }
+            let rounding = ROUNDING * x.abs().max(e.position.abs()).max_element();
+            let tilt = (1.0 - n.dot(e.normal).powi(2)).max(0.0).sqrt();
+            bound += usize::from(n.dot(e.position - x) + 1.5 * h * tilt < -2.0 * rounding);
         }
         assert!(zeros > 1000 && lit > 1000, "{zeros} zero, {lit} lit");
+        // The lanes skip what `near_term`'s bound zeroes, on both kinds, but for rounding.
+        assert!(bound > 500, "{bound} zeroed by the bound");
+        assert!(
+            skips.abs_diff(2 * bound) <= 4,
+            "{skips} skipped on two kinds, {bound} by the bound"
+        );
+    }
+
+    /// `near_behind` on one pixel in every lane.
+    struct Behind {
+        pixel: [f32; 7],
+        x: Vec3,
+        n: Vec3,
+    }
+
+    impl WithLanes for Behind {
+        type Output = bool;
+        fn run<L: Lanes>(self) -> bool {
+            let behind = near_behind(self.pixel.map(L::splat), &LaneReceiver::new(self.x, self.n));
+            behind.bits() == 0xff
+        }
     }
 
     /// `block_sum` on the best lanes and the baseline's for one rectangle, with the lit pixels
