@@ -201,37 +201,8 @@ struct Claim {
 pub fn rasterize(scene: &Scene, atlas: &Atlas, supersample: u32) -> Texels {
     let (w, h) = (atlas.width, atlas.height);
     let page_texels = w as u64 * h as u64;
-    let claims_per_instance: Vec<Vec<Claim>> = (0..scene.instances.len())
-        .into_par_iter()
-        .map(|i| {
-            let ia = &atlas.instances[i];
-            let mut out = Vec::new();
-            for t in 0..ia.triangles.len() {
-                let tri = atlas.texel_triangle(i, t);
-                raster::for_each_texel(tri, w, h, |x, y| {
-                    let centre = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-                    out.push(Claim {
-                        key: ia.page as u64 * page_texels + (y * w + x) as u64,
-                        dist2: raster::distance_squared(centre, tri),
-                        instance: i as u32,
-                        triangle: t as u32,
-                    });
-                });
-            }
-            out
-        })
-        .collect();
-    let mut claims: Vec<Claim> = claims_per_instance.into_iter().flatten().collect();
-    // Deterministic order: by texel, then nearest triangle first, then instance and triangle.
-    claims.par_sort_unstable_by(|a, b| {
-        a.key
-            .cmp(&b.key)
-            .then(a.dist2.total_cmp(&b.dist2))
-            .then(a.instance.cmp(&b.instance))
-            .then(a.triangle.cmp(&b.triangle))
-    });
-
-    // Group boundaries.
+    let claims = claims(atlas);
+    // Group boundaries: each texel's claims.
     let mut groups: Vec<(usize, usize)> = Vec::new();
     let mut start = 0;
     for k in 1..=claims.len() {
@@ -240,138 +211,226 @@ pub fn rasterize(scene: &Scene, atlas: &Atlas, supersample: u32) -> Texels {
             start = k;
         }
     }
-
-    let epsilon = scene.surface_epsilon();
-    let k = supersample.max(1);
-    struct TexelOut {
-        key: u64,
-        instance: u32,
-        triangle: u32,
-        chart: u32,
-        conflict: bool,
-        samples: Vec<(Vec3, Vec3, Vec3, Vec3, bool)>,
-    }
-    let outs: Vec<TexelOut> = groups
-        .par_iter()
-        .map(|&(a, b)| {
-            let cands = &claims[a..b];
-            let owner = cands[0];
-            let chart_of = |c: &Claim| atlas.instances[c.instance as usize].triangle_chart[c.triangle as usize];
-            let owner_chart = chart_of(&owner);
-            let conflict = cands
-                .iter()
-                .any(|c| c.instance != owner.instance || chart_of(c) != owner_chart);
-            let key = owner.key;
-            let pixel = (key % page_texels) as u32;
-            let (x, y) = ((pixel % w) as f32, (pixel / w) as f32);
-            // Only candidates of the owning chart, so a texel never mixes surfaces.
-            let own: Vec<&Claim> = cands
-                .iter()
-                .filter(|c| c.instance == owner.instance && chart_of(c) == owner_chart)
-                .collect();
-            let mut samples = Vec::with_capacity((k * k) as usize);
-            let sample_at = |c: &Claim, bary_gltf: Vec3| {
-                // Unwrapping keeps triangle order, and xref maps the output vertices of atlas
-                // triangle t onto the glTF-order vertices of instance triangle t.
-                let inst = &scene.instances[c.instance as usize];
-                let w_inst = inst.bary_from_gltf_order(bary_gltf);
-                let s = inst.surface(&scene.materials, c.triangle as usize, w_inst);
-                (
-                    s.position + epsilon * s.geometric_normal,
-                    s.normal,
-                    s.geometric_normal,
-                    s.albedo,
-                    s.double_sided,
-                )
-            };
-            for sy in 0..k {
-                for sx in 0..k {
-                    let p = Vec2::new(x + (sx as f32 + 0.5) / k as f32, y + (sy as f32 + 0.5) / k as f32);
-                    let hit = own.iter().find_map(|c| {
-                        let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
-                        raster::barycentric(p, tri)
-                            .filter(|w| raster::inside(*w))
-                            .map(|w| (c, w.max(Vec3::ZERO) / w.max(Vec3::ZERO).element_sum()))
-                    });
-                    if let Some((c, w)) = hit {
-                        samples.push(sample_at(c, w));
-                    }
-                }
+    let sampler = Sampler {
+        scene,
+        atlas,
+        epsilon: scene.surface_epsilon(),
+        k: supersample.max(1),
+    };
+    // Each block of texels is sampled into a `Texels` of its own; the blocks join in order.
+    let blocks: Vec<Texels> = groups
+        .par_chunks(2048)
+        .map(|block| {
+            let mut t = Texels::default();
+            for &(a, b) in block {
+                sampler.texel(&claims[a..b], page_texels, &mut t);
             }
-            if samples.is_empty() {
-                // No sample point lies on the chart: the texel stands for the part of its square
-                // the chart covers, so it is sampled at that part's centroid. The point nearest
-                // the centre, on the chart's edge, would sit in the corner itself where that
-                // edge is a contact, where the estimators' near field fails.
-                let (mut area, mut moment) = (0.0f32, Vec2::ZERO);
-                for c in &own {
-                    let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
-                    if let Some((a, centroid)) = raster::clip_to_square(x, y, tri) {
-                        area += a;
-                        moment += a * centroid;
-                    }
-                }
-                let target = if area > 0.0 {
-                    moment / area
-                } else {
-                    Vec2::new(x + 0.5, y + 0.5)
-                };
-                // The centroid of a non-convex cover may miss it: the nearest point of the
-                // nearest triangle then.
-                let (c, w) = own
-                    .iter()
-                    .map(|c| {
-                        let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
-                        (
-                            *c,
-                            raster::closest_barycentric(target, tri),
-                            raster::distance_squared(target, tri),
-                        )
-                    })
-                    .min_by(|a, b| a.2.total_cmp(&b.2))
-                    .map(|(c, w, _)| (c, w))
-                    .unwrap_or((&owner, Vec3::new(1.0, 0.0, 0.0)));
-                samples.push(sample_at(c, w));
-            }
-            TexelOut {
-                key,
-                instance: owner.instance,
-                triangle: owner.triangle,
-                chart: owner_chart,
-                conflict,
-                samples,
-            }
+            t
         })
         .collect();
-
     let mut t = Texels {
         width: w,
         height: h,
         page_count: atlas.page_count,
-        epsilon,
+        epsilon: sampler.epsilon,
         ..Default::default()
     };
-    for o in outs {
-        t.page.push((o.key / page_texels) as u32);
-        t.pixel.push((o.key % page_texels) as u32);
-        t.instance.push(o.instance);
-        t.triangle.push(o.triangle);
-        t.chart.push(o.chart);
-        t.conflicts += o.conflict as u32;
-        t.first_sample.push(t.position.len() as u32);
-        let texel = t.page.len() as u32 - 1;
-        for (p, n, g, a, d) in o.samples {
-            t.position.push(p);
-            t.normal.push(n);
-            t.geometric_normal.push(g);
-            t.albedo.push(a);
-            t.double_sided.push(d);
-            t.faces.push(if d { FRONT | BACK } else { FRONT });
-            t.sample_texel.push(texel);
-        }
+    t.reserve(
+        blocks.iter().map(|b| b.page.len()).sum(),
+        blocks.iter().map(|b| b.position.len()).sum(),
+    );
+    for b in blocks {
+        t.append(b);
     }
     t.first_sample.push(t.position.len() as u32);
     t
+}
+
+/// Every (texel, triangle) overlap of every instance's charts, in a deterministic order: by
+/// texel, then nearest triangle first, then instance and triangle (no two claims tie, so the
+/// order does not depend on how the work was split).
+fn claims(atlas: &Atlas) -> Vec<Claim> {
+    let (w, h) = (atlas.width, atlas.height);
+    let page_texels = w as u64 * h as u64;
+    let triangles: Vec<(u32, u32)> = (0..atlas.instances.len() as u32)
+        .flat_map(|i| (0..atlas.instances[i as usize].triangles.len() as u32).map(move |t| (i, t)))
+        .collect();
+    let mut claims = triangles
+        .par_iter()
+        .fold(Vec::new, |mut out: Vec<Claim>, &(i, t)| {
+            let page = atlas.instances[i as usize].page as u64;
+            let tri = atlas.texel_triangle(i as usize, t as usize);
+            raster::for_each_texel(tri, w, h, |x, y| {
+                let centre = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                out.push(Claim {
+                    key: page * page_texels + (y * w + x) as u64,
+                    dist2: raster::distance_squared(centre, tri),
+                    instance: i,
+                    triangle: t,
+                });
+            });
+            out
+        })
+        .reduce(Vec::new, |mut a, mut b| {
+            a.append(&mut b);
+            a
+        });
+    // A distance is never negative, so its bits order as `total_cmp` does.
+    claims.par_sort_unstable_by_key(|c| (c.key, c.dist2.to_bits(), c.instance, c.triangle));
+    claims
+}
+
+/// What sampling a texel needs from the scene and the atlas.
+struct Sampler<'a> {
+    scene: &'a Scene,
+    atlas: &'a Atlas,
+    epsilon: f32,
+    /// k × k samples per texel.
+    k: u32,
+}
+
+impl Sampler<'_> {
+    fn chart_of(&self, c: &Claim) -> u32 {
+        self.atlas.instances[c.instance as usize].triangle_chart[c.triangle as usize]
+    }
+
+    /// The texel of `cands` (its claims, nearest first) and its samples, appended to `t`.
+    fn texel(&self, cands: &[Claim], page_texels: u64, t: &mut Texels) {
+        let (atlas, k) = (self.atlas, self.k);
+        let owner = cands[0];
+        let owner_chart = self.chart_of(&owner);
+        // Only candidates of the owning chart, so a texel never mixes surfaces.
+        let own = || {
+            cands
+                .iter()
+                .filter(move |c| c.instance == owner.instance && self.chart_of(c) == owner_chart)
+        };
+        let conflict = own().count() != cands.len();
+        let pixel = (owner.key % page_texels) as u32;
+        let (x, y) = ((pixel % atlas.width) as f32, (pixel / atlas.width) as f32);
+        let texel = t.page.len() as u32;
+        t.page.push((owner.key / page_texels) as u32);
+        t.pixel.push(pixel);
+        t.instance.push(owner.instance);
+        t.triangle.push(owner.triangle);
+        t.chart.push(owner_chart);
+        t.conflicts += conflict as u32;
+        t.first_sample.push(t.position.len() as u32);
+        let first = t.position.len();
+        for sy in 0..k {
+            for sx in 0..k {
+                let p = Vec2::new(x + (sx as f32 + 0.5) / k as f32, y + (sy as f32 + 0.5) / k as f32);
+                let hit = own().find_map(|c| {
+                    let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
+                    raster::barycentric(p, tri)
+                        .filter(|w| raster::inside(*w))
+                        .map(|w| (c, w.max(Vec3::ZERO) / w.max(Vec3::ZERO).element_sum()))
+                });
+                if let Some((c, w)) = hit {
+                    self.push_sample(c, w, texel, t);
+                }
+            }
+        }
+        if t.position.len() > first {
+            return;
+        }
+        // No sample point lies on the chart: the texel stands for the part of its square the
+        // chart covers, so it is sampled at that part's centroid. The point nearest the centre,
+        // on the chart's edge, would sit in the corner itself where that edge is a contact,
+        // where the estimators' near field fails.
+        let (mut area, mut moment) = (0.0f32, Vec2::ZERO);
+        for c in own() {
+            let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
+            if let Some((a, centroid)) = raster::clip_to_square(x, y, tri) {
+                area += a;
+                moment += a * centroid;
+            }
+        }
+        let target = if area > 0.0 {
+            moment / area
+        } else {
+            Vec2::new(x + 0.5, y + 0.5)
+        };
+        // The centroid of a non-convex cover may miss it: the nearest point of the nearest
+        // triangle then.
+        let (c, w) = own()
+            .map(|c| {
+                let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
+                (
+                    c,
+                    raster::closest_barycentric(target, tri),
+                    raster::distance_squared(target, tri),
+                )
+            })
+            .min_by(|a, b| a.2.total_cmp(&b.2))
+            .map(|(c, w, _)| (c, w))
+            .unwrap_or((&owner, Vec3::new(1.0, 0.0, 0.0)));
+        self.push_sample(c, w, texel, t);
+    }
+
+    /// The surface sample of claim `c` at barycentrics `bary_gltf` (glTF vertex order), of
+    /// texel `texel`, appended to `t`.
+    fn push_sample(&self, c: &Claim, bary_gltf: Vec3, texel: u32, t: &mut Texels) {
+        // Unwrapping keeps triangle order, and xref maps the output vertices of atlas triangle
+        // t onto the glTF-order vertices of instance triangle t.
+        let inst = &self.scene.instances[c.instance as usize];
+        let w = inst.bary_from_gltf_order(bary_gltf);
+        let s = inst.surface(&self.scene.materials, c.triangle as usize, w);
+        t.position.push(s.position + self.epsilon * s.geometric_normal);
+        t.normal.push(s.normal);
+        t.geometric_normal.push(s.geometric_normal);
+        t.albedo.push(s.albedo);
+        t.double_sided.push(s.double_sided);
+        t.faces.push(if s.double_sided { FRONT | BACK } else { FRONT });
+        t.sample_texel.push(texel);
+    }
+}
+
+impl Texels {
+    /// Room for `texels` more texels and `samples` more samples.
+    fn reserve(&mut self, texels: usize, samples: usize) {
+        for v in [
+            &mut self.page,
+            &mut self.pixel,
+            &mut self.instance,
+            &mut self.triangle,
+            &mut self.chart,
+        ] {
+            v.reserve(texels);
+        }
+        self.first_sample.reserve(texels + 1);
+        for v in [
+            &mut self.position,
+            &mut self.normal,
+            &mut self.geometric_normal,
+            &mut self.albedo,
+        ] {
+            v.reserve(samples);
+        }
+        self.double_sided.reserve(samples);
+        self.faces.reserve(samples);
+        self.sample_texel.reserve(samples);
+    }
+
+    /// `other`'s texels and samples after these (its sample and texel indices moved past
+    /// ours); both without the closing `first_sample`.
+    fn append(&mut self, other: Texels) {
+        let (texels, samples) = (self.page.len() as u32, self.position.len() as u32);
+        self.page.extend_from_slice(&other.page);
+        self.pixel.extend_from_slice(&other.pixel);
+        self.instance.extend_from_slice(&other.instance);
+        self.triangle.extend_from_slice(&other.triangle);
+        self.chart.extend_from_slice(&other.chart);
+        self.first_sample.extend(other.first_sample.iter().map(|f| f + samples));
+        self.position.extend_from_slice(&other.position);
+        self.normal.extend_from_slice(&other.normal);
+        self.geometric_normal.extend_from_slice(&other.geometric_normal);
+        self.albedo.extend_from_slice(&other.albedo);
+        self.double_sided.extend_from_slice(&other.double_sided);
+        self.faces.extend_from_slice(&other.faces);
+        self.sample_texel.extend(other.sample_texel.iter().map(|s| s + texels));
+        self.conflicts += other.conflicts;
+    }
 }
 
 #[cfg(test)]

@@ -63,34 +63,67 @@ pub fn distance_squared(p: Vec2, t: [Vec2; 3]) -> f32 {
 /// area (separating axis test). Touching along an edge does not count, so a chart edge on a
 /// texel boundary does not claim the texel beyond it.
 pub fn square_overlaps(x: f32, y: f32, t: [Vec2; 3]) -> bool {
-    const EPS: f32 = 1e-5;
-    let (lo, hi) = (Vec2::new(x, y), Vec2::new(x + 1.0, y + 1.0));
-    let tmin = t[0].min(t[1]).min(t[2]);
-    let tmax = t[0].max(t[1]).max(t[2]);
-    if tmax.x <= lo.x + EPS || tmin.x >= hi.x - EPS || tmax.y <= lo.y + EPS || tmin.y >= hi.y - EPS {
-        return false;
+    Overlap::new(t).square(x, y)
+}
+
+/// `square_overlaps` of one triangle at many squares: its bounds and separating axes, with
+/// the triangle's extent and tolerance along each, computed once.
+pub struct Overlap {
+    tmin: Vec2,
+    tmax: Vec2,
+    /// (axis, triangle's extent [t0, t1] along it, tolerance); edges of zero length have none.
+    axes: [Option<(Vec2, f32, f32, f32)>; 3],
+}
+
+const OVERLAP_EPS: f32 = 1e-5;
+
+impl Overlap {
+    pub fn new(t: [Vec2; 3]) -> Self {
+        let axes = std::array::from_fn(|k| {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            let axis = (b - a).perp();
+            (axis.length_squared() != 0.0).then(|| {
+                let tri = [a.dot(axis), t[(k + 2) % 3].dot(axis)];
+                (
+                    axis,
+                    tri[0].min(tri[1]),
+                    tri[0].max(tri[1]),
+                    OVERLAP_EPS * axis.length(),
+                )
+            })
+        });
+        Overlap {
+            tmin: t[0].min(t[1]).min(t[2]),
+            tmax: t[0].max(t[1]).max(t[2]),
+            axes,
+        }
     }
-    let corners = [lo, Vec2::new(hi.x, lo.y), hi, Vec2::new(lo.x, hi.y)];
-    for k in 0..3 {
-        let (a, b) = (t[k], t[(k + 1) % 3]);
-        let axis = (b - a).perp();
-        if axis.length_squared() == 0.0 {
-            continue;
-        }
-        let tri = [a.dot(axis), t[(k + 2) % 3].dot(axis)];
-        let (t0, t1) = (tri[0].min(tri[1]), tri[0].max(tri[1]));
-        let (mut s0, mut s1) = (f32::INFINITY, f32::NEG_INFINITY);
-        for c in corners {
-            let d = c.dot(axis);
-            s0 = s0.min(d);
-            s1 = s1.max(d);
-        }
-        let tol = EPS * axis.length();
-        if s1 <= t0 + tol || s0 >= t1 - tol {
+
+    /// True when the open square [x, x+1]×[y, y+1] and the triangle overlap with positive area.
+    pub fn square(&self, x: f32, y: f32) -> bool {
+        let (lo, hi) = (Vec2::new(x, y), Vec2::new(x + 1.0, y + 1.0));
+        let (tmin, tmax) = (self.tmin, self.tmax);
+        if tmax.x <= lo.x + OVERLAP_EPS
+            || tmin.x >= hi.x - OVERLAP_EPS
+            || tmax.y <= lo.y + OVERLAP_EPS
+            || tmin.y >= hi.y - OVERLAP_EPS
+        {
             return false;
         }
+        let corners = [lo, Vec2::new(hi.x, lo.y), hi, Vec2::new(lo.x, hi.y)];
+        for &(axis, t0, t1, tol) in self.axes.iter().flatten() {
+            let (mut s0, mut s1) = (f32::INFINITY, f32::NEG_INFINITY);
+            for c in corners {
+                let d = c.dot(axis);
+                s0 = s0.min(d);
+                s1 = s1.max(d);
+            }
+            if s1 <= t0 + tol || s0 >= t1 - tol {
+                return false;
+            }
+        }
+        true
     }
-    true
 }
 
 /// The part of triangle `t` inside the texel square [x, x+1]×[y, y+1] (Sutherland–Hodgman
@@ -145,9 +178,10 @@ pub fn for_each_texel(t: [Vec2; 3], width: u32, height: u32, mut f: impl FnMut(u
     let y0 = tmin.y.floor().max(0.0) as u32;
     let x1 = (tmax.x.ceil().min(width as f32) as u32).min(width);
     let y1 = (tmax.y.ceil().min(height as f32) as u32).min(height);
+    let overlap = Overlap::new(t);
     for y in y0..y1 {
         for x in x0..x1 {
-            if square_overlaps(x as f32, y as f32, t) {
+            if overlap.square(x as f32, y as f32) {
                 f(x, y);
             }
         }
