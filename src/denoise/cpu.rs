@@ -105,63 +105,6 @@ impl CpuDenoiser<'_> {
             .collect()
     }
 
-    /// One level: the weighted blend of p's 3×3 chart neighbours at `step`. `prefilter` leaves
-    /// the values and averages the variance alone (no luminance weight).
-    fn level(&self, guide: &Guide, input: &Noisy, step: i64, prefilter: bool, walls: &[[bool; 4]]) -> Noisy {
-        let n = guide.texels.texel_count();
-        // Each texel's luminance, read by every neighbour that weighs it.
-        let level = Level {
-            guide,
-            input,
-            luminance: (0..n)
-                .into_par_iter()
-                .with_min_len(1024)
-                .map(|p| luminance(input.value(p)))
-                .collect(),
-            step,
-            prefilter,
-            walls,
-        };
-        let blend = |p| level.blend(p);
-        let count = input.layers.len();
-        if prefilter || count == 0 {
-            let variance = (0..n)
-                .into_par_iter()
-                .with_min_len(64)
-                .map(|p| blend(p).variance)
-                .collect();
-            return Noisy {
-                layers: input.layers.clone(),
-                variance,
-            };
-        }
-        // Each layer is blended with the texel's weights as soon as they are known, while its
-        // neighbours are in cache: the layers' values interleaved, a texel's together.
-        let mut variance = vec![0.0; n];
-        let mut values = vec![Vec3::ZERO; n * count];
-        variance
-            .par_iter_mut()
-            .zip(values.par_chunks_mut(count))
-            .enumerate()
-            .with_min_len(64)
-            .for_each(|(p, (var, out))| {
-                let b = blend(p);
-                *var = b.variance;
-                for (o, layer) in out.iter_mut().zip(&input.layers) {
-                    let mut v = Vec3::ZERO;
-                    for (&q, &w) in b.texel[..b.count].iter().zip(&b.weight[..b.count]) {
-                        v += w * layer[q as usize];
-                    }
-                    *o = v / b.w_sum;
-                }
-            });
-        let layers = (0..count)
-            .into_par_iter()
-            .map(|l| values.iter().skip(l).step_by(count).copied().collect())
-            .collect();
-        Noisy { layers, variance }
-    }
-
     /// True when a surface lies between texels p and q.
     fn blocked(&self, guide: &Guide, p: usize, q: usize) -> bool {
         let (a, b) = (guide.position[p], guide.position[q]);
@@ -175,27 +118,98 @@ impl CpuDenoiser<'_> {
     }
 }
 
-/// What one level reads: the guide, the level's input and its luminance per texel, the step,
-/// the walls at that step, and whether it is the prefilter.
+/// What one level reads: the guide, the level's input (its layers, their variance and their
+/// sum's luminance per texel), the step, the walls at that step, and whether it is the
+/// prefilter.
 struct Level<'a> {
     guide: &'a Guide<'a>,
-    input: &'a Noisy,
-    luminance: Vec<f32>,
+    layers: &'a [Vec<Vec3>],
+    variance: &'a [f32],
+    luminance: &'a [f32],
     step: i64,
     prefilter: bool,
     walls: &'a [[bool; 4]],
 }
 
+/// A level's output: the filtered layers, their variance and their sum's luminance, which
+/// the next level reads; two of them take turns, so the levels allocate nothing after the
+/// first two.
+#[derive(Default)]
+struct Filtered {
+    layers: Vec<Vec<Vec3>>,
+    variance: Vec<f32>,
+    luminance: Vec<f32>,
+}
+
+/// Texels a task filters at a time.
+const BLOCK: usize = 256;
+
+/// A task's block of a level's output: its first texel, and its runs of the variance, the
+/// luminance and each layer.
+type OutputBlock<'a> = (usize, &'a mut [f32], &'a mut [f32], Vec<&'a mut [Vec3]>);
+
 impl Level<'_> {
+    /// The prefilter's variance: p's neighbours' averaged, the values left alone.
+    fn prefiltered_variance(&self) -> Vec<f32> {
+        (0..self.variance.len())
+            .into_par_iter()
+            .with_min_len(64)
+            .map(|p| self.blend(p).variance)
+            .collect()
+    }
+
+    /// Writes the level's output into `out` (its buffers reused): each layer blended with a
+    /// texel's weights as soon as they are known, while its neighbours are in cache, and the
+    /// luminance of the layers' sum beside them.
+    fn filter_into(&self, out: &mut Filtered) {
+        let n = self.variance.len();
+        out.layers.resize_with(self.layers.len(), Vec::new);
+        for v in &mut out.layers {
+            v.resize(n, Vec3::ZERO);
+        }
+        out.variance.resize(n, 0.0);
+        out.luminance.resize(n, 0.0);
+        // Each block of texels with its runs of the variance, the luminance and every layer.
+        let mut blocks: Vec<OutputBlock> = out
+            .variance
+            .chunks_mut(BLOCK)
+            .zip(out.luminance.chunks_mut(BLOCK))
+            .enumerate()
+            .map(|(b, (var, lum))| (b * BLOCK, var, lum, Vec::with_capacity(self.layers.len())))
+            .collect();
+        for layer in &mut out.layers {
+            for (block, run) in blocks.iter_mut().zip(layer.chunks_mut(BLOCK)) {
+                block.3.push(run);
+            }
+        }
+        blocks.into_par_iter().for_each(|(start, var, lum, mut runs)| {
+            for (i, (var, lum)) in var.iter_mut().zip(lum.iter_mut()).enumerate() {
+                let b = self.blend(start + i);
+                *var = b.variance;
+                // The layers' sum as `Noisy::value` adds it.
+                let mut value = Vec3::ZERO;
+                for (run, layer) in runs.iter_mut().zip(self.layers) {
+                    let mut v = Vec3::ZERO;
+                    for (&q, &w) in b.texel[..b.count].iter().zip(&b.weight[..b.count]) {
+                        v += w * layer[q as usize];
+                    }
+                    run[i] = v / b.w_sum;
+                    value += run[i];
+                }
+                *lum = luminance(value);
+            }
+        });
+    }
+
     /// Texel p's blend.
     #[inline]
     fn blend(&self, p: usize) -> Blend {
-        let (guide, input, lum_in) = (self.guide, self.input, &self.luminance);
+        let (guide, lum_in, variance) = (self.guide, self.luminance, self.variance);
         let (step, prefilter, walls) = (self.step, self.prefilter, self.walls);
         let t = guide.texels;
         let (px, py) = page_xy(guide, p);
         let (page, chart, instance) = (t.page[p], t.chart[p], t.instance[p]);
-        let (lp, var_p) = (lum_in[p], input.variance[p]);
+        let (lp, var_p) = (lum_in[p], variance[p]);
         let (np, xp, size) = (guide.normal[p], guide.position[p], guide.size[p].max(1e-12));
         // σ_l·√Var_p, shared by the luminance weight's scale and the reach's.
         let noise = SIGMA_L * var_p.max(0.0).sqrt();
@@ -260,8 +274,8 @@ impl Level<'_> {
             blend.texel[blend.count] = q as u32;
             blend.weight[blend.count] = w;
             blend.count += 1;
-            var_sum += w * w * input.variance[q];
-            var_mean += w * input.variance[q];
+            var_sum += w * w * variance[q];
+            var_mean += w * variance[q];
         }
         blend.variance = if prefilter {
             var_mean / blend.w_sum
@@ -279,17 +293,56 @@ impl Denoiser for CpuDenoiser<'_> {
 
     fn denoise(&self, guide: &Guide, input: &Noisy) -> Result<Noisy> {
         let walls_1 = self.walls(guide, 1, None);
+        let luminance: Vec<f32> = (0..input.variance.len())
+            .into_par_iter()
+            .with_min_len(1024)
+            .map(|p| luminance(input.value(p)))
+            .collect();
         // The prefilter keeps the values and averages the variance.
-        let mut current = self.level(guide, input, 1, true, &walls_1);
+        let variance = Level {
+            guide,
+            layers: &input.layers,
+            variance: &input.variance,
+            luminance: &luminance,
+            step: 1,
+            prefilter: true,
+            walls: &walls_1,
+        }
+        .prefiltered_variance();
+        let (mut current, mut next) = (Filtered::default(), Filtered::default());
         let mut walls = walls_1;
-        for level in 0..LEVELS {
-            let step = 1 << level;
+        for k in 0..LEVELS {
+            let step = 1 << k;
             if step > 1 {
                 walls = self.walls(guide, step, Some(&walls));
             }
-            current = self.level(guide, &current, step, false, &walls);
+            let (layers, variance, luminance) = if k == 0 {
+                (&input.layers[..], &variance[..], &luminance[..])
+            } else {
+                (&current.layers[..], &current.variance[..], &current.luminance[..])
+            };
+            let this = Level {
+                guide,
+                layers,
+                variance,
+                luminance,
+                step,
+                prefilter: false,
+                walls: &walls,
+            };
+            this.filter_into(&mut next);
+            std::mem::swap(&mut current, &mut next);
         }
-        Ok(current)
+        if LEVELS == 0 {
+            return Ok(Noisy {
+                layers: input.layers.clone(),
+                variance,
+            });
+        }
+        Ok(Noisy {
+            layers: current.layers,
+            variance: current.variance,
+        })
     }
 }
 
