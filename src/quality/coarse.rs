@@ -89,12 +89,7 @@ pub fn full_cost(rsms: &[Rsm], texels: &Texels, cost: &CostModel) -> (u64, f64) 
 /// `full_cost` of `planned` with the far fields `with_far_field(planned, chain)` would give
 /// them, read from where they lie (no face copied); `None` where they do not pair up.
 fn chain_cost(planned: &[Rsm], chain: &[(u32, Vec<Rsm>)], texels: &Texels, cost: &CostModel) -> Option<(u64, f64)> {
-    let pairs = |r: usize, p: &Rsm| {
-        chain
-            .iter()
-            .all(|(_, c)| c.len() == planned.len() && c[r].light == p.light && c[r].faces.len() == p.faces.len())
-    };
-    if !planned.iter().enumerate().all(|(r, p)| pairs(r, p)) {
+    if !pairs_up(planned, chain) {
         return None;
     }
     let chains = planned.iter().enumerate().flat_map(|(r, p)| {
@@ -188,27 +183,35 @@ pub fn choose(
 /// smaller size, largest first): each level's far field is the next; `None` where they do
 /// not pair up.
 fn with_far_field(planned: &[Rsm], chain: &[(u32, Vec<Rsm>)]) -> Option<Vec<Rsm>> {
-    planned
-        .iter()
-        .enumerate()
-        .map(|(r, p)| {
-            let mut p = p.clone();
-            let (light, faces) = (p.light, p.faces.len());
-            for (i, face) in p.faces.iter_mut().enumerate() {
-                let mut far = None;
-                for (_, coarse) in chain.iter().rev() {
-                    let c = coarse.get(r).filter(|c| c.light == light && c.faces.len() == faces)?;
-                    let mut level = c.faces[i].clone();
-                    level.on_device = None;
-                    level.far = far.map(Box::new);
-                    far = Some(level);
-                }
-                face.far = far.map(Box::new);
+    if !pairs_up(planned, chain) {
+        return None;
+    }
+    let built = planned.iter().enumerate().map(|(r, p)| {
+        let mut p = p.clone();
+        for (i, face) in p.faces.iter_mut().enumerate() {
+            let mut far = None;
+            for (_, coarse) in chain.iter().rev() {
+                let mut level = coarse[r].faces[i].clone();
+                level.on_device = None;
+                level.far = far.map(Box::new);
+                far = Some(level);
             }
-            Some(p)
-        })
-        .collect::<Option<Vec<_>>>()
-        .filter(|_| chain.iter().all(|(_, c)| c.len() == planned.len()))
+            face.far = far.map(Box::new);
+        }
+        p
+    });
+    Some(built.collect())
+}
+
+/// True when every rung of `chain` holds the planned RSMs' lights in their order, each with
+/// as many faces: the rule by which `with_far_field` builds a chain and `chain_cost` prices it.
+fn pairs_up(planned: &[Rsm], chain: &[(u32, Vec<Rsm>)]) -> bool {
+    chain.iter().all(|(_, c)| {
+        c.len() == planned.len()
+            && c.iter()
+                .zip(planned)
+                .all(|(c, p)| c.light == p.light && c.faces.len() == p.faces.len())
+    })
 }
 
 /// The relative noise of a `samples`-sample estimate whose `PILOT_SAMPLES`-sample pilot had
