@@ -18,7 +18,7 @@ use crate::post::{self, Page};
 use crate::progress::Progress;
 use crate::quality;
 use crate::rsm::Rsm;
-use crate::rsm::plan::RsmPlan;
+use crate::rsm::plan::{RsmPlan, owned_by, owned_range};
 use crate::scene::Scene;
 use crate::settings::{Backend, BakeSettings, Hardware, Method, Quality, SampleRadius};
 use crate::shard::{DirectLight, Lit, Shared};
@@ -691,22 +691,6 @@ impl Coarse<'_> {
         }
         Ok(())
     }
-}
-
-/// The RSMs `source` owns: `render_planned` draws each source's side by side.
-fn owned_by(rsms: &[Rsm], source: SourceId) -> &[Rsm] {
-    &rsms[owned_range(rsms, source)]
-}
-
-fn owned_range(rsms: &[Rsm], source: SourceId) -> std::ops::Range<usize> {
-    let start = rsms.iter().position(|r| r.owner == source).unwrap_or(rsms.len());
-    let len = rsms[start..].iter().take_while(|r| r.owner == source).count();
-    debug_assert_eq!(
-        len,
-        rsms.iter().filter(|r| r.owner == source).count(),
-        "{source:?}'s RSMs apart"
-    );
-    start..start + len
 }
 
 /// Direct light of every sample of `texels`: punctual lights and emitters, with (denoiser on)

@@ -41,6 +41,7 @@
 pub mod backend;
 pub mod bake;
 pub mod bench;
+pub mod blocks;
 pub mod bounce;
 pub mod bvh;
 pub mod chart;

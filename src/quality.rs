@@ -26,6 +26,7 @@ use crate::gather::GatherParams;
 use crate::gather::cpu::CpuGatherer;
 use crate::light::LightKind;
 use crate::rsm::Rsm;
+use crate::rsm::plan::owned_by;
 use crate::scene::{Bounds, Scene};
 use crate::settings::{BakeSettings, Hardware, Method, SampleRadius};
 use crate::source::{Numbering, SourceId};
@@ -350,8 +351,8 @@ pub fn plan_methods(
     };
     let mut per_light_cost = 0.0;
     for plan in plans.iter_mut().filter(|p| !p.skipped) {
-        let own: Vec<Rsm> = rsms.iter().filter(|r| r.owner == plan.source).cloned().collect();
-        let occluded = leak_probe(bvh, &own.iter().collect::<Vec<_>>(), texels, eps, settings.seed);
+        let own = owned_by(rsms, plan.source);
+        let occluded = leak_probe(bvh, own, texels, eps, settings.seed);
         plan.leak_occlusion = Some(occluded);
         let leaks = occluded > LEAK_THRESHOLD;
         plan.reasons.push(if leaks {
@@ -372,7 +373,7 @@ pub fn plan_methods(
         let faces: f64 = own.iter().map(Rsm::weighted_faces).sum();
         let lit: f64 = own.iter().map(|r| r.lit_pixels() as f64).sum();
         let mut candidates = Vec::new();
-        let rel = pilot(&own, Method::Rsm, PILOT_SAMPLES, 0);
+        let rel = pilot(own, Method::Rsm, PILOT_SAMPLES, 0);
         let n = samples_for(rel, target);
         candidates.push(Candidate {
             method: Method::Rsm,
@@ -388,7 +389,7 @@ pub fn plan_methods(
             predicted_cost_s: cost.full_s(texels, lit),
             admissible: !leaks,
         });
-        let rel = pilot(&own, Method::Vpl, PILOT_SAMPLES, 0);
+        let rel = pilot(own, Method::Vpl, PILOT_SAMPLES, 0);
         let n = samples_for(rel, target);
         candidates.push(Candidate {
             method: Method::Vpl,
@@ -470,8 +471,8 @@ pub fn fixed_methods(
     owners.dedup();
     let mut out = Vec::new();
     for owner in owners {
-        let own: Vec<&Rsm> = rsms.iter().filter(|r| r.owner == owner).collect();
-        if leak_probe(world.bvh, &own, texels, eps, settings.seed) > 0.0 {
+        let own = owned_by(rsms, owner);
+        if leak_probe(world.bvh, own, texels, eps, settings.seed) > 0.0 {
             continue;
         }
         clear.push(owner);
@@ -508,7 +509,7 @@ pub fn fixed_methods(
 
 /// Transfer-weighted share of occluded reflector→receiver rays, over pairs of flux-sampled RSM
 /// pixels and texel samples.
-fn leak_probe(bvh: &SceneBvh, rsms: &[&Rsm], texels: &Texels, eps: f32, seed: u64) -> f32 {
+fn leak_probe(bvh: &SceneBvh, rsms: &[Rsm], texels: &Texels, eps: f32, seed: u64) -> f32 {
     // Pixels weighed by the flux the RSM estimators sum: what escapes an emitter's view.
     let pixels: Vec<(&crate::rsm::RsmFace, &crate::rsm::RsmPixel, f32)> = rsms
         .iter()

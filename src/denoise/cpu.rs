@@ -170,18 +170,15 @@ impl Level<'_> {
         out.variance.resize(n, 0.0);
         out.luminance.resize(n, 0.0);
         // Each block of texels with its runs of the variance, the luminance and every layer.
-        let mut blocks: Vec<OutputBlock> = out
+        let layer_runs = crate::blocks::blocks_of(&mut out.layers, n, BLOCK);
+        let blocks: Vec<OutputBlock> = out
             .variance
             .chunks_mut(BLOCK)
             .zip(out.luminance.chunks_mut(BLOCK))
+            .zip(layer_runs)
             .enumerate()
-            .map(|(b, (var, lum))| (b * BLOCK, var, lum, Vec::with_capacity(self.layers.len())))
+            .map(|(b, ((var, lum), runs))| (b * BLOCK, var, lum, runs))
             .collect();
-        for layer in &mut out.layers {
-            for (block, run) in blocks.iter_mut().zip(layer.chunks_mut(BLOCK)) {
-                block.3.push(run);
-            }
-        }
         blocks.into_par_iter().for_each(|(start, var, lum, mut runs)| {
             for (i, (var, lum)) in var.iter_mut().zip(lum.iter_mut()).enumerate() {
                 let b = self.blend(start + i);

@@ -121,16 +121,9 @@ impl PreparedRsm {
 fn lanes_of(n: usize, record: impl Fn(usize) -> PixelLight + Sync) -> [Vec<f32>; PIXEL_FLOATS] {
     const BLOCK: usize = 4096;
     let mut lanes: [Vec<f32>; PIXEL_FLOATS] = std::array::from_fn(|_| vec![0.0; n]);
-    let mut blocks: Vec<Vec<&mut [f32]>> = (0..n.div_ceil(BLOCK))
-        .map(|_| Vec::with_capacity(PIXEL_FLOATS))
-        .collect();
-    for lane in &mut lanes {
-        for (block, run) in blocks.iter_mut().zip(lane.chunks_mut(BLOCK)) {
-            block.push(run);
-        }
-    }
+    let blocks = crate::blocks::blocks_of(&mut lanes, n, BLOCK);
     blocks.into_par_iter().enumerate().for_each(|(b, mut block)| {
-        for k in 0..block[0].len() {
+        for k in 0..block.first().map_or(0, |run| run.len()) {
             let floats: [f32; PIXEL_FLOATS] = bytemuck::cast(record(b * BLOCK + k));
             for (lane, v) in block.iter_mut().zip(floats) {
                 lane[k] = v;
@@ -517,6 +510,29 @@ fn near_behind<L: Lanes>(pixel: [L; 7], r: &LaneReceiver<L>) -> L {
     m.gt(L::splat(0.0)) & reach2.lt(m * m)
 }
 
+/// Adds to `sum`, lane by lane in order, `near_term` of the `near` lanes of records k..k + 8
+/// (`lane_terms`' second value), but for those wholly behind the receiver (`near_behind`),
+/// which give zero: record k + l is pixel `lit[k + l]` of `pixels` (pixel k + l where there
+/// is no `lit`).
+#[inline(always)]
+fn add_near_lanes<L: Lanes>(
+    sum: &mut Vec3,
+    near: L,
+    pixel: [L; 7],
+    r: &LaneReceiver<L>,
+    (pixels, lit, k): (&[PixelLight], Option<&[u32]>, usize),
+    (x, n): (Vec3, Vec3),
+) {
+    if near.bits() == 0 {
+        return;
+    }
+    let calls = (near & !near_behind(pixel, r)).bits();
+    for l in (0..8).filter(|l| calls & (1 << l) != 0) {
+        let i = lit.map_or(k + l, |lit| lit[k + l] as usize);
+        *sum += near_term(&pixels[i], x, n);
+    }
+}
+
 /// Records k..k + 8 of a structure-of-arrays table of `PixelLight`s (`lit_lanes`,
 /// `row_lanes`): the pixel as `lane_terms` takes it (position, normal, disc), and the flux.
 #[inline(always)]
@@ -640,12 +656,7 @@ fn block_sum<L: Lanes>(
                 let lit = (flux[0].gt(zero) | flux[1].gt(zero) | flux[2].gt(zero)) & inside;
                 let (q, near_lanes) = lane_terms(pixel, &receiver, lit);
                 accumulate(&mut acc, flux, q);
-                if near_lanes.bits() != 0 {
-                    let calls = (near_lanes & !near_behind(pixel, &receiver)).bits();
-                    for l in (0..8).filter(|l| calls & (1 << l) != 0) {
-                        near += near_term(&face.pixels[k + l], x, n);
-                    }
-                }
+                add_near_lanes(&mut near, near_lanes, pixel, &receiver, (&face.pixels, None, k), (x, n));
                 *evaluated += lit.bits().count_ones() as u64;
                 i += 8;
             }
@@ -710,12 +721,14 @@ fn lit_sum<L: Lanes>(face: &PreparedFace, x: Vec3, n: Vec3, skip: Option<([i64; 
         };
         let (q, near_lanes) = lane_terms(pixel, &receiver, keep);
         accumulate(&mut acc, flux, q);
-        if near_lanes.bits() != 0 {
-            let calls = (near_lanes & !near_behind(pixel, &receiver)).bits();
-            for l in (0..8).filter(|l| calls & (1 << l) != 0) {
-                near += near_term(&face.pixels[face.lit[k + l] as usize], x, n);
-            }
-        }
+        add_near_lanes(
+            &mut near,
+            near_lanes,
+            pixel,
+            &receiver,
+            (&face.pixels, Some(&face.lit), k),
+            (x, n),
+        );
     }
     Vec3::new(acc[0].reduce_add(), acc[1].reduce_add(), acc[2].reduce_add()) + near
 }

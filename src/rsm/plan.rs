@@ -54,6 +54,23 @@ pub fn render_rsms(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels, s
     render_planned(renderer, scene, texels, &RsmPlan::uniform(scene, size))
 }
 
+/// The RSMs `source` owns in `rsms`: `render_planned` draws each source's side by side.
+pub fn owned_by(rsms: &[Rsm], source: SourceId) -> &[Rsm] {
+    &rsms[owned_range(rsms, source)]
+}
+
+/// Where `owned_by`'s RSMs lie in `rsms` (empty at the end where there are none).
+pub fn owned_range(rsms: &[Rsm], source: SourceId) -> std::ops::Range<usize> {
+    let start = rsms.iter().position(|r| r.owner == source).unwrap_or(rsms.len());
+    let len = rsms[start..].iter().take_while(|r| r.owner == source).count();
+    debug_assert_eq!(
+        len,
+        rsms.iter().filter(|r| r.owner == source).count(),
+        "{source:?}'s RSMs apart"
+    );
+    start..start + len
+}
+
 /// The RSMs of `plan`.
 pub fn render_planned(renderer: &dyn RsmRenderer, scene: &Scene, texels: &Texels, plan: &RsmPlan) -> Result<Vec<Rsm>> {
     let numbering = Numbering::of(scene);
