@@ -39,6 +39,8 @@ pub trait Lanes:
     fn gt(self, o: Self) -> Self;
     /// `a` where the mask `self` is set, `b` elsewhere.
     fn select(self, a: Self, b: Self) -> Self;
+    /// The correctly rounded square root, the same on every kind as `f32::sqrt`.
+    fn sqrt(self) -> Self;
     /// `self` where it is below `o`, else `o` (x86's `minps`: `o` where either is NaN).
     #[inline(always)]
     fn min(self, o: Self) -> Self {
@@ -119,6 +121,10 @@ impl Lanes for f32x8 {
     #[inline(always)]
     fn splat(v: f32) -> Self {
         f32x8::splat(v)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f32x8::sqrt(self)
     }
     #[inline(always)]
     fn load(v: &[f32], k: usize) -> Self {
@@ -287,6 +293,10 @@ mod avx {
             #[inline(always)]
             fn splat(v: f32) -> Self {
                 $t(avx!(_mm256_set1_ps(v)))
+            }
+            #[inline(always)]
+            fn sqrt(self) -> Self {
+                $t(avx!(_mm256_sqrt_ps(self.0)))
             }
             #[inline(always)]
             fn load(v: &[f32], k: usize) -> Self {
@@ -632,11 +642,13 @@ mod tests {
         out.extend(hi.to_array().map(bits));
         // Last: a·b + b, fused or not (`MUL_ADD`).
         out.extend(a.mul_add(b, b).to_array().map(bits));
+        out.extend(a.abs().sqrt().to_array().map(bits));
         out
     }
 
-    /// Where `ops` puts `mul_add`'s lanes.
+    /// Where `ops` puts `mul_add`'s lanes, and then `sqrt`'s.
     const MUL_ADD: usize = 164;
+    const SQRT: usize = MUL_ADD + 8;
 
     /// A float's bits, every NaN as one (which NaN an invalid operation gives is the
     /// hardware's or the constant folder's, and nothing reads it).
@@ -675,6 +687,10 @@ mod tests {
             assert_eq!(best[MUL_ADD + l], bits(want), "mul_add lane {l} on {}", kind());
         }
         assert_ne!(bits(a[6].mul_add(b[6], b[6])), bits(a[6] * b[6] + b[6]));
+        assert_eq!(best[SQRT..], base[SQRT..], "sqrt on {}", kind());
+        for l in 0..8 {
+            assert_eq!(base[SQRT + l], bits(a[l].abs().sqrt()), "sqrt lane {l}");
+        }
         for l in 0..8 {
             let (x, y) = (a[l], b[l]);
             for (k, want) in [x + y, x - y, x * y, x / y, -x].into_iter().enumerate() {

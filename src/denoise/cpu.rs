@@ -7,6 +7,7 @@ use rayon::prelude::*;
 use super::{Denoiser, EPSILON_L, Guide, H, LEVELS, Noisy, SIGMA_L, SIGMA_N, luminance, predicted_change};
 use crate::bvh::World;
 use crate::error::Result;
+use crate::lanes::{self, Lanes, WithLanes};
 use crate::settings::Hardware;
 
 pub struct CpuDenoiser<'a> {
@@ -52,14 +53,17 @@ fn midpoint(guide: &Guide, p: usize, q: usize, (dx, dy): (i64, i64), step: i64) 
     let m = guide
         .lookup
         .texel_of_pixel(t.page[p], (t.pixel[p] as i64 + half) as u32)?;
+    if !(same_side(guide, p, m) && same_side(guide, m, q)) {
+        return None;
+    }
     let (a, b) = (guide.position[p], guide.position[q]);
     let off = (guide.position[m] - 0.5 * (a + b)).length();
-    (same_side(guide, p, m) && same_side(guide, m, q) && off <= COLLINEAR * (b - a).length()).then_some(m)
+    (off <= COLLINEAR * (b - a).length()).then_some(m)
 }
 
 /// c^σ_n for σ_n = 32 by five squarings (a libm `powf` per neighbour cost a third of a level).
-#[inline]
-fn pow_sigma_n(c: f32) -> f32 {
+#[inline(always)]
+fn pow_sigma_n<L: Lanes>(c: L) -> L {
     const _: () = assert!(SIGMA_N == 32.0);
     let c2 = c * c;
     let c4 = c2 * c2;
@@ -151,11 +155,15 @@ type OutputBlock<'a> = (usize, &'a mut [f32], &'a mut [f32], Vec<&'a mut [Vec3]>
 impl Level<'_> {
     /// The prefilter's variance: p's neighbours' averaged, the values left alone.
     fn prefiltered_variance(&self) -> Vec<f32> {
-        (0..self.variance.len())
-            .into_par_iter()
-            .with_min_len(64)
-            .map(|p| self.blend(p).variance)
-            .collect()
+        let mut out = vec![0.0; self.variance.len()];
+        out.par_chunks_mut(BLOCK).enumerate().for_each(|(b, run)| {
+            lanes::dispatch(Prefilter {
+                level: self,
+                start: b * BLOCK,
+                run,
+            })
+        });
+        out
     }
 
     /// Writes the level's output into `out` (its buffers reused): each layer blended with a
@@ -179,28 +187,16 @@ impl Level<'_> {
             .enumerate()
             .map(|(b, ((var, lum), runs))| (b * BLOCK, var, lum, runs))
             .collect();
-        blocks.into_par_iter().for_each(|(start, var, lum, mut runs)| {
-            for (i, (var, lum)) in var.iter_mut().zip(lum.iter_mut()).enumerate() {
-                let b = self.blend(start + i);
-                *var = b.variance;
-                // The layers' sum as `Noisy::value` adds it.
-                let mut value = Vec3::ZERO;
-                for (run, layer) in runs.iter_mut().zip(self.layers) {
-                    let mut v = Vec3::ZERO;
-                    for (&q, &w) in b.texel[..b.count].iter().zip(&b.weight[..b.count]) {
-                        v += w * layer[q as usize];
-                    }
-                    run[i] = v / b.w_sum;
-                    value += run[i];
-                }
-                *lum = luminance(value);
-            }
-        });
+        blocks
+            .into_par_iter()
+            .for_each(|block| lanes::dispatch(Filter { level: self, block }));
     }
 
-    /// Texel p's blend.
-    #[inline]
-    fn blend(&self, p: usize) -> Blend {
+    /// Texel p's blend. Its eight neighbours' weights are computed in the lanes, a neighbour
+    /// a lane, each with the same operations in the same order as one at a time (so the same
+    /// bits on every lane kind); their exponentials and the sums stay in neighbour order.
+    #[inline(always)]
+    fn blend<L: Lanes>(&self, p: usize) -> Blend {
         let (guide, lum_in, variance) = (self.guide, self.luminance, self.variance);
         let (step, prefilter, walls) = (self.step, self.prefilter, self.walls);
         let t = guide.texels;
@@ -214,10 +210,13 @@ impl Level<'_> {
         // from p to q (`super::predicted_change`), weighed against the noise as a luminance
         // difference is (∞ where there is no noise and no light).
         let reach_scale = noise + EPSILON_L * lp;
-        // Per neighbour k = 3j + i: the texel, its weight's product part, the exponent of its
-        // exponential factors (so each weight takes one exp) and its distance from p.
-        let mut near: [Option<(usize, f32, f32, f32)>; 9] = [None; 9];
-        for (k, slot) in near.iter_mut().enumerate() {
+        // Per lane l (neighbour k = OFF_CENTRE[l]): the texel, its B-spline weight (0 across
+        // a wall), its normal, its offset from p and its luminance.
+        let mut texel = [u32::MAX; 8];
+        let (mut h, mut lq) = ([0.0f32; 8], [0.0f32; 8]);
+        let (mut n, mut d) = ([[0.0f32; 8]; 3], [[0.0f32; 8]; 3]);
+        let mut present = 0u32;
+        for (l, &k) in OFF_CENTRE.iter().enumerate() {
             let (i, j) = (k % 3, k / 3);
             let (dx, dy) = (i as i64 - 1, j as i64 - 1);
             let Some(q) = guide.texel(page, px + dx * step, py + dy * step) else {
@@ -226,53 +225,76 @@ impl Level<'_> {
             if t.chart[q] != chart || t.instance[q] != instance {
                 continue;
             }
-            let mut w = H[i] * H[j];
-            let (mut exponent, mut distance) = (0.0, 0.0);
-            if q != p {
-                // Neighbour k of p is neighbour 8 − k of q.
-                let wall = if k > 4 { walls[p][k - 5] } else { walls[q][3 - k] };
-                let cos = np.dot(guide.normal[q]).max(0.0);
-                let d = guide.position[q] - xp;
-                let plane = np.dot(d) / size;
-                distance = d.length();
-                w *= if wall { 0.0 } else { pow_sigma_n(cos) };
-                exponent = plane * plane;
-                if !prefilter {
-                    let lq = lum_in[q];
-                    let scale = noise + EPSILON_L * lp.max(lq);
-                    if scale > 0.0 {
-                        exponent += (lp - lq).abs() / scale;
-                    } else {
-                        w = 0.0;
-                    }
-                }
+            present |= 1 << l;
+            texel[l] = q as u32;
+            // Neighbour k of p is neighbour 8 − k of q.
+            let wall = if k > 4 { walls[p][k - 5] } else { walls[q][3 - k] };
+            h[l] = if wall { 0.0 } else { H[i] * H[j] };
+            let (nq, xq) = (guide.normal[q], guide.position[q] - xp);
+            for a in 0..3 {
+                n[a][l] = nq[a];
+                d[a][l] = xq[a];
             }
-            *slot = Some((q, w, exponent, distance));
+            lq[l] = lum_in[q];
         }
+        let zero = L::splat(0.0);
+        let lanes3 = |v: &[[f32; 8]; 3]| [L::from_array(v[0]), L::from_array(v[1]), L::from_array(v[2])];
+        let (n, d) = (lanes3(&n), lanes3(&d));
+        let [npx, npy, npz] = np.to_array().map(L::splat);
+        let cos = (npx * n[0] + npy * n[1] + npz * n[2]).max(zero);
+        let plane = (npx * d[0] + npy * d[1] + npz * d[2]) / L::splat(size);
+        // H_i·H_j·cos^σ_n, or H_i·H_j·0 across a wall.
+        let h = L::from_array(h);
+        let mut w = h * h.gt(zero).select(pow_sigma_n(cos), zero);
+        let mut exponent = plane * plane;
+        if !prefilter {
+            let (lp_, lq) = (L::splat(lp), L::from_array(lq));
+            let scale = L::splat(noise) + L::splat(EPSILON_L) * lp_.max(lq);
+            let positive = scale.gt(zero);
+            exponent = positive.select(exponent + (lp_ - lq).abs() / scale, exponent);
+            w = positive.select(w, zero);
+            // The bias a neighbour brings near a contact: the curve of the light between p
+            // and q, and its slope too where q's mirror image across p (lane 7 − l) is
+            // missing (one side averaged alone), weighed against the noise
+            // (`predicted_change`; no change where nothing stands around p).
+            let distance = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            let mirrored = present.reverse_bits() >> 24;
+            let one_sided = L::from_array(std::array::from_fn(|l| {
+                if mirrored & (1 << l) == 0 {
+                    f32::from_bits(u32::MAX)
+                } else {
+                    0.0
+                }
+            }));
+            let change = predicted_change(lp, distance, guide.reach[p], one_sided);
+            if reach_scale > 0.0 {
+                // No change adds +0 to an exponent that is at least +0: nothing.
+                if let Some(change) = change {
+                    exponent = exponent + change / L::splat(reach_scale);
+                }
+            } else {
+                exponent = exponent + L::splat(f32::INFINITY);
+            }
+        }
+        let (w, exponent) = (w.to_array(), exponent.to_array());
         let mut blend = Blend::default();
         let (mut var_sum, mut var_mean) = (0.0f32, 0.0f32);
-        for k in 0..9 {
-            let Some((q, w, mut exponent, distance)) = near[k] else {
-                continue;
-            };
-            // The bias a neighbour brings near a contact: the curve of the light between p and
-            // q, and its slope too where q's mirror image across p is missing (one side
-            // averaged alone), weighed against the noise (`predicted_change`).
-            if !prefilter && q != p && w > 0.0 {
-                let change = predicted_change(lp, distance, guide.reach[p], near[8 - k].is_none());
-                exponent += if reach_scale > 0.0 {
-                    change / reach_scale
-                } else {
-                    f32::INFINITY
-                };
-            }
-            let w = if w > 0.0 { w * (-exponent).exp() } else { 0.0 };
+        let mut add = |q: usize, w: f32| {
             blend.w_sum += w;
             blend.texel[blend.count] = q as u32;
             blend.weight[blend.count] = w;
             blend.count += 1;
             var_sum += w * w * variance[q];
             var_mean += w * variance[q];
+        };
+        for (l, &q) in texel.iter().enumerate() {
+            if l == 4 {
+                // p itself, between neighbours 3 and 5: H_1², and no exponent.
+                add(p, H[1] * H[1]);
+            }
+            if q != u32::MAX {
+                add(q as usize, if w[l] > 0.0 { w[l] * (-exponent[l]).exp() } else { 0.0 });
+            }
         }
         blend.variance = if prefilter {
             var_mean / blend.w_sum
@@ -283,13 +305,65 @@ impl Level<'_> {
     }
 }
 
+/// One block of a level's output, on the lanes `lanes::dispatch` picks.
+struct Filter<'l, 'o> {
+    level: &'l Level<'l>,
+    block: OutputBlock<'o>,
+}
+
+impl WithLanes for Filter<'_, '_> {
+    type Output = ();
+    #[inline(always)]
+    fn run<L: Lanes>(self) {
+        let (start, var, lum, mut runs) = self.block;
+        for (i, (var, lum)) in var.iter_mut().zip(lum.iter_mut()).enumerate() {
+            let b = self.level.blend::<L>(start + i);
+            *var = b.variance;
+            // The layers' sum as `Noisy::value` adds it.
+            let mut value = Vec3::ZERO;
+            for (run, layer) in runs.iter_mut().zip(self.level.layers) {
+                let mut v = Vec3::ZERO;
+                for (&q, &w) in b.texel[..b.count].iter().zip(&b.weight[..b.count]) {
+                    v += w * layer[q as usize];
+                }
+                run[i] = v / b.w_sum;
+                value += run[i];
+            }
+            *lum = luminance(value);
+        }
+    }
+}
+
+/// One block of the prefilter's variance, from texel `start` on.
+struct Prefilter<'l, 'o> {
+    level: &'l Level<'l>,
+    start: usize,
+    run: &'o mut [f32],
+}
+
+impl WithLanes for Prefilter<'_, '_> {
+    type Output = ();
+    #[inline(always)]
+    fn run<L: Lanes>(self) {
+        for (i, v) in self.run.iter_mut().enumerate() {
+            *v = self.level.blend::<L>(self.start + i).variance;
+        }
+    }
+}
+
+/// The 3 × 3 neighbours k = 3j + i but the centre, a lane each: lane l's mirror image across
+/// the centre, neighbour 8 − k, is lane 7 − l.
+const OFF_CENTRE: [usize; 8] = [0, 1, 2, 3, 5, 6, 7, 8];
+
 impl Denoiser for CpuDenoiser<'_> {
     fn hardware(&self) -> Hardware {
         Hardware::Cpu
     }
 
     fn denoise(&self, guide: &Guide, input: &Noisy) -> Result<Noisy> {
+        let t0 = std::time::Instant::now();
         let walls_1 = self.walls(guide, 1, None);
+        eprintln!("T walls1 {:?}", t0.elapsed());
         let luminance: Vec<f32> = (0..input.variance.len())
             .into_par_iter()
             .with_min_len(1024)
@@ -306,12 +380,14 @@ impl Denoiser for CpuDenoiser<'_> {
             walls: &walls_1,
         }
         .prefiltered_variance();
+        eprintln!("T prefilter {:?}", t0.elapsed());
         let (mut current, mut next) = (Filtered::default(), Filtered::default());
         let mut walls = walls_1;
         for k in 0..LEVELS {
             let step = 1 << k;
             if step > 1 {
                 walls = self.walls(guide, step, Some(&walls));
+                eprintln!("T walls{step} {:?}", t0.elapsed());
             }
             let (layers, variance, luminance) = if k == 0 {
                 (&input.layers[..], &variance[..], &luminance[..])
@@ -328,6 +404,7 @@ impl Denoiser for CpuDenoiser<'_> {
                 walls: &walls,
             };
             this.filter_into(&mut next);
+            eprintln!("T level{k} {:?}", t0.elapsed());
             std::mem::swap(&mut current, &mut next);
         }
         if LEVELS == 0 {
@@ -349,9 +426,180 @@ mod tests {
 
     use super::*;
     use crate::bvh::SceneBvh;
+    use crate::denoise::CURVATURE;
     use crate::denoise::reach::ReachRays;
     use crate::testing::{bake_scene, cornell_box, load_builder, quick_settings, two_rooms};
     use crate::texels::lookup::LightmapLookup;
+
+    /// Texel p's blend one neighbour at a time, in plain f32 arithmetic: the formulas of
+    /// `Level::blend` (and of `predicted_change`) as the module documents them.
+    fn scalar_blend(level: &Level, p: usize) -> Blend {
+        let guide = level.guide;
+        let t = guide.texels;
+        let (px, py) = page_xy(guide, p);
+        let (lp, var_p) = (level.luminance[p], level.variance[p]);
+        let (np, xp, size) = (guide.normal[p], guide.position[p], guide.size[p].max(1e-12));
+        let noise = SIGMA_L * var_p.max(0.0).sqrt();
+        let reach_scale = noise + EPSILON_L * lp;
+        let mut near: [Option<(usize, f32, f32, f32)>; 9] = [None; 9];
+        for (k, slot) in near.iter_mut().enumerate() {
+            let (i, j) = (k % 3, k / 3);
+            let (x, y) = (px + (i as i64 - 1) * level.step, py + (j as i64 - 1) * level.step);
+            let Some(q) = guide.texel(t.page[p], x, y) else {
+                continue;
+            };
+            if t.chart[q] != t.chart[p] || t.instance[q] != t.instance[p] {
+                continue;
+            }
+            let (mut w, mut exponent, mut distance) = (H[i] * H[j], 0.0, 0.0);
+            if q != p {
+                let wall = if k > 4 {
+                    level.walls[p][k - 5]
+                } else {
+                    level.walls[q][3 - k]
+                };
+                let d = guide.position[q] - xp;
+                let plane = np.dot(d) / size;
+                distance = d.length();
+                w *= if wall {
+                    0.0
+                } else {
+                    np.dot(guide.normal[q]).max(0.0).powi(32)
+                };
+                exponent = plane * plane;
+                if !level.prefilter {
+                    let lq = level.luminance[q];
+                    let scale = noise + EPSILON_L * lp.max(lq);
+                    if scale > 0.0 {
+                        exponent += (lp - lq).abs() / scale;
+                    } else {
+                        w = 0.0;
+                    }
+                }
+            }
+            *slot = Some((q, w, exponent, distance));
+        }
+        let mut blend = Blend::default();
+        let (mut var_sum, mut var_mean) = (0.0f32, 0.0f32);
+        for k in 0..9 {
+            let Some((q, w, mut exponent, distance)) = near[k] else {
+                continue;
+            };
+            let reach = guide.reach[p];
+            if !level.prefilter && q != p && w > 0.0 {
+                let mut change = 0.0;
+                if reach < f32::MAX {
+                    let r = distance / reach;
+                    let one_sided = if near[8 - k].is_none() { r } else { 0.0 };
+                    change = lp * ((CURVATURE * r * r).min(1.0) + one_sided);
+                }
+                exponent += if reach_scale > 0.0 {
+                    change / reach_scale
+                } else {
+                    f32::INFINITY
+                };
+            }
+            let w = if w > 0.0 { w * (-exponent).exp() } else { 0.0 };
+            blend.w_sum += w;
+            blend.texel[blend.count] = q as u32;
+            blend.weight[blend.count] = w;
+            blend.count += 1;
+            var_sum += w * w * level.variance[q];
+            var_mean += w * level.variance[q];
+        }
+        blend.variance = if level.prefilter {
+            var_mean / blend.w_sum
+        } else {
+            var_sum / (blend.w_sum * blend.w_sum)
+        };
+        blend
+    }
+
+    /// Every texel's blend of a level, on the lanes the job runs on.
+    struct Blends<'l>(&'l Level<'l>);
+    impl WithLanes for Blends<'_> {
+        type Output = Vec<Blend>;
+        fn run<L: Lanes>(self) -> Vec<Blend> {
+            (0..self.0.variance.len()).map(|p| self.0.blend::<L>(p)).collect()
+        }
+    }
+
+    /// A blend's neighbours, and its weights, sum and variance as bits.
+    fn blend_bits(b: &Blend) -> (Vec<u32>, Vec<u32>, u32, u32) {
+        let weights = b.weight[..b.count].iter().map(|w| w.to_bits()).collect();
+        (
+            b.texel[..b.count].to_vec(),
+            weights,
+            b.w_sum.to_bits(),
+            b.variance.to_bits(),
+        )
+    }
+
+    /// The blend's eight neighbours a lane each give, on every lane kind, the bits of the
+    /// weights computed one neighbour at a time: in the Cornell box (walls where the boxes
+    /// stand on the floor, one-sided neighbours at chart edges, reach terms at contacts),
+    /// with light that differs from texel to texel and noise that is zero in places, at the
+    /// prefilter, the first level and a coarser one.
+    #[test]
+    fn lane_blends_are_the_weights_one_neighbour_at_a_time() {
+        let scene = load_builder(&cornell_box(Vec3::new(0.0, 1.9, 0.0), 10.0), "blend.glb");
+        let baked = bake_scene(scene.clone(), &quick_settings());
+        let bvh = SceneBvh::build(&scene);
+        let world = World {
+            scene: &scene,
+            bvh: &bvh,
+        };
+        let lookup = LightmapLookup::new(&baked.texels);
+        let reach = ReachRays::new(world, &baked.texels, &baked.atlas, 7, crate::denoise::REACH_TEXELS);
+        let guide = Guide::new(&baked.texels, &lookup, &reach);
+        let n = guide.texels.texel_count();
+        let luminance: Vec<f32> = (0..n).map(|p| 1.0 + 0.3 * (p * 7919 % 101) as f32 / 101.0).collect();
+        let variance: Vec<f32> = (0..n)
+            .map(|p| {
+                if p % 5 == 0 {
+                    0.0
+                } else {
+                    0.01 * (p * 104_729 % 37) as f32 / 37.0
+                }
+            })
+            .collect();
+        let layers = vec![luminance.iter().map(|&l| Vec3::splat(l)).collect::<Vec<_>>()];
+        let denoiser = CpuDenoiser { world };
+        let (mut walled, mut one_sided, mut reached) = (0, 0, 0);
+        for (step, prefilter) in [(1, true), (1, false), (4, false)] {
+            let walls = denoiser.walls(&guide, step, None);
+            let level = Level {
+                guide: &guide,
+                layers: &layers,
+                variance: &variance,
+                luminance: &luminance,
+                step,
+                prefilter,
+                walls: &walls,
+            };
+            let lanes = lanes::dispatch(Blends(&level));
+            let base = lanes::baseline(Blends(&level));
+            let avx = lanes::avx_only(Blends(&level));
+            for p in 0..n {
+                let want = blend_bits(&scalar_blend(&level, p));
+                assert_eq!(blend_bits(&lanes[p]), want, "step {step}, texel {p}, {}", lanes::kind());
+                assert_eq!(blend_bits(&base[p]), want, "step {step}, texel {p}, baseline");
+                if let Some(avx) = &avx {
+                    assert_eq!(blend_bits(&avx[p]), want, "step {step}, texel {p}, avx");
+                }
+                if !prefilter && guide.reach[p] < f32::MAX {
+                    reached += 1;
+                    one_sided += usize::from(lanes[p].count < 9);
+                }
+            }
+            walled += walls.iter().flatten().filter(|&&w| w).count();
+        }
+        // What the weights' terms are tested on: walls, reach and missing neighbours.
+        assert!(
+            walled > 0 && reached > 100 && one_sided > 100,
+            "{walled} {reached} {one_sided}"
+        );
+    }
 
     /// The walls at steps 2 to 16 from the half steps' are the walls traced pair by pair: in
     /// the two rooms (a wall standing across one floor chart) and the Cornell box (boxes on

@@ -33,8 +33,10 @@ pub mod gpu;
 pub mod reach;
 
 use glam::Vec3;
+use rayon::prelude::*;
 
 use crate::error::Result;
+use crate::lanes::Lanes;
 use crate::settings::Hardware;
 use crate::texels::Texels;
 use crate::texels::lookup::LightmapLookup;
@@ -69,14 +71,18 @@ pub const CURVATURE: f32 = 4.0;
 /// slope that a one-sided neighbour (its mirror image across p is not on p's chart) adds, one
 /// side averaged alone. Both are biases: far from any surface (R_p → ∞) they vanish, near a
 /// contact they outweigh the noise and p keeps its light.
-pub fn predicted_change(lp: f32, distance: f32, reach: f32, one_sided: bool) -> f32 {
-    // Nothing around (R_p = f32::MAX): no change, and no subnormal r, whose arithmetic is a
-    // hundred times slower on x86.
+///
+/// Here for eight neighbours q at a time, a lane each (`one_sided` a mask); `None` where
+/// nothing stands around p (R_p = `f32::MAX`), so there is no change, and no subnormal r,
+/// whose arithmetic is a hundred times slower on x86.
+#[inline(always)]
+pub fn predicted_change<L: Lanes>(lp: f32, distance: L, reach: f32, one_sided: L) -> Option<L> {
     if reach >= f32::MAX {
-        return 0.0;
+        return None;
     }
-    let r = distance / reach;
-    lp * ((CURVATURE * r * r).min(1.0) + if one_sided { r } else { 0.0 })
+    let r = distance / L::splat(reach);
+    let curve = (L::splat(CURVATURE) * r * r).min(L::splat(1.0));
+    Some(L::splat(lp) * (curve + (one_sided & r)))
 }
 
 /// The B-spline weights of offsets −1, 0, 1.
@@ -87,10 +93,10 @@ pub struct Guide<'a> {
     pub texels: &'a Texels,
     pub lookup: &'a LightmapLookup,
     /// Per texel: world position (lifted off the surface like its samples) and unit normal.
-    pub position: Vec<Vec3>,
-    pub normal: Vec<Vec3>,
+    pub position: &'a [Vec3],
+    pub normal: &'a [Vec3],
     /// Per texel: its world size, 1/density.
-    pub size: Vec<f32>,
+    pub size: &'a [f32],
     /// Per texel: R_p, Ward's harmonic mean distance to the surfaces around it (`reach`;
     /// `f32::MAX` where nothing stands within the filter's footprint).
     pub reach: Vec<f32>,
@@ -99,7 +105,7 @@ pub struct Guide<'a> {
 impl<'a> Guide<'a> {
     /// The guide of `texels`, with each texel's reach from `reach` (traced out to at least
     /// `REACH_TEXELS`).
-    pub fn new(texels: &'a Texels, lookup: &'a LightmapLookup, reach: &reach::ReachRays) -> Self {
+    pub fn new(texels: &'a Texels, lookup: &'a LightmapLookup, reach: &'a reach::ReachRays) -> Self {
         // Finite, so that a shader divides by it safely.
         let r = reach
             .harmonic(REACH_TEXELS)
@@ -110,9 +116,9 @@ impl<'a> Guide<'a> {
         Guide {
             texels,
             lookup,
-            position: frames.position.clone(),
-            normal: frames.normal.clone(),
-            size: frames.size.clone(),
+            position: &frames.position,
+            normal: &frames.normal,
+            size: &frames.size,
             reach: r,
         }
     }
@@ -197,6 +203,8 @@ pub fn relative_noise(n: &Noisy) -> f32 {
 /// Per texel, the variance of the mean of its samples' estimates.
 pub fn resolve_variance(texels: &Texels, variance: &[f32]) -> Vec<f32> {
     (0..texels.texel_count())
+        .into_par_iter()
+        .with_min_len(4096)
         .map(|i| {
             let (a, b) = (texels.first_sample[i] as usize, texels.first_sample[i + 1] as usize);
             let n = (b - a).max(1) as f32;
