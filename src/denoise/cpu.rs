@@ -21,8 +21,8 @@ const COLLINEAR: f32 = 1e-4;
 
 /// True when texels p and q lie on one chart, facing the same way: a pair whose wall is traced.
 fn same_side(guide: &Guide, p: usize, q: usize) -> bool {
-    let t = guide.texels;
-    t.chart[q] == t.chart[p] && t.instance[q] == t.instance[p] && guide.normal[p].dot(guide.normal[q]) > 0.0
+    let (a, b) = (&guide.neighbour[p], &guide.neighbour[q]);
+    a.chart == b.chart && a.instance == b.instance && a.normal.dot(b.normal) > 0.0
 }
 
 /// Texel p's column and row on its page.
@@ -56,8 +56,8 @@ fn midpoint(guide: &Guide, p: usize, q: usize, (dx, dy): (i64, i64), step: i64) 
     if !(same_side(guide, p, m) && same_side(guide, m, q)) {
         return None;
     }
-    let (a, b) = (guide.position[p], guide.position[q]);
-    let off = (guide.position[m] - 0.5 * (a + b)).length();
+    let (a, b) = (guide.neighbour[p].position, guide.neighbour[q].position);
+    let off = (guide.neighbour[m].position - 0.5 * (a + b)).length();
     (off <= COLLINEAR * (b - a).length()).then_some(m)
 }
 
@@ -222,7 +222,8 @@ impl Level<'_> {
             let Some(q) = guide.texel(page, px + dx * step, py + dy * step) else {
                 continue;
             };
-            if t.chart[q] != chart || t.instance[q] != instance {
+            let nb = &guide.neighbour[q];
+            if nb.chart != chart || nb.instance != instance {
                 continue;
             }
             present |= 1 << l;
@@ -230,7 +231,7 @@ impl Level<'_> {
             // Neighbour k of p is neighbour 8 − k of q.
             let wall = if k > 4 { walls[p][k - 5] } else { walls[q][3 - k] };
             h[l] = if wall { 0.0 } else { H[i] * H[j] };
-            let (nq, xq) = (guide.normal[q], guide.position[q] - xp);
+            let (nq, xq) = (nb.normal, nb.position - xp);
             for a in 0..3 {
                 n[a][l] = nq[a];
                 d[a][l] = xq[a];

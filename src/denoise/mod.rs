@@ -100,6 +100,18 @@ pub struct Guide<'a> {
     /// Per texel: R_p, Ward's harmonic mean distance to the surfaces around it (`reach`;
     /// `f32::MAX` where nothing stands within the filter's footprint).
     pub reach: Vec<f32>,
+    /// Per texel, what a neighbour's weight reads of it, in one cache line's half.
+    pub neighbour: Vec<Neighbour>,
+}
+
+/// A texel's place as its neighbours' weights read it: position, normal, chart and instance.
+#[derive(Clone, Copy)]
+#[repr(C, align(32))]
+pub struct Neighbour {
+    pub position: Vec3,
+    pub chart: u32,
+    pub normal: Vec3,
+    pub instance: u32,
 }
 
 impl<'a> Guide<'a> {
@@ -113,7 +125,18 @@ impl<'a> Guide<'a> {
             .map(|r| r.min(f32::MAX))
             .collect();
         let frames = reach.frames();
+        let neighbour = (0..texels.texel_count())
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|t| Neighbour {
+                position: frames.position[t],
+                chart: texels.chart[t],
+                normal: frames.normal[t],
+                instance: texels.instance[t],
+            })
+            .collect();
         Guide {
+            neighbour,
             texels,
             lookup,
             position: &frames.position,
