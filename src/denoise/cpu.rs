@@ -432,6 +432,20 @@ mod tests {
     use crate::testing::{bake_scene, cornell_box, load_builder, quick_settings, two_rooms};
     use crate::texels::lookup::LightmapLookup;
 
+    /// Bakes `builder`'s scene and calls `f` with its world and the denoiser's guide.
+    fn with_guide(builder: &crate::testing::SceneBuilder, f: impl FnOnce(World, &Guide)) {
+        let scene = load_builder(builder, "guide.glb");
+        let baked = bake_scene(scene.clone(), &quick_settings());
+        let bvh = SceneBvh::build(&scene);
+        let world = World {
+            scene: &scene,
+            bvh: &bvh,
+        };
+        let lookup = LightmapLookup::new(&baked.texels);
+        let reach = ReachRays::new(world, &baked.texels, &baked.atlas, 7, crate::denoise::REACH_TEXELS);
+        f(world, &Guide::new(&baked.texels, &lookup, &reach));
+    }
+
     /// Texel p's blend one neighbour at a time, in plain f32 arithmetic: the formulas of
     /// `Level::blend` (and of `predicted_change`) as the module documents them.
     fn scalar_blend(level: &Level, p: usize) -> Blend {
@@ -543,16 +557,13 @@ mod tests {
     /// prefilter, the first level and a coarser one.
     #[test]
     fn lane_blends_are_the_weights_one_neighbour_at_a_time() {
-        let scene = load_builder(&cornell_box(Vec3::new(0.0, 1.9, 0.0), 10.0), "blend.glb");
-        let baked = bake_scene(scene.clone(), &quick_settings());
-        let bvh = SceneBvh::build(&scene);
-        let world = World {
-            scene: &scene,
-            bvh: &bvh,
-        };
-        let lookup = LightmapLookup::new(&baked.texels);
-        let reach = ReachRays::new(world, &baked.texels, &baked.atlas, 7, crate::denoise::REACH_TEXELS);
-        let guide = Guide::new(&baked.texels, &lookup, &reach);
+        with_guide(&cornell_box(Vec3::new(0.0, 1.9, 0.0), 10.0), |world, guide| {
+            blends_match(world, guide)
+        });
+    }
+
+    /// The check of `lane_blends_are_the_weights_one_neighbour_at_a_time` on one guide.
+    fn blends_match(world: World, guide: &Guide) {
         let n = guide.texels.texel_count();
         let luminance: Vec<f32> = (0..n).map(|p| 1.0 + 0.3 * (p * 7919 % 101) as f32 / 101.0).collect();
         let variance: Vec<f32> = (0..n)
@@ -568,9 +579,9 @@ mod tests {
         let denoiser = CpuDenoiser { world };
         let (mut walled, mut one_sided, mut reached) = (0, 0, 0);
         for (step, prefilter) in [(1, true), (1, false), (4, false)] {
-            let walls = denoiser.walls(&guide, step, None);
+            let walls = denoiser.walls(guide, step, None);
             let level = Level {
-                guide: &guide,
+                guide,
                 layers: &layers,
                 variance: &variance,
                 luminance: &luminance,
@@ -611,34 +622,29 @@ mod tests {
             ("rooms", two_rooms()),
             ("box", cornell_box(Vec3::new(0.0, 1.9, 0.0), 10.0)),
         ] {
-            let scene = load_builder(&builder, "walls.glb");
-            let baked = bake_scene(scene.clone(), &quick_settings());
-            let bvh = SceneBvh::build(&scene);
-            let world = World {
-                scene: &scene,
-                bvh: &bvh,
-            };
-            let lookup = LightmapLookup::new(&baked.texels);
-            let reach = ReachRays::new(world, &baked.texels, &baked.atlas, 7, crate::denoise::REACH_TEXELS);
-            let guide = Guide::new(&baked.texels, &lookup, &reach);
-            let denoiser = CpuDenoiser { world };
-            let mut half = denoiser.walls(&guide, 1, None);
-            let (mut blocked, mut flat, mut paired) = (0, 0, 0);
-            for step in [2, 4, 8, 16] {
-                let traced = denoiser.walls(&guide, step, None);
-                let from_half = denoiser.walls(&guide, step, Some(&half));
-                assert!(traced == from_half, "{name}: the walls at step {step} differ");
-                blocked += traced.iter().flatten().filter(|&&b| b).count();
-                for p in 0..guide.texels.texel_count() {
-                    for (_, offset, q) in pairs(&guide, p, step) {
-                        paired += 1;
-                        flat += usize::from(midpoint(&guide, p, q, offset, step).is_some());
-                    }
-                }
-                half = from_half;
-            }
-            assert!(blocked > 0, "{name}: no pair is blocked");
-            assert!(flat * 2 > paired, "{name}: {flat} of {paired} pairs flat");
+            with_guide(&builder, |world, guide| walls_match(name, world, guide));
         }
+    }
+
+    /// The check of `walls_from_half_steps_are_the_traced_walls` on one guide.
+    fn walls_match(name: &str, world: World, guide: &Guide) {
+        let denoiser = CpuDenoiser { world };
+        let mut half = denoiser.walls(guide, 1, None);
+        let (mut blocked, mut flat, mut paired) = (0, 0, 0);
+        for step in [2, 4, 8, 16] {
+            let traced = denoiser.walls(guide, step, None);
+            let from_half = denoiser.walls(guide, step, Some(&half));
+            assert!(traced == from_half, "{name}: the walls at step {step} differ");
+            blocked += traced.iter().flatten().filter(|&&b| b).count();
+            for p in 0..guide.texels.texel_count() {
+                for (_, offset, q) in pairs(guide, p, step) {
+                    paired += 1;
+                    flat += usize::from(midpoint(guide, p, q, offset, step).is_some());
+                }
+            }
+            half = from_half;
+        }
+        assert!(blocked > 0, "{name}: no pair is blocked");
+        assert!(flat * 2 > paired, "{name}: {flat} of {paired} pairs flat");
     }
 }
