@@ -362,9 +362,7 @@ impl Denoiser for CpuDenoiser<'_> {
     }
 
     fn denoise(&self, guide: &Guide, input: &Noisy) -> Result<Noisy> {
-        let t0 = std::time::Instant::now();
         let walls_1 = self.walls(guide, 1, None);
-        eprintln!("T walls1 {:?}", t0.elapsed());
         let luminance: Vec<f32> = (0..input.variance.len())
             .into_par_iter()
             .with_min_len(1024)
@@ -381,14 +379,12 @@ impl Denoiser for CpuDenoiser<'_> {
             walls: &walls_1,
         }
         .prefiltered_variance();
-        eprintln!("T prefilter {:?}", t0.elapsed());
         let (mut current, mut next) = (Filtered::default(), Filtered::default());
         let mut walls = walls_1;
         for k in 0..LEVELS {
             let step = 1 << k;
             if step > 1 {
                 walls = self.walls(guide, step, Some(&walls));
-                eprintln!("T walls{step} {:?}", t0.elapsed());
             }
             let (layers, variance, luminance) = if k == 0 {
                 (&input.layers[..], &variance[..], &luminance[..])
@@ -405,7 +401,6 @@ impl Denoiser for CpuDenoiser<'_> {
                 walls: &walls,
             };
             this.filter_into(&mut next);
-            eprintln!("T level{k} {:?}", t0.elapsed());
             std::mem::swap(&mut current, &mut next);
         }
         if LEVELS == 0 {
