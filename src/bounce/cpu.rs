@@ -129,6 +129,12 @@ impl Bouncer for CpuBouncer<'_> {
     }
 
     fn bounce(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance> {
+        let mut runs = self.bounce_runs(previous, &[(rays, seed)], bounce)?;
+        Ok(runs.remove(0))
+    }
+
+    /// The runs over one set of page images, laid out once for all of them.
+    fn bounce_runs(&self, previous: TexelIrradiance, runs: &[(u32, u64)], bounce: u32) -> Result<Vec<FaceIrradiance>> {
         let texels = previous.texels;
         let lookup = self
             .lookup
@@ -138,18 +144,21 @@ impl Bouncer for CpuBouncer<'_> {
             front: lookup.image(texels, |t| previous.face(t, false)),
             back: previous.back.map(|_| lookup.image(texels, |t| previous.face(t, true))),
         };
-        let pattern = CosinePattern::r2(rays);
-        let per_sample: Vec<(Vec3, Vec3)> = (0..texels.sample_count())
-            .into_par_iter()
-            .with_min_len(64)
-            .map(|s| {
-                texels.sum_faces(s, |r| {
-                    let stream = Stream::new(seed, purpose::BOUNCE_ROTATION, bounce, r.key);
-                    self.at(table, &images, &previous, r, &pattern, stream)
+        let run = |&(rays, seed): &(u32, u64)| {
+            let pattern = CosinePattern::r2(rays);
+            let per_sample: Vec<(Vec3, Vec3)> = (0..texels.sample_count())
+                .into_par_iter()
+                .with_min_len(64)
+                .map(|s| {
+                    texels.sum_faces(s, |r| {
+                        let stream = Stream::new(seed, purpose::BOUNCE_ROTATION, bounce, r.key);
+                        self.at(table, &images, &previous, r, &pattern, stream)
+                    })
                 })
-            })
-            .collect();
-        let (irradiance, back) = per_sample.into_iter().unzip();
-        Ok(FaceIrradiance { irradiance, back })
+                .collect();
+            let (irradiance, back) = per_sample.into_iter().unzip();
+            FaceIrradiance { irradiance, back }
+        };
+        Ok(runs.iter().map(run).collect())
     }
 }

@@ -85,18 +85,34 @@ impl<'a> GpuBouncer<'a> {
         Ok(self.layout.get_or_init(|| layout))
     }
 
-    fn run(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> GpuResult<FaceIrradiance> {
+    /// Every run of `runs` over one upload of `previous`'s radiosity.
+    fn run(&self, previous: TexelIrradiance, runs: &[(u32, u64)], bounce: u32) -> GpuResult<Vec<FaceIrradiance>> {
         let (gpu, texels) = (self.gpu, previous.texels);
-        let layout = self.layout(previous.atlas, texels)?;
         let front: Vec<[f32; 4]> = (0..texels.texel_count())
             .map(|t| vec4(previous.face(t, false), 0.0))
             .collect();
         let back: Vec<[f32; 4]> = (0..texels.texel_count())
             .map(|t| vec4(previous.face(t, true), 0.0))
             .collect();
-        let pattern: Vec<[f32; 2]> = (0..rays).map(|i| r2(i).into()).collect();
         let front = gpu.storage("radiosity, front faces", bytes(&front))?;
         let back = gpu.storage("radiosity, back faces", bytes(&back))?;
+        runs.iter()
+            .map(|&(rays, seed)| self.trace(previous, [&front, &back], rays, bounce, seed))
+            .collect()
+    }
+
+    /// One run's dispatches over the uploaded radiosity of both faces.
+    fn trace(
+        &self,
+        previous: TexelIrradiance,
+        [front, back]: [&wgpu::Buffer; 2],
+        rays: u32,
+        bounce: u32,
+        seed: u64,
+    ) -> GpuResult<FaceIrradiance> {
+        let (gpu, texels) = (self.gpu, previous.texels);
+        let layout = self.layout(previous.atlas, texels)?;
+        let pattern: Vec<[f32; 2]> = (0..rays).map(|i| r2(i).into()).collect();
         let pattern = gpu.storage("bounce pattern", bytes(&pattern))?;
         let n = texels.sample_count();
         let out = gpu.output("bounce irradiance", n.max(1) as u64 * 16)?;
@@ -156,6 +172,11 @@ impl Bouncer for GpuBouncer<'_> {
     }
 
     fn bounce(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance> {
-        self.run(previous, rays, bounce, seed).map_err(|e| BakeError::Gpu(e.0))
+        let mut runs = self.bounce_runs(previous, &[(rays, seed)], bounce)?;
+        Ok(runs.remove(0))
+    }
+
+    fn bounce_runs(&self, previous: TexelIrradiance, runs: &[(u32, u64)], bounce: u32) -> Result<Vec<FaceIrradiance>> {
+        self.run(previous, runs, bounce).map_err(|e| BakeError::Gpu(e.0))
     }
 }

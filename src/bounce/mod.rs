@@ -59,6 +59,13 @@ pub trait Bouncer {
     /// E_{k+1} per texel sample from `previous` (the radiosity ρ·E_k per texel), with `rays`
     /// rays per face, seeded by `bounce` (= k + 1).
     fn bounce(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance>;
+    /// `bounce` once per (rays, seed) of `runs`, all reading `previous` (the denoiser's two
+    /// halves): a backend lays `previous` out once for them all.
+    fn bounce_runs(&self, previous: TexelIrradiance, runs: &[(u32, u64)], bounce: u32) -> Result<Vec<FaceIrradiance>> {
+        runs.iter()
+            .map(|&(rays, seed)| self.bounce(previous, rays, bounce, seed))
+            .collect()
+    }
 }
 
 /// What bake.json records of the bounces.
@@ -193,9 +200,8 @@ pub fn bounces(
         };
         let e = if settings.denoise && rays >= 2 {
             // Two independent halves: their mean is the bounce, their difference its variance.
-            let [(rays_a, seed_a), (rays_b, seed_b)] = crate::denoise::halves(rays, settings.seed);
-            let a = bouncer.bounce(lit, rays_a, k, seed_a)?;
-            let b = bouncer.bounce(lit, rays_b, k, seed_b)?;
+            let halves = bouncer.bounce_runs(lit, &crate::denoise::halves(rays, settings.seed), k)?;
+            let (a, b) = (&halves[0], &halves[1]);
             let (irradiance, var) = crate::denoise::from_halves(&a.irradiance, &b.irradiance);
             for (v, h) in variance.iter_mut().zip(&var) {
                 *v += *h;
