@@ -128,11 +128,6 @@ impl Bouncer for CpuBouncer<'_> {
         Hardware::Cpu
     }
 
-    fn bounce(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance> {
-        let mut runs = self.bounce_runs(previous, &[(rays, seed)], bounce)?;
-        Ok(runs.remove(0))
-    }
-
     /// The runs over one set of page images, laid out once for all of them.
     fn bounce_runs(&self, previous: TexelIrradiance, runs: &[(u32, u64)], bounce: u32) -> Result<Vec<FaceIrradiance>> {
         let texels = previous.texels;

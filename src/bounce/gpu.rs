@@ -171,11 +171,6 @@ impl Bouncer for GpuBouncer<'_> {
         Hardware::Gpu
     }
 
-    fn bounce(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance> {
-        let mut runs = self.bounce_runs(previous, &[(rays, seed)], bounce)?;
-        Ok(runs.remove(0))
-    }
-
     fn bounce_runs(&self, previous: TexelIrradiance, runs: &[(u32, u64)], bounce: u32) -> Result<Vec<FaceIrradiance>> {
         self.run(previous, runs, bounce).map_err(|e| BakeError::Gpu(e.0))
     }

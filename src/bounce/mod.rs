@@ -58,14 +58,13 @@ pub trait Bouncer {
     fn hardware(&self) -> Hardware;
     /// E_{k+1} per texel sample from `previous` (the radiosity ρ·E_k per texel), with `rays`
     /// rays per face, seeded by `bounce` (= k + 1).
-    fn bounce(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance>;
+    fn bounce(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance> {
+        let mut runs = self.bounce_runs(previous, &[(rays, seed)], bounce)?;
+        Ok(runs.remove(0))
+    }
     /// `bounce` once per (rays, seed) of `runs`, all reading `previous` (the denoiser's two
     /// halves): a backend lays `previous` out once for them all.
-    fn bounce_runs(&self, previous: TexelIrradiance, runs: &[(u32, u64)], bounce: u32) -> Result<Vec<FaceIrradiance>> {
-        runs.iter()
-            .map(|&(rays, seed)| self.bounce(previous, rays, bounce, seed))
-            .collect()
-    }
+    fn bounce_runs(&self, previous: TexelIrradiance, runs: &[(u32, u64)], bounce: u32) -> Result<Vec<FaceIrradiance>>;
 }
 
 /// What bake.json records of the bounces.

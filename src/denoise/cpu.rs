@@ -111,7 +111,7 @@ impl CpuDenoiser<'_> {
 
     /// True when a surface lies between texels p and q.
     fn blocked(&self, guide: &Guide, p: usize, q: usize) -> bool {
-        let (a, b) = (guide.position[p], guide.position[q]);
+        let (a, b) = (guide.neighbour[p].position, guide.neighbour[q].position);
         let d = b - a;
         let len = d.length();
         if len <= 0.0 {
@@ -201,9 +201,10 @@ impl Level<'_> {
         let (step, prefilter, walls) = (self.step, self.prefilter, self.walls);
         let t = guide.texels;
         let (px, py) = page_xy(guide, p);
-        let (page, chart, instance) = (t.page[p], t.chart[p], t.instance[p]);
+        let me = &guide.neighbour[p];
+        let (page, chart, instance) = (t.page[p], me.chart, me.instance);
         let (lp, var_p) = (lum_in[p], variance[p]);
-        let (np, xp, size) = (guide.normal[p], guide.position[p], guide.size[p].max(1e-12));
+        let (np, xp, size) = (me.normal, me.position, guide.size[p].max(1e-12));
         // σ_l·√Var_p, shared by the luminance weight's scale and the reach's.
         let noise = SIGMA_L * var_p.max(0.0).sqrt();
         // The reach exponent Δ_q/(σ_l·√Var_p + ε·l_p), Δ_q the change Ward's model predicts
@@ -258,7 +259,7 @@ impl Level<'_> {
             // and q, and its slope too where q's mirror image across p (lane 7 − l) is
             // missing (one side averaged alone), weighed against the noise
             // (`predicted_change`; no change where nothing stands around p).
-            let distance = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            let distance_squared = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
             let mirrored = present.reverse_bits() >> 24;
             let one_sided = L::from_array(std::array::from_fn(|l| {
                 if mirrored & (1 << l) == 0 {
@@ -267,7 +268,7 @@ impl Level<'_> {
                     0.0
                 }
             }));
-            let change = predicted_change(lp, distance, guide.reach[p], one_sided);
+            let change = predicted_change(lp, distance_squared, guide.reach[p], one_sided);
             if reach_scale > 0.0 {
                 // No change adds +0 to an exponent that is at least +0: nothing.
                 if let Some(change) = change {
@@ -448,7 +449,11 @@ mod tests {
         let t = guide.texels;
         let (px, py) = page_xy(guide, p);
         let (lp, var_p) = (level.luminance[p], level.variance[p]);
-        let (np, xp, size) = (guide.normal[p], guide.position[p], guide.size[p].max(1e-12));
+        let (np, xp, size) = (
+            guide.neighbour[p].normal,
+            guide.neighbour[p].position,
+            guide.size[p].max(1e-12),
+        );
         let noise = SIGMA_L * var_p.max(0.0).sqrt();
         let reach_scale = noise + EPSILON_L * lp;
         let mut near: [Option<(usize, f32, f32, f32)>; 9] = [None; 9];
@@ -468,13 +473,13 @@ mod tests {
                 } else {
                     level.walls[q][3 - k]
                 };
-                let d = guide.position[q] - xp;
+                let d = guide.neighbour[q].position - xp;
                 let plane = np.dot(d) / size;
                 distance = d.length();
                 w *= if wall {
                     0.0
                 } else {
-                    np.dot(guide.normal[q]).max(0.0).powi(32)
+                    np.dot(guide.neighbour[q].normal).max(0.0).powi(32)
                 };
                 exponent = plane * plane;
                 if !level.prefilter {

@@ -30,9 +30,9 @@ impl GpuDenoiser<'_> {
         }
         let texels: Vec<GpuDenoiseTexel> = (0..n)
             .map(|i| GpuDenoiseTexel {
-                position: guide.position[i].to_array(),
+                position: guide.neighbour[i].position.to_array(),
                 size: guide.size[i],
-                normal: guide.normal[i].to_array(),
+                normal: guide.neighbour[i].normal.to_array(),
                 chart: t.chart[i],
                 page: t.page[i],
                 pixel: t.pixel[i],

@@ -75,12 +75,13 @@ pub const CURVATURE: f32 = 4.0;
 /// Here for eight neighbours q at a time, a lane each (`one_sided` a mask); `None` where
 /// nothing stands around p (R_p = `f32::MAX`), so there is no change, and no subnormal r,
 /// whose arithmetic is a hundred times slower on x86.
+/// The distance comes squared, so that its root is taken only where there is a change.
 #[inline(always)]
-pub fn predicted_change<L: Lanes>(lp: f32, distance: L, reach: f32, one_sided: L) -> Option<L> {
+pub fn predicted_change<L: Lanes>(lp: f32, distance_squared: L, reach: f32, one_sided: L) -> Option<L> {
     if reach >= f32::MAX {
         return None;
     }
-    let r = distance / L::splat(reach);
+    let r = distance_squared.sqrt() / L::splat(reach);
     let curve = (L::splat(CURVATURE) * r * r).min(L::splat(1.0));
     Some(L::splat(lp) * (curve + (one_sided & r)))
 }
@@ -92,15 +93,13 @@ pub const H: [f32; 3] = [0.25, 0.5, 0.25];
 pub struct Guide<'a> {
     pub texels: &'a Texels,
     pub lookup: &'a LightmapLookup,
-    /// Per texel: world position (lifted off the surface like its samples) and unit normal.
-    pub position: &'a [Vec3],
-    pub normal: &'a [Vec3],
     /// Per texel: its world size, 1/density.
     pub size: &'a [f32],
     /// Per texel: R_p, Ward's harmonic mean distance to the surfaces around it (`reach`;
     /// `f32::MAX` where nothing stands within the filter's footprint).
     pub reach: Vec<f32>,
-    /// Per texel, what a neighbour's weight reads of it, in one cache line's half.
+    /// Per texel: its world position (lifted off the surface like its samples), unit normal,
+    /// chart and instance, in one cache line's half, as a neighbour's weight reads them.
     pub neighbour: Vec<Neighbour>,
 }
 
@@ -139,8 +138,6 @@ impl<'a> Guide<'a> {
             neighbour,
             texels,
             lookup,
-            position: &frames.position,
-            normal: &frames.normal,
             size: &frames.size,
             reach: r,
         }
