@@ -8,7 +8,7 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use super::{Bouncer, FaceIrradiance, LightmapLookup, TexelIrradiance};
-use crate::bvh::World;
+use crate::bvh::{Fan, World};
 use crate::error::Result;
 use crate::sampling::{CosinePattern, Stream, purpose};
 use crate::settings::Hardware;
@@ -80,46 +80,82 @@ struct FaceImages {
     back: Option<PageImage>,
 }
 
+/// Runs traced together: each receiver's rays of up to this many runs share its fans.
+const FAN_RUNS: usize = 2;
+
+/// One run's pattern and seed, as `at` reads them.
+struct Run {
+    pattern: CosinePattern,
+    seed: u64,
+}
+
 impl CpuBouncer<'_> {
-    /// (1/N)·Σ B(y_i) at one receiver face, B = ρ·E the radiosity `previous` holds.
+    /// (1/N)·Σ B(y_i) at one receiver face for each of `runs`, B = ρ·E the radiosity
+    /// `previous` holds. The runs' rays leave from the same point, so they are traced in fans
+    /// of eight, run after run and in pattern order; each run's sum keeps that order.
+    #[allow(clippy::too_many_arguments)]
     fn at(
         &self,
         table: &HitTable,
         images: &FaceImages,
         previous: &TexelIrradiance,
         r: &Receiver,
-        pattern: &CosinePattern,
-        stream: Stream,
-    ) -> Vec3 {
+        runs: &[Run],
+        bounce: u32,
+    ) -> [Vec3; FAN_RUNS] {
         let bvh = self.world.bvh;
-        let shift = Vec2::new(stream.get(0, 0), stream.get(0, 1));
         let (t, b) = r.normal.any_orthonormal_pair();
         let frame = [t, b, r.normal];
-        let mut sum = Vec3::ZERO;
-        for dir in pattern.directions(frame, shift) {
-            // Rays below the geometric face would start inside the surface.
-            if dir.dot(r.geometric_normal) <= 0.0 {
-                continue;
-            }
+        let mut sum = [Vec3::ZERO; FAN_RUNS];
+        let mut fan = Fan {
+            origin: r.position,
+            dirs: [Vec3::ZERO; 8],
+            active: 0,
             // Hits nearer than the texel lift are a touching surface's, found or missed by the
             // sign of a rounding error; both halves skip them.
-            let Some(hit) = bvh.closest_beyond(r.position, dir, previous.texels.epsilon, f32::INFINITY) else {
-                continue;
-            };
-            let tri = table.get(hit.instance, hit.triangle);
-            let back_face = tri.normal.dot(dir) >= 0.0;
-            if back_face && tri.single_sided {
-                continue;
+            t_min: previous.texels.epsilon,
+            t_max: f32::INFINITY,
+        };
+        let mut run_of = [0usize; 8];
+        let mut rays = runs.iter().enumerate().flat_map(|(k, run)| {
+            let stream = Stream::new(run.seed, purpose::BOUNCE_ROTATION, bounce, r.key);
+            let shift = Vec2::new(stream.get(0, 0), stream.get(0, 1));
+            run.pattern.directions(frame, shift).map(move |d| (k, d))
+        });
+        loop {
+            fan.active = 0;
+            let mut lanes = 0;
+            for (k, dir) in rays.by_ref().take(8) {
+                fan.dirs[lanes] = dir;
+                run_of[lanes] = k;
+                // Rays below the geometric face would start inside the surface.
+                fan.active |= u32::from(dir.dot(r.geometric_normal) > 0.0) << lanes;
+                lanes += 1;
             }
-            let w = hit.barycentrics;
-            let uv = w.x * tri.uv[0] + w.y * tri.uv[1] + w.z * tri.uv[2];
-            let image = match (&images.back, back_face) {
-                (Some(back), true) => back,
-                _ => &images.front,
-            };
-            sum += image.bilinear(tri.page, uv, tri.chart);
+            if lanes == 0 {
+                break;
+            }
+            for (l, hit) in bvh.closest_fan(&fan).into_iter().enumerate().take(lanes) {
+                let Some(hit) = hit else { continue };
+                let dir = fan.dirs[l];
+                let tri = table.get(hit.instance, hit.triangle);
+                let back_face = tri.normal.dot(dir) >= 0.0;
+                if back_face && tri.single_sided {
+                    continue;
+                }
+                let w = hit.barycentrics;
+                let uv = w.x * tri.uv[0] + w.y * tri.uv[1] + w.z * tri.uv[2];
+                let image = match (&images.back, back_face) {
+                    (Some(back), true) => back,
+                    _ => &images.front,
+                };
+                sum[run_of[l]] += image.bilinear(tri.page, uv, tri.chart);
+            }
         }
-        sum / pattern.len().max(1) as f32
+        std::array::from_fn(|k| match runs.get(k) {
+            Some(run) => sum[k] / run.pattern.len().max(1) as f32,
+            None => Vec3::ZERO,
+        })
     }
 }
 
@@ -139,21 +175,40 @@ impl Bouncer for CpuBouncer<'_> {
             front: lookup.image(texels, |t| previous.face(t, false)),
             back: previous.back.map(|_| lookup.image(texels, |t| previous.face(t, true))),
         };
-        let run = |&(rays, seed): &(u32, u64)| {
-            let pattern = CosinePattern::r2(rays);
-            let per_sample: Vec<(Vec3, Vec3)> = (0..texels.sample_count())
+        // Up to `FAN_RUNS` runs at a time, each texel's rays of all of them in shared fans.
+        let traced = |runs: &[Run]| {
+            let per_sample: Vec<[(Vec3, Vec3); FAN_RUNS]> = (0..texels.sample_count())
                 .into_par_iter()
                 .with_min_len(64)
                 .map(|s| {
-                    texels.sum_faces(s, |r| {
-                        let stream = Stream::new(seed, purpose::BOUNCE_ROTATION, bounce, r.key);
-                        self.at(table, &images, &previous, r, &pattern, stream)
-                    })
+                    // `Texels::sum_faces` for each run: faces summed in order, the back kept apart.
+                    let mut out = [(Vec3::ZERO, Vec3::ZERO); FAN_RUNS];
+                    for r in texels.receivers(s) {
+                        let v = self.at(table, &images, &previous, &r, runs, bounce);
+                        for (o, v) in out.iter_mut().zip(v) {
+                            o.0 += v;
+                            if r.back {
+                                o.1 = v;
+                            }
+                        }
+                    }
+                    out
                 })
                 .collect();
-            let (irradiance, back) = per_sample.into_iter().unzip();
-            FaceIrradiance { irradiance, back }
+            (0..runs.len())
+                .map(|k| {
+                    let (irradiance, back) = per_sample.iter().map(|o| o[k]).unzip();
+                    FaceIrradiance { irradiance, back }
+                })
+                .collect::<Vec<_>>()
         };
-        Ok(runs.iter().map(run).collect())
+        let runs: Vec<Run> = runs
+            .iter()
+            .map(|&(rays, seed)| Run {
+                pattern: CosinePattern::r2(rays),
+                seed,
+            })
+            .collect();
+        Ok(runs.chunks(FAN_RUNS).flat_map(traced).collect())
     }
 }

@@ -21,7 +21,7 @@ use crate::scene::Scene;
 mod tetrahedron;
 mod wide;
 pub use tetrahedron::Tetrahedron;
-pub use wide::{Segment, TriangleHit, WideBvh};
+pub use wide::{Fan, Segment, TriangleHit, WideBvh};
 
 /// The closest surface a ray hit.
 #[derive(Clone, Copy, Debug)]
@@ -174,18 +174,28 @@ impl SceneBvh {
             t_min,
             t_max,
         })?;
+        Some(self.hit(hit))
+    }
+
+    /// `closest_beyond` for each segment of `fan`, traced together.
+    pub fn closest_fan(&self, fan: &Fan) -> [Option<Hit>; 8] {
+        self.bvh.closest_fan(fan).map(|h| h.map(|h| self.hit(h)))
+    }
+
+    /// The scene's side of a BVH hit: its instance's triangle and barycentrics.
+    fn hit(&self, hit: TriangleHit) -> Hit {
         let (t, id) = (hit.t, hit.triangle);
         // The triangle test's slack lets u and v stray 10⁻⁶ outside the triangle.
         let (u, v) = (hit.u.clamp(0.0, 1.0), hit.v.clamp(0.0, 1.0));
         let v = v.min(1.0 - u);
         let barycentrics = Vec3::new(1.0 - u - v, u, v);
         let (instance, triangle) = self.owners[id as usize];
-        Some(Hit {
+        Hit {
             instance,
             triangle,
             t,
             barycentrics,
-        })
+        }
     }
 }
 

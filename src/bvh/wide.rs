@@ -7,6 +7,11 @@
 //! compressed wide BVH decodes its quantized boxes byte by byte and tests a leaf's triangles
 //! one call at a time; here a small scene is a node or two and a few leaf tests.
 //!
+//! A [`Fan`] of rays that share their origin (a texel's bounce rays) is traced the other way
+//! round, a ray a lane: each box and each triangle is tested against all of them at once, and
+//! the triangle test's terms that depend on the origin alone (o − v₀, q = (o − v₀) × e₁ and
+//! e₂·q) are computed once for the fan.
+//!
 //! Every lane kind computes the same IEEE operations, and of two hits at the same distance the
 //! lower triangle index wins, so a query's answer depends neither on the lanes nor on the
 //! order the traversal visits nodes in.
@@ -57,6 +62,19 @@ pub struct WideBvh {
     leaves: Vec<Leaf>,
     /// The most entries the traversal stack can hold: 7 per level below the root, plus one.
     stack: usize,
+}
+
+/// Up to eight segments origin + t·dir[l], t in [t_min, t_max], that share their origin (a
+/// texel's bounce rays): traced together, a ray a lane, so the terms of the triangle test that
+/// depend on the origin alone are computed once for all of them.
+#[derive(Clone, Copy, Debug)]
+pub struct Fan {
+    pub origin: Vec3,
+    pub dirs: [Vec3; 8],
+    /// Bit l set where segment l is traced.
+    pub active: u32,
+    pub t_min: f32,
+    pub t_max: f32,
 }
 
 /// The closest triangle a segment meets: origin + t·dir = (1 − u − v)·v₀ + u·v₁ + v·v₂.
@@ -142,6 +160,13 @@ impl WideBvh {
     #[inline]
     pub fn closest(&self, s: Segment) -> Option<TriangleHit> {
         lanes::dispatch(Closest { bvh: self, s })
+    }
+
+    /// The closest triangle on each of up to eight segments from one origin (`fan`), as
+    /// `closest` gives it for each alone, bit for bit.
+    #[inline]
+    pub fn closest_fan(&self, fan: &Fan) -> [Option<TriangleHit>; 8] {
+        lanes::dispatch(ClosestFan { bvh: self, fan })
     }
 
     /// True when any triangle lies on `s`.
@@ -366,6 +391,11 @@ fn tiny_safe(c: f32) -> f32 {
 }
 
 #[inline(always)]
+fn splat3<L: Lanes>(v: [f32; 3]) -> [L; 3] {
+    [L::splat(v[0]), L::splat(v[1]), L::splat(v[2])]
+}
+
+#[inline(always)]
 fn load3<L: Lanes>(v: &[[f32; 8]; 3]) -> [L; 3] {
     [L::load(&v[0], 0), L::load(&v[1], 0), L::load(&v[2], 0)]
 }
@@ -440,6 +470,153 @@ impl WithLanes for Closest<'_> {
             best.map(|b| b.t)
         });
         best
+    }
+}
+
+struct ClosestFan<'a> {
+    bvh: &'a WideBvh,
+    fan: &'a Fan,
+}
+
+/// `ClosestFan`'s "no hit yet" triangle: above every index as the bits of a positive float.
+const NO_TRIANGLE: u32 = 0x7f7f_ffff;
+
+impl WithLanes for ClosestFan<'_> {
+    type Output = [Option<TriangleHit>; 8];
+    #[inline(always)]
+    fn run<L: Lanes>(self) -> [Option<TriangleHit>; 8] {
+        let (bvh, fan) = (self.bvh, self.fan);
+        let mut found = [None; 8];
+        if bvh.nodes.is_empty() || fan.active & 0xff == 0 {
+            return found;
+        }
+        let o = fan.origin.to_array();
+        // No closures over lanes here (see `Ray::new`).
+        let axis = |a: usize| std::array::from_fn(|l| fan.dirs[l][a]);
+        let inv_axis = |a: usize| std::array::from_fn(|l| 1.0 / tiny_safe(fan.dirs[l][a]));
+        let d = [L::from_array(axis(0)), L::from_array(axis(1)), L::from_array(axis(2))];
+        let inv = [
+            L::from_array(inv_axis(0)),
+            L::from_array(inv_axis(1)),
+            L::from_array(inv_axis(2)),
+        ];
+        let t_min = L::splat(fan.t_min);
+        // Lanes not traced have a far end of −∞: no box or triangle test passes on them.
+        let mut best_t = L::from_array(std::array::from_fn(|l| {
+            if fan.active >> l & 1 != 0 {
+                fan.t_max
+            } else {
+                f32::NEG_INFINITY
+            }
+        }));
+        let (mut best_u, mut best_v) = (L::splat(0.0), L::splat(0.0));
+        // Triangle indices as the bits of floats: positive floats order as their bits do.
+        let mut best_id = L::splat(f32::from_bits(NO_TRIANGLE));
+        // (child, its nearest entry over the fan, each lane's entry).
+        let mut storage = Stack::<(u32, f32, [f32; 8])>::new();
+        let stack = storage.slice(bvh.stack);
+        stack[0] = (0, fan.t_min, [fan.t_min; 8]);
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let (child, _, near) = stack[top];
+            if best_t.ge(L::from_array(near)).bits() == 0 {
+                continue;
+            }
+            if child & LEAF != 0 {
+                let leaf = &bvh.leaves[(child & !LEAF) as usize];
+                for j in 0..8 {
+                    let id = leaf.triangle[j];
+                    if id == u32::MAX {
+                        break;
+                    }
+                    let corner = |m: &[[f32; 8]; 3]| [m[0][j], m[1][j], m[2][j]];
+                    let (v0, e1, e2) = (corner(&leaf.v0), corner(&leaf.e1), corner(&leaf.e2));
+                    // The origin's terms, once for the fan (the same operations as `Ray::leaf`).
+                    let tv = [o[0] - v0[0], o[1] - v0[1], o[2] - v0[2]];
+                    let q = [
+                        tv[1] * e1[2] - tv[2] * e1[1],
+                        tv[2] * e1[0] - tv[0] * e1[2],
+                        tv[0] * e1[1] - tv[1] * e1[0],
+                    ];
+                    let t_num = e2[0] * q[0] + e2[1] * q[1] + e2[2] * q[2];
+                    let (e1, e2, tv, q) = (splat3::<L>(e1), splat3::<L>(e2), splat3::<L>(tv), splat3::<L>(q));
+                    let p = cross(&d, &e2);
+                    let det = dot(&e1, &p);
+                    let zero = L::splat(0.0);
+                    let abs_det = det.lt(zero).select(-det, det);
+                    let inv_det = L::splat(1.0) / det;
+                    let u = dot(&tv, &p) * inv_det;
+                    let v = dot(&d, &q) * inv_det;
+                    let t = L::splat(t_num) * inv_det;
+                    let (lo, hi) = (L::splat(-EDGE), L::splat(1.0 + EDGE));
+                    let hit = abs_det.ge(L::splat(f32::MIN_POSITIVE))
+                        & u.ge(lo)
+                        & hi.ge(u)
+                        & v.ge(lo)
+                        & hi.ge(u + v)
+                        & t.ge(t_min)
+                        & best_t.ge(t);
+                    let id = L::splat(f32::from_bits(id));
+                    // Of equal t, the lower index (as `Closest` keeps it).
+                    let closer = t.lt(best_t) | (best_t.ge(t) & id.lt(best_id));
+                    let take = hit & closer;
+                    best_t = take.select(t, best_t);
+                    best_u = take.select(u, best_u);
+                    best_v = take.select(v, best_v);
+                    best_id = take.select(id, best_id);
+                }
+                continue;
+            }
+            let node = &bvh.nodes[child as usize];
+            let first = top;
+            let mut valid = node.valid;
+            while valid != 0 {
+                let c = valid.trailing_zeros() as usize;
+                valid &= valid - 1;
+                let b = &node.bounds;
+                let (x0, x1) = (L::splat(b[0][c] - o[0]) * inv[0], L::splat(b[3][c] - o[0]) * inv[0]);
+                let (y0, y1) = (L::splat(b[1][c] - o[1]) * inv[1], L::splat(b[4][c] - o[1]) * inv[1]);
+                let (z0, z1) = (L::splat(b[2][c] - o[2]) * inv[2], L::splat(b[5][c] - o[2]) * inv[2]);
+                let enter = x0.min(x1).max(y0.min(y1)).max(z0.min(z1).max(t_min));
+                let exit = x0.max(x1).min(y0.max(y1)).min(z0.max(z1).min(best_t));
+                let crosses = exit.ge(enter);
+                if crosses.bits() == 0 {
+                    continue;
+                }
+                let near = crosses.select(enter, L::splat(f32::INFINITY)).to_array();
+                let nearest = near.iter().fold(f32::INFINITY, |a, &b| if b < a { b } else { a });
+                stack[top] = (node.child[c], nearest, near);
+                top += 1;
+            }
+            // Nearest (by the fan's nearest entry) on top.
+            let pushed = &mut stack[first..top];
+            for i in 1..pushed.len() {
+                let mut j = i;
+                while j > 0 && pushed[j - 1].1 < pushed[j].1 {
+                    pushed.swap(j - 1, j);
+                    j -= 1;
+                }
+            }
+        }
+        let (t, u, v, id) = (
+            best_t.to_array(),
+            best_u.to_array(),
+            best_v.to_array(),
+            best_id.to_array(),
+        );
+        for l in 0..8 {
+            let triangle = id[l].to_bits();
+            if triangle != NO_TRIANGLE {
+                found[l] = Some(TriangleHit {
+                    t: t[l],
+                    triangle,
+                    u: u[l],
+                    v: v[l],
+                });
+            }
+        }
+        found
     }
 }
 
@@ -669,6 +846,53 @@ mod tests {
             if expected.is_some() { hits += 1 } else { misses += 1 }
         }
         assert!(hits > 5_000 && misses > 1_000, "{hits} hits, {misses} misses");
+    }
+
+    /// Fans of up to eight rays from one origin, from the segments' origins and directions,
+    /// with some lanes left out.
+    fn fans(tris: &[Triangle], n: usize) -> Vec<Fan> {
+        let segments = segments(tris, 8 * n);
+        segments
+            .chunks(8)
+            .enumerate()
+            .map(|(i, chunk)| Fan {
+                origin: chunk[0].origin,
+                dirs: std::array::from_fn(|l| chunk[l].dir),
+                // Every lane, then every other, then the first three, then none.
+                active: [0xff, 0x55, 0x07, 0x00][i % 4],
+                t_min: chunk[0].t_min,
+                t_max: chunk[0].t_max,
+            })
+            .collect()
+    }
+
+    /// A fan's hits are `closest`'s for each of its rays alone, bit for bit, on every lane
+    /// kind, and its left-out lanes hit nothing.
+    #[test]
+    fn a_fan_of_rays_finds_what_each_ray_finds_alone() {
+        let tris = scene_triangles_with_soup();
+        let bvh = built(&tris);
+        let mut hits = 0;
+        for fan in fans(&tris, 4_000) {
+            let found = bvh.closest_fan(&fan);
+            let on_baseline = lanes::baseline(ClosestFan { bvh: &bvh, fan: &fan });
+            for l in 0..8 {
+                let alone = (fan.active >> l & 1 != 0)
+                    .then(|| {
+                        bvh.closest(Segment {
+                            origin: fan.origin,
+                            dir: fan.dirs[l],
+                            t_min: fan.t_min,
+                            t_max: fan.t_max,
+                        })
+                    })
+                    .flatten();
+                assert_eq!(found[l], alone, "lane {l} of {fan:?}");
+                assert_eq!(on_baseline[l], alone, "lane {l} of {fan:?} on the baseline lanes");
+                hits += usize::from(alone.is_some());
+            }
+        }
+        assert!(hits > 5_000, "{hits} hits");
     }
 
     /// A BVH2 leaf of many triangles becomes nested leaves of eight.
