@@ -512,15 +512,20 @@ impl WithLanes for ClosestFan<'_> {
         let (mut best_u, mut best_v) = (L::splat(0.0), L::splat(0.0));
         // Triangle indices as the bits of floats: positive floats order as their bits do.
         let mut best_id = L::splat(f32::from_bits(NO_TRIANGLE));
-        // (child, its nearest entry over the fan, each lane's entry).
-        let mut storage = Stack::<(u32, f32, [f32; 8])>::new();
+        // (child, its nearest entry over the fan's lanes).
+        let mut storage = Stack::<(u32, f32)>::new();
         let stack = storage.slice(bvh.stack);
-        stack[0] = (0, fan.t_min, [fan.t_min; 8]);
+        stack[0] = (0, fan.t_min);
         let mut top = 1;
         while top > 0 {
             top -= 1;
-            let (child, _, near) = stack[top];
-            if best_t.ge(L::from_array(near)).bits() == 0 {
+            let (child, near) = stack[top];
+            // Past every lane's closest hit so far.
+            let farthest = best_t
+                .to_array()
+                .into_iter()
+                .fold(f32::NEG_INFINITY, |a, b| if b > a { b } else { a });
+            if near > farthest {
                 continue;
             }
             if child & LEAF != 0 {
@@ -559,7 +564,7 @@ impl WithLanes for ClosestFan<'_> {
                         & best_t.ge(t);
                     let id = L::splat(f32::from_bits(id));
                     // Of equal t, the lower index (as `Closest` keeps it).
-                    let closer = t.lt(best_t) | (best_t.ge(t) & id.lt(best_id));
+                    let closer = t.lt(best_t) | id.lt(best_id);
                     let take = hit & closer;
                     best_t = take.select(t, best_t);
                     best_u = take.select(u, best_u);
@@ -586,7 +591,7 @@ impl WithLanes for ClosestFan<'_> {
                 }
                 let near = crosses.select(enter, L::splat(f32::INFINITY)).to_array();
                 let nearest = near.iter().fold(f32::INFINITY, |a, &b| if b < a { b } else { a });
-                stack[top] = (node.child[c], nearest, near);
+                stack[top] = (node.child[c], nearest);
                 top += 1;
             }
             // Nearest (by the fan's nearest entry) on top.
