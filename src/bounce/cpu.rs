@@ -83,6 +83,16 @@ struct FaceImages {
 /// Runs traced together: each receiver's rays of up to this many runs share its fans.
 const FAN_RUNS: usize = 2;
 
+/// What a bounce's rays read, and the bounce they seed.
+#[derive(Clone, Copy)]
+struct Source<'a> {
+    table: &'a HitTable,
+    images: &'a FaceImages,
+    /// The texel lift (`Texels::epsilon`): nearer hits are a touching surface's.
+    lift: f32,
+    bounce: u32,
+}
+
 /// One run's pattern and seed, as `at` reads them.
 struct Run {
     pattern: CosinePattern,
@@ -90,19 +100,16 @@ struct Run {
 }
 
 impl CpuBouncer<'_> {
-    /// (1/N)·Σ B(y_i) at one receiver face for each of `runs`, B = ρ·E the radiosity
-    /// `previous` holds. The runs' rays leave from the same point, so they are traced in fans
+    /// (1/N)·Σ B(y_i) at one receiver face for each of `runs`, B = ρ·E the radiosity of
+    /// the previous bounce on the source's page images. The runs' rays leave from the same point, so they are traced in fans
     /// of eight, run after run and in pattern order; each run's sum keeps that order.
-    #[allow(clippy::too_many_arguments)]
-    fn at(
-        &self,
-        table: &HitTable,
-        images: &FaceImages,
-        previous: &TexelIrradiance,
-        r: &Receiver,
-        runs: &[Run],
-        bounce: u32,
-    ) -> [Vec3; FAN_RUNS] {
+    fn at(&self, source: &Source, r: &Receiver, runs: &[Run]) -> [Vec3; FAN_RUNS] {
+        let Source {
+            table,
+            images,
+            lift,
+            bounce,
+        } = *source;
         let bvh = self.world.bvh;
         let (t, b) = r.normal.any_orthonormal_pair();
         let frame = [t, b, r.normal];
@@ -113,7 +120,7 @@ impl CpuBouncer<'_> {
             active: 0,
             // Hits nearer than the texel lift are a touching surface's, found or missed by the
             // sign of a rounding error; both halves skip them.
-            t_min: previous.texels.epsilon,
+            t_min: lift,
             t_max: f32::INFINITY,
         };
         let mut run_of = [0usize; 8];
@@ -175,6 +182,12 @@ impl Bouncer for CpuBouncer<'_> {
             front: lookup.image(texels, |t| previous.face(t, false)),
             back: previous.back.map(|_| lookup.image(texels, |t| previous.face(t, true))),
         };
+        let source = Source {
+            table,
+            images: &images,
+            lift: texels.epsilon,
+            bounce,
+        };
         // Up to `FAN_RUNS` runs at a time, each texel's rays of all of them in shared fans.
         let traced = |runs: &[Run]| {
             let per_sample: Vec<[(Vec3, Vec3); FAN_RUNS]> = (0..texels.sample_count())
@@ -184,7 +197,7 @@ impl Bouncer for CpuBouncer<'_> {
                     // `Texels::sum_faces` for each run: faces summed in order, the back kept apart.
                     let mut out = [(Vec3::ZERO, Vec3::ZERO); FAN_RUNS];
                     for r in texels.receivers(s) {
-                        let v = self.at(table, &images, &previous, &r, runs, bounce);
+                        let v = self.at(&source, &r, runs);
                         for (o, v) in out.iter_mut().zip(v) {
                             o.0 += v;
                             if r.back {
