@@ -273,16 +273,21 @@ impl WideBvh {
                 top += 1;
             }
             if SORTED {
-                // Nearest on top, so the closest hit is found early and prunes the rest.
-                let pushed = &mut stack[first..top];
-                for i in 1..pushed.len() {
-                    let mut j = i;
-                    while j > 0 && pushed[j - 1].1 < pushed[j].1 {
-                        pushed.swap(j - 1, j);
-                        j -= 1;
-                    }
-                }
+                nearest_on_top(&mut stack[first..top]);
             }
+        }
+    }
+}
+
+/// Sorts a node's pushed (child, entry distance) pairs nearest last, so the nearest is popped
+/// first: the closest hit is found early and prunes the rest (an insertion sort: at most 8).
+#[inline(always)]
+fn nearest_on_top(pushed: &mut [(u32, f32)]) {
+    for i in 1..pushed.len() {
+        let mut j = i;
+        while j > 0 && pushed[j - 1].1 < pushed[j].1 {
+            pushed.swap(j - 1, j);
+            j -= 1;
         }
     }
 }
@@ -360,22 +365,13 @@ impl<L: Lanes> Ray<L> {
         let d = &self.dir;
         let p = cross(d, &e2);
         let det = dot(&e1, &p);
-        let zero = L::splat(0.0);
-        let abs_det = det.lt(zero).select(-det, det);
         let inv = L::splat(1.0) / det;
         let tv = [self.origin[0] - v0[0], self.origin[1] - v0[1], self.origin[2] - v0[2]];
         let u = dot(&tv, &p) * inv;
         let q = cross(&tv, &e1);
         let v = dot(d, &q) * inv;
         let t = dot(&e2, &q) * inv;
-        let (lo, hi) = (L::splat(-EDGE), L::splat(1.0 + EDGE));
-        let hit = abs_det.ge(L::splat(f32::MIN_POSITIVE))
-            & u.ge(lo)
-            & hi.ge(u)
-            & v.ge(lo)
-            & hi.ge(u + v)
-            & t.ge(self.t_min)
-            & L::splat(far).ge(t);
+        let hit = accepted(det, u, v, t, self.t_min, L::splat(far));
         LeafHits {
             bits: hit.bits(),
             t: t.to_array(),
@@ -383,6 +379,15 @@ impl<L: Lanes> Ray<L> {
             v: v.to_array(),
         }
     }
+}
+
+/// Möller–Trumbore's verdict in each lane: a determinant away from zero, (u, v) inside the
+/// triangle give or take `EDGE`, and t within [t_min, far].
+#[inline(always)]
+fn accepted<L: Lanes>(det: L, u: L, v: L, t: L, t_min: L, far: L) -> L {
+    let abs_det = det.lt(L::splat(0.0)).select(-det, det);
+    let (lo, hi) = (L::splat(-EDGE), L::splat(1.0 + EDGE));
+    abs_det.ge(L::splat(f32::MIN_POSITIVE)) & u.ge(lo) & hi.ge(u) & v.ge(lo) & hi.ge(u + v) & t.ge(t_min) & far.ge(t)
 }
 
 #[inline(always)]
@@ -548,20 +553,11 @@ impl WithLanes for ClosestFan<'_> {
                     let (e1, e2, tv, q) = (splat3::<L>(e1), splat3::<L>(e2), splat3::<L>(tv), splat3::<L>(q));
                     let p = cross(&d, &e2);
                     let det = dot(&e1, &p);
-                    let zero = L::splat(0.0);
-                    let abs_det = det.lt(zero).select(-det, det);
                     let inv_det = L::splat(1.0) / det;
                     let u = dot(&tv, &p) * inv_det;
                     let v = dot(&d, &q) * inv_det;
                     let t = L::splat(t_num) * inv_det;
-                    let (lo, hi) = (L::splat(-EDGE), L::splat(1.0 + EDGE));
-                    let hit = abs_det.ge(L::splat(f32::MIN_POSITIVE))
-                        & u.ge(lo)
-                        & hi.ge(u)
-                        & v.ge(lo)
-                        & hi.ge(u + v)
-                        & t.ge(t_min)
-                        & best_t.ge(t);
+                    let hit = accepted(det, u, v, t, t_min, best_t);
                     let id = L::splat(f32::from_bits(id));
                     // Of equal t, the lower index (as `Closest` keeps it).
                     let closer = t.lt(best_t) | id.lt(best_id);
@@ -594,15 +590,8 @@ impl WithLanes for ClosestFan<'_> {
                 stack[top] = (node.child[c], nearest);
                 top += 1;
             }
-            // Nearest (by the fan's nearest entry) on top.
-            let pushed = &mut stack[first..top];
-            for i in 1..pushed.len() {
-                let mut j = i;
-                while j > 0 && pushed[j - 1].1 < pushed[j].1 {
-                    pushed.swap(j - 1, j);
-                    j -= 1;
-                }
-            }
+            // By the fan's nearest entry.
+            nearest_on_top(&mut stack[first..top]);
         }
         let (t, u, v, id) = (
             best_t.to_array(),
