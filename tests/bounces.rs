@@ -437,3 +437,47 @@ fn bounce_rays_follow_each_bounces_share_of_the_light() {
         .sqrt();
     assert!(rmse < bound, "relative RMSE {rmse} against the rule's {bound}");
 }
+
+/// A texel's rays of several runs share its fans on the CPU (the denoiser's two halves), yet
+/// each run's bounce is the one it gets traced alone, bit for bit: runs of 4, 4 and 3 rays,
+/// so fans hold rays of two runs and the third run is a chunk of its own.
+#[test]
+fn runs_traced_together_are_each_run_traced_alone() {
+    use lightbake::bounce::{Bouncer, TexelIrradiance, cpu::CpuBouncer};
+    use lightbake::bvh::{SceneBvh, World};
+    let scene = common::load_file("cornell_box_bevy/CornellBox.glb");
+    let atlas = lightbake::unwrap::unwrap(&scene, &common::quick_settings()).unwrap();
+    let mut texels = lightbake::texels::rasterize(&scene, &atlas, 1);
+    let bvh = SceneBvh::build(&scene);
+    let world = World {
+        scene: &scene,
+        bvh: &bvh,
+    };
+    lightbake::direct::seal::seal_closed_faces(world, &mut texels, 0);
+    let scale = scene.bounds.diagonal();
+    let field: Vec<Vec3> = (0..texels.texel_count())
+        .map(|t| {
+            let p = texels.position[texels.first_sample[t] as usize] / scale;
+            Vec3::new(1.0 + p.y, 1.0 + p.x.abs(), 1.0 + p.z.abs())
+        })
+        .collect();
+    let back: Vec<Vec3> = field.iter().map(|v| 0.25 * *v).collect();
+    let lit = TexelIrradiance {
+        atlas: &atlas,
+        texels: &texels,
+        irradiance: &field,
+        back: Some(&back),
+    };
+    let bouncer = CpuBouncer::new(world);
+    let runs = [(4, 11), (4, 12), (3, 13)];
+    let together = bouncer.bounce_runs(lit, &runs, 2).unwrap();
+    assert_eq!(together.len(), runs.len());
+    for (&(rays, seed), run) in runs.iter().zip(&together) {
+        let alone = bouncer.bounce(lit, rays, 2, seed).unwrap();
+        assert!(alone.irradiance.iter().any(|e| e.x > 0.0), "run {seed} lit nothing");
+        assert_eq!(run.irradiance, alone.irradiance, "run {seed}'s irradiance");
+        assert_eq!(run.back, alone.back, "run {seed}'s back faces");
+    }
+    // Different seeds give different estimates (the runs are not one run three times).
+    assert_ne!(together[0].irradiance, together[1].irradiance);
+}
