@@ -444,24 +444,13 @@ fn bounce_rays_follow_each_bounces_share_of_the_light() {
 #[test]
 fn runs_traced_together_are_each_run_traced_alone() {
     use lightbake::bounce::{Bouncer, TexelIrradiance, cpu::CpuBouncer};
-    use lightbake::bvh::{SceneBvh, World};
-    let scene = common::load_file("cornell_box_bevy/CornellBox.glb");
-    let atlas = lightbake::unwrap::unwrap(&scene, &common::quick_settings()).unwrap();
-    let mut texels = lightbake::texels::rasterize(&scene, &atlas, 1);
-    let bvh = SceneBvh::build(&scene);
+    use lightbake::bvh::World;
+    let (scene, atlas, texels, bvh) = common::sealed_texels("cornell_box_bevy/CornellBox.glb");
     let world = World {
         scene: &scene,
         bvh: &bvh,
     };
-    lightbake::direct::seal::seal_closed_faces(world, &mut texels, 0);
-    let scale = scene.bounds.diagonal();
-    let field: Vec<Vec3> = (0..texels.texel_count())
-        .map(|t| {
-            let p = texels.position[texels.first_sample[t] as usize] / scale;
-            Vec3::new(1.0 + p.y, 1.0 + p.x.abs(), 1.0 + p.z.abs())
-        })
-        .collect();
-    let back: Vec<Vec3> = field.iter().map(|v| 0.25 * *v).collect();
+    let (field, back) = common::smooth_radiosity(&scene, &texels);
     let lit = TexelIrradiance {
         atlas: &atlas,
         texels: &texels,

@@ -271,26 +271,14 @@ fn the_gpu_bounce_pass_matches_the_cpu() {
     use lightbake::bounce::{Bouncer, TexelIrradiance, cpu::CpuBouncer, gpu::GpuBouncer};
     let Some(gpu) = gpu() else { return };
     for file in ["cornell_point/CornellPoint.glb", "cornell_box_bevy/CornellBox.glb"] {
-        let scene = common::load_file(file);
-        let atlas = lightbake::unwrap::unwrap(&scene, &common::quick_settings()).unwrap();
-        let mut texels = texels::rasterize(&scene, &atlas, 1);
-        let bvh = SceneBvh::build_for_gpu(&scene);
-        // As a bake does: faces no light reaches are closed.
+        let (scene, atlas, texels, bvh) = common::sealed_texels(file);
         let world = World {
             scene: &scene,
             bvh: &bvh,
         };
-        lightbake::direct::seal::seal_closed_faces(world, &mut texels, 0);
         let gscene = GpuScene::upload_with(&gpu, &scene, Some(&bvh)).unwrap();
         let samples = GpuTexels::upload(&gpu, &texels).unwrap();
-        let scale = scene.bounds.diagonal();
-        let field: Vec<Vec3> = (0..texels.texel_count())
-            .map(|t| {
-                let p = texels.position[texels.first_sample[t] as usize] / scale;
-                Vec3::new(1.0 + p.y, 1.0 + p.x.abs(), 1.0 + p.z.abs())
-            })
-            .collect();
-        let back: Vec<Vec3> = field.iter().map(|v| 0.25 * *v).collect();
+        let (field, back) = common::smooth_radiosity(&scene, &texels);
         let lit = TexelIrradiance {
             atlas: &atlas,
             texels: &texels,

@@ -221,3 +221,40 @@ pub fn assert_one_line_error(code: i32, err: &str, names: &str) {
     );
     assert!(!err.contains("panicked"));
 }
+
+/// A smooth radiosity field over `texels` for the bounce pass's tests: each texel's value
+/// from its first sample's position in the scene's bounds, and its back faces a quarter of it.
+pub fn smooth_radiosity(scene: &Scene, texels: &lightbake::texels::Texels) -> (Vec<Vec3>, Vec<Vec3>) {
+    let scale = scene.bounds.diagonal();
+    let field: Vec<Vec3> = (0..texels.texel_count())
+        .map(|t| {
+            let p = texels.position[texels.first_sample[t] as usize] / scale;
+            Vec3::new(1.0 + p.y, 1.0 + p.x.abs(), 1.0 + p.z.abs())
+        })
+        .collect();
+    let back = field.iter().map(|v| 0.25 * *v).collect();
+    (field, back)
+}
+
+/// What the bounce pass's tests start from: `rel`'s scene, its atlas at `quick_settings`, its
+/// texels with the faces no light reaches closed (as a bake does), and its BVH (kept for the
+/// GPU too).
+pub fn sealed_texels(
+    rel: &str,
+) -> (
+    Scene,
+    lightbake::unwrap::Atlas,
+    lightbake::texels::Texels,
+    lightbake::bvh::SceneBvh,
+) {
+    let scene = load_file(rel);
+    let atlas = lightbake::unwrap::unwrap(&scene, &quick_settings()).unwrap();
+    let mut texels = lightbake::texels::rasterize(&scene, &atlas, 1);
+    let bvh = lightbake::bvh::SceneBvh::build_for_gpu(&scene);
+    let world = lightbake::bvh::World {
+        scene: &scene,
+        bvh: &bvh,
+    };
+    lightbake::direct::seal::seal_closed_faces(world, &mut texels, 0);
+    (scene, atlas, texels, bvh)
+}
