@@ -101,8 +101,9 @@ struct Run {
 
 impl CpuBouncer<'_> {
     /// (1/N)·Σ B(y_i) at one receiver face for each of `runs`, B = ρ·E the radiosity of
-    /// the previous bounce on the source's page images. The runs' rays leave from the same point, so they are traced in fans
-    /// of eight, run after run and in pattern order; each run's sum keeps that order.
+    /// the previous bounce on the source's page images. The runs' rays leave from the same
+    /// point, so they are traced in fans of eight, run after run and in pattern order; each
+    /// run's sum keeps that order.
     fn at(&self, source: &Source, r: &Receiver, runs: &[Run]) -> [Vec3; FAN_RUNS] {
         let Source {
             table,
@@ -193,20 +194,7 @@ impl Bouncer for CpuBouncer<'_> {
             let per_sample: Vec<[(Vec3, Vec3); FAN_RUNS]> = (0..texels.sample_count())
                 .into_par_iter()
                 .with_min_len(64)
-                .map(|s| {
-                    // `Texels::sum_faces` for each run: faces summed in order, the back kept apart.
-                    let mut out = [(Vec3::ZERO, Vec3::ZERO); FAN_RUNS];
-                    for r in texels.receivers(s) {
-                        let v = self.at(&source, &r, runs);
-                        for (o, v) in out.iter_mut().zip(v) {
-                            o.0 += v;
-                            if r.back {
-                                o.1 = v;
-                            }
-                        }
-                    }
-                    out
-                })
+                .map(|s| texels.sum_faces_each(s, |r| self.at(&source, r, runs)))
                 .collect();
             (0..runs.len())
                 .map(|k| {

@@ -579,6 +579,7 @@ impl WithLanes for ClosestFan<'_> {
                 let (x0, x1) = (L::splat(b[0][c] - o[0]) * inv[0], L::splat(b[3][c] - o[0]) * inv[0]);
                 let (y0, y1) = (L::splat(b[1][c] - o[1]) * inv[1], L::splat(b[4][c] - o[1]) * inv[1]);
                 let (z0, z1) = (L::splat(b[2][c] - o[2]) * inv[2], L::splat(b[5][c] - o[2]) * inv[2]);
+                // Each lane's near and far planes per axis: the lanes' directions differ in sign.
                 let enter = x0.min(x1).max(y0.min(y1)).max(z0.min(z1).max(t_min));
                 let exit = x0.max(x1).min(y0.max(y1)).min(z0.max(z1).min(best_t));
                 let crosses = exit.ge(enter);

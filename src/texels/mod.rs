@@ -93,15 +93,27 @@ impl Texels {
     /// `f` over the receiving faces of sample `s`, summed in face order, with the back face's
     /// part kept apart (zero for single-sided samples).
     pub fn sum_faces(&self, s: usize, mut f: impl FnMut(&Receiver) -> Vec3) -> (Vec3, Vec3) {
-        let (mut sum, mut back) = (Vec3::ZERO, Vec3::ZERO);
+        let [sums] = self.sum_faces_each(s, |r| [f(r)]);
+        sums
+    }
+
+    /// `sum_faces` for `N` estimates at once (`f` gives each face's `N` values): each summed
+    /// over the faces on its own.
+    pub fn sum_faces_each<const N: usize>(
+        &self,
+        s: usize,
+        mut f: impl FnMut(&Receiver) -> [Vec3; N],
+    ) -> [(Vec3, Vec3); N] {
+        let mut sums = [(Vec3::ZERO, Vec3::ZERO); N];
         for r in self.receivers(s) {
-            let v = f(&r);
-            sum += v;
-            if r.back {
-                back = v;
+            for ((sum, back), v) in sums.iter_mut().zip(f(&r)) {
+                *sum += v;
+                if r.back {
+                    *back = v;
+                }
             }
         }
-        (sum, back)
+        sums
     }
 
     /// Receiving faces over every sample (what one estimate per face costs).
