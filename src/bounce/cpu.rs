@@ -143,6 +143,8 @@ impl CpuBouncer<'_> {
             if lanes == 0 {
                 break;
             }
+            // The hits' pixels first, all asked of the cache, then read.
+            let mut taps: [Option<(&PageImage, u32, Vec2, u32)>; 8] = [None; 8];
             for (l, hit) in bvh.closest_fan(&fan).into_iter().enumerate().take(lanes) {
                 let Some(hit) = hit else { continue };
                 let dir = fan.dirs[l];
@@ -157,7 +159,13 @@ impl CpuBouncer<'_> {
                     (Some(back), true) => back,
                     _ => &images.front,
                 };
-                sum[run_of[l]] += image.bilinear(tri.page, uv, tri.chart);
+                image.prefetch(tri.page, uv);
+                taps[l] = Some((image, tri.page, uv, tri.chart));
+            }
+            for (l, tap) in taps.iter().enumerate().take(lanes) {
+                if let Some((image, page, uv, chart)) = *tap {
+                    sum[run_of[l]] += image.bilinear(page, uv, chart);
+                }
             }
         }
         std::array::from_fn(|k| match runs.get(k) {

@@ -105,6 +105,26 @@ impl LightmapLookup {
 }
 
 impl PageImage {
+    /// Asks the cache for the two pixel rows `bilinear(page, uv, _)` reads first; loads nothing.
+    #[inline(always)]
+    pub fn prefetch(&self, page: u32, uv: Vec2) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let x = ((uv.x * self.width as f32 - 0.5).max(0.0) as usize).min(self.width as usize - 1);
+            let y = ((uv.y * self.height as f32 - 0.5).max(0.0) as usize).min(self.height as usize - 1);
+            let at = (page * self.width * self.height) as usize + y * self.width as usize + x;
+            let below = (at + self.width as usize).min(self.pixels.len() - 1);
+            for a in [at, below] {
+                // SAFETY: a prefetch loads nothing, and `a` lies inside the pixels.
+                unsafe {
+                    std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                        self.pixels.as_ptr().add(a).cast(),
+                    )
+                };
+            }
+        }
+    }
+
     /// The value at lightmap point `uv` of `page`, blended bilinearly over the texels of
     /// `chart` among the four nearest; the texel under `uv` when none of them is in the chart.
     pub fn bilinear(&self, page: u32, uv: Vec2, chart: u32) -> Vec3 {
