@@ -2,6 +2,8 @@
 //! result never depends on thread count, tiling or evaluation order, and a GPU port can reproduce
 //! it with the same integer hash.
 
+use crate::lanes::Lanes;
+
 /// PCG-style 32-bit output permutation (the "pcg_hash" of Jarzynski & Olano 2020).
 #[inline]
 fn pcg(v: u32) -> u32 {
@@ -91,6 +93,43 @@ pub struct CosinePattern {
     azimuth: Vec<(f32, f32)>,
 }
 
+/// A receiver's Cranley–Patterson shift s of a pattern as its map reads it: s₁, cos 2πs₂ and
+/// sin 2πs₂.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Rotation {
+    pub x: f32,
+    pub cos: f32,
+    pub sin: f32,
+}
+
+impl Rotation {
+    pub fn new(shift: glam::Vec2) -> Self {
+        let (sin, cos) = (std::f32::consts::TAU * shift.y).sin_cos();
+        Rotation { x: shift.x, cos, sin }
+    }
+}
+
+/// Pattern points, each under its own rotation, one a lane: what `cosine_directions` maps.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LanePoints {
+    /// p₁ per lane.
+    pub x: [f32; 8],
+    /// cos 2πp₂ and sin 2πp₂ per lane.
+    pub cos: [f32; 8],
+    pub sin: [f32; 8],
+    pub rotation: [Rotation; 8],
+}
+
+impl LanePoints {
+    /// Lane `l` holds point `i` of `pattern` under `rotation`.
+    #[inline(always)]
+    pub fn set(&mut self, l: usize, pattern: &CosinePattern, i: usize, rotation: Rotation) {
+        self.x[l] = pattern.points[i].x;
+        (self.cos[l], self.sin[l]) = pattern.azimuth[i];
+        self.rotation[l] = rotation;
+    }
+}
+
 impl CosinePattern {
     pub fn r2(count: u32) -> Self {
         let points: Vec<glam::Vec2> = (0..count).map(|i| r2(i).into()).collect();
@@ -115,14 +154,43 @@ impl CosinePattern {
     /// The pattern's directions in frame [t, b, n] under `shift`, in pattern order.
     #[inline]
     pub fn directions(&self, [t, b, n]: [glam::Vec3; 3], shift: glam::Vec2) -> impl Iterator<Item = glam::Vec3> + '_ {
-        let (ss, cs) = (std::f32::consts::TAU * shift.y).sin_cos();
+        let Rotation {
+            x: sx,
+            cos: cs,
+            sin: ss,
+        } = Rotation::new(shift);
         self.points.iter().zip(&self.azimuth).map(move |(p, &(cp, sp))| {
-            let x = wrap_unit(p.x + shift.x);
+            let x = wrap_unit(p.x + sx);
             let r = x.sqrt();
             let (c, s) = (cp * cs - sp * ss, sp * cs + cp * ss);
             (t * (r * c) + b * (r * s) + n * (1.0 - x).max(0.0).sqrt()).normalize()
         })
     }
+}
+
+/// `CosinePattern::directions`' map on each lane of `points` in frame [t, b, n], per axis:
+/// the same operations in the same order, so the same bits.
+#[inline(always)]
+pub fn cosine_directions<L: Lanes>([t, b, n]: [glam::Vec3; 3], points: &LanePoints) -> [L; 3] {
+    // No closures over lanes here (see `bvh::wide`'s `Ray::new`).
+    let sx = L::from_array(points.rotation.map(|r| r.x));
+    let cs = L::from_array(points.rotation.map(|r| r.cos));
+    let ss = L::from_array(points.rotation.map(|r| r.sin));
+    let (cp, sp) = (L::from_array(points.cos), L::from_array(points.sin));
+    let shifted = L::from_array(points.x) + sx;
+    let one = L::splat(1.0);
+    let x = shifted.ge(one).select(shifted - one, shifted);
+    let r = x.sqrt();
+    let (c, s) = (cp * cs - sp * ss, sp * cs + cp * ss);
+    let (rc, rs, z) = (r * c, r * s, (one - x).max(L::splat(0.0)).sqrt());
+    let v = [
+        L::splat(t.x) * rc + L::splat(b.x) * rs + L::splat(n.x) * z,
+        L::splat(t.y) * rc + L::splat(b.y) * rs + L::splat(n.y) * z,
+        L::splat(t.z) * rc + L::splat(b.z) * rs + L::splat(n.z) * z,
+    ];
+    // glam's `normalize`: v·(1/|v|), |v| = √((x² + y²) + z²).
+    let recip = one / (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    [v[0] * recip, v[1] * recip, v[2] * recip]
 }
 
 /// The fractional part of x ∈ [0, 2): a Cranley–Patterson shift of a unit point. The same
@@ -146,6 +214,54 @@ pub fn r2(i: u32) -> (f32, f32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `cosine_directions` on lanes mixing two patterns' points, each under its own rotation.
+    struct Directions<'a> {
+        frame: [glam::Vec3; 3],
+        points: &'a LanePoints,
+    }
+
+    impl crate::lanes::WithLanes for Directions<'_> {
+        type Output = [[f32; 8]; 3];
+        #[inline(always)]
+        fn run<L: Lanes>(self) -> [[f32; 8]; 3] {
+            cosine_directions::<L>(self.frame, self.points).map(|d| d.to_array())
+        }
+    }
+
+    /// Each lane's direction is the one `directions` gives its point under its rotation, bit
+    /// for bit, on the CPU's lanes and on the baseline's, over many frames and shifts.
+    #[test]
+    fn lane_directions_are_the_pattern_directions() {
+        let patterns = [CosinePattern::r2(5), CosinePattern::r2(13)];
+        let s = Stream::new(3, 9, 1, 7);
+        for case in 0..500u32 {
+            let n = glam::Vec3::new(s.get(case, 0) - 0.5, s.get(case, 1) - 0.5, s.get(case, 2) - 0.5).normalize();
+            let (t, b) = n.any_orthonormal_pair();
+            let shifts = [0, 1].map(|k| glam::Vec2::new(s.get(case, 3 + 2 * k), s.get(case, 4 + 2 * k)));
+            let mut points = LanePoints::default();
+            let mut expected = [glam::Vec3::ZERO; 8];
+            for l in 0..8 {
+                let (k, i) = (l % 2, (case as usize + 3 * l) % patterns[l % 2].len());
+                points.set(l, &patterns[k], i, Rotation::new(shifts[k]));
+                expected[l] = patterns[k].directions([t, b, n], shifts[k]).nth(i).unwrap();
+            }
+            let job = || Directions {
+                frame: [t, b, n],
+                points: &points,
+            };
+            for d in [crate::lanes::dispatch(job()), crate::lanes::baseline(job())] {
+                for (l, e) in expected.iter().enumerate() {
+                    let got = glam::Vec3::new(d[0][l], d[1][l], d[2][l]);
+                    assert_eq!(
+                        got.to_array().map(f32::to_bits),
+                        e.to_array().map(f32::to_bits),
+                        "case {case}, lane {l}"
+                    );
+                }
+            }
+        }
+    }
 
     #[test]
     fn unit_values_are_uniform_in_bins() {

@@ -10,7 +10,8 @@ use rayon::prelude::*;
 use super::{Bouncer, FaceIrradiance, LightmapLookup, TexelIrradiance};
 use crate::bvh::{Fan, World};
 use crate::error::Result;
-use crate::sampling::{CosinePattern, Stream, purpose};
+use crate::lanes::{self, Lanes, WithLanes};
+use crate::sampling::{CosinePattern, LanePoints, Rotation, Stream, cosine_directions, purpose};
 use crate::settings::Hardware;
 use crate::texels::Receiver;
 use crate::texels::lookup::PageImage;
@@ -99,12 +100,29 @@ struct Run {
     seed: u64,
 }
 
+/// `CpuBouncer::at` on the best lanes the CPU has: the fans' directions are computed in them.
+struct FaceEstimate<'a, 'w> {
+    bouncer: &'a CpuBouncer<'w>,
+    source: &'a Source<'a>,
+    r: &'a Receiver,
+    runs: &'a [Run],
+}
+
+impl WithLanes for FaceEstimate<'_, '_> {
+    type Output = [Vec3; FAN_RUNS];
+    #[inline(always)]
+    fn run<L: Lanes>(self) -> [Vec3; FAN_RUNS] {
+        self.bouncer.at::<L>(self.source, self.r, self.runs)
+    }
+}
+
 impl CpuBouncer<'_> {
     /// (1/N)·Σ B(y_i) at one receiver face for each of `runs`, B = ρ·E the radiosity of
     /// the previous bounce on the source's page images. The runs' rays leave from the same
     /// point, so they are traced in fans of eight, run after run and in pattern order; each
     /// run's sum keeps that order.
-    fn at(&self, source: &Source, r: &Receiver, runs: &[Run]) -> [Vec3; FAN_RUNS] {
+    #[inline(always)]
+    fn at<L: Lanes>(&self, source: &Source, r: &Receiver, runs: &[Run]) -> [Vec3; FAN_RUNS] {
         let Source {
             table,
             images,
@@ -114,42 +132,51 @@ impl CpuBouncer<'_> {
         let bvh = self.world.bvh;
         let (t, b) = r.normal.any_orthonormal_pair();
         let frame = [t, b, r.normal];
-        let mut sum = [Vec3::ZERO; FAN_RUNS];
-        let mut fan = Fan {
-            origin: r.position,
-            dirs: [Vec3::ZERO; 8],
-            active: 0,
-            // Hits nearer than the texel lift are a touching surface's, found or missed by the
-            // sign of a rounding error; both halves skip them.
-            t_min: lift,
-            t_max: f32::INFINITY,
-        };
-        let mut run_of = [0usize; 8];
-        let mut rays = runs.iter().enumerate().flat_map(|(k, run)| {
-            let stream = Stream::new(run.seed, purpose::BOUNCE_ROTATION, bounce, r.key);
-            let shift = Vec2::new(stream.get(0, 0), stream.get(0, 1));
-            run.pattern.directions(frame, shift).map(move |d| (k, d))
+        let rotations: [Rotation; FAN_RUNS] = std::array::from_fn(|k| match runs.get(k) {
+            Some(run) => {
+                let stream = Stream::new(run.seed, purpose::BOUNCE_ROTATION, bounce, r.key);
+                Rotation::new(Vec2::new(stream.get(0, 0), stream.get(0, 1)))
+            }
+            None => Rotation::default(),
         });
+        let g = r.geometric_normal;
+        let mut sum = [Vec3::ZERO; FAN_RUNS];
+        // The next ray: point `i` of run `k`.
+        let (mut k, mut i) = (0, 0);
         loop {
-            fan.active = 0;
+            let mut points = LanePoints::default();
+            let mut run_of = [0usize; 8];
             let mut lanes = 0;
-            for (k, dir) in rays.by_ref().take(8) {
-                fan.dirs[lanes] = dir;
+            while lanes < 8 && k < runs.len() {
+                if i >= runs[k].pattern.len() {
+                    (k, i) = (k + 1, 0);
+                    continue;
+                }
+                points.set(lanes, &runs[k].pattern, i, rotations[k]);
                 run_of[lanes] = k;
-                // Rays below the geometric face would start inside the surface.
-                fan.active |= u32::from(dir.dot(r.geometric_normal) > 0.0) << lanes;
-                lanes += 1;
+                (lanes, i) = (lanes + 1, i + 1);
             }
             if lanes == 0 {
                 break;
             }
+            let d = cosine_directions::<L>(frame, &points);
+            // Rays below the geometric face would start inside the surface.
+            let above = (d[0] * L::splat(g.x) + d[1] * L::splat(g.y) + d[2] * L::splat(g.z)).gt(L::splat(0.0));
+            let fan = Fan {
+                origin: r.position,
+                dirs: [d[0].to_array(), d[1].to_array(), d[2].to_array()],
+                active: above.bits() & ((1 << lanes) - 1),
+                // Hits nearer than the texel lift are a touching surface's, found or missed by
+                // the sign of a rounding error; both halves skip them.
+                t_min: lift,
+                t_max: f32::INFINITY,
+            };
             // The hits' pixels first, all asked of the cache, then read.
             let mut taps: [Option<(&PageImage, u32, Vec2, u32)>; 8] = [None; 8];
-            for (l, hit) in bvh.closest_fan(&fan).into_iter().enumerate().take(lanes) {
+            for (l, hit) in bvh.closest_fan_on::<L>(&fan).into_iter().enumerate().take(lanes) {
                 let Some(hit) = hit else { continue };
-                let dir = fan.dirs[l];
                 let tri = table.get(hit.instance, hit.triangle);
-                let back_face = tri.normal.dot(dir) >= 0.0;
+                let back_face = tri.normal.dot(fan.dir(l)) >= 0.0;
                 if back_face && tri.single_sided {
                     continue;
                 }
@@ -202,7 +229,16 @@ impl Bouncer for CpuBouncer<'_> {
             let per_sample: Vec<[(Vec3, Vec3); FAN_RUNS]> = (0..texels.sample_count())
                 .into_par_iter()
                 .with_min_len(64)
-                .map(|s| texels.sum_faces_each(s, |r| self.at(&source, r, runs)))
+                .map(|s| {
+                    texels.sum_faces_each(s, |r| {
+                        lanes::dispatch(FaceEstimate {
+                            bouncer: self,
+                            source: &source,
+                            r,
+                            runs,
+                        })
+                    })
+                })
                 .collect();
             (0..runs.len())
                 .map(|k| {

@@ -16,6 +16,7 @@ use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
 use obvhs::ploc::PlocBuilder;
 use obvhs::triangle::Triangle;
 
+use crate::lanes::Lanes;
 use crate::scene::Scene;
 
 mod tetrahedron;
@@ -180,6 +181,12 @@ impl SceneBvh {
     /// `closest_beyond` for each segment of `fan`, traced together.
     pub fn closest_fan(&self, fan: &Fan) -> [Option<Hit>; 8] {
         self.bvh.closest_fan(fan).map(|h| h.map(|h| self.hit(h)))
+    }
+
+    /// `closest_fan` on lanes `L`, for a caller already on them (inside `lanes::dispatch`).
+    #[inline(always)]
+    pub fn closest_fan_on<L: Lanes>(&self, fan: &Fan) -> [Option<Hit>; 8] {
+        self.bvh.closest_fan_on::<L>(fan).map(|h| h.map(|h| self.hit(h)))
     }
 
     /// The scene's side of a BVH hit: its instance's triangle and barycentrics.

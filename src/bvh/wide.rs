@@ -70,11 +70,19 @@ pub struct WideBvh {
 #[derive(Clone, Copy, Debug)]
 pub struct Fan {
     pub origin: Vec3,
-    pub dirs: [Vec3; 8],
+    /// Per axis, each segment's direction component (the lanes' layout).
+    pub dirs: [[f32; 8]; 3],
     /// Bit l set where segment l is traced.
     pub active: u32,
     pub t_min: f32,
     pub t_max: f32,
+}
+
+impl Fan {
+    /// Segment `l`'s direction.
+    pub fn dir(&self, l: usize) -> Vec3 {
+        Vec3::new(self.dirs[0][l], self.dirs[1][l], self.dirs[2][l])
+    }
 }
 
 /// The closest triangle a segment meets: origin + t·dir = (1 − u − v)·v₀ + u·v₁ + v·v₂.
@@ -167,6 +175,12 @@ impl WideBvh {
     #[inline]
     pub fn closest_fan(&self, fan: &Fan) -> [Option<TriangleHit>; 8] {
         lanes::dispatch(ClosestFan { bvh: self, fan })
+    }
+
+    /// `closest_fan` on lanes `L`, for a caller already on them (inside `lanes::dispatch`).
+    #[inline(always)]
+    pub fn closest_fan_on<L: Lanes>(&self, fan: &Fan) -> [Option<TriangleHit>; 8] {
+        ClosestFan { bvh: self, fan }.run::<L>()
     }
 
     /// True when any triangle lies on `s`.
@@ -395,6 +409,13 @@ fn tiny_safe(c: f32) -> f32 {
     if c.abs() < TINY { TINY } else { c }
 }
 
+/// 1/`tiny_safe`(d) on each lane.
+#[inline(always)]
+fn recip_safe<L: Lanes>(d: L) -> L {
+    let tiny = L::splat(TINY);
+    L::splat(1.0) / d.abs().lt(tiny).select(tiny, d)
+}
+
 #[inline(always)]
 fn splat3<L: Lanes>(v: [f32; 3]) -> [L; 3] {
     [L::splat(v[0]), L::splat(v[1]), L::splat(v[2])]
@@ -497,14 +518,12 @@ impl WithLanes for ClosestFan<'_> {
         }
         let o = fan.origin.to_array();
         // No closures over lanes here (see `Ray::new`).
-        let axis = |a: usize| std::array::from_fn(|l| fan.dirs[l][a]);
-        let inv_axis = |a: usize| std::array::from_fn(|l| 1.0 / tiny_safe(fan.dirs[l][a]));
-        let d = [L::from_array(axis(0)), L::from_array(axis(1)), L::from_array(axis(2))];
-        let inv = [
-            L::from_array(inv_axis(0)),
-            L::from_array(inv_axis(1)),
-            L::from_array(inv_axis(2)),
+        let d = [
+            L::from_array(fan.dirs[0]),
+            L::from_array(fan.dirs[1]),
+            L::from_array(fan.dirs[2]),
         ];
+        let inv = [recip_safe(d[0]), recip_safe(d[1]), recip_safe(d[2])];
         let t_min = L::splat(fan.t_min);
         // Lanes not traced have a far end of −∞: no box or triangle test passes on them.
         let mut best_t = L::from_array(std::array::from_fn(|l| {
@@ -852,7 +871,7 @@ mod tests {
             .enumerate()
             .map(|(i, chunk)| Fan {
                 origin: chunk[0].origin,
-                dirs: std::array::from_fn(|l| chunk[l].dir),
+                dirs: std::array::from_fn(|a| std::array::from_fn(|l| chunk[l].dir[a])),
                 // Every lane, then every other, then the first three, then none.
                 active: [0xff, 0x55, 0x07, 0x00][i % 4],
                 t_min: chunk[0].t_min,
@@ -876,7 +895,7 @@ mod tests {
                     .then(|| {
                         bvh.closest(Segment {
                             origin: fan.origin,
-                            dir: fan.dirs[l],
+                            dir: fan.dir(l),
                             t_min: fan.t_min,
                             t_max: fan.t_max,
                         })
