@@ -226,25 +226,27 @@ impl Bouncer for CpuBouncer<'_> {
         };
         // Up to `FAN_RUNS` runs at a time, each texel's rays of all of them in shared fans.
         let traced = |runs: &[Run]| {
-            let per_sample: Vec<[(Vec3, Vec3); FAN_RUNS]> = (0..texels.sample_count())
+            // Each face sum straight into its run's two vectors, in parallel and in order.
+            type Sums = (Vec<Vec3>, Vec<Vec3>);
+            let (first, second): (Sums, Sums) = (0..texels.sample_count())
                 .into_par_iter()
                 .with_min_len(64)
                 .map(|s| {
-                    texels.sum_faces_each(s, |r| {
+                    let [a, b] = texels.sum_faces_each(s, |r| {
                         lanes::dispatch(FaceEstimate {
                             bouncer: self,
                             source: &source,
                             r,
                             runs,
                         })
-                    })
+                    });
+                    (a, b)
                 })
-                .collect();
-            (0..runs.len())
-                .map(|k| {
-                    let (irradiance, back) = per_sample.iter().map(|o| o[k]).unzip();
-                    FaceIrradiance { irradiance, back }
-                })
+                .unzip();
+            [first, second]
+                .into_iter()
+                .take(runs.len())
+                .map(|(irradiance, back)| FaceIrradiance { irradiance, back })
                 .collect::<Vec<_>>()
         };
         let runs: Vec<Run> = runs

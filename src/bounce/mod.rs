@@ -38,6 +38,7 @@ pub mod gpu;
 pub mod lookup;
 
 use glam::Vec3;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::denoise::luminance;
@@ -104,14 +105,15 @@ pub fn rays_for_share(preset_rays: u32, share: f32) -> u32 {
 /// have, against `total`, what the texel has before it (direct light and every earlier bounce).
 fn largest_share(previous: &[Vec3], total: &[Vec3], decay: f32) -> f32 {
     previous
-        .iter()
+        .par_iter()
         .zip(total)
         .map(|(e, t)| {
             let next = decay * luminance(*e);
             let all = luminance(*t) + next;
             if all > 0.0 { next / all } else { 0.0 }
         })
-        .fold(0.0, f32::max)
+        // The largest of the same values in any order.
+        .reduce(|| 0.0, f32::max)
 }
 
 /// Bounces 2..N on top of `first` (the first bounce, per texel sample, with its back faces'
@@ -184,7 +186,7 @@ pub fn bounces(
         };
         // What a hit reads: each texel's radiosity ρ·E_k, per face.
         let times_albedo = |e: &[Vec3]| -> Vec<Vec3> {
-            e.iter()
+            e.par_iter()
                 .zip(&albedo)
                 .zip(&hidden)
                 .map(|((e, r), h)| if *h { Vec3::ZERO } else { *e * *r })
@@ -202,21 +204,15 @@ pub fn bounces(
             let halves = bouncer.bounce_runs(lit, &crate::denoise::halves(rays, settings.seed), k)?;
             let (a, b) = (&halves[0], &halves[1]);
             let (irradiance, var) = crate::denoise::from_halves(&a.irradiance, &b.irradiance);
-            for (v, h) in variance.iter_mut().zip(&var) {
-                *v += *h;
-            }
+            variance.par_iter_mut().zip(&var).for_each(|(v, h)| *v += *h);
             let back = crate::denoise::mean(&a.back, &b.back);
             FaceIrradiance { irradiance, back }
         } else {
             bouncer.bounce(lit, rays, k, settings.seed)?
         };
-        for (l, v) in later.iter_mut().zip(&e.irradiance) {
-            *l += *v;
-        }
+        later.par_iter_mut().zip(&e.irradiance).for_each(|(l, v)| *l += *v);
         previous = texels.resolve(&e.irradiance);
-        for (t, e) in total.iter_mut().zip(&previous) {
-            *t += *e;
-        }
+        total.par_iter_mut().zip(&previous).for_each(|(t, e)| *t += *e);
         if settings.bounce_layers {
             layers.push(e.irradiance);
         }

@@ -178,16 +178,16 @@ pub fn halves(n: u32, seed: u64) -> [(u32, u64); 2] {
     ]
 }
 
-/// (a + b)/2, value by value.
+/// (a + b)/2, value by value (in parallel: each value on its own).
 pub fn mean(a: &[Vec3], b: &[Vec3]) -> Vec<Vec3> {
-    a.iter().zip(b).map(|(a, b)| 0.5 * (*a + *b)).collect()
+    a.par_iter().zip(b).map(|(a, b)| 0.5 * (*a + *b)).collect()
 }
 
 /// The two half-sample estimates' mean and variance, per sample: ((l_A − l_B)/2)².
 pub fn from_halves(a: &[Vec3], b: &[Vec3]) -> (Vec<Vec3>, Vec<f32>) {
     let value = mean(a, b);
     let variance = a
-        .iter()
+        .par_iter()
         .zip(b)
         .map(|(a, b)| {
             let d = 0.5 * (luminance(*a) - luminance(*b));
