@@ -14,7 +14,7 @@ use crate::lanes::{self, Lanes, WithLanes};
 use crate::sampling::{CosinePattern, LanePoints, Rotation, Stream, cosine_directions, purpose};
 use crate::settings::Hardware;
 use crate::texels::Receiver;
-use crate::texels::lookup::PageImage;
+use crate::texels::lookup::{PageImage, Taps};
 use crate::unwrap::Atlas;
 
 pub struct CpuBouncer<'a> {
@@ -172,7 +172,7 @@ impl CpuBouncer<'_> {
                 t_max: f32::INFINITY,
             };
             // The hits' pixels first, all asked of the cache, then read.
-            let mut taps: [Option<(&PageImage, u32, Vec2, u32)>; 8] = [None; 8];
+            let mut taps: [Option<(&PageImage, Taps, u32)>; 8] = [None; 8];
             for (l, hit) in bvh.closest_fan_on::<L>(&fan).into_iter().enumerate().take(lanes) {
                 let Some(hit) = hit else { continue };
                 let tri = table.get(hit.instance, hit.triangle);
@@ -186,12 +186,13 @@ impl CpuBouncer<'_> {
                     (Some(back), true) => back,
                     _ => &images.front,
                 };
-                image.prefetch(tri.page, uv);
-                taps[l] = Some((image, tri.page, uv, tri.chart));
+                let at = image.taps(tri.page, uv);
+                image.prefetch(&at);
+                taps[l] = Some((image, at, tri.chart));
             }
             for (l, tap) in taps.iter().enumerate().take(lanes) {
-                if let Some((image, page, uv, chart)) = *tap {
-                    sum[run_of[l]] += image.bilinear(page, uv, chart);
+                if let Some((image, at, chart)) = tap {
+                    sum[run_of[l]] += image.read(at, *chart);
                 }
             }
         }

@@ -104,15 +104,44 @@ impl LightmapLookup {
     }
 }
 
+/// Where a bilinear read of a page image falls: its first tap's pixel and the weights' fractions.
+#[derive(Clone, Copy, Debug)]
+pub struct Taps {
+    uv: Vec2,
+    page: u32,
+    /// The tap at (x0, y0) and its neighbours at +1 in x and y.
+    x0: i64,
+    y0: i64,
+    fx: f32,
+    fy: f32,
+}
+
 impl PageImage {
-    /// Asks the cache for the two pixel rows `bilinear(page, uv, _)` reads first; loads nothing.
+    /// The four taps `bilinear(page, uv, _)` reads.
     #[inline(always)]
-    pub fn prefetch(&self, page: u32, uv: Vec2) {
+    pub fn taps(&self, page: u32, uv: Vec2) -> Taps {
+        let p = Vec2::new(uv.x * self.width as f32 - 0.5, uv.y * self.height as f32 - 0.5);
+        // floor(p) for p ≥ −1 without libm's floorf (uv lies in [0, 1], so p ≥ −0.5).
+        let floor = |v: f32| if v < 0.0 { -1.0 } else { (v as i64) as f32 };
+        let (x0, y0) = (floor(p.x), floor(p.y));
+        Taps {
+            uv,
+            page,
+            x0: x0 as i64,
+            y0: y0 as i64,
+            fx: p.x - x0,
+            fy: p.y - y0,
+        }
+    }
+
+    /// Asks the cache for the two pixel rows `taps` reads; loads nothing.
+    #[inline(always)]
+    pub fn prefetch(&self, taps: &Taps) {
         #[cfg(target_arch = "x86_64")]
         {
-            let x = ((uv.x * self.width as f32 - 0.5).max(0.0) as usize).min(self.width as usize - 1);
-            let y = ((uv.y * self.height as f32 - 0.5).max(0.0) as usize).min(self.height as usize - 1);
-            let at = (page * self.width * self.height) as usize + y * self.width as usize + x;
+            let (w, h) = (self.width as i64, self.height as i64);
+            let (x, y) = (taps.x0.clamp(0, w - 1) as usize, taps.y0.clamp(0, h - 1) as usize);
+            let at = (taps.page * self.width * self.height) as usize + y * self.width as usize + x;
             let below = (at + self.width as usize).min(self.pixels.len() - 1);
             for a in [at, below] {
                 // SAFETY: a prefetch loads nothing, and `a` lies inside the pixels.
@@ -128,12 +157,20 @@ impl PageImage {
     /// The value at lightmap point `uv` of `page`, blended bilinearly over the texels of
     /// `chart` among the four nearest; the texel under `uv` when none of them is in the chart.
     pub fn bilinear(&self, page: u32, uv: Vec2, chart: u32) -> Vec3 {
-        let p = Vec2::new(uv.x * self.width as f32 - 0.5, uv.y * self.height as f32 - 0.5);
-        // floor(p) for p ≥ −1 without libm's floorf (uv lies in [0, 1], so p ≥ −0.5).
-        let floor = |v: f32| if v < 0.0 { -1.0 } else { (v as i64) as f32 };
-        let (x0, y0) = (floor(p.x), floor(p.y));
-        let (fx, fy) = (p.x - x0, p.y - y0);
-        let (x0, y0) = (x0 as i64, y0 as i64);
+        self.read(&self.taps(page, uv), chart)
+    }
+
+    /// `bilinear` at `taps`.
+    #[inline]
+    pub fn read(&self, taps: &Taps, chart: u32) -> Vec3 {
+        let Taps {
+            uv,
+            page,
+            x0,
+            y0,
+            fx,
+            fy,
+        } = *taps;
         let base = (page * self.width * self.height) as usize;
         let mut sum = Vec3::ZERO;
         let mut weight = 0.0;
