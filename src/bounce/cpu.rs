@@ -8,7 +8,7 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use super::{Bouncer, FaceIrradiance, LightmapLookup, TexelIrradiance};
-use crate::bvh::{Fan, World};
+use crate::bvh::{Fan, Hit, World};
 use crate::error::Result;
 use crate::lanes::{self, Lanes, WithLanes};
 use crate::sampling::{CosinePattern, LanePoints, Rotation, Stream, cosine_directions, purpose};
@@ -42,19 +42,16 @@ struct HitTriangle {
     uv: [Vec2; 3],
 }
 
-/// `HitTriangle`s of every instance, one after another.
+/// `HitTriangle`s of every instance, one after another: by the BVH's triangle index.
 struct HitTable {
-    first: Vec<usize>,
     triangles: Vec<HitTriangle>,
 }
 
 impl HitTable {
     fn new(world: World, atlas: &Atlas) -> Self {
         let scene = world.scene;
-        let mut first = Vec::with_capacity(scene.instances.len());
         let mut triangles = Vec::with_capacity(scene.triangle_count());
         for (inst, ia) in scene.instances.iter().zip(&atlas.instances) {
-            first.push(triangles.len());
             for t in 0..inst.triangles.len() {
                 let [a, b, c] = ia.triangles[t];
                 triangles.push(HitTriangle {
@@ -66,11 +63,11 @@ impl HitTable {
                 });
             }
         }
-        HitTable { first, triangles }
+        HitTable { triangles }
     }
 
-    fn get(&self, instance: u32, triangle: u32) -> &HitTriangle {
-        &self.triangles[self.first[instance as usize] + triangle as usize]
+    fn get(&self, hit: &Hit) -> &HitTriangle {
+        &self.triangles[hit.id as usize]
     }
 }
 
@@ -175,7 +172,7 @@ impl CpuBouncer<'_> {
             let mut taps: [Option<(&PageImage, Taps, u32)>; 8] = [None; 8];
             for (l, hit) in bvh.closest_fan_on::<L>(&fan).into_iter().enumerate().take(lanes) {
                 let Some(hit) = hit else { continue };
-                let tri = table.get(hit.instance, hit.triangle);
+                let tri = table.get(&hit);
                 let back_face = tri.normal.dot(fan.dir(l)) >= 0.0;
                 if back_face && tri.single_sided {
                     continue;

@@ -29,6 +29,8 @@ pub use wide::{Fan, Segment, TriangleHit, WideBvh};
 pub struct Hit {
     pub instance: u32,
     pub triangle: u32,
+    /// The triangle's index over the scene, instance after instance (the BVH's).
+    pub id: u32,
     pub t: f32,
     /// Barycentrics (w0, w1, w2) of the hit on the triangle as wound in `Instance::triangles`.
     pub barycentrics: Vec3,
@@ -200,6 +202,7 @@ impl SceneBvh {
         Hit {
             instance,
             triangle,
+            id,
             t,
             barycentrics,
         }

@@ -104,7 +104,8 @@ impl LightmapLookup {
     }
 }
 
-/// Where a bilinear read of a page image falls: its first tap's pixel and the weights' fractions.
+/// Where a bilinear read of a page image falls: its point, its first tap's pixel and the
+/// weights' fractions.
 #[derive(Clone, Copy, Debug)]
 pub struct Taps {
     uv: Vec2,
@@ -117,7 +118,7 @@ pub struct Taps {
 }
 
 impl PageImage {
-    /// The four taps `bilinear(page, uv, _)` reads.
+    /// The four taps a bilinear read at lightmap point `uv` of `page` blends.
     #[inline(always)]
     pub fn taps(&self, page: u32, uv: Vec2) -> Taps {
         let p = Vec2::new(uv.x * self.width as f32 - 0.5, uv.y * self.height as f32 - 0.5);
@@ -154,13 +155,8 @@ impl PageImage {
         }
     }
 
-    /// The value at lightmap point `uv` of `page`, blended bilinearly over the texels of
-    /// `chart` among the four nearest; the texel under `uv` when none of them is in the chart.
-    pub fn bilinear(&self, page: u32, uv: Vec2, chart: u32) -> Vec3 {
-        self.read(&self.taps(page, uv), chart)
-    }
-
-    /// `bilinear` at `taps`.
+    /// The value at `taps`' point, blended bilinearly over the texels of `chart` among the
+    /// four nearest; the texel under the point when none of them is in the chart.
     #[inline]
     pub fn read(&self, taps: &Taps, chart: u32) -> Vec3 {
         let Taps {
