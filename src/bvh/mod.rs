@@ -180,12 +180,8 @@ impl SceneBvh {
         Some(self.hit(hit))
     }
 
-    /// `closest_beyond` for each segment of `fan`, traced together.
-    pub fn closest_fan(&self, fan: &Fan) -> [Option<Hit>; 8] {
-        self.bvh.closest_fan(fan).map(|h| h.map(|h| self.hit(h)))
-    }
-
-    /// `closest_fan` on lanes `L`, for a caller already on them (inside `lanes::dispatch`).
+    /// `closest_beyond` for each segment of `fan`, traced together on lanes `L`, for a caller
+    /// already on them (inside `lanes::dispatch`).
     #[inline(always)]
     pub fn closest_fan_on<L: Lanes>(&self, fan: &Fan) -> [Option<Hit>; 8] {
         self.bvh.closest_fan_on::<L>(fan).map(|h| h.map(|h| self.hit(h)))
