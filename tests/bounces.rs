@@ -103,24 +103,25 @@ fn bounces_lose_energy_and_black_rooms_get_none() {
 }
 
 /// The built-in Cornell scenes: `--quality auto` with `--bounces auto` against a multi-bounce
-/// path-traced reference, per object. The point-lit room is within the 5% auto aims for
-/// (measured: within 4.9%, the short box). The default scene's panel hangs 0.9 units under its ceiling, and
-/// the texels in that gap (the panel's top, the ceiling over it) hold the light the two trade
-/// there, which no visible surface sees: the bounces read zero there
-/// (`bounce::hidden_texels`), and the comparison leaves out the texels within a texel of the
-/// panel's outline, whose values are the gap's. Before, every object got 1.78–1.79 times the
-/// reference's light, read through the bilinear taps beside the gap; now the boxes are 5.7%
-/// and 5.0% low and the room 9.0% low (6%, 5% and 11% before texels off their chart were
-/// sampled inside it), which is what the bound of 10% asserts. Issue 13's 5% is not met there:
-/// the panel emits from both sides, and the light trapped in the gap that leaks out through its
-/// 0.9-unit slit, which the reference follows, is what the bounces miss (with a one-sided
-/// panel, the third case, every object comes within 4.5%; README "Known limitations").
+/// path-traced reference, per object, within the 5% auto aims for. Measured at these 96² pages:
+/// the point-lit room within 2.4% (the short box), the default scene within 2.9% (0.993, 0.980
+/// and 0.971 of the reference's light on the boxes and the room) and within 2.6% with its panel
+/// made one-sided (the third case). At 48² pages, a sixth of the room a texel, the room comes
+/// out 5.0% low and the one-sided room 4.8%: there the lightmap, not the estimator, is too
+/// coarse. The default scene's panel hangs 0.9 under its ceiling and emits from both sides; the
+/// light its top sends into the gap leaves through the slit around it, which the panel's
+/// upward view integrates over its grazing pixels (before, it sent 12 lm of the 40 000 that
+/// leave, and at 48² the boxes and the room came out 5.7%, 5.0% and 9.0% low). The comparison
+/// leaves out the texels within a texel of the panel's outline, whose values are the gap's
+/// (`bounce::hidden_texels`).
 #[test]
 fn multi_bounce_bakes_agree_with_the_multi_bounce_reference() {
-    for (file, one_sided, paths, bound) in [
-        ("cornell_point/CornellPoint.glb", false, 1024, 0.05),
-        ("cornell_box_bevy/CornellBox.glb", false, 1024, 0.10),
-        ("cornell_box_bevy/CornellBox.glb", true, 1024, 0.05),
+    // The target error auto is given, and meets.
+    let bound = 0.05;
+    for (file, one_sided, paths) in [
+        ("cornell_point/CornellPoint.glb", false, 1024),
+        ("cornell_box_bevy/CornellBox.glb", false, 1024),
+        ("cornell_box_bevy/CornellBox.glb", true, 1024),
     ] {
         let mut scene = common::load_file(file);
         if one_sided {
@@ -133,9 +134,9 @@ fn multi_bounce_bakes_agree_with_the_multi_bounce_reference() {
             }
         }
         let fast = BakeSettings {
-            resolution: 48,
+            resolution: 96,
             bounces: Bounces::AUTO,
-            ..common::with_quality(Quality::Auto, 0.05)
+            ..common::with_quality(Quality::Auto, bound)
         };
         let reference = BakeSettings {
             method: Method::Reference,
@@ -183,7 +184,7 @@ fn multi_bounce_bakes_agree_with_the_multi_bounce_reference() {
                 ma / mr
             );
             assert!(
-                (ma / mr - 1.0).abs() < bound,
+                (ma / mr - 1.0).abs() < bound as f64,
                 "{file} {}: {ma} against the reference's {mr}",
                 inst.node_name
             );

@@ -454,13 +454,15 @@ fn the_default_panels_own_texels_match_a_converged_reference() {
 
 /// The default scene's panel hangs 0.9 mm under its ceiling and emits from both sides. Its top
 /// view sees the ceiling in the gap at F ≈ 1, and just outside the rim through the slit; a
-/// pixel there, seen at grazing, used to stand for the hundreds of mm² of ceiling its footprint
+/// pixel there, seen at grazing, once stood for the hundreds of mm² of ceiling its footprint
 /// stretches over (`rsm::area_flux`), and the gap's light, which only the panel receives, went
 /// into every receiver's sum. Bounce 1 per box against the path-traced reference, with RSM faces
-/// of 64² on 96² pages: `vpl` (visibility) within 3% (measured 0.8% and 1.1% low; it was 13.8%
-/// high), and the default preset (`rsm`, no visibility, 256² faces) within 12% (0.3% low and
-/// 8.5% high, the leaks `rsm` has behind the boxes; at 128² pages it was 2.2 to 2.3 times the
-/// reference). Each of the two corrections alone fails one of the two cases.
+/// of 64² on 96² pages: `vpl` (visibility) within 3% (measured 1.2% high and 0.4% low since the
+/// grazing footprints are integrated, 0.8% and 1.1% low with their area capped; it was 13.8%
+/// high), and the default preset (`rsm`, no visibility, 256² faces) within 12% (3.6% and 9.8%
+/// high, the leaks `rsm` has behind the boxes, which the slit's light now adds to; 0.4% low
+/// and 8.5% high capped; at 128² pages it was 2.2 to 2.3 times the reference). When the two
+/// corrections came, each alone failed one of the two cases.
 #[test]
 fn the_light_between_a_panel_and_its_ceiling_stays_there() {
     use lightbake::settings::{Bounces, Quality};
@@ -536,5 +538,87 @@ fn each_side_of_a_panel_gets_samples_by_the_light_it_sends_out() {
         (views[up].share as f64 - ratio).abs() < 1e-6,
         "share {} against the light's ratio {ratio}",
         views[up].share
+    );
+}
+
+/// The default scene's panel hangs 0.9 under the ceiling, and its upward view sees the ceiling
+/// at grazing incidence near its horizon, where one pixel spans the gap and the slit-lit
+/// ceiling outside the rim. What the view sends the receivers, Σ Φ_p·(1 − F_p), is the light
+/// that leaves the gap: W = ∫ ρ·π·L·F·(1 − F) dA over the ceiling (F the form factor to the
+/// panel), here a midpoint quadrature in bands around the panel's outline, 0.1 apart within 4
+/// of it, 0.5 out to 20 and 2 out to 100 (measured: 40 882 lm against 40 216). Before the
+/// grazing footprints were integrated, one sample a pixel with its area capped, the view sent
+/// 12 lm.
+#[test]
+fn a_panels_view_into_its_gap_sends_what_leaves_the_gap() {
+    let scene = common::load_file("cornell_box_bevy/CornellBox.glb");
+    let baked = common::bake_scene(
+        scene.clone(),
+        &BakeSettings {
+            rsm_size: 32,
+            ..common::tiny_settings()
+        },
+    );
+    let em = &scene.emitters[0];
+    let up = baked
+        .rsms
+        .iter()
+        .filter(|r| r.owner == lightbake::source::SourceId::Emitter(0))
+        .find(|r| r.faces.iter().all(|f| f.face.forward.y >= -1e-3))
+        .expect("the panel's upward view");
+    let sent = lightbake::rsm::area_flux::escaping_flux(&up.faces);
+
+    let inst = &scene.instances[em.instance as usize];
+    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+    for &t in &em.triangles {
+        for p in inst.triangle_positions(t as usize) {
+            (lo, hi) = (lo.min(p), hi.max(p));
+        }
+    }
+    let room = scene.bounds;
+    let ceiling = room.max.y;
+    let rho = scene
+        .materials
+        .iter()
+        .find(|m| m.name.starts_with("cbox.Material"))
+        .expect("the white material")
+        .base_color;
+    let radiance = lightbake::denoise::luminance(scene.materials[em.material as usize].emissive);
+    // Distance in the ceiling's plane from the panel's outline.
+    let outline = |x: f32, z: f32| {
+        let (dx, dz) = ((lo.x - x).max(x - hi.x), (lo.z - z).max(z - hi.z));
+        if dx <= 0.0 && dz <= 0.0 {
+            -dx.max(dz)
+        } else {
+            Vec2::new(dx.max(0.0), dz.max(0.0)).length()
+        }
+    };
+    let mut w = 0.0f64;
+    for (step, near, far) in [(0.1f32, 0.0f32, 4.0f32), (0.5, 4.0, 20.0), (2.0, 20.0, 100.0)] {
+        let (nx, nz) = (
+            ((hi.x - lo.x + 2.0 * far) / step).ceil() as i32,
+            ((hi.z - lo.z + 2.0 * far) / step).ceil() as i32,
+        );
+        for a in 0..nx {
+            for b in 0..nz {
+                let (x, z) = (
+                    lo.x - far + (a as f32 + 0.5) * step,
+                    lo.z - far + (b as f32 + 0.5) * step,
+                );
+                let d = outline(x, z);
+                if d < near || d >= far || x < room.min.x || x > room.max.x || z < room.min.z || z > room.max.z {
+                    continue;
+                }
+                let y = Vec3::new(x, ceiling, z);
+                let f = lightbake::direct::area::form_factor(&scene, em, y, Vec3::NEG_Y).unwrap() as f64;
+                w += f * (1.0 - f) * (step * step) as f64;
+            }
+        }
+    }
+    let expected = lightbake::denoise::luminance(rho) as f64 * std::f64::consts::PI * radiance as f64 * w;
+    eprintln!("the upward view sends {sent:.0} lm, the gap lets out {expected:.0} lm");
+    assert!(
+        (sent / expected - 1.0).abs() < 0.05,
+        "the upward view sends {sent} lm where {expected} lm leave the gap"
     );
 }

@@ -11,14 +11,18 @@
 //! light's view (`Point`) would over-light every surface nearer than a few panel widths, which
 //! is why emitters used to be split into up to 64 virtual lights of their own RSMs.
 //!
-//! Two corrections: at grazing incidence A_p is capped at the length r_e (the distance to the
-//! emitter) over which E_u stays what the sample says, and Φ_p is multiplied by 1 − F, F the
-//! share of the reflected light that falls back on the emitter (F = E_u/(π·L)).
+//! Two corrections: at grazing incidence, where the footprint spans more than the distance r_e
+//! to the emitter over which E_u stays what one sample says, the footprint is integrated
+//! (`Patch`); and Φ_p is multiplied by 1 − F, F the share of the reflected light that falls back
+//! on the emitter (F = E_u/(π·L)).
 
+use glam::Vec3;
 use rayon::prelude::*;
 
-use super::RsmImage;
+use super::view::RsmFace;
+use super::{RsmImage, RsmPixel};
 use crate::direct::area::form_factor;
+use crate::sampling::{hash4, purpose, to_unit};
 use crate::scene::Scene;
 use crate::scene::emitter::Emitter;
 
@@ -28,7 +32,7 @@ use crate::scene::emitter::Emitter;
 pub fn relight(scene: &Scene, em: &Emitter, images: &mut [RsmImage]) {
     let inst = &scene.instances[em.instance as usize];
     let emissive = scene.materials[em.material as usize].emissive;
-    for img in images {
+    for (v, img) in images.iter_mut().enumerate() {
         img.on_device = None;
         let face = img.face;
         let mut escape = vec![1.0f32; img.pixels.len()];
@@ -53,13 +57,38 @@ pub fn relight(scene: &Scene, em: &Emitter, images: &mut [RsmImage]) {
                 };
                 let e = emissive * (std::f32::consts::PI * f);
                 // Seen at grazing, the footprint stretches to √footprint/cos along the ray, but
-                // E_u changes by its own size within the distance r_e to the emitter: the
-                // sample stands for at most r_e of that length (a ceiling point just outside a
-                // panel's rim, lit through the slit above it, must not speak for the metres of
-                // dark ceiling the same pixel spans).
+                // E_u changes by its own size within the distance r_e to the emitter, so one
+                // sample cannot stand for it: the footprint is integrated instead.
                 let r_e = em.distance(inst, p.position);
-                let stretch = cos.max(p.footprint.sqrt() / r_e.max(f32::MIN_POSITIVE)).max(1e-4);
-                p.flux = p.albedo * e * (p.footprint / stretch);
+                if r_e <= 0.0 {
+                    // On the emitter itself: what it reflects is its own texels' (the reference's).
+                    p.flux = glam::Vec3::ZERO;
+                    return;
+                }
+                if cos * r_e < p.footprint.sqrt() && p.solid_angle > 0.0 {
+                    let patch = Patch {
+                        face: &face,
+                        pixel: (i, j),
+                        surface: p,
+                        r_e,
+                    };
+                    let draw = to_unit(hash4(purpose::GRAZING_FOOTPRINT, v as u32, k as u32, 0));
+                    if let Some(out) = patch.escaping(draw, |y| form_factor(scene, em, y, p.normal).unwrap_or(0.0)) {
+                        // The point drawn by its share q of the escaping light W, with
+                        // Φ = W/(1 − F) and escape 1 − F: `rsm` sums Φ·(1 − F) = W, and `vpl`'s
+                        // shadow rays find what falls back, E[Φ·V] = Σ ρ·E_u·A·V.
+                        p.flux = emissive * out.flux / out.escape;
+                        *escape = out.escape;
+                        p.position = out.position;
+                        // The disc A_p/π (`RsmFace::disc`) is the area the light leaves from.
+                        let ray = (out.position - face.origin).normalize_or_zero();
+                        p.footprint = out.area * p.normal.dot(ray).abs().max(0.1);
+                    } else {
+                        p.flux = glam::Vec3::ZERO;
+                    }
+                    return;
+                }
+                p.flux = p.albedo * e * (p.footprint / cos.max(1e-4));
                 // F of what the surface reflects falls back on the emitter, which is opaque: it
                 // reaches none of the receivers the gather serves (the emitter's own texels are
                 // the reference's). In the gap between a panel and the ceiling F ≈ 1.
@@ -82,4 +111,115 @@ pub fn escaping_flux(images: &[RsmImage]) -> f64 {
                 .sum::<f64>()
         })
         .sum()
+}
+
+/// A pixel seen at grazing incidence, on the plane of the surface it hit (the pixel is one patch
+/// of surface, as every RSM pixel is).
+struct Patch<'a> {
+    face: &'a RsmFace,
+    pixel: (u32, u32),
+    surface: &'a RsmPixel,
+    /// The distance from the pixel's hit point to the emitter: E_u changes by its own size
+    /// within it.
+    r_e: f32,
+}
+
+/// What a `Patch` sends to the receivers, per unit of the emitter's radiance L.
+struct Escaping {
+    /// Σ ρ·π·F(y)·(1 − F(y))·A_y over the footprint.
+    flux: Vec3,
+    /// Where it leaves from: one point y drawn by its share of it.
+    position: Vec3,
+    /// 1 − F at that point.
+    escape: f32,
+    /// The area it leaves from: W over its largest exitance W_y/A_y (points far out on the
+    /// plane, where nothing is lit, add nothing).
+    area: f32,
+}
+
+/// The most sub-rays a grazing pixel gets along either of its axes, and in all.
+const SUB_RAYS_AXIS: u32 = 256;
+const SUB_RAYS: u32 = 1024;
+
+impl Patch<'_> {
+    /// The pixel's ray through continuous pixel coordinates (u, v) and where it meets the plane:
+    /// (point, distance, |cos| against the normal).
+    fn hit(&self, u: f32, v: f32) -> Option<(Vec3, f32, f32)> {
+        let (o, d) = self.face.ray(u, v);
+        let n = self.surface.normal;
+        let dn = d.dot(n);
+        let t = (self.surface.position - o).dot(n) / dn;
+        (dn != 0.0 && t > 0.0 && t.is_finite()).then(|| (o + t * d, t, dn.abs()))
+    }
+
+    /// The light the footprint sends out, Σ ρ·π·F·(1 − F)·dA over ⌈length/r_e⌉ sub-rays along
+    /// each of the pixel's axes (the length between the rays through the middles of two opposite
+    /// sides; one that misses the plane gives the most), with one point drawn by its share of it
+    /// (`draw` in [0, 1)). `f` is F(y), the form factor from y to the emitter. `None` where
+    /// nothing escapes.
+    fn escaping(&self, draw: f32, f: impl Fn(Vec3) -> f32) -> Option<Escaping> {
+        let (i, j) = (self.pixel.0 as f32, self.pixel.1 as f32);
+        let at = |a: f32, b: f32| self.hit(i + a, j + b).map(|h| h.0);
+        let length = |a: Option<Vec3>, b: Option<Vec3>| match (a, b) {
+            (Some(a), Some(b)) => a.distance(b),
+            _ => f32::INFINITY,
+        };
+        let count = |l: f32| {
+            (l / self.r_e.max(f32::MIN_POSITIVE))
+                .ceil()
+                .clamp(1.0, SUB_RAYS_AXIS as f32) as u32
+        };
+        let (mut ni, mut nj) = (
+            count(length(at(0.0, 0.5), at(1.0, 0.5))),
+            count(length(at(0.5, 0.0), at(0.5, 1.0))),
+        );
+        // The shorter axis gives way first, down to one sub-ray.
+        while ni * nj > SUB_RAYS {
+            if ni.min(nj) > 1 && ni <= nj || nj == 1 {
+                ni /= 2
+            } else {
+                nj /= 2
+            }
+        }
+        let d_omega = self.surface.solid_angle / (ni * nj) as f32;
+        let (mut flux, mut peak) = (Vec3::ZERO, 0.0f32);
+        let mut points: Vec<(Vec3, f32, f32)> = Vec::with_capacity((ni * nj) as usize);
+        for b in 0..nj {
+            for a in 0..ni {
+                let (u, v) = (i + (a as f32 + 0.5) / ni as f32, j + (b as f32 + 0.5) / nj as f32);
+                let Some((y, t, cos)) = self.hit(u, v) else { continue };
+                let form = f(y);
+                if !form.is_finite() {
+                    continue;
+                }
+                let out = (1.0 - form).clamp(0.0, 1.0);
+                // dA = Δω·t²/cos, with cos at most as grazing as one in 10⁴.
+                let da = d_omega * t * t / cos.max(1e-4);
+                let phi = self.surface.albedo * (std::f32::consts::PI * form * out * da);
+                flux += phi;
+                peak = peak.max(std::f32::consts::PI * form * out);
+                points.push((y, crate::denoise::luminance(phi), out));
+            }
+        }
+        // One of the points, drawn by its share of the light: where the pixel's light leaves
+        // from, for the shadow rays of `vpl` (a mean of points inside a gap and outside its rim
+        // would be neither).
+        let total: f32 = points.iter().map(|p| p.1).sum();
+        let goal = draw * total;
+        let mut sum = 0.0;
+        let position = points
+            .iter()
+            .filter(|p| p.1 > 0.0)
+            .find(|p| {
+                sum += p.1;
+                sum > goal
+            })
+            .or_else(|| points.iter().rev().find(|p| p.1 > 0.0))?;
+        Some(Escaping {
+            flux,
+            position: position.0,
+            escape: position.2,
+            area: total / (crate::denoise::luminance(self.surface.albedo) * peak),
+        })
+    }
 }
