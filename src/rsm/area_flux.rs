@@ -31,6 +31,15 @@ use crate::scene::emitter::Emitter;
 /// any device copy is dropped.
 pub fn relight(scene: &Scene, em: &Emitter, images: &mut [RsmImage]) {
     let inst = &scene.instances[em.instance as usize];
+    let outline = Outline::new(scene, em);
+    // F by the outline where it serves (a grazing pixel's sub-rays take it many times).
+    let form = |y: Vec3, n: Vec3| {
+        outline
+            .as_ref()
+            .and_then(|o| o.form_factor(y, n))
+            .or_else(|| form_factor(scene, em, y, n))
+            .unwrap_or(0.0)
+    };
     let emissive = scene.materials[em.material as usize].emissive;
     for (v, img) in images.iter_mut().enumerate() {
         img.on_device = None;
@@ -73,7 +82,7 @@ pub fn relight(scene: &Scene, em: &Emitter, images: &mut [RsmImage]) {
                         r_e,
                     };
                     let draw = to_unit(hash4(purpose::GRAZING_FOOTPRINT, v as u32, k as u32, 0));
-                    if let Some(out) = patch.escaping(draw, |y| form_factor(scene, em, y, p.normal).unwrap_or(0.0)) {
+                    if let Some(out) = patch.escaping(draw, |y| form(y, p.normal)) {
                         // The point drawn by its share q of the escaping light W, with
                         // Φ = W/(1 − F) and escape 1 − F: `rsm` sums Φ·(1 − F) = W, and `vpl`'s
                         // shadow rays find what falls back, E[Φ·V] = Σ ρ·E_u·A·V.
@@ -137,9 +146,9 @@ struct Escaping {
     area: f32,
 }
 
-/// The most sub-rays a grazing pixel gets along either of its axes, and in all.
-const SUB_RAYS_AXIS: u32 = 256;
-const SUB_RAYS: u32 = 1024;
+/// The most sub-rays a grazing pixel gets, along either of its axes and in all (1024 measured
+/// the same light on the default scene's gap, 128 sent 2% less).
+const SUB_RAYS: u32 = 256;
 
 impl Patch<'_> {
     /// The pixel's ray through continuous pixel coordinates (u, v) and where it meets the plane:
@@ -164,11 +173,7 @@ impl Patch<'_> {
             (Some(a), Some(b)) => a.distance(b),
             _ => f32::INFINITY,
         };
-        let count = |l: f32| {
-            (l / self.r_e.max(f32::MIN_POSITIVE))
-                .ceil()
-                .clamp(1.0, SUB_RAYS_AXIS as f32) as u32
-        };
+        let count = |l: f32| (l / self.r_e.max(f32::MIN_POSITIVE)).ceil().clamp(1.0, SUB_RAYS as f32) as u32;
         let (mut ni, mut nj) = (
             count(length(at(0.0, 0.5), at(1.0, 0.5))),
             count(length(at(0.5, 0.0), at(0.5, 1.0))),
@@ -221,5 +226,143 @@ impl Patch<'_> {
             escape: position.2,
             area: total / (crate::denoise::luminance(self.surface.albedo) * peak),
         })
+    }
+}
+
+/// A flat emitter's outline: the edges of its triangles that no other triangle shares, each as
+/// its triangle winds it. Lambert's sum over them is the sum over the triangles (a shared edge
+/// cancels), so F costs the outline's edges instead of three a triangle, wherever no triangle
+/// needs clipping to the receiver's hemisphere.
+struct Outline {
+    edges: Vec<(Vec3, Vec3)>,
+    vertices: Vec<Vec3>,
+    /// The emitting side's normal (the triangles' winding).
+    normal: Vec3,
+    two_sided: bool,
+}
+
+impl Outline {
+    /// `None` unless `em` is flat, analytic and wound one way.
+    fn new(scene: &Scene, em: &Emitter) -> Option<Self> {
+        if !em.is_analytic(scene) {
+            return None;
+        }
+        let inst = &scene.instances[em.instance as usize];
+        let triangles: Vec<[Vec3; 3]> = em
+            .triangles
+            .iter()
+            .map(|&t| inst.triangle_positions(t as usize))
+            .collect();
+        let normal = em.mean_normal(scene).normalize_or_zero();
+        let origin = triangles.first()?[0];
+        let mut extent = 0.0f32;
+        for [a, b, c] in &triangles {
+            let n = (*b - *a).cross(*c - *a);
+            if n.dot(normal) < (1.0 - 1e-4) * n.length() {
+                return None;
+            }
+            extent = extent
+                .max(a.distance(origin))
+                .max(b.distance(origin))
+                .max(c.distance(origin));
+        }
+        let mut vertices: Vec<Vec3> = Vec::new();
+        let mut edges: Vec<(Vec3, Vec3)> = Vec::new();
+        for [a, b, c] in &triangles {
+            for (p, q) in [(*a, *b), (*b, *c), (*c, *a)] {
+                if normal.dot(p - origin).abs() > 1e-5 * extent {
+                    return None;
+                }
+                if !vertices.contains(&p) {
+                    vertices.push(p);
+                }
+                // In order, so F's sum is the same from run to run.
+                match edges.iter().position(|&(s, t)| s == q && t == p) {
+                    Some(k) => {
+                        edges.remove(k);
+                    }
+                    None => edges.push((p, q)),
+                }
+            }
+        }
+        Some(Outline {
+            edges,
+            vertices,
+            normal,
+            two_sided: em.two_sided,
+        })
+    }
+
+    /// F from x (normal n), as `direct::area::form_factor` gives it; `None` where part of the
+    /// emitter lies behind x's plane (its triangles need clipping).
+    fn form_factor(&self, x: Vec3, n: Vec3) -> Option<f32> {
+        if !self.two_sided && self.normal.dot(x - self.vertices[0]) <= 0.0 {
+            return Some(0.0);
+        }
+        if self.vertices.iter().any(|v| n.dot(*v - x) <= 0.0) {
+            return None;
+        }
+        let mut f = 0.0;
+        for &(a, c) in &self.edges {
+            let (a, c) = (a - x, c - x);
+            let g = a.cross(c);
+            let len = g.length();
+            if len > 0.0 {
+                f += len.atan2(a.dot(c)) * n.dot(g) / len;
+            }
+        }
+        Some(f.abs() / std::f32::consts::TAU)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testing::{MeshData, SceneBuilder, load_builder};
+
+    /// A panel of 50 triangles: F over its 20 outline edges is F over its triangles, wherever the
+    /// whole panel lies in front of the receiver (and `None` where it does not).
+    #[test]
+    fn the_outline_gives_the_triangles_form_factor() {
+        let mut b = SceneBuilder::new();
+        let panel = b.material_json(serde_json::json!({
+            "name": "panel", "doubleSided": false,
+            "emissiveFactor": [1.0, 1.0, 1.0],
+        }));
+        b.object(
+            "panel",
+            MeshData::grid(
+                Vec3::new(0.0, 1.0, 0.0),
+                Vec3::new(0.5, 0.0, 0.0),
+                Vec3::new(0.0, 0.0, 0.5),
+                5,
+            ),
+            panel,
+        );
+        let scene = load_builder(&b, "panel.glb");
+        let em = &scene.emitters[0];
+        let outline = Outline::new(&scene, em).expect("a flat panel");
+        assert_eq!(outline.edges.len(), 20);
+        let mut checked = 0;
+        for (x, n) in [
+            (Vec3::new(0.1, 0.0, 0.2), Vec3::Y),
+            (Vec3::new(0.9, 0.99, -0.3), Vec3::new(-1.0, 0.05, 0.0).normalize()),
+            (Vec3::new(0.0, 0.998, 0.7), Vec3::new(0.0, 0.2, -1.0).normalize()),
+            (Vec3::new(0.3, 1.5, 0.0), Vec3::NEG_Y),
+            (Vec3::new(0.2, 0.5, 0.1), Vec3::X),
+        ] {
+            let triangles = form_factor(&scene, em, x, n).unwrap();
+            match outline.form_factor(x, n) {
+                Some(f) => {
+                    assert!(
+                        (f - triangles).abs() <= 1e-5 + 1e-4 * triangles,
+                        "{f} against {triangles} at {x}"
+                    );
+                    checked += 1;
+                }
+                None => assert!(outline.vertices.iter().any(|v| n.dot(*v - x) <= 0.0), "{x}"),
+            }
+        }
+        assert_eq!(checked, 4);
     }
 }
