@@ -104,7 +104,7 @@ fn bounces_lose_energy_and_black_rooms_get_none() {
 
 /// The built-in Cornell scenes: `--quality auto` with `--bounces auto` against a multi-bounce
 /// path-traced reference, per object, within the 5% auto aims for. Measured at these 96² pages:
-/// the point-lit room within 2.4% (the short box), the default scene within 2.9% (0.993, 0.980
+/// the point-lit room within 2.4% (the short box), the default scene within 2.9% (0.994, 0.980
 /// and 0.971 of the reference's light on the boxes and the room) and within 2.6% with its panel
 /// made one-sided (the third case). At 48² pages, a sixth of the room a texel, the room comes
 /// out 5.0% low and the one-sided room 4.8%: there the lightmap, not the estimator, is too

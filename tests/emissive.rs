@@ -457,7 +457,7 @@ fn the_default_panels_own_texels_match_a_converged_reference() {
 /// pixel there, seen at grazing, once stood for the hundreds of mm² of ceiling its footprint
 /// stretches over (`rsm::area_flux`), and the gap's light, which only the panel receives, went
 /// into every receiver's sum. Bounce 1 per box against the path-traced reference, with RSM faces
-/// of 64² on 96² pages: `vpl` (visibility) within 3% (measured 1.2% high and 0.4% low since the
+/// of 64² on 96² pages: `vpl` (visibility) within 3% (measured 1.3% high and 0.4% low since the
 /// grazing footprints are integrated, 0.8% and 1.1% low with their area capped; it was 13.8%
 /// high), and the default preset (`rsm`, no visibility, 256² faces) within 12% (3.6% and 9.8%
 /// high, the leaks `rsm` has behind the boxes, which the slit's light now adds to; 0.4% low
