@@ -546,7 +546,7 @@ fn each_side_of_a_panel_gets_samples_by_the_light_it_sends_out() {
 /// ceiling outside the rim. What the view sends the receivers, Σ Φ_p·(1 − F_p), is the light
 /// that leaves the gap: W = ∫ ρ·π·L·F·(1 − F) dA over the ceiling (F the form factor to the
 /// panel), here a midpoint quadrature in bands around the panel's outline, 0.1 apart within 4
-/// of it, 0.5 out to 20 and 2 out to 100 (measured: 40 882 lm against 40 216). Before the
+/// of it, 0.5 out to 20 and 2 out to 100 (measured: 40 884 lm against 40 216). Before the
 /// grazing footprints were integrated, one sample a pixel with its area capped, the view sent
 /// 12 lm.
 #[test]
