@@ -53,6 +53,8 @@ struct Leaf {
     v0: [[f32; 8]; 3],
     e1: [[f32; 8]; 3],
     e2: [[f32; 8]; 3],
+    /// e₂ × e₁: Möller–Trumbore's determinant e₁·(d × e₂) is d·(e₂ × e₁), one dot a ray.
+    m: [[f32; 8]; 3],
     /// The triangle's index in the build's input.
     triangle: [u32; 8],
 }
@@ -375,16 +377,19 @@ impl<L: Lanes> Ray<L> {
     /// Möller–Trumbore on the leaf's eight triangles: the lanes hit within [t_min, far].
     #[inline(always)]
     fn leaf(&self, leaf: &Leaf, far: f32) -> LeafHits {
-        let (v0, e1, e2) = (load3(&leaf.v0), load3(&leaf.e1), load3(&leaf.e2));
+        let (v0, e1, e2, m) = (load3(&leaf.v0), load3(&leaf.e1), load3(&leaf.e2), load3(&leaf.m));
         let d = &self.dir;
-        let p = cross(d, &e2);
-        let det = dot(&e1, &p);
-        let inv = L::splat(1.0) / det;
+        // The origin's terms (what `ClosestFan` computes once a fan), then the ray's dots:
+        // det = d·(e₂ × e₁), u·det = d·(e₂ × tv), v·det = d·(tv × e₁), t·det = e₂·(tv × e₁).
         let tv = [self.origin[0] - v0[0], self.origin[1] - v0[1], self.origin[2] - v0[2]];
-        let u = dot(&tv, &p) * inv;
         let q = cross(&tv, &e1);
+        let r = cross(&e2, &tv);
+        let t_num = dot(&e2, &q);
+        let det = dot(d, &m);
+        let inv = L::splat(1.0) / det;
+        let u = dot(d, &r) * inv;
         let v = dot(d, &q) * inv;
-        let t = dot(&e2, &q) * inv;
+        let t = t_num * inv;
         let hit = accepted(det, u, v, t, self.t_min, L::splat(far));
         LeafHits {
             bits: hit.bits(),
@@ -428,6 +433,16 @@ fn load3<L: Lanes>(v: &[[f32; 8]; 3]) -> [L; 3] {
 
 #[inline(always)]
 fn cross<L: Lanes>(a: &[L; 3], b: &[L; 3]) -> [L; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+/// `cross` on one vector: the same operations in the same order, so the same bits.
+#[inline(always)]
+fn cross3(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
     [
         a[1] * b[2] - a[2] * b[1],
         a[2] * b[0] - a[0] * b[2],
@@ -563,17 +578,13 @@ impl WithLanes for ClosestFan<'_> {
                     let (v0, e1, e2) = (corner(&leaf.v0), corner(&leaf.e1), corner(&leaf.e2));
                     // The origin's terms, once for the fan (the same operations as `Ray::leaf`).
                     let tv = [o[0] - v0[0], o[1] - v0[1], o[2] - v0[2]];
-                    let q = [
-                        tv[1] * e1[2] - tv[2] * e1[1],
-                        tv[2] * e1[0] - tv[0] * e1[2],
-                        tv[0] * e1[1] - tv[1] * e1[0],
-                    ];
+                    let q = cross3(tv, e1);
+                    let r = cross3(e2, tv);
                     let t_num = e2[0] * q[0] + e2[1] * q[1] + e2[2] * q[2];
-                    let (e1, e2, tv, q) = (splat3::<L>(e1), splat3::<L>(e2), splat3::<L>(tv), splat3::<L>(q));
-                    let p = cross(&d, &e2);
-                    let det = dot(&e1, &p);
+                    let (m, r, q) = (splat3::<L>(corner(&leaf.m)), splat3::<L>(r), splat3::<L>(q));
+                    let det = dot(&d, &m);
                     let inv_det = L::splat(1.0) / det;
-                    let u = dot(&tv, &p) * inv_det;
+                    let u = dot(&d, &r) * inv_det;
                     let v = dot(&d, &q) * inv_det;
                     let t = L::splat(t_num) * inv_det;
                     let hit = accepted(det, u, v, t, t_min, best_t);
@@ -679,15 +690,18 @@ fn leaf(prims: &[u32], tris: &[Triangle]) -> Leaf {
         v0: [[0.0; 8]; 3],
         e1: [[0.0; 8]; 3],
         e2: [[0.0; 8]; 3],
+        m: [[0.0; 8]; 3],
         triangle: [u32::MAX; 8],
     };
     for (lane, &p) in prims.iter().enumerate() {
         let t = &tris[p as usize];
         let (e1, e2) = (t.v1 - t.v0, t.v2 - t.v0);
+        let m = cross3(e2.into(), e1.into());
         for a in 0..3 {
             l.v0[a][lane] = t.v0[a];
             l.e1[a][lane] = e1[a];
             l.e2[a][lane] = e2[a];
+            l.m[a][lane] = m[a];
         }
         l.triangle[lane] = p;
     }
@@ -769,12 +783,11 @@ mod tests {
         let mut best: Option<TriangleHit> = None;
         for (i, tri) in tris.iter().enumerate() {
             let (e1, e2) = (tri.v1 - tri.v0, tri.v2 - tri.v0);
-            let p = cross(d, e2);
-            let det = dot(e1, p);
-            let inv = 1.0 / det;
             let tv = o - tri.v0;
-            let u = dot(tv, p) * inv;
-            let q = cross(tv, e1);
+            let (q, r) = (cross(tv, e1), cross(e2, tv));
+            let det = dot(d, cross(e2, e1));
+            let inv = 1.0 / det;
+            let u = dot(d, r) * inv;
             let v = dot(d, q) * inv;
             let t = dot(e2, q) * inv;
             let hit = det.abs() >= f32::MIN_POSITIVE
