@@ -46,9 +46,32 @@ impl Stream {
         }
     }
 
+    /// The streams of every item of one (seed, purpose, light): `Streams::item` gives the
+    /// same key as `new`, with the three hash steps they share taken once.
+    pub fn family(seed: u64, purpose: u32, light: u32) -> Streams {
+        Streams {
+            prefix: pcg(pcg(pcg(seed32(seed)) ^ purpose) ^ light),
+        }
+    }
+
     #[inline]
     pub fn get(&self, index: u32, dim: u32) -> f32 {
         to_unit(hash4(self.key, index, dim, 0x9e37_79b9))
+    }
+}
+
+/// `Stream::new(seed, purpose, light, ·)` with the part of `hash4` before its last word done.
+#[derive(Clone, Copy, Debug)]
+pub struct Streams {
+    prefix: u32,
+}
+
+impl Streams {
+    #[inline(always)]
+    pub fn item(&self, item: u32) -> Stream {
+        Stream {
+            key: pcg(self.prefix ^ item),
+        }
     }
 }
 
@@ -215,6 +238,23 @@ pub fn r2(i: u32) -> (f32, f32) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A family's streams are `Stream::new`'s, value for value; other (seed, purpose, light)
+    /// triples give other values.
+    #[test]
+    fn a_familys_streams_are_the_streams_new_gives() {
+        for (seed, purpose, light) in [(0u64, 0, 0), (3, purpose::BOUNCE_ROTATION, 7), (u64::MAX, 13, u32::MAX)] {
+            let family = Stream::family(seed, purpose, light);
+            for item in [0, 1, 2, 1000, u32::MAX] {
+                let (a, b) = (family.item(item), Stream::new(seed, purpose, light, item));
+                for (i, dim) in [(0, 0), (0, 1), (5, 3)] {
+                    assert_eq!(a.get(i, dim).to_bits(), b.get(i, dim).to_bits());
+                }
+                let other = Stream::new(seed, purpose, light.wrapping_add(1), item);
+                assert_ne!(a.get(0, 0).to_bits(), other.get(0, 0).to_bits());
+            }
+        }
+    }
 
     /// `cosine_directions` on lanes mixing two patterns' points, each under its own rotation.
     struct Directions<'a> {

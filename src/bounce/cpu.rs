@@ -8,10 +8,10 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use super::{Bouncer, FaceIrradiance, LightmapLookup, TexelIrradiance};
-use crate::bvh::{Fan, Hit, World};
+use crate::bvh::{Fan, World, barycentrics};
 use crate::error::Result;
 use crate::lanes::{self, Lanes, WithLanes};
-use crate::sampling::{CosinePattern, LanePoints, Rotation, Stream, cosine_directions, purpose};
+use crate::sampling::{CosinePattern, LanePoints, Rotation, Stream, Streams, cosine_directions, purpose};
 use crate::settings::Hardware;
 use crate::texels::Receiver;
 use crate::texels::lookup::{PageImage, Taps};
@@ -66,8 +66,8 @@ impl HitTable {
         HitTable { triangles }
     }
 
-    fn get(&self, hit: &Hit) -> &HitTriangle {
-        &self.triangles[hit.id as usize]
+    fn get(&self, id: u32) -> &HitTriangle {
+        &self.triangles[id as usize]
     }
 }
 
@@ -81,20 +81,20 @@ struct FaceImages {
 /// Runs traced together: each receiver's rays of up to this many runs share its fans.
 const FAN_RUNS: usize = 2;
 
-/// What a bounce's rays read, and the bounce they seed.
+/// What a bounce's rays read.
 #[derive(Clone, Copy)]
 struct Source<'a> {
     table: &'a HitTable,
     images: &'a FaceImages,
     /// The texel lift (`Texels::epsilon`): nearer hits are a touching surface's.
     lift: f32,
-    bounce: u32,
 }
 
-/// One run's pattern and seed, as `at` reads them.
+/// One run's pattern and its receivers' streams, as `at` reads them.
 struct Run {
     pattern: CosinePattern,
-    seed: u64,
+    /// `Stream::new(seed, BOUNCE_ROTATION, bounce, ·)`.
+    streams: Streams,
 }
 
 /// `CpuBouncer::at` on the best lanes the CPU has: the fans' directions are computed in them.
@@ -120,22 +120,16 @@ impl CpuBouncer<'_> {
     /// run's sum keeps that order.
     #[inline(always)]
     fn at<L: Lanes>(&self, source: &Source, r: &Receiver, runs: &[Run]) -> [Vec3; FAN_RUNS] {
-        let Source {
-            table,
-            images,
-            lift,
-            bounce,
-        } = *source;
+        let Source { table, images, lift } = *source;
         let bvh = self.world.bvh;
         let (t, b) = r.normal.any_orthonormal_pair();
         let frame = [t, b, r.normal];
-        let rotations: [Rotation; FAN_RUNS] = std::array::from_fn(|k| match runs.get(k) {
-            Some(run) => {
-                let stream = Stream::new(run.seed, purpose::BOUNCE_ROTATION, bounce, r.key);
-                Rotation::new(Vec2::new(stream.get(0, 0), stream.get(0, 1)))
-            }
-            None => Rotation::default(),
-        });
+        // A loop, not `array::from_fn`: its closure would not inline into the lanes' code.
+        let mut rotations = [Rotation::default(); FAN_RUNS];
+        for (rotation, run) in rotations.iter_mut().zip(runs) {
+            let stream = run.streams.item(r.key);
+            *rotation = Rotation::new(Vec2::new(stream.get(0, 0), stream.get(0, 1)));
+        }
         let g = r.geometric_normal;
         let mut sum = [Vec3::ZERO; FAN_RUNS];
         // The next ray: point `i` of run `k`.
@@ -172,12 +166,12 @@ impl CpuBouncer<'_> {
             let mut taps: [Option<(&PageImage, Taps, u32)>; 8] = [None; 8];
             for (l, hit) in bvh.closest_fan_on::<L>(&fan).into_iter().enumerate().take(lanes) {
                 let Some(hit) = hit else { continue };
-                let tri = table.get(&hit);
+                let tri = table.get(hit.triangle);
                 let back_face = tri.normal.dot(fan.dir(l)) >= 0.0;
                 if back_face && tri.single_sided {
                     continue;
                 }
-                let w = hit.barycentrics;
+                let w = barycentrics(&hit);
                 let uv = w.x * tri.uv[0] + w.y * tri.uv[1] + w.z * tri.uv[2];
                 let image = match (&images.back, back_face) {
                     (Some(back), true) => back,
@@ -220,7 +214,6 @@ impl Bouncer for CpuBouncer<'_> {
             table,
             images: &images,
             lift: texels.epsilon,
-            bounce,
         };
         // Up to `FAN_RUNS` runs at a time, each texel's rays of all of them in shared fans.
         let traced = |runs: &[Run]| {
@@ -251,7 +244,7 @@ impl Bouncer for CpuBouncer<'_> {
             .iter()
             .map(|&(rays, seed)| Run {
                 pattern: CosinePattern::r2(rays),
-                seed,
+                streams: Stream::family(seed, purpose::BOUNCE_ROTATION, bounce),
             })
             .collect();
         Ok(runs.chunks(FAN_RUNS).flat_map(traced).collect())

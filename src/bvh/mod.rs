@@ -180,29 +180,34 @@ impl SceneBvh {
         Some(self.hit(hit))
     }
 
-    /// `closest_beyond` for each segment of `fan`, traced together on lanes `L`, for a caller
-    /// already on them (inside `lanes::dispatch`).
+    /// The closest triangle of each segment of `fan` (`Hit::id`, t and `barycentrics`), traced
+    /// together on lanes `L`, for a caller already on them (inside `lanes::dispatch`). A loop,
+    /// not an array map: a map's closure would not inline into the lanes' code.
     #[inline(always)]
-    pub fn closest_fan_on<L: Lanes>(&self, fan: &Fan) -> [Option<Hit>; 8] {
-        self.bvh.closest_fan_on::<L>(fan).map(|h| h.map(|h| self.hit(h)))
+    pub fn closest_fan_on<L: Lanes>(&self, fan: &Fan) -> [Option<TriangleHit>; 8] {
+        self.bvh.closest_fan_on::<L>(fan)
     }
 
     /// The scene's side of a BVH hit: its instance's triangle and barycentrics.
     fn hit(&self, hit: TriangleHit) -> Hit {
-        let (t, id) = (hit.t, hit.triangle);
-        // The triangle test's slack lets u and v stray 10⁻⁶ outside the triangle.
-        let (u, v) = (hit.u.clamp(0.0, 1.0), hit.v.clamp(0.0, 1.0));
-        let v = v.min(1.0 - u);
-        let barycentrics = Vec3::new(1.0 - u - v, u, v);
-        let (instance, triangle) = self.owners[id as usize];
+        let (instance, triangle) = self.owners[hit.triangle as usize];
         Hit {
             instance,
             triangle,
-            id,
-            t,
-            barycentrics,
+            id: hit.triangle,
+            t: hit.t,
+            barycentrics: barycentrics(&hit),
         }
     }
+}
+
+/// (w₀, w₁, w₂) of a triangle hit, clamped onto the triangle: the triangle test's slack lets u
+/// and v stray 10⁻⁶ outside it.
+#[inline(always)]
+pub fn barycentrics(hit: &TriangleHit) -> Vec3 {
+    let (u, v) = (hit.u.clamp(0.0, 1.0), hit.v.clamp(0.0, 1.0));
+    let v = v.min(1.0 - u);
+    Vec3::new(1.0 - u - v, u, v)
 }
 
 #[cfg(test)]
