@@ -157,7 +157,7 @@ impl PageImage {
 
     /// The value at `taps`' point, blended bilinearly over the texels of `chart` among the
     /// four nearest; the texel under the point when none of them is in the chart.
-    #[inline]
+    #[inline(always)]
     pub fn read(&self, taps: &Taps, chart: u32) -> Vec3 {
         let Taps {
             uv,
@@ -170,6 +170,25 @@ impl PageImage {
         let base = (page * self.width * self.height) as usize;
         let mut sum = Vec3::ZERO;
         let mut weight = 0.0;
+        let (w, h) = (self.width as i64, self.height as i64);
+        if x0 >= 0 && y0 >= 0 && x0 + 1 < w && y0 + 1 < h {
+            // All four taps on the page: no bounds to test, and each weight counts where its
+            // texel is in the chart (a zero weight adds nothing).
+            let at = base + y0 as usize * self.width as usize + x0 as usize;
+            let rows = [&self.pixels[at..at + 2], &self.pixels[at + self.width as usize..][..2]];
+            let weights = [[(1.0 - fx) * (1.0 - fy), fx * (1.0 - fy)], [(1.0 - fx) * fy, fx * fy]];
+            for (row, ws) in rows.iter().zip(weights) {
+                for (px, w) in row.iter().zip(ws) {
+                    let w = if px.chart == chart { w } else { 0.0 };
+                    sum += w * Vec3::from_array(px.value);
+                    weight += w;
+                }
+            }
+            if weight > 0.0 {
+                return sum / weight;
+            }
+            return self.under(base, uv);
+        }
         for (dx, dy, w) in [
             (0, 0, (1.0 - fx) * (1.0 - fy)),
             (1, 0, fx * (1.0 - fy)),
@@ -189,6 +208,12 @@ impl PageImage {
         if weight > 0.0 {
             return sum / weight;
         }
+        self.under(base, uv)
+    }
+
+    /// The value of the texel under `uv` on the page at `base`, where no tap is in the chart.
+    #[cold]
+    fn under(&self, base: usize, uv: Vec2) -> Vec3 {
         let x = ((uv.x * self.width as f32) as i64).clamp(0, self.width as i64 - 1) as usize;
         let y = ((uv.y * self.height as f32) as i64).clamp(0, self.height as i64 - 1) as usize;
         let px = &self.pixels[base + y * self.width as usize + x];
