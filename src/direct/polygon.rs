@@ -17,9 +17,16 @@ pub fn form_factor<const N: usize>(v: &[Vec3; N], n: Vec3) -> f32 {
     let mut clipped = [Vec3::ZERO; 8];
     let count = clip_to_hemisphere(v, n, &mut clipped);
     let polygon = &clipped[..count];
+    let edges = (0..polygon.len()).map(|i| (polygon[i], polygon[(i + 1) % polygon.len()]));
+    form_factor_of_edges(edges, n)
+}
+
+/// Lambert's sum over a closed outline's edges (a, c), relative to x: F = |Σ θ·n·ĝ| / 2π, θ
+/// the angle the edge subtends and ĝ the unit normal of the plane through x and the edge. Every
+/// vertex must lie in x's hemisphere.
+pub fn form_factor_of_edges(edges: impl IntoIterator<Item = (Vec3, Vec3)>, n: Vec3) -> f32 {
     let mut f = 0.0;
-    for i in 0..polygon.len() {
-        let (a, c) = (polygon[i], polygon[(i + 1) % polygon.len()]);
+    for (a, c) in edges {
         let g = a.cross(c);
         let len = g.length();
         if len > 0.0 {

@@ -302,16 +302,8 @@ impl Outline {
         if self.vertices.iter().any(|v| n.dot(*v - x) <= 0.0) {
             return None;
         }
-        let mut f = 0.0;
-        for &(a, c) in &self.edges {
-            let (a, c) = (a - x, c - x);
-            let g = a.cross(c);
-            let len = g.length();
-            if len > 0.0 {
-                f += len.atan2(a.dot(c)) * n.dot(g) / len;
-            }
-        }
-        Some(f.abs() / std::f32::consts::TAU)
+        let edges = self.edges.iter().map(|&(a, c)| (a - x, c - x));
+        Some(crate::direct::polygon::form_factor_of_edges(edges, n))
     }
 }
 
