@@ -66,6 +66,11 @@ impl Timer {
         self.0.push((stage.to_string(), (now - self.1).as_secs_f64()));
         self.1 = now;
     }
+
+    /// Leaves `time` out of the current pass's lap (the repeats of a pass that count once).
+    fn leave_out(&mut self, time: std::time::Duration) {
+        self.1 += time;
+    }
 }
 
 /// How a bake runs, as opposed to what it computes (`BakeSettings`): none of this changes the
@@ -78,6 +83,9 @@ pub struct RunOptions {
     pub backend: Backend,
     /// Texel samples per GPU dispatch; `None` bounds each dispatch's work instead.
     pub gpu_tile: Option<usize>,
+    /// Runs of the bounce pass within the bake (`bench --bounce-repeat`), each giving the same
+    /// result; its time is the fastest run's. At least 1.
+    pub bounce_repeat: u32,
 }
 
 impl Default for RunOptions {
@@ -87,6 +95,7 @@ impl Default for RunOptions {
             max_memory: None,
             backend: Backend::Cpu,
             gpu_tile: None,
+            bounce_repeat: 1,
         }
     }
 }
@@ -351,7 +360,17 @@ pub fn run(
             irradiance: indirect.clone(),
             back: indirect_back,
         };
-        let bounced = backends.bounces(world, &first, &direct, &reach, settings, &|n| bar.inc(n))?;
+        let start = Instant::now();
+        let mut bounced = backends.bounces(world, &first, &direct, &reach, settings, &|n| bar.inc(n))?;
+        // `bench`'s repeats, each the same result: the pass counts at its fastest run.
+        let once = start.elapsed();
+        let (mut fastest, mut spent) = (once, once);
+        for _ in 1..options.bounce_repeat {
+            let start = Instant::now();
+            bounced = backends.bounces(world, &first, &direct, &reach, settings, &|_| {})?;
+            let took = start.elapsed();
+            (fastest, spent) = (fastest.min(took), spent + took);
+        }
         bar.finish_and_clear();
         if settings.bounce_layers {
             bounce_layers.push(first.irradiance);
@@ -364,6 +383,7 @@ pub fn run(
             *v += *l;
         }
         let report = bounced.report;
+        timer.leave_out(spent - fastest);
         timer.lap("bounce");
         Some(report)
     };

@@ -11,6 +11,8 @@ pub struct BenchReport {
     pub best: Vec<(String, f64)>,
     pub runs: u32,
     pub samples_per_texel: u32,
+    /// Runs of the bounce pass within each bake (`RunOptions::bounce_repeat`).
+    pub bounce_runs: u32,
     pub baked: Baked,
 }
 
@@ -40,6 +42,7 @@ pub fn run(
         best,
         runs,
         samples_per_texel: settings.samples,
+        bounce_runs: options.bounce_repeat.max(1),
         baked: last.expect("at least one run"),
     })
 }
@@ -95,9 +98,13 @@ impl std::fmt::Display for BenchReport {
         if let Some(b) = &baked.bounces {
             let rays: u64 = b.rays.iter().map(|r| *r as u64 * baked.texels.face_count()).sum();
             let t = self.best.iter().find(|(s, _)| s == "bounce").map_or(0.0, |(_, t)| *t);
+            let of = match self.bounce_runs {
+                1 => String::new(),
+                n => format!(" (the fastest of {n} runs a bake)"),
+            };
             writeln!(
                 f,
-                "bounces: {} (ρ̄ {:.3}, decay {:.3}, tail bound {:.3}), {} rays, {:.1} M rays/s",
+                "bounces: {} (ρ̄ {:.3}, decay {:.3}, tail bound {:.3}), {} rays, {:.1} M rays/s{of}",
                 b.count,
                 b.mean_albedo,
                 b.decay,

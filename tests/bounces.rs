@@ -471,3 +471,31 @@ fn runs_traced_together_are_each_run_traced_alone() {
     // Different seeds give different estimates (the runs are not one run three times).
     assert_ne!(together[0].irradiance, together[1].irradiance);
 }
+
+/// `bench --bounce-repeat`: the bounce pass run three times in one bake gives the bake it gives
+/// run once, bit for bit, and the pass keeps one timing.
+#[test]
+fn a_repeated_bounce_pass_gives_the_same_bake() {
+    use lightbake::bake::{RunOptions, bake_with};
+    let settings = BakeSettings {
+        bounces: Bounces::Fixed(3),
+        ..common::quick_settings()
+    };
+    let scene = || common::load_file("cornell_point/CornellPoint.glb");
+    let once = bake_with(scene(), &settings, &RunOptions::default()).unwrap();
+    let repeated = bake_with(
+        scene(),
+        &settings,
+        &RunOptions {
+            bounce_repeat: 3,
+            ..RunOptions::default()
+        },
+    )
+    .unwrap();
+    assert!(once.indirect.iter().any(|e| e.x > 0.0));
+    assert_eq!(once.indirect, repeated.indirect);
+    let (a, b) = (once.bounces.clone().unwrap(), repeated.bounces.clone().unwrap());
+    assert_eq!((a.count, a.flux_lm, a.rays), (b.count, b.flux_lm, b.rays));
+    let passes = |b: &Baked| b.timings.iter().filter(|(s, _)| s == "bounce").count();
+    assert_eq!((passes(&once), passes(&repeated)), (1, 1));
+}

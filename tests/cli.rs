@@ -202,6 +202,7 @@ fn impossible_settings_exit_2() {
         vec!["bake", "--padding", "0"],
         vec!["bake", "--samples", "0"],
         vec!["bake", "--sample-radius=-1"],
+        vec!["bench", "--bounce-repeat", "0"],
     ] {
         let (code, _, err) = common::run(&args, None, &[]);
         assert_eq!(code, 2, "{args:?}: {err}");

@@ -205,6 +205,7 @@ impl RunArgs {
             max_memory,
             backend: self.backend,
             gpu_tile: self.gpu_tile,
+            bounce_repeat: 1,
         })
     }
 
@@ -223,8 +224,25 @@ pub struct BenchArgs {
     /// Bakes to run; the fastest run of each pass is reported.
     #[arg(long, default_value_t = 3)]
     pub repeat: u32,
+    /// Runs of the bounce pass within each bake, the fastest reported: a steadier figure for the
+    /// bounces alone on a noisy machine (each run gives the same result).
+    #[arg(long, default_value_t = 1)]
+    pub bounce_repeat: u32,
     #[command(flatten)]
     pub run: RunArgs,
+}
+
+impl BenchArgs {
+    /// How each bake runs: quietly, with `--bounce-repeat` runs of the bounce pass.
+    pub fn options(&self) -> Result<crate::bake::RunOptions> {
+        if self.bounce_repeat == 0 {
+            return Err(BakeError::setting("--bounce-repeat must be at least 1"));
+        }
+        Ok(crate::bake::RunOptions {
+            bounce_repeat: self.bounce_repeat,
+            ..self.run.options(true, None)?
+        })
+    }
 }
 
 #[derive(Args, Debug)]

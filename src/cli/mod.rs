@@ -92,12 +92,7 @@ fn run_merge(args: &MergeArgs, quiet: bool) -> Result<()> {
 fn run_bench(args: &BenchArgs) -> Result<()> {
     args.quality.install_threads()?;
     let settings = args.quality.settings(args.scene.scene_index, false);
-    let report = crate::bench::run(
-        || args.scene.load(),
-        &settings,
-        &args.run.options(true, None)?,
-        args.repeat,
-    )?;
+    let report = crate::bench::run(|| args.scene.load(), &settings, &args.options()?, args.repeat)?;
     print!("{report}");
     Ok(())
 }
