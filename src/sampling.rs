@@ -40,14 +40,13 @@ pub struct Stream {
 }
 
 impl Stream {
+    /// The stream keyed hash4(seed, purpose, light, item).
     pub fn new(seed: u64, purpose: u32, light: u32, item: u32) -> Self {
-        Stream {
-            key: hash4(seed32(seed), purpose, light, item),
-        }
+        Stream::family(seed, purpose, light).item(item)
     }
 
-    /// The streams of every item of one (seed, purpose, light): `Streams::item` gives the
-    /// same key as `new`, with the three hash steps they share taken once.
+    /// The streams of every item of one (seed, purpose, light): `hash4`'s first three steps,
+    /// which they share, taken once.
     pub fn family(seed: u64, purpose: u32, light: u32) -> Streams {
         Streams {
             prefix: pcg(pcg(pcg(seed32(seed)) ^ purpose) ^ light),
@@ -239,16 +238,17 @@ pub fn r2(i: u32) -> (f32, f32) {
 mod tests {
     use super::*;
 
-    /// A family's streams are `Stream::new`'s, value for value; other (seed, purpose, light)
-    /// triples give other values.
+    /// A family's streams are keyed by `hash4` of all four words, value for value; other
+    /// (seed, purpose, light) triples give other values.
     #[test]
-    fn a_familys_streams_are_the_streams_new_gives() {
+    fn a_familys_streams_are_keyed_by_the_whole_hash() {
         for (seed, purpose, light) in [(0u64, 0, 0), (3, purpose::BOUNCE_ROTATION, 7), (u64::MAX, 13, u32::MAX)] {
             let family = Stream::family(seed, purpose, light);
             for item in [0, 1, 2, 1000, u32::MAX] {
-                let (a, b) = (family.item(item), Stream::new(seed, purpose, light, item));
+                let (a, key) = (family.item(item), hash4(seed32(seed), purpose, light, item));
                 for (i, dim) in [(0, 0), (0, 1), (5, 3)] {
-                    assert_eq!(a.get(i, dim).to_bits(), b.get(i, dim).to_bits());
+                    let want = to_unit(hash4(key, i, dim, 0x9e37_79b9));
+                    assert_eq!(a.get(i, dim).to_bits(), want.to_bits());
                 }
                 let other = Stream::new(seed, purpose, light.wrapping_add(1), item);
                 assert_ne!(a.get(0, 0).to_bits(), other.get(0, 0).to_bits());

@@ -29,8 +29,6 @@ pub use wide::{Fan, Segment, TriangleHit, WideBvh};
 pub struct Hit {
     pub instance: u32,
     pub triangle: u32,
-    /// The triangle's index over the scene, instance after instance (the BVH's).
-    pub id: u32,
     pub t: f32,
     /// Barycentrics (w0, w1, w2) of the hit on the triangle as wound in `Instance::triangles`.
     pub barycentrics: Vec3,
@@ -180,7 +178,8 @@ impl SceneBvh {
         Some(self.hit(hit))
     }
 
-    /// The closest triangle of each segment of `fan` (`Hit::id`, t and `barycentrics`), traced
+    /// The closest triangle of each segment of `fan` (its index over the scene, instance after
+    /// instance, with t and the test's u and v: `barycentrics`), traced
     /// together on lanes `L`, for a caller already on them (inside `lanes::dispatch`). A loop,
     /// not an array map: a map's closure would not inline into the lanes' code.
     #[inline(always)]
@@ -194,7 +193,6 @@ impl SceneBvh {
         Hit {
             instance,
             triangle,
-            id: hit.triangle,
             t: hit.t,
             barycentrics: barycentrics(&hit),
         }

@@ -52,7 +52,7 @@ pub fn relight(scene: &Scene, em: &Emitter, images: &mut [RsmImage]) {
             .with_min_len(256)
             .for_each(|(k, (p, escape))| {
                 // Empty pixels, back faces of single-sided surfaces and black surfaces stay dark.
-                if p.is_empty() || p.flux == glam::Vec3::ZERO {
+                if p.is_empty() || p.flux == Vec3::ZERO {
                     return;
                 }
                 // The footprint is perpendicular to the ray; the surface's area is larger by 1/cos.
@@ -71,7 +71,7 @@ pub fn relight(scene: &Scene, em: &Emitter, images: &mut [RsmImage]) {
                 let r_e = em.distance(inst, p.position);
                 if r_e <= 0.0 {
                     // On the emitter itself: what it reflects is its own texels' (the reference's).
-                    p.flux = glam::Vec3::ZERO;
+                    p.flux = Vec3::ZERO;
                     return;
                 }
                 if cos * r_e < p.footprint.sqrt() && p.solid_angle > 0.0 {
@@ -93,7 +93,7 @@ pub fn relight(scene: &Scene, em: &Emitter, images: &mut [RsmImage]) {
                         let ray = (out.position - face.origin).normalize_or_zero();
                         p.footprint = out.area * p.normal.dot(ray).abs().max(0.1);
                     } else {
-                        p.flux = glam::Vec3::ZERO;
+                        p.flux = Vec3::ZERO;
                     }
                     return;
                 }

@@ -168,27 +168,11 @@ impl PageImage {
             fy,
         } = *taps;
         let base = (page * self.width * self.height) as usize;
+        let (width, height) = (self.width as i64, self.height as i64);
+        // All four taps on the page (nearly every read): no bounds to test per tap.
+        let inside = x0 >= 0 && y0 >= 0 && x0 + 1 < width && y0 + 1 < height;
         let mut sum = Vec3::ZERO;
         let mut weight = 0.0;
-        let (w, h) = (self.width as i64, self.height as i64);
-        if x0 >= 0 && y0 >= 0 && x0 + 1 < w && y0 + 1 < h {
-            // All four taps on the page: no bounds to test, and each weight counts where its
-            // texel is in the chart (a zero weight adds nothing).
-            let at = base + y0 as usize * self.width as usize + x0 as usize;
-            let rows = [&self.pixels[at..at + 2], &self.pixels[at + self.width as usize..][..2]];
-            let weights = [[(1.0 - fx) * (1.0 - fy), fx * (1.0 - fy)], [(1.0 - fx) * fy, fx * fy]];
-            for (row, ws) in rows.iter().zip(weights) {
-                for (px, w) in row.iter().zip(ws) {
-                    let w = if px.chart == chart { w } else { 0.0 };
-                    sum += w * Vec3::from_array(px.value);
-                    weight += w;
-                }
-            }
-            if weight > 0.0 {
-                return sum / weight;
-            }
-            return self.under(base, uv);
-        }
         for (dx, dy, w) in [
             (0, 0, (1.0 - fx) * (1.0 - fy)),
             (1, 0, fx * (1.0 - fy)),
@@ -196,14 +180,14 @@ impl PageImage {
             (1, 1, fx * fy),
         ] {
             let (x, y) = (x0 + dx, y0 + dy);
-            if x < 0 || y < 0 || x >= self.width as i64 || y >= self.height as i64 || w <= 0.0 {
+            if !inside && (x < 0 || y < 0 || x >= width || y >= height) {
                 continue;
             }
             let px = &self.pixels[base + (y as usize) * self.width as usize + x as usize];
-            if px.chart == chart {
-                sum += w * Vec3::from_array(px.value);
-                weight += w;
-            }
+            // A texel outside the chart weighs nothing (a zero weight adds nothing).
+            let w = if px.chart == chart { w } else { 0.0 };
+            sum += w * Vec3::from_array(px.value);
+            weight += w;
         }
         if weight > 0.0 {
             return sum / weight;
