@@ -110,7 +110,9 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
                 w *= pow(c, SIGMA_N) * exp(-plane * plane);
                 if params.prefilter == 0u {
                     let lq = luminance(value(q));
-                    let scale = SIGMA_L * sqrt(max(var_p, 0.0)) + EPSILON_L * max(lp, lq);
+                    // The noise of l_p − l_q, the same from either side.
+                    let noise = SIGMA_L * sqrt(max(var_p, 0.0) + max(variance_in[q], 0.0));
+                    let scale = noise + EPSILON_L * max(lp, lq);
                     w *= select(0.0, exp(-abs(lp - lq) / scale), scale > 0.0);
                     // Ward's predicted change: the curve a symmetric pair averages in, and the
                     // slope where q's mirror image across p is missing, weighed against the noise.
@@ -118,7 +120,7 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
                     let r = select(length(tq.position - tp.position) / tp.reach, 0.0, tp.reach >= 3.40282347e38);
                     let one_sided = neighbour(tp, px, py, 2 - i, 2 - j) == NONE;
                     let change = lp * (min(CURVATURE * r * r, 1.0) + select(0.0, r, one_sided));
-                    let s = SIGMA_L * sqrt(max(var_p, 0.0)) + EPSILON_L * lp;
+                    let s = noise + EPSILON_L * lp;
                     w *= select(0.0, exp(-change / s), s > 0.0);
                 }
                 if w > 0.0 {

@@ -205,16 +205,11 @@ impl Level<'_> {
         let (page, chart, instance) = (t.page[p], me.chart, me.instance);
         let (lp, var_p) = (lum_in[p], variance[p]);
         let (np, xp, size) = (me.normal, me.position, guide.size[p].max(1e-12));
-        // σ_l·√Var_p, shared by the luminance weight's scale and the reach's.
-        let noise = SIGMA_L * var_p.max(0.0).sqrt();
-        // The reach exponent Δ_q/(σ_l·√Var_p + ε·l_p), Δ_q the change Ward's model predicts
-        // from p to q (`super::predicted_change`), weighed against the noise as a luminance
-        // difference is (∞ where there is no noise and no light).
-        let reach_scale = noise + EPSILON_L * lp;
+
         // Per lane l (neighbour k = OFF_CENTRE[l]): the texel, its B-spline weight (0 across
         // a wall), its normal, its offset from p and its luminance.
         let mut texel = [u32::MAX; 8];
-        let (mut h, mut lq) = ([0.0f32; 8], [0.0f32; 8]);
+        let (mut h, mut lq, mut vq) = ([0.0f32; 8], [0.0f32; 8], [0.0f32; 8]);
         let (mut n, mut d) = ([[0.0f32; 8]; 3], [[0.0f32; 8]; 3]);
         let mut present = 0u32;
         for (l, &k) in OFF_CENTRE.iter().enumerate() {
@@ -238,6 +233,7 @@ impl Level<'_> {
                 d[a][l] = xq[a];
             }
             lq[l] = lum_in[q];
+            vq[l] = variance[q].max(0.0);
         }
         let zero = L::splat(0.0);
         let lanes3 = |v: &[[f32; 8]; 3]| [L::from_array(v[0]), L::from_array(v[1]), L::from_array(v[2])];
@@ -251,7 +247,11 @@ impl Level<'_> {
         let mut exponent = plane * plane;
         if !prefilter {
             let (lp_, lq) = (L::splat(lp), L::from_array(lq));
-            let scale = L::splat(noise) + L::splat(EPSILON_L) * lp_.max(lq);
+            // σ_l·√(Var_p + Var_q): the noise of the difference l_p − l_q, the same from either
+            // side, so that a dark texel takes its noisy bright neighbour as that neighbour
+            // takes it (with Var_p alone, sparse noise lost up to 38% of its light).
+            let noise = L::splat(SIGMA_L) * (L::splat(var_p.max(0.0)) + L::from_array(vq)).sqrt();
+            let scale = noise + L::splat(EPSILON_L) * lp_.max(lq);
             let positive = scale.gt(zero);
             exponent = positive.select(exponent + (lp_ - lq).abs() / scale, exponent);
             w = positive.select(w, zero);
@@ -269,14 +269,17 @@ impl Level<'_> {
                 }
             }));
             let change = predicted_change(lp, distance_squared, guide.reach[p], one_sided);
-            if reach_scale > 0.0 {
+            // The reach exponent Δ_q/(σ_l·√(Var_p + Var_q) + ε·l_p), Δ_q the change Ward's
+            // model predicts from p to q (`super::predicted_change`), weighed against the
+            // noise as a luminance difference is (∞ where there is no noise and no light).
+            let reach_scale = noise + L::splat(EPSILON_L * lp);
+            let noisy = reach_scale.gt(zero);
+            let never = exponent + L::splat(f32::INFINITY);
+            exponent = match change {
+                Some(change) => noisy.select(exponent + change / reach_scale, never),
                 // No change adds +0 to an exponent that is at least +0: nothing.
-                if let Some(change) = change {
-                    exponent = exponent + change / L::splat(reach_scale);
-                }
-            } else {
-                exponent = exponent + L::splat(f32::INFINITY);
-            }
+                None => noisy.select(exponent, never),
+            };
         }
         let (w, exponent) = (w.to_array(), exponent.to_array());
         let mut blend = Blend::default();

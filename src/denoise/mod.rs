@@ -5,15 +5,18 @@
 //! its page, with the B-spline weights h = (¼, ½, ¼) per axis and edge-stopping factors
 //!
 //!   w(p, q) = h_x·h_y · [chart_q = chart_p] · V(p, q) · max(0, n_p·n_q)^σ_n
-//!           · exp(−(n_p·(x_q − x_p) / t)²) · exp(−|l_p − l_q| / (σ_l·√Var_p + ε·l_p))
-//!           · exp(−Δ_q / (σ_l·√Var_p + ε·l_p)),
+//!           · exp(−(n_p·(x_q − x_p) / t)²) · exp(−|l_p − l_q| / (σ_l·√(Var_p + Var_q) + ε·max(l_p, l_q)))
+//!           · exp(−Δ_q / (σ_l·√(Var_p + Var_q) + ε·l_p)),
 //!
 //!   Δ_q = l_p·(min(κ·r², 1) + [q one-sided]·r),  r = ‖x_q − x_p‖/R_p,
 //!
 //!   v'_p = Σ_q w·v_q / Σ_q w,   Var'_p = Σ_q w²·Var_q / (Σ_q w)²,
 //!
 //! with x, n the texel's world position and normal, t its world size, l the luminance and Var
-//! the variance of the texel's estimate. q is one-sided when its mirror image across p is not
+//! the variance of the texel's estimate. Var_p + Var_q is the variance of the difference
+//! l_p − l_q, the same seen from p or q: a dark texel next to a noisy bright one takes it in as
+//! the bright one takes the dark, where SVGF's Var_p alone let a dark texel refuse and sparse
+//! noise lose its light (38% of the plane's bounce under a sphere at 32 rays). q is one-sided when its mirror image across p is not
 //! on p's chart; R_p is p's harmonic mean distance to the surfaces around it (`reach`), so
 //! Δ_q is the change Ward's model predicts from p to q (`predicted_change`): the curve of the
 //! light that a symmetric pair averages in, and the slope that a one-sided neighbour adds, the
