@@ -314,12 +314,12 @@ impl Backends {
         )
     }
 
-    /// Bounces 2..N on top of the first (`first`, per texel sample of `reach`'s texels): their
-    /// sum per sample, and what bake.json records.
+    /// The bounces after `first` (per texel sample of `reach`'s texels: a gathered first
+    /// bounce, or the direct light): their sum per sample, and what bake.json records.
     pub fn bounces(
         &mut self,
         world: World,
-        first: &bounce::FaceIrradiance,
+        first: bounce::First,
         direct: &[Vec3],
         reach: &ReachRays,
         settings: &crate::settings::BakeSettings,

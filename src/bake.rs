@@ -348,41 +348,91 @@ pub fn run(
         timer.lap("reach");
     }
 
-    // Bounces 2..N read the first from the lightmap; the reference traced its own.
+    // Under `lightmap` every bounce, the first too, reads the one before from the lightmap;
+    // under the RSM methods bounces 2..N read the gathered first; the reference traced its own.
     let samples = texels.sample_count() as u64;
     let mut bounce_layers: Vec<Vec<Vec3>> = Vec::new();
-    let bounces = if path_traced || settings.bounces.fixed() == Some(1) {
+    let from_direct = traces_first_bounce(settings, &shared);
+    let bounces = if path_traced || (!from_direct && settings.bounces.fixed() == Some(1)) {
         None
     } else {
         let expected = settings.bounces.fixed().unwrap_or(8).saturating_sub(1) as u64;
-        let bar = progress.bar("bounces", samples * expected.max(1));
-        let first = crate::bounce::FaceIrradiance {
+        let bar = progress.bar("bounces", samples * (expected + from_direct as u64).max(1));
+        let gathered = crate::bounce::FaceIrradiance {
             irradiance: indirect.clone(),
             back: indirect_back,
         };
+        // Emissive surfaces' own texels keep their gathered first bounce (`gather::emitter`).
+        let (lit, kept) = if from_direct {
+            let lit = crate::bounce::FaceIrradiance {
+                irradiance: direct.clone(),
+                back: direct::back_faces(world, texels, settings.seed, settings.denoise),
+            };
+            let kept: Vec<bool> = (0..texels.sample_count())
+                .map(|s| emitter::on_emitter(&scene, texels, s))
+                .collect();
+            (lit, kept)
+        } else {
+            (
+                crate::bounce::FaceIrradiance {
+                    irradiance: Vec::new(),
+                    back: Vec::new(),
+                },
+                Vec::new(),
+            )
+        };
+        // Auto sets the first bounce's rays from a pilot of its own.
+        let mut rays = first_bounce_rays(settings, &shared);
+        let pilot = if from_direct && shared.scene_plan.is_some() && settings.bounce_rays.is_none() {
+            let pilot = quality::lightmap_rays(world, &reach, &lit, &kept, rays, settings)?;
+            rays = pilot.chosen_rays;
+            timer.lap("plan-first-bounce");
+            Some(pilot)
+        } else {
+            None
+        };
+        let start_from = || match from_direct {
+            true => crate::bounce::First::Direct {
+                light: &lit,
+                rays,
+                gathered: &gathered,
+                kept: &kept,
+            },
+            false => crate::bounce::First::Gathered(&gathered),
+        };
         let start = Instant::now();
-        let mut bounced = backends.bounces(world, &first, &direct, &reach, settings, &|n| bar.inc(n))?;
+        let mut bounced = backends.bounces(world, start_from(), &direct, &reach, settings, &|n| bar.inc(n))?;
         // `bench`'s repeats, each the same result: the pass counts at its fastest run.
         let once = start.elapsed();
         let (mut fastest, mut spent) = (once, once);
         for _ in 1..options.bounce_repeat {
             let start = Instant::now();
-            bounced = backends.bounces(world, &first, &direct, &reach, settings, &|_| {})?;
+            bounced = backends.bounces(world, start_from(), &direct, &reach, settings, &|_| {})?;
             let took = start.elapsed();
             (fastest, spent) = (fastest.min(took), spent + took);
         }
         bar.finish_and_clear();
-        if settings.bounce_layers {
-            bounce_layers.push(first.irradiance);
+        // A single bounce has no layers to split.
+        if settings.bounce_layers && bounced.report.count > 1 {
+            if !from_direct {
+                bounce_layers.push(gathered.irradiance);
+            }
             bounce_layers.extend(bounced.layers);
         }
-        for (e, l) in indirect.iter_mut().zip(&bounced.later) {
-            *e += *l;
+        if from_direct {
+            // Every bounce was traced here, emitters' own gathered first bounce kept in it.
+            indirect = bounced.later;
+            variance = bounced.variance;
+        } else {
+            for (e, l) in indirect.iter_mut().zip(&bounced.later) {
+                *e += *l;
+            }
+            for (v, l) in variance.iter_mut().zip(&bounced.variance) {
+                *v += *l;
+            }
         }
-        for (v, l) in variance.iter_mut().zip(&bounced.variance) {
-            *v += *l;
-        }
-        let report = bounced.report;
+        let mut report = bounced.report;
+        report.first_pilot = pilot;
         timer.leave_out(spent - fastest);
         timer.lap("bounce");
         Some(report)
@@ -528,17 +578,20 @@ fn share(
     } else {
         None
     };
+    // The reference path tracer and the lightmap's first bounce need no RSM.
+    let rsm_free = settings.method == Method::Reference || (settings.method == Method::Lightmap && !auto);
     let (mut plans, rsm_plan) = match &direct {
         Some(d) if auto => plan_rsms(scene, &texels, &d.per_light, &atlas, settings),
-        Some(d) => (Vec::new(), fixed_rsms(scene, &d.per_light, settings, &mut warnings)),
-        None => (Vec::new(), RsmPlan::uniform(scene, settings.rsm_size)),
+        Some(d) if !rsm_free => (Vec::new(), fixed_rsms(scene, &d.per_light, settings, &mut warnings)),
+        _ => (Vec::new(), RsmPlan::uniform(scene, settings.rsm_size)),
     };
-    // The reference path tracer needs no RSM.
-    let rsms = match settings.method {
-        Method::Reference => Vec::new(),
-        _ => backends.rsms(world, &texels, &rsm_plan)?,
+    let rsms = if rsm_free {
+        Vec::new()
+    } else {
+        let rsms = backends.rsms(world, &texels, &rsm_plan)?;
+        timer.lap("rsm");
+        rsms
     };
-    timer.lap("rsm");
     let scene_plan = auto.then(|| {
         let gather = if backends.device.is_some() {
             Hardware::Gpu
@@ -572,8 +625,8 @@ fn share(
         scene_plan: scene_plan.as_ref(),
         clear: &clear,
     };
-    coarse.apply(backends, &mut rsms, &mut plans, &mut methods, &mut warnings)?;
-    if settings.method != Method::Reference {
+    if !rsm_free {
+        coarse.apply(backends, &mut rsms, &mut plans, &mut methods, &mut warnings)?;
         timer.lap("coarse");
     }
     Ok(Shared {
@@ -626,7 +679,7 @@ impl Coarse<'_> {
         // (source, planned size, what it gathers with now)
         let mut candidates: Vec<(SourceId, u32, quality::coarse::Current)> = Vec::new();
         match scene_plan {
-            Some(p) if p.chosen == quality::Choice::Reference => return Ok(()),
+            Some(p) if p.chosen != quality::Choice::PerLight => return Ok(()),
             Some(_) => {
                 for plan in plans.iter().filter(|p| !p.skipped && p.method == Method::Rsm) {
                     let noise = quality::coarse::noise_at(plan.pilot_relative_error.unwrap_or(0.0), plan.samples);
@@ -784,7 +837,9 @@ fn light(
         gather_samples += gathered.samples;
     }
     bar.finish_and_clear();
-    timer.lap("gather");
+    if !groups.is_empty() {
+        timer.lap("gather");
+    }
     // Emissive surfaces' own texels take the one-bounce reference (`gather::emitter`).
     let path_traced = groups.iter().any(|(p, _)| p.method == Method::Reference);
     if !path_traced {
@@ -940,6 +995,9 @@ fn fixed_rsms(
 fn gather_groups(settings: &BakeSettings, shared: &Shared) -> Vec<(GatherParams, Vec<Rsm>)> {
     let (rsms, plans, scene_plan) = (&shared.rsms, &shared.plans, shared.scene_plan.as_ref());
     let base = gather_params(settings);
+    if traces_first_bounce(settings, shared) {
+        return Vec::new();
+    }
     if let Some(reference) = scene_plan
         .filter(|p| p.chosen == quality::Choice::Reference)
         .and_then(|p| p.reference.as_ref())
@@ -986,6 +1044,24 @@ fn gather_groups(settings: &BakeSettings, shared: &Shared) -> Vec<(GatherParams,
         }
     }
     groups
+}
+
+/// Whether the first bounce is traced from the direct light's lightmap (`--method lightmap`,
+/// or auto's choice of it) rather than gathered.
+fn traces_first_bounce(settings: &BakeSettings, shared: &Shared) -> bool {
+    match &shared.scene_plan {
+        Some(plan) => plan.chosen == quality::Choice::Lightmap,
+        None => settings.method == Method::Lightmap,
+    }
+}
+
+/// The first bounce's rays a texel sample face where the lightmap traces it: auto's plan, or
+/// the preset's.
+fn first_bounce_rays(settings: &BakeSettings, shared: &Shared) -> u32 {
+    match shared.scene_plan.as_ref().and_then(|p| p.lightmap.as_ref()) {
+        Some(plan) if settings.bounce_rays.is_none() => plan.samples,
+        _ => settings.rays_for_bounce(1),
+    }
 }
 
 pub fn gather_params(settings: &BakeSettings) -> GatherParams {

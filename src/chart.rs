@@ -105,6 +105,9 @@ fn ladder(opts: &ChartOptions) -> Vec<(Method, u32, u32)> {
     for &n in &opts.sample_ladder {
         pts.push((Method::Reference, n, 0));
     }
+    for &n in &opts.sample_ladder {
+        pts.push((Method::Lightmap, n, 0));
+    }
     pts
 }
 
@@ -137,8 +140,27 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
     let direct = texels.resolve(&direct_samples);
     let renderer = CpuRsmRenderer { bvh: &bvh };
     let gatherer = CpuGatherer { world };
+    let reach =
+        crate::denoise::reach::ReachRays::new(world, &texels, &atlas, opts.base.seed, crate::denoise::REACH_TEXELS);
+    let bouncer = crate::bounce::cpu::CpuBouncer::new(world);
+    let lit = crate::bounce::FaceIrradiance {
+        irradiance: direct_samples.clone(),
+        back: direct::back_faces(world, &texels, opts.base.seed, false),
+    };
     let indirect = |settings: &BakeSettings| -> Result<(crate::gather::GatherOutput, f64)> {
         let start = Instant::now();
+        if settings.method == Method::Lightmap {
+            // The first bounce traced from the direct light's lightmap, `samples` rays a face.
+            let (e, _) =
+                crate::bounce::first_from_direct(&bouncer, &reach, &lit, settings.samples, settings.seed, false)?;
+            let faces: u64 = texels.faces.iter().map(|f| f.count_ones() as u64).sum();
+            let out = crate::gather::GatherOutput {
+                irradiance: e.irradiance,
+                back: e.back,
+                samples: faces * settings.samples as u64,
+            };
+            return Ok((out, start.elapsed().as_secs_f64()));
+        }
         let rsms = if settings.method == Method::Reference {
             Vec::new()
         } else {
@@ -176,8 +198,6 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
         denoised: false,
     }];
     let lookup = crate::texels::lookup::LightmapLookup::new(&texels);
-    let reach =
-        crate::denoise::reach::ReachRays::new(world, &texels, &atlas, opts.base.seed, crate::denoise::REACH_TEXELS);
     let guide = crate::denoise::Guide::new(&texels, &lookup, &reach);
     let denoiser = CpuDenoiser { world };
     // The gather as two half-sample estimates, denoised: what `--denoise on` bakes.
@@ -250,7 +270,6 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
         let reference = texels.resolve(&r.irradiance);
         let first_settings = opts.base.clone();
         let (first, first_seconds) = indirect(&first_settings)?;
-        let bouncer = crate::bounce::cpu::CpuBouncer::new(world);
         for &n in &opts.bounce_ladder {
             let start = Instant::now();
             let settings = BakeSettings {
@@ -263,7 +282,14 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
                     irradiance: first.irradiance.clone(),
                     back: first.back.clone(),
                 };
-                let bounced = crate::bounce::bounces(&bouncer, &faces, &direct_samples, &reach, &settings, &|_| {})?;
+                let bounced = crate::bounce::bounces(
+                    &bouncer,
+                    crate::bounce::First::Gathered(&faces),
+                    &direct_samples,
+                    &reach,
+                    &settings,
+                    &|_| {},
+                )?;
                 e.iter_mut().zip(&bounced.later).for_each(|(a, b)| *a += *b);
             }
             let seconds = first_seconds + start.elapsed().as_secs_f64();
@@ -301,6 +327,7 @@ fn method_name(m: Method) -> &'static str {
         Method::RsmFull => "rsm-full",
         Method::Vpl => "vpl",
         Method::Reference => "reference",
+        Method::Lightmap => "lightmap",
     }
 }
 
@@ -326,11 +353,12 @@ fn csv(chart: &Chart) -> String {
     s
 }
 
-const COLORS: [(Method, RGBColor); 4] = [
+const COLORS: [(Method, RGBColor); 5] = [
     (Method::Rsm, RGBColor(31, 119, 180)),
     (Method::RsmFull, RGBColor(255, 127, 14)),
     (Method::Vpl, RGBColor(44, 160, 44)),
     (Method::Reference, RGBColor(214, 39, 40)),
+    (Method::Lightmap, RGBColor(140, 86, 75)),
 ];
 
 fn draw<DB: DrawingBackend>(

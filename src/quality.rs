@@ -203,6 +203,9 @@ pub struct CostModel {
     pub vpl_sample_s: f64,
     pub closest_ray_s: f64,
     pub shadow_ray_s: f64,
+    /// One ray of the bounce pass: a fan lane and a bilinear read (14 M rays/s on two cores).
+    #[serde(default)]
+    pub bounce_ray_s: f64,
 }
 
 impl CostModel {
@@ -214,6 +217,7 @@ impl CostModel {
             vpl_sample_s: 2.0e-7,
             closest_ray_s: 3.0e-7,
             shadow_ray_s: 1.5e-7,
+            bounce_ray_s: 1.5e-7,
         };
         if gather == Hardware::Gpu {
             // The RSM estimators run on the GPU; the reference runs on the CPU under every
@@ -224,6 +228,7 @@ impl CostModel {
                 term_s: cpu.term_s / 50.0,
                 full_term_s: cpu.full_term_s / 50.0,
                 vpl_sample_s: cpu.vpl_sample_s / 50.0,
+                bounce_ray_s: cpu.bounce_ray_s / 50.0,
                 ..cpu
             }
         } else {
@@ -240,6 +245,12 @@ impl CostModel {
     /// Core-seconds of `terms` `rsm-full` terms per texel point, on the same half of the faces.
     pub fn full_s(&self, texels: &Texels, terms: f64) -> f64 {
         texels.sample_count() as f64 * 0.5 * terms * self.full_term_s
+    }
+
+    /// Core-seconds of `rays` bounce rays from every face of every texel sample.
+    pub fn rays_s(&self, texels: &Texels, rays: u32) -> f64 {
+        let faces: u64 = texels.faces.iter().map(|f| f.count_ones() as u64).sum();
+        faces as f64 * rays as f64 * self.bounce_ray_s
     }
 
     /// Seconds per reference path in `scene`.
@@ -263,13 +274,15 @@ pub struct Candidate {
     pub admissible: bool,
 }
 
-/// What auto gathers with: each light's own plan, or the reference for every light (when it is
-/// admissible and predicted cheaper than the per-light plans together).
+/// What auto gathers with: each light's own plan, the reference for every light, or the
+/// lightmap's first bounce for every light: the cheapest admissible one, as predicted.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Choice {
     PerLight,
     Reference,
+    /// Every source's first bounce traced from the direct light's lightmap.
+    Lightmap,
 }
 
 /// The scene-wide choice between the per-light RSM plans and the reference path tracer.
@@ -278,6 +291,9 @@ pub struct ScenePlan {
     pub cost_model: CostModel,
     /// The reference path tracer for every light at once.
     pub reference: Option<Candidate>,
+    /// The lightmap's first bounce for every light at once (`samples`: its rays).
+    #[serde(default)]
+    pub lightmap: Option<Candidate>,
     /// Sum of the per-light plans' predicted costs.
     pub per_light_cost_s: f64,
     pub chosen: Choice,
@@ -422,8 +438,8 @@ pub fn plan_methods(
     // value), which a 64-path pilot at a few hundred receivers does not see: a second pair at
     // 4× the paths must show the error halving, as plain Monte Carlo's does, or the reference
     // is not trusted to meet the target from the pilot.
-    let reference = (!plans.iter().all(|p| p.skipped)).then(|| {
-        let rel = pilot(&[], Method::Reference, PILOT_SAMPLES, 0);
+    let one_bounce = (!plans.iter().all(|p| p.skipped)).then(|| pilot(&[], Method::Reference, PILOT_SAMPLES, 0));
+    let reference = one_bounce.map(|rel| {
         let rel4 = pilot(&[], Method::Reference, 4 * PILOT_SAMPLES, 0x4);
         let converges = rel4 <= rel / 1.6 || rel4 <= 0.25 * target;
         let n = samples_for(rel.max(2.0 * rel4), target);
@@ -436,13 +452,37 @@ pub fn plan_methods(
             admissible: converges,
         }
     });
-    let chosen = match &reference {
-        Some(r) if r.admissible && r.predicted_cost_s < per_light_cost => Choice::Reference,
-        _ => Choice::PerLight,
-    };
+    // The lightmap's first bounce traces the one-bounce reference's cosine rays, but each hit
+    // reads its direct light from the lightmap instead of tracing to every source: the same
+    // variance at one ray a sample, and no heavy tail (the lightmap is smooth at a contact).
+    // Its rays run where the bounces run (the GPU when there is one).
+    let lightmap = one_bounce.map(|rel| {
+        let n = samples_for(rel, target);
+        Candidate {
+            method: Method::Lightmap,
+            samples: n,
+            pilot_relative_error: Some(rel),
+            predicted_cost_s: cost.rays_s(texels, n),
+            admissible: true,
+        }
+    });
+    let options = [
+        (Choice::PerLight, Some(per_light_cost)),
+        (
+            Choice::Reference,
+            reference.as_ref().filter(|r| r.admissible).map(|r| r.predicted_cost_s),
+        ),
+        (Choice::Lightmap, lightmap.as_ref().map(|c| c.predicted_cost_s)),
+    ];
+    let chosen = options
+        .iter()
+        .filter_map(|(c, s)| s.map(|s| (*c, s)))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(Choice::PerLight, |(c, _)| c);
     ScenePlan {
         cost_model: cost,
         reference,
+        lightmap,
         per_light_cost_s: per_light_cost,
         chosen,
     }
@@ -563,4 +603,59 @@ fn pilot_receivers(texels: &Texels) -> Vec<(Vec3, Vec3)> {
         .filter(|&s| texels.faces[s] & crate::texels::FRONT != 0)
         .map(|s| (texels.position[s], texels.normal[s]))
         .collect()
+}
+
+/// Rays a face of the pilot for `lightmap_rays`.
+pub const FIRST_PILOT_RAYS: u32 = 16;
+
+/// `lightmap`'s first-bounce rays under auto: a pilot of `FIRST_PILOT_RAYS` rays a face as two
+/// halves over every texel (on the CPU, so the plan is the same on every backend), filtered by
+/// the denoiser when the bake runs it. Its relative noise σ = √(Σ Var/Σ l²) over the texels
+/// (the relative RMSE the target is) falls as 1/√N and may take target/2, as every
+/// candidate's noise may: N = 16·(2σ/E)², at least 16 and at most
+/// `planned_rays`, what the one-bounce pilot asked for (whose heavy tails next to a light the
+/// lightmap's smooth texels do not have). `kept` marks the emissive surfaces' own texels,
+/// which keep their gathered first bounce and are left out.
+pub fn lightmap_rays(
+    world: World,
+    reach: &crate::denoise::reach::ReachRays,
+    light: &crate::bounce::FaceIrradiance,
+    kept: &[bool],
+    planned_rays: u32,
+    settings: &BakeSettings,
+) -> crate::error::Result<crate::bounce::FirstBouncePilot> {
+    use crate::denoise::{Denoiser, Guide, Noisy};
+    let texels = reach.texels();
+    let bouncer = crate::bounce::cpu::CpuBouncer::new(world);
+    // A seed of its own: the bake's first bounce does not reuse the pilot's rays.
+    let seed = settings.seed ^ 0x9170_7f17;
+    let (e, mut variance) = crate::bounce::first_from_direct(&bouncer, reach, light, FIRST_PILOT_RAYS, seed, true)?;
+    let mut value = e.irradiance;
+    for s in (0..texels.sample_count()).filter(|&s| kept[s]) {
+        value[s] = Vec3::ZERO;
+        variance[s] = 0.0;
+    }
+    let mut noisy = Noisy {
+        layers: vec![texels.resolve(&value)],
+        variance: crate::denoise::resolve_variance(texels, &variance),
+    };
+    if settings.denoise {
+        let lookup = crate::texels::lookup::LightmapLookup::new(texels);
+        let guide = Guide::new(texels, &lookup, reach);
+        noisy = crate::denoise::cpu::CpuDenoiser { world }.denoise(&guide, &noisy)?;
+    }
+    // Relative RMSE, as the target is measured: √(Σ Var / Σ l²) over the texels.
+    let (var, lum2) = (0..noisy.variance.len()).fold((0.0f64, 0.0f64), |(v, l), t| {
+        let lum = crate::denoise::luminance(noisy.value(t)) as f64;
+        (v + noisy.variance[t].max(0.0) as f64, l + lum * lum)
+    });
+    let sigma = if lum2 > 0.0 { (var / lum2).sqrt() as f32 } else { 0.0 };
+    let n = (FIRST_PILOT_RAYS as f32 * (2.0 * sigma / settings.target_error).powi(2)).ceil() as u32;
+    Ok(crate::bounce::FirstBouncePilot {
+        rays: FIRST_PILOT_RAYS,
+        denoised: settings.denoise,
+        relative_noise: sigma,
+        planned_rays,
+        chosen_rays: n.clamp(16, planned_rays.max(16)),
+    })
 }

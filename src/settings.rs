@@ -29,6 +29,9 @@ pub enum Method {
     Vpl,
     /// Path-traced bounces (as many as --bounces asks): the ground truth.
     Reference,
+    /// Cosine rays from every texel that read the direct-light lightmap where they land:
+    /// bounce 1 as one more lightmap bounce, with exact visibility and every source at once.
+    Lightmap,
 }
 
 impl std::fmt::Display for Method {
@@ -97,11 +100,11 @@ impl std::str::FromStr for SampleRadius {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum Quality {
-    /// `rsm`, 64 samples, 128² RSM faces: a quick look.
+    /// `lightmap`, 32 first-bounce rays a texel sample: a quick look.
     Draft,
-    /// `rsm`, 400 samples (the paper's count), 256² faces.
+    /// `lightmap`, 128 first-bounce rays a texel sample.
     Medium,
-    /// `vpl` (shadow rays, no leaks), 4096 samples (the most `auto` ever plans), 512² faces.
+    /// `lightmap`, 512 first-bounce rays a texel sample.
     High,
     /// Per light: the method from a leak probe, the RSM size from the texel footprint, the
     /// sample count from a pilot estimate of the variance, to meet `--target-error`.
@@ -109,12 +112,13 @@ pub enum Quality {
 }
 
 impl Quality {
-    /// The (method, samples, RSM size) a preset implies; `auto` starts from `medium`.
+    /// The (method, samples, RSM size) a preset implies; `auto` starts from `medium`. The
+    /// samples and RSM size are what `--method rsm|rsm-full|vpl` then use.
     pub fn preset(self) -> (Method, u32, u32) {
         match self {
-            Quality::Draft => (Method::Rsm, 64, 128),
-            Quality::Medium | Quality::Auto => (Method::Rsm, 400, 256),
-            Quality::High => (Method::Vpl, 4096, 512),
+            Quality::Draft => (Method::Lightmap, 64, 128),
+            Quality::Medium | Quality::Auto => (Method::Lightmap, 400, 256),
+            Quality::High => (Method::Lightmap, 4096, 512),
         }
     }
 }
@@ -308,7 +312,7 @@ impl Default for BakeSettings {
             samples: 400,
             rsm_size: 256,
             sample_radius: SampleRadius::COVER,
-            method: Method::Rsm,
+            method: Method::Lightmap,
             seed: 0,
             exr_float: false,
             scene_index: None,
@@ -353,16 +357,19 @@ impl BakeSettings {
         self.padding.max(if self.bicubic { 2 } else { 1 })
     }
 
-    /// Rays per texel sample for bounce `k` ≥ 2 where it is all of a texel's light: the
-    /// preset's (draft 16, medium 64, high 256) or `--bounce-rays` for the second, half as many
-    /// for each later one, at least 16.
+    /// Rays per texel sample for bounce `k` where it is all of a texel's light: the preset's
+    /// (draft 16, medium 64, high 256) or `--bounce-rays` for the second, twice as many for the
+    /// first (`--method lightmap`), half as many for each later one, at least 16.
     pub fn rays_for_bounce(&self, k: u32) -> u32 {
         let base = self.bounce_rays.unwrap_or(match self.quality {
             Quality::Draft => 16,
             Quality::Medium | Quality::Auto => 64,
             Quality::High => 256,
         });
-        (base >> (k.saturating_sub(2)).min(31)).max(16.min(base))
+        if k <= 1 {
+            return base.saturating_mul(2);
+        }
+        (base >> (k - 2).min(31)).max(16.min(base))
     }
 
     /// Rejects settings no bake can honour, before any work starts.

@@ -1,6 +1,8 @@
-//! Pass 8, bounces 2..N in lightmap space ([physics](crate::physics), "More bounces"). The
-//! first bounce comes from the RSM gather; every later one reads the one before it from the
-//! lightmap: from each texel sample, N cosine-distributed rays find surfaces y_i, and
+//! Pass 8, bounces in lightmap space ([physics](crate::physics), "More bounces"). Under
+//! `--method lightmap` (the presets' default) the first bounce is one of them, read from the
+//! direct light's lightmap; under the RSM methods it comes from the gather. Every later one
+//! reads the one before it from the lightmap: from each texel sample, N cosine-distributed
+//! rays find surfaces y_i, and
 //!
 //!   E_{k+1}(x) ≈ (1/N)·Σ_i ρ(y_i)·E_k(y_i),
 //!
@@ -54,6 +56,23 @@ pub struct FaceIrradiance {
     pub back: Vec<Vec3>,
 }
 
+/// Where the bounces start.
+#[derive(Clone, Copy)]
+pub enum First<'a> {
+    /// The first bounce, gathered from the RSMs: bounces 2..N follow.
+    Gathered(&'a FaceIrradiance),
+    /// The direct light (`--method lightmap`): bounces 1..N follow, the first read from it,
+    /// but where `kept` marks a sample whose first bounce `gathered` holds already (emissive
+    /// surfaces' own texels, `gather::emitter`).
+    Direct {
+        light: &'a FaceIrradiance,
+        /// Rays a texel sample face.
+        rays: u32,
+        gathered: &'a FaceIrradiance,
+        kept: &'a [bool],
+    },
+}
+
 /// A backend that computes one bounce from the previous one.
 pub trait Bouncer {
     fn hardware(&self) -> Hardware;
@@ -71,8 +90,15 @@ pub trait Bouncer {
 /// What bake.json records of the bounces.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct BounceReport {
-    /// Bounces computed, the first (the RSM gather) included.
+    /// Bounces computed, the first included.
     pub count: u32,
+    /// Rays per texel sample face of the first bounce where it was traced from the direct
+    /// light's lightmap (`--method lightmap`); `None` where the RSM gather gave it.
+    #[serde(default)]
+    pub first_rays: Option<u32>,
+    /// Under auto with the denoiser, the pilot that set `first_rays`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_pilot: Option<FirstBouncePilot>,
     /// Whether `auto` chose the count.
     pub auto: bool,
     /// ρ̄: the flux-weighted albedo of the surfaces the first bounce reached.
@@ -90,6 +116,23 @@ pub struct BounceReport {
     /// to carry, which set its rays (`rays_for_share`).
     #[serde(default)]
     pub share: Vec<f32>,
+}
+
+/// Auto's pilot for `lightmap`'s first bounce (`quality::lightmap_rays`): its own rays as two
+/// halves, which the one-bounce pilot of `quality::plan_methods` only bounds.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FirstBouncePilot {
+    /// Rays a face of the pilot, as two halves.
+    pub rays: u32,
+    /// Whether the pilot's noise was measured after the denoiser.
+    pub denoised: bool,
+    /// Relative noise of the pilot's first bounce, √(Σ Var/Σ l²) over the texels, emissive
+    /// surfaces' own texels left out.
+    pub relative_noise: f32,
+    /// The rays the plan made before the pilot, from the one-bounce pilot.
+    pub planned_rays: u32,
+    /// The rays chosen: N = rays·(2σ/E)², 16..=4096, at most `planned_rays`.
+    pub chosen_rays: u32,
 }
 
 /// N_k = R_k·s², at least min(`MIN_RAYS`, R_k) and at most R_k: the rays a bounce needs whose
@@ -116,24 +159,61 @@ fn largest_share(previous: &[Vec3], total: &[Vec3], decay: f32) -> f32 {
         .reduce(|| 0.0, f32::max)
 }
 
-/// Bounces 2..N on top of `first` (the first bounce, per texel sample, with its back faces'
-/// part), `direct` being each sample's direct light (what sets the rays, with the bounces
-/// before). Returns every bounce after the first, summed per sample, each bounce's own values
-/// with `settings.bounce_layers`, and the report.
+/// The bounces after `first`: bounces 2..N on top of a gathered first bounce, or 1..N from
+/// the direct light (each per texel sample, with its back faces' part), `direct` being each
+/// sample's direct light (what sets the rays, with the bounces before). Returns every bounce
+/// traced here, summed per sample, each one's own values with `settings.bounce_layers`, and
+/// the report.
 pub fn bounces(
     bouncer: &dyn Bouncer,
-    first: &FaceIrradiance,
+    first: First,
     direct: &[Vec3],
     reach: &ReachRays,
     settings: &BakeSettings,
     progress: &dyn Fn(u64),
 ) -> Result<Bounced> {
     let (atlas, texels) = (reach.atlas(), reach.texels());
+    let albedo = texels.resolve(&(0..texels.sample_count()).map(|s| texels.albedo[s]).collect::<Vec<_>>());
+    let mut later = vec![Vec3::ZERO; texels.sample_count()];
+    let mut variance = vec![0.0f32; texels.sample_count()];
+    let mut layers = Vec::new();
+    let hidden = hidden_texels(reach);
+    let pass = Pass {
+        bouncer,
+        reach,
+        albedo: &albedo,
+        hidden: &hidden,
+        settings,
+    };
+    let traced;
+    let (first, first_rays) = match first {
+        First::Gathered(first) => (first, None),
+        First::Direct {
+            light,
+            rays,
+            gathered,
+            kept,
+        } => {
+            let faces = (&texels.resolve(&light.irradiance)[..], &texels.resolve(&light.back)[..]);
+            let mut e = pass.bounce(faces, rays, 1, &mut variance)?;
+            for s in (0..texels.sample_count()).filter(|&s| kept[s]) {
+                e.irradiance[s] = gathered.irradiance[s];
+                e.back[s] = gathered.back[s];
+                variance[s] = 0.0;
+            }
+            later.par_iter_mut().zip(&e.irradiance).for_each(|(l, v)| *l += *v);
+            if settings.bounce_layers {
+                layers.push(e.irradiance.clone());
+            }
+            progress(texels.sample_count() as u64);
+            traced = e;
+            (&traced, Some(rays))
+        }
+    };
     let areas = texel_areas(atlas, texels);
     let flux = |e: &[Vec3]| -> f32 { e.iter().zip(&areas).map(|(v, a)| luminance(*v) * a).sum() };
     let mut previous = texels.resolve(&first.irradiance);
     let mut previous_back = texels.resolve(&first.back);
-    let albedo = texels.resolve(&(0..texels.sample_count()).map(|s| texels.albedo[s]).collect::<Vec<_>>());
     let weight: f64 = previous
         .iter()
         .zip(&areas)
@@ -150,6 +230,8 @@ pub fn bounces(
     let goal = 0.5 * settings.target_error;
     let mut report = BounceReport {
         count: 1,
+        first_rays,
+        first_pilot: None,
         auto: settings.bounces.fixed().is_none(),
         mean_albedo,
         decay: mean_albedo,
@@ -165,17 +247,8 @@ pub fn bounces(
         .zip(&previous)
         .map(|(d, e)| *d + *e)
         .collect();
-    let mut later = vec![Vec3::ZERO; texels.sample_count()];
-    let mut variance = vec![0.0f32; texels.sample_count()];
-    let mut layers = Vec::new();
     let done =
         |r: &BounceReport| r.count >= limit || (r.auto && r.tail_bound <= goal) || r.flux_lm.last() == Some(&0.0);
-    // Traced only when a bounce runs.
-    let hidden = if done(&report) {
-        Vec::new()
-    } else {
-        hidden_texels(reach)
-    };
     while !done(&report) {
         let k = report.count + 1;
         let share = largest_share(&previous, &total, report.decay);
@@ -184,32 +257,8 @@ pub fn bounces(
         } else {
             rays_for_share(settings.rays_for_bounce(k), share)
         };
-        // What a hit reads: each texel's radiosity ρ·E_k, per face.
-        let times_albedo = |e: &[Vec3]| -> Vec<Vec3> {
-            e.par_iter()
-                .zip(&albedo)
-                .zip(&hidden)
-                .map(|((e, r), h)| if *h { Vec3::ZERO } else { *e * *r })
-                .collect()
-        };
-        let (radiosity, radiosity_back) = (times_albedo(&previous), times_albedo(&previous_back));
-        let lit = TexelIrradiance {
-            atlas,
-            texels,
-            irradiance: &radiosity,
-            back: Some(&radiosity_back),
-        };
-        let e = if settings.denoise && rays >= 2 {
-            // Two independent halves: their mean is the bounce, their difference its variance.
-            let halves = bouncer.bounce_runs(lit, &crate::denoise::halves(rays, settings.seed), k)?;
-            let (a, b) = (&halves[0], &halves[1]);
-            let (irradiance, var) = crate::denoise::from_halves(&a.irradiance, &b.irradiance);
-            variance.par_iter_mut().zip(&var).for_each(|(v, h)| *v += *h);
-            let back = crate::denoise::mean(&a.back, &b.back);
-            FaceIrradiance { irradiance, back }
-        } else {
-            bouncer.bounce(lit, rays, k, settings.seed)?
-        };
+        let faces = (&previous[..], &previous_back[..]);
+        let e = pass.bounce(faces, rays, k, &mut variance)?;
         later.par_iter_mut().zip(&e.irradiance).for_each(|(l, v)| *l += *v);
         previous = texels.resolve(&e.irradiance);
         total.par_iter_mut().zip(&previous).for_each(|(t, e)| *t += *e);
@@ -242,6 +291,96 @@ pub fn bounces(
         layers,
         report,
     })
+}
+
+/// Bounce 1 from `light`, the direct light per texel sample with its back faces' part, at
+/// `rays` rays a face, as `--method lightmap` traces it: with `split`, as the denoiser's two
+/// halves, with each sample's variance (else zeros). `chart`'s points and auto's pilot.
+pub fn first_from_direct(
+    bouncer: &dyn Bouncer,
+    reach: &ReachRays,
+    light: &FaceIrradiance,
+    rays: u32,
+    seed: u64,
+    split: bool,
+) -> Result<(FaceIrradiance, Vec<f32>)> {
+    let texels = reach.texels();
+    let albedo = texels.resolve(&(0..texels.sample_count()).map(|s| texels.albedo[s]).collect::<Vec<_>>());
+    let settings = BakeSettings {
+        denoise: split,
+        seed,
+        ..BakeSettings::default()
+    };
+    let faces = (&texels.resolve(&light.irradiance)[..], &texels.resolve(&light.back)[..]);
+    let mut variance = vec![0.0; texels.sample_count()];
+    let hidden = hidden_texels(reach);
+    let pass = Pass {
+        bouncer,
+        reach,
+        albedo: &albedo,
+        hidden: &hidden,
+        settings: &settings,
+    };
+    let e = pass.bounce(faces, rays, 1, &mut variance)?;
+    Ok((e, variance))
+}
+
+/// What every bounce reads besides the bounce before: the texels' albedo, the texels read as
+/// zero, and the settings that split a bounce into halves.
+struct Pass<'a, 'r> {
+    bouncer: &'a dyn Bouncer,
+    reach: &'a ReachRays<'r>,
+    albedo: &'a [Vec3],
+    hidden: &'a [bool],
+    settings: &'a BakeSettings,
+}
+
+impl Pass<'_, '_> {
+    /// Bounce `k` from the irradiance of bounce k − 1 per texel, both faces' and the back's
+    /// (k = 1: the direct light), read as its radiosity ρ·E on each face, zero on hidden
+    /// texels. With the denoiser, as two independent halves whose mean is the bounce and whose
+    /// difference adds to `variance`.
+    fn bounce(
+        &self,
+        (irradiance, back): (&[Vec3], &[Vec3]),
+        rays: u32,
+        k: u32,
+        variance: &mut [f32],
+    ) -> Result<FaceIrradiance> {
+        let Pass {
+            bouncer,
+            reach,
+            albedo,
+            hidden,
+            settings,
+        } = *self;
+        // What a hit reads: each texel's radiosity ρ·E_(k−1), per face.
+        let times_albedo = |e: &[Vec3]| -> Vec<Vec3> {
+            e.par_iter()
+                .zip(albedo)
+                .zip(hidden)
+                .map(|((e, r), h)| if *h { Vec3::ZERO } else { *e * *r })
+                .collect()
+        };
+        let (radiosity, radiosity_back) = (times_albedo(irradiance), times_albedo(back));
+        let lit = TexelIrradiance {
+            atlas: reach.atlas(),
+            texels: reach.texels(),
+            irradiance: &radiosity,
+            back: Some(&radiosity_back),
+        };
+        Ok(if settings.denoise && rays >= 2 {
+            // Two independent halves: their mean is the bounce, their difference its variance.
+            let halves = bouncer.bounce_runs(lit, &crate::denoise::halves(rays, settings.seed), k)?;
+            let (a, b) = (&halves[0], &halves[1]);
+            let (irradiance, var) = crate::denoise::from_halves(&a.irradiance, &b.irradiance);
+            variance.par_iter_mut().zip(&var).for_each(|(v, h)| *v += *h);
+            let back = crate::denoise::mean(&a.back, &b.back);
+            FaceIrradiance { irradiance, back }
+        } else {
+            bouncer.bounce(lit, rays, k, settings.seed)?
+        })
+    }
 }
 
 /// Texels in a gap much thinner than themselves: Ward's harmonic mean distance

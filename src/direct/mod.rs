@@ -20,10 +20,12 @@ pub mod seal;
 
 use glam::Vec3;
 
-use crate::bvh::SceneBvh;
+use crate::bvh::{SceneBvh, World};
 use crate::error::Result;
 use crate::light::Light;
+use crate::sampling::{Stream, purpose};
 use crate::settings::Hardware;
+use crate::source::{Numbering, SourceId};
 use crate::texels::{Receiver, Texels};
 
 /// A backend that computes the direct light of punctual lights.
@@ -72,6 +74,42 @@ pub fn irradiance_one_side(light: &Light, bvh: &SceneBvh, r: &Receiver) -> Vec3 
 /// Irradiance a texel sample stores from `light`: the sum over its receiving faces.
 pub fn irradiance(light: &Light, bvh: &SceneBvh, texels: &Texels, s: usize) -> Vec3 {
     texels.receivers(s).map(|r| irradiance_one_side(light, bvh, &r)).sum()
+}
+
+/// The back faces' part of every texel sample's direct light (zero where a sample has no back
+/// face): what `--method lightmap`'s first bounce reads at a back-face hit, where the sum of
+/// both faces would carry one side's light through the surface. Computed as the direct pass
+/// computes each face, with the same streams (punctual lights on the CPU).
+pub fn back_faces(world: World, texels: &Texels, seed: u64, halves: bool) -> Vec<Vec3> {
+    use rayon::prelude::*;
+    let scene = world.scene;
+    let numbering = Numbering::of(scene);
+    (0..texels.sample_count())
+        .into_par_iter()
+        .with_min_len(256)
+        .map(|s| {
+            if texels.faces[s] & crate::texels::BACK == 0 {
+                return Vec3::ZERO;
+            }
+            let mut e = Vec3::ZERO;
+            for r in texels.receivers(s).filter(|r| r.back) {
+                for light in &scene.lights {
+                    e += irradiance_one_side(light, world.bvh, &r);
+                }
+                for (i, em) in scene.emitters.iter().enumerate() {
+                    let key = numbering.key(SourceId::Emitter(i));
+                    let stream = Stream::new(seed, purpose::AREA_DIRECT, key, r.key);
+                    e += if halves {
+                        let (a, b) = area::irradiance_halves(world, em, &r, stream);
+                        0.5 * (a + b)
+                    } else {
+                        area::irradiance_one_side(world, em, &r, stream, None)
+                    };
+                }
+            }
+            e
+        })
+        .collect()
 }
 
 /// The sum over sources of per-source irradiance, per texel sample.

@@ -30,6 +30,7 @@ impl CpuGatherer<'_> {
             }
             Method::Vpl => Prepared::Vpl(rsms.iter().map(vpl::VplSet::new).collect()),
             Method::Reference => Prepared::Reference,
+            Method::Lightmap => unreachable!("the bounce pass traces `lightmap`'s first bounce; no gather runs it"),
         }
     }
 

@@ -62,6 +62,9 @@ pub fn method_code(method: Method) -> Result<u32> {
         Method::RsmFull => Ok(METHOD_RSM_FULL),
         Method::Vpl => Ok(METHOD_VPL),
         Method::Reference => Err(BakeError::Gpu("the reference estimator runs on the CPU only".into())),
+        Method::Lightmap => Err(BakeError::Gpu(
+            "`lightmap` is traced by the bounce pass, not gathered".into(),
+        )),
     }
 }
 
