@@ -384,7 +384,7 @@ pub fn run(
         // Auto sets the first bounce's rays from a pilot of its own.
         let mut rays = first_bounce_rays(settings, &shared);
         let pilot = if from_direct && shared.scene_plan.is_some() && settings.bounce_rays.is_none() {
-            let pilot = quality::lightmap_rays(world, &reach, &lit, &kept, rays, settings)?;
+            let pilot = quality::lightmap_rays(world, &reach, &lit, (&kept, &gathered.irradiance), rays, settings)?;
             rays = pilot.chosen_rays;
             timer.lap("plan-first-bounce");
             Some(pilot)

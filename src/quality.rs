@@ -605,57 +605,84 @@ fn pilot_receivers(texels: &Texels) -> Vec<(Vec3, Vec3)> {
         .collect()
 }
 
-/// Rays a face of the pilot for `lightmap_rays`.
+/// Rays a face of `lightmap_rays`' first pilot, and of its second, 4× as many.
 pub const FIRST_PILOT_RAYS: u32 = 16;
 
-/// `lightmap`'s first-bounce rays under auto: a pilot of `FIRST_PILOT_RAYS` rays a face as two
-/// halves over every texel (on the CPU, so the plan is the same on every backend), filtered by
-/// the denoiser when the bake runs it. Its relative noise σ = √(Σ Var/Σ l²) over the texels
-/// (the relative RMSE the target is) falls as 1/√N and may take target/2, as every
-/// candidate's noise may: N = 16·(2σ/E)², at least 16 and at most
-/// `planned_rays`, what the one-bounce pilot asked for (whose heavy tails next to a light the
-/// lightmap's smooth texels do not have). `kept` marks the emissive surfaces' own texels,
-/// which keep their gathered first bounce and are left out.
+/// The share of the target `lightmap`'s noise may take: its bias is the lightmap's resolution
+/// (1–3% of an object's light at the default pages, tests/occluders.rs), which 0.6·E in
+/// quadrature leaves room for.
+const LIGHTMAP_NOISE_SHARE: f32 = 0.8;
+
+/// `lightmap`'s first-bounce rays under auto, from pilots over every texel (on the CPU, so the
+/// plan is the same on every backend), each as two halves and filtered by the denoiser when
+/// the bake runs it, measuring σ = √(Σ Var/Σ l²) over the texels (the relative RMSE the target
+/// is). Noise may take 0.8·E (`LIGHTMAP_NOISE_SHARE`). The R2 pattern's error falls as
+/// N^(−α) with α between ½ (plain Monte Carlo) and 1 (a smooth integrand): a first pilot at
+/// 16 rays that asks for no more than 64 under α = ½ is trusted; otherwise a second at 64 rays
+/// measures α = log₄(σ₁₆/σ₆₄) (clamped to ½..1), and N = 64·(σ₆₄/(0.8·E))^(1/α). At least
+/// 16, and at most `planned_rays`, what the one-bounce pilot asked for. `kept` marks the
+/// emissive surfaces' own texels, which keep their `gathered` first bounce: it counts in Σ l²,
+/// with no variance.
 pub fn lightmap_rays(
     world: World,
     reach: &crate::denoise::reach::ReachRays,
     light: &crate::bounce::FaceIrradiance,
-    kept: &[bool],
+    (kept, gathered): (&[bool], &[Vec3]),
     planned_rays: u32,
     settings: &BakeSettings,
 ) -> crate::error::Result<crate::bounce::FirstBouncePilot> {
     use crate::denoise::{Denoiser, Guide, Noisy};
     let texels = reach.texels();
     let bouncer = crate::bounce::cpu::CpuBouncer::new(world);
-    // A seed of its own: the bake's first bounce does not reuse the pilot's rays.
-    let seed = settings.seed ^ 0x9170_7f17;
-    let (e, mut variance) = crate::bounce::first_from_direct(&bouncer, reach, light, FIRST_PILOT_RAYS, seed, true)?;
-    let mut value = e.irradiance;
-    for s in (0..texels.sample_count()).filter(|&s| kept[s]) {
-        value[s] = Vec3::ZERO;
-        variance[s] = 0.0;
-    }
-    let mut noisy = Noisy {
-        layers: vec![texels.resolve(&value)],
-        variance: crate::denoise::resolve_variance(texels, &variance),
+    let lookup = settings
+        .denoise
+        .then(|| crate::texels::lookup::LightmapLookup::new(texels));
+    let guide = lookup.as_ref().map(|lookup| Guide::new(texels, lookup, reach));
+    let sigma_at = |rays: u32, salt: u64| -> crate::error::Result<f32> {
+        // Seeds of their own: the bake's first bounce does not reuse the pilots' rays.
+        let seed = settings.seed ^ 0x9170_7f17 ^ salt;
+        let (e, mut variance) = crate::bounce::first_from_direct(&bouncer, reach, light, rays, seed, true)?;
+        let mut value = e.irradiance;
+        for s in (0..texels.sample_count()).filter(|&s| kept[s]) {
+            value[s] = gathered[s];
+            variance[s] = 0.0;
+        }
+        let mut noisy = Noisy {
+            layers: vec![texels.resolve(&value)],
+            variance: crate::denoise::resolve_variance(texels, &variance),
+        };
+        if let Some(guide) = &guide {
+            noisy = crate::denoise::cpu::CpuDenoiser { world }.denoise(guide, &noisy)?;
+        }
+        let (var, lum2) = (0..noisy.variance.len()).fold((0.0f64, 0.0f64), |(v, l), t| {
+            let lum = crate::denoise::luminance(noisy.value(t)) as f64;
+            (v + noisy.variance[t].max(0.0) as f64, l + lum * lum)
+        });
+        Ok(if lum2 > 0.0 { (var / lum2).sqrt() as f32 } else { 0.0 })
     };
-    if settings.denoise {
-        let lookup = crate::texels::lookup::LightmapLookup::new(texels);
-        let guide = Guide::new(texels, &lookup, reach);
-        noisy = crate::denoise::cpu::CpuDenoiser { world }.denoise(&guide, &noisy)?;
-    }
-    // Relative RMSE, as the target is measured: √(Σ Var / Σ l²) over the texels.
-    let (var, lum2) = (0..noisy.variance.len()).fold((0.0f64, 0.0f64), |(v, l), t| {
-        let lum = crate::denoise::luminance(noisy.value(t)) as f64;
-        (v + noisy.variance[t].max(0.0) as f64, l + lum * lum)
-    });
-    let sigma = if lum2 > 0.0 { (var / lum2).sqrt() as f32 } else { 0.0 };
-    let n = (FIRST_PILOT_RAYS as f32 * (2.0 * sigma / settings.target_error).powi(2)).ceil() as u32;
+    let budget = LIGHTMAP_NOISE_SHARE * settings.target_error;
+    let first = sigma_at(FIRST_PILOT_RAYS, 0)?;
+    let monte_carlo = FIRST_PILOT_RAYS as f32 * (first / budget).powi(2);
+    let (rays, second, alpha, n) = if monte_carlo <= (4 * FIRST_PILOT_RAYS) as f32 {
+        (FIRST_PILOT_RAYS, None, 0.5, monte_carlo)
+    } else {
+        let at = 4 * FIRST_PILOT_RAYS;
+        let second = sigma_at(at, 0x4)?;
+        let alpha = if second > 0.0 {
+            ((first / second).ln() / 4f32.ln()).clamp(0.5, 1.0)
+        } else {
+            1.0
+        };
+        let n = at as f32 * (second / budget).powf(1.0 / alpha);
+        (FIRST_PILOT_RAYS + at, Some(second), alpha, n)
+    };
     Ok(crate::bounce::FirstBouncePilot {
-        rays: FIRST_PILOT_RAYS,
+        rays,
         denoised: settings.denoise,
-        relative_noise: sigma,
+        relative_noise: first,
+        relative_noise_4x: second,
+        decay_exponent: alpha,
         planned_rays,
-        chosen_rays: n.clamp(16, planned_rays.max(16)),
+        chosen_rays: (n.ceil() as u32).clamp(16, planned_rays.max(16)),
     })
 }

@@ -118,20 +118,24 @@ pub struct BounceReport {
     pub share: Vec<f32>,
 }
 
-/// Auto's pilot for `lightmap`'s first bounce (`quality::lightmap_rays`): its own rays as two
+/// Auto's pilots for `lightmap`'s first bounce (`quality::lightmap_rays`): its own rays as two
 /// halves, which the one-bounce pilot of `quality::plan_methods` only bounds.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct FirstBouncePilot {
-    /// Rays a face of the pilot, as two halves.
+    /// Rays a face the pilots traced, both together.
     pub rays: u32,
-    /// Whether the pilot's noise was measured after the denoiser.
+    /// Whether the pilots' noise was measured after the denoiser.
     pub denoised: bool,
-    /// Relative noise of the pilot's first bounce, √(Σ Var/Σ l²) over the texels, emissive
-    /// surfaces' own texels left out.
+    /// Relative noise of the first pilot (16 rays), √(Σ Var/Σ l²) over the texels (emissive
+    /// surfaces' own with their gathered value and no variance).
     pub relative_noise: f32,
-    /// The rays the plan made before the pilot, from the one-bounce pilot.
+    /// The second pilot's (64 rays), where the first asked for more than 64.
+    pub relative_noise_4x: Option<f32>,
+    /// α, the error's measured decay with the rays, N^(−α).
+    pub decay_exponent: f32,
+    /// The rays the plan made before the pilots, from the one-bounce pilot.
     pub planned_rays: u32,
-    /// The rays chosen: N = rays·(2σ/E)², 16..=4096, at most `planned_rays`.
+    /// The rays chosen, at least 16 and at most `planned_rays`.
     pub chosen_rays: u32,
 }
 

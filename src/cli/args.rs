@@ -79,15 +79,16 @@ pub struct QualityArgs {
     /// k×k surface samples per texel.
     #[arg(long, default_value_t = 1)]
     pub supersample: u32,
-    /// Preset for the sample count, RSM size and method (the explicit flags win); `auto` plans
-    /// every light to meet --target-error and records its choices in bake.json.
+    /// Preset for the estimator and its rays or samples (the explicit flags win); `auto` picks
+    /// the cheapest estimator predicted to meet --target-error and records its choices in
+    /// bake.json.
     #[arg(long, value_enum, default_value_t = Quality::Medium)]
     pub quality: Quality,
     /// Relative error per texel `--quality auto` aims for.
     #[arg(long, default_value_t = 0.05)]
     pub target_error: f32,
-    /// Indirect gather samples per texel and RSM face [default from --quality: 400 at medium;
-    /// the paper's count].
+    /// RSM gather samples per texel and RSM face, for `--method rsm|rsm-full|vpl|reference`
+    /// [default from --quality: 400 at medium; the paper's count].
     #[arg(long)]
     pub samples: Option<u32>,
     /// RSM size in pixels per side, per cube face [default from --quality: 256 at medium].
@@ -98,19 +99,21 @@ pub struct QualityArgs {
     /// converges to `rsm-full`.
     #[arg(long, default_value = "cover")]
     pub sample_radius: SampleRadius,
-    /// Indirect estimator: `rsm` samples the paper's polar pattern, `rsm-full` sums every RSM pixel
-    /// (both without visibility), `vpl` adds shadow rays to flux-sampled pixels, `reference`
-    /// path-traces every bounce (the ground truth) [default from --quality: rsm at medium].
+    /// First-bounce estimator: `lightmap` traces rays that read the direct light's lightmap
+    /// (exact visibility, every source at once), `rsm` samples the paper's polar pattern,
+    /// `rsm-full` sums every RSM pixel (both without visibility), `vpl` adds shadow rays to
+    /// flux-sampled pixels, `reference` path-traces every bounce (the ground truth) [default
+    /// from --quality: lightmap].
     #[arg(long, value_enum)]
     pub method: Option<Method>,
-    /// Bounces of indirect light: 1 is the RSM gather alone; `auto` stops once the bounces
+    /// Bounces of indirect light: 1 is the first bounce alone; `auto` stops once the bounces
     /// left could add less than half --target-error of the indirect light.
     #[arg(long, default_value = "auto")]
     pub bounces: crate::settings::Bounces,
-    /// Rays per texel sample for the second bounce (later ones take half as many, at least
-    /// 16) [default from --quality, for a bounce that is all of a texel's light: 16 draft, 64
-    /// medium, 256 high, times the square of the largest share of a texel's light the bounce
-    /// carries, at least 16].
+    /// Rays per texel sample for the second bounce (`lightmap`'s first takes twice as many,
+    /// later ones half as many, at least 16) [default from --quality, for a bounce that is all
+    /// of a texel's light: 16 draft, 64 medium, 256 high, times the square of the largest share
+    /// of a texel's light the bounce carries, at least 16].
     #[arg(long)]
     pub bounce_rays: Option<u32>,
     /// Write each bounce's part of the indirect light as its own EXR layer (bounce1.R, ...).

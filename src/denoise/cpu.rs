@@ -457,8 +457,8 @@ mod tests {
             guide.neighbour[p].position,
             guide.size[p].max(1e-12),
         );
-        let noise = SIGMA_L * var_p.max(0.0).sqrt();
-        let reach_scale = noise + EPSILON_L * lp;
+        // σ_l·√(Var_p + Var_q), the noise of l_p − l_q.
+        let noise = |q: usize| SIGMA_L * (var_p.max(0.0) + level.variance[q].max(0.0)).sqrt();
         let mut near: [Option<(usize, f32, f32, f32)>; 9] = [None; 9];
         for (k, slot) in near.iter_mut().enumerate() {
             let (i, j) = (k % 3, k / 3);
@@ -487,7 +487,7 @@ mod tests {
                 exponent = plane * plane;
                 if !level.prefilter {
                     let lq = level.luminance[q];
-                    let scale = noise + EPSILON_L * lp.max(lq);
+                    let scale = noise(q) + EPSILON_L * lp.max(lq);
                     if scale > 0.0 {
                         exponent += (lp - lq).abs() / scale;
                     } else {
@@ -511,6 +511,7 @@ mod tests {
                     let one_sided = if near[8 - k].is_none() { r } else { 0.0 };
                     change = lp * ((CURVATURE * r * r).min(1.0) + one_sided);
                 }
+                let reach_scale = noise(q) + EPSILON_L * lp;
                 exponent += if reach_scale > 0.0 {
                     change / reach_scale
                 } else {
