@@ -9,7 +9,7 @@ use lightbake::BakeSettings;
 use lightbake::bake::Baked;
 use lightbake::gather::cpu::CpuGatherer;
 use lightbake::gather::{GatherParams, Gatherer};
-use lightbake::settings::Method;
+use lightbake::settings::{Method, Quality};
 use lightbake::testing::{self as synth, MeshData, SceneBuilder, SynthLight};
 
 fn bake_with(b: &SceneBuilder, method: Method, samples: u32, resolution: u32, rsm_size: u32, seed: u64) -> Baked {
@@ -59,13 +59,34 @@ fn rsm_leaks_through_a_thin_wall_and_visibility_methods_do_not() {
         lit > 0.0 && dark > 0.05 * lit,
         "rsm should leak: lit room {lit}, dark room {dark}"
     );
-    for (method, samples) in [(Method::Vpl, 128), (Method::Reference, 256)] {
+    for (method, samples) in [(Method::Vpl, 128), (Method::Reference, 256), (Method::Lightmap, 128)] {
         let (lit_m, dark_m) = room_means(&bake_with(&scene, method, samples, 96, 64, 0));
         assert!(lit_m > 0.0, "{method:?}: lit room {lit_m}");
         assert!(
             dark_m <= 0.01 * lit_m,
             "{method:?}: dark room {dark_m} vs lit room {lit_m}"
         );
+    }
+}
+
+/// Every preset, at its own settings (the denoiser, seams, every bounce), keeps the dark room
+/// dark: none leaks.
+#[test]
+fn no_preset_leaks_through_a_thin_wall() {
+    let scene = common::load_builder(&synth::two_rooms(), "two_rooms.glb");
+    for quality in [Quality::Draft, Quality::Medium, Quality::High] {
+        let (method, samples, rsm_size) = quality.preset();
+        let settings = BakeSettings {
+            resolution: 96,
+            quality,
+            method,
+            samples,
+            rsm_size,
+            ..BakeSettings::default()
+        };
+        let (lit, dark) = room_means(&common::bake_scene(scene.clone(), &settings));
+        assert!(lit > 0.0, "{quality:?}: lit room {lit}");
+        assert!(dark <= 0.01 * lit, "{quality:?}: dark room {dark} vs lit room {lit}");
     }
 }
 
@@ -213,9 +234,9 @@ fn chart_writes_four_consistent_files_with_a_zero_error_reference() {
     }
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("chart.json")).unwrap()).unwrap();
     let points = json["points"].as_array().unwrap();
-    // Ladder: per RSM size 2 rsm + 1 rsm-full + 2 vpl, then 2 reference, each sampled one
-    // also denoised; plus the reference.
-    assert_eq!(points.len(), 1 + 2 * (2 * 2 + 1 + 2 * 2) + 2 * 2);
+    // Ladder: per RSM size 2 rsm + 1 rsm-full + 2 vpl, then 2 reference and 2 lightmap, each
+    // sampled one also denoised; plus the reference.
+    assert_eq!(points.len(), 1 + 2 * (2 * 2 + 1 + 2 * 2) + 2 * 2 + 2 * 2);
     // Through the denoiser, the visibility-correct sampled methods come nearer the reference,
     // over their ladder as a whole. (On 32² pages a texel is a third of a room, farther than
     // the surfaces around it, and the filter rightly leaves most texels alone,
@@ -289,6 +310,12 @@ fn chart_writes_four_consistent_files_with_a_zero_error_reference() {
         err_of("rsm"),
         err_of("vpl")
     );
+    assert!(
+        err_of("rsm") > err_of("lightmap"),
+        "rsm {} vs lightmap {}",
+        err_of("rsm"),
+        err_of("lightmap")
+    );
     let svg = std::fs::read_to_string(out.join("chart.svg")).unwrap();
-    assert!(svg.contains("rsm-full") && svg.contains("reference"));
+    assert!(svg.contains("rsm-full") && svg.contains("reference") && svg.contains("lightmap"));
 }

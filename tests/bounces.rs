@@ -223,19 +223,27 @@ fn bounce_layers_add_up_to_the_indirect_light() {
 }
 
 /// `--bounces 1` is the one-bounce bake, bit for bit: a longer bake's first layer and direct
-/// light are exactly its indirect and direct channels.
+/// light are exactly its indirect and direct channels, whether the first bounce is gathered
+/// (`rsm`) or traced from the lightmap (`lightmap`).
 #[test]
 fn one_bounce_is_the_first_layer_of_every_longer_bake() {
+    for method in [Method::Rsm, Method::Lightmap] {
+        one_bounce_is_the_first_layer(method);
+    }
+}
+
+fn one_bounce_is_the_first_layer(method: Method) {
     let dir = tempfile::tempdir().unwrap();
     let scene = common::load_file("cornell_point/CornellPoint.glb");
     let page_of = |bounces: u32| {
         let settings = BakeSettings {
             bounces: Bounces::Fixed(bounces),
             bounce_layers: true,
+            method,
             ..common::quick_settings()
         };
         let baked = common::bake_scene(scene.clone(), &settings);
-        assert_eq!(baked.bounces.is_some(), bounces > 1);
+        assert_eq!(baked.bounces.as_ref().map_or(1, |r| r.count), bounces);
         let out = dir.path().join(bounces.to_string());
         lightbake::output::write(&baked, &settings, &out).unwrap();
         lightbake::diff::read_channels(&out.join("lightmaps/CornellPoint-0.exr")).unwrap()

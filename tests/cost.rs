@@ -1,13 +1,14 @@
 //! Cost follows the scene: on two quads under a sun, where nothing stands between a reflector
-//! and a receiver, no preset evaluates more RSM terms than `rsm-full`, which is exact there,
-//! and none traces a shadow ray for them.
+//! and a receiver, no preset with an RSM estimator (`--method rsm`, or `vpl` under high)
+//! evaluates more RSM terms than `rsm-full`, which is exact there, and none traces a shadow
+//! ray for them.
 
 mod common;
 
 use glam::Vec3;
 use lightbake::settings::{Method, Quality};
 use lightbake::testing::scenes::two_quads;
-use lightbake::testing::{SynthLight, with_quality};
+use lightbake::testing::{SynthLight, with_quality, with_rsm_quality};
 
 #[test]
 fn no_preset_spends_more_than_rsm_full_where_it_is_exact() {
@@ -15,7 +16,7 @@ fn no_preset_spends_more_than_rsm_full_where_it_is_exact() {
         let settings = lightbake::BakeSettings {
             resolution: 48,
             bounces: lightbake::settings::Bounces::Fixed(1),
-            ..with_quality(quality, 0.05)
+            ..with_rsm_quality(quality, 0.05)
         };
         let b = common::bake_scene(common::load_builder(&two_quads(), "quads.glb"), &settings);
         // What `rsm-full` evaluates at most: every lit pixel for every receiving face.
@@ -40,7 +41,8 @@ fn no_preset_spends_more_than_rsm_full_where_it_is_exact() {
     }
 }
 
-/// A light below the noise floor costs next to nothing under every preset: beside the sun, a
+/// A light below the noise floor costs next to nothing under every preset with an RSM
+/// estimator (`lightmap` gathers every source in the same rays): beside the sun, a
 /// point light whose largest direct irradiance is 10⁻⁵ of the sun's gets no RSM and no gather
 /// (a warning line says so), while its direct light is still baked; the sun keeps its bounce.
 #[test]
@@ -55,10 +57,16 @@ fn every_preset_skips_the_bounce_of_a_light_below_the_noise_floor() {
     });
     let scene = common::load_builder(&b, "quads.glb");
     for quality in [Quality::Draft, Quality::Medium, Quality::High, Quality::Auto] {
+        // Auto draws RSMs for its pilots whichever estimator it picks.
+        let preset = if quality == Quality::Auto {
+            with_quality
+        } else {
+            with_rsm_quality
+        };
         let settings = lightbake::BakeSettings {
             resolution: 48,
             bounces: lightbake::settings::Bounces::Fixed(1),
-            ..with_quality(quality, 0.05)
+            ..preset(quality, 0.05)
         };
         let baked = common::bake_scene(scene.clone(), &settings);
         let owned = |s: SourceId| baked.rsms.iter().filter(|r| r.owner == s).count();
@@ -101,7 +109,7 @@ fn a_far_field_replaces_the_noisy_polar_pattern_at_no_more_error() {
         resolution: 48,
         seed,
         bounces: lightbake::settings::Bounces::Fixed(1),
-        ..with_quality(Quality::High, 0.05)
+        ..with_rsm_quality(Quality::High, 0.05)
     };
     let settings = at(0);
     let exact = common::bake_scene(

@@ -184,9 +184,10 @@ fn compare_bakes(name: &str, scene: Scene, settings: &BakeSettings) {
     let gpu = bake_on(scene, settings, Backend::Gpu, None);
     let stages: Vec<Hardware> = gpu.backends.stages.iter().map(|(_, b)| *b).collect();
     // Direct, RSM, gather and, after the first bounce, the bounce pass; the reference traces
-    // its own bounces on the CPU.
+    // its own bounces on the CPU; `lightmap` traces every bounce, the first too, in the
+    // bounce pass, and draws no RSM.
     let expected_gpu = match (settings.method, settings.bounces) {
-        (Method::Reference, _) => 2,
+        (Method::Reference | Method::Lightmap, _) => 2,
         (_, lightbake::settings::Bounces::Fixed(1)) => 3,
         _ => 4,
     };
@@ -250,6 +251,31 @@ fn gpu_bakes_match_cpu_on_the_built_in_scenes() {
         common::load_file("mixed_lighting_chair_bevy/MixedLightingExample.gltf"),
         &small(Method::Rsm),
     );
+}
+
+/// The default estimator, `lightmap`, whose first bounce is the bounce pass reading the direct
+/// light: the same bake on the GPU as on the CPU, one bounce and every bounce.
+#[test]
+fn gpu_lightmap_bakes_match_cpu() {
+    for (name, file) in [
+        ("default", "cornell_box_bevy/CornellBox.glb"),
+        ("cornell_point", "cornell_point/CornellPoint.glb"),
+        ("two_rooms", "two_rooms/TwoRooms.glb"),
+    ] {
+        for bounces in [
+            lightbake::settings::Bounces::Fixed(1),
+            lightbake::settings::Bounces::AUTO,
+        ] {
+            compare_bakes(
+                name,
+                common::load_file(file),
+                &BakeSettings {
+                    bounces,
+                    ..small(Method::Lightmap)
+                },
+            );
+        }
+    }
 }
 
 /// Receivers at points in space, as a one-sample-per-point `Texels`.
@@ -492,7 +518,17 @@ fn tiling_does_not_change_a_gpu_bake() {
 
 /// The default RSM size: at 32² a single silhouette pixel (where rasterization and ray casting
 /// may pick different surfaces) is worth enough near-field irradiance to move a texel by 1%.
-const QUICK: &[&str] = &["--resolution", "64", "--samples", "16", "--rsm-size", "256"];
+/// Small bakes with the RSM estimator, so that every GPU stage (RSMs and the gather too) runs.
+const QUICK: &[&str] = &[
+    "--resolution",
+    "64",
+    "--method",
+    "rsm",
+    "--samples",
+    "16",
+    "--rsm-size",
+    "256",
+];
 
 fn cli_bake(out: &std::path::Path, backend: &str, env: &[(&str, &str)]) -> (i32, String) {
     let mut args = vec![

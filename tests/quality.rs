@@ -99,22 +99,58 @@ fn auto_meets_its_target_error_at_lower_cost_than_high() {
         };
         let (r1, r2) = (reference(101), reference(102));
         let auto = common::bake_scene(scene.clone(), &with_quality(Quality::Auto, target));
-        let high = common::bake_scene(scene, &with_quality(Quality::High, target));
+        let high = common::bake_scene(scene.clone(), &with_quality(Quality::High, target));
         let (e_auto, e_high) = (
             error_against_truth(&auto, &r1, &r2),
             error_against_truth(&high, &r1, &r2),
         );
-        let methods: Vec<_> = auto.plans.iter().map(|p| (p.method, p.samples)).collect();
+        let choice = auto.scene_plan.as_ref().map(|p| p.chosen);
         eprintln!(
-            "{name}: auto {methods:?} error {e_auto:.4} at {} terms; high error {e_high:.4} at {} terms",
-            auto.gather_samples, high.gather_samples
+            "{name}: auto {choice:?} error {e_auto:.4} at {} terms and rays; high error {e_high:.4} at {}",
+            cost(&auto),
+            cost(&high)
         );
         assert!(e_auto <= target as f64, "{name}: auto misses its target: {e_auto}");
+        assert!(cost(&auto) <= cost(&high), "{name}: auto costs more than high");
+
+        // The cheapest estimator that meets the target: `lightmap`, which no other estimator
+        // undercuts at equal error (docs/BENCHMARKS.md), at the fewest rays of a doubling
+        // ladder that meet it. Auto, planning from its pilot, spends at most twice that.
+        if name.contains("two_rooms") {
+            continue;
+        }
+        let mut cheapest = None;
+        for rays in (4..=12).map(|k| 1u32 << k) {
+            let settings = BakeSettings {
+                method: Method::Lightmap,
+                bounce_rays: Some(rays / 2),
+                ..with_quality(Quality::Medium, target)
+            };
+            let baked = common::bake_scene(scene.clone(), &settings);
+            let e = error_against_truth(&baked, &r1, &r2);
+            eprintln!("{name}: lightmap at {rays} rays: error {e:.4} at {}", cost(&baked));
+            if e <= target as f64 {
+                cheapest = Some(cost(&baked));
+                break;
+            }
+        }
+        let cheapest = cheapest.expect("lightmap meets the target within 4096 rays");
         assert!(
-            auto.gather_samples < high.gather_samples,
-            "{name}: auto costs more than high"
+            cost(&auto) <= 2 * cheapest,
+            "{name}: auto spends {} where {cheapest} meets the target",
+            cost(&auto)
         );
     }
+}
+
+/// A bake's counted work on its first bounce: gather terms and paths, and the rays of a first
+/// bounce traced from the lightmap with auto's pilot for them.
+fn cost(b: &Baked) -> u64 {
+    let faces: u64 = b.texels.faces.iter().map(|f| f.count_ones() as u64).sum();
+    let report = b.bounces.as_ref();
+    let first_rays = report.and_then(|r| r.first_rays).unwrap_or(0) as u64;
+    let pilot_rays = report.and_then(|r| r.first_pilot.as_ref()).map_or(0, |p| p.rays) as u64;
+    b.gather_samples + faces * (first_rays + pilot_rays)
 }
 
 #[test]
@@ -191,7 +227,13 @@ fn auto_fits_a_directional_rsm_to_the_lit_geometry() {
         lightbake::rsm::Projection::Orthographic { half_extent } => half_extent,
         p => panic!("{p:?}"),
     };
-    let fixed = common::bake_scene(scene.clone(), &with_quality(Quality::Medium, 0.1));
+    let fixed = common::bake_scene(
+        scene.clone(),
+        &BakeSettings {
+            method: Method::Rsm,
+            ..with_quality(Quality::Medium, 0.1)
+        },
+    );
     let auto = common::bake_scene(scene, &with_quality(Quality::Auto, 0.1));
     let (h_fixed, h_auto) = (half_extent(&fixed), half_extent(&auto));
     eprintln!("half extent: scene-fitted {h_fixed}, lit-fitted {h_auto}");

@@ -286,7 +286,8 @@ fn default_cornell_box_bakes_with_kept_and_generated_uvs() {
             (flux / (2.0 * std::f64::consts::PI * 100.0 * 130.0 * 105.0) - 1.0).abs() < 1e-4,
             "{uv}: flux {flux}"
         );
-        assert!(manifest.emitter_virtual_lights >= 2);
+        // The default estimator, `lightmap`, draws no emitter views (RSMs).
+        assert_eq!(manifest.emitter_virtual_lights, 0);
         let mean = manifest.channels.combined.unwrap().mean[0];
         assert!(mean > 1.0, "{uv}: the emissive panel lights the box (mean {mean})");
         validate(&out.join("CornellBox.gltf"));

@@ -176,10 +176,12 @@ fn sharded_chair_is_byte_identical() {
 
 #[test]
 fn shards_are_balanced_on_the_default_scene() {
-    // The default page (512²) with a gather that dominates the cost (the panel's own texels'
-    // reference paths are the rest), on small RSMs.
+    // The default page (512²) with an RSM gather that dominates the cost (the panel's own
+    // texels' reference paths are the rest), on small RSMs.
     let tmp = tempfile::tempdir().unwrap();
     let flags = [
+        "--method",
+        "rsm",
         "--samples",
         "64",
         "--rsm-size",
@@ -238,7 +240,7 @@ fn a_shared_cache_spares_later_shards_the_shared_passes() {
     for (i, s) in shards.iter().enumerate() {
         let m = shard_manifest(s);
         let timings = m["timings_ms"].as_object().unwrap();
-        let computed = ["unwrap", "texels", "rsm"].map(|k| timings.contains_key(k));
+        let computed = ["unwrap", "texels", "direct"].map(|k| timings.contains_key(k));
         if i == 0 {
             assert_eq!(m["shared"]["source"], "computed");
             assert_eq!(computed, [true; 3], "shard 0 computes the shared passes: {timings:?}");
@@ -255,7 +257,7 @@ fn a_shared_cache_spares_later_shards_the_shared_passes() {
     assert_eq!(code, 0, "{err}");
     let timings = manifest(&merged)["timings_ms"].as_object().unwrap().clone();
     assert!(
-        timings.contains_key("cache-read") && !timings.contains_key("rsm"),
+        timings.contains_key("cache-read") && !timings.contains_key("direct"),
         "{timings:?}"
     );
     let whole = tmp.path().join("whole");

@@ -23,11 +23,13 @@ pub fn load_builder(b: &SceneBuilder, name: &str) -> Scene {
     crate::scene::load_slice(std::path::Path::new(name), &b.to_glb(), None).expect("synthetic scene loads")
 }
 
-/// Small, quick settings: 128² pages, 32 samples, 64² RSMs. Like every preset here, one
-/// bounce, no denoiser and no seam stitching: the estimators' own values, held to the closed
-/// forms and the one-bounce reference.
+/// Small, quick settings: 128² pages, the `rsm` estimator with 32 samples over 64² RSMs (the
+/// RSMs and gathers these tests inspect; `lightmap`, the default, draws none). Like every
+/// preset here, one bounce, no denoiser and no seam stitching: the estimators' own values,
+/// held to the closed forms and the one-bounce reference.
 pub fn quick_settings() -> BakeSettings {
     BakeSettings {
+        method: crate::settings::Method::Rsm,
         resolution: 128,
         samples: 32,
         rsm_size: 64,
@@ -38,9 +40,11 @@ pub fn quick_settings() -> BakeSettings {
     }
 }
 
-/// The smallest settings that still bake every pass: 64² pages, 4 samples, 16² RSMs.
+/// The smallest settings that still bake every pass: 64² pages, `rsm` with 4 samples over
+/// 16² RSMs.
 pub fn tiny_settings() -> BakeSettings {
     BakeSettings {
+        method: crate::settings::Method::Rsm,
         resolution: 64,
         samples: 4,
         rsm_size: 16,
@@ -54,6 +58,21 @@ pub fn tiny_settings() -> BakeSettings {
 /// `bake` on the CPU, which must succeed.
 pub fn bake_scene(scene: Scene, settings: &BakeSettings) -> Baked {
     bake(scene, settings, Progress::hidden()).expect("bake succeeds")
+}
+
+/// A preset with the RSM estimator it gathered with before `lightmap` became every preset's
+/// (`rsm`, `vpl` under high): the RSM estimators' policies under each preset.
+pub fn with_rsm_quality(quality: crate::settings::Quality, target_error: f32) -> BakeSettings {
+    use crate::settings::{Method, Quality};
+    let method = if quality == Quality::High {
+        Method::Vpl
+    } else {
+        Method::Rsm
+    };
+    BakeSettings {
+        method,
+        ..with_quality(quality, target_error)
+    }
 }
 
 /// A preset's settings on 64-texel pages with `target_error` (what `--quality` implies).

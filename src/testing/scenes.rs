@@ -1,5 +1,6 @@
 //! Named synthetic scenes: the point-lit room of scenes/cornell_point, the two-room leak scene,
-//! and the closed-form scenes whose answers `closed_form` gives.
+//! the occluder scenes (a sphere on a sunlit plane, a box between two walls), and the
+//! closed-form scenes whose answers `closed_form` gives.
 
 use glam::{Mat4, Quat, Vec3};
 
@@ -201,4 +202,74 @@ pub fn sun_over_square(side: f32) -> Scene {
         color: Vec3::ONE,
     });
     load_builder(&b, "sun_over_square.glb")
+}
+
+/// A sphere of radius 0.5 m (albedo 0.6) resting on a 6 m plane (albedo 0.7) under a slanted
+/// 1000 lx sun: the sphere's underside sees the sunlit plane around it, and every point of
+/// its side sees the plane's far side only where the sphere itself does not hide it (the
+/// chair scene's sphere, reduced).
+pub fn sphere_on_plane() -> SceneBuilder {
+    let mut b = SceneBuilder::new();
+    let plane = b.material("plane", Vec3::splat(0.7), false);
+    let ball = b.material("sphere", Vec3::splat(0.6), false);
+    b.object(
+        "plane",
+        MeshData::grid(Vec3::ZERO, Vec3::new(0.0, 0.0, 3.0), Vec3::new(3.0, 0.0, 0.0), 8),
+        plane,
+    );
+    b.object(
+        "sphere",
+        MeshData::sphere(Vec3::new(0.0, 0.5, 0.0), 0.5, 32, 16, false),
+        ball,
+    );
+    b.light(SynthLight::Directional {
+        direction: Vec3::new(0.4, -1.0, 0.25).normalize(),
+        illuminance: 1000.0,
+        color: Vec3::ONE,
+    });
+    b
+}
+
+/// A 2 m wall (albedo 0.8) lit by a spot light in front of it, a 2 m receiver wall facing it
+/// 2 m away (albedo 0.5), and a box (albedo 0.5) between them that hides a third of the lit
+/// wall from the receiver's middle. The spot's cone lights the wall alone.
+pub fn box_between_walls() -> SceneBuilder {
+    let mut b = SceneBuilder::new();
+    let lit = b.material("lit wall", Vec3::splat(0.8), false);
+    let grey = b.material("grey", Vec3::splat(0.5), false);
+    b.object(
+        "lit wall",
+        MeshData::grid(
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            4,
+        ),
+        lit,
+    );
+    b.object(
+        "receiver",
+        MeshData::grid(
+            Vec3::new(2.0, 1.0, 0.0),
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(0.0, 1.0, 0.0),
+            4,
+        ),
+        grey,
+    );
+    b.object(
+        "box",
+        MeshData::cuboid(Vec3::new(0.8, 0.6, -0.4), Vec3::new(1.2, 1.4, 0.4), false),
+        grey,
+    );
+    b.light(SynthLight::Spot {
+        position: Vec3::new(0.7, 1.0, 0.0),
+        direction: Vec3::NEG_X,
+        intensity: 200.0,
+        color: Vec3::ONE,
+        inner: 0.9,
+        outer: 1.0,
+        range: None,
+    });
+    b
 }
