@@ -339,9 +339,9 @@ fn the_chart_charts_bounce_counts() {
 
 /// Cost follows the scene: under a sun, a floor and a wall that meet at a right angle reflect
 /// most of their light into the sky, so each bounce carries about a fifth of the one before,
-/// far less than the albedo alone (0.5–0.7) says. `auto` measures that decay and stops after 3
-/// bounces where ρ̄ would ask for 8, and what it leaves out is within half the target error of
-/// a 12-bounce bake.
+/// far less than the albedo alone (0.5–0.7) says. `auto` measures that decay and stops after
+/// its least, 4 bounces (`bounce::AUTO_MIN`), where ρ̄ would ask for 8, and what it leaves out
+/// is within half the target error of a 12-bounce bake.
 #[test]
 fn auto_bounces_follow_the_light_an_open_scene_keeps() {
     let b = lightbake::testing::scenes::two_quads();
@@ -506,4 +506,36 @@ fn a_repeated_bounce_pass_gives_the_same_bake() {
     assert_eq!((a.count, a.flux_lm, a.rays), (b.count, b.flux_lm, b.rays));
     let passes = |b: &Baked| b.timings.iter().filter(|(s, _)| s == "bounce").count();
     assert_eq!((passes(&once), passes(&repeated)), (1, 1));
+}
+
+/// Where the first bounce's light escapes and the second's stays, auto keeps bouncing: on Bevy's
+/// chair scene the sunlit floor sends most of its light into the sky (Φ_2 ≈ 0.07·Φ_1), then
+/// the cushions trade their red light (Φ_3 ≈ Φ_2). Stopping on Φ_2/Φ_1 left the red indirect
+/// light 20% short of the path-traced reference; auto's red light is now within half the
+/// target of a 12-bounce bake's.
+#[test]
+fn auto_bounces_keep_the_light_the_second_bounce_traps() {
+    let scene = common::load_file("mixed_lighting_chair_bevy/MixedLightingExample.gltf");
+    let target = 0.05;
+    let settings = |bounces| BakeSettings {
+        resolution: 128,
+        bounces,
+        target_error: target,
+        denoise: false,
+        stitch: false,
+        ..BakeSettings::default()
+    };
+    let auto = common::bake_scene(scene.clone(), &settings(Bounces::AUTO));
+    let long = common::bake_scene(scene, &settings(Bounces::Fixed(12)));
+    let report = auto.bounces.as_ref().expect("auto bounces");
+    let red = |b: &Baked| b.indirect.iter().map(|e| e.x as f64).sum::<f64>();
+    let (a, l) = (red(&auto), red(&long));
+    eprintln!(
+        "{} bounces, flux {:?}: auto keeps {:.4} of the 12-bounce red light",
+        report.count,
+        report.flux_lm,
+        a / l
+    );
+    assert!(report.count >= lightbake::bounce::AUTO_MIN);
+    assert!((a / l - 1.0).abs() <= 0.5 * target as f64, "auto keeps {} of it", a / l);
 }

@@ -11,7 +11,7 @@
 //! surfaces and misses return nothing; emissive surfaces return only what they reflect (their
 //! emission is direct light already).
 //!
-//! `--bounces auto` stops after bounce k once q^k ≤ target/2, where bounce j carries about
+//! `--bounces auto` stops after bounce k ≥ 4 (`AUTO_MIN`) once q^k ≤ target/2, where bounce j carries about
 //! q^(j−1) of the first, so the bounces after k add q^k/(1−q) of it, a share q^k of the whole
 //! indirect light. Before the second bounce q is ρ̄, the flux-weighted albedo of the surfaces the
 //! first bounce reached; from then on it is the largest measured decay per bounce of the
@@ -251,8 +251,9 @@ pub fn bounces(
         .zip(&previous)
         .map(|(d, e)| *d + *e)
         .collect();
-    let done =
-        |r: &BounceReport| r.count >= limit || (r.auto && r.tail_bound <= goal) || r.flux_lm.last() == Some(&0.0);
+    let done = |r: &BounceReport| {
+        r.count >= limit || (r.auto && r.count >= AUTO_MIN && r.tail_bound <= goal) || r.flux_lm.last() == Some(&0.0)
+    };
     while !done(&report) {
         let k = report.count + 1;
         let share = largest_share(&previous, &total, report.decay);
@@ -409,6 +410,14 @@ fn hidden_texels(reach: &ReachRays) -> Vec<bool> {
 /// 0.0591 with 8 and 0.0595 with 4, for 80, 41 and 25 rays a texel over its five bounces (the
 /// default scene's 0.2108 with each, its gap's bias, README "Known limitations").
 pub const MIN_RAYS: u32 = 8;
+
+/// The fewest bounces `auto` computes, so that its decay has seen the two-step ratios
+/// Φ_3/Φ_1 and Φ_4/Φ_2: the first bounce lands mostly where light escapes and the second
+/// where it stays. On Bevy's chair scene Φ_2/Φ_1 = 0.07 (the sunlit floor's light leaves into
+/// the sky) stopped auto after two bounces, while Φ_3 ≈ Φ_2 (the cushions trade it), and the
+/// chair's red light was 20% short of the path-traced reference; √(Φ_4/Φ_2) = 0.46 keeps it
+/// going to seven, within 1.3%.
+pub const AUTO_MIN: u32 = 4;
 
 /// How far the gap test's reach rays look, in texel sizes.
 pub const GAP_TEXELS: f32 = 2.0;
