@@ -14,9 +14,12 @@
 //! 5. [`direct`]: direct irradiance from every light, with shadow rays.
 //! 6. [`quality`]: under `--quality auto`, a plan per light that meets the target error (made
 //!    from every texel's direct light, so under auto direct light comes before the RSMs).
-//! 7. [`gather`]: the first bounce from the RSMs (or the path-traced reference), and the
-//!    emissive surfaces' own texels by the one-bounce reference ([`gather::emitter`]).
-//! 8. [`bounce`]: bounces 2..N in lightmap space, each read from the one before.
+//! 7. [`gather`]: under the RSM estimators the first bounce from the RSMs (or the path-traced
+//!    reference), and under every estimator the emissive surfaces' own texels by the
+//!    one-bounce reference ([`gather::emitter`]).
+//! 8. [`bounce`]: the bounces in lightmap space, each read from the one before: under
+//!    `lightmap`, every preset's estimator, bounces 1..N, the first read from the direct
+//!    light; under the RSM estimators bounces 2..N.
 //! 9. [`denoise`]: the edge-aware lightmap filter over the indirect light and area lights'
 //!    direct light (`--denoise`).
 //! 10. [`post`]: lay texels onto pages and dilate them into the padding.
