@@ -66,7 +66,7 @@ pub struct WideBvh {
     stack: usize,
 }
 
-/// Up to eight segments origin + t·dir[l], t in [t_min, t_max], that share their origin (a
+/// Up to eight segments origin + t·dir\[l\], t in [t_min, t_max], that share their origin (a
 /// texel's bounce rays): traced together, a ray a lane, so the terms of the triangle test that
 /// depend on the origin alone are computed once for all of them.
 #[derive(Clone, Copy, Debug)]
