@@ -88,15 +88,23 @@ impl std::fmt::Display for BenchReport {
             Some((_, crate::settings::Hardware::Gpu)) => "the GPU".to_string(),
             _ => format!("{} lanes", crate::lanes::kind()),
         };
-        writeln!(
-            f,
-            "gather: {} samples ({} per texel and face), {:.1} M samples/s on {on}",
-            baked.gather_samples,
-            self.samples_per_texel,
-            baked.gather_samples as f64 / gather_t.max(1e-9) / 1e6,
-        )?;
+        // `lightmap` gathers nothing: its first bounce is the bounce pass's.
+        if self.best.iter().any(|(s, _)| s == "gather") {
+            writeln!(
+                f,
+                "gather: {} samples ({} per texel and face), {:.1} M samples/s on {on}",
+                baked.gather_samples,
+                self.samples_per_texel,
+                baked.gather_samples as f64 / gather_t.max(1e-9) / 1e6,
+            )?;
+        }
         if let Some(b) = &baked.bounces {
-            let rays: u64 = b.rays.iter().map(|r| *r as u64 * baked.texels.face_count()).sum();
+            let rays: u64 = b
+                .first_rays
+                .iter()
+                .chain(&b.rays)
+                .map(|r| *r as u64 * baked.texels.face_count())
+                .sum();
             let t = self.best.iter().find(|(s, _)| s == "bounce").map_or(0.0, |(_, t)| *t);
             let of = match self.bounce_runs {
                 1 => String::new(),
