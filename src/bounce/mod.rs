@@ -177,18 +177,11 @@ pub fn bounces(
     progress: &dyn Fn(u64),
 ) -> Result<Bounced> {
     let (atlas, texels) = (reach.atlas(), reach.texels());
-    let albedo = texels.resolve(&(0..texels.sample_count()).map(|s| texels.albedo[s]).collect::<Vec<_>>());
     let mut later = vec![Vec3::ZERO; texels.sample_count()];
     let mut variance = vec![0.0f32; texels.sample_count()];
     let mut layers = Vec::new();
-    let hidden = hidden_texels(reach);
-    let pass = Pass {
-        bouncer,
-        reach,
-        albedo: &albedo,
-        hidden: &hidden,
-        settings,
-    };
+    let pass = Pass::new(bouncer, reach, settings);
+    let albedo = &pass.albedo;
     let traced;
     let (first, first_rays) = match first {
         First::Gathered(first) => (first, None),
@@ -226,7 +219,7 @@ pub fn bounces(
     let weighted: f64 = previous
         .iter()
         .zip(&areas)
-        .zip(&albedo)
+        .zip(albedo)
         .map(|((e, a), r)| (luminance(*e) * a * luminance(*r)) as f64)
         .sum();
     let mean_albedo = if weight > 0.0 { (weighted / weight) as f32 } else { 0.0 };
@@ -310,7 +303,6 @@ pub fn first_from_direct(
     split: bool,
 ) -> Result<(FaceIrradiance, Vec<f32>)> {
     let texels = reach.texels();
-    let albedo = texels.resolve(&(0..texels.sample_count()).map(|s| texels.albedo[s]).collect::<Vec<_>>());
     let settings = BakeSettings {
         denoise: split,
         seed,
@@ -318,15 +310,7 @@ pub fn first_from_direct(
     };
     let faces = (&texels.resolve(&light.irradiance)[..], &texels.resolve(&light.back)[..]);
     let mut variance = vec![0.0; texels.sample_count()];
-    let hidden = hidden_texels(reach);
-    let pass = Pass {
-        bouncer,
-        reach,
-        albedo: &albedo,
-        hidden: &hidden,
-        settings: &settings,
-    };
-    let e = pass.bounce(faces, rays, 1, &mut variance)?;
+    let e = Pass::new(bouncer, reach, &settings).bounce(faces, rays, 1, &mut variance)?;
     Ok((e, variance))
 }
 
@@ -335,12 +319,25 @@ pub fn first_from_direct(
 struct Pass<'a, 'r> {
     bouncer: &'a dyn Bouncer,
     reach: &'a ReachRays<'r>,
-    albedo: &'a [Vec3],
-    hidden: &'a [bool],
+    /// Per texel.
+    albedo: Vec<Vec3>,
+    /// Per texel (`hidden_texels`).
+    hidden: Vec<bool>,
     settings: &'a BakeSettings,
 }
 
-impl Pass<'_, '_> {
+impl<'a, 'r> Pass<'a, 'r> {
+    fn new(bouncer: &'a dyn Bouncer, reach: &'a ReachRays<'r>, settings: &'a BakeSettings) -> Self {
+        let texels = reach.texels();
+        Pass {
+            bouncer,
+            reach,
+            albedo: texels.resolve(&texels.albedo[..texels.sample_count()]),
+            hidden: hidden_texels(reach),
+            settings,
+        }
+    }
+
     /// Bounce `k` from the irradiance of bounce k − 1 per texel, both faces' and the back's
     /// (k = 1: the direct light), read as its radiosity ρ·E on each face, zero on hidden
     /// texels. With the denoiser, as two independent halves whose mean is the bounce and whose
@@ -355,8 +352,8 @@ impl Pass<'_, '_> {
         let Pass {
             bouncer,
             reach,
-            albedo,
-            hidden,
+            ref albedo,
+            ref hidden,
             settings,
         } = *self;
         // What a hit reads: each texel's radiosity ρ·E_(k−1), per face.
