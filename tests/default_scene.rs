@@ -31,3 +31,18 @@ fn committed_leak_scene_matches_its_generator() {
         "scenes/two_rooms/TwoRooms.glb is stale: regenerate it"
     );
 }
+
+#[test]
+fn committed_two_quads_match_their_generator() {
+    let generated = lightbake::testing::two_quads().to_glb();
+    let path = common::scene_path("two_quads/TwoQuads.glb");
+    if std::env::var("LIGHTBAKE_REGENERATE").is_ok() {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(&path, &generated).unwrap();
+    }
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        generated,
+        "scenes/two_quads/TwoQuads.glb is stale: regenerate it"
+    );
+}
