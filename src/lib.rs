@@ -10,10 +10,12 @@
 //! 2. [`unwrap`]: give every mesh instance unique lightmap UVs on atlas pages.
 //! 3. [`texels`]: rasterize the atlas into texel samples (position, normals, albedo);
 //!    [`direct::seal`] closes the faces no light can reach.
-//! 4. [`rsm`]: a reflective shadow map per light ([`rsm::plan`] chooses which and how large).
-//! 5. [`direct`]: direct irradiance from every light, with shadow rays.
-//! 6. [`quality`]: under `--quality auto`, a plan per light that meets the target error (made
-//!    from every texel's direct light, so under auto direct light comes before the RSMs).
+//! 4. [`direct`]: direct irradiance from every light, with shadow rays (under
+//!    `--method reference`, each texel's own part, with 7).
+//! 5. [`rsm`]: a reflective shadow map per light, for the RSM estimators ([`rsm::plan`]
+//!    chooses which and how large).
+//! 6. [`quality`]: the noise floor, and under `--quality auto` a plan per light and for the
+//!    scene that meets the target error, made from every texel's direct light.
 //! 7. [`gather`]: under the RSM estimators the first bounce from the RSMs (or the path-traced
 //!    reference), and under every estimator the emissive surfaces' own texels by the
 //!    one-bounce reference ([`gather::emitter`]).
@@ -26,14 +28,14 @@
 //! 11. [`seams`]: make both sides of every smooth UV seam agree where engines sample them.
 //! 12. [`output`]: write EXR and PNG pages, the patched glTF and the [`output::manifest`].
 //!
-//! Passes with a GPU half ([`direct`], [`rsm`], [`gather`], [`bounce`]) define one trait in their `mod.rs`
-//! with `cpu` and `gpu` implementations; [`backend`] runs each through one function and falls
+//! Passes with a GPU half ([`direct`], [`rsm`], [`gather`], [`bounce`], [`denoise`]) define one
+//! trait in their `mod.rs` with `cpu` and `gpu` implementations; [`backend`] runs each through one function and falls
 //! back to the CPU. The GPU device and the structs shared with the WGSL shaders live in
 //! [`gpu`] ([`gpu::contract`]). [`source`] numbers the light sources.
 //!
-//! Steps 1–4 (and auto's 5–6) are what every [`shard`] of a bake shares; 5 and 7's first
-//! bounce are each texel's own, so `bake --shard I/N` computes them for its texels and `merge`
-//! runs the rest over all of them. [`encoding`] stores shards and their cache.
+//! Passes 1–6 are what every [`shard`] of a bake shares; 4 and 7 are each texel's own, so
+//! `bake --shard I/N` computes them for its texels and `merge` runs 8–12 over all of them.
+//! [`encoding`] stores shards and their cache.
 //!
 //! Around the bake: [`preview`] renders a baked glTF, [`diff`] and [`check`] compare bakes and
 //! tell CI whether one is stale, [`chart`] plots estimator cost against error, [`mod@bench`] times

@@ -1,5 +1,7 @@
 //! The layout's rules, checked on the source: no module imports another in a cycle, no
 //! `too_many_arguments` allowance, and backend names spelled once (`settings::Hardware`).
+//! And the documents': the README stays short, every relative link in it and in docs/
+//! resolves, and every scene docs/BENCHMARKS.md names is in the repository.
 //!
 //! The import graph is between files: an edge for every `crate::…` or `super::…` path in a
 //! file's non-test code, to the file of the longest module prefix of that path. Re-exports a
@@ -174,5 +176,135 @@ fn no_too_many_arguments_allowance_and_one_spelling_of_the_backends() {
                 f.display()
             );
         }
+    }
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// README.md and every Markdown file under docs/.
+fn documents() -> Vec<PathBuf> {
+    let mut docs = vec![root().join("README.md")];
+    for e in std::fs::read_dir(root().join("docs")).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "md") {
+            docs.push(p);
+        }
+    }
+    docs.sort();
+    docs
+}
+
+/// The targets of a Markdown text's inline links and images, `[text](target)`, outside code.
+fn link_targets(text: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut fenced = false;
+    for line in text.lines() {
+        if line.trim_start().starts_with("```") {
+            fenced = !fenced;
+            continue;
+        }
+        if fenced {
+            continue;
+        }
+        // Inline code spans are not links.
+        let prose: String = line.split('`').step_by(2).collect::<Vec<_>>().join(" ");
+        let mut rest = prose.as_str();
+        while let Some(i) = rest.find("](") {
+            rest = &rest[i + 2..];
+            if let Some(end) = rest.find(')') {
+                out.push(rest[..end].trim().to_string());
+                rest = &rest[end..];
+            }
+        }
+    }
+    out
+}
+
+/// `#heading` anchors as GitHub makes them: lower case, spaces to hyphens, punctuation dropped.
+fn anchors(text: &str) -> BTreeSet<String> {
+    text.lines()
+        .filter(|l| l.starts_with('#'))
+        .map(|l| {
+            l.trim_start_matches('#')
+                .trim()
+                .to_lowercase()
+                .chars()
+                .filter_map(|c| match c {
+                    ' ' => Some('-'),
+                    c if c.is_alphanumeric() || c == '-' || c == '_' => Some(c),
+                    _ => None,
+                })
+                .collect()
+        })
+        .collect()
+}
+
+#[test]
+fn the_readme_stays_short() {
+    let lines = std::fs::read_to_string(root().join("README.md")).unwrap().lines().count();
+    assert!(lines < 400, "README.md has {lines} lines; guides belong in docs/");
+}
+
+#[test]
+fn every_relative_link_in_the_docs_resolves() {
+    let mut checked = 0;
+    for doc in documents() {
+        let text = std::fs::read_to_string(&doc).unwrap();
+        for target in link_targets(&text) {
+            if target.contains("://") || target.starts_with("mailto:") {
+                continue;
+            }
+            let (path, anchor) = target.split_once('#').unwrap_or((&target, ""));
+            let file = if path.is_empty() {
+                doc.clone()
+            } else {
+                doc.parent().unwrap().join(path)
+            };
+            assert!(file.exists(), "{}: the link {target} names no file", doc.display());
+            if !anchor.is_empty() {
+                let linked = std::fs::read_to_string(&file).unwrap();
+                assert!(
+                    anchors(&linked).contains(anchor),
+                    "{}: the link {target} names no heading of {}",
+                    doc.display(),
+                    file.display()
+                );
+            }
+            checked += 1;
+        }
+    }
+    // The check reads links at all: the README links to docs/.
+    assert!(checked >= 10, "only {checked} links found");
+}
+
+#[test]
+fn the_link_checker_finds_a_broken_link() {
+    let text = "see [a](docs/NOPE.md) and `[not](a link)`\n```\n[nor](this)\n```\n[b](#x)";
+    assert_eq!(link_targets(text), ["docs/NOPE.md", "#x"]);
+    assert!(anchors("## Memory, errors and atomic output").contains("memory-errors-and-atomic-output"));
+}
+
+#[test]
+fn every_scene_the_benchmarks_name_is_in_the_repository() {
+    let text = std::fs::read_to_string(root().join("docs/BENCHMARKS.md")).unwrap();
+    let mut named = BTreeSet::new();
+    let mut rest = text.as_str();
+    while let Some(i) = rest.find("scenes/") {
+        rest = &rest[i..];
+        let path: String = rest
+            .chars()
+            .take_while(|c| c.is_alphanumeric() || "/_.-".contains(*c))
+            .collect();
+        rest = &rest[path.len()..];
+        let path = path.trim_end_matches('.');
+        if path.ends_with(".glb") || path.ends_with(".gltf") {
+            named.insert(path.to_string());
+        }
+    }
+    assert!(named.len() >= 4, "{named:?}");
+    for path in named {
+        assert!(root().join(&path).is_file(), "docs/BENCHMARKS.md names {path}, which is not in the repository");
     }
 }
