@@ -123,13 +123,8 @@ impl Backends {
             return s;
         }
         let context = match probe.join() {
-            // lavapipe and other software rasterisers: the CPU backend is faster on the same cores
-            // (LIGHTBAKE_SOFTWARE_GPU=1 lets `auto` take one, for testing the fallback paths).
-            Ok(c)
-                if mode == Backend::Auto
-                    && c.summary.device_type == "Cpu"
-                    && std::env::var_os("LIGHTBAKE_SOFTWARE_GPU").is_none() =>
-            {
+            // lavapipe and other software rasterisers: the CPU backend is faster on the same cores.
+            Ok(c) if mode == Backend::Auto && c.summary.device_type == "Cpu" && !software_gpu_allowed() => {
                 Err(format!(
                     "the only GPU adapter is a software one ({}); baking on the CPU, which is faster here (--backend gpu uses it)",
                     c.summary.name
@@ -387,4 +382,12 @@ impl Backends {
             || CpuGatherer { world }.gather(texels, rsms, params, progress),
         )
     }
+}
+
+/// Whether `auto` may take a software adapter: only where a test asks (`testing::hooks`).
+fn software_gpu_allowed() -> bool {
+    #[cfg(feature = "testing")]
+    return crate::testing::hooks::software_gpu_allowed();
+    #[cfg(not(feature = "testing"))]
+    false
 }

@@ -9,7 +9,7 @@ use glam::Vec3;
 use lightbake::output::manifest::Manifest;
 use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
 
-const QUICK: &[&str] = &["--resolution", "96", "--samples", "16", "--rsm-size", "32", "-q"];
+use common::QUICK;
 
 fn lit_plane() -> SceneBuilder {
     let mut b = SceneBuilder::new();

@@ -9,21 +9,11 @@ use std::path::Path;
 
 use exr::prelude::*;
 use glam::Vec3;
-use lightbake::BakeSettings;
 use lightbake::diff::{Tolerance, diff, read_channels};
 use lightbake::output::exr::ExrFormat;
 use lightbake::output::manifest::Manifest;
 use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
 use serde_json::Value;
-
-fn quick() -> BakeSettings {
-    BakeSettings {
-        resolution: 64,
-        samples: 16,
-        rsm_size: 32,
-        ..BakeSettings::default()
-    }
-}
 
 /// Writes `channels` (every one as f32) as an EXR.
 fn write_channels(path: &Path, w: u32, h: u32, channels: &std::collections::BTreeMap<String, Vec<f32>>) {
@@ -69,8 +59,8 @@ fn corner(covered: &[f32], n: usize) -> Vec<usize> {
 fn diff_names_every_channel_that_changed_alone() {
     let dir = tempfile::tempdir().unwrap();
     let a = dir.path().join("a");
-    let baked = common::bake_scene(common::load_file("cornell_point/CornellPoint.glb"), &quick());
-    lightbake::output::write(&baked, &quick(), &a).unwrap();
+    let baked = common::bake_scene(common::load_file("cornell_point/CornellPoint.glb"), &common::quick(64));
+    lightbake::output::write(&baked, &common::quick(64), &a).unwrap();
     let page = a.join("lightmaps/CornellPoint-0.exr");
     let original = read_channels(&page).unwrap();
 
@@ -136,8 +126,8 @@ fn diff_names_every_channel_that_changed_alone() {
 fn diff_sees_png_pages_lightmap_uvs_and_intensities() {
     let dir = tempfile::tempdir().unwrap();
     let a = dir.path().join("a");
-    let baked = common::bake_scene(common::load_file("cornell_point/CornellPoint.glb"), &quick());
-    lightbake::output::write(&baked, &quick(), &a).unwrap();
+    let baked = common::bake_scene(common::load_file("cornell_point/CornellPoint.glb"), &common::quick(64));
+    lightbake::output::write(&baked, &common::quick(64), &a).unwrap();
 
     // One PNG pixel a few 8-bit levels (about 1%) brighter.
     let b = dir.path().join("png");
@@ -273,9 +263,9 @@ fn real_sunlight_is_stored_without_loss_previewed_and_diffed() {
 fn preview_auto_exposure_ignores_non_finite_texels() {
     // A half EXR with +∞ where sunlight overflowed, as earlier bakes wrote.
     let dir = tempfile::tempdir().unwrap();
-    let baked = common::bake_scene(common::load_file("cornell_point/CornellPoint.glb"), &quick());
+    let baked = common::bake_scene(common::load_file("cornell_point/CornellPoint.glb"), &common::quick(64));
     let out = dir.path().join("out");
-    lightbake::output::write(&baked, &quick(), &out).unwrap();
+    lightbake::output::write(&baked, &common::quick(64), &out).unwrap();
     let exr = out.join("lightmaps/CornellPoint-0.exr");
     let mut ch = read_channels(&exr).unwrap();
     let hot = corner(&ch.data["A"], 20);

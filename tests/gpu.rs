@@ -519,7 +519,7 @@ fn tiling_does_not_change_a_gpu_bake() {
 /// The default RSM size: at 32² a single silhouette pixel (where rasterization and ray casting
 /// may pick different surfaces) is worth enough near-field irradiance to move a texel by 1%.
 /// Small bakes with the RSM estimator, so that every GPU stage (RSMs and the gather too) runs.
-const QUICK: &[&str] = &[
+const RSM_STAGES: &[&str] = &[
     "--resolution",
     "64",
     "--method",
@@ -539,7 +539,7 @@ fn cli_bake(out: &std::path::Path, backend: &str, env: &[(&str, &str)]) -> (i32,
         "--backend",
         backend,
     ];
-    args.extend_from_slice(QUICK);
+    args.extend_from_slice(RSM_STAGES);
     let (code, _, err) = common::run(&args, Some(&common::repo()), env);
     (code, err)
 }
@@ -627,7 +627,7 @@ fn probing_the_gpu_adds_no_driver_lines_to_stderr() {
         "-o",
         out.to_str().unwrap(),
     ]);
-    c.args(QUICK);
+    c.args(RSM_STAGES);
     let o = c.output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
@@ -849,7 +849,7 @@ fn gpu_shards_merge_into_the_whole_gpu_bake() {
             "--bounce-rays",
             "8",
         ];
-        args.extend_from_slice(QUICK);
+        args.extend_from_slice(RSM_STAGES);
         if let Some(spec) = shard {
             args.extend(["--shard", spec]);
         }

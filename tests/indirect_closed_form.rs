@@ -9,18 +9,10 @@ use lightbake::bvh::SceneBvh;
 use lightbake::bvh::World;
 use lightbake::gather::GatherParams;
 use lightbake::gather::cpu::CpuGatherer;
-use lightbake::rsm::cpu::CpuRsmRenderer;
-use lightbake::rsm::{Rsm, RsmRenderer, faces_for_light};
+use lightbake::rsm::Rsm;
 use lightbake::scene::Scene;
 use lightbake::settings::Method;
 use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
-
-fn render(scene: &Scene, size: u32) -> Rsm {
-    let bvh = SceneBvh::build(scene);
-    let light = &scene.lights[0];
-    let faces = faces_for_light(light, &scene.bounds, size);
-    CpuRsmRenderer { bvh: &bvh }.render(scene, 0, &faces).unwrap()
-}
 
 fn gather(scene: &Scene, rsm: &Rsm, method: Method, samples: u32, radius: f32, x: Vec3, n: Vec3) -> f32 {
     let params = GatherParams {
@@ -82,7 +74,7 @@ fn closed_form_reference_values_match_physics_md() {
 #[test]
 fn point_light_over_plane_all_pixels_and_sampled() {
     let scene = common::point_plane_scene();
-    let rsm = render(&scene, 256);
+    let rsm = common::render_rsm(&scene, 256);
     for big_h in [1.5f32, 2.0] {
         let exact = common::point_over_plane(1.0, 1.0, 1.0, big_h as f64) as f32;
         let x = Vec3::new(0.0, big_h, 0.0);
@@ -107,7 +99,7 @@ fn directional_light_over_square() {
         MeshData::quad(Vec3::ZERO, Vec3::new(0.0, 0.0, 1.0), Vec3::new(1.0, 0.0, 0.0)),
         0.5,
     );
-    let rsm = render(&scene, 256);
+    let rsm = common::render_rsm(&scene, 256);
     let exact = 0.277063;
     let x = Vec3::new(0.0, 1.0, 0.0);
     let full = gather(&scene, &rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
@@ -121,7 +113,7 @@ fn directional_light_over_square() {
 fn coaxial_disc_polar_estimator_gives_0_800() {
     // Uniform disc of radius 2 at height 1 below the receiver, ρ = E⊥ = 1: E₁ = R²/(R² + H²) = 0.8.
     let scene = directional_scene(MeshData::disc(2.0, 0.0, 512, true), 1.0);
-    let rsm = render(&scene, 512);
+    let rsm = common::render_rsm(&scene, 512);
     let x = Vec3::new(0.0, 1.0, 0.0);
     let full = gather(&scene, &rsm, Method::RsmFull, 1, 0.0, x, Vec3::NEG_Y);
     assert!((full - 0.8).abs() < 0.004, "all-pixel sum {full}");
@@ -137,7 +129,7 @@ fn coaxial_disc_polar_estimator_gives_0_800() {
 #[test]
 fn near_field_disc_bias_is_small_away_from_contact_and_bounded_at_contact() {
     let scene = common::point_plane_scene();
-    let rsm = render(&scene, 256);
+    let rsm = common::render_rsm(&scene, 256);
     let mut unclamped = rsm.clone();
     for f in &mut unclamped.faces {
         for p in &mut f.pixels {

@@ -12,22 +12,19 @@ use lightbake::output::exr::{read_page, write_page};
 use lightbake::preview::{CameraChoice, Exposure, PreviewOptions, View, render};
 use serde_json::{Value, json};
 
-fn quick() -> BakeSettings {
+fn unfiltered() -> BakeSettings {
     BakeSettings {
-        resolution: 128,
-        samples: 16,
-        rsm_size: 32,
         // The estimators' own values, unfiltered.
         denoise: false,
-        ..BakeSettings::default()
+        ..common::quick(128)
     }
 }
 
 /// Bakes the point-lit Cornell room (scenes/cornell_point) into `dir/out` through the library.
 fn bake_default(dir: &Path) -> lightbake::bake::Baked {
     let scene = common::load_file("cornell_point/CornellPoint.glb");
-    let baked = common::bake_scene(scene, &quick());
-    lightbake::output::write(&baked, &quick(), &dir.join("out")).unwrap();
+    let baked = common::bake_scene(scene, &unfiltered());
+    lightbake::output::write(&baked, &unfiltered(), &dir.join("out")).unwrap();
     baked
 }
 
@@ -453,8 +450,8 @@ fn a_closed_rooms_auto_preview_shows_its_interior() {
     });
     let dir = tempfile::tempdir().unwrap();
     let scene = common::load_builder(&b, "closed_room.glb");
-    let baked = common::bake_scene(scene, &quick());
-    lightbake::output::write(&baked, &quick(), &dir.path().join("out")).unwrap();
+    let baked = common::bake_scene(scene, &unfiltered());
+    lightbake::output::write(&baked, &unfiltered(), &dir.path().join("out")).unwrap();
     let gltf = dir.path().join("out/closed_room.gltf");
     let opts = PreviewOptions {
         camera: CameraChoice::Auto,

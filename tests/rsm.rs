@@ -4,18 +4,8 @@
 mod common;
 
 use glam::Vec3;
-use lightbake::bvh::SceneBvh;
-use lightbake::rsm::cpu::CpuRsmRenderer;
-use lightbake::rsm::{Rsm, RsmRenderer, faces_for_light};
 use lightbake::scene::Scene;
 use lightbake::testing::{MeshData, SceneBuilder, SynthLight};
-
-fn render(scene: &Scene, size: u32) -> Rsm {
-    let bvh = SceneBvh::build(scene);
-    let light = &scene.lights[0];
-    let faces = faces_for_light(light, &scene.bounds, size);
-    CpuRsmRenderer { bvh: &bvh }.render(scene, 0, &faces).unwrap()
-}
 
 fn closed_box(light: SynthLight) -> Scene {
     let mut b = SceneBuilder::new();
@@ -38,7 +28,7 @@ fn cube_rsm_solid_angles_sum_to_four_pi_and_all_flux_lands_in_a_closed_box() {
         color: Vec3::ONE,
         range: None,
     });
-    let rsm = render(&scene, 64);
+    let rsm = common::render_rsm(&scene, 64);
     assert_eq!(rsm.faces.len(), 6);
     let omega: f64 = rsm
         .faces
@@ -73,7 +63,7 @@ fn directional_rsm_lands_illuminance_times_area() {
         color: Vec3::ONE,
     });
     let scene = common::load_builder(&b, "square.glb");
-    let rsm = render(&scene, 256);
+    let rsm = common::render_rsm(&scene, 256);
     // The fitted view is 0.01% wider than the square; every pixel centre lands on it.
     let landed = rsm.landed_flux().x;
     assert!(common::rel_err(landed, 2.5 * 4.0) < 1e-3, "Σ Φ/ρ = {landed}");
@@ -99,7 +89,7 @@ fn spot_rsm_lands_the_cone_integral() {
         range: None,
     });
     let scene = common::load_builder(&b, "spot.glb");
-    let rsm = render(&scene, 256);
+    let rsm = common::render_rsm(&scene, 256);
     // Independent quadrature of I·∫ t(θ)² dω over the cone (Simpson, 20000 intervals).
     let (co, ci) = (outer.cos() as f64, inner.cos() as f64);
     let f = |th: f64| {
@@ -136,7 +126,7 @@ fn back_faces_of_single_sided_surfaces_reflect_nothing() {
         color: Vec3::ONE,
     });
     let scene = common::load_builder(&b, "back.glb");
-    let rsm = render(&scene, 32);
+    let rsm = common::render_rsm(&scene, 32);
     assert!(
         rsm.faces[0].pixels.iter().all(|p| !p.is_empty()),
         "the plane still occludes"

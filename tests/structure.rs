@@ -243,7 +243,10 @@ fn anchors(text: &str) -> BTreeSet<String> {
 
 #[test]
 fn the_readme_stays_short() {
-    let lines = std::fs::read_to_string(root().join("README.md")).unwrap().lines().count();
+    let lines = std::fs::read_to_string(root().join("README.md"))
+        .unwrap()
+        .lines()
+        .count();
     assert!(lines < 400, "README.md has {lines} lines; guides belong in docs/");
 }
 
@@ -305,6 +308,9 @@ fn every_scene_the_benchmarks_name_is_in_the_repository() {
     }
     assert!(named.len() >= 4, "{named:?}");
     for path in named {
-        assert!(root().join(&path).is_file(), "docs/BENCHMARKS.md names {path}, which is not in the repository");
+        assert!(
+            root().join(&path).is_file(),
+            "docs/BENCHMARKS.md names {path}, which is not in the repository"
+        );
     }
 }

@@ -131,11 +131,18 @@ impl GpuContext {
         Ok(out)
     }
 
-    /// With `LIGHTBAKE_GPU_FAULT=<label>` (for tests of the fallback), records a command that
-    /// is invalid (a clear at an unaligned offset) into every submission with that label, so the
-    /// real validation-error path runs.
+    /// Where a test asks for a fault in submissions with this label (`testing::hooks`), records
+    /// a command that is invalid (a clear at an unaligned offset), so the real validation-error
+    /// path runs.
     fn inject_fault(&self, label: &str, encoder: &mut wgpu::CommandEncoder) {
-        if std::env::var("LIGHTBAKE_GPU_FAULT").is_ok_and(|f| f == label) {
+        #[cfg(feature = "testing")]
+        let fault = crate::testing::hooks::gpu_fault(label);
+        #[cfg(not(feature = "testing"))]
+        let fault = {
+            let _ = label;
+            false
+        };
+        if fault {
             let buf = self.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("fault"),
                 size: 16,

@@ -1,8 +1,9 @@
 //! What the tests share, behind the `testing` feature (the crate's own dev-dependency turns it
 //! on for `cargo test`): synthetic scenes written as real glTF, closed-form answers, small bake
-//! settings and error measures. tests/common adds the helpers that run the binary.
+//! settings, error measures and the environment hooks of `hooks`. tests/common adds the helpers that run the binary.
 
 pub mod closed_form;
+pub mod hooks;
 pub mod mesh;
 pub mod scenes;
 pub mod writer;

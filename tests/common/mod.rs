@@ -258,3 +258,26 @@ pub fn sealed_texels(
     lightbake::direct::seal::seal_closed_faces(world, &mut texels, 0);
     (scene, atlas, texels, bvh)
 }
+
+/// The first light's RSM at `size`² pixels a face, drawn on the CPU.
+pub fn render_rsm(scene: &Scene, size: u32) -> lightbake::rsm::Rsm {
+    use lightbake::rsm::RsmRenderer;
+    let bvh = lightbake::bvh::SceneBvh::build(scene);
+    let faces = lightbake::rsm::faces_for_light(&scene.lights[0], &scene.bounds, size);
+    lightbake::rsm::cpu::CpuRsmRenderer { bvh: &bvh }
+        .render(scene, 0, &faces)
+        .unwrap()
+}
+
+/// Small library bakes at the defaults but for `resolution`² pages, 16 samples and 32² RSMs.
+pub fn quick(resolution: u32) -> lightbake::BakeSettings {
+    lightbake::BakeSettings {
+        resolution,
+        samples: 16,
+        rsm_size: 32,
+        ..lightbake::BakeSettings::default()
+    }
+}
+
+/// Small CLI bakes at the defaults but for 96² pages, 16 samples and 32² RSMs, quietly.
+pub const QUICK: &[&str] = &["--resolution", "96", "--samples", "16", "--rsm-size", "32", "-q"];
