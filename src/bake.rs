@@ -1,8 +1,8 @@
-//! The bake as a visible sequence of passes: BVH → the shared passes (unwrap → texels →
-//! (auto: direct → plan) → RSM), which a cache may hold → each texel's own light (direct →
-//! gather → emitter texels), which a shard computes for its texels → bounces 2..N → denoise →
-//! pages (dilate) → seams. `run` is that list and nothing else; each pass reads plain data from
-//! the previous ones, and timings are recorded per pass.
+//! The bake as a visible sequence of passes (numbered as on the crate page): BVH → the shared
+//! passes (unwrap → texels → direct → RSM → plan), which a cache may hold → each texel's own
+//! light (the gather, emitters' texels), which a shard computes for its texels → bounces →
+//! denoise → pages (dilate) → seams. `run` is that list; what to draw and gather is planned in
+//! `quality`, the memory estimate is `memory`'s, and timings are recorded per pass.
 
 use std::time::Instant;
 
@@ -11,6 +11,7 @@ use glam::Vec3;
 use crate::backend::Probe;
 pub use crate::backend::{BackendReport, Backends};
 use crate::bvh::{SceneBvh, World};
+use crate::denoise::reach::ReachRays;
 use crate::direct;
 use crate::error::{BakeError, Result};
 use crate::gather::{GatherOutput, GatherParams, emitter};
@@ -18,11 +19,11 @@ use crate::post::{self, Page};
 use crate::progress::Progress;
 use crate::quality;
 use crate::rsm::Rsm;
-use crate::rsm::plan::{RsmPlan, owned_by, owned_range};
+use crate::rsm::plan::RsmPlan;
 use crate::scene::Scene;
-use crate::settings::{Backend, BakeSettings, Hardware, Method, Quality, SampleRadius};
+use crate::settings::{Backend, BakeSettings, Hardware, Method, Quality};
 use crate::shard::{DirectLight, Lit, Shared};
-use crate::source::{Numbering, SourceId};
+use crate::source::Numbering;
 use crate::texels::{self, Texels};
 use crate::unwrap::{self, Atlas};
 
@@ -110,41 +111,6 @@ pub fn bake(scene: Scene, settings: &BakeSettings, progress: Progress) -> Result
             ..Default::default()
         },
     )
-}
-
-/// Bytes a bake of `scene` will hold at its peak, estimated once the atlas is known: texel
-/// samples (seven vectors each, plus the claims of the rasterizer), the pages, and every RSM
-/// (a cube per point light; 5 faces per side of a flat emitter, or per virtual light of any
-/// other, at most 2 × 64 of them).
-pub fn estimate_memory(scene: &Scene, atlas: &Atlas, settings: &BakeSettings) -> u64 {
-    let page = atlas.width as u64 * atlas.height as u64;
-    let texels = (page as f64 * atlas.page_count as f64 * atlas.utilization.clamp(0.05, 1.0) as f64 * 1.3) as u64;
-    let samples = texels * (settings.supersample as u64).pow(2);
-    // Seven vectors of the sample itself and nine of the passes (the gather's halves and
-    // variance, the bounces' layers, the denoiser's guide), measured: 420 B a texel in all.
-    let per_sample = 16 * 12 + 16;
-    let pages = atlas.page_count as u64 * page * 7 * 4 * 2;
-    let rsm_pixel = std::mem::size_of::<crate::rsm::RsmPixel>() as u64 + 40;
-    let faces: u64 = scene.lights.len() as u64 * 6
-        + scene
-            .emitters
-            .iter()
-            .map(|e| {
-                let sides = if e.two_sided { 2 } else { 1 };
-                // Eighths of a face: a flat panel's view per side is 5 whole faces; 64
-                // virtual lights per side keep 1/8 of a face's pixels each.
-                if e.is_analytic(scene) && e.is_flat(scene) {
-                    40 * sides
-                } else {
-                    320 * sides
-                }
-            })
-            .sum::<u64>()
-            / 8;
-    let rsm = faces * (settings.rsm_size as u64).pow(2) * rsm_pixel;
-    // The process itself: code, the allocator's arenas, thread stacks.
-    let process = 20 << 20;
-    process + samples * per_sample + texels * 32 + pages + rsm
 }
 
 /// `bake` with a backend, refusing to start the passes after unwrapping when the memory
@@ -236,7 +202,7 @@ pub fn run(
     let (mut shared, from_cache) = match cache.map(|c| c.load(&key)).transpose()?.flatten() {
         Some(shared) => {
             timer.lap("cache-read");
-            check_memory(&scene, &shared.atlas, settings, options.max_memory)?;
+            crate::memory::check_memory(&scene, &shared.atlas, settings, options.max_memory)?;
             (shared, true)
         }
         None => {
@@ -321,19 +287,27 @@ pub fn run(
     }
 
     let Lit {
-        direct: DirectLight {
-            per_light: direct_per_light,
-            emitter_variance,
-        },
-        mut indirect,
+        direct: direct_light,
+        indirect,
         indirect_back,
-        mut variance,
+        variance,
         gather_samples,
         path_traced,
         ..
     } = lit;
-    let mut direct = direct::total(&direct_per_light, shared.texels.sample_count());
+    let mut light = Light {
+        direct: direct::total(&direct_light.per_light, shared.texels.sample_count()),
+        indirect,
+        indirect_back,
+        variance,
+    };
     let (atlas, texels) = (&shared.atlas, &shared.texels);
+    let after = After {
+        world,
+        shared: &shared,
+        settings,
+        options,
+    };
 
     // Each texel's reach rays, traced once for the bounces' gap test and the denoiser: out to
     // the denoiser's footprint when it runs, else the gap test's.
@@ -342,142 +316,20 @@ pub fn run(
     } else {
         crate::bounce::GAP_TEXELS
     };
-    let reach = crate::denoise::reach::ReachRays::new(world, texels, atlas, settings.seed, reach_texels);
+    let reach = ReachRays::new(world, texels, atlas, settings.seed, reach_texels);
     if settings.denoise {
         reach.frames();
         timer.lap("reach");
     }
 
-    // Under `lightmap` every bounce, the first too, reads the one before from the lightmap;
-    // under the RSM methods bounces 2..N read the gathered first; the reference traced its own.
-    let samples = texels.sample_count() as u64;
-    let mut bounce_layers: Vec<Vec<Vec3>> = Vec::new();
-    let from_direct = traces_first_bounce(settings, &shared);
-    let bounces = if path_traced || (!from_direct && settings.bounces.fixed() == Some(1)) {
-        None
-    } else {
-        let expected = settings.bounces.fixed().unwrap_or(8).saturating_sub(1) as u64;
-        let bar = progress.bar("bounces", samples * (expected + from_direct as u64).max(1));
-        let gathered = crate::bounce::FaceIrradiance {
-            irradiance: indirect.clone(),
-            back: indirect_back,
-        };
-        // Emissive surfaces' own texels keep their gathered first bounce (`gather::emitter`).
-        let (lit, kept) = if from_direct {
-            let lit = crate::bounce::FaceIrradiance {
-                irradiance: direct.clone(),
-                back: direct::back_faces(world, texels, settings.seed, settings.denoise),
-            };
-            let kept: Vec<bool> = (0..texels.sample_count())
-                .map(|s| emitter::on_emitter(&scene, texels, s))
-                .collect();
-            (lit, kept)
-        } else {
-            (
-                crate::bounce::FaceIrradiance {
-                    irradiance: Vec::new(),
-                    back: Vec::new(),
-                },
-                Vec::new(),
-            )
-        };
-        // Auto sets the first bounce's rays from a pilot of its own.
-        let mut rays = first_bounce_rays(settings, &shared);
-        let pilot = if from_direct && shared.scene_plan.is_some() && settings.bounce_rays.is_none() {
-            let pilot = quality::lightmap_rays(world, &reach, &lit, (&kept, &gathered.irradiance), rays, settings)?;
-            rays = pilot.chosen_rays;
-            timer.lap("plan-first-bounce");
-            Some(pilot)
-        } else {
-            None
-        };
-        let start_from = || match from_direct {
-            true => crate::bounce::First::Direct {
-                light: &lit,
-                rays,
-                gathered: &gathered,
-                kept: &kept,
-            },
-            false => crate::bounce::First::Gathered(&gathered),
-        };
-        let start = Instant::now();
-        let mut bounced = backends.bounces(world, start_from(), &direct, &reach, settings, &|n| bar.inc(n))?;
-        // `bench`'s repeats, each the same result: the pass counts at its fastest run.
-        let once = start.elapsed();
-        let (mut fastest, mut spent) = (once, once);
-        for _ in 1..options.bounce_repeat {
-            let start = Instant::now();
-            bounced = backends.bounces(world, start_from(), &direct, &reach, settings, &|_| {})?;
-            let took = start.elapsed();
-            (fastest, spent) = (fastest.min(took), spent + took);
-        }
-        bar.finish_and_clear();
-        // A single bounce has no layers to split.
-        if settings.bounce_layers && bounced.report.count > 1 {
-            if !from_direct {
-                bounce_layers.push(gathered.irradiance);
-            }
-            bounce_layers.extend(bounced.layers);
-        }
-        if from_direct {
-            // Every bounce was traced here, emitters' own gathered first bounce kept in it.
-            indirect = bounced.later;
-            variance = bounced.variance;
-        } else {
-            for (e, l) in indirect.iter_mut().zip(&bounced.later) {
-                *e += *l;
-            }
-            for (v, l) in variance.iter_mut().zip(&bounced.variance) {
-                *v += *l;
-            }
-        }
-        let mut report = bounced.report;
-        report.first_pilot = pilot;
-        timer.leave_out(spent - fastest);
-        timer.lap("bounce");
-        Some(report)
-    };
-
-    // The denoiser filters the indirect light and area lights' direct light per texel, with one
-    // set of weights; each sample takes its texel's change.
-    let emitted = emitter_direct(&scene, texels, &direct_per_light);
-    let mut direct_texels = texels.resolve(&direct);
-    let mut indirect_texels = texels.resolve(&indirect);
-    let denoised = if settings.denoise {
-        let lookup = crate::texels::lookup::LightmapLookup::new(texels);
-        let guide = crate::denoise::Guide::new(texels, &lookup, &reach);
-        let per_sample: Vec<f32> = variance.iter().zip(&emitter_variance).map(|(a, b)| a + b).collect();
-        let emitted_texels = texels.resolve(&emitted);
-        let noisy = crate::denoise::Noisy {
-            layers: vec![indirect_texels.clone(), emitted_texels.clone()],
-            variance: crate::denoise::resolve_variance(texels, &per_sample),
-        };
-        let (filtered, hardware) = backends.denoise(world, &guide, &noisy)?;
-        let (ind, emi) = (&filtered.layers[0], &filtered.layers[1]);
-        for s in 0..texels.sample_count() {
-            let t = texels.sample_texel[s] as usize;
-            indirect[s] += ind[t] - indirect_texels[t];
-            direct[s] += emi[t] - emitted_texels[t];
-        }
-        for t in 0..texels.texel_count() {
-            direct_texels[t] += emi[t] - emitted_texels[t];
-        }
-        indirect_texels = filtered.layers[0].clone();
-        timer.lap("denoise");
-        Some(crate::denoise::DenoiseReport {
-            hardware,
-            levels: crate::denoise::LEVELS,
-            relative_noise_before: crate::denoise::relative_noise(&noisy),
-            relative_noise_after: crate::denoise::relative_noise(&filtered),
-        })
-    } else {
-        None
-    };
+    let (bounces, bounce_layers) = bounce(after, &mut backends, &reach, &mut light, path_traced, &mut timer)?;
+    let (denoised, direct_texels, indirect_texels) =
+        denoise(after, &mut backends, &reach, &mut light, &direct_light, &mut timer)?;
 
     warnings.extend(backends.fallbacks.iter().cloned());
     let backends = backends.report();
     let layers: Vec<Vec<Vec3>> = bounce_layers.iter().map(|l| texels.resolve(l)).collect();
-    let mut pages = build_pages(texels, &direct_texels, &indirect_texels, &layers, settings.dilation());
+    let mut pages = post::build_pages(texels, &direct_texels, &indirect_texels, &layers, settings.dilation());
     let seams = settings.stitch.then(|| {
         let (edges, samples) = crate::seams::seam_samples(&scene, atlas, settings.stitch_across);
         let report = crate::seams::stitch(&mut pages, edges, &samples);
@@ -503,9 +355,9 @@ pub fn run(
         atlas,
         texels,
         rsms,
-        direct_per_light,
-        direct,
-        indirect,
+        direct_per_light: direct_light.per_light,
+        direct: light.direct,
+        indirect: light.indirect,
         pages,
         storage,
         timings: timer.0,
@@ -518,6 +370,192 @@ pub fn run(
         seams,
         warnings,
     })))
+}
+
+/// Each texel sample's light as the passes after the cut change it.
+struct Light {
+    /// Direct light, every source summed.
+    direct: Vec<Vec3>,
+    /// Every bounce computed so far.
+    indirect: Vec<Vec3>,
+    /// The back faces' part of the gathered first bounce, which the bounces read.
+    indirect_back: Vec<Vec3>,
+    /// With the denoiser, the variance of each sample's indirect estimate.
+    variance: Vec<f32>,
+}
+
+/// What the passes after the cut read and never change.
+#[derive(Clone, Copy)]
+struct After<'a> {
+    world: World<'a>,
+    shared: &'a Shared,
+    settings: &'a BakeSettings,
+    options: &'a RunOptions,
+}
+
+/// Pass 8, the bounces: under `lightmap` every bounce, the first too, reads the one before from
+/// the lightmap; under the RSM methods bounces 2..N read the gathered first; the reference
+/// traced its own. Adds them to `light`; returns the report and, with `--bounce-layers`, each
+/// bounce's own light.
+fn bounce(
+    after: After,
+    backends: &mut Backends,
+    reach: &ReachRays,
+    light: &mut Light,
+    path_traced: bool,
+    timer: &mut Timer,
+) -> Result<(Option<crate::bounce::BounceReport>, Vec<Vec<Vec3>>)> {
+    // Under `lightmap` every bounce, the first too, reads the one before from the lightmap;
+    // under the RSM methods bounces 2..N read the gathered first; the reference traced its own.
+    let After {
+        world,
+        shared,
+        settings,
+        options,
+    } = after;
+    let (scene, texels) = (world.scene, &shared.texels);
+    let progress = options.progress;
+    let samples = texels.sample_count() as u64;
+    let mut bounce_layers: Vec<Vec<Vec3>> = Vec::new();
+    let from_direct = quality::schedule::traces_first_bounce(settings, shared.scene_plan.as_ref());
+    let report = if path_traced || (!from_direct && settings.bounces.fixed() == Some(1)) {
+        None
+    } else {
+        let expected = settings.bounces.fixed().unwrap_or(8).saturating_sub(1) as u64;
+        let bar = progress.bar("bounces", samples * (expected + from_direct as u64).max(1));
+        let gathered = crate::bounce::FaceIrradiance {
+            irradiance: light.indirect.clone(),
+            back: std::mem::take(&mut light.indirect_back),
+        };
+        // Emissive surfaces' own texels keep their gathered first bounce (`gather::emitter`).
+        let (lit, kept) = if from_direct {
+            let lit = crate::bounce::FaceIrradiance {
+                irradiance: light.direct.clone(),
+                back: direct::back_faces(world, texels, settings.seed, settings.denoise),
+            };
+            let kept: Vec<bool> = (0..texels.sample_count())
+                .map(|s| emitter::on_emitter(scene, texels, s))
+                .collect();
+            (lit, kept)
+        } else {
+            (
+                crate::bounce::FaceIrradiance {
+                    irradiance: Vec::new(),
+                    back: Vec::new(),
+                },
+                Vec::new(),
+            )
+        };
+        // Auto sets the first bounce's rays from a pilot of its own.
+        let mut rays = quality::schedule::first_bounce_rays(settings, shared.scene_plan.as_ref());
+        let pilot = if from_direct && shared.scene_plan.is_some() && settings.bounce_rays.is_none() {
+            let pilot = quality::lightmap_rays(world, reach, &lit, (&kept, &gathered.irradiance), rays, settings)?;
+            rays = pilot.chosen_rays;
+            timer.lap("plan-first-bounce");
+            Some(pilot)
+        } else {
+            None
+        };
+        let start_from = || match from_direct {
+            true => crate::bounce::First::Direct {
+                light: &lit,
+                rays,
+                gathered: &gathered,
+                kept: &kept,
+            },
+            false => crate::bounce::First::Gathered(&gathered),
+        };
+        let start = Instant::now();
+        let mut bounced = backends.bounces(world, start_from(), &light.direct, reach, settings, &|n| bar.inc(n))?;
+        // `bench`'s repeats, each the same result: the pass counts at its fastest run.
+        let once = start.elapsed();
+        let (mut fastest, mut spent) = (once, once);
+        for _ in 1..options.bounce_repeat {
+            let start = Instant::now();
+            bounced = backends.bounces(world, start_from(), &light.direct, reach, settings, &|_| {})?;
+            let took = start.elapsed();
+            (fastest, spent) = (fastest.min(took), spent + took);
+        }
+        bar.finish_and_clear();
+        // A single bounce has no layers to split.
+        if settings.bounce_layers && bounced.report.count > 1 {
+            if !from_direct {
+                bounce_layers.push(gathered.irradiance);
+            }
+            bounce_layers.extend(bounced.layers);
+        }
+        if from_direct {
+            // Every bounce was traced here, emitters' own gathered first bounce kept in it.
+            light.indirect = bounced.later;
+            light.variance = bounced.variance;
+        } else {
+            for (e, l) in light.indirect.iter_mut().zip(&bounced.later) {
+                *e += *l;
+            }
+            for (v, l) in light.variance.iter_mut().zip(&bounced.variance) {
+                *v += *l;
+            }
+        }
+        let mut report = bounced.report;
+        report.first_pilot = pilot;
+        timer.leave_out(spent - fastest);
+        timer.lap("bounce");
+        Some(report)
+    };
+    Ok((report, bounce_layers))
+}
+
+/// Pass 9, the denoiser: filters the indirect light and area lights' direct light per texel,
+/// with one set of weights, and each sample of `light` takes its texel's change. Returns the
+/// report and the per-texel direct and indirect light, filtered.
+fn denoise(
+    after: After,
+    backends: &mut Backends,
+    reach: &ReachRays,
+    light: &mut Light,
+    direct_light: &DirectLight,
+    timer: &mut Timer,
+) -> Result<(Option<crate::denoise::DenoiseReport>, Vec<Vec3>, Vec<Vec3>)> {
+    let (world, texels) = (after.world, &after.shared.texels);
+    let emitted = emitter_direct(world.scene, texels, &direct_light.per_light);
+    let mut direct_texels = texels.resolve(&light.direct);
+    let mut indirect_texels = texels.resolve(&light.indirect);
+    let denoised = if after.settings.denoise {
+        let lookup = crate::texels::lookup::LightmapLookup::new(texels);
+        let guide = crate::denoise::Guide::new(texels, &lookup, reach);
+        let per_sample: Vec<f32> = light
+            .variance
+            .iter()
+            .zip(&direct_light.emitter_variance)
+            .map(|(a, b)| a + b)
+            .collect();
+        let emitted_texels = texels.resolve(&emitted);
+        let noisy = crate::denoise::Noisy {
+            layers: vec![indirect_texels.clone(), emitted_texels.clone()],
+            variance: crate::denoise::resolve_variance(texels, &per_sample),
+        };
+        let (filtered, hardware) = backends.denoise(world, &guide, &noisy)?;
+        let (ind, emi) = (&filtered.layers[0], &filtered.layers[1]);
+        for s in 0..texels.sample_count() {
+            let t = texels.sample_texel[s] as usize;
+            light.indirect[s] += ind[t] - indirect_texels[t];
+            light.direct[s] += emi[t] - emitted_texels[t];
+        }
+        for t in 0..texels.texel_count() {
+            direct_texels[t] += emi[t] - emitted_texels[t];
+        }
+        indirect_texels = filtered.layers[0].clone();
+        timer.lap("denoise");
+        Some(crate::denoise::DenoiseReport {
+            hardware,
+            levels: crate::denoise::LEVELS,
+            relative_noise_before: crate::denoise::relative_noise(&noisy),
+            relative_noise_after: crate::denoise::relative_noise(&filtered),
+        })
+    } else {
+        None
+    };
+    Ok((denoised, direct_texels, indirect_texels))
 }
 
 /// The atlas and its texels, with the warnings they gave: the passes every shard shares
@@ -535,7 +573,7 @@ fn lay_out(world: World, settings: &BakeSettings, max_memory: Option<u64>, timer
     let mut warnings = Vec::new();
     let atlas = unwrap::unwrap(scene, settings)?;
     warnings.extend(atlas.warnings.iter().cloned());
-    check_memory(scene, &atlas, settings, max_memory)?;
+    crate::memory::check_memory(scene, &atlas, settings, max_memory)?;
     timer.lap("unwrap");
 
     let mut texels = texels::rasterize(scene, &atlas, settings.supersample);
@@ -581,8 +619,11 @@ fn share(
     // The reference path tracer and the lightmap's first bounce need no RSM.
     let rsm_free = settings.method == Method::Reference || (settings.method == Method::Lightmap && !auto);
     let (mut plans, rsm_plan) = match &direct {
-        Some(d) if auto => plan_rsms(scene, &texels, &d.per_light, &atlas, settings),
-        Some(d) if !rsm_free => (Vec::new(), fixed_rsms(scene, &d.per_light, settings, &mut warnings)),
+        Some(d) if auto => quality::schedule::plan_rsms(scene, &texels, &d.per_light, &atlas, settings),
+        Some(d) if !rsm_free => (
+            Vec::new(),
+            quality::schedule::fixed_rsms(scene, &d.per_light, settings, &mut warnings),
+        ),
         _ => (Vec::new(), RsmPlan::uniform(scene, settings.rsm_size)),
     };
     let rsms = if rsm_free {
@@ -617,16 +658,18 @@ fn share(
         (methods, clear)
     };
     let mut rsms = rsms;
-    let coarse = Coarse {
+    let far_fields = quality::coarse::FarFields {
         world,
         texels: &texels,
         settings,
         rsm_plan: &rsm_plan,
         scene_plan: scene_plan.as_ref(),
         clear: &clear,
+        on_gpu: backends.device.is_some(),
     };
     if !rsm_free {
-        coarse.apply(backends, &mut rsms, &mut plans, &mut methods, &mut warnings)?;
+        let mut draw = |plan: &RsmPlan| backends.rsms(world, &texels, plan);
+        far_fields.apply(&mut draw, &mut rsms, &mut plans, &mut methods, &mut warnings)?;
         timer.lap("coarse");
     }
     Ok(Shared {
@@ -640,130 +683,6 @@ fn share(
         warnings,
         stages: backends.stages.clone(),
     })
-}
-
-/// `quality::coarse`: the sources whose estimator `rsm-full` with far fields replaces, at no
-/// more error and less cost (their RSMs in `rsms` given the far fields).
-struct Coarse<'a> {
-    world: World<'a>,
-    texels: &'a Texels,
-    settings: &'a BakeSettings,
-    rsm_plan: &'a RsmPlan,
-    /// Auto's scene plan; `None` under a fixed preset.
-    scene_plan: Option<&'a quality::ScenePlan>,
-    /// Under a fixed preset, the sources the leak probe found nothing in the way of.
-    clear: &'a [SourceId],
-}
-
-impl Coarse<'_> {
-    /// Replaces in `rsms` the RSMs of every source whose estimator `rsm-full` with far fields
-    /// replaces, recording why in its plan (auto) or in `methods` and `warnings` (presets).
-    fn apply(
-        &self,
-        backends: &mut Backends,
-        rsms: &mut Vec<Rsm>,
-        plans: &mut [quality::LightPlan],
-        methods: &mut Vec<(SourceId, Method)>,
-        warnings: &mut Vec<String>,
-    ) -> Result<()> {
-        let (world, texels, settings) = (self.world, self.texels, self.settings);
-        let (scene_plan, clear) = (self.scene_plan, self.clear);
-        if settings.method == Method::Reference {
-            return Ok(());
-        }
-        // The GPU's `rsm-full` sums every pixel, far fields or not.
-        if backends.device.is_some() {
-            return Ok(());
-        }
-        let cost = quality::CostModel::for_backend(Hardware::Cpu);
-        // (source, planned size, what it gathers with now)
-        let mut candidates: Vec<(SourceId, u32, quality::coarse::Current)> = Vec::new();
-        match scene_plan {
-            Some(p) if p.chosen != quality::Choice::PerLight => return Ok(()),
-            Some(_) => {
-                for plan in plans.iter().filter(|p| !p.skipped && p.method == Method::Rsm) {
-                    let noise = quality::coarse::noise_at(plan.pilot_relative_error.unwrap_or(0.0), plan.samples);
-                    let current = quality::coarse::Current {
-                        noise,
-                        cost_s: plan.predicted_cost_s,
-                    };
-                    candidates.push((plan.source, plan.rsm_size, current));
-                }
-            }
-            None => {
-                for &source in clear {
-                    let method = methods
-                        .iter()
-                        .find(|(s, _)| *s == source)
-                        .map_or(settings.method, |m| m.1);
-                    if method != Method::Rsm {
-                        continue;
-                    }
-                    let mine = owned_by(rsms, source);
-                    let noise = quality::coarse::noise(world, texels, mine, method, settings.samples, settings.seed);
-                    let current = quality::coarse::Current {
-                        noise,
-                        cost_s: cost.polar_s(texels, mine.iter().map(Rsm::weighted_faces).sum(), settings.samples),
-                    };
-                    candidates.push((source, settings.rsm_size, current));
-                }
-            }
-        }
-        if candidates.is_empty() {
-            return Ok(());
-        }
-        // Every rung k of every candidate's ladder, drawn in one pass per rung.
-        let numbering = Numbering::of(world.scene);
-        let ladders: Vec<Vec<u32>> = candidates.iter().map(|c| quality::coarse::ladder(c.1)).collect();
-        let rungs = ladders.iter().map(Vec::len).max().unwrap_or(0);
-        let mut drawn: Vec<Vec<(u32, Vec<Rsm>)>> = vec![Vec::new(); candidates.len()];
-        for k in 0..rungs {
-            let mut plan = RsmPlan {
-                sizes: vec![None; numbering.direct_count()],
-                fits: self.rsm_plan.fits.clone(),
-            };
-            for ((source, _, _), ladder) in candidates.iter().zip(&ladders) {
-                if let (Some(i), Some(&s)) = (numbering.direct_index(*source), ladder.get(k)) {
-                    plan.sizes[i] = Some(s);
-                }
-            }
-            let coarse = backends.rsms(world, texels, &plan)?;
-            for (((source, _, _), ladder), d) in candidates.iter().zip(&ladders).zip(&mut drawn) {
-                if let Some(&s) = ladder.get(k) {
-                    d.push((s, owned_by(&coarse, *source).to_vec()));
-                }
-            }
-        }
-        for ((source, _, current), coarser) in candidates.iter().zip(drawn) {
-            let planned = owned_by(rsms, *source);
-            let Some(mut choice) =
-                quality::coarse::choose(world, texels, planned, coarser, current, settings.target_error, &cost)
-            else {
-                continue;
-            };
-            // The coarse RSMs take the planned ones' place.
-            rsms.splice(owned_range(rsms, *source), std::mem::take(&mut choice.rsms));
-            if let Some(plan) = plans.iter_mut().find(|p| p.source == *source) {
-                plan.candidates.push(quality::Candidate {
-                    method: Method::RsmFull,
-                    samples: choice.lit as u32,
-                    pilot_relative_error: Some(choice.bias),
-                    predicted_cost_s: choice.cost_s,
-                    admissible: true,
-                });
-                plan.method = Method::RsmFull;
-                plan.samples = choice.lit as u32;
-                plan.pilot_relative_error = None;
-                plan.predicted_cost_s = choice.cost_s;
-                plan.reasons.push(choice.reason.clone());
-            } else {
-                methods.retain(|(s, _)| s != source);
-                methods.push((*source, Method::RsmFull));
-                warnings.push(format!("{}: {}", source.name(world.scene), choice.reason));
-            }
-        }
-        Ok(())
-    }
 }
 
 /// Direct light of every sample of `texels`: punctual lights and emitters, with (denoiser on)
@@ -815,7 +734,7 @@ fn light(
     };
 
     let samples = texels.sample_count() as u64;
-    let groups = gather_groups(settings, shared);
+    let groups = quality::schedule::gather_groups(settings, &shared.planned());
     let bar = progress.bar("indirect", samples * 2 * groups.len() as u64);
     let mut indirect = vec![Vec3::ZERO; texels.sample_count()];
     let mut indirect_back = vec![Vec3::ZERO; texels.sample_count()];
@@ -934,168 +853,4 @@ fn build_bvh(scene: &Scene, for_gpu: bool) -> Result<SceneBvh> {
             )
         },
     )
-}
-
-fn check_memory(scene: &Scene, atlas: &Atlas, settings: &BakeSettings, limit: Option<u64>) -> Result<()> {
-    let Some(limit) = limit else { return Ok(()) };
-    let need = estimate_memory(scene, atlas, settings);
-    if need <= limit {
-        return Ok(());
-    }
-    Err(BakeError::setting(format!(
-        "the bake needs about {} MiB (atlas {}×{} × {} page(s), RSMs of {}²), more than --max-memory {} MiB; lower --resolution, --supersample or --rsm-size",
-        need >> 20,
-        atlas.width,
-        atlas.height,
-        atlas.page_count,
-        settings.rsm_size,
-        limit >> 20
-    )))
-}
-
-/// `auto`'s per-source plans and the RSMs they ask for.
-fn plan_rsms(
-    scene: &Scene,
-    texels: &Texels,
-    direct_per_light: &[Vec<Vec3>],
-    atlas: &Atlas,
-    settings: &BakeSettings,
-) -> (Vec<quality::LightPlan>, RsmPlan) {
-    let (plans, fits) = quality::plan_sizes(scene, texels, direct_per_light, atlas.texels_per_metre, settings);
-    let sizes = plans.iter().map(|p| (!p.skipped).then_some(p.rsm_size)).collect();
-    (plans, RsmPlan { sizes, fits })
-}
-
-/// A fixed preset's RSMs: every source at the preset's size, but those below the noise floor,
-/// each named in a warning.
-fn fixed_rsms(
-    scene: &Scene,
-    direct_per_light: &[Vec<Vec3>],
-    settings: &BakeSettings,
-    warnings: &mut Vec<String>,
-) -> RsmPlan {
-    let skipped = quality::below_noise_floor(direct_per_light, settings.target_error);
-    let numbering = Numbering::of(scene);
-    for (i, why) in skipped.iter().enumerate() {
-        if let Some(why) = why {
-            warnings.push(format!("{}: {why}", numbering.direct_source(i).name(scene)));
-        }
-    }
-    RsmPlan {
-        sizes: skipped
-            .iter()
-            .map(|s| s.is_none().then_some(settings.rsm_size))
-            .collect(),
-        fits: Vec::new(),
-    }
-}
-
-/// One gather per (method, samples, radius) group: every light under fixed quality, or auto's
-/// plans, or auto's one reference gather for every light.
-fn gather_groups(settings: &BakeSettings, shared: &Shared) -> Vec<(GatherParams, Vec<Rsm>)> {
-    let (rsms, plans, scene_plan) = (&shared.rsms, &shared.plans, shared.scene_plan.as_ref());
-    let base = gather_params(settings);
-    if traces_first_bounce(settings, shared) {
-        return Vec::new();
-    }
-    if let Some(reference) = scene_plan
-        .filter(|p| p.chosen == quality::Choice::Reference)
-        .and_then(|p| p.reference.as_ref())
-    {
-        let params = GatherParams {
-            method: Method::Reference,
-            samples: reference.samples,
-            ..base
-        };
-        return vec![(params, Vec::new())];
-    }
-    if scene_plan.is_none() && base.method == Method::Reference {
-        return vec![(base, Vec::new())];
-    }
-    let mut groups: Vec<(GatherParams, Vec<Rsm>)> = Vec::new();
-    for r in rsms {
-        let params = if scene_plan.is_none() {
-            match shared.methods.iter().find(|(s, _)| *s == r.owner) {
-                // `fixed_methods`: `rsm` over the lit pixels' whole spread, as `vpl` samples it.
-                Some((_, method)) => GatherParams {
-                    method: *method,
-                    radius: SampleRadius::COVER,
-                    ..base
-                },
-                None => base,
-            }
-        } else {
-            let Some(plan) = plans.iter().find(|p| p.source == r.owner) else {
-                continue;
-            };
-            GatherParams {
-                method: plan.method,
-                samples: plan.samples,
-                radius: plan.radius,
-                ..base
-            }
-        };
-        match groups
-            .iter_mut()
-            .find(|(p, _)| p.method == params.method && p.samples == params.samples && p.radius == params.radius)
-        {
-            Some((_, g)) => g.push(r.clone()),
-            None => groups.push((params, vec![r.clone()])),
-        }
-    }
-    groups
-}
-
-/// Whether the first bounce is traced from the direct light's lightmap (`--method lightmap`,
-/// or auto's choice of it) rather than gathered.
-fn traces_first_bounce(settings: &BakeSettings, shared: &Shared) -> bool {
-    match &shared.scene_plan {
-        Some(plan) => plan.chosen == quality::Choice::Lightmap,
-        None => settings.method == Method::Lightmap,
-    }
-}
-
-/// The first bounce's rays a texel sample face where the lightmap traces it: auto's plan, or
-/// the preset's.
-fn first_bounce_rays(settings: &BakeSettings, shared: &Shared) -> u32 {
-    match shared.scene_plan.as_ref().and_then(|p| p.lightmap.as_ref()) {
-        Some(plan) if settings.bounce_rays.is_none() => plan.samples,
-        _ => settings.rays_for_bounce(1),
-    }
-}
-
-pub fn gather_params(settings: &BakeSettings) -> GatherParams {
-    GatherParams {
-        bounces: settings.bounces,
-        method: settings.method,
-        samples: settings.samples,
-        radius: settings.sample_radius,
-        seed: settings.seed,
-    }
-}
-
-/// Lays per-texel values onto pages and dilates them `dilation` rings into the padding;
-/// `layers` (per bounce, per texel) become each page's bounce layers.
-pub fn build_pages(texels: &Texels, d: &[Vec3], ind: &[Vec3], layers: &[Vec<Vec3>], dilation: u32) -> Vec<Page> {
-    let mut pages: Vec<Page> = (0..texels.page_count)
-        .map(|_| {
-            let mut p = Page::new(texels.width, texels.height);
-            p.bounce_layers = vec![vec![Vec3::ZERO; p.direct.len()]; layers.len()];
-            p
-        })
-        .collect();
-    for i in 0..texels.texel_count() {
-        let page = &mut pages[texels.page[i] as usize];
-        let px = texels.pixel[i] as usize;
-        page.direct[px] = d[i];
-        page.indirect[px] = ind[i];
-        page.coverage[px] = 1.0;
-        for (layer, values) in page.bounce_layers.iter_mut().zip(layers) {
-            layer[px] = values[i];
-        }
-    }
-    for page in &mut pages {
-        post::dilate(page, dilation);
-    }
-    pages
 }

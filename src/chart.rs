@@ -12,7 +12,6 @@ use glam::Vec3;
 use plotters::prelude::*;
 use serde::Serialize;
 
-use crate::bake::gather_params;
 use crate::bvh::{SceneBvh, World};
 use crate::denoise::{Denoiser, cpu::CpuDenoiser, resolve_variance};
 use crate::direct;
@@ -23,6 +22,7 @@ use crate::gather::Gatherer;
 use crate::gather::cpu::CpuGatherer;
 use crate::output::staging::Staging;
 use crate::progress::Progress;
+use crate::quality::schedule::gather_params;
 use crate::rsm::cpu::CpuRsmRenderer;
 use crate::rsm::plan::render_rsms;
 use crate::scene::Scene;

@@ -61,6 +61,7 @@ pub mod gather;
 pub mod gpu;
 pub mod lanes;
 pub mod light;
+pub mod memory;
 pub mod output;
 pub mod post;
 pub mod preview;

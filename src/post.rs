@@ -3,6 +3,8 @@
 
 use glam::Vec3;
 
+use crate::texels::Texels;
+
 /// A lightmap page: per-texel irradiance layers and coverage.
 #[derive(Clone, Debug)]
 pub struct Page {
@@ -89,6 +91,32 @@ pub fn dilate(page: &mut Page, iterations: u32) {
         }
     }
     page.filled = filled;
+}
+
+/// Lays per-texel values onto pages and dilates them `dilation` rings into the padding;
+/// `layers` (per bounce, per texel) become each page's bounce layers.
+pub fn build_pages(texels: &Texels, d: &[Vec3], ind: &[Vec3], layers: &[Vec<Vec3>], dilation: u32) -> Vec<Page> {
+    let mut pages: Vec<Page> = (0..texels.page_count)
+        .map(|_| {
+            let mut p = Page::new(texels.width, texels.height);
+            p.bounce_layers = vec![vec![Vec3::ZERO; p.direct.len()]; layers.len()];
+            p
+        })
+        .collect();
+    for i in 0..texels.texel_count() {
+        let page = &mut pages[texels.page[i] as usize];
+        let px = texels.pixel[i] as usize;
+        page.direct[px] = d[i];
+        page.indirect[px] = ind[i];
+        page.coverage[px] = 1.0;
+        for (layer, values) in page.bounce_layers.iter_mut().zip(layers) {
+            layer[px] = values[i];
+        }
+    }
+    for page in &mut pages {
+        dilate(page, dilation);
+    }
+    pages
 }
 
 #[cfg(test)]

@@ -19,13 +19,17 @@
 
 use glam::Vec3;
 
-use super::{CostModel, PILOT_SAMPLES, pilot_receivers};
+use super::{Candidate, Choice as SceneChoice, CostModel, LightPlan, PILOT_SAMPLES, ScenePlan, pilot_receivers};
 use crate::bvh::World;
+use crate::error::Result;
 use crate::gather::GatherParams;
 use crate::gather::cpu::CpuGatherer;
 use crate::gather::rsm::NEAR_BLOCK;
+use crate::rsm::plan::{RsmPlan, owned_by, owned_range};
 use crate::rsm::{Rsm, RsmImage};
 use crate::settings::Method;
+use crate::settings::{BakeSettings, Hardware};
+use crate::source::{Numbering, SourceId};
 use crate::texels::Texels;
 
 /// Face sizes of the ladder under `size`: halving down to 16 pixels a side.
@@ -227,6 +231,131 @@ pub fn noise(world: World, texels: &Texels, own: &[Rsm], method: Method, samples
     let gatherer = CpuGatherer { world };
     let pilot = super::pilot_relative_error(&gatherer, own, method, PILOT_SAMPLES, &pilot_receivers(texels), seed);
     noise_at(pilot, samples)
+}
+
+/// The sources whose estimator `rsm-full` with far fields replaces, at no more error and less
+/// cost (their RSMs in `rsms` given the far fields).
+pub struct FarFields<'a> {
+    pub world: World<'a>,
+    pub texels: &'a Texels,
+    pub settings: &'a BakeSettings,
+    pub rsm_plan: &'a RsmPlan,
+    /// Auto's scene plan; `None` under a fixed preset.
+    pub scene_plan: Option<&'a ScenePlan>,
+    /// Under a fixed preset, the sources the leak probe found nothing in the way of.
+    pub clear: &'a [SourceId],
+    /// The gather runs on the GPU, whose `rsm-full` sums every pixel, far fields or not.
+    pub on_gpu: bool,
+}
+
+impl FarFields<'_> {
+    /// Replaces in `rsms` the RSMs of every source whose estimator `rsm-full` with far fields
+    /// replaces, recording why in its plan (auto) or in `methods` and `warnings` (presets).
+    /// `draw` renders the RSMs a plan asks for.
+    pub fn apply(
+        &self,
+        draw: &mut dyn FnMut(&RsmPlan) -> Result<Vec<Rsm>>,
+        rsms: &mut Vec<Rsm>,
+        plans: &mut [LightPlan],
+        methods: &mut Vec<(SourceId, Method)>,
+        warnings: &mut Vec<String>,
+    ) -> Result<()> {
+        let (world, texels, settings) = (self.world, self.texels, self.settings);
+        let (scene_plan, clear) = (self.scene_plan, self.clear);
+        if settings.method == Method::Reference {
+            return Ok(());
+        }
+        if self.on_gpu {
+            return Ok(());
+        }
+        let cost = CostModel::for_backend(Hardware::Cpu);
+        // (source, planned size, what it gathers with now)
+        let mut candidates: Vec<(SourceId, u32, Current)> = Vec::new();
+        match scene_plan {
+            Some(p) if p.chosen != SceneChoice::PerLight => return Ok(()),
+            Some(_) => {
+                for plan in plans.iter().filter(|p| !p.skipped && p.method == Method::Rsm) {
+                    let noise = noise_at(plan.pilot_relative_error.unwrap_or(0.0), plan.samples);
+                    let current = Current {
+                        noise,
+                        cost_s: plan.predicted_cost_s,
+                    };
+                    candidates.push((plan.source, plan.rsm_size, current));
+                }
+            }
+            None => {
+                for &source in clear {
+                    let method = methods
+                        .iter()
+                        .find(|(s, _)| *s == source)
+                        .map_or(settings.method, |m| m.1);
+                    if method != Method::Rsm {
+                        continue;
+                    }
+                    let mine = owned_by(rsms, source);
+                    let noise = noise(world, texels, mine, method, settings.samples, settings.seed);
+                    let current = Current {
+                        noise,
+                        cost_s: cost.polar_s(texels, mine.iter().map(Rsm::weighted_faces).sum(), settings.samples),
+                    };
+                    candidates.push((source, settings.rsm_size, current));
+                }
+            }
+        }
+        if candidates.is_empty() {
+            return Ok(());
+        }
+        // Every rung k of every candidate's ladder, drawn in one pass per rung.
+        let numbering = Numbering::of(world.scene);
+        let ladders: Vec<Vec<u32>> = candidates.iter().map(|c| ladder(c.1)).collect();
+        let rungs = ladders.iter().map(Vec::len).max().unwrap_or(0);
+        let mut drawn: Vec<Vec<(u32, Vec<Rsm>)>> = vec![Vec::new(); candidates.len()];
+        for k in 0..rungs {
+            let mut plan = RsmPlan {
+                sizes: vec![None; numbering.direct_count()],
+                fits: self.rsm_plan.fits.clone(),
+            };
+            for ((source, _, _), ladder) in candidates.iter().zip(&ladders) {
+                if let (Some(i), Some(&s)) = (numbering.direct_index(*source), ladder.get(k)) {
+                    plan.sizes[i] = Some(s);
+                }
+            }
+            let coarse = draw(&plan)?;
+            for (((source, _, _), ladder), d) in candidates.iter().zip(&ladders).zip(&mut drawn) {
+                if let Some(&s) = ladder.get(k) {
+                    d.push((s, owned_by(&coarse, *source).to_vec()));
+                }
+            }
+        }
+        for ((source, _, current), coarser) in candidates.iter().zip(drawn) {
+            let planned = owned_by(rsms, *source);
+            let Some(mut choice) = choose(world, texels, planned, coarser, current, settings.target_error, &cost)
+            else {
+                continue;
+            };
+            // The coarse RSMs take the planned ones' place.
+            rsms.splice(owned_range(rsms, *source), std::mem::take(&mut choice.rsms));
+            if let Some(plan) = plans.iter_mut().find(|p| p.source == *source) {
+                plan.candidates.push(Candidate {
+                    method: Method::RsmFull,
+                    samples: choice.lit as u32,
+                    pilot_relative_error: Some(choice.bias),
+                    predicted_cost_s: choice.cost_s,
+                    admissible: true,
+                });
+                plan.method = Method::RsmFull;
+                plan.samples = choice.lit as u32;
+                plan.pilot_relative_error = None;
+                plan.predicted_cost_s = choice.cost_s;
+                plan.reasons.push(choice.reason.clone());
+            } else {
+                methods.retain(|(s, _)| s != source);
+                methods.push((*source, Method::RsmFull));
+                warnings.push(format!("{}: {}", source.name(world.scene), choice.reason));
+            }
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]

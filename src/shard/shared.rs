@@ -24,6 +24,18 @@ pub struct Shared {
     pub stages: Vec<(crate::backend::Stage, crate::settings::Hardware)>,
 }
 
+impl Shared {
+    /// What the gathers follow: the RSMs and the plans made for them.
+    pub fn planned(&self) -> quality::schedule::Planned<'_> {
+        quality::schedule::Planned {
+            rsms: &self.rsms,
+            plans: &self.plans,
+            scene_plan: self.scene_plan.as_ref(),
+            methods: &self.methods,
+        }
+    }
+}
+
 /// The atlas with its instances and warnings, which the manifest's `Atlas` leaves out.
 pub mod whole_atlas {
     use serde::{Deserialize, Deserializer, Serialize, Serializer};

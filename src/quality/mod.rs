@@ -17,6 +17,7 @@
 //!    N = 64·4σ²/E² (clamped to 16..=4096).
 
 pub mod coarse;
+pub mod schedule;
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
