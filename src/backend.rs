@@ -10,13 +10,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::bounce::{self, cpu::CpuBouncer, gpu::GpuBouncer};
 use crate::bvh::World;
-use crate::denoise::reach::ReachRays;
 use crate::denoise::{self, Denoiser, cpu::CpuDenoiser, gpu::GpuDenoiser};
 use crate::direct::{DirectLighter, cpu::CpuDirect, gpu::GpuDirect};
 use crate::error::{BakeError, Result};
 use crate::gather::{GatherOutput, GatherParams, Gatherer, cpu::CpuGatherer, gpu::GpuGatherer};
 use crate::gpu::scene::GpuScene;
 use crate::gpu::{AdapterSummary, GpuContext, GpuTexels};
+use crate::reach::ReachRays;
 use crate::rsm::plan::{RsmPlan, render_planned};
 use crate::rsm::{Rsm, cpu::CpuRsmRenderer, gpu::GpuRsmRenderer};
 use crate::settings::{Backend, Hardware, Method};
@@ -286,11 +286,11 @@ impl Backends {
                 a_sum[s] += a[s];
                 b_sum[s] += b[s];
             }
-            out.push(crate::denoise::mean(&a, &b));
+            out.push(crate::stats::mean(&a, &b));
         }
         Ok(crate::shard::DirectLight {
             per_light: out,
-            emitter_variance: crate::denoise::from_halves(&a_sum, &b_sum).1,
+            emitter_variance: crate::stats::from_halves(&a_sum, &b_sum).1,
         })
     }
 

@@ -11,13 +11,13 @@ use glam::Vec3;
 use crate::backend::Probe;
 pub use crate::backend::{BackendReport, Backends};
 use crate::bvh::{SceneBvh, World};
-use crate::denoise::reach::ReachRays;
 use crate::direct;
 use crate::error::{BakeError, Result};
 use crate::gather::{GatherOutput, GatherParams, emitter};
 use crate::post::{self, Page};
 use crate::progress::Progress;
 use crate::quality;
+use crate::reach::ReachRays;
 use crate::rsm::Rsm;
 use crate::rsm::plan::RsmPlan;
 use crate::scene::Scene;
@@ -788,7 +788,7 @@ fn light(
 }
 
 /// The gather of one group, with the variance of each sample's estimate; with `split`, as two
-/// independent half-sample estimates (`denoise::halves`) whose mean is the result and whose
+/// independent half-sample estimates (`stats::halves`) whose mean is the result and whose
 /// difference the variance. `rsm-full` sums every pixel and has no noise to split.
 fn gather_halves(
     backends: &mut Backends,
@@ -804,7 +804,7 @@ fn gather_halves(
         return Ok((output, vec![0.0; texels.sample_count()]));
     }
     let mut outputs = Vec::with_capacity(2);
-    for (samples, seed) in crate::denoise::halves(params.samples, params.seed) {
+    for (samples, seed) in crate::stats::halves(params.samples, params.seed) {
         let half = GatherParams {
             samples,
             seed,
@@ -813,10 +813,10 @@ fn gather_halves(
         outputs.push(backends.gather(world, texels, rsms, &half, progress)?);
     }
     let (a, b) = (&outputs[0], &outputs[1]);
-    let (irradiance, variance) = crate::denoise::from_halves(&a.irradiance, &b.irradiance);
+    let (irradiance, variance) = crate::stats::from_halves(&a.irradiance, &b.irradiance);
     let output = GatherOutput {
         irradiance,
-        back: crate::denoise::mean(&a.back, &b.back),
+        back: crate::stats::mean(&a.back, &b.back),
         samples: a.samples + b.samples,
     };
     Ok((output, variance))

@@ -140,8 +140,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
     let direct = texels.resolve(&direct_samples);
     let renderer = CpuRsmRenderer { bvh: &bvh };
     let gatherer = CpuGatherer { world };
-    let reach =
-        crate::denoise::reach::ReachRays::new(world, &texels, &atlas, opts.base.seed, crate::denoise::REACH_TEXELS);
+    let reach = crate::reach::ReachRays::new(world, &texels, &atlas, opts.base.seed, crate::denoise::REACH_TEXELS);
     let bouncer = crate::bounce::cpu::CpuBouncer::new(world);
     let lit = crate::bounce::FaceIrradiance {
         irradiance: direct_samples.clone(),
@@ -203,7 +202,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
     // The gather as two half-sample estimates, denoised: what `--denoise on` bakes.
     let filtered = |settings: &BakeSettings| -> Result<(Vec<Vec3>, u64, f64)> {
         let start = Instant::now();
-        let [a, b] = crate::denoise::halves(settings.samples, settings.seed).map(|(samples, seed)| {
+        let [a, b] = crate::stats::halves(settings.samples, settings.seed).map(|(samples, seed)| {
             indirect(&BakeSettings {
                 samples,
                 seed,
@@ -211,7 +210,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
             })
         });
         let (a, b) = (a?.0, b?.0);
-        let (value, variance) = crate::denoise::from_halves(&a.irradiance, &b.irradiance);
+        let (value, variance) = crate::stats::from_halves(&a.irradiance, &b.irradiance);
         let noisy = crate::denoise::Noisy {
             layers: vec![texels.resolve(&value)],
             variance: resolve_variance(&texels, &variance),

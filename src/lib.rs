@@ -67,6 +67,7 @@ pub mod post;
 pub mod preview;
 pub mod progress;
 pub mod quality;
+pub mod reach;
 pub mod rsm;
 pub mod sampling;
 pub mod scene;
@@ -74,6 +75,7 @@ pub mod seams;
 pub mod settings;
 pub mod shard;
 pub mod source;
+pub mod stats;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
 pub mod texels;

@@ -149,8 +149,8 @@ pub fn seam_error(pages: &[Page], samples: &[SeamSample]) -> f32 {
         .collect();
     let (mut diff, mut mean) = (0.0f64, 0.0f64);
     for s in samples {
-        let a = crate::denoise::luminance(lookup(&combined, &taps(w, h, s.page_a, s.a)));
-        let b = crate::denoise::luminance(lookup(&combined, &taps(w, h, s.page_b, s.b)));
+        let a = crate::stats::luminance(lookup(&combined, &taps(w, h, s.page_a, s.a)));
+        let b = crate::stats::luminance(lookup(&combined, &taps(w, h, s.page_b, s.b)));
         diff += ((a - b) as f64).powi(2);
         mean += 0.5 * (a + b) as f64;
     }

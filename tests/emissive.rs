@@ -583,7 +583,7 @@ fn a_panels_view_into_its_gap_sends_what_leaves_the_gap() {
         .find(|m| m.name.starts_with("cbox.Material"))
         .expect("the white material")
         .base_color;
-    let radiance = lightbake::denoise::luminance(scene.materials[em.material as usize].emissive);
+    let radiance = lightbake::stats::luminance(scene.materials[em.material as usize].emissive);
     // Distance in the ceiling's plane from the panel's outline.
     let outline = |x: f32, z: f32| {
         let (dx, dz) = ((lo.x - x).max(x - hi.x), (lo.z - z).max(z - hi.z));
@@ -615,7 +615,7 @@ fn a_panels_view_into_its_gap_sends_what_leaves_the_gap() {
             }
         }
     }
-    let expected = lightbake::denoise::luminance(rho) as f64 * std::f64::consts::PI * radiance as f64 * w;
+    let expected = lightbake::stats::luminance(rho) as f64 * std::f64::consts::PI * radiance as f64 * w;
     eprintln!("the upward view sends {sent:.0} lm, the gap lets out {expected:.0} lm");
     assert!(
         (sent / expected - 1.0).abs() < 0.05,

@@ -346,19 +346,14 @@ fn the_gpu_denoiser_matches_the_cpu() {
         };
         let gscene = GpuScene::upload_with(&gpu, &scene, Some(&bvh)).unwrap();
         let lookup = lightbake::texels::lookup::LightmapLookup::new(&baked.texels);
-        let reach = lightbake::denoise::reach::ReachRays::new(
-            world,
-            &baked.texels,
-            &baked.atlas,
-            7,
-            lightbake::denoise::REACH_TEXELS,
-        );
+        let reach =
+            lightbake::reach::ReachRays::new(world, &baked.texels, &baked.atlas, 7, lightbake::denoise::REACH_TEXELS);
         let guide = Guide::new(&baked.texels, &lookup, &reach);
         let indirect = baked.texels.resolve(&baked.indirect);
         // A noise level of a fifth of each texel's light, and a second layer filtered with it.
         let variance = indirect
             .iter()
-            .map(|e| (0.2 * lightbake::denoise::luminance(*e)).powi(2))
+            .map(|e| (0.2 * lightbake::stats::luminance(*e)).powi(2))
             .collect();
         let direct = baked.texels.resolve(&baked.direct);
         let input = Noisy {

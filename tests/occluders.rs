@@ -40,7 +40,7 @@ fn bake(b: &SceneBuilder, settings: &BakeSettings) -> Baked {
 fn mean_indirect(b: &Baked, name: &str) -> f64 {
     let s = samples_of(b, name);
     s.iter()
-        .map(|&i| lightbake::denoise::luminance(b.indirect[i]) as f64)
+        .map(|&i| lightbake::stats::luminance(b.indirect[i]) as f64)
         .sum::<f64>()
         / s.len() as f64
 }

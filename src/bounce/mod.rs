@@ -43,10 +43,10 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::denoise::luminance;
-use crate::denoise::reach::ReachRays;
 use crate::error::Result;
+use crate::reach::ReachRays;
 use crate::settings::{BakeSettings, Bounces, Hardware};
+use crate::stats::luminance;
 pub use crate::texels::lookup::{LightmapLookup, texel_areas};
 pub use lookup::TexelIrradiance;
 
@@ -373,11 +373,11 @@ impl<'a, 'r> Pass<'a, 'r> {
         };
         Ok(if settings.denoise && rays >= 2 {
             // Two independent halves: their mean is the bounce, their difference its variance.
-            let halves = bouncer.bounce_runs(lit, &crate::denoise::halves(rays, settings.seed), k)?;
+            let halves = bouncer.bounce_runs(lit, &crate::stats::halves(rays, settings.seed), k)?;
             let (a, b) = (&halves[0], &halves[1]);
-            let (irradiance, var) = crate::denoise::from_halves(&a.irradiance, &b.irradiance);
+            let (irradiance, var) = crate::stats::from_halves(&a.irradiance, &b.irradiance);
             variance.par_iter_mut().zip(&var).for_each(|(v, h)| *v += *h);
-            let back = crate::denoise::mean(&a.back, &b.back);
+            let back = crate::stats::mean(&a.back, &b.back);
             FaceIrradiance { irradiance, back }
         } else {
             bouncer.bounce(lit, rays, k, settings.seed)?
@@ -386,7 +386,7 @@ impl<'a, 'r> Pass<'a, 'r> {
 }
 
 /// Texels in a gap much thinner than themselves: Ward's harmonic mean distance
-/// (`denoise::reach`, rays reaching two texels) below a quarter of a texel. Such a texel's
+/// (`reach`, rays reaching two texels) below a quarter of a texel. Such a texel's
 /// value (the ceiling above a panel hung millimetres under it, lit by the panel's top) is not
 /// what the surface around its centre receives, and a hit beside the gap would read it through
 /// the bilinear taps; so what the bounces read there is zero. A contact's first texels are not

@@ -4,11 +4,12 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use super::{Denoiser, EPSILON_L, Guide, H, LEVELS, Noisy, SIGMA_L, SIGMA_N, luminance, predicted_change};
+use super::{Denoiser, EPSILON_L, Guide, H, LEVELS, Noisy, SIGMA_L, SIGMA_N, predicted_change};
 use crate::bvh::World;
 use crate::error::Result;
 use crate::lanes::{self, Lanes, WithLanes};
 use crate::settings::Hardware;
+use crate::stats::luminance;
 
 pub struct CpuDenoiser<'a> {
     pub world: World<'a>,
@@ -427,7 +428,7 @@ mod tests {
     use super::*;
     use crate::bvh::SceneBvh;
     use crate::denoise::CURVATURE;
-    use crate::denoise::reach::ReachRays;
+    use crate::reach::ReachRays;
     use crate::testing::{bake_scene, cornell_box, load_builder, quick_settings, two_rooms};
     use crate::texels::lookup::LightmapLookup;
 

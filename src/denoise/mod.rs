@@ -33,7 +33,6 @@
 
 pub mod cpu;
 pub mod gpu;
-pub mod reach;
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -119,7 +118,7 @@ pub struct Neighbour {
 impl<'a> Guide<'a> {
     /// The guide of `texels`, with each texel's reach from `reach` (traced out to at least
     /// `REACH_TEXELS`).
-    pub fn new(texels: &'a Texels, lookup: &'a LightmapLookup, reach: &'a reach::ReachRays) -> Self {
+    pub fn new(texels: &'a Texels, lookup: &'a LightmapLookup, reach: &'a crate::reach::ReachRays) -> Self {
         // Finite, so that a shader divides by it safely.
         let r = reach
             .harmonic(REACH_TEXELS)
@@ -173,38 +172,6 @@ pub trait Denoiser {
     fn denoise(&self, guide: &Guide, input: &Noisy) -> Result<Noisy>;
 }
 
-/// How n samples split into the two half-sample estimates: (count, seed) of each.
-pub fn halves(n: u32, seed: u64) -> [(u32, u64); 2] {
-    [
-        (n / 2, seed),
-        (n - n / 2, crate::settings::BakeSettings::half_seed(seed)),
-    ]
-}
-
-/// (a + b)/2, value by value (in parallel: each value on its own).
-pub fn mean(a: &[Vec3], b: &[Vec3]) -> Vec<Vec3> {
-    a.par_iter().zip(b).map(|(a, b)| 0.5 * (*a + *b)).collect()
-}
-
-/// The two half-sample estimates' mean and variance, per sample: ((l_A − l_B)/2)².
-pub fn from_halves(a: &[Vec3], b: &[Vec3]) -> (Vec<Vec3>, Vec<f32>) {
-    let value = mean(a, b);
-    let variance = a
-        .par_iter()
-        .zip(b)
-        .map(|(a, b)| {
-            let d = 0.5 * (luminance(*a) - luminance(*b));
-            d * d
-        })
-        .collect();
-    (value, variance)
-}
-
-/// Rec. 709 luminance of a linear RGB value.
-pub fn luminance(c: Vec3) -> f32 {
-    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
-}
-
 /// What bake.json records of the denoiser.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct DenoiseReport {
@@ -219,7 +186,10 @@ pub struct DenoiseReport {
 pub fn relative_noise(n: &Noisy) -> f32 {
     let count = n.variance.len().max(1) as f64;
     let var: f64 = n.variance.iter().map(|v| v.max(0.0) as f64).sum::<f64>() / count;
-    let mean: f64 = (0..n.variance.len()).map(|t| luminance(n.value(t)) as f64).sum::<f64>() / count;
+    let mean: f64 = (0..n.variance.len())
+        .map(|t| crate::stats::luminance(n.value(t)) as f64)
+        .sum::<f64>()
+        / count;
     if mean > 0.0 { (var.sqrt() / mean) as f32 } else { 0.0 }
 }
 

@@ -11,9 +11,9 @@ use super::GatherParams;
 use super::light::PixelLight;
 use super::rsm::term;
 use crate::bvh::SceneBvh;
-use crate::denoise::luminance;
 use crate::rsm::Rsm;
 use crate::sampling::{Stream, purpose};
+use crate::stats::luminance;
 use crate::texels::Receiver;
 
 /// The lit pixels of one light, with their sampling distribution.

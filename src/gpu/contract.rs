@@ -306,7 +306,7 @@ pub struct GpuDenoiseTexel {
     pub page: u32,
     pub pixel: u32,
     pub instance: u32,
-    /// R_p (`denoise::reach`).
+    /// R_p (`reach`).
     pub reach: f32,
 }
 

@@ -626,7 +626,7 @@ const LIGHTMAP_NOISE_SHARE: f32 = 0.8;
 /// with no variance.
 pub fn lightmap_rays(
     world: World,
-    reach: &crate::denoise::reach::ReachRays,
+    reach: &crate::reach::ReachRays,
     light: &crate::bounce::FaceIrradiance,
     (kept, gathered): (&[bool], &[Vec3]),
     planned_rays: u32,
@@ -656,7 +656,7 @@ pub fn lightmap_rays(
             noisy = crate::denoise::cpu::CpuDenoiser { world }.denoise(guide, &noisy)?;
         }
         let (var, lum2) = (0..noisy.variance.len()).fold((0.0f64, 0.0f64), |(v, l), t| {
-            let lum = crate::denoise::luminance(noisy.value(t)) as f64;
+            let lum = crate::stats::luminance(noisy.value(t)) as f64;
             (v + noisy.variance[t].max(0.0) as f64, l + lum * lum)
         });
         Ok(if lum2 > 0.0 { (var / lum2).sqrt() as f32 } else { 0.0 })

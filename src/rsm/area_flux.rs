@@ -116,7 +116,7 @@ pub fn escaping_flux(images: &[RsmImage]) -> f64 {
             img.pixels
                 .iter()
                 .enumerate()
-                .map(|(k, p)| crate::denoise::luminance(p.flux) as f64 * img.escape(k) as f64)
+                .map(|(k, p)| crate::stats::luminance(p.flux) as f64 * img.escape(k) as f64)
                 .sum::<f64>()
         })
         .sum()
@@ -203,7 +203,7 @@ impl Patch<'_> {
                 let phi = self.surface.albedo * (std::f32::consts::PI * form * out * da);
                 flux += phi;
                 peak = peak.max(std::f32::consts::PI * form * out);
-                points.push((y, crate::denoise::luminance(phi), out));
+                points.push((y, crate::stats::luminance(phi), out));
             }
         }
         // One of the points, drawn by its share of the light: where the pixel's light leaves
@@ -224,7 +224,7 @@ impl Patch<'_> {
             flux,
             position: position.0,
             escape: position.2,
-            area: total / (crate::denoise::luminance(self.surface.albedo) * peak),
+            area: total / (crate::stats::luminance(self.surface.albedo) * peak),
         })
     }
 }
