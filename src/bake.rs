@@ -25,6 +25,7 @@ use crate::settings::{Backend, BakeSettings, Hardware, Method, Quality};
 use crate::shard::{DirectLight, Lit, Shared};
 use crate::source::Numbering;
 use crate::texels::{self, Texels};
+use crate::timing::Timed;
 use crate::unwrap::{self, Atlas};
 
 /// A finished bake in memory.
@@ -41,7 +42,7 @@ pub struct Baked {
     pub pages: Vec<Page>,
     /// How each page's EXR is stored (half, or f32 where half would overflow).
     pub storage: Vec<crate::output::exr::Storage>,
-    pub timings: Vec<(String, f64)>,
+    pub timings: Vec<(Timed, f64)>,
     pub gather_samples: u64,
     /// The adapter, and which backend ran each stage.
     pub backends: BackendReport,
@@ -59,12 +60,12 @@ pub struct Baked {
     pub warnings: Vec<String>,
 }
 
-struct Timer(Vec<(String, f64)>, Instant);
+struct Timer(Vec<(Timed, f64)>, Instant);
 
 impl Timer {
-    fn lap(&mut self, stage: &str) {
+    fn lap(&mut self, pass: Timed) {
         let now = Instant::now();
-        self.0.push((stage.to_string(), (now - self.1).as_secs_f64()));
+        self.0.push((pass, (now - self.1).as_secs_f64()));
         self.1 = now;
     }
 
@@ -177,7 +178,7 @@ pub fn run(
     // run; with a cache the hardware is part of the cache's key, so it is waited for first.
     let probe = Probe::start(options.backend);
     let bvh = build_bvh(&scene, options.backend != Backend::Cpu)?;
-    timer.lap("bvh");
+    timer.lap(Timed::Bvh);
     let world = World {
         scene: &scene,
         bvh: &bvh,
@@ -190,7 +191,7 @@ pub fn run(
     warnings.extend(backends.unavailable());
     backends.error()?;
     if options.backend != Backend::Cpu {
-        timer.lap("gpu-init");
+        timer.lap(Timed::GpuInit);
     }
 
     let hardware = if backends.device.is_some() {
@@ -201,7 +202,7 @@ pub fn run(
     let key = crate::shard::cache::key(&scene, settings, hardware);
     let (mut shared, from_cache) = match cache.map(|c| c.load(&key)).transpose()?.flatten() {
         Some(shared) => {
-            timer.lap("cache-read");
+            timer.lap(Timed::CacheRead);
             crate::memory::check_memory(&scene, &shared.atlas, settings, options.max_memory)?;
             (shared, true)
         }
@@ -213,7 +214,7 @@ pub fn run(
             let shared = share(layout, &mut backends, world, settings, progress, &mut timer)?;
             if let Some(c) = cache {
                 c.store(&key, &shared)?;
-                timer.lap("cache-write");
+                timer.lap(Timed::CacheWrite);
             }
             (shared, false)
         }
@@ -319,7 +320,7 @@ pub fn run(
     let reach = ReachRays::new(world, texels, atlas, settings.seed, reach_texels);
     if settings.denoise {
         reach.frames();
-        timer.lap("reach");
+        timer.lap(Timed::Reach);
     }
 
     let (bounces, bounce_layers) = bounce(after, &mut backends, &reach, &mut light, path_traced, &mut timer)?;
@@ -333,13 +334,13 @@ pub fn run(
     let seams = settings.stitch.then(|| {
         let (edges, samples) = crate::seams::seam_samples(&scene, atlas, settings.stitch_across);
         let report = crate::seams::stitch(&mut pages, edges, &samples);
-        timer.lap("seams");
+        timer.lap(Timed::Seams);
         report
     });
     let (storage, storage_warnings) =
         crate::output::exr::plan_storage(&pages, settings.exr_float, texels.texel_count());
     warnings.extend(storage_warnings);
-    timer.lap("post");
+    timer.lap(Timed::Post);
 
     let Shared {
         atlas,
@@ -451,7 +452,7 @@ fn bounce(
         let pilot = if from_direct && shared.scene_plan.is_some() && settings.bounce_rays.is_none() {
             let pilot = quality::lightmap_rays(world, reach, &lit, (&kept, &gathered.irradiance), rays, settings)?;
             rays = pilot.chosen_rays;
-            timer.lap("plan-first-bounce");
+            timer.lap(Timed::PlanFirstBounce);
             Some(pilot)
         } else {
             None
@@ -499,7 +500,7 @@ fn bounce(
         let mut report = bounced.report;
         report.first_pilot = pilot;
         timer.leave_out(spent - fastest);
-        timer.lap("bounce");
+        timer.lap(Timed::Bounce);
         Some(report)
     };
     Ok((report, bounce_layers))
@@ -545,7 +546,7 @@ fn denoise(
             direct_texels[t] += emi[t] - emitted_texels[t];
         }
         indirect_texels = filtered.layers[0].clone();
-        timer.lap("denoise");
+        timer.lap(Timed::Denoise);
         Some(crate::denoise::DenoiseReport {
             hardware,
             levels: crate::denoise::LEVELS,
@@ -560,7 +561,7 @@ fn denoise(
 
 /// The atlas and its texels, with the warnings they gave: the passes every shard shares
 /// that run on the CPU alone.
-struct Layout {
+struct AtlasTexels {
     atlas: unwrap::Atlas,
     texels: Texels,
     warnings: Vec<String>,
@@ -568,21 +569,21 @@ struct Layout {
 
 /// Unwraps and rasterizes. Refuses, once the atlas is known and before the costly passes, a
 /// bake whose estimate exceeds `max_memory`.
-fn lay_out(world: World, settings: &BakeSettings, max_memory: Option<u64>, timer: &mut Timer) -> Result<Layout> {
+fn lay_out(world: World, settings: &BakeSettings, max_memory: Option<u64>, timer: &mut Timer) -> Result<AtlasTexels> {
     let scene = world.scene;
     let mut warnings = Vec::new();
     let atlas = unwrap::unwrap(scene, settings)?;
     warnings.extend(atlas.warnings.iter().cloned());
     crate::memory::check_memory(scene, &atlas, settings, max_memory)?;
-    timer.lap("unwrap");
+    timer.lap(Timed::Unwrap);
 
     let mut texels = texels::rasterize(scene, &atlas, settings.supersample);
     direct::seal::seal_closed_faces(world, &mut texels, settings.seed);
     if texels.conflicts > 0 {
         warnings.push(format!("{} texels are shared by more than one chart", texels.conflicts));
     }
-    timer.lap("texels");
-    Ok(Layout {
+    timer.lap(Timed::Texels);
+    Ok(AtlasTexels {
         atlas,
         texels,
         warnings,
@@ -592,7 +593,7 @@ fn lay_out(world: World, settings: &BakeSettings, max_memory: Option<u64>, timer
 /// The rest of the passes every shard shares: direct light (but for `reference`), the noise
 /// floor and auto's plans, RSMs.
 fn share(
-    layout: Layout,
+    layout: AtlasTexels,
     backends: &mut Backends,
     world: World,
     settings: &BakeSettings,
@@ -600,7 +601,7 @@ fn share(
     timer: &mut Timer,
 ) -> Result<Shared> {
     let scene = world.scene;
-    let Layout {
+    let AtlasTexels {
         atlas,
         texels,
         mut warnings,
@@ -611,7 +612,7 @@ fn share(
     let auto = settings.quality == Quality::Auto && settings.method != Method::Reference;
     let direct = if settings.method != Method::Reference {
         let d = direct_light(backends, world, &texels, settings, progress)?;
-        timer.lap("direct");
+        timer.lap(Timed::Direct);
         Some(d)
     } else {
         None
@@ -630,7 +631,7 @@ fn share(
         Vec::new()
     } else {
         let rsms = backends.rsms(world, &texels, &rsm_plan)?;
-        timer.lap("rsm");
+        timer.lap(Timed::Rsm);
         rsms
     };
     let scene_plan = auto.then(|| {
@@ -642,7 +643,7 @@ fn share(
         quality::plan_methods(&mut plans, world, &texels, &rsms, settings, gather)
     });
     if auto {
-        timer.lap("plan");
+        timer.lap(Timed::Plan);
     }
     let (mut methods, clear) = if auto {
         (Vec::new(), Vec::new())
@@ -670,7 +671,7 @@ fn share(
     if !rsm_free {
         let mut draw = |plan: &RsmPlan| backends.rsms(world, &texels, plan);
         far_fields.apply(&mut draw, &mut rsms, &mut plans, &mut methods, &mut warnings)?;
-        timer.lap("coarse");
+        timer.lap(Timed::Coarse);
     }
     Ok(Shared {
         atlas,
@@ -728,7 +729,7 @@ fn light(
         }
         None => {
             let d = direct_light(backends, world, texels, settings, progress)?;
-            timer.lap("direct");
+            timer.lap(Timed::Direct);
             d
         }
     };
@@ -757,7 +758,7 @@ fn light(
     }
     bar.finish_and_clear();
     if !groups.is_empty() {
-        timer.lap("gather");
+        timer.lap(Timed::Gather);
     }
     // Emissive surfaces' own texels take the one-bounce reference (`gather::emitter`).
     let path_traced = groups.iter().any(|(p, _)| p.method == Method::Reference);
@@ -772,7 +773,7 @@ fn light(
         );
         if rays > 0 {
             gather_samples += rays;
-            timer.lap("emitter-texels");
+            timer.lap(Timed::EmitterTexels);
         }
     }
     Ok(Lit {

@@ -5,10 +5,11 @@ use crate::bake::{Baked, RunOptions};
 use crate::error::Result;
 use crate::scene::Scene;
 use crate::settings::BakeSettings;
+use crate::timing::Timed;
 
 /// The best time of every pass over several bakes, and the last bake.
 pub struct BenchReport {
-    pub best: Vec<(String, f64)>,
+    pub best: Vec<(Timed, f64)>,
     pub runs: u32,
     pub samples_per_texel: u32,
     /// Runs of the bounce pass within each bake (`RunOptions::bounce_repeat`).
@@ -25,7 +26,7 @@ pub fn run(
 ) -> Result<BenchReport> {
     settings.validate()?;
     let runs = repeat.max(1);
-    let mut best: Vec<(String, f64)> = Vec::new();
+    let mut best: Vec<(Timed, f64)> = Vec::new();
     let mut last = None;
     for _ in 0..runs {
         let baked = crate::bake::bake_with(load()?, settings, options)?;
@@ -77,7 +78,11 @@ impl std::fmt::Display for BenchReport {
         for (stage, t) in &self.best {
             writeln!(f, "{:<8} {:>10.2} {:>16.0}", stage, t * 1e3, texels / t.max(1e-9))?;
         }
-        let gather_t = self.best.iter().find(|(s, _)| s == "gather").map_or(0.0, |(_, t)| *t);
+        let gather_t = self
+            .best
+            .iter()
+            .find(|(s, _)| *s == Timed::Gather)
+            .map_or(0.0, |(_, t)| *t);
         // The lanes are the CPU gather's (`gather::lanes`).
         let on = match baked
             .backends
@@ -89,7 +94,7 @@ impl std::fmt::Display for BenchReport {
             _ => format!("{} lanes", crate::lanes::kind()),
         };
         // `lightmap` gathers nothing: its first bounce is the bounce pass's.
-        if self.best.iter().any(|(s, _)| s == "gather") {
+        if self.best.iter().any(|(s, _)| *s == Timed::Gather) {
             writeln!(
                 f,
                 "gather: {} samples ({} per texel and face), {:.1} M samples/s on {on}",
@@ -105,7 +110,11 @@ impl std::fmt::Display for BenchReport {
                 .chain(&b.rays)
                 .map(|r| *r as u64 * baked.texels.face_count())
                 .sum();
-            let t = self.best.iter().find(|(s, _)| s == "bounce").map_or(0.0, |(_, t)| *t);
+            let t = self
+                .best
+                .iter()
+                .find(|(s, _)| *s == Timed::Bounce)
+                .map_or(0.0, |(_, t)| *t);
             let of = match self.bounce_runs {
                 1 => String::new(),
                 n => format!(" (the fastest of {n} runs a bake)"),

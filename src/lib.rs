@@ -79,6 +79,7 @@ pub mod stats;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
 pub mod texels;
+pub mod timing;
 pub mod unwrap;
 
 #[doc = include_str!("physics.md")]

@@ -504,7 +504,12 @@ fn a_repeated_bounce_pass_gives_the_same_bake() {
     assert_eq!(once.indirect, repeated.indirect);
     let (a, b) = (once.bounces.clone().unwrap(), repeated.bounces.clone().unwrap());
     assert_eq!((a.count, a.flux_lm, a.rays), (b.count, b.flux_lm, b.rays));
-    let passes = |b: &Baked| b.timings.iter().filter(|(s, _)| s == "bounce").count();
+    let passes = |b: &Baked| {
+        b.timings
+            .iter()
+            .filter(|(s, _)| *s == lightbake::timing::Timed::Bounce)
+            .count()
+    };
     assert_eq!((passes(&once), passes(&repeated)), (1, 1));
 }
 

@@ -83,7 +83,7 @@ const FAN_RUNS: usize = 2;
 
 /// What a bounce's rays read.
 #[derive(Clone, Copy)]
-struct Source<'a> {
+struct BounceInput<'a> {
     table: &'a HitTable,
     images: &'a FaceImages,
     /// The texel lift (`Texels::epsilon`): nearer hits are a touching surface's.
@@ -100,7 +100,7 @@ struct Run {
 /// `CpuBouncer::at` on the best lanes the CPU has: the fans' directions are computed in them.
 struct FaceEstimate<'a, 'w> {
     bouncer: &'a CpuBouncer<'w>,
-    source: &'a Source<'a>,
+    source: &'a BounceInput<'a>,
     r: &'a Receiver,
     runs: &'a [Run],
 }
@@ -119,8 +119,8 @@ impl CpuBouncer<'_> {
     /// point, so they are traced in fans of eight, run after run and in pattern order; each
     /// run's sum keeps that order.
     #[inline(always)]
-    fn at<L: Lanes>(&self, source: &Source, r: &Receiver, runs: &[Run]) -> [Vec3; FAN_RUNS] {
-        let Source { table, images, lift } = *source;
+    fn at<L: Lanes>(&self, source: &BounceInput, r: &Receiver, runs: &[Run]) -> [Vec3; FAN_RUNS] {
+        let BounceInput { table, images, lift } = *source;
         let bvh = self.world.bvh;
         let (t, b) = r.normal.any_orthonormal_pair();
         let frame = [t, b, r.normal];
@@ -210,7 +210,7 @@ impl Bouncer for CpuBouncer<'_> {
             front: lookup.image(texels, |t| previous.face(t, false)),
             back: previous.back.map(|_| lookup.image(texels, |t| previous.face(t, true))),
         };
-        let source = Source {
+        let source = BounceInput {
             table,
             images: &images,
             lift: texels.epsilon,

@@ -27,11 +27,11 @@ pub struct GpuBouncer<'a> {
     pub scene: &'a Scene,
     /// Texel samples per dispatch; `None`: sized by the rays.
     pub tile: Option<usize>,
-    layout: OnceCell<Layout>,
+    lightmap: OnceCell<DeviceLightmap>,
 }
 
-/// The lightmap's layout on the device.
-struct Layout {
+/// The lightmap on the device: the bounce pipeline and the tables its hits read.
+struct DeviceLightmap {
     pipeline: wgpu::ComputePipeline,
     triangles: wgpu::Buffer,
     texel_of: wgpu::Buffer,
@@ -52,12 +52,12 @@ impl<'a> GpuBouncer<'a> {
             samples,
             scene,
             tile,
-            layout: OnceCell::new(),
+            lightmap: OnceCell::new(),
         }
     }
 
-    fn layout(&self, atlas: &Atlas, texels: &Texels) -> GpuResult<&Layout> {
-        if let Some(l) = self.layout.get() {
+    fn lightmap(&self, atlas: &Atlas, texels: &Texels) -> GpuResult<&DeviceLightmap> {
+        if let Some(l) = self.lightmap.get() {
             return Ok(l);
         }
         let mut tris = Vec::new();
@@ -76,13 +76,13 @@ impl<'a> GpuBouncer<'a> {
             }
         }
         let lookup = LightmapLookup::new(texels);
-        let layout = Layout {
+        let lightmap = DeviceLightmap {
             pipeline: self.gpu.compute_pipeline("bounce", BOUNCE_WGSL, "main")?,
             triangles: self.gpu.storage("bounce triangles", bytes(&tris))?,
             texel_of: self.gpu.storage("page texels", bytes(lookup.texels()))?,
             texel_chart: self.gpu.storage("texel charts", bytes(&texels.chart))?,
         };
-        Ok(self.layout.get_or_init(|| layout))
+        Ok(self.lightmap.get_or_init(|| lightmap))
     }
 
     /// Every run of `runs` over one upload of `previous`'s radiosity.
@@ -111,7 +111,7 @@ impl<'a> GpuBouncer<'a> {
         seed: u64,
     ) -> GpuResult<FaceIrradiance> {
         let (gpu, texels) = (self.gpu, previous.texels);
-        let layout = self.layout(previous.atlas, texels)?;
+        let lightmap = self.lightmap(previous.atlas, texels)?;
         let pattern: Vec<[f32; 2]> = (0..rays).map(|i| r2(i).into()).collect();
         let pattern = gpu.storage("bounce pattern", bytes(&pattern))?;
         let n = texels.sample_count();
@@ -121,7 +121,7 @@ impl<'a> GpuBouncer<'a> {
         let by_work = (1usize << 20) / (2 * rays as usize).max(1);
         let tile =
             quantized(self.tile.unwrap_or(by_work).clamp(1, n.max(1))).min(crate::gpu::max_samples_per_binding(gpu));
-        let bind_layout = layout.pipeline.get_bind_group_layout(0);
+        let bind_layout = lightmap.pipeline.get_bind_group_layout(0);
         for (first, count) in tiles(n, tile) {
             let params = BounceUniform {
                 first: texels.sample_base + first as u32,
@@ -142,9 +142,9 @@ impl<'a> GpuBouncer<'a> {
                     self.gpu_scene.bvh_nodes.as_entire_binding(),
                     self.gpu_scene.bvh_triangles.as_entire_binding(),
                     self.gpu_scene.bvh_primitives.as_entire_binding(),
-                    layout.triangles.as_entire_binding(),
-                    layout.texel_of.as_entire_binding(),
-                    layout.texel_chart.as_entire_binding(),
+                    lightmap.triangles.as_entire_binding(),
+                    lightmap.texel_of.as_entire_binding(),
+                    lightmap.texel_chart.as_entire_binding(),
                     front.as_entire_binding(),
                     back.as_entire_binding(),
                     pattern.as_entire_binding(),
@@ -154,7 +154,7 @@ impl<'a> GpuBouncer<'a> {
             );
             gpu.submit("bounce", |enc| {
                 let mut pass = enc.begin_compute_pass(&Default::default());
-                pass.set_pipeline(&layout.pipeline);
+                pass.set_pipeline(&lightmap.pipeline);
                 pass.set_bind_group(0, &bind, &[]);
                 pass.dispatch_workgroups(groups(count, 64), 1, 1);
             })?;

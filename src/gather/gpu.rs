@@ -103,7 +103,7 @@ struct Batch {
 }
 
 /// A face or VPL set that entries read, before upload.
-enum Source {
+enum PixelSet {
     Face {
         light: u32,
         cube: bool,
@@ -130,7 +130,7 @@ struct Unit {
     item_cost: u64,
 }
 
-fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<Unit>, Vec<[f32; 4]>) {
+fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<PixelSet>, Vec<Unit>, Vec<[f32; 4]>) {
     let mut sources = Vec::new();
     let mut units = Vec::new();
     let mut pattern: Vec<[f32; 4]> = Vec::new();
@@ -148,7 +148,7 @@ fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<U
                 Pixels::Device(_) => set.pixel.clone(),
                 Pixels::Host(_) => (0..count).collect(),
             };
-            sources.push(Source::Vpls {
+            sources.push(PixelSet::Vpls {
                 light: set.key,
                 pixels,
                 vpl_pixel,
@@ -181,7 +181,7 @@ fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<U
         let drawn = r.faces.iter().filter(|f| f.has_flux());
         for (k, (f, img)) in prep.faces.iter().zip(drawn).enumerate() {
             let (projection, scale) = projection_code(f.face.projection);
-            sources.push(Source::Face {
+            sources.push(PixelSet::Face {
                 light: prep.key,
                 cube: prep.cube,
                 index: k as u32,
@@ -221,7 +221,7 @@ fn sources_and_units(rsms: &[Rsm], params: &GatherParams) -> (Vec<Source>, Vec<U
 }
 
 /// Cuts units into batches of at most `budget` iterations per invocation, splitting ranges.
-fn batches(sources: &[Source], units: &[Unit], budget: u64, max_items: usize) -> GpuResult<Vec<Batch>> {
+fn batches(sources: &[PixelSet], units: &[Unit], budget: u64, max_items: usize) -> GpuResult<Vec<Batch>> {
     let mut out = vec![Batch::default()];
     for u in units {
         let mut begin = u.begin;
@@ -251,20 +251,20 @@ fn batches(sources: &[Source], units: &[Unit], budget: u64, max_items: usize) ->
     Ok(out)
 }
 
-fn source_items(s: &Source) -> usize {
+fn source_items(s: &PixelSet) -> usize {
     match s {
-        Source::Face { pixels, .. } | Source::Vpls { pixels, .. } => pixels.len(),
+        PixelSet::Face { pixels, .. } | PixelSet::Vpls { pixels, .. } => pixels.len(),
     }
 }
 
-fn push_entry(b: &mut Batch, sources: &[Source], u: &Unit, begin: u32, end: u32) {
+fn push_entry(b: &mut Batch, sources: &[PixelSet], u: &Unit, begin: u32, end: u32) {
     let slot = match b.uploaded.iter().find(|(s, _)| *s == u.source) {
         Some((_, slot)) => *slot,
         None => {
             let first_pixel = b.pixel_count as u32;
             b.pixel_parts.push((u.source, first_pixel));
             let slot = match &sources[u.source] {
-                Source::Face { face, pixels, lit, .. } => {
+                PixelSet::Face { face, pixels, lit, .. } => {
                     let mut face = *face;
                     face.first_pixel = first_pixel;
                     face.first_lit = b.lit.len() as u32;
@@ -273,7 +273,7 @@ fn push_entry(b: &mut Batch, sources: &[Source], u: &Unit, begin: u32, end: u32)
                     b.faces.push(face);
                     b.faces.len() as u32 - 1
                 }
-                Source::Vpls {
+                PixelSet::Vpls {
                     pixels, vpl_pixel, cdf, ..
                 } => {
                     let first = b.vpl_pixel.len() as u32;
@@ -294,13 +294,13 @@ fn push_entry(b: &mut Batch, sources: &[Source], u: &Unit, begin: u32, end: u32)
         ..bytemuck::Zeroable::zeroed()
     };
     match &sources[u.source] {
-        Source::Face { light, cube, index, .. } => {
+        PixelSet::Face { light, cube, index, .. } => {
             e.light = *light;
             e.face = slot;
             e.face_index = *index;
             e.cube = *cube as u32;
         }
-        Source::Vpls { light, vpl_pixel, .. } => {
+        PixelSet::Vpls { light, vpl_pixel, .. } => {
             e.light = *light;
             e.first_vpl = slot;
             e.vpl_count = vpl_pixel.len() as u32;
@@ -323,7 +323,7 @@ pub struct GpuGatherer<'a> {
 
 /// What stays the same for every batch of one gather.
 struct Pass<'p> {
-    sources: &'p [Source],
+    sources: &'p [PixelSet],
     pipeline: wgpu::ComputePipeline,
     pattern: wgpu::Buffer,
     /// Indirect irradiance of every sample, summed on the device over batches, and its back
@@ -429,7 +429,7 @@ impl GpuGatherer<'_> {
 
     /// The batch's pixel lights in one buffer: copied on the device from where the RSM pass
     /// left them, written from the host for RSMs drawn on the CPU.
-    fn pixels(&self, sources: &[Source], batch: &Batch) -> GpuResult<wgpu::Buffer> {
+    fn pixels(&self, sources: &[PixelSet], batch: &Batch) -> GpuResult<wgpu::Buffer> {
         let gpu = self.gpu;
         let element = std::mem::size_of::<GpuPixelLight>() as u64;
         let size = batch.pixel_count.max(8) as u64 * element;
@@ -442,7 +442,7 @@ impl GpuGatherer<'_> {
         });
         gpu.submit("rsm pixels", |enc| {
             for &(source, first) in &batch.pixel_parts {
-                let (Source::Face { pixels, .. } | Source::Vpls { pixels, .. }) = &sources[source];
+                let (PixelSet::Face { pixels, .. } | PixelSet::Vpls { pixels, .. }) = &sources[source];
                 let mut offset = first as u64 * element;
                 match pixels {
                     Pixels::Host(v) if !v.is_empty() => gpu.queue.write_buffer(&buffer, offset, bytes(v)),
@@ -531,8 +531,8 @@ impl Gatherer for GpuGatherer<'_> {
 mod tests {
     use super::*;
 
-    fn face(light: u32, pixels: usize) -> Source {
-        Source::Face {
+    fn face(light: u32, pixels: usize) -> PixelSet {
+        PixelSet::Face {
             light,
             cube: false,
             index: 0,

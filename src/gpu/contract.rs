@@ -341,7 +341,7 @@ pub const ITERATION_LIMIT: f32 = 60_000.0;
 
 /// A Rust struct's layout, for the check against the shaders.
 #[derive(Debug)]
-pub struct Layout {
+pub struct StructLayout {
     pub rust: &'static str,
     /// The WGSL source and the struct's name there.
     pub wgsl: (&'static str, &'static str),
@@ -351,7 +351,7 @@ pub struct Layout {
 
 macro_rules! layout {
     ($ty:ty, $src:expr, $name:literal, [$($field:ident),*]) => {
-        Layout {
+        StructLayout {
             rust: stringify!($ty),
             wgsl: ($src, $name),
             size: std::mem::size_of::<$ty>(),
@@ -361,7 +361,7 @@ macro_rules! layout {
 }
 
 /// Every struct of the contract with the WGSL struct it must match.
-pub fn layouts() -> Vec<Layout> {
+pub fn layouts() -> Vec<StructLayout> {
     vec![
         layout!(
             GpuLight,

@@ -294,7 +294,11 @@ impl Manifest {
             bounces: baked.bounces.clone(),
             denoise: baked.denoised.clone(),
             seams: baked.seams.clone(),
-            timings_ms: baked.timings.iter().map(|(k, v)| (k.clone(), v * 1e3)).collect(),
+            timings_ms: baked
+                .timings
+                .iter()
+                .map(|(k, v)| (k.name().to_string(), v * 1e3))
+                .collect(),
             texels: TexelSummary {
                 covered: baked.texels.texel_count(),
                 samples: baked.texels.sample_count(),

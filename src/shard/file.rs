@@ -91,7 +91,11 @@ pub fn write(shard: &ShardOutput, settings: &BakeSettings, dir: &Path) -> Result
             bytes: bytes.len() as u64,
             sha256: sha256_hex(&bytes),
         },
-        timings_ms: shard.timings.iter().map(|(k, v)| (k.clone(), v * 1e3)).collect(),
+        timings_ms: shard
+            .timings
+            .iter()
+            .map(|(k, v)| (k.name().to_string(), v * 1e3))
+            .collect(),
         warnings: shard.warnings.clone(),
     };
     let json = serde_json::to_string_pretty(&manifest).map_err(|e| BakeError::Internal(e.to_string()))?;

@@ -78,6 +78,6 @@ pub struct ShardOutput {
     pub cache_key: String,
     pub from_cache: bool,
     pub adapter: Option<AdapterSummary>,
-    pub timings: Vec<(String, f64)>,
+    pub timings: Vec<(crate::timing::Timed, f64)>,
     pub warnings: Vec<String>,
 }
