@@ -28,6 +28,7 @@ const BVH_STACK: u32 = 128u;
 // an invocation after 65 535 in all, so the passes report the count and the host reruns
 // smaller pieces of work when it comes close.
 var<private> iterations: u32 = 0u;
+// src/bvh/wide `EDGE`, the CPU triangle test's barycentric slack (gpu::contract checks it).
 const EDGE: f32 = 1e-6;
 const F32_MIN_POSITIVE: f32 = 1.17549435e-38;
 const F32_EPSILON: f32 = 1.1920929e-7;

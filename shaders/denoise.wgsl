@@ -26,7 +26,7 @@ struct DenoiseTexel {
     page: u32,
     pixel: u32,
     instance: u32,
-    // R_p, Ward's harmonic mean distance (src/denoise/reach.rs)
+    // R_p, Ward's harmonic mean distance (src/reach.rs)
     reach: f32,
 }
 

@@ -82,7 +82,7 @@ struct Entry {
 
 const TAU: f32 = 6.28318530717958647692;
 
-// src/gather/rsm.rs `term`: the pixel as a disc of its own area A_p; within d² < NEAR·A_p/π
+// src/gather/rsm/near.rs `term`: the pixel as a disc of its own area A_p; within d² < NEAR·A_p/π
 // its area integrated exactly (`near_term`).
 fn term(e: PixelLight, x: vec3f, n: vec3f) -> vec3f {
     let d = x - e.position;
@@ -102,10 +102,10 @@ fn term(e: PixelLight, x: vec3f, n: vec3f) -> vec3f {
 }
 
 const NEAR: f32 = 32.0;
-// src/gather/rsm.rs `ROUNDING`: 8 ulps.
+// src/gather/rsm/near.rs `ROUNDING` (gpu::contract checks it): 8 ulps.
 const ROUNDING: f32 = 9.536743e-7;
 
-// src/gather/rsm.rs `near_term`: a square of area A_p by Lambert's polygon formula, clipped
+// src/gather/rsm/near.rs `near_term`: a square of area A_p by Lambert's polygon formula, clipped
 // to the receiver's hemisphere.
 fn near_term(e: PixelLight, x: vec3f, n: vec3f) -> vec3f {
     let m = max(abs(x), abs(e.position));

@@ -222,7 +222,7 @@ fn fs(in: Varyings) -> Targets {
 }
 
 
-// The tile's pixels as pixel lights, as src/gather/rsm.rs `PixelLight::from_pixel` makes them
+// The tile's pixels as pixel lights, as src/gather/light.rs `PixelLight::from_pixel` makes them
 // from src/rsm/gpu.rs `pixel`: empty pixels (w < 0) are all zero; the footprint A⊥ is Δω·r²
 // (perspective) or the pixel's area (orthographic), and the disc A_p/π = A⊥/(π·max(|n·ω|, 0.1))
 // (src/rsm/view.rs `disc`).

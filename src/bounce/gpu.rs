@@ -9,6 +9,7 @@ use glam::Vec3;
 
 use super::{Bouncer, FaceIrradiance, LightmapLookup, TexelIrradiance};
 use crate::error::{BakeError, Result};
+use crate::gpu::contract::WORKGROUP;
 use crate::gpu::contract::{BOUNCE_WGSL, BounceUniform, GpuBounceTriangle, vec4};
 use crate::gpu::scene::GpuScene;
 use crate::gpu::{
@@ -156,7 +157,7 @@ impl<'a> GpuBouncer<'a> {
                 let mut pass = enc.begin_compute_pass(&Default::default());
                 pass.set_pipeline(&lightmap.pipeline);
                 pass.set_bind_group(0, &bind, &[]);
-                pass.dispatch_workgroups(groups(count, 64), 1, 1);
+                pass.dispatch_workgroups(groups(count, WORKGROUP as usize), 1, 1);
             })?;
         }
         let irradiance = read_irradiance(gpu, &out, n)?

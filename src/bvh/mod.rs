@@ -22,7 +22,7 @@ use crate::scene::Scene;
 mod tetrahedron;
 mod wide;
 pub use tetrahedron::Tetrahedron;
-pub use wide::{Fan, Segment, TriangleHit, WideBvh};
+pub use wide::{EDGE, Fan, Segment, TriangleHit, WideBvh};
 
 /// The closest surface a ray hit.
 #[derive(Clone, Copy, Debug)]

@@ -6,6 +6,7 @@ use glam::Vec3;
 
 use super::{Denoiser, Guide, LEVELS, Noisy};
 use crate::error::{BakeError, Result};
+use crate::gpu::contract::WORKGROUP;
 use crate::gpu::contract::{DENOISE_WGSL, DenoiseUniform, GpuDenoiseTexel, vec4};
 use crate::gpu::scene::GpuScene;
 use crate::gpu::{GpuContext, GpuError, GpuResult, ITERATION_LIMIT, bytes, groups};
@@ -87,7 +88,7 @@ impl GpuDenoiser<'_> {
                 let mut pass = enc.begin_compute_pass(&Default::default());
                 pass.set_pipeline(&pipeline);
                 pass.set_bind_group(0, &bind, &[]);
-                pass.dispatch_workgroups(groups(n, 64), 1, 1);
+                pass.dispatch_workgroups(groups(n, WORKGROUP as usize), 1, 1);
             })?;
             values_in = values_out;
             variance_in = variance_out;

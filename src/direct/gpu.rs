@@ -7,6 +7,7 @@ use glam::Vec3;
 
 use super::DirectLighter;
 use crate::error::{BakeError, Result};
+use crate::gpu::contract::WORKGROUP;
 use crate::gpu::contract::{DIRECT_WGSL, DirectUniform};
 use crate::gpu::scene::GpuScene;
 use crate::gpu::{
@@ -57,7 +58,7 @@ impl GpuDirect<'_> {
                     let mut pass = enc.begin_compute_pass(&Default::default());
                     pass.set_pipeline(&pipeline);
                     pass.set_bind_group(0, &bind, &[]);
-                    pass.dispatch_workgroups(groups(count, 64), 1, 1);
+                    pass.dispatch_workgroups(groups(count, WORKGROUP as usize), 1, 1);
                 })?;
                 progress(count as u64);
             }

@@ -21,6 +21,7 @@ use super::rsm::PreparedRsm;
 use super::vpl::VplSet;
 use super::{GatherOutput, GatherParams, Gatherer};
 use crate::error::{BakeError, Result};
+use crate::gpu::contract::WORKGROUP;
 use crate::gpu::contract::{
     GATHER_WGSL, GatherUniform, GpuEntry, GpuFace, GpuPixelLight, method_code, projection_code, vec4,
 };
@@ -338,7 +339,7 @@ impl GpuGatherer<'_> {
     /// Texel samples per submission: both faces of a sample can cost a full receiver.
     fn tile_size(&self, cost: u64, samples: usize) -> usize {
         let by_work = (DEFAULT_TILE_WORK / (2 * cost).max(1)).max(64) as usize;
-        let by_groups = 64 * self.gpu.limits.max_compute_workgroups_per_dimension as usize;
+        let by_groups = WORKGROUP as usize * self.gpu.limits.max_compute_workgroups_per_dimension as usize;
         let by_binding = crate::gpu::max_samples_per_binding(self.gpu);
         let tile = self
             .tile
@@ -503,7 +504,7 @@ impl GpuGatherer<'_> {
                 let mut pass_enc = enc.begin_compute_pass(&Default::default());
                 pass_enc.set_pipeline(&pass.pipeline);
                 pass_enc.set_bind_group(0, &bind, &[]);
-                pass_enc.dispatch_workgroups(groups(count, 64), 1, 1);
+                pass_enc.dispatch_workgroups(groups(count, WORKGROUP as usize), 1, 1);
             })?;
             progress(count as u64);
         }

@@ -36,6 +36,13 @@ pub const GATHER_WGSL: &str = concat!(
     include_str!("../../shaders/gather.wgsl")
 );
 
+/// Invocations per workgroup of the one-dimensional compute passes (`@workgroup_size(64)` in
+/// direct.wgsl, gather.wgsl, bounce.wgsl and denoise.wgsl): a texel sample each.
+pub const WORKGROUP: u32 = 64;
+/// Invocations per side of rsm.wgsl's `lights` workgroups (`@workgroup_size(8, 8)`): a pixel
+/// each.
+pub const RSM_WORKGROUP: u32 = 8;
+
 /// `LightKind` codes (`Light.kind`).
 pub const LIGHT_POINT: u32 = 0;
 pub const LIGHT_SPOT: u32 = 1;
@@ -590,6 +597,47 @@ mod tests {
         ] {
             assert_eq!(constant(&m, name), naga::Literal::F32(value), "{name}");
         }
+    }
+
+    /// The float constants the CPU and the shaders share, each defined once in Rust and written
+    /// out in WGSL: the near field and its rounding (gather.wgsl) and the triangle test's
+    /// barycentric slack (bvh.wgsl, in every pass that traces rays).
+    #[test]
+    fn the_shared_float_constants_match_their_wgsl() {
+        use crate::gather::rsm::{NEAR, ROUNDING};
+        let gather = module(GATHER_WGSL);
+        assert_eq!(constant(&gather, "NEAR"), naga::Literal::F32(NEAR), "NEAR");
+        assert_eq!(constant(&gather, "ROUNDING"), naga::Literal::F32(ROUNDING), "ROUNDING");
+        for src in [DIRECT_WGSL, GATHER_WGSL, BOUNCE_WGSL, DENOISE_WGSL] {
+            assert_eq!(
+                constant(&module(src), "EDGE"),
+                naga::Literal::F32(crate::bvh::EDGE),
+                "EDGE"
+            );
+        }
+    }
+
+    /// Every compute entry point's workgroup is the size the dispatches count in.
+    #[test]
+    fn workgroup_sizes_match_the_dispatches() {
+        let mut checked = 0;
+        for (src, size) in [
+            (DIRECT_WGSL, [WORKGROUP, 1, 1]),
+            (GATHER_WGSL, [WORKGROUP, 1, 1]),
+            (BOUNCE_WGSL, [WORKGROUP, 1, 1]),
+            (DENOISE_WGSL, [WORKGROUP, 1, 1]),
+            (RSM_WGSL, [RSM_WORKGROUP, RSM_WORKGROUP, 1]),
+        ] {
+            for ep in module(src)
+                .entry_points
+                .iter()
+                .filter(|e| e.stage == naga::ShaderStage::Compute)
+            {
+                assert_eq!(ep.workgroup_size, size, "{}", ep.name);
+                checked += 1;
+            }
+        }
+        assert!(checked >= 5, "{checked} compute entry points");
     }
 
     #[test]

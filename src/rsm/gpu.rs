@@ -10,6 +10,7 @@ use glam::Vec3;
 use super::solid_angle::pixel_solid_angle;
 use super::{Projection, RsmFace, RsmImage, RsmPixel, RsmRenderer};
 use crate::error::{BakeError, Result};
+use crate::gpu::contract::RSM_WORKGROUP;
 use crate::gpu::contract::{GpuPixelLight, PROJECTION_PERSPECTIVE, RSM_WGSL, RsmFaceUniform, projection_code};
 use crate::gpu::scene::GpuScene;
 use crate::gpu::{GpuContext, GpuError, GpuResult, bytes};
@@ -362,7 +363,7 @@ impl<'a> GpuRsmRenderer<'a> {
                 let mut pass = enc.begin_compute_pass(&Default::default());
                 pass.set_pipeline(&self.lights);
                 pass.set_bind_group(0, &bind, &[]);
-                pass.dispatch_workgroups(tile.div_ceil(8), tile.div_ceil(8), 1);
+                pass.dispatch_workgroups(tile.div_ceil(RSM_WORKGROUP), tile.div_ceil(RSM_WORKGROUP), 1);
             }
             on_device
                 .iter()

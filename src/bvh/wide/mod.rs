@@ -29,7 +29,7 @@ const LEAF: u32 = 1 << 31;
 const LEAF_MAX: u32 = 8;
 /// Barycentric slack of the triangle test: a ray through the edge two triangles share hits both,
 /// so rays never slip through the diagonal of a quad.
-const EDGE: f32 = 1e-6;
+pub const EDGE: f32 = 1e-6;
 /// Direction components smaller than this are this (positive) in the box test, so no box
 /// distance is 0·∞.
 const TINY: f32 = 1e-20;

@@ -30,6 +30,7 @@ mod polar;
 
 pub use face::{NEAR_BLOCK, PreparedFace};
 pub(in crate::gather) use near::term;
+pub use near::{NEAR, ROUNDING};
 pub use polar::Pattern;
 
 use std::f32::consts::TAU;

@@ -30,13 +30,13 @@ pub(in crate::gather) fn term(e: &PixelLight, x: Vec3, n: Vec3) -> Vec3 {
 }
 
 /// Below √NEAR disc radii the disc form's bias A_p/(π·d²) exceeds 3%.
-pub(super) const NEAR: f32 = 32.0;
+pub const NEAR: f32 = 32.0;
 
 /// A receiver nearer the pixel's plane than 8 ulps of the coordinates lies on it as far as
 /// f32 can tell (a texel clamped onto the edge two walls share): it counts as in the plane,
 /// the edge-on limit (zero), so the result does not flip with a position's last bit between
 /// backends. Just in front of the plane the square's form factor is ½ or more.
-pub(super) const ROUNDING: f32 = 8.0 * f32::EPSILON;
+pub const ROUNDING: f32 = 8.0 * f32::EPSILON;
 
 /// The pixel as a square of area A_p in its surface's plane, of radiosity B = Φ_p/A_p, by
 /// Lambert's polygon formula ([physics](crate::physics), "Near field"): E = B·(1/2π)·Σ_i
