@@ -111,7 +111,7 @@ fn check_no_panic(label: &str, bytes: &[u8]) {
 
 proptest! {
     // CI runs this bounded number; `PROPTEST_CASES=100000 cargo test --release --test bad_input`
-    // is the long run (README).
+    // is the long run (docs/GUIDE.md).
     #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
     #[test]

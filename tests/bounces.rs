@@ -103,17 +103,13 @@ fn bounces_lose_energy_and_black_rooms_get_none() {
 }
 
 /// The built-in Cornell scenes: `--quality auto` with `--bounces auto` against a multi-bounce
-/// path-traced reference, per object, within the 5% auto aims for. Measured at these 96² pages:
-/// the point-lit room within 2.4% (the short box), the default scene within 2.9% (0.994, 0.980
-/// and 0.971 of the reference's light on the boxes and the room) and within 2.6% with its panel
-/// made one-sided (the third case). At 48² pages, a sixth of the room a texel, the room comes
-/// out 5.0% low and the one-sided room 4.8%: there the lightmap, not the estimator, is too
-/// coarse. The default scene's panel hangs 0.9 under its ceiling and emits from both sides; the
+/// path-traced reference, per object, within the 5% auto aims for, on the point-lit room, the
+/// default scene and the default scene with its panel made one-sided. The pages are 96²: at
+/// 48², a sixth of the room a texel, the lightmap, not the estimator, is too coarse. The default scene's panel hangs 0.9 under its ceiling and emits from both sides; the
 /// light its top sends into the gap leaves through the slit around it, which the panel's
-/// upward view integrates over its grazing pixels (before, it sent 12 lm of the 40 000 that
-/// leave, and at 48² the boxes and the room came out 5.7%, 5.0% and 9.0% low). The comparison
-/// leaves out the texels within a texel of the panel's outline, whose values are the gap's
-/// (`bounce::hidden_texels`).
+/// upward view integrates over its grazing pixels, or the room comes out several percent low.
+/// The comparison leaves out the texels within a texel of the panel's outline, whose values are
+/// the gap's (`bounce::hidden_texels`).
 #[test]
 fn multi_bounce_bakes_agree_with_the_multi_bounce_reference() {
     // The target error auto is given, and meets.
@@ -386,10 +382,9 @@ fn auto_bounces_follow_the_light_an_open_scene_keeps() {
 /// a bounce that is all of it, come down to R_k·s_k². Under a sun the floor and the wall get
 /// most of their light directly and the bounces a fifth of it at most, so `high` traces 10 and
 /// 8 rays (the floor, `bounce::MIN_RAYS`) where its schedule says 256 and 128. The bake keeps
-/// the full schedule's light (indirect means within 1%; measured 0.1%, what the bounces' noise
-/// moves a mean by here), and per texel the two differ by no more than the rule allows,
-/// √(Σ_k s_k²/N_k) of the light with cv ≤ 1 (relative RMSE of the combined light; measured
-/// 0.66% against a bound of 6.0%).
+/// the full schedule's light (indirect means within 1%), and per texel the two differ by no
+/// more than the rule allows, √(Σ_k s_k²/N_k) of the light with cv ≤ 1 (relative RMSE of the
+/// combined light).
 #[test]
 fn bounce_rays_follow_each_bounces_share_of_the_light() {
     let scene = common::load_builder(&lightbake::testing::scenes::two_quads(), "quads.glb");

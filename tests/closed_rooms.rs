@@ -79,7 +79,7 @@ fn the_default_preset_is_within_five_percent_on_both() {
     eprintln!("medium: sphere {sphere:.4}, square {square:.4}");
     assert!(sphere <= 0.05, "{sphere}");
     assert!(square <= 0.05, "{square}");
-    // `rsm` with the paper's local disc (r_max = 0.5), what the default used to be, misses both.
+    // `rsm` with the paper's local disc (r_max = 0.5) misses both.
     let paper = BakeSettings {
         method: lightbake::settings::Method::Rsm,
         sample_radius: SampleRadius::Fraction(0.5),

@@ -80,7 +80,7 @@ fn fast(denoise: bool) -> BakeSettings {
 
 /// Without the denoiser: within 2% of the reference from one texel out. (In the column that
 /// touches the wall, half a texel out, the disc regularisation's A_p/(π·d²) lowers the nearest
-/// pixels' terms by a few percent: 4% here, README "Known limitations".)
+/// pixels' terms by a few percent, which this leaves out.)
 #[test]
 fn the_indirect_light_near_a_contact_matches_the_reference() {
     for (k, ratio) in column_ratios(&fast(false)).into_iter().enumerate() {
@@ -96,10 +96,9 @@ fn the_indirect_light_near_a_contact_matches_the_reference() {
 /// With the denoiser (the default): every neighbour's weight weighs the change Ward's model
 /// predicts from the texel to it (the curve of the light, and its slope where the neighbour is
 /// one-sided, `denoise::predicted_change`) against the noise, so the columns at the wall keep
-/// their light. Issue 14 asks for 2% from one texel out. Measured: 0.943, 0.981, 0.981, 0.998
-/// of the reference in columns 0–3 (0.920, 0.963, 0.968, 0.994 with the slope term alone,
-/// which fails columns 1 and 2). The column at the wall, half a texel out, is held to 6%: the
-/// unfiltered bake is 3% low there already (above).
+/// their light: within 2% of the reference from one texel out (the slope term alone fails
+/// columns 1 and 2). The column at the wall, half a texel out, is held to 6%: the unfiltered
+/// bake is 3% low there already (above).
 #[test]
 fn the_denoiser_keeps_most_of_the_light_at_a_contact() {
     for (k, ratio) in column_ratios(&fast(true)).into_iter().enumerate() {

@@ -47,14 +47,12 @@ enum Expect {
 }
 
 /// On the built-in Cornell scenes, and every case must keep the mean within 1%.
-/// - The default scene at the default preset (`rsm`, 400 samples): converged, 0.61% → 0.62%,
-///   mean 0.8% high. It was 4.2% and 11% high while an emitter's view put the light trapped
-///   between the panel and the ceiling, and grazing pixels' stretched footprints, into `rsm`'s
-///   leak-prone sum (`rsm::area_flux`).
-/// - The point-lit room at the default preset: `rsm`'s leaks behind the boxes, 5% high; the
-///   filter changes 0.0520 by −0.02%.
-/// - `vpl` with 16 samples on the default scene, noise-dominated: cut 2.57× (0.0304 → 0.0118),
-///   the mean moved 0.16% (2.29× and 0.89% before the emitters' views changed).
+/// - The default scene under `rsm` at 400 samples is converged: under 1% either way, within
+///   0.1 points of each other, since there is no noise to remove.
+/// - The point-lit room under `rsm` is bias-dominated (its leaks behind the boxes): the filter
+///   must not raise the error by more than 1% of itself.
+/// - `vpl` with 16 samples on the default scene is noise-dominated: the filter must cut the
+///   error at least in half.
 #[test]
 fn denoising_lowers_the_error_and_keeps_the_mean() {
     let vpl = |d| BakeSettings {

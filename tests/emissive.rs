@@ -454,15 +454,13 @@ fn the_default_panels_own_texels_match_a_converged_reference() {
 
 /// The default scene's panel hangs 0.9 mm under its ceiling and emits from both sides. Its top
 /// view sees the ceiling in the gap at F ≈ 1, and just outside the rim through the slit; a
-/// pixel there, seen at grazing, once stood for the hundreds of mm² of ceiling its footprint
-/// stretches over (`rsm::area_flux`), and the gap's light, which only the panel receives, went
-/// into every receiver's sum. Bounce 1 per box against the path-traced reference, with RSM faces
-/// of 64² on 96² pages: `vpl` (visibility) within 3% (measured 1.3% high and 0.4% low since the
-/// grazing footprints are integrated, 0.8% and 1.1% low with their area capped; it was 13.8%
-/// high), and the default preset (`rsm`, no visibility, 256² faces) within 12% (3.6% and 9.8%
-/// high, the leaks `rsm` has behind the boxes, which the slit's light now adds to; 0.4% low
-/// and 8.5% high capped; at 128² pages it was 2.2 to 2.3 times the reference). When the two
-/// corrections came, each alone failed one of the two cases.
+/// pixel there, seen at grazing, stands for the hundreds of mm² of ceiling its footprint
+/// stretches over, so it is integrated (`rsm::area_flux`), and the share F of its light that
+/// falls back on the panel is left out: otherwise the gap's light, which only the panel
+/// receives, goes into every receiver's sum. Bounce 1 per box against the path-traced
+/// reference, with RSM faces of 64² on 96² pages: `vpl` (visibility) within 3%, and `rsm` (no
+/// visibility, 256² faces) within 12%, the leaks it has behind the boxes. Either correction
+/// alone fails one of the two cases.
 #[test]
 fn the_light_between_a_panel_and_its_ceiling_stays_there() {
     use lightbake::settings::{Bounces, Quality};
@@ -546,9 +544,8 @@ fn each_side_of_a_panel_gets_samples_by_the_light_it_sends_out() {
 /// ceiling outside the rim. What the view sends the receivers, Σ Φ_p·(1 − F_p), is the light
 /// that leaves the gap: W = ∫ ρ·π·L·F·(1 − F) dA over the ceiling (F the form factor to the
 /// panel), here a midpoint quadrature in bands around the panel's outline, 0.1 apart within 4
-/// of it, 0.5 out to 20 and 2 out to 100 (measured: 40 884 lm against 40 216). Before the
-/// grazing footprints were integrated, one sample a pixel with its area capped, the view sent
-/// 12 lm.
+/// of it, 0.5 out to 20 and 2 out to 100. One sample a pixel would send almost none of it: a
+/// grazing pixel's footprint must be integrated.
 #[test]
 fn a_panels_view_into_its_gap_sends_what_leaves_the_gap() {
     let scene = common::load_file("cornell_box_bevy/CornellBox.glb");

@@ -321,9 +321,9 @@ fn the_default_scenes_boxes_have_no_dark_specks() {
                 .filter(|&&j| t.chart[j] == t.chart[i])
                 .map(|&j| value(t.pixel[j] as usize))
                 .collect();
-            // Texels whose centre lies off the chart sample its edge, at the floor's contact
-            // (README "Known limitations"), and within a texel of the floor the light itself
-            // falls off that fast (above); this counts the others.
+            // Texels whose centre lies off the chart sample its edge, at the floor's contact,
+            // and within a texel of the floor the light itself falls off that fast (above);
+            // this counts the others.
             let tri = b.atlas.texel_triangle(inst as usize, t.triangle[i] as usize);
             let centre = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
             let height = t.position[t.first_sample[i] as usize].y;

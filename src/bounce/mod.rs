@@ -402,18 +402,16 @@ fn hidden_texels(reach: &ReachRays) -> Vec<bool> {
 }
 
 /// The fewest rays `rays_for_share` gives a bounce, against a share predicted too small: each of
-/// the denoiser's halves keeps four. Measured at 64² pages against the multi-bounce reference
-/// (default preset, `--bounces auto`): the point-lit room's combined error 0.0585 with 16,
-/// 0.0591 with 8 and 0.0595 with 4, for 80, 41 and 25 rays a texel over its five bounces (the
-/// default scene's 0.2108 with each, its gap's bias, README "Known limitations").
+/// the denoiser's halves keeps four. Below that the bounces' noise starts to show in the
+/// combined error against a multi-bounce reference; above it the rays cost without a gain.
 pub const MIN_RAYS: u32 = 8;
 
 /// The fewest bounces `auto` computes, so that its decay has seen the two-step ratios
 /// Φ_3/Φ_1 and Φ_4/Φ_2: the first bounce lands mostly where light escapes and the second
-/// where it stays. On Bevy's chair scene Φ_2/Φ_1 = 0.07 (the sunlit floor's light leaves into
-/// the sky) stopped auto after two bounces, while Φ_3 ≈ Φ_2 (the cushions trade it), and the
-/// chair's red light was 20% short of the path-traced reference; √(Φ_4/Φ_2) = 0.46 keeps it
-/// going to seven, within 1.3%.
+/// where it stays: on Bevy's chair scene Φ_2/Φ_1 = 0.07 (the sunlit floor's light leaves into
+/// the sky) while Φ_3 ≈ Φ_2 (the cushions trade it), so a rule that stopped at Φ_2/Φ_1 would
+/// leave the chair's red light short; √(Φ_4/Φ_2) = 0.46 takes it to seven bounces
+/// (tests/bounces.rs).
 pub const AUTO_MIN: u32 = 4;
 
 /// How far the gap test's reach rays look, in texel sizes.

@@ -73,13 +73,12 @@ fn relative_difference(a: &[Vec3], b: &[Vec3]) -> f32 {
 }
 
 /// Terms `rsm-full` with far fields evaluates per receiver point, and the gather's predicted
-/// cost: every pixel of the coarsest level in the lanes, and at four lane terms each (about a
-/// polar sample: 6.2 ns a term against 7.3 ns a polar sample on two quads, measured when they
-/// were summed one by one; read in lanes row by row since, priced at one term the planner
-/// picks a rung with 17% fewer terms that runs no faster, so the rows' and levels' setup still
-/// costs about that) each finer level's pixels in the ring between its own block and the next
-/// coarser level's, (2·NEAR_BLOCK + 1)² of that level's pixels, and the face's own pixels in
-/// the finest block. About half the faces face any receiver, as the planner assumes.
+/// cost: every pixel of the coarsest level in the lanes, and, at four lane terms each, each
+/// finer level's pixels in the ring between its own block and the next coarser level's,
+/// (2·NEAR_BLOCK + 1)² of that level's pixels, and the face's own pixels in the finest block.
+/// A ring pixel costs four terms, about a polar sample, because a ring's short rows and each
+/// level's setup cost what the terms do (docs/performance-notes.md). About half the faces face
+/// any receiver, as the planner assumes.
 pub fn full_cost(rsms: &[Rsm], texels: &Texels, cost: &CostModel) -> (u64, f64) {
     let chains = rsms.iter().flat_map(|r| &r.faces).map(|f| {
         let mut levels = vec![f];

@@ -191,7 +191,7 @@ pub fn plan_sizes(
 /// Predicted seconds of one core per unit of work, per backend: an RSM term, a VPL sample (a
 /// term and a shadow ray) and a reference path (a closest-hit ray, then shadow rays: one per
 /// punctual light, four per emitter). Fixed numbers, measured once on the development machine
-/// (README, "Quality"), so that a plan never depends on timing and stays deterministic.
+/// (docs/GUIDE.md, "Quality"), so that a plan never depends on timing and stays deterministic.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
 pub struct CostModel {
     /// Where the RSM estimators gather.

@@ -8,8 +8,7 @@
 //! any distance, so a surface a millimetre from the panel gets its πL and not a point light's
 //! 1/d². Visibility is the centroid's: a surface the view sees is lit from the whole panel, one
 //! it does not see gets nothing; in a penumbra the two errors have opposite signs. A point
-//! light's view (`Point`) would over-light every surface nearer than a few panel widths, which
-//! is why emitters used to be split into up to 64 virtual lights of their own RSMs.
+//! light's view (`Point`) would over-light every surface nearer than a few panel widths of it.
 //!
 //! Two corrections: at grazing incidence, where the footprint spans more than the distance r_e
 //! to the emitter over which E_u stays what one sample says, the footprint is integrated

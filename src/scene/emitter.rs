@@ -173,8 +173,8 @@ impl Emitter {
 
     /// How many virtual lights the emitter gets: M = clamp(⌈(16·√A / d)²⌉, 1, 64) for receivers
     /// at distance d, so each virtual light stands for a patch about d/16 across: a small,
-    /// distant panel gets one, a large or near one many. (Measured: with 3 virtual lights a
-    /// 0.6 m panel 1.2 m above a floor over-lights the bounce by 7–11%, with 45 by 1.4%.)
+    /// distant panel gets one, a large or near one many. Fewer over-light the bounce near the
+    /// panel, as a point light does.
     pub fn virtual_light_count(&self, distance: f32) -> u32 {
         let ratio = 16.0 * self.area.sqrt() / distance.max(1e-30);
         ((ratio * ratio).ceil() as u32).clamp(1, 64)
