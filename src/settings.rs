@@ -106,8 +106,9 @@ pub enum Quality {
     Medium,
     /// `lightmap`, 512 first-bounce rays a texel sample.
     High,
-    /// Per light: the method from a leak probe, the RSM size from the texel footprint, the
-    /// sample count from a pilot estimate of the variance, to meet `--target-error`.
+    /// The cheapest estimator predicted to meet `--target-error`: `lightmap` with rays from a
+    /// pilot, the path-traced reference, or a plan per light (method from a leak probe, RSM
+    /// size from the texel footprint, samples from a pilot).
     Auto,
 }
 
