@@ -10,6 +10,13 @@
 //! equations (Σ_k c_k c_kᵀ + λI)·x = λ·x⁰, c_k the sparse vector of side A's four bilinear
 //! weights minus side B's, are solved per channel by conjugate gradients. Only smooth seams are
 //! stitched: a crease (the two sides' shading normals differ) keeps its step, which is real.
+//!
+//! Irradiance is never negative, and an engine multiplies a lightmap into colour, so a negative
+//! texel shows as a black or NaN spot. The solve is therefore bounded, x ≥ 0, by active sets:
+//! where the free solution puts a channel below zero, that channel is held at zero and the rest
+//! solved again, until none is (at most `ROUNDS` times; what is left below zero then is set to
+//! zero). Each round is the least-squares problem over the free channels, so the seam agrees as
+//! well as it can without them, and λ keeps every other texel near its baked light.
 //! Edges are matched by world position within an instance, or across all meshes and instances
 //! (`--stitch across`), the two sides then possibly on different pages: the solve spans them.
 
@@ -26,6 +33,8 @@ use crate::unwrap::Atlas;
 pub const LAMBDA: f32 = 0.05;
 /// Conjugate-gradient iterations.
 const ITERATIONS: usize = 64;
+/// Active-set rounds of the bounded solve.
+const ROUNDS: usize = 8;
 /// Shading normals of the two sides at least this close (cosine) make a smooth seam.
 const SMOOTH: f32 = 0.99;
 
@@ -37,6 +46,9 @@ pub struct SeamReport {
     /// RMS of the two sides' lookups' luminance difference, relative to their mean luminance.
     pub error_before: f32,
     pub error_after: f32,
+    /// Texel channels the free solution put below zero, held at zero (over every layer).
+    #[serde(default)]
+    pub clamped: usize,
 }
 
 /// The four page pixels and bilinear weights of one lookup.
@@ -164,6 +176,7 @@ pub fn seam_error(pages: &[Page], samples: &[SeamSample]) -> f32 {
 /// Stitches every page's layers along `samples`, one solve over all pages; returns the report.
 pub fn stitch(pages: &mut [Page], edges: usize, samples: &[SeamSample]) -> SeamReport {
     let before = seam_error(pages, samples);
+    let mut clamped = 0;
     if let Some((w, h, layers)) = pages.first().map(|p| (p.width, p.height, p.bounce_layers.len()))
         && !samples.is_empty()
     {
@@ -174,15 +187,16 @@ pub fn stitch(pages: &mut [Page], edges: usize, samples: &[SeamSample]) -> SeamR
         let n = (w * h) as usize;
         let solve_layer = |pages: &mut [Page], get: &dyn Fn(&mut Page) -> &mut Vec<Vec3>| {
             let all: Vec<Vec3> = pages.iter_mut().flat_map(|p| get(p).clone()).collect();
-            let solved = solve(&all, &rows);
+            let (solved, held) = solve(&all, &rows);
             for (k, page) in pages.iter_mut().enumerate() {
                 get(page).copy_from_slice(&solved[k * n..(k + 1) * n]);
             }
+            held
         };
-        solve_layer(pages, &|p| &mut p.direct);
-        solve_layer(pages, &|p| &mut p.indirect);
+        clamped += solve_layer(pages, &|p| &mut p.direct);
+        clamped += solve_layer(pages, &|p| &mut p.indirect);
         for layer in 0..layers {
-            solve_layer(pages, &|p| &mut p.bounce_layers[layer]);
+            clamped += solve_layer(pages, &|p| &mut p.bounce_layers[layer]);
         }
     }
     SeamReport {
@@ -190,14 +204,25 @@ pub fn stitch(pages: &mut [Page], edges: usize, samples: &[SeamSample]) -> SeamR
         samples: samples.len(),
         error_before: before,
         error_after: seam_error(pages, samples),
+        clamped,
     }
 }
 
-/// (Σ_k c_k c_kᵀ + λI)·x = λ·x⁰ by conjugate gradients over the texels the rows touch. Every
-/// other texel's equation is λ·x = λ·x⁰, and its residual, search direction and update stay
-/// exactly zero, so the solve runs on the touched texels alone (in index order, so every dot
-/// product adds the same terms in the same order: the same bits as over the whole page).
-fn solve(x0: &[Vec3], rows: &[(Taps, Taps)]) -> Vec<Vec3> {
+/// (Σ_k c_k c_kᵀ + λI)·x = λ·x⁰ by conjugate gradients over the texels the rows touch, bounded
+/// below by zero (`bounded`), with the number of channels held at zero. Every other texel's
+/// equation is λ·x = λ·x⁰, and its residual, search direction and update stay exactly zero, so
+/// the solve runs on the touched texels alone (in index order, so every dot product adds the
+/// same terms in the same order: the same bits as over the whole page).
+fn solve(x0: &[Vec3], rows: &[(Taps, Taps)]) -> (Vec<Vec3>, usize) {
+    solve_with(x0, rows, bounded)
+}
+
+/// `solve` with `inner` solving the touched texels' system.
+fn solve_with(
+    x0: &[Vec3],
+    rows: &[(Taps, Taps)],
+    inner: impl Fn(&[Vec3], &[(Taps, Taps)]) -> (Vec<Vec3>, usize),
+) -> (Vec<Vec3>, usize) {
     let mut touched: Vec<usize> = rows.iter().flat_map(|(a, b)| a.iter().chain(b).map(|t| t.0)).collect();
     touched.sort_unstable();
     touched.dedup();
@@ -208,16 +233,55 @@ fn solve(x0: &[Vec3], rows: &[(Taps, Taps)]) -> Vec<Vec3> {
     let remap = |t: &Taps| t.map(|(i, w)| (compact[i], w));
     let rows: Vec<(Taps, Taps)> = rows.iter().map(|(a, b)| (remap(a), remap(b))).collect();
     let local: Vec<Vec3> = touched.iter().map(|&i| x0[i]).collect();
-    let solved = solve_touched(&local, &rows);
+    let (solved, held) = inner(&local, &rows);
     let mut x = x0.to_vec();
     for (&i, v) in touched.iter().zip(solved) {
         x[i] = v;
     }
-    x
+    (x, held)
 }
 
-/// `solve` over the texels `x0` holds, which `rows` index.
-fn solve_touched(x0: &[Vec3], rows: &[(Taps, Taps)]) -> Vec<Vec3> {
+/// `solve_touched` with x ≥ 0 by active sets: the channels the free solution puts below zero
+/// are held at zero and the rest solved again. Where no channel goes below zero this is
+/// `solve_touched`, bit for bit.
+fn bounded(x0: &[Vec3], rows: &[(Taps, Taps)]) -> (Vec<Vec3>, usize) {
+    let mut x = solve_touched(x0, rows, None);
+    // 1 where a channel is free, 0 where it is held at zero.
+    let mut free = vec![Vec3::ONE; x0.len()];
+    let mut held = 0;
+    for _ in 0..ROUNDS {
+        let mut more = 0;
+        for (f, v) in free.iter_mut().zip(&x) {
+            let below = v.cmplt(Vec3::ZERO) & f.cmpgt(Vec3::ZERO);
+            more += below.bitmask().count_ones() as usize;
+            *f = Vec3::select(below, Vec3::ZERO, *f);
+        }
+        if more == 0 {
+            break;
+        }
+        held += more;
+        x = solve_touched(x0, rows, Some(&free));
+    }
+    // What later rounds would still move below zero: zero, the bound.
+    for v in x.iter_mut() {
+        let below = v.cmplt(Vec3::ZERO);
+        held += below.bitmask().count_ones() as usize;
+        *v = Vec3::select(below, Vec3::ZERO, *v);
+    }
+    (x, held)
+}
+
+/// `solve` over the texels `x0` holds, which `rows` index. With `free`, the channels where it
+/// is 0 are held at zero: the system is solved over the free channels alone (its operator and
+/// right-hand side projected onto them), the held ones add nothing to any lookup.
+fn solve_touched(x0: &[Vec3], rows: &[(Taps, Taps)], free: Option<&[Vec3]>) -> Vec<Vec3> {
+    let project = |v: &mut [Vec3]| {
+        if let Some(free) = free {
+            for (v, f) in v.iter_mut().zip(free) {
+                *v *= *f;
+            }
+        }
+    };
     let apply = |x: &[Vec3]| -> Vec<Vec3> {
         let mut y: Vec<Vec3> = x.iter().map(|v| *v * LAMBDA).collect();
         for (a, b) in rows {
@@ -229,13 +293,17 @@ fn solve_touched(x0: &[Vec3], rows: &[(Taps, Taps)]) -> Vec<Vec3> {
                 y[*i] -= r * *w;
             }
         }
+        project(&mut y);
         y
     };
     let dot = |a: &[Vec3], b: &[Vec3]| -> Vec3 { a.iter().zip(b).map(|(a, b)| *a * *b).sum() };
-    // Start from x⁰: the residual is −Σ c_k (c_k·x⁰), non-zero only on seam texels.
+    // Start from x⁰ (the held channels at zero): the residual is −Σ c_k (c_k·x⁰), non-zero
+    // only on seam texels.
     let mut x = x0.to_vec();
+    project(&mut x);
     let ax = apply(&x);
     let mut r: Vec<Vec3> = x0.iter().zip(&ax).map(|(b, a)| *b * LAMBDA - *a).collect();
+    project(&mut r);
     let mut d = r.clone();
     let mut rr = dot(&r, &r);
     for _ in 0..ITERATIONS {
@@ -278,8 +346,8 @@ mod tests {
                 (taps(w, h, 0, a), taps(w, h, 0, b))
             })
             .collect();
-        let whole = solve_touched(&x0, &rows);
-        let compact = solve(&x0, &rows);
+        let whole = solve_touched(&x0, &rows, None);
+        let (compact, _) = solve_with(&x0, &rows, |x, r| (solve_touched(x, r, None), 0));
         assert!(
             whole
                 .iter()
@@ -288,5 +356,42 @@ mod tests {
         );
         let moved = compact.iter().zip(&x0).filter(|(a, b)| a != b).count();
         assert!(moved > 100 && moved < 800, "{moved} texels moved");
+    }
+
+    /// Where a seam joins a dark side to a bright one, the free solution pulls dark texels
+    /// below zero to match the bright side's bilinear lookups; the bounded one holds them at
+    /// zero, every channel stays ≥ 0, and the seam still agrees to within a quarter of its
+    /// difference before (as `tests/seams.rs` asks of a stitched sphere).
+    #[test]
+    fn the_bounded_solve_keeps_every_channel_non_negative() {
+        let (w, h) = (32u32, 32u32);
+        let mut rand = crate::testing::uniforms(5);
+        // Side A: a dark strip (0.01) whose next column is bright (50); side B: mid grey.
+        let mut x0 = vec![Vec3::splat(1.0); (w * h) as usize];
+        for y in 0..h as usize {
+            x0[y * w as usize + 4] = Vec3::splat(0.01);
+            x0[y * w as usize + 5] = Vec3::splat(50.0);
+        }
+        let rows: Vec<(Taps, Taps)> = (0..200)
+            .map(|_| {
+                let v = rand();
+                let a = Vec2::new((4.5 + 0.3 * rand()) / w as f32, v);
+                let b = Vec2::new(20.5 / w as f32, v);
+                (taps(w, h, 0, a), taps(w, h, 0, b))
+            })
+            .collect();
+        let gap = |x: &[Vec3]| -> f32 { rows.iter().map(|(a, b)| (lookup(x, a) - lookup(x, b)).x.powi(2)).sum() };
+        let free = solve_touched(&x0, &rows, None);
+        let negative = free.iter().filter(|v| v.min_element() < 0.0).count();
+        assert!(negative > 0, "the case must drive the free solution below zero");
+        let (bounded, held) = solve(&x0, &rows);
+        assert!(held >= negative, "{held} channels held for {negative} negative texels");
+        assert!(bounded.iter().all(|v| v.min_element() >= 0.0 && v.is_finite()));
+        assert!(
+            gap(&bounded) < 0.25 * gap(&x0),
+            "{} against {} before",
+            gap(&bounded),
+            gap(&x0)
+        );
     }
 }

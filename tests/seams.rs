@@ -114,3 +114,51 @@ fn stitching_across_instances_joins_two_meshes() {
     );
     assert!(report.error_after < 0.25 * report.error_before, "{report:?}");
 }
+
+/// A sphere on a floor under a bright low sun, the case that made stitching write negative
+/// texels (a real level's 6 830 lux sun over spheres): the terminator crosses the sphere's
+/// seams, and to make a dark side's bilinear lookups match a bright side's, the free solution
+/// pulls dark texels below zero. The bounded solve holds them at zero: the case must need it
+/// (bake.json's `seams.clamped` counts them), every channel of every page stays ≥ 0 and
+/// finite, and the seam still agrees: under 5% and under a tenth of before, where a hard
+/// terminator crosses it (the free solution's agreement here is no better).
+#[test]
+fn stitching_never_writes_a_negative_texel() {
+    let mut b = SceneBuilder::new();
+    let m = b.material("white", Vec3::splat(0.8), false);
+    b.object("sphere", MeshData::sphere(Vec3::ZERO, 1.0, 24, 12, false), m);
+    b.object(
+        "floor",
+        MeshData::quad(
+            Vec3::new(0.0, -1.0, 0.0),
+            Vec3::new(0.0, 0.0, 4.0),
+            Vec3::new(4.0, 0.0, 0.0),
+        ),
+        m,
+    );
+    b.light(SynthLight::Directional {
+        direction: Vec3::new(0.9, -0.35, 0.25).normalize(),
+        illuminance: 6830.0,
+        color: Vec3::ONE,
+    });
+    let scene = common::load_builder(&b, "sunlit_sphere.glb");
+    let settings = BakeSettings {
+        stitch: true,
+        resolution: 64,
+        ..common::quick_settings()
+    };
+    let baked = common::bake_scene(scene, &settings);
+    let report = baked.seams.clone().expect("stitching ran");
+    eprintln!("{report:?}");
+    assert!(
+        report.clamped > 0,
+        "the case must drive stitching below zero: {report:?}"
+    );
+    for page in &baked.pages {
+        for layer in [&page.direct, &page.indirect] {
+            assert!(layer.iter().all(|v| v.is_finite() && v.min_element() >= 0.0));
+        }
+    }
+    assert!(report.error_after < 0.05, "{report:?}");
+    assert!(report.error_after < 0.1 * report.error_before, "{report:?}");
+}
