@@ -652,4 +652,46 @@ mod tests {
         assert!(blocked > 0, "{name}: no pair is blocked");
         assert!(flat * 2 > paired, "{name}: {flat} of {paired} pairs flat");
     }
+
+    /// Every weight is a B-spline weight times edge-stopping factors in [0, 1], so each output
+    /// texel is a weighted mean of non-negative inputs: light that is ≥ 0 and finite, however
+    /// noisy and spiky (zeros beside 10⁴), stays ≥ 0 and finite through every level.
+    #[test]
+    fn filtered_light_stays_non_negative_and_finite() {
+        with_guide(&cornell_box(Vec3::new(0.0, 1.9, 0.0), 10.0), |world, guide| {
+            let n = guide.texels.texel_count();
+            let mut rand = crate::testing::uniforms(3);
+            let value = |r: f32| {
+                if r < 0.3 {
+                    0.0
+                } else if r > 0.97 {
+                    1.0e4
+                } else {
+                    r
+                }
+            };
+            let layers: Vec<Vec<Vec3>> = vec![
+                (0..n)
+                    .map(|_| Vec3::new(value(rand()), value(rand()), value(rand())))
+                    .collect(),
+                (0..n).map(|_| Vec3::splat(value(rand()))).collect(),
+            ];
+            let variance = (0..n).map(|_| value(rand())).collect();
+            let input = Noisy {
+                layers: layers.clone(),
+                variance,
+            };
+            let out = CpuDenoiser { world }.denoise(guide, &input).unwrap();
+            assert!(
+                out.layers
+                    .iter()
+                    .flatten()
+                    .all(|v| v.is_finite() && v.min_element() >= 0.0)
+            );
+            assert!(out.variance.iter().all(|v| v.is_finite() && *v >= 0.0));
+            // The filter ran: most texels moved.
+            let moved = out.layers[0].iter().zip(&layers[0]).filter(|(a, b)| a != b).count();
+            assert!(moved > n / 2, "{moved} of {n} texels moved");
+        });
+    }
 }
