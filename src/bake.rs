@@ -338,7 +338,7 @@ pub fn run(
         report
     });
     let (storage, storage_warnings) =
-        crate::output::exr::plan_storage(&pages, settings.exr_float, texels.texel_count());
+        crate::output::exr::plan_storage(&pages, settings.exr_float, texels.texel_count(), settings.target_error);
     warnings.extend(storage_warnings);
     timer.lap(Timed::Post);
 

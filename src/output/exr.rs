@@ -41,40 +41,63 @@ pub struct Storage {
     /// Covered texels with a non-zero channel below half's normal range (stored with less
     /// precision, or as zero), when the page is half.
     pub subnormal_texels: usize,
+    /// Of those, the texels with such a channel above the page's noise floor (`noise_floor`),
+    /// where half's lost precision could show.
+    #[serde(default)]
+    pub subnormal_above_floor: usize,
+}
+
+/// The light below which a texel's value cannot show beside the page's brightest: 0.1 ×
+/// `--target-error` × the page's largest value, the floor below which a light's bounce is
+/// skipped too (`quality::below_noise_floor`).
+pub fn noise_floor(max: f32, target_error: f32) -> f32 {
+    0.1 * target_error * max
 }
 
 /// Chooses the representation that holds every value of `page`: half floats, unless
 /// `force_float` or a value beyond `HALF_MAX` (direct sunlight reaches 120 000 lx) needs f32.
-pub fn storage_for(page: &Page, force_float: bool) -> Storage {
+pub fn storage_for(page: &Page, force_float: bool, target_error: f32) -> Storage {
     let max = (0..page.direct.len())
         .flat_map(|i| [page.combined(i), page.direct[i], page.indirect[i]])
         .map(|v| v.max_element())
         .fold(0.0f32, f32::max);
     let float = force_float || max > HALF_MAX;
-    let subnormal_texels = if float {
-        0
-    } else {
+    // Texels with a channel in (low, HALF_MIN_NORMAL), on a half page.
+    let count_above = |low: f32| {
+        if float {
+            return 0;
+        }
         (0..page.direct.len())
             .filter(|&i| page.coverage[i] > 0.0)
             .filter(|&i| {
                 [page.combined(i), page.direct[i], page.indirect[i]]
                     .iter()
-                    .any(|v| (0..3).any(|k| v[k] > 0.0 && v[k] < HALF_MIN_NORMAL))
+                    .any(|v| (0..3).any(|k| v[k] > low && v[k] < HALF_MIN_NORMAL))
             })
             .count()
     };
     Storage {
         format: if float { ExrFormat::Float } else { ExrFormat::Half },
         max,
-        subnormal_texels,
+        subnormal_texels: count_above(0.0),
+        subnormal_above_floor: count_above(noise_floor(max, target_error)),
     }
 }
 
 /// Every page's storage, and the warnings a user should see: a page written as f32 because
 /// half would overflow, and half pages where over 1% of the `texels` lose precision below
-/// half's normal range (a few texels near black are no loss; a dim page in the wrong units is).
-pub fn plan_storage(pages: &[Page], force_float: bool, texels: usize) -> (Vec<Storage>, Vec<String>) {
-    let storage: Vec<Storage> = pages.iter().map(|p| storage_for(p, force_float)).collect();
+/// half's normal range above the page's noise floor. Texels near black beside bright light are
+/// no loss (an engine shows them black either way); a dim page in the wrong units is.
+pub fn plan_storage(
+    pages: &[Page],
+    force_float: bool,
+    texels: usize,
+    target_error: f32,
+) -> (Vec<Storage>, Vec<String>) {
+    let storage: Vec<Storage> = pages
+        .iter()
+        .map(|p| storage_for(p, force_float, target_error))
+        .collect();
     let mut warnings = Vec::new();
     for (p, s) in storage.iter().enumerate() {
         if s.format == ExrFormat::Float && !force_float {
@@ -83,10 +106,10 @@ pub fn plan_storage(pages: &[Page], force_float: bool, texels: usize) -> (Vec<St
                 s.max
             ));
         }
-        if s.subnormal_texels * 100 > texels {
+        if s.subnormal_above_floor * 100 > texels {
             warnings.push(format!(
-                "page {p}: {} covered texels have values below {HALF_MIN_NORMAL:.1e} lx, which half floats keep with reduced precision (--exr-float keeps them exactly)",
-                s.subnormal_texels
+                "page {p}: {} covered texels have values below {HALF_MIN_NORMAL:.1e} lx that show beside the page's brightest ({:.2e} lx), which half floats keep with reduced precision; pass --exr-float, or check the scene's light units",
+                s.subnormal_above_floor, s.max
             ));
         }
     }
@@ -197,4 +220,36 @@ pub fn read_channels(path: &Path) -> Result<Channels> {
 /// Reads a page written by `write_page` (or any EXR with those channels).
 pub fn read_page(path: &Path) -> Result<Page> {
     read_channels(path)?.to_page(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+
+    use super::*;
+
+    /// A page whose covered texels are `dim` but for one at `bright`.
+    fn page(dim: f32, bright: f32) -> Page {
+        let mut p = Page::new(16, 16);
+        p.coverage.fill(1.0);
+        p.direct.fill(Vec3::splat(dim));
+        p.direct[0] = Vec3::splat(bright);
+        p
+    }
+
+    /// Texels below half's normal range beside bright light cannot show, and warn of nothing;
+    /// on a page whose light is all that dim they are the page, and the warning names the fix.
+    #[test]
+    fn the_half_precision_warning_is_raised_only_where_it_can_show() {
+        let (_, quiet) = plan_storage(&[page(1e-5, 1000.0)], false, 256, 0.05);
+        assert!(quiet.is_empty(), "{quiet:?}");
+        let (storage, loud) = plan_storage(&[page(3e-5, 2e-3)], false, 256, 0.05);
+        assert_eq!(storage[0].subnormal_above_floor, 255);
+        assert!(loud.len() == 1 && loud[0].contains("--exr-float"), "{loud:?}");
+        // Both count every such texel for bake.json.
+        assert_eq!(
+            plan_storage(&[page(1e-5, 1000.0)], false, 256, 0.05).0[0].subnormal_texels,
+            255
+        );
+    }
 }
