@@ -57,6 +57,8 @@ pub struct Baked {
     pub denoised: Option<crate::denoise::DenoiseReport>,
     /// The seams stitched and their error before and after (`None` with `--stitch off`).
     pub seams: Option<crate::seams::SeamReport>,
+    /// Page texels set to zero for light that was negative or not finite (`post::clamp_to_valid`).
+    pub clamped: usize,
     pub warnings: Vec<String>,
 }
 
@@ -337,6 +339,9 @@ pub fn run(
         timer.lap(Timed::Seams);
         report
     });
+    // No output texel is negative or non-finite, whatever a pass left: an engine multiplies a
+    // lightmap into colour.
+    let clamped = post::clamp_to_valid(&mut pages);
     let (storage, storage_warnings) =
         crate::output::exr::plan_storage(&pages, settings.exr_float, texels.texel_count(), settings.target_error);
     warnings.extend(storage_warnings);
@@ -369,6 +374,7 @@ pub fn run(
         bounces,
         denoised,
         seams,
+        clamped,
         warnings,
     })))
 }

@@ -119,6 +119,30 @@ pub fn build_pages(texels: &Texels, d: &[Vec3], ind: &[Vec3], layers: &[Vec<Vec3
     pages
 }
 
+/// Sets every channel of every layer that is negative or not finite to zero (the unbiased
+/// estimators' per-texel noise can dip below zero; a NaN would be a bug, and an engine shows
+/// either as a black or NaN spot); returns the number of page texels changed.
+pub fn clamp_to_valid(pages: &mut [Page]) -> usize {
+    let mut changed = 0;
+    for page in pages.iter_mut() {
+        let mut hit = vec![false; page.direct.len()];
+        let layers = [&mut page.direct, &mut page.indirect]
+            .into_iter()
+            .chain(page.bounce_layers.iter_mut());
+        for layer in layers {
+            for (v, h) in layer.iter_mut().zip(&mut hit) {
+                let bad = v.cmplt(Vec3::ZERO) | !v.is_finite_mask();
+                if bad.any() {
+                    *v = Vec3::select(bad, Vec3::ZERO, *v);
+                    *h = true;
+                }
+            }
+        }
+        changed += hit.iter().filter(|h| **h).count();
+    }
+    changed
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -133,5 +157,20 @@ mod tests {
         assert_eq!(p.direct[7 + 1], Vec3::splat(2.0));
         assert_eq!(p.direct[0], Vec3::ZERO, "third ring stays empty");
         assert_eq!(p.coverage.iter().filter(|&&c| c > 0.0).count(), 1);
+    }
+
+    /// Negative and non-finite channels become zero, the rest stay, and the count is of texels.
+    #[test]
+    fn invalid_light_is_set_to_zero_and_counted() {
+        let mut p = Page::new(2, 2);
+        p.direct = vec![Vec3::new(-1.0, 2.0, 3.0), Vec3::ONE, Vec3::splat(f32::NAN), Vec3::ONE];
+        p.indirect = vec![Vec3::ONE, Vec3::new(0.0, f32::INFINITY, 1.0), Vec3::ZERO, Vec3::ONE];
+        let mut pages = [p];
+        assert_eq!(clamp_to_valid(&mut pages), 3);
+        assert_eq!(pages[0].direct[0], Vec3::new(0.0, 2.0, 3.0));
+        assert_eq!(pages[0].indirect[1], Vec3::new(0.0, 0.0, 1.0));
+        assert_eq!(pages[0].direct[2], Vec3::ZERO);
+        assert_eq!(pages[0].direct[3], Vec3::ONE);
+        assert_eq!(clamp_to_valid(&mut pages), 0);
     }
 }

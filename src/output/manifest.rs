@@ -98,6 +98,10 @@ pub struct TexelSummary {
     pub conflicts: u32,
     pub supersample: u32,
     pub gather_samples: u64,
+    /// Page texels whose light was negative or not finite after every pass and was set to
+    /// zero (`post::clamp_to_valid`); the seams' bounded solve counts its own in `seams`.
+    #[serde(default)]
+    pub clamped: usize,
 }
 
 /// Min, mean and max of an RGB quantity; `None` over no values.
@@ -300,6 +304,7 @@ impl Manifest {
                 .map(|(k, v)| (k.name().to_string(), v * 1e3))
                 .collect(),
             texels: TexelSummary {
+                clamped: baked.clamped,
                 covered: baked.texels.texel_count(),
                 samples: baked.texels.sample_count(),
                 conflicts: baked.texels.conflicts,
