@@ -41,17 +41,10 @@ pub struct Storage {
     /// Covered texels with a non-zero channel below half's normal range (stored with less
     /// precision, or as zero), when the page is half.
     pub subnormal_texels: usize,
-    /// Of those, the texels with such a channel above the page's noise floor (`noise_floor`),
+    /// Of those, the texels with such a channel above the page's noise floor (`quality::noise_floor`),
     /// where half's lost precision could show.
     #[serde(default)]
     pub subnormal_above_floor: usize,
-}
-
-/// The light below which a texel's value cannot show beside the page's brightest: 0.1 ×
-/// `--target-error` × the page's largest value, the floor below which a light's bounce is
-/// skipped too (`quality::below_noise_floor`).
-pub fn noise_floor(max: f32, target_error: f32) -> f32 {
-    0.1 * target_error * max
 }
 
 /// Chooses the representation that holds every value of `page`: half floats, unless
@@ -80,7 +73,7 @@ pub fn storage_for(page: &Page, force_float: bool, target_error: f32) -> Storage
         format: if float { ExrFormat::Float } else { ExrFormat::Half },
         max,
         subnormal_texels: count_above(0.0),
-        subnormal_above_floor: count_above(noise_floor(max, target_error)),
+        subnormal_above_floor: count_above(crate::quality::noise_floor(max, target_error)),
     }
 }
 

@@ -63,6 +63,13 @@ pub struct LightPlan {
     pub reasons: Vec<String>,
 }
 
+/// The light below which nothing can show beside `max`: 0.1 × `target_error` × `max`, a tenth of
+/// the noise the target allows. Sources below it get no bounce; half floats' lost precision
+/// below it warns of nothing (`output::exr`).
+pub fn noise_floor(max: f32, target_error: f32) -> f32 {
+    0.1 * target_error * max
+}
+
 fn max_luminance(e: &[Vec3]) -> f32 {
     e.iter().map(|v| v.max_element()).fold(0.0, f32::max)
 }
@@ -73,7 +80,7 @@ fn max_luminance(e: &[Vec3]) -> f32 {
 /// leaves.
 pub fn below_noise_floor(direct_per_light: &[Vec<Vec3>], target_error: f32) -> Vec<Option<String>> {
     let scene_max = direct_per_light.iter().map(|e| max_luminance(e)).fold(0.0, f32::max);
-    let floor = 0.1 * target_error * scene_max;
+    let floor = noise_floor(scene_max, target_error);
     direct_per_light
         .iter()
         .map(|e| {
@@ -389,16 +396,19 @@ pub fn plan_methods(
         // about half the faces of a cube face any receiver).
         let faces: f64 = own.iter().map(Rsm::weighted_faces).sum();
         let lit: f64 = own.iter().map(|r| r.lit_pixels() as f64).sum();
-        let mut candidates = Vec::new();
-        let rel = pilot(own, Method::Rsm, PILOT_SAMPLES, 0);
-        let n = samples_for(rel, target);
-        candidates.push(Candidate {
-            method: Method::Rsm,
-            samples: n,
-            pilot_relative_error: Some(rel),
-            predicted_cost_s: cost.polar_s(texels, faces, n),
-            admissible: !leaks,
-        });
+        // A sampled estimator: its pilot's error, the samples that meet the target, their cost.
+        let sampled = |method, cost_of: &dyn Fn(u32) -> f64, admissible| {
+            let rel = pilot(own, method, PILOT_SAMPLES, 0);
+            let n = samples_for(rel, target);
+            Candidate {
+                method,
+                samples: n,
+                pilot_relative_error: Some(rel),
+                predicted_cost_s: cost_of(n),
+                admissible,
+            }
+        };
+        let mut candidates = vec![sampled(Method::Rsm, &|n| cost.polar_s(texels, faces, n), !leaks)];
         candidates.push(Candidate {
             method: Method::RsmFull,
             samples: lit as u32,
@@ -406,15 +416,11 @@ pub fn plan_methods(
             predicted_cost_s: cost.full_s(texels, lit),
             admissible: !leaks,
         });
-        let rel = pilot(own, Method::Vpl, PILOT_SAMPLES, 0);
-        let n = samples_for(rel, target);
-        candidates.push(Candidate {
-            method: Method::Vpl,
-            samples: n,
-            pilot_relative_error: Some(rel),
-            predicted_cost_s: texel_points * (n as f64).min(lit) * cost.vpl_sample_s,
-            admissible: true,
-        });
+        candidates.push(sampled(
+            Method::Vpl,
+            &|n| texel_points * (n as f64).min(lit) * cost.vpl_sample_s,
+            true,
+        ));
         let best = candidates
             .iter()
             .filter(|c| c.admissible)
