@@ -245,8 +245,7 @@ impl Backends {
         &mut self,
         world: World,
         texels: &Texels,
-        seed: u64,
-        halves: bool,
+        settings: &crate::settings::BakeSettings,
         progress: &dyn Fn(u64),
     ) -> Result<crate::shard::DirectLight> {
         let lights = &world.scene.lights;
@@ -268,30 +267,58 @@ impl Backends {
             || cpu.punctual(lights, texels, progress),
         )?;
         let n = texels.sample_count();
-        let unsplit = |per_light| crate::shard::DirectLight {
-            per_light,
+        // A punctual light is one term per receiving face.
+        let faces: u64 = texels.faces.iter().map(|f| f.count_ones() as u64).sum();
+        let mut direct = crate::shard::DirectLight {
+            terms: vec![faces; out.len()],
+            floors: vec![0.0; out.len()],
+            per_light: Vec::new(),
             emitter_variance: vec![0.0; n],
+            emitter_back: vec![Vec3::ZERO; n],
         };
         if world.scene.emitters.is_empty() {
-            return Ok(unsplit(out));
+            direct.per_light = out;
+            return Ok(direct);
         }
         self.record(Stage::DirectEmitters, Hardware::Cpu);
-        if !halves {
-            out.extend(cpu.emitters(texels, seed, progress));
-            return Ok(unsplit(out));
+        let floor = crate::direct::cpu::Floor {
+            seed: settings.seed,
+            target_error: settings.budgets_lights().then_some(settings.target_error),
+            punctual_max: out.iter().flatten().map(|e| e.max_element()).fold(0.0, f32::max),
+        };
+        let mut push = |direct: &mut crate::shard::DirectLight, values: Vec<Vec3>, back: &[Vec3], terms, tau| {
+            out.push(values);
+            direct.terms.push(terms);
+            direct.floors.push(tau);
+            for (v, b) in direct.emitter_back.iter_mut().zip(back) {
+                *v += *b;
+            }
+        };
+        if !settings.denoise {
+            for e in cpu.emitters(texels, &floor, progress) {
+                let values = e.values.iter().map(|[v]| *v).collect();
+                push(&mut direct, values, &e.back, e.terms, e.floor);
+            }
+            direct.per_light = out;
+            return Ok(direct);
         }
         let (mut a_sum, mut b_sum) = (vec![Vec3::ZERO; n], vec![Vec3::ZERO; n]);
-        for (a, b) in cpu.emitter_halves(texels, seed, progress) {
+        let mut roulette = vec![0.0f32; n];
+        for e in cpu.emitter_halves(texels, &floor, progress) {
+            let (a, b): (Vec<Vec3>, Vec<Vec3>) = e.values.iter().map(|[a, b]| (*a, *b)).unzip();
             for s in 0..n {
                 a_sum[s] += a[s];
                 b_sum[s] += b[s];
+                roulette[s] += e.roulette_variance[s];
             }
-            out.push(crate::stats::mean(&a, &b));
+            push(&mut direct, crate::stats::mean(&a, &b), &e.back, e.terms, e.floor);
         }
-        Ok(crate::shard::DirectLight {
-            per_light: out,
-            emitter_variance: crate::stats::from_halves(&a_sum, &b_sum).1,
-        })
+        direct.emitter_variance = crate::stats::from_halves(&a_sum, &b_sum).1;
+        for (v, r) in direct.emitter_variance.iter_mut().zip(&roulette) {
+            *v += *r;
+        }
+        direct.per_light = out;
+        Ok(direct)
     }
 
     /// The RSMs of `plan`.

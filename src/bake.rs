@@ -44,6 +44,8 @@ pub struct Baked {
     pub storage: Vec<crate::output::exr::Storage>,
     pub timings: Vec<(Timed, f64)>,
     pub gather_samples: u64,
+    /// What each source cost (`direct::budget`).
+    pub cost: SourceCost,
     /// The adapter, and which backend ran each stage.
     pub backends: BackendReport,
     /// `--quality auto`'s choice for every light and emitter (empty otherwise).
@@ -296,13 +298,20 @@ pub fn run(
         variance,
         gather_samples,
         path_traced,
+        vertex_terms,
         ..
     } = lit;
+    let cost = SourceCost {
+        direct_terms: direct_light.terms.clone(),
+        floors: direct_light.floors.clone(),
+        vertex_terms,
+    };
     let mut light = Light {
         direct: direct::total(&direct_light.per_light, shared.texels.sample_count()),
         indirect,
         indirect_back,
         variance,
+        emitter_back: direct_light.emitter_back.clone(),
     };
     let (atlas, texels) = (&shared.atlas, &shared.texels);
     let after = After {
@@ -368,6 +377,7 @@ pub fn run(
         storage,
         timings: timer.0,
         gather_samples,
+        cost,
         backends,
         plans,
         scene_plan,
@@ -377,6 +387,19 @@ pub fn run(
         clamped,
         warnings,
     })))
+}
+
+/// What each direct source cost the bake, as `direct::budget` spent it.
+#[derive(Clone, Debug, Default)]
+pub struct SourceCost {
+    /// Per direct source (punctual lights, then emitters), the receiving faces at which the
+    /// direct pass evaluated it.
+    pub direct_terms: Vec<u64>,
+    /// Per direct source, the noise floor it was budgeted under in lux (0: every term).
+    pub floors: Vec<f32>,
+    /// Per direct source, the terms its direct light took at the emissive texels' path
+    /// vertices.
+    pub vertex_terms: Vec<u64>,
 }
 
 /// Each texel sample's light as the passes after the cut change it.
@@ -389,6 +412,8 @@ struct Light {
     indirect_back: Vec<Vec3>,
     /// With the denoiser, the variance of each sample's indirect estimate.
     variance: Vec<f32>,
+    /// The back faces' part of the emitters' direct light (`DirectLight::emitter_back`).
+    emitter_back: Vec<Vec3>,
 }
 
 /// What the passes after the cut read and never change.
@@ -438,7 +463,7 @@ fn bounce(
         let (lit, kept) = if from_direct {
             let lit = crate::bounce::FaceIrradiance {
                 irradiance: light.direct.clone(),
-                back: direct::back_faces(world, texels, settings.seed, settings.denoise),
+                back: direct::back_faces(world, texels, &light.emitter_back),
             };
             let kept: Vec<bool> = (0..texels.sample_count())
                 .map(|s| emitter::on_emitter(scene, texels, s))
@@ -584,7 +609,11 @@ fn lay_out(world: World, settings: &BakeSettings, max_memory: Option<u64>, timer
     timer.lap(Timed::Unwrap);
 
     let mut texels = texels::rasterize(scene, &atlas, settings.supersample);
-    direct::seal::seal_closed_faces(world, &mut texels, settings.seed);
+    let floor = match settings.budgets_lights() {
+        true => direct::seal::floor_before_light(scene, settings.target_error),
+        false => 0.0,
+    };
+    direct::seal::seal_closed_faces(world, &mut texels, settings.seed, floor);
     if texels.conflicts > 0 {
         warnings.push(format!("{} texels are shared by more than one chart", texels.conflicts));
     }
@@ -679,6 +708,17 @@ fn share(
         far_fields.apply(&mut draw, &mut rsms, &mut plans, &mut methods, &mut warnings)?;
         timer.lap(Timed::Coarse);
     }
+    // Emissive texels' paths, planned here so that the shards' cut knows their cost.
+    let emitter_paths = match &direct {
+        Some(d) if !scene.emitters.is_empty() => {
+            let budget = emitter::scene_budget(scene, settings, &d.per_light);
+            let total = direct::total(&d.per_light, texels.sample_count());
+            let plan = emitter::plan_texels(world, &texels, (settings.seed, &budget, settings.target_error), &total);
+            timer.lap(Timed::EmitterPilot);
+            plan
+        }
+        _ => Vec::new(),
+    };
     Ok(Shared {
         atlas,
         texels,
@@ -687,6 +727,7 @@ fn share(
         scene_plan,
         methods,
         direct,
+        emitter_paths,
         warnings,
         stages: backends.stages.clone(),
     })
@@ -708,7 +749,7 @@ fn direct_light(
     );
     // Area lights' direct light is noisy: the denoiser takes the variance of two half-grid
     // estimates.
-    let direct = backends.direct(world, texels, settings.seed, settings.denoise, &|n| bar.inc(n))?;
+    let direct = backends.direct(world, texels, settings, &|n| bar.inc(n))?;
     bar.finish_and_clear();
     Ok(direct)
 }
@@ -728,9 +769,14 @@ fn light(
     let direct = match &shared.direct {
         Some(all) => {
             let s = texels.sample_base as usize..texels.sample_base as usize + texels.sample_count();
+            // The shared pass's counts travel with the first texels, so shards sum to them.
+            let first = s.start == 0;
             DirectLight {
                 per_light: all.per_light.iter().map(|l| l[s.clone()].to_vec()).collect(),
-                emitter_variance: all.emitter_variance[s].to_vec(),
+                emitter_variance: all.emitter_variance[s.clone()].to_vec(),
+                emitter_back: all.emitter_back.get(s.clone()).map_or_else(Vec::new, <[Vec3]>::to_vec),
+                terms: all.terms.iter().map(|&t| if first { t } else { 0 }).collect(),
+                floors: all.floors.clone(),
             }
         }
         None => {
@@ -768,19 +814,20 @@ fn light(
     }
     // Emissive surfaces' own texels take the one-bounce reference (`gather::emitter`).
     let path_traced = groups.iter().any(|(p, _)| p.method == Method::Reference);
-    if !path_traced {
-        let rays = emitter::emitter_texels(
+    let mut vertex_terms = vec![0; world.scene.lights.len() + world.scene.emitters.len()];
+    if !path_traced && !shared.emitter_paths.is_empty() {
+        let all = shared.direct.as_ref().map_or(&direct, |d| d);
+        let budget = emitter::scene_budget(world.scene, settings, &all.per_light);
+        let traced = emitter::emitter_texels(
             world,
             texels,
-            settings.seed,
-            &mut indirect,
-            &mut indirect_back,
-            &mut variance,
+            (settings.seed, &budget),
+            &shared.emitter_paths,
+            (&mut indirect, &mut indirect_back, &mut variance),
         );
-        if rays > 0 {
-            gather_samples += rays;
-            timer.lap(Timed::EmitterTexels);
-        }
+        gather_samples += traced.paths;
+        vertex_terms = traced.terms;
+        timer.lap(Timed::EmitterTexels);
     }
     Ok(Lit {
         direct,
@@ -788,6 +835,7 @@ fn light(
         indirect_back,
         variance,
         gather_samples,
+        vertex_terms,
         path_traced,
         stages: backends.stages.clone(),
         fallbacks: backends.fallbacks.clone(),

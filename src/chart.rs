@@ -132,10 +132,23 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
     let atlas = unwrap::unwrap(scene, &opts.base)?;
     let mut texels = texels::rasterize(scene, &atlas, opts.base.supersample);
     let world = World { scene, bvh: &bvh };
-    direct::seal::seal_closed_faces(world, &mut texels, opts.base.seed);
+    direct::seal::seal_closed_faces(world, &mut texels, opts.base.seed, 0.0);
     let lighter = CpuDirect { world };
     let mut direct_per_light = lighter.punctual(&scene.lights, &texels, &|_| {})?;
-    direct_per_light.extend(lighter.emitters(&texels, opts.base.seed, &|_| {}));
+    // The chart's reference takes every term.
+    let floor = direct::cpu::Floor {
+        seed: opts.base.seed,
+        target_error: None,
+        punctual_max: 0.0,
+    };
+    let emitted = lighter.emitters(&texels, &floor, &|_| {});
+    let mut emitter_back = vec![glam::Vec3::ZERO; texels.sample_count()];
+    for e in emitted {
+        for (b, v) in emitter_back.iter_mut().zip(&e.back) {
+            *b += *v;
+        }
+        direct_per_light.push(e.values.into_iter().map(|[v]| v).collect());
+    }
     let direct_samples = direct::total(&direct_per_light, texels.sample_count());
     let direct = texels.resolve(&direct_samples);
     let renderer = CpuRsmRenderer { bvh: &bvh };
@@ -144,7 +157,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
     let bouncer = crate::bounce::cpu::CpuBouncer::new(world);
     let lit = crate::bounce::FaceIrradiance {
         irradiance: direct_samples.clone(),
-        back: direct::back_faces(world, &texels, opts.base.seed, false),
+        back: direct::back_faces(world, &texels, &emitter_back),
     };
     let indirect = |settings: &BakeSettings| -> Result<(crate::gather::GatherOutput, f64)> {
         let start = Instant::now();

@@ -89,6 +89,7 @@ pub mod purpose {
     pub const REFERENCE_PATH: u32 = 11;
     pub const FILTER_REACH: u32 = 12;
     pub const GRAZING_FOOTPRINT: u32 = 13;
+    pub const LIGHT_SELECT: u32 = 14;
 }
 
 /// Cosine-weighted direction around unit `n` (pdf cosθ/π) for a unit-square point `u`:

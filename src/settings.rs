@@ -279,6 +279,9 @@ pub struct BakeSettings {
     /// Stitch seams between different meshes and instances too (`--stitch across`).
     #[serde(default)]
     pub stitch_across: bool,
+    /// Budget emitters by what they add (`--light-budget`, `direct::budget`).
+    #[serde(default = "default_denoise")]
+    pub light_budget: bool,
 }
 
 fn default_denoise() -> bool {
@@ -326,11 +329,18 @@ impl Default for BakeSettings {
             bicubic: false,
             stitch: true,
             stitch_across: false,
+            light_budget: true,
         }
     }
 }
 
 impl BakeSettings {
+    /// True when emitters are budgeted by what they add (`direct::budget`): by default, but for
+    /// the reference, which evaluates every term as a ground truth.
+    pub fn budgets_lights(&self) -> bool {
+        self.light_budget && self.method != Method::Reference
+    }
+
     /// The settings that differ between `then` and `self`, field by field: (name, then, now).
     pub fn changes_since(&self, then: &BakeSettings) -> Vec<(String, serde_json::Value, serde_json::Value)> {
         let now = serde_json::to_value(self).unwrap_or_default();

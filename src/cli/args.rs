@@ -132,6 +132,11 @@ pub struct QualityArgs {
     /// instances meet).
     #[arg(long, value_enum, default_value = "on")]
     pub stitch: crate::settings::StitchMode,
+    /// Budget each emissive surface by what it adds: where its bound at a texel is below the
+    /// noise floor it is evaluated with probability bound/floor and weighted by the inverse
+    /// (unbiased), so faint emitters cost next to nothing (`off`: every emitter at every texel).
+    #[arg(long, value_enum, default_value = "on")]
+    pub light_budget: crate::settings::Switch,
     /// Seed of every random number; the same seed gives the same bake.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -383,6 +388,7 @@ impl QualityArgs {
             bicubic: self.bicubic,
             stitch: self.stitch != crate::settings::StitchMode::Off,
             stitch_across: self.stitch == crate::settings::StitchMode::Across,
+            light_budget: self.light_budget == crate::settings::Switch::On,
         }
     }
 

@@ -32,25 +32,26 @@ fn sample(world: World, em: &Emitter, u: Vec2, r: &Receiver, trace: bool) -> (Ve
     let eps = scene.surface_epsilon();
     let (x, n, ng) = (r.position, r.normal, r.geometric_normal);
     let inst = &scene.instances[em.instance as usize];
-    let p = em.point(inst, &scene.materials, u);
+    let p = em.locate(inst, u);
     let d = p.position - x;
     let r2 = d.length_squared();
+    // Below either horizon L·g is zero whatever L is, so the texture is not read.
     if r2 <= 0.0 {
-        return (p.radiance, 0.0, false);
+        return (Vec3::ZERO, 0.0, false);
     }
     let r = r2.sqrt();
     let w = d / r;
     if ng.dot(w) <= 0.0 {
-        return (p.radiance, 0.0, false);
+        return (Vec3::ZERO, 0.0, false);
     }
     let cos_x = n.dot(w);
     let cos_e = -p.normal.dot(w);
     let cos_e = if em.two_sided { cos_e.abs() } else { cos_e };
     if cos_x <= 0.0 || cos_e <= 0.0 {
-        return (p.radiance, 0.0, false);
+        return (Vec3::ZERO, 0.0, false);
     }
     let visible = !trace || !bvh.occluded(x, w, r - 2.0 * eps);
-    (p.radiance, cos_x * cos_e / r2, visible)
+    (p.radiance(em, inst, &scene.materials), cos_x * cos_e / r2, visible)
 }
 
 /// One emitter sample's contribution L·cosθ_x·cosθ_y/r² (with visibility) at receiver `r`.
@@ -290,6 +291,9 @@ pub fn irradiance_unbiased(world: World, em: &Emitter, r: &Receiver, stream: Str
 /// True when any of four stratified emitter points reaches receiver `r`: a cheap "is this face
 /// lit by the emitter at all" test.
 pub fn reaches(world: World, em: &Emitter, r: &Receiver) -> bool {
+    if em.below(r.position, r.geometric_normal) {
+        return false;
+    }
     [(0.25, 0.25), (0.75, 0.25), (0.25, 0.75), (0.75, 0.75)]
         .iter()
         .any(|&(a, b)| contribution(world, em, Vec2::new(a, b), r) != Vec3::ZERO)

@@ -4,6 +4,7 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
+use super::budget::Budget;
 use super::{DirectLighter, area, irradiance};
 use crate::bvh::World;
 use crate::error::Result;
@@ -41,59 +42,124 @@ impl DirectLighter for CpuDirect<'_> {
 impl CpuDirect<'_> {
     /// Per emissive surface and texel sample, two half-grid estimates of its direct irradiance
     /// (`area::irradiance_halves`), for the denoiser's variance.
-    pub fn emitter_halves(&self, texels: &Texels, seed: u64, progress: &dyn Fn(u64)) -> Vec<(Vec<Vec3>, Vec<Vec3>)> {
-        self.per_emitter(texels, seed, progress, |em, r, stream| {
+    pub fn emitter_halves(&self, texels: &Texels, budget: &Floor, progress: &dyn Fn(u64)) -> Vec<Emitted<2>> {
+        self.per_emitter(texels, budget, progress, |em, r, stream| {
             let (a, b) = area::irradiance_halves(self.world, em, r, stream);
             [a, b]
         })
-        .into_iter()
-        .map(|per| per.into_iter().map(|[a, b]| (a, b)).unzip())
-        .collect()
     }
 
     /// Per emissive surface, the direct irradiance of every texel sample.
-    pub fn emitters(&self, texels: &Texels, seed: u64, progress: &dyn Fn(u64)) -> Vec<Vec<Vec3>> {
-        self.per_emitter(texels, seed, progress, |em, r, stream| {
+    pub fn emitters(&self, texels: &Texels, budget: &Floor, progress: &dyn Fn(u64)) -> Vec<Emitted<1>> {
+        self.per_emitter(texels, budget, progress, |em, r, stream| {
             [area::irradiance_one_side(self.world, em, r, stream, None)]
         })
-        .into_iter()
-        .map(|per| per.into_iter().map(|[e]| e).collect())
-        .collect()
     }
 
     /// `estimate` of every emissive surface at every texel sample, summed over its receiving
-    /// faces, each seeded by (seed, emitter, face).
+    /// faces, each seeded by (seed, emitter, face) and picked by the budget (`budget`). The
+    /// emitters run brightest first (flux bound L_max·A), each under the noise floor of the
+    /// light computed before it: the punctual lights' and the brighter emitters'.
     fn per_emitter<const N: usize>(
         &self,
         texels: &Texels,
-        seed: u64,
+        floor: &Floor,
         progress: &dyn Fn(u64),
         estimate: impl Fn(&crate::scene::emitter::Emitter, &crate::texels::Receiver, Stream) -> [Vec3; N] + Sync,
-    ) -> Vec<Vec<[Vec3; N]>> {
+    ) -> Vec<Emitted<N>> {
         let scene = self.world.scene;
         let numbering = Numbering::of(scene);
-        scene
-            .emitters
-            .iter()
-            .enumerate()
-            .map(|(e, em)| {
-                let key = numbering.key(SourceId::Emitter(e));
-                let per = (0..texels.sample_count())
-                    .into_par_iter()
-                    .with_min_len(64)
-                    .map(|s| {
-                        texels.receivers(s).fold([Vec3::ZERO; N], |mut sum, r| {
-                            let stream = Stream::new(seed, purpose::AREA_DIRECT, key, r.key);
-                            for (s, v) in sum.iter_mut().zip(estimate(em, &r, stream)) {
-                                *s += v;
+        let budget = Budget::new(scene, 0.0, floor.seed);
+        let mut order: Vec<usize> = (0..scene.emitters.len()).collect();
+        let flux = |e: usize| budget.bound(e).radiance * scene.emitters[e].area;
+        order.sort_by(|&a, &b| flux(b).total_cmp(&flux(a)).then(a.cmp(&b)));
+        let mut largest = floor.punctual_max;
+        let mut out: Vec<Option<Emitted<N>>> = (0..scene.emitters.len()).map(|_| None).collect();
+        for e in order {
+            let em = &scene.emitters[e];
+            let key = numbering.key(SourceId::Emitter(e));
+            let tau = match floor.target_error {
+                Some(target) => crate::quality::noise_floor(largest, target),
+                None => 0.0,
+            };
+            let budget = budget.with_floor(tau);
+            let per: Vec<Face<N>> = (0..texels.sample_count())
+                .into_par_iter()
+                .with_min_len(64)
+                .map(|s| {
+                    texels.receivers(s).fold(Face::default(), |mut face, r| {
+                        let pick = budget.pick(e, &r);
+                        face.variance += pick.variance();
+                        let Some(weight) = pick.weight() else {
+                            return face;
+                        };
+                        let stream = Stream::new(floor.seed, purpose::AREA_DIRECT, key, r.key);
+                        for (k, v) in estimate(em, &r, stream).into_iter().enumerate() {
+                            face.sum[k] += v * weight;
+                            if r.back {
+                                face.back[k] = v * weight;
                             }
-                            sum
-                        })
+                        }
+                        face.terms += 1;
+                        face
                     })
-                    .collect();
-                progress(texels.sample_count() as u64);
-                per
-            })
-            .collect()
+                })
+                .collect();
+            progress(texels.sample_count() as u64);
+            let mean = |v: &[Vec3; N]| v.iter().sum::<Vec3>() / N as f32;
+            largest = per.iter().map(|f| mean(&f.sum).max_element()).fold(largest, f32::max);
+            out[e] = Some(Emitted {
+                terms: per.iter().map(|f| f.terms as u64).sum(),
+                roulette_variance: per.iter().map(|f| f.variance).collect(),
+                back: per.iter().map(|f| mean(&f.back)).collect(),
+                values: per.into_iter().map(|f| f.sum).collect(),
+                floor: tau,
+            });
+        }
+        out.into_iter().map(|e| e.expect("every emitter ran")).collect()
     }
+}
+
+/// What the budget of the emitters' direct light is measured against.
+#[derive(Clone, Copy, Debug)]
+pub struct Floor {
+    pub seed: u64,
+    /// `Some(target error)` budgets each emitter under `quality::noise_floor`; `None`
+    /// (`--light-budget off`) evaluates every term.
+    pub target_error: Option<f32>,
+    /// The largest direct irradiance of any punctual light at any texel sample, in lux.
+    pub punctual_max: f32,
+}
+
+/// One emitter at one texel sample, as `per_emitter` sums its faces.
+struct Face<const N: usize> {
+    sum: [Vec3; N],
+    back: [Vec3; N],
+    variance: f32,
+    terms: u32,
+}
+
+impl<const N: usize> Default for Face<N> {
+    fn default() -> Self {
+        Face {
+            sum: [Vec3::ZERO; N],
+            back: [Vec3::ZERO; N],
+            variance: 0.0,
+            terms: 0,
+        }
+    }
+}
+
+/// One emitter's direct light at every texel sample.
+pub struct Emitted<const N: usize> {
+    /// Per sample, its N estimates (weighted by the budget's picks), summed over faces.
+    pub values: Vec<[Vec3; N]>,
+    /// Per sample, the back face's part (the mean of the N estimates).
+    pub back: Vec<Vec3>,
+    /// Per sample, the variance the budget's roulette adds (`budget::Pick::variance`).
+    pub roulette_variance: Vec<f32>,
+    /// Receiving faces at which it was evaluated.
+    pub terms: u64,
+    /// The noise floor it was budgeted under, in lux (0: every term).
+    pub floor: f32,
 }

@@ -13,6 +13,7 @@
 //! shading normal bent towards the light never lets it through a surface.
 
 pub mod area;
+pub mod budget;
 pub mod cpu;
 pub mod gpu;
 pub mod polygon;
@@ -23,9 +24,7 @@ use glam::Vec3;
 use crate::bvh::{SceneBvh, World};
 use crate::error::Result;
 use crate::light::Light;
-use crate::sampling::{Stream, purpose};
 use crate::settings::Hardware;
-use crate::source::{Numbering, SourceId};
 use crate::texels::{Receiver, Texels};
 
 /// A backend that computes the direct light of punctual lights.
@@ -78,12 +77,12 @@ pub fn irradiance(light: &Light, bvh: &SceneBvh, texels: &Texels, s: usize) -> V
 
 /// The back faces' part of every texel sample's direct light (zero where a sample has no back
 /// face): what `--method lightmap`'s first bounce reads at a back-face hit, where the sum of
-/// both faces would carry one side's light through the surface. Computed as the direct pass
-/// computes each face, with the same streams (punctual lights on the CPU).
-pub fn back_faces(world: World, texels: &Texels, seed: u64, halves: bool) -> Vec<Vec3> {
+/// both faces would carry one side's light through the surface. The punctual lights' part is
+/// traced here on the CPU as the direct pass traces each face; the emitters' part,
+/// `emitter_back`, is what the direct pass kept of its own estimate.
+pub fn back_faces(world: World, texels: &Texels, emitter_back: &[Vec3]) -> Vec<Vec3> {
     use rayon::prelude::*;
     let scene = world.scene;
-    let numbering = Numbering::of(scene);
     (0..texels.sample_count())
         .into_par_iter()
         .with_min_len(256)
@@ -91,20 +90,10 @@ pub fn back_faces(world: World, texels: &Texels, seed: u64, halves: bool) -> Vec
             if texels.faces[s] & crate::texels::BACK == 0 {
                 return Vec3::ZERO;
             }
-            let mut e = Vec3::ZERO;
+            let mut e = emitter_back.get(s).copied().unwrap_or(Vec3::ZERO);
             for r in texels.receivers(s).filter(|r| r.back) {
                 for light in &scene.lights {
                     e += irradiance_one_side(light, world.bvh, &r);
-                }
-                for (i, em) in scene.emitters.iter().enumerate() {
-                    let key = numbering.key(SourceId::Emitter(i));
-                    let stream = Stream::new(seed, purpose::AREA_DIRECT, key, r.key);
-                    e += if halves {
-                        let (a, b) = area::irradiance_halves(world, em, &r, stream);
-                        0.5 * (a + b)
-                    } else {
-                        area::irradiance_one_side(world, em, &r, stream, None)
-                    };
                 }
             }
             e

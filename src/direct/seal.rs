@@ -16,6 +16,7 @@ use std::collections::HashMap;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
+use super::budget::Bound;
 use super::{area, irradiance_one_side};
 use crate::bvh::World;
 use crate::sampling::{Stream, cosine_direction, purpose};
@@ -24,19 +25,46 @@ use crate::texels::{BACK, FRONT, Receiver, Texels};
 /// Probe rays per face.
 const PROBES: u32 = 16;
 
-/// True when some light reaches receiver `r` directly.
-fn lit(world: World, r: &Receiver) -> bool {
-    world
-        .scene
+/// The emitters that can light a receiver above the noise floor, and how far they reach.
+struct Sources<'a> {
+    world: World<'a>,
+    bounds: Vec<Bound>,
+    floor: f32,
+}
+
+impl Sources<'_> {
+    /// True when some light reaches receiver `r` directly: a punctual light, or an emitter
+    /// whose bound there (`budget::Bound`) is at least the floor. Light below it cannot open
+    /// a face: it is under the noise every preset leaves.
+    fn lit(&self, r: &Receiver) -> bool {
+        let world = self.world;
+        world
+            .scene
+            .lights
+            .iter()
+            .any(|l| irradiance_one_side(l, world.bvh, r) != Vec3::ZERO)
+            || world.scene.emitters.iter().zip(&self.bounds).any(|(e, b)| {
+                (self.floor <= 0.0 || b.irradiance(r.position, r.normal) >= self.floor) && area::reaches(world, e, r)
+            })
+    }
+}
+
+/// The noise floor the seal can know before any light is computed: that of the directional
+/// lights' illuminance E⊥, the largest direct light they give (0 without one).
+pub fn floor_before_light(scene: &crate::scene::Scene, target_error: f32) -> f32 {
+    let sun = scene
         .lights
         .iter()
-        .any(|l| irradiance_one_side(l, world.bvh, r) != Vec3::ZERO)
-        || world.scene.emitters.iter().any(|e| area::reaches(world, e, r))
+        .filter(|l| l.is_directional())
+        .map(|l| l.intensity * l.color().max_element())
+        .fold(0.0, f32::max);
+    crate::quality::noise_floor(sun, target_error)
 }
 
 /// True when `r` is lit, or one of 16 cosine probe rays from it reaches a directly lit side.
-fn open(world: World, r: &Receiver, eps: f32, seed: u64) -> bool {
-    if lit(world, r) {
+fn open(sources: &Sources, r: &Receiver, eps: f32, seed: u64) -> bool {
+    let world = sources.world;
+    if sources.lit(r) {
         return true;
     }
     let stream = Stream::new(seed, purpose::FACE_PROBE, 0, r.key);
@@ -46,31 +74,38 @@ fn open(world: World, r: &Receiver, eps: f32, seed: u64) -> bool {
             return false;
         };
         let inst = &world.scene.instances[hit.instance as usize];
-        let y = inst.surface(&world.scene.materials, hit.triangle as usize, hit.barycentrics);
-        let facing = if y.geometric_normal.dot(dir) < 0.0 {
+        let (_, normal, geometric_normal) = inst.shape(hit.triangle as usize, hit.barycentrics);
+        let double_sided = world.scene.materials[inst.triangle_material[hit.triangle as usize] as usize].double_sided;
+        let facing = if geometric_normal.dot(dir) < 0.0 {
             1.0
-        } else if y.double_sided {
+        } else if double_sided {
             -1.0
         } else {
             return false;
         };
-        let ngy = facing * y.geometric_normal;
+        let ngy = facing * geometric_normal;
         let seen = Receiver {
             position: r.position + hit.t * dir + eps * ngy,
-            normal: facing * y.normal,
+            normal: facing * normal,
             geometric_normal: ngy,
             key: 0,
             back: facing < 0.0,
         };
-        lit(world, &seen)
+        sources.lit(&seen)
     })
 }
 
 /// Clears the faces of double-sided charts where fewer than half the samples find an opening
-/// (`open`). Each chart's samples are probed in batches, in their order, until each side's vote
-/// is decided (half of them open, or too few left to make half): the same faces as probing
-/// every sample, for about half the rays.
-pub fn seal_closed_faces(world: World, texels: &mut Texels, seed: u64) {
+/// (`open`), emitters counting where their bound reaches `floor` (0: everywhere). Each
+/// chart's samples are probed in batches, in their order, until each side's vote is decided
+/// (half of them open, or too few left to make half): the same faces as probing every sample,
+/// for about half the rays.
+pub fn seal_closed_faces(world: World, texels: &mut Texels, seed: u64, floor: f32) {
+    let sources = Sources {
+        world,
+        bounds: world.scene.emitters.iter().map(|e| Bound::of(world.scene, e)).collect(),
+        floor,
+    };
     let eps = texels.epsilon;
     let chart_of = |s: usize| {
         let t = texels.sample_texel[s] as usize;
@@ -108,7 +143,7 @@ pub fn seal_closed_faces(world: World, texels: &mut Texels, seed: u64) {
         for (k, batch) in samples.chunks(BATCH).enumerate() {
             opened += batch
                 .par_iter()
-                .filter(|&&s| open(world, &receiver(s, back), eps, seed))
+                .filter(|&&s| open(&sources, &receiver(s, back), eps, seed))
                 .count();
             let left = samples.len() - (k * BATCH + batch.len());
             if opened >= need || opened + left < need {

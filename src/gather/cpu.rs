@@ -19,7 +19,8 @@ pub struct CpuGatherer<'a> {
 enum Prepared {
     Rsm(Vec<rsm::PreparedRsm>),
     Vpl(Vec<vpl::VplSet>),
-    Reference,
+    /// Every term of every emitter: the reference is the ground truth.
+    Reference(crate::direct::budget::Budget),
 }
 
 impl CpuGatherer<'_> {
@@ -29,7 +30,7 @@ impl CpuGatherer<'_> {
                 Prepared::Rsm(rsms.iter().map(|r| rsm::PreparedRsm::new(r, params)).collect())
             }
             Method::Vpl => Prepared::Vpl(rsms.iter().map(vpl::VplSet::new).collect()),
-            Method::Reference => Prepared::Reference,
+            Method::Reference => Prepared::Reference(crate::direct::budget::Budget::every_term(self.world.scene)),
             Method::Lightmap => unreachable!("the bounce pass traces `lightmap`'s first bounce; no gather runs it"),
         }
     }
@@ -43,7 +44,10 @@ impl CpuGatherer<'_> {
                 .iter()
                 .map(|s| vpl::irradiance_at(s, self.world.bvh, params, r, eps, evaluated))
                 .sum(),
-            Prepared::Reference => reference::irradiance_at(self.world, params, r, evaluated),
+            Prepared::Reference(budget) => {
+                let mut lights = reference::Lights::new(budget, self.world.scene);
+                reference::irradiance_at(self.world, params, &mut lights, r, evaluated)
+            }
         }
     }
 

@@ -11,6 +11,7 @@ use rayon::prelude::*;
 
 use super::{GatherParams, reference};
 use crate::bvh::World;
+use crate::direct::budget::Budget;
 use crate::scene::Scene;
 use crate::settings::{Bounces, Method, SampleRadius};
 use crate::texels::Texels;
@@ -23,43 +24,178 @@ pub fn on_emitter(scene: &Scene, texels: &Texels, s: usize) -> bool {
     scene.materials[material].emissive.max_element() > 0.0
 }
 
-/// Paths per face of an emissive surface's own texels.
+/// Most paths per face of an emissive surface's own texels.
 pub const EMITTER_TEXEL_PATHS: u32 = 512;
 
-/// Replaces the first-bounce irradiance of every texel sample on an emissive surface with the
-/// one-bounce reference's, and its back face's part in `back`; their `variance` (the
-/// denoiser's, from the replaced estimate) becomes zero, so the filter leaves them as traced.
-/// Returns the paths traced.
-pub fn emitter_texels(
+/// The fewest, and the pilot that measures a texel's share.
+pub const EMITTER_TEXEL_PILOT: u32 = 32;
+
+/// Paths for an emissive texel where the light it reflects is `share` of the radiance it
+/// shows, s = ρE/π ÷ (L_e + ρE/π): the shown value's relative error is s·c/√N, so
+/// N = 512·s² keeps it at what 512 paths give a texel that only reflects.
+pub fn paths_for_share(share: f32) -> u32 {
+    let n = (EMITTER_TEXEL_PATHS as f32 * share * share).ceil();
+    (n as u32).clamp(EMITTER_TEXEL_PILOT, EMITTER_TEXEL_PATHS)
+}
+
+/// What the emissive texels' pass traced: paths, and per direct source (punctual lights, then
+/// emitters) the terms its direct light took at the paths' vertices.
+#[derive(Clone, Debug, Default)]
+pub struct Traced {
+    pub paths: u64,
+    pub terms: Vec<u64>,
+}
+
+/// The noise floor for the emitters at the vertices of a texel's `paths` paths, whose light
+/// (direct and the pilot's bounce) is E and whose pilot saw Ū = mean Σ_e U_e over its
+/// vertices (`light` = (E, Ū)): the roulette adds a variance of at most Σ_e U_e·τ_v per path
+/// (ρ ≤ 1), so Ū·τ_v/N over the estimate; held to the square of the texel's own noise floor,
+/// 0.1·target·E, that is τ_v = N·(0.1·target·E)²/Ū. It is never below the scene's floor,
+/// nor above N·0.1·target·E, where one picked term (at most ρ·τ_v/N of the estimate) would
+/// move the texel by more than its own floor. A sunlit texel then skips the emitters' faint
+/// light at its vertices; a dark one keeps the scene's floor.
+pub fn vertex_floor(budget: &Budget, (light, bound): (f32, f32), paths: u32, target_error: f32) -> f32 {
+    if budget.floor <= 0.0 {
+        return 0.0;
+    }
+    let own = crate::quality::noise_floor(light, target_error);
+    let n = paths as f32;
+    (n * own * own / bound.max(f32::MIN_POSITIVE))
+        .min(n * own)
+        .max(budget.floor)
+}
+
+/// How one emissive texel sample is traced: its paths and the vertices' noise floor.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TexelPaths {
+    /// The sample's index over the whole bake.
+    pub sample: u32,
+    pub paths: u32,
+    /// τ_v (`vertex_floor`), in lux.
+    pub vertex_floor: f32,
+}
+
+/// The noise floor the emitters at the paths' vertices are budgeted under: the scene's
+/// (`quality::noise_floor` of the largest direct light), or 0 for every term.
+pub fn scene_budget(scene: &Scene, settings: &crate::settings::BakeSettings, direct: &[Vec<Vec3>]) -> Budget {
+    let largest = direct.iter().flatten().map(|e| e.max_element()).fold(0.0, f32::max);
+    let floor = match settings.budgets_lights() {
+        true => crate::quality::noise_floor(largest, settings.target_error),
+        false => 0.0,
+    };
+    Budget::new(scene, floor, settings.seed)
+}
+
+/// Plans every emissive texel sample of `texels` (the whole bake's: a shared pass, so the
+/// shards' cut knows the cost): a 32-path pilot measures the light it receives and the
+/// emitters' bounds at its vertices, which give its paths (`paths_for_share`, from its
+/// direct light `direct` and the pilot) and their vertex floor (`vertex_floor`).
+pub fn plan_texels(
     world: World,
     texels: &Texels,
-    seed: u64,
-    indirect: &mut [Vec3],
-    back: &mut [Vec3],
-    variance: &mut [f32],
-) -> u64 {
+    (seed, budget, target_error): (u64, &Budget, f32),
+    direct: &[Vec3],
+) -> Vec<TexelPaths> {
+    let scene = world.scene;
+    let params = reference_params(seed);
     let samples: Vec<usize> = (0..texels.sample_count())
-        .filter(|&s| on_emitter(world.scene, texels, s))
+        .filter(|&s| on_emitter(scene, texels, s))
         .collect();
-    if samples.is_empty() {
-        return 0;
-    }
-    let params = GatherParams {
+    samples
+        .par_iter()
+        .map(|&s| {
+            let mut lights = reference::Lights::new(budget, scene);
+            let pilot = texels.sum_faces(s, |r| {
+                reference::irradiance_sum(world, &params, &mut lights, r, 0..EMITTER_TEXEL_PILOT)
+            });
+            let e = direct[s] + pilot.0 / EMITTER_TEXEL_PILOT as f32;
+            let t = texels.sample_texel[s] as usize;
+            let reflected = crate::stats::luminance(texels.albedo[t] * e) / std::f32::consts::PI;
+            let emitted = crate::stats::luminance(emission(scene, texels, s));
+            let paths = paths_for_share(reflected / (emitted + reflected).max(f32::MIN_POSITIVE));
+            let bound = (lights.bound_sum / lights.vertices.max(1) as f64) as f32;
+            TexelPaths {
+                sample: texels.sample_base + s as u32,
+                paths,
+                vertex_floor: vertex_floor(budget, (crate::stats::luminance(e), bound), paths, target_error),
+            }
+        })
+        .collect()
+}
+
+fn reference_params(seed: u64) -> GatherParams {
+    GatherParams {
         bounces: Bounces::Fixed(1),
         method: Method::Reference,
         samples: EMITTER_TEXEL_PATHS,
         radius: SampleRadius::COVER,
         seed,
-    };
-    let e: Vec<(Vec3, Vec3)> = samples
+    }
+}
+
+/// Replaces the first-bounce irradiance of every planned emissive texel sample of `texels`
+/// (`plan`, from `plan_texels`) with the one-bounce reference's over its paths, and its back
+/// face's part in `back`; their `variance` (the denoiser's, from the replaced estimate)
+/// becomes zero, so the filter leaves them as traced. The emitters at the vertices are picked
+/// by `budget` under each sample's vertex floor.
+pub fn emitter_texels(
+    world: World,
+    texels: &Texels,
+    (seed, budget): (u64, &Budget),
+    plan: &[TexelPaths],
+    lit: (&mut [Vec3], &mut [Vec3], &mut [f32]),
+) -> Traced {
+    let (indirect, back, variance) = lit;
+    let scene = world.scene;
+    let params = reference_params(seed);
+    let range = texels.sample_base..texels.sample_base + texels.sample_count() as u32;
+    let ours: Vec<&TexelPaths> = plan.iter().filter(|p| range.contains(&p.sample)).collect();
+    let e: Vec<((Vec3, Vec3), Vec<u64>)> = ours
         .par_iter()
-        .map(|&s| texels.sum_faces(s, |r| reference::irradiance_at(world, &params, r, &mut 0)))
+        .map(|p| {
+            let s = (p.sample - texels.sample_base) as usize;
+            let mut lights = reference::Lights::new(budget, scene);
+            lights.floor = p.vertex_floor;
+            let (v, b) = texels.sum_faces(s, |r| {
+                reference::irradiance_sum(world, &params, &mut lights, r, 0..p.paths)
+            });
+            ((v / p.paths as f32, b / p.paths as f32), lights.terms)
+        })
         .collect();
-    for (&s, (v, b)) in samples.iter().zip(e) {
+    let mut traced = Traced {
+        paths: 0,
+        terms: vec![0; scene.lights.len() + scene.emitters.len()],
+    };
+    for (p, ((v, b), terms)) in ours.iter().zip(e) {
+        let s = (p.sample - texels.sample_base) as usize;
         indirect[s] = v;
         back[s] = b;
         variance[s] = 0.0;
+        traced.paths += texels.faces[s].count_ones() as u64 * p.paths as u64;
+        for (a, t) in traced.terms.iter_mut().zip(terms) {
+            *a += t;
+        }
     }
-    let faces: u64 = samples.iter().map(|&s| texels.faces[s].count_ones() as u64).sum();
-    faces * EMITTER_TEXEL_PATHS as u64
+    traced
+}
+
+/// The radiance a texel sample's surface emits at its centre.
+fn emission(scene: &Scene, texels: &Texels, s: usize) -> Vec3 {
+    let texel = texels.sample_texel[s] as usize;
+    let inst = &scene.instances[texels.instance[texel] as usize];
+    let t = texels.triangle[texel] as usize;
+    let material = &scene.materials[inst.triangle_material[t] as usize];
+    let [a, b, c] = inst.triangle_positions(t);
+    material.emission_at(inst, t, barycentrics(texels.position[s], a, b, c))
+}
+
+/// Barycentrics of `p` projected onto triangle (a, b, c), clamped into it.
+fn barycentrics(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> Vec3 {
+    let (e1, e2, d) = (b - a, c - a, p - a);
+    let (d11, d12, d22) = (e1.dot(e1), e1.dot(e2), e2.dot(e2));
+    let (p1, p2) = (d.dot(e1), d.dot(e2));
+    let det = (d11 * d22 - d12 * d12).max(f32::MIN_POSITIVE);
+    let v = ((d22 * p1 - d12 * p2) / det).clamp(0.0, 1.0);
+    let w = ((d11 * p2 - d12 * p1) / det).clamp(0.0, 1.0 - v);
+    Vec3::new(1.0 - v - w, v, w)
 }

@@ -9,6 +9,7 @@ use glam::{Vec2, Vec3};
 
 use super::GatherParams;
 use crate::bvh::World;
+use crate::direct::budget::Budget;
 use crate::direct::{area, irradiance_one_side};
 use crate::sampling::{Stream, cosine_direction, purpose};
 use crate::settings::Bounces;
@@ -40,38 +41,91 @@ fn hit_receiver(world: World, x: Vec3, dir: Vec3, key: u32) -> Option<(Receiver,
 
 /// Direct irradiance at `y` from every light: per emissive surface the analytic unoccluded
 /// irradiance less 2×2 stratified samples' estimate of what occluders remove (unbiased; the
-/// paths average them).
-fn direct_at(world: World, params: &GatherParams, y: &Receiver) -> Vec3 {
+/// paths average them), each emitter picked by `budget` (`direct::budget`). `terms` counts
+/// the evaluations per direct source (punctual lights, then emitters).
+fn direct_at(world: World, params: &GatherParams, lights: &mut Lights, y: &Receiver) -> Vec3 {
     let numbering = Numbering::of(world.scene);
-    let mut direct: Vec3 = world
-        .scene
-        .lights
-        .iter()
-        .map(|l| irradiance_one_side(l, world.bvh, y))
-        .sum();
+    let punctual = world.scene.lights.len();
+    let mut direct = Vec3::ZERO;
+    for (l, light) in world.scene.lights.iter().enumerate() {
+        direct += irradiance_one_side(light, world.bvh, y);
+        lights.terms[l] += 1;
+    }
+    lights.vertices += 1;
     for (e, em) in world.scene.emitters.iter().enumerate() {
+        let pick = lights.budget.pick_under(e, y, lights.floor);
+        lights.bound_sum += pick.bound() as f64;
+        let Some(weight) = pick.weight() else {
+            continue;
+        };
+        lights.terms[punctual + e] += 1;
         let light = numbering.key(SourceId::Emitter(e));
         let stream = Stream::new(params.seed, purpose::AREA_DIRECT, light, y.key);
-        direct += area::irradiance_unbiased(world, em, y, stream, 2);
+        direct += weight * area::irradiance_unbiased(world, em, y, stream, 2);
     }
     direct
 }
 
+/// What the reference reads at its path vertices: the emitters' budget, and per direct source
+/// (punctual lights, then emitters) the terms it evaluated, counted so bake.json shows what a
+/// source cost.
+pub struct Lights<'a> {
+    pub budget: &'a Budget,
+    /// The noise floor the emitters are picked under at the vertices (the budget's unless a
+    /// texel sets its own).
+    pub floor: f32,
+    pub terms: Vec<u64>,
+    /// Vertices seen, and the sum over them of Σ_e U_e, the emitters' bounds there.
+    pub vertices: u64,
+    pub bound_sum: f64,
+}
+
+impl<'a> Lights<'a> {
+    pub fn new(budget: &'a Budget, scene: &crate::scene::Scene) -> Self {
+        Lights {
+            budget,
+            floor: budget.floor,
+            vertices: 0,
+            bound_sum: 0.0,
+            terms: vec![0; scene.lights.len() + scene.emitters.len()],
+        }
+    }
+}
+
 /// Indirect irradiance at receiver `r`, over all lights: one bounce, or `params.bounces` (with
 /// `auto`, until Russian roulette ends the path, at most `Bounces::AUTO_MAX`).
-pub fn irradiance_at(world: World, params: &GatherParams, r: &Receiver, evaluated: &mut u64) -> Vec3 {
+pub fn irradiance_at(
+    world: World,
+    params: &GatherParams,
+    lights: &mut Lights,
+    r: &Receiver,
+    evaluated: &mut u64,
+) -> Vec3 {
+    *evaluated += params.samples as u64;
+    irradiance_sum(world, params, lights, r, 0..params.samples) / params.samples.max(1) as f32
+}
+
+/// The sum of paths `paths` of `irradiance_at`'s estimate: path i is the same whatever range
+/// holds it, so a pilot's paths and the rest's add up to one estimate.
+pub fn irradiance_sum(
+    world: World,
+    params: &GatherParams,
+    lights: &mut Lights,
+    r: &Receiver,
+    paths: std::ops::Range<u32>,
+) -> Vec3 {
     let (x, n, item) = (r.position, r.normal, r.key);
     let depth = params.bounces.fixed().unwrap_or(Bounces::AUTO_MAX);
     let roulette = params.bounces.fixed().is_none();
     let stream = Stream::new(params.seed, purpose::REFERENCE_DIRECTION, 0, item);
     let mut e = Vec3::ZERO;
-    for i in 0..params.samples {
+    for i in paths {
         let dir = cosine_direction(n, Vec2::new(stream.get(i, 0), stream.get(i, 1)));
         let key = crate::sampling::hash4(item, i, 0x0a5e, 0);
         let Some((mut y, albedo)) = hit_receiver(world, x, dir, key) else {
             continue;
         };
-        e += albedo * direct_at(world, params, &y);
+        e += albedo * direct_at(world, params, lights, &y);
         // Later bounces: E_ind(y) = E[ρ(y')·(E_direct(y') + E_ind(y'))], one path per sample.
         let mut throughput = albedo;
         let path = Stream::new(params.seed, purpose::REFERENCE_PATH, item, i);
@@ -89,10 +143,9 @@ pub fn irradiance_at(world: World, params: &GatherParams, r: &Receiver, evaluate
                 break;
             };
             throughput *= albedo;
-            e += throughput * direct_at(world, params, &next);
+            e += throughput * direct_at(world, params, lights, &next);
             y = next;
         }
     }
-    *evaluated += params.samples as u64;
-    e / params.samples.max(1) as f32
+    e
 }

@@ -140,13 +140,26 @@ impl Stats {
 pub struct DirectSummary {
     pub samples_lit: usize,
     pub irradiance_lux: Option<Stats>,
+    /// What the source cost (`direct::budget`): receiving faces at which the direct pass
+    /// evaluated it.
+    #[serde(default)]
+    pub terms: u64,
+    /// Terms it took at the path vertices of emissive surfaces' own texels.
+    #[serde(default)]
+    pub vertex_terms: u64,
+    /// The noise floor below which its terms were picked by roulette, in lux (0: every term).
+    #[serde(default)]
+    pub floor_lux: f32,
 }
 
 impl DirectSummary {
-    fn of(direct: &[Vec3]) -> Self {
+    fn of(direct: &[Vec3], cost: &crate::bake::SourceCost, i: usize) -> Self {
         DirectSummary {
             samples_lit: direct.iter().filter(|e| e.max_element() > 0.0).count(),
             irradiance_lux: Stats::of(direct.iter().copied()),
+            terms: cost.direct_terms.get(i).copied().unwrap_or(0),
+            vertex_terms: cost.vertex_terms.get(i).copied().unwrap_or(0),
+            floor_lux: cost.floors.get(i).copied().unwrap_or(0.0),
         }
     }
 }
@@ -223,7 +236,7 @@ impl Manifest {
                     index: l,
                     light: light.clone(),
                     skipped: light.is_black(),
-                    direct: DirectSummary::of(&baked.direct_per_light[l]),
+                    direct: DirectSummary::of(&baked.direct_per_light[l], &baked.cost, l),
                     rsm: rsm.map(|r| RsmSummary {
                         faces: r.faces.len(),
                         faces_with_flux: r.faces.iter().filter(|f| f.has_flux()).count(),
@@ -253,7 +266,7 @@ impl Manifest {
                     two_sided: em.two_sided,
                     radiance: radiance.to_array(),
                     flux_lm: em.flux(radiance).to_array(),
-                    direct: DirectSummary::of(&baked.direct_per_light[i]),
+                    direct: DirectSummary::of(&baked.direct_per_light[i], &baked.cost, i),
                 }
             })
             .collect();

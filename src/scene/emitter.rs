@@ -20,6 +20,8 @@ pub struct Emitter {
     pub area: f32,
     /// Area-weighted centroid.
     pub centroid: Vec3,
+    /// A sphere holding every triangle: its centre (the bounding box's) and radius.
+    pub sphere: (Vec3, f32),
     pub two_sided: bool,
 }
 
@@ -63,6 +65,13 @@ impl Emitter {
             if triangles.is_empty() || total <= 0.0 {
                 continue;
             }
+            let corners = || triangles.iter().flat_map(|&t| inst.triangle_positions(t as usize));
+            let (lo, hi) = corners().fold(
+                (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)),
+                |(lo, hi), p| (lo.min(p), hi.max(p)),
+            );
+            let centre = 0.5 * (lo + hi);
+            let radius = corners().map(|p| p.distance(centre)).fold(0.0, f32::max);
             let mut acc = 0.0;
             let mut cdf: Vec<f32> = areas
                 .iter()
@@ -80,6 +89,7 @@ impl Emitter {
                 cdf,
                 area: total as f32,
                 centroid,
+                sphere: (centre, radius),
                 two_sided: mat.double_sided,
             });
         }
@@ -89,6 +99,12 @@ impl Emitter {
     /// Emitted flux: π·L·A per emitting side (a Lambertian surface of radiance L; [physics](crate::physics), "Quantities and units").
     pub fn flux(&self, radiance: Vec3) -> Vec3 {
         radiance * (std::f32::consts::PI * self.area * if self.two_sided { 2.0 } else { 1.0 })
+    }
+
+    /// True when the emitter's bounding sphere lies wholly below the plane through `x` with
+    /// normal `n`, so no point of it is above that horizon.
+    pub fn below(&self, x: Vec3, n: Vec3) -> bool {
+        n.dot(self.sphere.0 - x) < -self.sphere.1
     }
 
     /// Distance from `x` to the nearest point of the emitter's triangles.
@@ -105,6 +121,16 @@ impl Emitter {
     /// The point at unit-square coordinates `u`, area-uniform over the emitter: u.x picks the
     /// triangle through the area CDF and, rescaled within it, the point with u.y.
     pub fn point(&self, inst: &Instance, materials: &[Material], u: Vec2) -> EmitterPoint {
+        let spot = self.locate(inst, u);
+        EmitterPoint {
+            position: spot.position,
+            normal: spot.normal,
+            radiance: spot.radiance(self, inst, materials),
+        }
+    }
+
+    /// `point` without its radiance, which a sample below either horizon never reads.
+    pub fn locate(&self, inst: &Instance, u: Vec2) -> Spot {
         let k = self.cdf.partition_point(|&c| c <= u.x).min(self.triangles.len() - 1);
         let lo = if k == 0 { 0.0 } else { self.cdf[k - 1] };
         let s = ((u.x - lo) / (self.cdf[k] - lo).max(1e-12)).clamp(0.0, 1.0);
@@ -113,13 +139,30 @@ impl Emitter {
         let w = Vec3::new(1.0 - r, r * (1.0 - u.y), r * u.y);
         let t = self.triangles[k] as usize;
         let [a, b, c] = inst.triangle_positions(t);
-        let material = &materials[self.material as usize];
-        EmitterPoint {
+        Spot {
             // As `Instance::surface` interpolates it, without the shading attributes.
             position: w.x * a + w.y * b + w.z * c,
             normal: inst.geometric_normal(t),
-            radiance: material.emission_at(inst, t, w),
+            triangle: t,
+            barycentrics: w,
         }
+    }
+}
+
+/// A point on an emitter before its radiance is looked up.
+#[derive(Clone, Copy, Debug)]
+pub struct Spot {
+    pub position: Vec3,
+    /// Front-face (geometric) normal.
+    pub normal: Vec3,
+    triangle: usize,
+    barycentrics: Vec3,
+}
+
+impl Spot {
+    /// Emitted radiance at the spot.
+    pub fn radiance(&self, em: &Emitter, inst: &Instance, materials: &[Material]) -> Vec3 {
+        materials[em.material as usize].emission_at(inst, self.triangle, self.barycentrics)
     }
 }
 

@@ -191,17 +191,7 @@ impl Instance {
     pub fn surface(&self, materials: &[Material], t: usize, w: Vec3) -> SurfacePoint {
         let [a, b, c] = self.triangles[t];
         let (a, b, c) = (a as usize, b as usize, c as usize);
-        let position = w.x * self.positions[a] + w.y * self.positions[b] + w.z * self.positions[c];
-        let geometric_normal = self.geometric_normal(t);
-        let interp = w.x * self.normals[a] + w.y * self.normals[b] + w.z * self.normals[c];
-        let mut normal = interp.normalize_or_zero();
-        if normal == Vec3::ZERO {
-            normal = geometric_normal;
-        } else if normal.dot(geometric_normal) < 0.0 {
-            // Shading normals that point through the back face are unusable for a lightmap that
-            // stores front-side irradiance.
-            normal = geometric_normal;
-        }
+        let (position, normal, geometric_normal) = self.shape(t, w);
         let uv0 = w.x * self.uv0[a] + w.y * self.uv0[b] + w.z * self.uv0[c];
         let uv1 = self
             .uv1
@@ -216,6 +206,25 @@ impl Instance {
             albedo: material.albedo([uv0, uv1]),
             double_sided: material.double_sided,
         }
+    }
+
+    /// `surface`'s position, shading normal and geometric normal, without the material (whose
+    /// texture lookups cost more than the rest where only the shape is wanted).
+    pub fn shape(&self, t: usize, w: Vec3) -> (Vec3, Vec3, Vec3) {
+        let [a, b, c] = self.triangles[t];
+        let (a, b, c) = (a as usize, b as usize, c as usize);
+        let position = w.x * self.positions[a] + w.y * self.positions[b] + w.z * self.positions[c];
+        let geometric_normal = self.geometric_normal(t);
+        let interp = w.x * self.normals[a] + w.y * self.normals[b] + w.z * self.normals[c];
+        let mut normal = interp.normalize_or_zero();
+        if normal == Vec3::ZERO {
+            normal = geometric_normal;
+        } else if normal.dot(geometric_normal) < 0.0 {
+            // Shading normals that point through the back face are unusable for a lightmap that
+            // stores front-side irradiance.
+            normal = geometric_normal;
+        }
+        (position, normal, geometric_normal)
     }
 }
 

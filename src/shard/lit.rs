@@ -11,6 +11,16 @@ pub struct DirectLight {
     pub per_light: Vec<Vec<Vec3>>,
     #[serde(with = "crate::encoding::pod_vec")]
     pub emitter_variance: Vec<f32>,
+    /// Per sample, the back faces' part of the emitters' direct light (what the bounces read at
+    /// a back-face hit; `direct::back_faces` adds the punctual lights').
+    #[serde(default, with = "crate::encoding::pod_vec")]
+    pub emitter_back: Vec<Vec3>,
+    /// Per direct source, the receiving faces at which it was evaluated (`direct::budget`).
+    #[serde(default)]
+    pub terms: Vec<u64>,
+    /// Per direct source, the noise floor it was budgeted under in lux (0: every term).
+    #[serde(default)]
+    pub floors: Vec<f32>,
 }
 
 /// The light a range of texel samples got from the passes that need no other texel: direct
@@ -27,6 +37,10 @@ pub struct Lit {
     #[serde(with = "crate::encoding::pod_vec")]
     pub variance: Vec<f32>,
     pub gather_samples: u64,
+    /// Per direct source, the terms its direct light took at the emissive texels' path
+    /// vertices.
+    #[serde(default)]
+    pub vertex_terms: Vec<u64>,
     /// The reference path tracer ran, so its paths hold every bounce.
     pub path_traced: bool,
     pub stages: Vec<(crate::backend::Stage, crate::settings::Hardware)>,
@@ -43,10 +57,17 @@ impl Lit {
                 a.extend(b);
             }
             all.direct.emitter_variance.extend(p.direct.emitter_variance);
+            all.direct.emitter_back.extend(p.direct.emitter_back);
+            for (a, b) in all.direct.terms.iter_mut().zip(p.direct.terms) {
+                *a += b;
+            }
             all.indirect.extend(p.indirect);
             all.indirect_back.extend(p.indirect_back);
             all.variance.extend(p.variance);
             all.gather_samples += p.gather_samples;
+            for (a, b) in all.vertex_terms.iter_mut().zip(p.vertex_terms) {
+                *a += b;
+            }
             all.path_traced |= p.path_traced;
             for s in p.stages {
                 if !all.stages.contains(&s) {

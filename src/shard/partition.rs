@@ -15,7 +15,6 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::{ShardSpec, Shared};
-use crate::gather::emitter;
 use crate::light::LightKind;
 use crate::scene::Scene;
 use crate::settings::BakeSettings;
@@ -123,6 +122,8 @@ pub fn texel_costs(scene: &Scene, shared: &Shared, settings: &BakeSettings) -> V
     let path_traced = shared.rsms.is_empty();
     let paths = if path_traced { settings.samples as f64 } else { 0.0 };
     let emitters = scene.emitters.len() as f64;
+    let emitter_paths: std::collections::HashMap<u32, u32> =
+        shared.emitter_paths.iter().map(|p| (p.sample, p.paths)).collect();
     (0..texels.texel_count())
         .into_par_iter()
         .map(|t| {
@@ -130,10 +131,10 @@ pub fn texel_costs(scene: &Scene, shared: &Shared, settings: &BakeSettings) -> V
             samples
                 .map(|s| {
                     // The gather runs on them too, before the reference replaces it.
-                    let mut cost = if !path_traced && emitter::on_emitter(scene, texels, s) {
-                        texels.faces[s].count_ones() as f64 * emitter::EMITTER_TEXEL_PATHS as f64
-                    } else {
-                        0.0
+                    let planned = emitter_paths.get(&(texels.sample_base + s as u32));
+                    let mut cost = match planned {
+                        Some(&paths) if !path_traced => texels.faces[s].count_ones() as f64 * paths as f64,
+                        _ => 0.0,
                     };
                     for r in texels.receivers(s) {
                         let (x, n) = (r.position, r.normal);

@@ -20,6 +20,9 @@ pub struct Shared {
     #[serde(default)]
     pub methods: Vec<(crate::source::SourceId, crate::settings::Method)>,
     pub direct: Option<super::lit::DirectLight>,
+    /// Emissive texel samples' paths (`gather::emitter::plan_texels`), in sample order.
+    #[serde(default)]
+    pub emitter_paths: Vec<crate::gather::emitter::TexelPaths>,
     pub warnings: Vec<String>,
     pub stages: Vec<(crate::backend::Stage, crate::settings::Hardware)>,
 }

@@ -230,6 +230,42 @@ pub fn sphere_on_plane() -> SceneBuilder {
     b
 }
 
+/// DepthOfFieldExample's lighting, reduced: an 8 m floor (albedo 0.5) under a slanted 6 830 lx
+/// sun, with four emissive spheres of radius 0.1 m and radiance 20 (albedo 0.3) resting on
+/// it 3 m apart. Beside a sphere its light is tens of lux; averaged over the floor it is a
+/// hundredth of a percent of the sun's, below the noise floor nearly everywhere.
+pub fn sun_with_faint_emitters() -> SceneBuilder {
+    let mut b = SceneBuilder::new();
+    let floor = b.material("floor", Vec3::splat(0.5), false);
+    let lava = b.material_json(serde_json::json!({
+        "name": "lava",
+        "pbrMetallicRoughness": {"baseColorFactor": [0.3, 0.3, 0.3, 1.0], "metallicFactor": 0.0},
+        "emissiveFactor": [1.0, 0.5, 0.2],
+        "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 20.0}},
+    }));
+    b.object(
+        "floor",
+        MeshData::grid(Vec3::ZERO, Vec3::new(0.0, 0.0, 4.0), Vec3::new(4.0, 0.0, 0.0), 8),
+        floor,
+    );
+    for (i, (x, z)) in [(-1.5, -1.5), (1.5, -1.5), (-1.5, 1.5), (1.5, 1.5)]
+        .into_iter()
+        .enumerate()
+    {
+        b.object(
+            &format!("lava {i}"),
+            MeshData::sphere(Vec3::new(x, 0.1, z), 0.1, 24, 12, false),
+            lava,
+        );
+    }
+    b.light(SynthLight::Directional {
+        direction: Vec3::new(0.3, -1.0, 0.2).normalize(),
+        illuminance: 6830.0,
+        color: Vec3::ONE,
+    });
+    b
+}
+
 /// A 2 m wall (albedo 0.8) lit by a spot light in front of it, a 2 m receiver wall facing it
 /// 2 m away (albedo 0.5), and a box (albedo 0.5) between them that hides a third of the lit
 /// wall from the receiver's middle. The spot's cone lights the wall alone.

@@ -255,7 +255,7 @@ pub fn sealed_texels(
         scene: &scene,
         bvh: &bvh,
     };
-    lightbake::direct::seal::seal_closed_faces(world, &mut texels, 0);
+    lightbake::direct::seal::seal_closed_faces(world, &mut texels, 0, 0.0);
     (scene, atlas, texels, bvh)
 }
 
