@@ -285,3 +285,66 @@ fn small_objects_get_the_minimum_chart_and_extras_scale_density() {
     assert_eq!(baked.atlas.instances[r].density_scale, 2.0);
     assert_eq!(baked.atlas.instances[l].density_scale, 1.0);
 }
+
+/// The default density holds as a scene grows: 1, 4 and 16 copies of the point-lit room
+/// (`testing::scenes::point_lit_room`, each copy instancing the same meshes) give every object
+/// the texels per metre it has in one room, within 10%, on more pages as the copies grow;
+/// every chart spans the minimum chart size, and none more than a page. The density fitted to
+/// one page, as before, would fall by 4× from one room to sixteen.
+#[test]
+fn the_default_density_holds_as_the_scene_is_tiled() {
+    let settings = lightbake::BakeSettings {
+        resolution: 256,
+        ..lightbake::BakeSettings::default()
+    };
+    // Per object, √(texel area / world area) of its charted triangles; and the page count.
+    let measure = |side: u32| -> (Vec<f32>, u32) {
+        let b = lightbake::testing::scenes::point_lit_room().tiled(side, 3.0);
+        let scene = common::load_builder(&b, "rooms.glb");
+        let atlas = lightbake::unwrap::unwrap(&scene, &settings).unwrap();
+        assert!(atlas.warnings.is_empty(), "{side}²: {:?}", atlas.warnings);
+        let density = (0..scene.instances.len())
+            .map(|i| {
+                let inst = &scene.instances[i];
+                let (mut texel, mut world) = (0.0f64, 0.0f64);
+                for t in 0..inst.triangles.len() {
+                    if atlas.instances[i].triangle_chart[t] == u32::MAX {
+                        continue;
+                    }
+                    let [a, b, c] = atlas.texel_triangle(i, t);
+                    texel += 0.5 * ((b - a).perp_dot(c - a)).abs() as f64;
+                    let [p, q, r] = inst.triangle_positions(t);
+                    world += 0.5 * (q - p).cross(r - p).length() as f64;
+                }
+                let charts = lightbake::unwrap::generate::chart_sizes(&atlas, i);
+                for (&chart, &size) in &charts {
+                    assert!(
+                        size >= settings.min_chart_texels as f32,
+                        "{side}²: chart {chart} spans {size} texels"
+                    );
+                    assert!(
+                        size <= settings.resolution as f32,
+                        "{side}²: chart {chart} spans {size} texels"
+                    );
+                }
+                (texel / world).sqrt() as f32
+            })
+            .collect();
+        (density, atlas.page_count)
+    };
+    let (one, pages_one) = measure(1);
+    let mut pages = pages_one;
+    for side in [2, 4] {
+        let (many, p) = measure(side);
+        for (k, d) in many.iter().enumerate() {
+            let d1 = one[k % one.len()];
+            assert!(
+                (d / d1 - 1.0).abs() < 0.1,
+                "{}² rooms: object {k} at {d} texels/m, {d1} in one room",
+                side
+            );
+        }
+        assert!(p > pages, "{side}² rooms on {p} pages, fewer copies on {pages}");
+        pages = p;
+    }
+}

@@ -33,14 +33,7 @@ fn terms(baked: &Baked) -> Vec<u64> {
 /// as the sun at least in the direct pass.
 #[test]
 fn faint_emitters_cost_under_five_percent_of_the_sun() {
-    let b = bake(true);
-    eprintln!(
-        "D {:?} V {:?} faces {}",
-        b.cost.direct_terms,
-        b.cost.vertex_terms,
-        b.texels.face_count()
-    );
-    let budgeted = terms(&b);
+    let budgeted = terms(&bake(true));
     let faint: u64 = budgeted[1..].iter().sum();
     assert!(
         (faint as f64) < 0.05 * budgeted[0] as f64,

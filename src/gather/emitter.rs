@@ -46,14 +46,16 @@ pub struct Traced {
     pub terms: Vec<u64>,
 }
 
-/// The noise floor for the emitters at the vertices of a texel's `paths` paths, whose light
-/// (direct and the pilot's bounce) is E and whose pilot saw Ū = mean Σ_e U_e over its
-/// vertices (`light` = (E, Ū)): the roulette adds a variance of at most Σ_e U_e·τ_v per path
-/// (ρ ≤ 1), so Ū·τ_v/N over the estimate; held to the square of the texel's own noise floor,
-/// 0.1·target·E, that is τ_v = N·(0.1·target·E)²/Ū. It is never below the scene's floor,
-/// nor above N·0.1·target·E, where one picked term (at most ρ·τ_v/N of the estimate) would
-/// move the texel by more than its own floor. A sunlit texel then skips the emitters' faint
-/// light at its vertices; a dark one keeps the scene's floor.
+/// The noise floor for the emitters at the vertices of a texel's `paths` paths. `light` is
+/// (E, Ū): E what the texel shows, as received irradiance (E_received + π·L_e/ρ, from its
+/// direct light and the pilot's bounce), and Ū the pilot's mean over its vertices of
+/// Σ_e ρ·U_e (ρ the path's throughput there). A term is picked by ρ·U against τ_v, so the
+/// roulette adds a variance of at most Σ_e ρ·U_e·τ_v per path, Ū·τ_v/N over the estimate;
+/// held to the square of the texel's own noise floor, 0.1·target·E, that is
+/// τ_v = N·(0.1·target·E)²/Ū. It is never below the scene's floor, nor above N·0.1·target·E,
+/// where one picked term (at most τ_v/N of the estimate) would move the texel by more than
+/// its own floor. A sunlit texel then skips the emitters' faint light at its vertices; a dark
+/// one keeps the scene's floor.
 pub fn vertex_floor(budget: &Budget, (light, bound): (f32, f32), paths: u32, target_error: f32) -> f32 {
     if budget.floor <= 0.0 {
         return 0.0;
@@ -114,10 +116,13 @@ pub fn plan_texels(
             let emitted = crate::stats::luminance(emission(scene, texels, s));
             let paths = paths_for_share(reflected / (emitted + reflected).max(f32::MIN_POSITIVE));
             let bound = (lights.bound_sum / lights.vertices.max(1) as f64) as f32;
+            // The received light whose error shows as the texel's: E + π·L_e/ρ.
+            let rho = crate::stats::luminance(texels.albedo[t]).max(1e-3);
+            let shown = std::f32::consts::PI * (emitted + reflected) / rho;
             TexelPaths {
                 sample: texels.sample_base + s as u32,
                 paths,
-                vertex_floor: vertex_floor(budget, (crate::stats::luminance(e), bound), paths, target_error),
+                vertex_floor: vertex_floor(budget, (shown, bound), paths, target_error),
             }
         })
         .collect()

@@ -41,9 +41,13 @@ fn hit_receiver(world: World, x: Vec3, dir: Vec3, key: u32) -> Option<(Receiver,
 
 /// Direct irradiance at `y` from every light: per emissive surface the analytic unoccluded
 /// irradiance less 2×2 stratified samples' estimate of what occluders remove (unbiased; the
-/// paths average them), each emitter picked by `budget` (`direct::budget`). `terms` counts
-/// the evaluations per direct source (punctual lights, then emitters).
-fn direct_at(world: World, params: &GatherParams, lights: &mut Lights, y: &Receiver) -> Vec3 {
+/// paths average them), each emitter picked by the budget (`direct::budget`) by what it adds
+/// through `throughput`; `lights` counts the evaluations per direct source (punctual
+/// lights, then emitters).
+fn direct_at(world: World, params: &GatherParams, lights: &mut Lights, y: &Receiver, throughput: Vec3) -> Vec3 {
+    // What a term adds to the estimate is the throughput times its light: its bound is
+    // held to the floor as ρ·U, so a dark surface skips more.
+    let reflect = throughput.max_element().max(1e-6);
     let numbering = Numbering::of(world.scene);
     let punctual = world.scene.lights.len();
     let mut direct = Vec3::ZERO;
@@ -53,8 +57,8 @@ fn direct_at(world: World, params: &GatherParams, lights: &mut Lights, y: &Recei
     }
     lights.vertices += 1;
     for (e, em) in world.scene.emitters.iter().enumerate() {
-        let pick = lights.budget.pick_under(e, y, lights.floor);
-        lights.bound_sum += pick.bound() as f64;
+        let pick = lights.budget.pick_under(e, y, lights.floor / reflect);
+        lights.bound_sum += (reflect * pick.bound()) as f64;
         let Some(weight) = pick.weight() else {
             continue;
         };
@@ -125,7 +129,7 @@ pub fn irradiance_sum(
         let Some((mut y, albedo)) = hit_receiver(world, x, dir, key) else {
             continue;
         };
-        e += albedo * direct_at(world, params, lights, &y);
+        e += albedo * direct_at(world, params, lights, &y, albedo);
         // Later bounces: E_ind(y) = E[ρ(y')·(E_direct(y') + E_ind(y'))], one path per sample.
         let mut throughput = albedo;
         let path = Stream::new(params.seed, purpose::REFERENCE_PATH, item, i);
@@ -143,7 +147,7 @@ pub fn irradiance_sum(
                 break;
             };
             throughput *= albedo;
-            e += throughput * direct_at(world, params, lights, &next);
+            e += throughput * direct_at(world, params, lights, &next, throughput);
             y = next;
         }
     }

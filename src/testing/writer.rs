@@ -95,6 +95,25 @@ impl SceneBuilder {
         self
     }
 
+    /// A `side` × `side` grid of copies of the scene's objects, `step` apart along x and z, each
+    /// copy's nodes instancing the same meshes (a level made of one room); lights stay once.
+    pub fn tiled(mut self, side: u32, step: f32) -> Self {
+        let nodes = std::mem::take(&mut self.nodes);
+        for i in 0..side {
+            for j in 0..side {
+                let shift = Mat4::from_translation(Vec3::new(i as f32 * step, 0.0, j as f32 * step));
+                for n in &nodes {
+                    self.nodes.push(SynthNode {
+                        mesh: n.mesh,
+                        transform: shift * n.transform,
+                        name: format!("{} {i},{j}", n.name),
+                    });
+                }
+            }
+        }
+        self
+    }
+
     /// The same scene with every length multiplied by `s` (mesh coordinates and node
     /// translations; light positions are the caller's, as they come with their intensities).
     pub fn scaled(mut self, s: f32) -> Self {

@@ -12,35 +12,113 @@ use crate::error::{BakeError, Result};
 use crate::scene::Scene;
 use crate::settings::BakeSettings;
 
-/// Unwraps, then gives every instance whose smallest chart spans fewer than
-/// `--min-chart-texels` texels a proportionally larger scale and unwraps again, so small
-/// objects get texel centres on them; what still falls short is named in a warning.
+/// Unwraps at the requested density, or the default one (`density`): then every instance
+/// with a chart under `--min-chart-texels` texels across is scaled until its largest chart
+/// meets it (up to 64×, and no further than its layout fits a page), and the charts that
+/// even so stay under the minimum, too small for a texel to resolve, are dropped: their faces
+/// take a neighbour's UVs. The density stays what it was, so the pages follow.
 pub fn generate(scene: &Scene, settings: &BakeSettings, repack: bool) -> Result<Atlas> {
-    let ones = vec![1.0f32; scene.instances.len()];
-    let first = generate_with(scene, settings, repack, &ones)?;
-    let min = settings.min_chart_texels as f32;
-    if min <= 0.0 {
-        return Ok(first);
-    }
-    let short: Vec<f32> = (0..scene.instances.len())
-        .map(|i| smallest_chart_texels(&first, i))
-        .collect();
-    if short.iter().all(|&c| c >= min) {
-        return Ok(first);
-    }
-    // 25% over the need: the second unwrap's density may come out a little lower.
-    let boost: Vec<f32> = short
-        .iter()
-        .map(|&c| {
-            if c < min {
-                (1.25 * min / c.max(1e-3)).min(MAX_BOOST)
+    let plain = Layout {
+        boost: vec![1.0; scene.instances.len()],
+        dropped: BTreeMap::new(),
+    };
+    let fixed = |texels_per_unit: f32| uvunwrap::Density::Fixed {
+        texels_per_unit,
+        page_size: Some(settings.resolution),
+    };
+    let auto = uvunwrap::Density::Auto {
+        page_size: settings.resolution,
+    };
+    // `Some(auto)` where the default density is the one-page fit.
+    let (first, capped, one_page) = match settings.texel_density {
+        Some(d) => (generate_with(scene, settings, repack, fixed(d), &plain)?, false, None),
+        None => {
+            let fit = generate_with(scene, settings, repack, auto, &plain)?;
+            let derived = super::density::derive(scene, settings.resolution, fit.texels_per_metre);
+            if derived.texels_per_metre <= fit.texels_per_metre * 1.0001 {
+                (fit, derived.capped, Some(auto))
             } else {
-                1.0
+                let d = derived.texels_per_metre;
+                (
+                    generate_with(scene, settings, repack, fixed(d), &plain)?,
+                    derived.capped,
+                    None,
+                )
             }
+        }
+    };
+    let mut atlas = meet_min_chart(scene, settings, repack, first, (fixed, one_page))?;
+    if capped {
+        atlas.warnings.push(format!(
+            "the default density is held to {:.2} texels per metre, as the scene's objects would need more than {:.0e} texels; pass --texel-density to choose",
+            atlas.texels_per_metre,
+            super::density::TEXEL_CAP
+        ));
+    }
+    Ok(atlas)
+}
+
+/// Per-instance scales and dropped charts of an unwrap.
+struct Layout {
+    boost: Vec<f32>,
+    /// Per glTF mesh, its triangles that get no chart.
+    dropped: BTreeMap<usize, Vec<bool>>,
+}
+
+/// `generate`'s minimum chart size, over `first`: the boosts, the dropped charts, one more
+/// unwrap at `first`'s density, and a warning naming what still falls short. Where `first`
+/// is a scene that fits one page (`one_page`, the default density's fit) and the boosts
+/// spill it onto more, it is fitted to one page again, a little less dense.
+fn meet_min_chart(
+    scene: &Scene,
+    settings: &BakeSettings,
+    repack: bool,
+    first: Atlas,
+    (fixed, one_page): (impl Fn(f32) -> uvunwrap::Density, Option<uvunwrap::Density>),
+) -> Result<Atlas> {
+    let min = settings.min_chart_texels as f32;
+    let n = scene.instances.len();
+    let charts: Vec<BTreeMap<u32, f32>> = (0..n).map(|i| chart_sizes(&first, i)).collect();
+
+    let smallest = |c: &BTreeMap<u32, f32>| c.values().copied().fold(f32::INFINITY, f32::min);
+    if min <= 0.0 || charts.iter().all(|c| smallest(c) >= min) {
+        return Ok(first);
+    }
+    // The page less its padding is the most an instance's layout may span.
+    let room = (settings.resolution.saturating_sub(2 * settings.padding)) as f32;
+    let boost: Vec<f32> = (0..n)
+        .map(|i| {
+            let c = &charts[i];
+            let (lo, hi) = (smallest(c), c.values().copied().fold(0.0, f32::max));
+            if lo >= min || hi <= 0.0 {
+                return 1.0;
+            }
+            // 25% over the need: the second unwrap's charts may come out a little smaller.
+            let need = (1.25 * min / hi).max(1.0);
+            need.min(MAX_BOOST)
+                .min(room / layout_extent(&first, i).max(1e-3))
+                .max(1.0)
         })
         .collect();
-    let mut atlas = generate_with(scene, settings, repack, &boost)?;
-    let still: Vec<String> = (0..scene.instances.len())
+    // A chart is dropped where, at its instance's boost, it stays under the minimum; an
+    // instance's largest chart never is. The boosted unwrap segments anew and may cut a few
+    // more small charts: up to two more rounds drop them at the sizes it gave.
+    let mut dropped = BTreeMap::new();
+    drop_small(scene, &first, &boost, &mut dropped, min);
+    let mut layout = Layout { boost, dropped };
+    let mut atlas = generate_with(scene, settings, repack, fixed(first.texels_per_metre), &layout)?;
+    for _ in 0..2 {
+        if !drop_small(scene, &atlas, &vec![1.0; n], &mut layout.dropped, min) {
+            break;
+        }
+        atlas = generate_with(scene, settings, repack, fixed(first.texels_per_metre), &layout)?;
+    }
+    if let Some(auto) = one_page
+        && atlas.page_count > first.page_count
+    {
+        atlas = generate_with(scene, settings, repack, auto, &layout)?;
+    }
+    let still: Vec<String> = (0..n)
         .filter(|&i| smallest_chart_texels(&atlas, i) < min)
         .map(|i| {
             let inst = &scene.instances[i];
@@ -54,7 +132,7 @@ pub fn generate(scene: &Scene, settings: &BakeSettings, repack: bool) -> Result<
         .collect();
     if !still.is_empty() {
         atlas.warnings.push(format!(
-            "{} object(s) have a chart under --min-chart-texels {} even at {MAX_BOOST}× their density: {}",
+            "{} object(s) have a chart under --min-chart-texels {} even at up to {MAX_BOOST}× their density: {}",
             still.len(),
             settings.min_chart_texels,
             still.join(", ")
@@ -63,11 +141,55 @@ pub fn generate(scene: &Scene, settings: &BakeSettings, repack: bool) -> Result<
     Ok(atlas)
 }
 
+/// Marks in `dropped` (per glTF mesh, per triangle) the charts of `atlas` that at `boost`
+/// span fewer than `min` texels, but for each instance's largest; true when it marked any.
+fn drop_small(scene: &Scene, atlas: &Atlas, boost: &[f32], dropped: &mut BTreeMap<usize, Vec<bool>>, min: f32) -> bool {
+    let mut any = false;
+    for (i, inst) in scene.instances.iter().enumerate() {
+        let charts = chart_sizes(atlas, i);
+        let largest = charts.iter().max_by(|a, b| a.1.total_cmp(b.1)).map(|(&c, _)| c);
+        let small: std::collections::BTreeSet<u32> = charts
+            .iter()
+            .filter(|&(&c, &size)| size * boost[i] < min && Some(c) != largest)
+            .map(|(&c, _)| c)
+            .collect();
+        if small.is_empty() {
+            continue;
+        }
+        let flags = dropped
+            .entry(inst.mesh)
+            .or_insert_with(|| vec![false; inst.triangles.len()]);
+        for (t, chart) in atlas.instances[i].triangle_chart.iter().enumerate() {
+            if small.contains(chart) && !flags[t] {
+                flags[t] = true;
+                any = true;
+            }
+        }
+    }
+    any
+}
+
 /// The most an instance's density is raised to meet the minimum chart size.
 const MAX_BOOST: f32 = 64.0;
 
 /// The smallest chart of instance `i`, as the larger side of its bounding box in texels.
 pub fn smallest_chart_texels(atlas: &Atlas, i: usize) -> f32 {
+    chart_sizes(atlas, i).values().copied().fold(f32::INFINITY, f32::min)
+}
+
+/// The larger side of instance `i`'s layout (all its charts) in texels.
+fn layout_extent(atlas: &Atlas, i: usize) -> f32 {
+    let ia = &atlas.instances[i];
+    let size = Vec2::new(atlas.width as f32, atlas.height as f32);
+    let (lo, hi) = ia.uv.iter().fold(
+        (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)),
+        |(lo, hi), &u| (lo.min(u * size), hi.max(u * size)),
+    );
+    (hi - lo).max_element().max(0.0)
+}
+
+/// Every chart of instance `i`, as the larger side of its bounding box in texels.
+pub fn chart_sizes(atlas: &Atlas, i: usize) -> BTreeMap<u32, f32> {
     let ia = &atlas.instances[i];
     let size = Vec2::new(atlas.width as f32, atlas.height as f32);
     let mut boxes: BTreeMap<u32, (Vec2, Vec2)> = BTreeMap::new();
@@ -86,12 +208,19 @@ pub fn smallest_chart_texels(atlas: &Atlas, i: usize) -> f32 {
         }
     }
     boxes
-        .values()
-        .map(|(lo, hi)| (*hi - *lo).max_element())
-        .fold(f32::INFINITY, f32::min)
+        .into_iter()
+        .map(|(c, (lo, hi))| (c, (hi - lo).max_element()))
+        .collect()
 }
 
-fn generate_with(scene: &Scene, settings: &BakeSettings, repack: bool, boost: &[f32]) -> Result<Atlas> {
+fn generate_with(
+    scene: &Scene,
+    settings: &BakeSettings,
+    repack: bool,
+    density: uvunwrap::Density,
+    layout: &Layout,
+) -> Result<Atlas> {
+    let boost = &layout.boost;
     // Instances grouped by glTF mesh, in mesh order.
     let mut by_mesh: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
     for (i, inst) in scene.instances.iter().enumerate() {
@@ -139,24 +268,18 @@ fn generate_with(scene: &Scene, settings: &BakeSettings, repack: bool, boost: &[
             let inst = &scene.instances[insts[0]];
             uvunwrap::MeshInput {
                 face_materials: Some(&inst.triangle_material),
+                ignored_faces: layout.dropped.get(&inst.mesh).map(Vec::as_slice),
                 instance_scales: &scales[g],
                 existing_uvs: existing[g].as_deref(),
                 ..uvunwrap::MeshInput::new(&inst.local_positions, &indices[g])
             }
         })
         .collect();
-    let density = match settings.texel_density {
-        Some(d) => uvunwrap::Density::Fixed {
-            texels_per_unit: d,
-            page_size: Some(settings.resolution),
-        },
-        None => uvunwrap::Density::Auto {
-            page_size: settings.resolution,
-        },
-    };
     let options = uvunwrap::Options {
         density,
         padding: settings.padding,
+        // No chart spans more than a page: a larger one is scaled down instead.
+        max_chart_size: settings.resolution.saturating_sub(2 * settings.padding),
         ..uvunwrap::Options::default()
     };
     let out = crate::error::guard(

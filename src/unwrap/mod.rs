@@ -1,6 +1,7 @@
 //! `Scene` → `Atlas`: lightmap UVs for every mesh instance, on one or more pages.
 //! `generate` unwraps with uvunwrap; `keep` takes TEXCOORD_1 as it is.
 
+pub mod density;
 pub mod generate;
 mod keep;
 
