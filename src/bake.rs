@@ -46,6 +46,8 @@ pub struct Baked {
     pub gather_samples: u64,
     /// What each source cost (`direct::budget`).
     pub cost: SourceCost,
+    /// The memory estimate `--max-memory` is held to.
+    pub memory: crate::memory::Estimate,
     /// The adapter, and which backend ran each stage.
     pub backends: BackendReport,
     /// `--quality auto`'s choice for every light and emitter (empty otherwise).
@@ -188,7 +190,7 @@ pub fn run(
         bvh: &bvh,
     };
     let mut layout = match cache {
-        None => Some(lay_out(world, settings, options.max_memory, &mut timer)?),
+        None => Some(lay_out(world, settings, options, &mut timer)?),
         Some(_) => None,
     };
     let mut backends = Backends::open(probe, options.backend, world, options.gpu_tile);
@@ -207,13 +209,13 @@ pub fn run(
     let (mut shared, from_cache) = match cache.map(|c| c.load(&key)).transpose()?.flatten() {
         Some(shared) => {
             timer.lap(Timed::CacheRead);
-            crate::memory::check_memory(&scene, &shared.atlas, settings, options.max_memory)?;
+            crate::memory::check_memory(&scene, &shared.atlas, settings, (options.max_memory, options.backend))?;
             (shared, true)
         }
         None => {
             let layout = match layout.take() {
                 Some(layout) => layout,
-                None => lay_out(world, settings, options.max_memory, &mut timer)?,
+                None => lay_out(world, settings, options, &mut timer)?,
             };
             let shared = share(layout, &mut backends, world, settings, progress, &mut timer)?;
             if let Some(c) = cache {
@@ -365,6 +367,7 @@ pub fn run(
         ..
     } = shared;
     drop(bvh);
+    let memory = crate::memory::estimate_memory(&scene, &atlas, settings, options.backend);
     Ok(Outcome::Baked(Box::new(Baked {
         scene,
         atlas,
@@ -378,6 +381,7 @@ pub fn run(
         timings: timer.0,
         gather_samples,
         cost,
+        memory,
         backends,
         plans,
         scene_plan,
@@ -600,12 +604,12 @@ struct AtlasTexels {
 
 /// Unwraps and rasterizes. Refuses, once the atlas is known and before the costly passes, a
 /// bake whose estimate exceeds `max_memory`.
-fn lay_out(world: World, settings: &BakeSettings, max_memory: Option<u64>, timer: &mut Timer) -> Result<AtlasTexels> {
+fn lay_out(world: World, settings: &BakeSettings, options: &RunOptions, timer: &mut Timer) -> Result<AtlasTexels> {
     let scene = world.scene;
     let mut warnings = Vec::new();
     let atlas = unwrap::unwrap(scene, settings)?;
     warnings.extend(atlas.warnings.iter().cloned());
-    crate::memory::check_memory(scene, &atlas, settings, max_memory)?;
+    crate::memory::check_memory(scene, &atlas, settings, (options.max_memory, options.backend))?;
     timer.lap(Timed::Unwrap);
 
     let mut texels = texels::rasterize(scene, &atlas, settings.supersample);
@@ -713,7 +717,7 @@ fn share(
         Some(d) if !scene.emitters.is_empty() => {
             let budget = emitter::scene_budget(scene, settings, &d.per_light);
             let total = direct::total(&d.per_light, texels.sample_count());
-            let plan = emitter::plan_texels(world, &texels, (settings.seed, &budget, settings.target_error), &total);
+            let plan = emitter::plan_texels(world, &texels, (settings, &budget), &total);
             timer.lap(Timed::EmitterPilot);
             plan
         }

@@ -13,8 +13,20 @@ use lightbake::settings::{Method, Quality};
 use lightbake::testing::{self as synth, MeshData, SceneBuilder, SynthLight};
 
 fn bake_with(b: &SceneBuilder, method: Method, samples: u32, resolution: u32, rsm_size: u32, seed: u64) -> Baked {
+    bake_at(b, (method, samples), (resolution, None), rsm_size, seed)
+}
+
+/// `bake_with` at a texel density of its own (`None`: the default).
+fn bake_at(
+    b: &SceneBuilder,
+    (method, samples): (Method, u32),
+    (resolution, texel_density): (u32, Option<f32>),
+    rsm_size: u32,
+    seed: u64,
+) -> Baked {
     let settings = BakeSettings {
         resolution,
+        texel_density,
         samples,
         rsm_size,
         method,
@@ -169,12 +181,15 @@ fn cornell() -> SceneBuilder {
 fn vpl_matches_the_reference_in_a_cornell_box() {
     // VPL at its high-sample limit (every pixel of 6 × 64² faces, each with a shadow ray) against
     // 16 384 paths per texel. rsm-full, without visibility, is far off: the boxes occlude.
+    // Half-metre texels, a quarter of the room across: the estimators' agreement, not the
+    // lightmap's resolution, is what is measured.
     let scene = cornell();
-    let reference = bake_with(&scene, Method::Reference, 16_384, 48, 16, 1);
-    let vpl = bake_with(&scene, Method::Vpl, u32::MAX, 48, 64, 2);
+    let coarse = (48, Some(4.0));
+    let reference = bake_at(&scene, (Method::Reference, 16_384), coarse, 16, 1);
+    let vpl = bake_at(&scene, (Method::Vpl, u32::MAX), coarse, 64, 2);
     let e = relative_rmse(&vpl.indirect, &reference.indirect);
     assert!(e < 0.03, "vpl vs reference: relative RMSE {e}");
-    let full = bake_with(&scene, Method::RsmFull, 1, 48, 64, 2);
+    let full = bake_at(&scene, (Method::RsmFull, 1), coarse, 64, 2);
     let e_full = relative_rmse(&full.indirect, &reference.indirect);
     assert!(
         e_full > 0.1,

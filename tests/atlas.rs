@@ -286,11 +286,11 @@ fn small_objects_get_the_minimum_chart_and_extras_scale_density() {
     assert_eq!(baked.atlas.instances[l].density_scale, 1.0);
 }
 
-/// The default density holds as a scene grows: 1, 4 and 16 copies of the point-lit room
-/// (`testing::scenes::point_lit_room`, each copy instancing the same meshes) give every object
-/// the texels per metre it has in one room, within 10%, on more pages as the copies grow;
-/// every chart spans the minimum chart size, and none more than a page. The density fitted to
-/// one page, as before, would fall by 4× from one room to sixteen.
+/// The default density holds as a scene grows: 1, 4 and 16 copies of a warehouse bay
+/// (`testing::scenes::warehouse_bay`, 36 crates on a floor, each copy instancing the same
+/// meshes) give every object the texels per metre it has in one bay, within 10%, on more
+/// pages as the copies grow; every chart spans the minimum chart size, and none more than a
+/// page. The density fitted to one page would fall by 4× from one bay to sixteen.
 #[test]
 fn the_default_density_holds_as_the_scene_is_tiled() {
     let settings = lightbake::BakeSettings {
@@ -299,8 +299,8 @@ fn the_default_density_holds_as_the_scene_is_tiled() {
     };
     // Per object, √(texel area / world area) of its charted triangles; and the page count.
     let measure = |side: u32| -> (Vec<f32>, u32) {
-        let b = lightbake::testing::scenes::point_lit_room().tiled(side, 3.0);
-        let scene = common::load_builder(&b, "rooms.glb");
+        let b = lightbake::testing::scenes::warehouse_bay().tiled(side, 7.0);
+        let scene = common::load_builder(&b, "bays.glb");
         let atlas = lightbake::unwrap::unwrap(&scene, &settings).unwrap();
         assert!(atlas.warnings.is_empty(), "{side}²: {:?}", atlas.warnings);
         let density = (0..scene.instances.len())
@@ -340,11 +340,11 @@ fn the_default_density_holds_as_the_scene_is_tiled() {
             let d1 = one[k % one.len()];
             assert!(
                 (d / d1 - 1.0).abs() < 0.1,
-                "{}² rooms: object {k} at {d} texels/m, {d1} in one room",
+                "{}² bays: object {k} at {d} texels/m, {d1} in one bay",
                 side
             );
         }
-        assert!(p > pages, "{side}² rooms on {p} pages, fewer copies on {pages}");
+        assert!(p > pages, "{side}² bays on {p} pages, fewer copies on {pages}");
         pages = p;
     }
 }

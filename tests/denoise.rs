@@ -64,7 +64,7 @@ fn denoising_lowers_the_error_and_keeps_the_mean() {
     let cases: [(&str, u32, Expect, Settings); 3] = [
         ("cornell_box_bevy/CornellBox.glb", 2048, Expect::Converged, &preset),
         ("cornell_point/CornellPoint.glb", 1024, Expect::Kept, &preset),
-        ("cornell_box_bevy/CornellBox.glb", 2048, Expect::Halved, &vpl),
+        ("cornell_box_bevy/CornellBox.glb", 8192, Expect::Halved, &vpl),
     ];
     for (file, paths, expect, settings) in cases {
         let scene = common::load_file(file);

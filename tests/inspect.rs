@@ -191,8 +191,10 @@ fn diff_reports_a_one_percent_chart_change_with_its_texel_count() {
     // The bake may store the page as halves, each channel rounded on its own (R,G,B is then not
     // exactly direct + indirect read back); both sides go through the f32 rewrite below, so
     // they differ by the change alone.
-    let original = a.join("lightmaps/CornellPoint-0.exr");
-    write_page(&original, &read_page(&original).unwrap(), true).unwrap();
+    for p in 0..baked.atlas.page_count {
+        let original = a.join(format!("lightmaps/CornellPoint-{p}.exr"));
+        write_page(&original, &read_page(&original).unwrap(), true).unwrap();
+    }
     let b = dir.path().join("b");
     common::copy_dir(&a, &b);
     let t = Tolerance { rel: 0.005, abs: 0.0 };
@@ -206,11 +208,11 @@ fn diff_reports_a_one_percent_chart_change_with_its_texel_count() {
         .iter()
         .position(|i| i.node_name == "back")
         .unwrap() as u32;
-    let chart = (0..baked.texels.texel_count())
+    let (chart, on) = (0..baked.texels.texel_count())
         .find(|&i| baked.texels.instance[i] == back)
-        .map(|i| baked.texels.chart[i])
+        .map(|i| (baked.texels.chart[i], baked.texels.page[i] as usize))
         .unwrap();
-    let exr = b.join("lightmaps/CornellPoint-0.exr");
+    let exr = b.join(format!("lightmaps/CornellPoint-{on}.exr"));
     let mut page = read_page(&exr).unwrap();
     let mut expected = 0;
     for i in 0..baked.texels.texel_count() {
@@ -228,12 +230,12 @@ fn diff_reports_a_one_percent_chart_change_with_its_texel_count() {
     let (report, _) = diff(&a, &b, &t).unwrap();
     assert!(report.drift);
     assert!(expected > 100);
-    assert_eq!(report.pages[0].texels_over, expected, "texels over tolerance");
+    assert_eq!(report.pages[on].texels_over, expected, "texels over tolerance");
     assert!(
-        (report.pages[0].combined.max_abs
+        (report.pages[on].combined.max_abs
             - 0.01
                 * max_of_chart(
-                    &read_page(&a.join("lightmaps/CornellPoint-0.exr")).unwrap(),
+                    &read_page(&a.join(format!("lightmaps/CornellPoint-{on}.exr"))).unwrap(),
                     &baked,
                     chart
                 ))
@@ -249,7 +251,7 @@ fn diff_reports_a_one_percent_chart_change_with_its_texel_count() {
     page.direct[empty] = Vec3::ZERO;
     write_page(&exr, &page, true).unwrap();
     let (cov, _) = diff(&a, &b, &Tolerance { rel: 0.02, abs: 0.0 }).unwrap();
-    assert_eq!(cov.pages[0].coverage_mismatch, 1);
+    assert_eq!(cov.pages[on].coverage_mismatch, 1);
     assert!(cov.drift);
 
     // The CLI: exit codes 0 / 1 / 2, --json and --heatmap.
@@ -270,7 +272,16 @@ fn diff_reports_a_one_percent_chart_change_with_its_texel_count() {
         &[],
     );
     assert_eq!(code, 1);
-    assert!(heat.is_file());
+    // One heatmap per page, `heat-<page>.png` when there are several.
+    let pages = baked.atlas.page_count;
+    for p in 0..pages {
+        let file = if pages == 1 {
+            heat.clone()
+        } else {
+            dir.path().join(format!("heat-{p}.png"))
+        };
+        assert!(file.is_file(), "{}", file.display());
+    }
     let (code, _, err) = common::run(
         &["diff", a.to_str().unwrap(), dir.path().join("nope").to_str().unwrap()],
         None,

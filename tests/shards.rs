@@ -83,7 +83,8 @@ fn shard_manifest(dir: &Path) -> Value {
     serde_json::from_slice(&std::fs::read(dir.join("shard.json")).unwrap()).unwrap()
 }
 
-/// `merged` holds the same files as `whole`, byte for byte, bake.json but for its timings.
+/// `merged` holds the same files as `whole`, byte for byte, bake.json but for its timings and
+/// measured memory peak.
 fn assert_same_bake(whole: &Path, merged: &Path, what: &str) {
     assert_eq!(files(whole), files(merged), "{what}: the same files");
     for f in files(whole) {
@@ -98,9 +99,14 @@ fn assert_same_bake(whole: &Path, merged: &Path, what: &str) {
     }
     let (mut a, mut b) = (manifest(whole), manifest(merged));
     assert!(a["timings_ms"].as_object().is_some_and(|t| !t.is_empty()));
-    a.as_object_mut().unwrap().remove("timings_ms");
-    b.as_object_mut().unwrap().remove("timings_ms");
-    assert_eq!(a, b, "{what}: bake.json but for timings");
+    // Timings and the measured memory peak belong to the process, not the bake.
+    for m in [&mut a, &mut b] {
+        m.as_object_mut().unwrap().remove("timings_ms");
+        let memory = m["memory"].as_object_mut().unwrap();
+        memory.remove("peak_bytes");
+        memory.remove("peak_bytes_per_sample");
+    }
+    assert_eq!(a, b, "{what}: bake.json but for timings and the memory peak");
 }
 
 /// For N = 1, 2, 3 and 7: shards baked apart and merged are the unsharded bake.

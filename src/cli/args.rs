@@ -62,7 +62,8 @@ pub struct QualityArgs {
     /// Atlas page size in texels.
     #[arg(long, default_value_t = 512)]
     pub resolution: u32,
-    /// Texels per metre. Omitted: the highest density at which everything fits one page.
+    /// Texels per metre. Omitted: the median object (by area) gets a 25th of a page, or the
+    /// whole scene one page where that is denser, at most 4 million texels; pages follow.
     #[arg(long)]
     pub texel_density: Option<f32>,
     /// Empty texels around each chart (at least 1; 2 suits bilinear filtering).

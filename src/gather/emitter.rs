@@ -27,16 +27,21 @@ pub fn on_emitter(scene: &Scene, texels: &Texels, s: usize) -> bool {
 /// Most paths per face of an emissive surface's own texels.
 pub const EMITTER_TEXEL_PATHS: u32 = 512;
 
-/// The fewest, and the pilot that measures a texel's share.
+/// The pilot that measures a texel's share.
 pub const EMITTER_TEXEL_PILOT: u32 = 32;
 
 /// Paths for an emissive texel where the light it reflects is `share` of the radiance it
 /// shows, s = ρE/π ÷ (L_e + ρE/π): the shown value's relative error is s·c/√N, so
-/// N = 512·s² keeps it at what 512 paths give a texel that only reflects.
+/// N = 512·s² keeps it at what 512 paths give a texel that only reflects; and never fewer
+/// than `EMITTER_TEXEL_FEWEST`, so that the irradiance the lightmap stores there, which the
+/// denoiser leaves as traced, is no noisier than the medium preset's first bounce elsewhere.
 pub fn paths_for_share(share: f32) -> u32 {
-    let n = (EMITTER_TEXEL_PATHS as f32 * share * share).ceil();
-    (n as u32).clamp(EMITTER_TEXEL_PILOT, EMITTER_TEXEL_PATHS)
+    let n = (EMITTER_TEXEL_PATHS as f32 * share * share).ceil() as u32;
+    n.clamp(EMITTER_TEXEL_FEWEST, EMITTER_TEXEL_PATHS)
 }
+
+/// The fewest paths an emissive texel takes: the medium preset's first-bounce rays.
+pub const EMITTER_TEXEL_FEWEST: u32 = 128;
 
 /// What the emissive texels' pass traced: paths, and per direct source (punctual lights, then
 /// emitters) the terms its direct light took at the paths' vertices.
@@ -95,9 +100,10 @@ pub fn scene_budget(scene: &Scene, settings: &crate::settings::BakeSettings, dir
 pub fn plan_texels(
     world: World,
     texels: &Texels,
-    (seed, budget, target_error): (u64, &Budget, f32),
+    (settings, budget): (&crate::settings::BakeSettings, &Budget),
     direct: &[Vec3],
 ) -> Vec<TexelPaths> {
+    let (seed, target_error) = (settings.seed, settings.target_error);
     let scene = world.scene;
     let params = reference_params(seed);
     let samples: Vec<usize> = (0..texels.sample_count())

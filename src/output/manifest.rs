@@ -60,6 +60,9 @@ pub struct Manifest {
     pub channels: ChannelSummary,
     pub pages: Vec<PageSummary>,
     pub outputs: Vec<OutputFile>,
+    /// The estimate `--max-memory` is held to and the peak the process measured.
+    #[serde(default)]
+    pub memory: Option<MemorySummary>,
     pub warnings: Vec<String>,
 }
 
@@ -102,6 +105,18 @@ pub struct TexelSummary {
     /// zero (`post::clamp_to_valid`); the seams' bounded solve counts its own in `seams`.
     #[serde(default)]
     pub clamped: usize,
+}
+
+/// The memory estimate, part by part, and the measured peak.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MemorySummary {
+    pub estimate_bytes: u64,
+    pub estimate: crate::memory::Estimate,
+    /// The process's peak resident memory when the outputs were written (`None` where the
+    /// OS does not say). It includes loading the scene and any GPU driver.
+    pub peak_bytes: Option<u64>,
+    /// Peak bytes per covered texel sample.
+    pub peak_bytes_per_sample: Option<f64>,
 }
 
 /// Min, mean and max of an RGB quantity; `None` over no values.
@@ -353,6 +368,15 @@ impl Manifest {
                     sha256: sha256.clone(),
                 })
                 .collect(),
+            memory: Some({
+                let peak = crate::memory::peak_resident();
+                MemorySummary {
+                    estimate_bytes: baked.memory.total(),
+                    estimate: baked.memory,
+                    peak_bytes: peak,
+                    peak_bytes_per_sample: peak.map(|p| p as f64 / baked.texels.sample_count().max(1) as f64),
+                }
+            }),
             warnings: baked.warnings.clone(),
         }
     }

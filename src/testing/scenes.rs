@@ -230,8 +230,34 @@ pub fn sphere_on_plane() -> SceneBuilder {
     b
 }
 
+/// A warehouse bay: 36 crates of 0.6 m (albedo 0.6) in a 6 × 6 grid on a 6 m floor (albedo 0.5)
+/// under a slanted sun; a level's tile, whose median object is small next to the whole.
+pub fn warehouse_bay() -> SceneBuilder {
+    let mut b = SceneBuilder::new();
+    let floor = b.material("floor", Vec3::splat(0.5), false);
+    let wood = b.material("crate", Vec3::splat(0.6), false);
+    b.object(
+        "floor",
+        MeshData::grid(Vec3::ZERO, Vec3::new(0.0, 0.0, 3.0), Vec3::new(3.0, 0.0, 0.0), 4),
+        floor,
+    );
+    let crate_mesh = b.mesh(MeshData::cuboid(Vec3::splat(-0.3), Vec3::splat(0.3), false), wood);
+    for i in 0..6 {
+        for j in 0..6 {
+            let at = Vec3::new(-2.5 + i as f32, 0.3, -2.5 + j as f32);
+            b.node(&format!("crate {i},{j}"), crate_mesh, Mat4::from_translation(at));
+        }
+    }
+    b.light(SynthLight::Directional {
+        direction: Vec3::new(0.3, -1.0, 0.2).normalize(),
+        illuminance: 1000.0,
+        color: Vec3::ONE,
+    });
+    b
+}
+
 /// DepthOfFieldExample's lighting, reduced: an 8 m floor (albedo 0.5) under a slanted 6 830 lx
-/// sun, with four emissive spheres of radius 0.1 m and radiance 20 (albedo 0.3) resting on
+/// sun, with four emissive spheres of radius 0.08 m and radiance 20 (albedo 0.3) resting on
 /// it 3 m apart. Beside a sphere its light is tens of lux; averaged over the floor it is a
 /// hundredth of a percent of the sun's, below the noise floor nearly everywhere.
 pub fn sun_with_faint_emitters() -> SceneBuilder {
@@ -254,7 +280,7 @@ pub fn sun_with_faint_emitters() -> SceneBuilder {
     {
         b.object(
             &format!("lava {i}"),
-            MeshData::sphere(Vec3::new(x, 0.1, z), 0.1, 24, 12, false),
+            MeshData::sphere(Vec3::new(x, 0.08, z), 0.08, 24, 12, false),
             lava,
         );
     }

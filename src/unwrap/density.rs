@@ -4,12 +4,12 @@
 //! of 36 rooms gets a 36th of one room's texels per square metre. Instead the density follows
 //! the scene's objects. With A_w the area-weighted median of the instances' surface areas (the
 //! size of the object that holds the middle of the scene's surface, so a few large or many
-//! small objects do not move it), the default gives such an object a fixed share of a page:
+//! small objects do not move it), the default gives such an object a 25th of a page:
 //!
 //!   d_obj = page · √(OBJECT_SHARE / A_w),  d = min(max(d_obj, d_fit), d_cap),
 //!
-//! raised to the one-page density d_fit where that is higher (a small scene fills its page as
-//! before), and at most d_cap = √(TEXEL_CAP / A), A the whole surface, so the texel count,
+//! raised to the one-page density d_fit where that is higher (a scene whose median object
+//! holds more than about a fifteenth of its surface, such as a single room, fills one page), and at most d_cap = √(TEXEL_CAP / A), A the whole surface, so the texel count,
 //! and with it time and memory, stays bounded. Tiling a scene leaves A_w, and so the density,
 //! unchanged; the pages follow the texels. There is no floor in texels per metre: glTF's unit
 //! is the metre, but scenes drawn in other units (the default scene's room is 555 across) are
@@ -18,7 +18,7 @@
 use crate::scene::Scene;
 
 /// The share of a page the median object's charts get at the default density.
-pub const OBJECT_SHARE: f32 = 0.1;
+pub const OBJECT_SHARE: f32 = 0.04;
 
 /// The most texels the default density lays out.
 pub const TEXEL_CAP: f32 = 4.0e6;

@@ -13,10 +13,12 @@ use crate::scene::Scene;
 use crate::settings::BakeSettings;
 
 /// Unwraps at the requested density, or the default one (`density`): then every instance
-/// with a chart under `--min-chart-texels` texels across is scaled until its largest chart
-/// meets it (up to 64×, and no further than its layout fits a page), and the charts that
-/// even so stay under the minimum, too small for a texel to resolve, are dropped: their faces
-/// take a neighbour's UVs. The density stays what it was, so the pages follow.
+/// with a chart under `--min-chart-texels` texels across is scaled until all its charts meet
+/// it where that takes at most 4× its density, else until its largest does (at most 64×),
+/// and never further than its layout fits a page; the charts that even so stay under the
+/// minimum, too small for a texel to resolve, are dropped: their faces take a neighbour's
+/// UVs. The density stays what it was, so the pages follow. A scene that fits one page at
+/// the default density keeps the one-page rule (`meet_min_chart`).
 pub fn generate(scene: &Scene, settings: &BakeSettings, repack: bool) -> Result<Atlas> {
     let plain = Layout {
         boost: vec![1.0; scene.instances.len()],
@@ -38,12 +40,12 @@ pub fn generate(scene: &Scene, settings: &BakeSettings, repack: bool) -> Result<
             if derived.texels_per_metre <= fit.texels_per_metre * 1.0001 {
                 (fit, derived.capped, Some(auto))
             } else {
-                let d = derived.texels_per_metre;
-                (
-                    generate_with(scene, settings, repack, fixed(d), &plain)?,
-                    derived.capped,
-                    None,
-                )
+                // An instance's layout may not fit a small page at the objects' density: then
+                // the page's fit it is.
+                match generate_with(scene, settings, repack, fixed(derived.texels_per_metre), &plain) {
+                    Ok(atlas) => (atlas, derived.capped, None),
+                    Err(_) => (fit, false, Some(auto)),
+                }
             }
         }
     };
@@ -66,9 +68,9 @@ struct Layout {
 }
 
 /// `generate`'s minimum chart size, over `first`: the boosts, the dropped charts, one more
-/// unwrap at `first`'s density, and a warning naming what still falls short. Where `first`
-/// is a scene that fits one page (`one_page`, the default density's fit) and the boosts
-/// spill it onto more, it is fitted to one page again, a little less dense.
+/// unwrap at `first`'s density, and a warning naming what still falls short. A scene that
+/// fits one page (`one_page`, the default density's fit) keeps the one-page rule instead:
+/// every short instance scaled for its smallest chart, up to 64×, and the page fitted again.
 fn meet_min_chart(
     scene: &Scene,
     settings: &BakeSettings,
@@ -84,40 +86,76 @@ fn meet_min_chart(
     if min <= 0.0 || charts.iter().all(|c| smallest(c) >= min) {
         return Ok(first);
     }
+    // A scene that fits one page keeps the one-page rule: each short instance is scaled for
+    // its smallest chart (up to 64×), and the page is fitted again with those scales.
+    if let Some(auto) = one_page {
+        let boost: Vec<f32> = charts
+            .iter()
+            .map(|c| {
+                let lo = smallest(c);
+                if lo >= min {
+                    1.0
+                } else {
+                    (1.25 * min / lo.max(1e-3)).min(MAX_BOOST)
+                }
+            })
+            .collect();
+        let layout = Layout {
+            boost,
+            dropped: BTreeMap::new(),
+        };
+        let atlas = generate_with(scene, settings, repack, auto, &layout)?;
+        return Ok(warn_short(scene, settings, atlas));
+    }
     // The page less its padding is the most an instance's layout may span.
     let room = (settings.resolution.saturating_sub(2 * settings.padding)) as f32;
-    let boost: Vec<f32> = (0..n)
+    // Per instance: its boost, and whether it only meets the minimum for its largest chart.
+    let (boost, largest_only): (Vec<f32>, Vec<bool>) = (0..n)
         .map(|i| {
             let c = &charts[i];
             let (lo, hi) = (smallest(c), c.values().copied().fold(0.0, f32::max));
             if lo >= min || hi <= 0.0 {
-                return 1.0;
+                return (1.0, false);
             }
             // 25% over the need: the second unwrap's charts may come out a little smaller.
-            let need = (1.25 * min / hi).max(1.0);
-            need.min(MAX_BOOST)
-                .min(room / layout_extent(&first, i).max(1e-3))
-                .max(1.0)
+            // Every chart is met where that costs the object at most FULL_BOOST× its density;
+            // else its largest is, and the rest that fall short are dropped.
+            let every = 1.25 * min / lo.max(1e-3);
+            let (need, only) = if every <= FULL_BOOST {
+                (every, false)
+            } else {
+                ((1.25 * min / hi).max(1.0), true)
+            };
+            let fit = room / layout_extent(&first, i).max(1e-3);
+            (need.min(MAX_BOOST).min(fit).max(1.0), only)
         })
-        .collect();
+        .unzip();
     // A chart is dropped where, at its instance's boost, it stays under the minimum; an
     // instance's largest chart never is. The boosted unwrap segments anew and may cut a few
     // more small charts: up to two more rounds drop them at the sizes it gave.
     let mut dropped = BTreeMap::new();
-    drop_small(scene, &first, &boost, &mut dropped, min);
+    drop_small(scene, &first, (&boost, &largest_only), &mut dropped, min);
     let mut layout = Layout { boost, dropped };
-    let mut atlas = generate_with(scene, settings, repack, fixed(first.texels_per_metre), &layout)?;
+    let density = fixed(first.texels_per_metre);
+    // A boosted layout that no longer fits a page keeps the unboosted one.
+    let Ok(mut atlas) = generate_with(scene, settings, repack, density, &layout) else {
+        return Ok(warn_short(scene, settings, first));
+    };
     for _ in 0..2 {
-        if !drop_small(scene, &atlas, &vec![1.0; n], &mut layout.dropped, min) {
+        if !drop_small(scene, &atlas, (&vec![1.0; n], &largest_only), &mut layout.dropped, min) {
             break;
         }
-        atlas = generate_with(scene, settings, repack, fixed(first.texels_per_metre), &layout)?;
+        match generate_with(scene, settings, repack, density, &layout) {
+            Ok(a) => atlas = a,
+            Err(_) => break,
+        }
     }
-    if let Some(auto) = one_page
-        && atlas.page_count > first.page_count
-    {
-        atlas = generate_with(scene, settings, repack, auto, &layout)?;
-    }
+    Ok(warn_short(scene, settings, atlas))
+}
+
+/// `atlas` with a warning naming the instances whose smallest chart is still under the minimum.
+fn warn_short(scene: &Scene, settings: &BakeSettings, mut atlas: Atlas) -> Atlas {
+    let (min, n) = (settings.min_chart_texels as f32, scene.instances.len());
     let still: Vec<String> = (0..n)
         .filter(|&i| smallest_chart_texels(&atlas, i) < min)
         .map(|i| {
@@ -138,36 +176,58 @@ fn meet_min_chart(
             still.join(", ")
         ));
     }
-    Ok(atlas)
+    atlas
 }
 
-/// Marks in `dropped` (per glTF mesh, per triangle) the charts of `atlas` that at `boost`
-/// span fewer than `min` texels, but for each instance's largest; true when it marked any.
-fn drop_small(scene: &Scene, atlas: &Atlas, boost: &[f32], dropped: &mut BTreeMap<usize, Vec<bool>>, min: f32) -> bool {
-    let mut any = false;
+/// Marks in `dropped` (per glTF mesh, per triangle) the detail charts of `atlas`: those that
+/// at `boost` span fewer than `min` texels and, unless their instance was only scaled for its
+/// largest chart (`largest_only`), under a quarter of that chart; in every instance of their
+/// mesh (a mesh's instances share its charts, and a mirrored twin must not lose a face its
+/// original keeps). True when it marked any.
+fn drop_small(
+    scene: &Scene,
+    atlas: &Atlas,
+    (boost, largest_only): (&[f32], &[bool]),
+    dropped: &mut BTreeMap<usize, Vec<bool>>,
+    min: f32,
+) -> bool {
+    // Per mesh, per triangle: droppable in every instance seen so far.
+    let mut droppable: BTreeMap<usize, Vec<bool>> = BTreeMap::new();
     for (i, inst) in scene.instances.iter().enumerate() {
         let charts = chart_sizes(atlas, i);
-        let largest = charts.iter().max_by(|a, b| a.1.total_cmp(b.1)).map(|(&c, _)| c);
+        let largest = charts.values().copied().fold(0.0, f32::max);
         let small: std::collections::BTreeSet<u32> = charts
             .iter()
-            .filter(|&(&c, &size)| size * boost[i] < min && Some(c) != largest)
+            .filter(|&(_, &size)| size * boost[i] < min && size < largest && (largest_only[i] || size < 0.25 * largest))
             .map(|(&c, _)| c)
             .collect();
-        if small.is_empty() {
+        let flags = droppable
+            .entry(inst.mesh)
+            .or_insert_with(|| vec![true; inst.triangles.len()]);
+        for (t, chart) in atlas.instances[i].triangle_chart.iter().enumerate() {
+            flags[t] &= small.contains(chart);
+        }
+    }
+    let mut any = false;
+    for (mesh, flags) in droppable {
+        // Never a whole mesh: uvunwrap needs a chart to collapse dropped faces onto.
+        if flags.iter().all(|&f| f) {
             continue;
         }
-        let flags = dropped
-            .entry(inst.mesh)
-            .or_insert_with(|| vec![false; inst.triangles.len()]);
-        for (t, chart) in atlas.instances[i].triangle_chart.iter().enumerate() {
-            if small.contains(chart) && !flags[t] {
-                flags[t] = true;
+        let out = dropped.entry(mesh).or_insert_with(|| vec![false; flags.len()]);
+        for (o, f) in out.iter_mut().zip(flags) {
+            if f && !*o {
+                *o = true;
                 any = true;
             }
         }
     }
     any
 }
+
+/// The most an instance's density is raised so that all its charts meet the minimum chart
+/// size; beyond it only its largest chart is made to, at most `MAX_BOOST`×.
+const FULL_BOOST: f32 = 4.0;
 
 /// The most an instance's density is raised to meet the minimum chart size.
 const MAX_BOOST: f32 = 64.0;
