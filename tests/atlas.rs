@@ -94,6 +94,46 @@ fn curved_chair_with_many_charts_is_padded() {
     assert!(charts > 50, "{charts} charts");
 }
 
+/// The README's worked example at the defaults: the chair scene fits one page, and meeting the
+/// minimum chart size keeps its density. Scaling every short object for its smallest chart (up
+/// to 64×) and fitting the page again gave the floor 8 texels per metre, the 26 cm sphere two
+/// texels across, and a warning naming five objects. Every chart that is kept spans the
+/// minimum, and the floor keeps the density of a page fitted with no minimum within 2×.
+#[test]
+fn the_chair_scene_keeps_its_density_and_meets_the_minimum_chart() {
+    let scene = common::load_file("mixed_lighting_chair_bevy/MixedLightingExample.gltf");
+    let settings = BakeSettings::default();
+    let atlas = lightbake::unwrap::unwrap(&scene, &settings).unwrap();
+    assert!(atlas.warnings.is_empty(), "{:?}", atlas.warnings);
+    for i in 0..scene.instances.len() {
+        for (&chart, &size) in &lightbake::unwrap::generate::chart_sizes(&atlas, i) {
+            assert!(
+                size >= settings.min_chart_texels as f32,
+                "{:?}: chart {chart} spans {size} texels",
+                scene.instances[i].node_name
+            );
+        }
+    }
+    let plain = lightbake::unwrap::unwrap(
+        &scene,
+        &BakeSettings {
+            min_chart_texels: 0,
+            ..settings.clone()
+        },
+    )
+    .unwrap();
+    eprintln!(
+        "chair: {} texels/m, {} with no minimum",
+        atlas.texels_per_metre, plain.texels_per_metre
+    );
+    assert!(
+        atlas.texels_per_metre >= 0.5 * plain.texels_per_metre,
+        "{} texels/m against {} with no minimum",
+        atlas.texels_per_metre,
+        plain.texels_per_metre
+    );
+}
+
 #[test]
 fn fixed_density_spills_onto_several_pages() {
     let mut b = SceneBuilder::new();

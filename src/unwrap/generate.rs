@@ -17,8 +17,8 @@ use crate::settings::BakeSettings;
 /// it where that takes at most 4× its density, else until its largest does (at most 64×),
 /// and never further than its layout fits a page; the charts that even so stay under the
 /// minimum, too small for a texel to resolve, are dropped: their faces take a neighbour's
-/// UVs. The density stays what it was, so the pages follow. A scene that fits one page at
-/// the default density keeps the one-page rule (`meet_min_chart`).
+/// UVs. The density stays what it was, so the pages follow; a scene that fits one page at the
+/// default density is fitted to the page again with its boosts (`meet_min_chart`).
 pub fn generate(scene: &Scene, settings: &BakeSettings, repack: bool) -> Result<Atlas> {
     let plain = Layout {
         boost: vec![1.0; scene.instances.len()],
@@ -69,8 +69,7 @@ struct Layout {
 
 /// `generate`'s minimum chart size, over `first`: the boosts, the dropped charts, one more
 /// unwrap at `first`'s density, and a warning naming what still falls short. A scene that
-/// fits one page (`one_page`, the default density's fit) keeps the one-page rule instead:
-/// every short instance scaled for its smallest chart, up to 64×, and the page fitted again.
+/// fits one page (`one_page`, the default density's fit) is fitted to the page again instead.
 fn meet_min_chart(
     scene: &Scene,
     settings: &BakeSettings,
@@ -85,27 +84,6 @@ fn meet_min_chart(
     let smallest = |c: &BTreeMap<u32, f32>| c.values().copied().fold(f32::INFINITY, f32::min);
     if min <= 0.0 || charts.iter().all(|c| smallest(c) >= min) {
         return Ok(first);
-    }
-    // A scene that fits one page keeps the one-page rule: each short instance is scaled for
-    // its smallest chart (up to 64×), and the page is fitted again with those scales.
-    if let Some(auto) = one_page {
-        let boost: Vec<f32> = charts
-            .iter()
-            .map(|c| {
-                let lo = smallest(c);
-                if lo >= min {
-                    1.0
-                } else {
-                    (1.25 * min / lo.max(1e-3)).min(MAX_BOOST)
-                }
-            })
-            .collect();
-        let layout = Layout {
-            boost,
-            dropped: BTreeMap::new(),
-        };
-        let atlas = generate_with(scene, settings, repack, auto, &layout)?;
-        return Ok(warn_short(scene, settings, atlas));
     }
     // The page less its padding is the most an instance's layout may span.
     let room = (settings.resolution.saturating_sub(2 * settings.padding)) as f32;
@@ -136,7 +114,8 @@ fn meet_min_chart(
     let mut dropped = BTreeMap::new();
     drop_small(scene, &first, (&boost, &largest_only), &mut dropped, min);
     let mut layout = Layout { boost, dropped };
-    let density = fixed(first.texels_per_metre);
+    // A scene that fits one page is fitted again with its boosts; else its density holds.
+    let density = one_page.unwrap_or(fixed(first.texels_per_metre));
     // A boosted layout that no longer fits a page keeps the unboosted one.
     let Ok(mut atlas) = generate_with(scene, settings, repack, density, &layout) else {
         return Ok(warn_short(scene, settings, first));
@@ -237,19 +216,25 @@ pub fn smallest_chart_texels(atlas: &Atlas, i: usize) -> f32 {
     chart_sizes(atlas, i).values().copied().fold(f32::INFINITY, f32::min)
 }
 
-/// The larger side of instance `i`'s layout (all its charts) in texels.
+/// The side of the square instance `i`'s charts would fill, packed with no gap, or its largest
+/// chart's side where that is more: what a boost must keep within a page.
 fn layout_extent(atlas: &Atlas, i: usize) -> f32 {
-    let ia = &atlas.instances[i];
-    let size = Vec2::new(atlas.width as f32, atlas.height as f32);
-    let (lo, hi) = ia.uv.iter().fold(
-        (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY)),
-        |(lo, hi), &u| (lo.min(u * size), hi.max(u * size)),
-    );
-    (hi - lo).max_element().max(0.0)
+    let boxes = chart_boxes(atlas, i);
+    let area: f32 = boxes.values().map(|d| d.x * d.y).sum();
+    let largest = boxes.values().map(|d| d.max_element()).fold(0.0, f32::max);
+    area.sqrt().max(largest)
 }
 
 /// Every chart of instance `i`, as the larger side of its bounding box in texels.
 pub fn chart_sizes(atlas: &Atlas, i: usize) -> BTreeMap<u32, f32> {
+    chart_boxes(atlas, i)
+        .into_iter()
+        .map(|(c, d)| (c, d.max_element()))
+        .collect()
+}
+
+/// Every chart of instance `i`, as its bounding box's size in texels.
+fn chart_boxes(atlas: &Atlas, i: usize) -> BTreeMap<u32, Vec2> {
     let ia = &atlas.instances[i];
     let size = Vec2::new(atlas.width as f32, atlas.height as f32);
     let mut boxes: BTreeMap<u32, (Vec2, Vec2)> = BTreeMap::new();
@@ -269,7 +254,7 @@ pub fn chart_sizes(atlas: &Atlas, i: usize) -> BTreeMap<u32, f32> {
     }
     boxes
         .into_iter()
-        .map(|(c, (lo, hi))| (c, (hi - lo).max_element()))
+        .map(|(c, (lo, hi))| (c, (hi - lo).max(Vec2::ZERO)))
         .collect()
 }
 
