@@ -18,7 +18,8 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use crate::error::{BakeError, Result};
-pub use crate::output::exr::{Channels, read_channels};
+pub use crate::output::exr::Channels;
+pub use crate::output::read_channels;
 use crate::post::Page;
 
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -244,16 +245,19 @@ pub fn diff_channels(name: &str, a: &Channels, b: &Channels, paths: (&Path, &Pat
     })
 }
 
-/// EXR pages of a bake directory, by file name.
+/// Lightmap pages of a bake directory, by file name: its EXRs, else its KTX2s.
 fn pages_in(dir: &Path) -> Result<Vec<(String, PathBuf)>> {
     let lm = dir.join("lightmaps");
     let entries = std::fs::read_dir(&lm).map_err(|e| BakeError::input(&lm, format!("not a bake directory: {e}")))?;
     let mut out: Vec<(String, PathBuf)> = entries
         .filter_map(|e| e.ok())
         .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|x| x == "exr"))
+        .filter(|p| p.extension().is_some_and(|x| x == "exr" || x == "ktx2"))
         .map(|p| (p.file_name().unwrap().to_string_lossy().into_owned(), p))
         .collect();
+    if out.iter().any(|(n, _)| n.ends_with(".exr")) {
+        out.retain(|(n, _)| n.ends_with(".exr"));
+    }
     out.sort();
     Ok(out)
 }
@@ -288,7 +292,7 @@ pub fn diff(a: &Path, b: &Path, t: &Tolerance) -> Result<(DiffReport, Vec<(Page,
                 }
             }
             if pa.is_empty() {
-                return Err(BakeError::input(a, "holds no lightmaps/*.exr"));
+                return Err(BakeError::input(a, "holds no lightmaps/*.exr or *.ktx2"));
             }
             extra = diff_extras(a, b, t)?;
         }

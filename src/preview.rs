@@ -18,7 +18,7 @@ use serde_json::Value;
 
 use crate::bvh::SceneBvh;
 use crate::error::{BakeError, Result};
-use crate::output::exr::read_page;
+use crate::output::read_page;
 use crate::post::Page;
 use crate::scene::texture::linear_to_srgb;
 use crate::scene::{self, Scene};
@@ -124,7 +124,8 @@ pub struct Preview {
     pub image: image::RgbImage,
 }
 
-/// The lightmap page (EXR) each material uses, from MOZ_lightmap and the image's extras.
+/// The lightmap page each material uses (its EXR, else its KTX2), from MOZ_lightmap and the
+/// image's extras.
 fn material_pages(doc: &Value, base: &Path) -> Vec<Option<PathBuf>> {
     let materials = doc["materials"].as_array().cloned().unwrap_or_default();
     materials
@@ -132,8 +133,9 @@ fn material_pages(doc: &Value, base: &Path) -> Vec<Option<PathBuf>> {
         .map(|m| {
             let tex = m["extensions"]["MOZ_lightmap"]["index"].as_u64()?;
             let img = doc["textures"][tex as usize]["source"].as_u64()?;
-            let exr = doc["images"][img as usize]["extras"]["lightbake"]["exr"].as_str()?;
-            Some(base.join(exr))
+            let extras = &doc["images"][img as usize]["extras"]["lightbake"];
+            let page = extras["exr"].as_str().or_else(|| extras["ktx2"].as_str())?;
+            Some(base.join(page))
         })
         .collect()
 }

@@ -197,6 +197,59 @@ pub enum StitchMode {
     Across,
 }
 
+/// The lightmap files a bake writes (`--format`): EXR pages of irradiance in lux, KTX2 pages of
+/// E/π for engines (Bevy), or both. PNG copies are written either way.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Formats {
+    pub exr: bool,
+    pub ktx2: bool,
+}
+
+impl Default for Formats {
+    fn default() -> Self {
+        Formats { exr: true, ktx2: false }
+    }
+}
+
+impl std::fmt::Display for Formats {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let names: Vec<&str> = [(self.exr, "exr"), (self.ktx2, "ktx2")]
+            .into_iter()
+            .filter_map(|(on, name)| on.then_some(name))
+            .collect();
+        f.write_str(&names.join(","))
+    }
+}
+
+impl std::str::FromStr for Formats {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let mut formats = Formats {
+            exr: false,
+            ktx2: false,
+        };
+        for name in s.split(',').map(str::trim) {
+            match name.to_ascii_lowercase().as_str() {
+                "exr" => formats.exr = true,
+                "ktx2" => formats.ktx2 = true,
+                _ => return Err(format!("{name:?} is not a lightmap format (exr, ktx2 or exr,ktx2)")),
+            }
+        }
+        Ok(formats)
+    }
+}
+
+/// How KTX2 pages store their texels (`--ktx2-codec`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Ktx2Codec {
+    /// E5B9G9R9_UFLOAT_PACK32, Zstandard-compressed: 9 bits of mantissa per channel.
+    #[default]
+    Rgb9e5,
+    /// BC6H_UFLOAT_BLOCK, Zstandard-compressed: a quarter of the memory on the GPU, lossy.
+    Bc6h,
+}
+
 /// A feature turned off or on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Switch {
@@ -248,6 +301,12 @@ pub struct BakeSettings {
     pub seed: u64,
     /// Write f32 EXRs instead of half floats.
     pub exr_float: bool,
+    /// The lightmap files written.
+    #[serde(default)]
+    pub formats: Formats,
+    /// How KTX2 pages are encoded; BC6H pages are a multiple of 4 texels on each side.
+    #[serde(default)]
+    pub ktx2_codec: Ktx2Codec,
     /// glTF scene index; `None` is the document's default scene.
     pub scene_index: Option<usize>,
     /// The preset `samples`, `rsm_size` and `method` came from (explicit flags override it).
@@ -319,6 +378,8 @@ impl Default for BakeSettings {
             method: Method::Lightmap,
             seed: 0,
             exr_float: false,
+            formats: Formats::default(),
+            ktx2_codec: Ktx2Codec::Rgb9e5,
             scene_index: None,
             quality: Quality::Medium,
             target_error: default_target_error(),
@@ -443,6 +504,21 @@ impl BakeSettings {
             return Err(BakeError::setting(format!(
                 "--target-error {} must lie in (0, 1]: a relative error per texel",
                 self.target_error
+            )));
+        }
+        if !(self.formats.exr || self.formats.ktx2) {
+            return Err(BakeError::setting(
+                "--format names no lightmap format (exr, ktx2 or exr,ktx2)",
+            ));
+        }
+        if self.formats.ktx2
+            && self.ktx2_codec == Ktx2Codec::Bc6h
+            && self.uv == UvMode::Keep
+            && !self.resolution.is_multiple_of(4)
+        {
+            return Err(BakeError::setting(format!(
+                "--ktx2-codec bc6h needs pages a multiple of 4 texels on each side; --uv keep holds the page at --resolution {}",
+                self.resolution
             )));
         }
         if let Some(r) = self.sample_radius.fraction()

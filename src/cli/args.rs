@@ -155,9 +155,8 @@ pub struct BakeArgs {
     pub out: PathBuf,
     #[command(flatten)]
     pub quality: QualityArgs,
-    /// Write 32-bit float EXRs instead of half floats.
-    #[arg(long)]
-    pub exr_float: bool,
+    #[command(flatten)]
+    pub files: FileArgs,
     /// Refuse bakes estimated to need more than this many MiB (checked after unwrapping).
     #[arg(long)]
     pub max_memory: Option<u64>,
@@ -355,16 +354,30 @@ pub struct CheckArgs {
     #[command(flatten)]
     pub quality: QualityArgs,
     /// As for `bake`.
-    #[arg(long)]
-    pub exr_float: bool,
+    #[command(flatten)]
+    pub files: FileArgs,
     /// Where --rebake bakes (default: the backend bake.json records, so a CPU bake is
     /// re-checked on the CPU byte for byte).
     #[arg(long, value_enum)]
     pub backend: Option<Backend>,
 }
 
+/// The lightmap files a bake writes.
+#[derive(Args, Debug, Default)]
+pub struct FileArgs {
+    /// Lightmap files: `exr` (irradiance in lux), `ktx2` (E/π, for Bevy), or `exr,ktx2`.
+    #[arg(long, default_value = "exr")]
+    pub format: crate::settings::Formats,
+    /// KTX2 texels: `rgb9e5` (shared exponent) or `bc6h` (block-compressed, lossy).
+    #[arg(long, value_enum, default_value = "rgb9e5")]
+    pub ktx2_codec: crate::settings::Ktx2Codec,
+    /// Write 32-bit float EXRs instead of half floats.
+    #[arg(long)]
+    pub exr_float: bool,
+}
+
 impl QualityArgs {
-    pub fn settings(&self, scene_index: Option<usize>, exr_float: bool) -> BakeSettings {
+    pub fn settings(&self, scene_index: Option<usize>, files: &FileArgs) -> BakeSettings {
         let (method, samples, rsm_size) = self.quality.preset();
         BakeSettings {
             resolution: self.resolution,
@@ -378,7 +391,9 @@ impl QualityArgs {
             sample_radius: self.sample_radius,
             method: self.method.unwrap_or(method),
             seed: self.seed,
-            exr_float,
+            exr_float: files.exr_float,
+            formats: files.format,
+            ktx2_codec: files.ktx2_codec,
             scene_index,
             quality: self.quality,
             target_error: self.target_error,

@@ -26,7 +26,7 @@ fn warn_all(warnings: &[String], quiet: bool) {
 
 fn run_bake(args: &BakeArgs, quiet: bool) -> Result<()> {
     args.quality.install_threads()?;
-    let settings = args.quality.settings(args.scene.scene_index, args.exr_float);
+    let settings = args.quality.settings(args.scene.scene_index, &args.files);
     settings.validate()?;
     let scene = args.scene.load()?;
     let options = args.run.options(quiet, args.max_memory.map(|mb| mb << 20))?;
@@ -91,7 +91,7 @@ fn run_merge(args: &MergeArgs, quiet: bool) -> Result<()> {
 
 fn run_bench(args: &BenchArgs) -> Result<()> {
     args.quality.install_threads()?;
-    let settings = args.quality.settings(args.scene.scene_index, false);
+    let settings = args.quality.settings(args.scene.scene_index, &FileArgs::default());
     let report = crate::bench::run(|| args.scene.load(), &settings, &args.options()?, args.repeat)?;
     print!("{report}");
     Ok(())
@@ -191,7 +191,7 @@ fn run_diff(args: &DiffArgs) -> Result<bool> {
 fn run_check(args: &CheckArgs, quiet: bool) -> Result<bool> {
     let manifest = Manifest::read(&args.dir)?;
     let scene_path = crate::check::scene_of(&manifest, args.scene.as_deref());
-    let settings = args.quality.settings(args.scene_index, args.exr_float);
+    let settings = args.quality.settings(args.scene_index, &args.files);
     settings.validate()?;
     let scene = crate::scene::load_scene(scene_path.as_deref(), args.scene_index)?;
     let report = crate::check::check(&manifest, &scene, &settings);
@@ -233,10 +233,20 @@ pub fn run() -> i32 {
 fn run_command() -> i32 {
     let cli = match Cli::try_parse() {
         Ok(c) => c,
+        Err(e) if e.use_stderr() => {
+            // One line, as every other error: clap's own, with its hints but not the usage.
+            let text = e.render().to_string();
+            let lines: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty() && !l.starts_with("Usage:") && !l.starts_with("For more information"))
+                .collect();
+            eprintln!("{}", lines.join(" "));
+            return 2;
+        }
         Err(e) => {
-            let code = if e.use_stderr() { 2 } else { 0 };
             let _ = e.print();
-            return code;
+            return 0;
         }
     };
     let result = match &cli.command {

@@ -16,7 +16,10 @@ use crate::unwrap::Atlas;
 /// A lightmap page as the glTF refers to it.
 pub struct PageRef {
     pub png: String,
-    pub exr: String,
+    /// Irradiance E in lux.
+    pub exr: Option<String>,
+    /// E/π, the radiance of a white Lambertian surface (Bevy's lightmap unit).
+    pub ktx2: Option<String>,
     /// Texel value × intensity = combined irradiance (lux).
     pub intensity: f32,
 }
@@ -365,11 +368,19 @@ fn lightmap_textures(doc: &mut Value, pages: &[PageRef]) -> Vec<usize> {
     samplers.push(json!({"magFilter": 9729, "minFilter": 9729, "wrapS": 33071, "wrapT": 33071}));
     let mut page_texture = Vec::new();
     for p in pages {
+        let mut extras = json!({"intensity": p.intensity, "unit": "lux", "quantity": "irradiance"});
+        if let Some(exr) = &p.exr {
+            extras["exr"] = json!(exr);
+        }
+        if let Some(ktx2) = &p.ktx2 {
+            extras["ktx2"] = json!(ktx2);
+            extras["ktx2_quantity"] = json!("irradiance / π: white Lambertian radiance, cd/m²");
+        }
         let images = array_mut(doc, "images");
         let image = images.len();
         images.push(json!({
             "uri": p.png, "mimeType": "image/png", "name": format!("lightmap {}", p.png),
-            "extras": {"lightbake": {"exr": p.exr, "intensity": p.intensity, "unit": "lux", "quantity": "irradiance"}},
+            "extras": {"lightbake": extras},
         }));
         let textures = array_mut(doc, "textures");
         page_texture.push(textures.len());

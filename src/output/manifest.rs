@@ -217,8 +217,15 @@ pub struct ChannelSummary {
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PageSummary {
-    pub exr: String,
+    /// Irradiance E in lux, by channel (`--format exr`).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub exr: Option<String>,
     pub exr_storage: Storage,
+    /// E/π of the combined light, Bevy's lightmap unit (`--format ktx2`).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub ktx2: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub ktx2_codec: Option<crate::settings::Ktx2Codec>,
     pub png: String,
     pub png_intensity: f32,
 }
@@ -357,6 +364,8 @@ impl Manifest {
                 .map(|(p, s)| PageSummary {
                     exr: p.exr.clone(),
                     exr_storage: s.clone(),
+                    ktx2: p.ktx2.clone(),
+                    ktx2_codec: p.ktx2.as_ref().map(|_| settings.ktx2_codec),
                     png: p.png.clone(),
                     png_intensity: p.intensity,
                 })

@@ -1,9 +1,10 @@
-//! Everything the bake writes: EXR pages, PNG copies, the patched glTF and bake.json. The only
+//! Everything the bake writes: EXR and KTX2 pages, PNG copies, the patched glTF and bake.json. The only
 //! module that writes a bake's files (a shard's are `shard::file`'s, through the same
 //! `staging`); all writes go through a staging directory (see `staging`).
 
 pub mod exr;
 pub mod gltf;
+pub mod ktx2;
 pub mod manifest;
 pub mod png;
 pub mod staging;
@@ -15,6 +16,29 @@ use crate::error::{BakeError, Result};
 use crate::scene::sha256_hex;
 use crate::settings::BakeSettings;
 
+/// Whether `path` names a KTX2 page (else an EXR).
+fn is_ktx2(path: &Path) -> bool {
+    path.extension().is_some_and(|x| x.eq_ignore_ascii_case("ktx2"))
+}
+
+/// Reads a lightmap page, EXR or KTX2 (its E/π as the direct channel, times π).
+pub fn read_page(path: &Path) -> Result<crate::post::Page> {
+    if is_ktx2(path) {
+        ktx2::read_page(path)
+    } else {
+        exr::read_page(path)
+    }
+}
+
+/// A lightmap page's channels: an EXR's as stored, a KTX2's as `read_page` gives them.
+pub fn read_channels(path: &Path) -> Result<exr::Channels> {
+    if is_ktx2(path) {
+        Ok(exr::Channels::of_page(&ktx2::read_page(path)?))
+    } else {
+        exr::read_channels(path)
+    }
+}
+
 /// Writes a finished bake into `out_dir`, replacing what was there only on success.
 pub fn write(baked: &Baked, settings: &BakeSettings, out_dir: &Path) -> Result<()> {
     let staging = staging::Staging::new(out_dir)?;
@@ -24,22 +48,25 @@ pub fn write(baked: &Baked, settings: &BakeSettings, out_dir: &Path) -> Result<(
     let mut outputs = Vec::new();
     let mut page_refs = Vec::new();
     for (p, page) in baked.pages.iter().enumerate() {
-        let exr_rel = format!("lightmaps/{stem}-{p}.exr");
         let png_rel = format!("lightmaps/{stem}-{p}.png");
-        exr::write_page(
-            &staging.path(&exr_rel),
-            page,
-            baked.storage[p].format == exr::ExrFormat::Float,
-        )?;
+        let exr_rel = settings.formats.exr.then(|| format!("lightmaps/{stem}-{p}.exr"));
+        let ktx2_rel = settings.formats.ktx2.then(|| format!("lightmaps/{stem}-{p}.ktx2"));
+        if let Some(rel) = &exr_rel {
+            let float = baked.storage[p].format == exr::ExrFormat::Float;
+            exr::write_page(&staging.path(rel), page, float)?;
+        }
+        if let Some(rel) = &ktx2_rel {
+            ktx2::write_page(&staging.path(rel), page, settings.ktx2_codec)?;
+        }
         let scale = png::page_scale(page);
         png::write_page(&staging.path(&png_rel), page, scale)?;
         page_refs.push(gltf::PageRef {
             png: png_rel.clone(),
             exr: exr_rel.clone(),
+            ktx2: ktx2_rel.clone(),
             intensity: scale,
         });
-        outputs.push(exr_rel);
-        outputs.push(png_rel);
+        outputs.extend(exr_rel.into_iter().chain(ktx2_rel).chain([png_rel]));
     }
     let patched = gltf::patch(&baked.scene, &baked.atlas, &page_refs, stem)?;
     let gltf_rel = format!("{stem}.gltf");

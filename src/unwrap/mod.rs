@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
 use crate::scene::Scene;
-use crate::settings::{BakeSettings, UvMode};
+use crate::settings::{BakeSettings, Ktx2Codec, UvMode};
 
 /// The lightmap layout of one mesh instance.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -69,10 +69,28 @@ impl Atlas {
 }
 
 pub fn unwrap(scene: &Scene, settings: &BakeSettings) -> Result<Atlas> {
-    match settings.uv {
-        UvMode::Generate => generate::generate(scene, settings, false),
-        UvMode::Repack => generate::generate(scene, settings, true),
-        UvMode::Keep => keep::keep(scene, settings),
+    let mut atlas = match settings.uv {
+        UvMode::Generate => generate::generate(scene, settings, false)?,
+        UvMode::Repack => generate::generate(scene, settings, true)?,
+        UvMode::Keep => return keep::keep(scene, settings),
+    };
+    // BC6H codes 4×4 blocks, and WebGPU wants a block-compressed texture whole blocks wide.
+    if settings.formats.ktx2 && settings.ktx2_codec == Ktx2Codec::Bc6h {
+        atlas.round_pages(4);
+    }
+    Ok(atlas)
+}
+
+impl Atlas {
+    /// Pages grown to a multiple of `m` texels on each side, the UVs rescaled so that every
+    /// chart keeps its texels.
+    fn round_pages(&mut self, m: u32) {
+        let (w, h) = (self.width.next_multiple_of(m), self.height.next_multiple_of(m));
+        let s = Vec2::new(self.width as f32 / w as f32, self.height as f32 / h as f32);
+        for uv in self.instances.iter_mut().flat_map(|ia| ia.uv.iter_mut()) {
+            *uv *= s;
+        }
+        (self.width, self.height) = (w, h);
     }
 }
 
