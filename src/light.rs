@@ -35,6 +35,9 @@ pub struct Light {
     /// Candela for point and spot lights, lux for directional lights.
     pub intensity: f32,
     pub range: Option<f32>,
+    /// Its index in the glTF's `KHR_lights_punctual` lights (`None` for an emitter's VPLs).
+    #[serde(skip)]
+    pub gltf_light: Option<usize>,
 }
 
 impl Light {
@@ -115,6 +118,7 @@ mod tests {
             color: [1.0; 3],
             intensity: 1.0,
             range: Some(10.0),
+            gltf_light: None,
         }
     }
 

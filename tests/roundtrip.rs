@@ -173,6 +173,19 @@ fn real_scenes_round_trip() {
     let fabric = out["meshes"][2]["primitives"][0]["attributes"].as_object().unwrap();
     assert!(fabric.contains_key("TEXCOORD_2"));
     assert_eq!(out["materials"][2]["occlusionTexture"]["texCoord"], 2);
+    // The sun, the chair's one KHR_lights_punctual light, is marked as baked, so an engine can
+    // keep it off the lightmapped meshes; asset.extras lists it with the units.
+    let lights = input["extensions"]["KHR_lights_punctual"]["lights"].as_array().unwrap();
+    assert_eq!(lights.len(), 1);
+    assert_eq!(
+        out["extensions"]["KHR_lights_punctual"]["lights"][0]["extras"]["lightbake"]["baked"],
+        true
+    );
+    assert_eq!(
+        out["asset"]["extras"]["lightbake"]["baked_lights"],
+        serde_json::json!([0])
+    );
+    assert_eq!(out["asset"]["extras"]["lightbake"]["emitters_baked"], false);
     // External textures travel with the output.
     for img in input["images"].as_array().unwrap() {
         assert!(out_dir.join(img["uri"].as_str().unwrap()).is_file());
@@ -184,7 +197,13 @@ fn real_scenes_round_trip() {
     let glb_dir = dir.path().join("default_in");
     std::fs::create_dir_all(&glb_dir).unwrap();
     std::fs::write(glb_dir.join("CornellBox.glb"), lightbake::DEFAULT_SCENE).unwrap();
-    check_round_trip(&glb_dir.join("CornellBox.glb"), &default_out.join("CornellBox.gltf"));
+    let out = check_round_trip(&glb_dir.join("CornellBox.glb"), &default_out.join("CornellBox.gltf"));
+    // Lit by its emissive panel alone: no punctual light baked, the emitter is.
+    assert_eq!(
+        out["asset"]["extras"]["lightbake"]["baked_lights"],
+        serde_json::json!([])
+    );
+    assert_eq!(out["asset"]["extras"]["lightbake"]["emitters_baked"], true);
     validate(&default_out.join("CornellBox.gltf"));
 }
 

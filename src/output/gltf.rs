@@ -289,6 +289,7 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
     let page_texture = lightmap_textures(&mut doc, pages);
     let mut materials = Materials::new(&doc, atlas, pages, page_texture);
     patch_meshes(&mut doc, &r, &mut w, atlas, &mut materials)?;
+    mark_baked_lights(&mut doc, scene);
     finish(&mut doc, &mut w, stem);
     let json = serde_json::to_vec_pretty(&doc).map_err(|e| BakeError::Internal(format!("glTF serialisation: {e}")))?;
     Ok(PatchedGltf {
@@ -296,6 +297,34 @@ pub fn patch(scene: &Scene, atlas: &Atlas, pages: &[PageRef], stem: &str) -> Res
         bin: w.bin,
         copies,
     })
+}
+
+/// Marks each `KHR_lights_punctual` light the lightmaps hold (`extras.lightbake.baked`), so an
+/// engine can keep it from lighting the lightmapped meshes a second time, and lists them, with
+/// the lightmaps' units, in `asset.extras.lightbake`.
+fn mark_baked_lights(doc: &mut Value, scene: &Scene) {
+    let mut baked: Vec<usize> = scene.lights.iter().filter_map(|l| l.gltf_light).collect();
+    baked.sort_unstable();
+    baked.dedup();
+    for &i in &baked {
+        let light = &mut doc["extensions"]["KHR_lights_punctual"]["lights"][i];
+        if light.is_object() {
+            if !light["extras"].is_object() {
+                light["extras"] = json!({});
+            }
+            light["extras"]["lightbake"] = json!({"baked": true});
+        }
+    }
+    if !doc["asset"]["extras"].is_object() {
+        doc["asset"]["extras"] = json!({});
+    }
+    doc["asset"]["extras"]["lightbake"] = json!({
+        "baked_lights": baked,
+        "emitters_baked": !scene.emitters.is_empty(),
+        "png_unit": "lux ÷ MOZ_lightmap intensity",
+        "exr_unit": "lux (irradiance E)",
+        "ktx2_unit": "E/π (white Lambertian radiance, cd/m²)",
+    });
 }
 
 /// One buffer: the input buffers back to back, 16-byte aligned, views re-pointed.

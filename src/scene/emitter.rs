@@ -251,6 +251,7 @@ impl Emitter {
                     color: p.radiance.to_array(),
                     intensity: self.area / count as f32,
                     range: None,
+                    gltf_light: None,
                 });
             }
         }

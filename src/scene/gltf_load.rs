@@ -587,6 +587,7 @@ fn make_light(light: &gltf::khr_lights_punctual::Light, world: Mat4) -> Light {
         color: light.color(),
         intensity: light.intensity().max(0.0),
         range: light.range().filter(|r| *r > 0.0),
+        gltf_light: Some(light.index()),
     }
 }
 
