@@ -41,6 +41,7 @@ PY
 row -
 row scenes/depth_of_field_bevy/DepthOfFieldExample.glb
 ROW_RUNS=$(( runs < 3 ? runs : 3 )) row scenes/mixed_lighting_chair_bevy/ChairGrid.gltf
+row scenes/mixed_lighting_chair_bevy/MixedLightingExample.gltf
 row scenes/cornell_point/CornellPoint.glb
 for q in draft medium high auto; do row scenes/two_quads/TwoQuads.glb --quality "$q"; done
 ROW_RUNS=$(( runs < 3 ? runs : 3 )) row scenes/mixed_lighting_chair_bevy/MixedLightingExample.gltf --uv keep
