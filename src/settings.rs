@@ -211,16 +211,6 @@ impl Default for Formats {
     }
 }
 
-impl std::fmt::Display for Formats {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let names: Vec<&str> = [(self.exr, "exr"), (self.ktx2, "ktx2")]
-            .into_iter()
-            .filter_map(|(on, name)| on.then_some(name))
-            .collect();
-        f.write_str(&names.join(","))
-    }
-}
-
 impl std::str::FromStr for Formats {
     type Err = String;
     fn from_str(s: &str) -> std::result::Result<Self, String> {
@@ -396,6 +386,15 @@ impl Default for BakeSettings {
 }
 
 impl BakeSettings {
+    /// What each page side must be a multiple of: 4 for BC6H's 4×4 blocks, else 1.
+    pub fn page_multiple(&self) -> u32 {
+        if self.formats.ktx2 && self.ktx2_codec == Ktx2Codec::Bc6h {
+            4
+        } else {
+            1
+        }
+    }
+
     /// True when emitters are budgeted by what they add (`direct::budget`): by default, but for
     /// the reference, which evaluates every term as a ground truth.
     pub fn budgets_lights(&self) -> bool {
@@ -511,11 +510,7 @@ impl BakeSettings {
                 "--format names no lightmap format (exr, ktx2 or exr,ktx2)",
             ));
         }
-        if self.formats.ktx2
-            && self.ktx2_codec == Ktx2Codec::Bc6h
-            && self.uv == UvMode::Keep
-            && !self.resolution.is_multiple_of(4)
-        {
+        if self.uv == UvMode::Keep && !self.resolution.is_multiple_of(self.page_multiple()) {
             return Err(BakeError::setting(format!(
                 "--ktx2-codec bc6h needs pages a multiple of 4 texels on each side; --uv keep holds the page at --resolution {}",
                 self.resolution

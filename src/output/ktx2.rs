@@ -23,12 +23,11 @@ const WRITER: &str = concat!("lightbake ", env!("CARGO_PKG_VERSION"));
 pub struct Decoded {
     pub width: u32,
     pub height: u32,
-    pub codec: Ktx2Codec,
     pub texels: Vec<Vec3>,
 }
 
 /// E/π of each texel of `page`: its combined irradiance over π, zero where nothing lies.
-pub fn radiance(page: &Page) -> Vec<Vec3> {
+fn radiance(page: &Page) -> Vec<Vec3> {
     (0..page.direct.len())
         .map(|i| {
             if page.filled[i] {
@@ -135,6 +134,7 @@ fn bc6h(width: u32, height: u32, texels: &[Vec3]) -> Vec<u8> {
 /// decoders overrun their output on BC6H.
 fn unbc6h(width: u32, blocks: &[u8]) -> Vec<Vec3> {
     let (w, across) = (width as usize, width as usize / 4);
+    // BC6H spends 16 bytes on 16 texels.
     let mut texels = vec![Vec3::ZERO; blocks.len()];
     let mut rgb = [half::f16::ZERO; 48];
     for (b, block) in blocks.chunks_exact(16).enumerate() {
@@ -164,15 +164,13 @@ pub fn decode(bytes: &[u8]) -> std::result::Result<Decoded, String> {
     let data = zstd::bulk::decompress(level.data, level.uncompressed_byte_length as usize)
         .map_err(|e| format!("cannot decompress: {e}"))?;
     let n = (width * height) as usize;
-    let (codec, texels) = match header.format {
-        Some(Format::E5B9G9R9_UFLOAT_PACK32) if data.len() == 4 * n => (
-            Ktx2Codec::Rgb9e5,
-            data.chunks_exact(4)
-                .map(|b| rgb9e5::unpack(u32::from_le_bytes([b[0], b[1], b[2], b[3]])))
-                .collect(),
-        ),
+    let texels = match header.format {
+        Some(Format::E5B9G9R9_UFLOAT_PACK32) if data.len() == 4 * n => data
+            .chunks_exact(4)
+            .map(|b| rgb9e5::unpack(u32::from_le_bytes([b[0], b[1], b[2], b[3]])))
+            .collect(),
         Some(Format::BC6H_UFLOAT_BLOCK) if width.is_multiple_of(4) && height.is_multiple_of(4) && data.len() == n => {
-            (Ktx2Codec::Bc6h, unbc6h(width, &data))
+            unbc6h(width, &data)
         }
         f => {
             return Err(format!(
@@ -181,12 +179,7 @@ pub fn decode(bytes: &[u8]) -> std::result::Result<Decoded, String> {
             ));
         }
     };
-    Ok(Decoded {
-        width,
-        height,
-        codec,
-        texels,
-    })
+    Ok(Decoded { width, height, texels })
 }
 
 /// A KTX2 page read back as a `Page` (for preview, diff and check of bakes with no EXR): its
@@ -211,7 +204,6 @@ pub mod rgb9e5 {
 
     const MANTISSA_BITS: i32 = 9;
     const BIAS: i32 = 15;
-    const MAX_EXP: i32 = 31;
     /// The largest value: 511/512 · 2¹⁶.
     pub const MAX: f32 = 511.0 / 512.0 * 65536.0;
 
@@ -230,7 +222,7 @@ pub mod rgb9e5 {
             exp += 1;
             scale *= 2.0;
         }
-        let exp = exp.min(MAX_EXP);
+        // MAX keeps exp ≤ 31, the field's largest.
         let m = |x: f32| ((x / scale + 0.5).floor() as u32).min(511);
         m(r) | (m(g) << 9) | (m(b) << 18) | ((exp as u32) << 27)
     }

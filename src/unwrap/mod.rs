@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
 use crate::scene::Scene;
-use crate::settings::{BakeSettings, Ktx2Codec, UvMode};
+use crate::settings::{BakeSettings, UvMode};
 
 /// The lightmap layout of one mesh instance.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -75,9 +75,7 @@ pub fn unwrap(scene: &Scene, settings: &BakeSettings) -> Result<Atlas> {
         UvMode::Keep => return keep::keep(scene, settings),
     };
     // BC6H codes 4×4 blocks, and WebGPU wants a block-compressed texture whole blocks wide.
-    if settings.formats.ktx2 && settings.ktx2_codec == Ktx2Codec::Bc6h {
-        atlas.round_pages(4);
-    }
+    atlas.round_pages(settings.page_multiple());
     Ok(atlas)
 }
 
@@ -86,6 +84,9 @@ impl Atlas {
     /// chart keeps its texels.
     fn round_pages(&mut self, m: u32) {
         let (w, h) = (self.width.next_multiple_of(m), self.height.next_multiple_of(m));
+        if (w, h) == (self.width, self.height) {
+            return;
+        }
         let s = Vec2::new(self.width as f32 / w as f32, self.height as f32 / h as f32);
         for uv in self.instances.iter_mut().flat_map(|ia| ia.uv.iter_mut()) {
             *uv *= s;
