@@ -39,4 +39,5 @@ run auto "$@" --quality auto
 run rsm "$@" --method rsm
 run rsm-full "$@" --method rsm-full
 run vpl "$@" --method vpl
+run rsm-rays "$@" --method rsm-rays
 run reference-256 "$@" --method reference --samples 256

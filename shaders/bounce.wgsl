@@ -4,6 +4,8 @@
 // rotation hashed from seed, bounce and receiver) find the closest surface, and each adds the
 // radiosity ρ·E of the previous bounce read bilinearly from the texels of the hit's own chart:
 //   E_{k+1}(x) ≈ (1/N)·Σ_i ρ(y_i)·E_k(y_i).
+// With `source` 1 (`rsm-rays`' first bounce, src/bounce/rsm.rs) a hit reads the RSMs' pixels
+// instead: B_p where it projects into pixel p, faces the way p's surface does and lies on it.
 
 struct Params {
     first: u32,
@@ -14,6 +16,11 @@ struct Params {
     seed: u32,
     width: u32,
     height: u32,
+    // 0: the lightmap's radiosity; 1: the RSMs' surfels
+    source: u32,
+    face_count: u32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
 // One scene triangle's place in the lightmap.
@@ -25,6 +32,28 @@ struct BounceTriangle {
     chart: u32,
     double_sided: u32,
     _pad: u32,
+}
+
+// src/bounce/rsm.rs `SurfelFace`: one RSM face, its surfels from `first` on, row-major.
+struct SurfelFace {
+    origin: vec3f,
+    projection: u32,
+    forward: vec3f,
+    scale: f32,
+    right: vec3f,
+    size: u32,
+    up: vec3f,
+    first: u32,
+}
+
+// src/bounce/rsm.rs `Surfel`: x_p, τ_p, n_p and B_p of one RSM pixel.
+struct Surfel {
+    position: vec3f,
+    tolerance: f32,
+    normal: vec3f,
+    _pad: f32,
+    radiosity: vec3f,
+    _pad2: f32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -43,6 +72,8 @@ struct BounceTriangle {
 @group(0) @binding(10) var<storage, read> pattern: array<vec2f>;
 @group(0) @binding(11) var<storage, read_write> irradiance: array<vec4f>;
 @group(0) @binding(12) var<storage, read_write> irradiance_back: array<vec4f>;
+@group(0) @binding(13) var<storage, read> surfel_faces: array<SurfelFace>;
+@group(0) @binding(14) var<storage, read> surfels: array<Surfel>;
 
 const TAU: f32 = 6.28318530717958647692;
 const NO_TEXEL: u32 = 0xffffffffu;
@@ -126,6 +157,38 @@ fn bilinear(page: u32, uv: vec2f, chart: u32, back_face: bool) -> vec3f {
     return radiosity(t, back_face);
 }
 
+// src/bounce/rsm.rs `RsmRadiosity::at`: B(y) of hit `y`, reached along `dir`, on a surface
+// of unit normal `facing` on the side the ray arrives at.
+fn rsm_radiosity(y: vec3f, dir: vec3f, facing: vec3f) -> vec3f {
+    var b = vec3f(0.0);
+    for (var i = 0u; i < params.face_count; i++) {
+        iterations += 1u;
+        let f = surfel_faces[i];
+        let d = y - f.origin;
+        var a = dot(d, f.right) / f.scale;
+        var c = dot(d, f.up) / f.scale;
+        if f.projection == PROJECTION_PERSPECTIVE {
+            let z = dot(d, f.forward);
+            if z <= 1e-12 * length(d) {
+                continue;
+            }
+            a = dot(d, f.right) / (z * f.scale);
+            c = dot(d, f.up) / (z * f.scale);
+        }
+        let n = f32(f.size);
+        let px = (a + 1.0) * 0.5 * n;
+        let py = (1.0 - c) * 0.5 * n;
+        if !(px >= 0.0 && py >= 0.0 && px < n && py < n) {
+            continue;
+        }
+        let s = surfels[f.first + u32(py) * f.size + u32(px)];
+        if dot(s.normal, facing) >= 0.5 && dot(s.normal, dir) < 0.0 && abs(dot(s.normal, y - s.position)) <= s.tolerance {
+            b += s.radiosity;
+        }
+    }
+    return b;
+}
+
 fn receiver(key: u32, x: vec3f, n: vec3f, ng: vec3f) -> vec3f {
     let stream = stream_key(params.seed, BOUNCE_ROTATION, params.bounce, key);
     let shift = vec2f(stream_get(stream, 0u, 0u), stream_get(stream, 0u, 1u));
@@ -147,6 +210,11 @@ fn receiver(key: u32, x: vec3f, n: vec3f, ng: vec3f) -> vec3f {
         let back_face = dot(gn, dir) >= 0.0;
         let info = triangles[leaf_triangle[hit.leaf]];
         if back_face && info.double_sided == 0u {
+            continue;
+        }
+        if params.source == 1u {
+            let facing = normalize(select(gn, -gn, back_face));
+            sum += rsm_radiosity(x + hit.t * dir, dir, facing);
             continue;
         }
         let w = barycentric(x + hit.t * dir, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz);

@@ -441,8 +441,9 @@ fn bounce(
     path_traced: bool,
     timer: &mut Timer,
 ) -> Result<(Option<crate::bounce::BounceReport>, Vec<Vec<Vec3>>)> {
-    // Under `lightmap` every bounce, the first too, reads the one before from the lightmap;
-    // under the RSM methods bounces 2..N read the gathered first; the reference traced its own.
+    // Under `lightmap` every bounce, the first too, reads the one before from the lightmap (under
+    // `rsm-rays` the first reads the RSMs); under the gathering RSM methods bounces 2..N read
+    // the gathered first; the reference traced its own.
     let After {
         world,
         shared,
@@ -492,9 +493,15 @@ fn bounce(
         } else {
             None
         };
+        // `rsm-rays`' first bounce reads the RSMs where `lightmap`'s reads the direct light.
+        let surfels = (from_direct && shared.scene_plan.is_none() && settings.method == Method::RsmRays)
+            .then(|| crate::bounce::RsmRadiosity::new(&shared.rsms, scene.surface_epsilon()));
         let start_from = || match from_direct {
-            true => crate::bounce::First::Direct {
-                light: &lit,
+            true => crate::bounce::First::Traced {
+                reads: match &surfels {
+                    Some(rsm) => crate::bounce::FirstReads::Rsm(rsm),
+                    None => crate::bounce::FirstReads::Lightmap(&lit),
+                },
                 rays,
                 gathered: &gathered,
                 kept: &kept,

@@ -101,6 +101,9 @@ fn ladder(opts: &ChartOptions) -> Vec<(Method, u32, u32)> {
         for &n in &opts.sample_ladder {
             pts.push((Method::Vpl, n, r));
         }
+        for &n in &opts.sample_ladder {
+            pts.push((Method::RsmRays, n, r));
+        }
     }
     for &n in &opts.sample_ladder {
         pts.push((Method::Reference, n, 0));
@@ -178,6 +181,24 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
         } else {
             render_rsms(&renderer, scene, &texels, settings.rsm_size)?
         };
+        if settings.method == Method::RsmRays {
+            // The first bounce's rays read the RSMs, `samples` rays a face.
+            let rsm = crate::bounce::RsmRadiosity::new(&rsms, scene.surface_epsilon());
+            let reads = crate::bounce::Radiosity::Rsm {
+                rsm: &rsm,
+                atlas: &atlas,
+                texels: &texels,
+            };
+            use crate::bounce::Bouncer;
+            let e = bouncer.bounce(reads, settings.samples, 1, settings.seed)?;
+            let faces: u64 = texels.faces.iter().map(|f| f.count_ones() as u64).sum();
+            let out = crate::gather::GatherOutput {
+                irradiance: e.irradiance,
+                back: e.back,
+                samples: faces * settings.samples as u64,
+            };
+            return Ok((out, start.elapsed().as_secs_f64()));
+        }
         let out = gatherer.gather(&texels, &rsms, &gather_params(settings), &|_| {})?;
         let seconds = start.elapsed().as_secs_f64();
         Ok((out, seconds))
@@ -340,6 +361,7 @@ fn method_name(m: Method) -> &'static str {
         Method::Vpl => "vpl",
         Method::Reference => "reference",
         Method::Lightmap => "lightmap",
+        Method::RsmRays => "rsm-rays",
     }
 }
 
@@ -365,12 +387,13 @@ fn csv(chart: &Chart) -> String {
     s
 }
 
-const COLORS: [(Method, RGBColor); 5] = [
+const COLORS: [(Method, RGBColor); 6] = [
     (Method::Rsm, RGBColor(31, 119, 180)),
     (Method::RsmFull, RGBColor(255, 127, 14)),
     (Method::Vpl, RGBColor(44, 160, 44)),
     (Method::Reference, RGBColor(214, 39, 40)),
     (Method::Lightmap, RGBColor(140, 86, 75)),
+    (Method::RsmRays, RGBColor(148, 103, 189)),
 ];
 
 fn draw<DB: DrawingBackend>(

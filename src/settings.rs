@@ -32,6 +32,9 @@ pub enum Method {
     /// Cosine rays from every texel that read the direct-light lightmap where they land:
     /// bounce 1 as one more lightmap bounce, with exact visibility and every source at once.
     Lightmap,
+    /// Cosine rays from every texel that read the RSMs where they land, as a shadow map: a hit
+    /// on a pixel's surface gets its radiosity Φ_p/A_p. Exact visibility, the RSMs' resolution.
+    RsmRays,
 }
 
 impl std::fmt::Display for Method {

@@ -463,10 +463,10 @@ fn runs_traced_together_are_each_run_traced_alone() {
     };
     let bouncer = CpuBouncer::new(world);
     let runs = [(4, 11), (4, 12), (3, 13)];
-    let together = bouncer.bounce_runs(lit, &runs, 2).unwrap();
+    let together = bouncer.bounce_runs(lit.into(), &runs, 2).unwrap();
     assert_eq!(together.len(), runs.len());
     for (&(rays, seed), run) in runs.iter().zip(&together) {
-        let alone = bouncer.bounce(lit, rays, 2, seed).unwrap();
+        let alone = bouncer.bounce(lit.into(), rays, 2, seed).unwrap();
         assert!(alone.irradiance.iter().any(|e| e.x > 0.0), "run {seed} lit nothing");
         assert_eq!(run.irradiance, alone.irradiance, "run {seed}'s irradiance");
         assert_eq!(run.back, alone.back, "run {seed}'s back faces");

@@ -185,9 +185,10 @@ fn compare_bakes(name: &str, scene: Scene, settings: &BakeSettings) {
     let stages: Vec<Hardware> = gpu.backends.stages.iter().map(|(_, b)| *b).collect();
     // Direct, RSM, gather and, after the first bounce, the bounce pass; the reference traces
     // its own bounces on the CPU; `lightmap` traces every bounce, the first too, in the
-    // bounce pass, and draws no RSM.
+    // bounce pass, and draws no RSM; `rsm-rays` draws them for its first bounce's rays.
     let expected_gpu = match (settings.method, settings.bounces) {
         (Method::Reference | Method::Lightmap, _) => 2,
+        (Method::RsmRays, _) => 3,
         (_, lightbake::settings::Bounces::Fixed(1)) => 3,
         _ => 4,
     };
@@ -278,6 +279,36 @@ fn gpu_lightmap_bakes_match_cpu() {
     }
 }
 
+/// `rsm-rays`, whose first bounce is the bounce pass reading the RSMs: the same bake on the GPU
+/// as on the CPU (a point light's cube at the 256² the gather's check takes, a directional
+/// light's orthographic face, the default scene's emitter views), one bounce and every bounce.
+/// Where they differ it is the RSMs, rasterized on one and ray-cast on the other: the pass
+/// itself matches ray for ray (`the_gpu_rsm_rays_pass_matches_the_cpu`).
+#[test]
+fn gpu_rsm_rays_bakes_match_cpu() {
+    for (name, file, rsm_size) in [
+        ("default", "cornell_box_bevy/CornellBox.glb", 64),
+        ("cornell_point", "cornell_point/CornellPoint.glb", 256),
+        ("two_rooms", "two_rooms/TwoRooms.glb", 64),
+        ("chair", "mixed_lighting_chair_bevy/MixedLightingExample.gltf", 64),
+    ] {
+        for bounces in [
+            lightbake::settings::Bounces::Fixed(1),
+            lightbake::settings::Bounces::AUTO,
+        ] {
+            compare_bakes(
+                name,
+                common::load_file(file),
+                &BakeSettings {
+                    bounces,
+                    rsm_size,
+                    ..small(Method::RsmRays)
+                },
+            );
+        }
+    }
+}
+
 /// Receivers at points in space, as a one-sample-per-point `Texels`.
 fn point_receivers(points: &[(Vec3, Vec3)]) -> texels::Texels {
     texels::Texels {
@@ -311,9 +342,9 @@ fn the_gpu_bounce_pass_matches_the_cpu() {
             irradiance: &field,
             back: Some(&back),
         };
-        let c = CpuBouncer::new(world).bounce(lit, 64, 2, 3).unwrap();
+        let c = CpuBouncer::new(world).bounce(lit.into(), 64, 2, 3).unwrap();
         let g = GpuBouncer::new(&gpu, &gscene, &samples, &scene, None)
-            .bounce(lit, 64, 2, 3)
+            .bounce(lit.into(), 64, 2, 3)
             .unwrap();
         let (mean, p99) = relative_differences(&c.irradiance, &g.irradiance);
         eprintln!("{file}: bounce mean relative difference {mean:.2e}, p99 {p99:.2e}");
@@ -328,6 +359,45 @@ fn the_gpu_bounce_pass_matches_the_cpu() {
                 "{file}: back faces from nowhere"
             );
         }
+    }
+}
+
+/// `rsm-rays`' first bounce, the bounce pass reading the RSMs: the same surfels (a point light's
+/// cube, the chair's sun, the default scene's emitter views, drawn on the CPU) give the same
+/// bounce on the GPU and the CPU, ray for ray.
+#[test]
+fn the_gpu_rsm_rays_pass_matches_the_cpu() {
+    use lightbake::bounce::{Bouncer, Radiosity, RsmRadiosity, cpu::CpuBouncer, gpu::GpuBouncer};
+    use lightbake::rsm::{cpu::CpuRsmRenderer, plan::render_rsms};
+    let Some(gpu) = gpu() else { return };
+    for file in [
+        "cornell_point/CornellPoint.glb",
+        "cornell_box_bevy/CornellBox.glb",
+        "mixed_lighting_chair_bevy/MixedLightingExample.gltf",
+    ] {
+        let (scene, atlas, texels, bvh) = common::sealed_texels(file);
+        let world = World {
+            scene: &scene,
+            bvh: &bvh,
+        };
+        let rsms = render_rsms(&CpuRsmRenderer { bvh: &bvh }, &scene, &texels, 128).unwrap();
+        let rsm = RsmRadiosity::new(&rsms, scene.surface_epsilon());
+        assert!(!rsm.is_empty(), "{file}: no lit face");
+        let gscene = GpuScene::upload_with(&gpu, &scene, Some(&bvh)).unwrap();
+        let samples = GpuTexels::upload(&gpu, &texels).unwrap();
+        let reads = Radiosity::Rsm {
+            rsm: &rsm,
+            atlas: &atlas,
+            texels: &texels,
+        };
+        let c = CpuBouncer::new(world).bounce(reads, 64, 1, 3).unwrap();
+        let g = GpuBouncer::new(&gpu, &gscene, &samples, &scene, None)
+            .bounce(reads, 64, 1, 3)
+            .unwrap();
+        assert!(c.irradiance.iter().any(|e| e.max_element() > 0.0), "{file}: no light");
+        let (mean, p99) = relative_differences(&c.irradiance, &g.irradiance);
+        eprintln!("{file}: rsm-rays mean relative difference {mean:.2e}, p99 {p99:.2e}");
+        assert!(mean <= 1e-3 && p99 <= 1e-2, "{file}: mean {mean}, p99 {p99}");
     }
 }
 

@@ -90,6 +90,18 @@ fn the_default_lights_a_receiver_behind_a_box_as_the_reference_does() {
     );
 }
 
+/// `rsm-rays`, whose first bounce's rays read the RSMs where they land, sees the occluders as
+/// the default does.
+#[test]
+fn rsm_rays_light_both_scenes_as_the_reference_does() {
+    let settings = BakeSettings {
+        method: Method::RsmRays,
+        ..defaults()
+    };
+    assert_matches_reference(&synth::sphere_on_plane(), &["plane", "sphere"], &settings);
+    assert_matches_reference(&synth::box_between_walls(), &["lit wall", "receiver", "box"], &settings);
+}
+
 /// The box scene leaks under `rsm`, which assumes nothing stands in the way: the oracle above
 /// can fail. (A sphere cannot hide its own reflectors from itself, being convex: what its scene
 /// checks is the contact, and the plane's sparse light from the sphere through the denoiser.)

@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
-use super::{Bouncer, FaceIrradiance, LightmapLookup, TexelIrradiance};
+use super::{Bouncer, FaceIrradiance, LightmapLookup, Radiosity, RsmRadiosity};
 use crate::bvh::{Fan, World, barycentrics};
 use crate::error::Result;
 use crate::lanes::{self, Lanes, WithLanes};
@@ -81,11 +81,18 @@ struct FaceImages {
 /// Runs traced together: each receiver's rays of up to this many runs share its fans.
 const FAN_RUNS: usize = 2;
 
+/// What a hit reads: the previous bounce on the pages, or the RSMs (`rsm-rays`' first bounce).
+#[derive(Clone, Copy)]
+enum Reads<'a> {
+    Images(&'a FaceImages),
+    Rsm(&'a RsmRadiosity),
+}
+
 /// What a bounce's rays read.
 #[derive(Clone, Copy)]
 struct BounceInput<'a> {
     table: &'a HitTable,
-    images: &'a FaceImages,
+    reads: Reads<'a>,
     /// The texel lift (`Texels::epsilon`): nearer hits are a touching surface's.
     lift: f32,
 }
@@ -120,7 +127,7 @@ impl CpuBouncer<'_> {
     /// run's sum keeps that order.
     #[inline(always)]
     fn at<L: Lanes>(&self, source: &BounceInput, r: &Receiver, runs: &[Run]) -> [Vec3; FAN_RUNS] {
-        let BounceInput { table, images, lift } = *source;
+        let BounceInput { table, reads, lift } = *source;
         let bvh = self.world.bvh;
         let (t, b) = r.normal.any_orthonormal_pair();
         let frame = [t, b, r.normal];
@@ -171,6 +178,15 @@ impl CpuBouncer<'_> {
                 if back_face && tri.single_sided {
                     continue;
                 }
+                let images = match reads {
+                    Reads::Images(images) => images,
+                    Reads::Rsm(rsm) => {
+                        let dir = fan.dir(l);
+                        let facing = if back_face { -tri.normal } else { tri.normal };
+                        sum[run_of[l]] += rsm.at(r.position + hit.t * dir, dir, facing);
+                        continue;
+                    }
+                };
                 let w = barycentrics(&hit);
                 let uv = w.x * tri.uv[0] + w.y * tri.uv[1] + w.z * tri.uv[2];
                 let image = match (&images.back, back_face) {
@@ -200,19 +216,26 @@ impl Bouncer for CpuBouncer<'_> {
     }
 
     /// The runs over one set of page images, laid out once for all of them.
-    fn bounce_runs(&self, previous: TexelIrradiance, runs: &[(u32, u64)], bounce: u32) -> Result<Vec<FaceIrradiance>> {
-        let texels = previous.texels;
+    fn bounce_runs(&self, previous: Radiosity, runs: &[(u32, u64)], bounce: u32) -> Result<Vec<FaceIrradiance>> {
+        let texels = previous.texels();
         let lookup = self
             .lookup
-            .get_or_init(|| (LightmapLookup::new(texels), HitTable::new(self.world, previous.atlas)));
+            .get_or_init(|| (LightmapLookup::new(texels), HitTable::new(self.world, previous.atlas())));
         let (lookup, table) = lookup;
-        let images = FaceImages {
-            front: lookup.image(texels, |t| previous.face(t, false)),
-            back: previous.back.map(|_| lookup.image(texels, |t| previous.face(t, true))),
+        let images;
+        let reads = match previous {
+            Radiosity::Lightmap(previous) => {
+                images = FaceImages {
+                    front: lookup.image(texels, |t| previous.face(t, false)),
+                    back: previous.back.map(|_| lookup.image(texels, |t| previous.face(t, true))),
+                };
+                Reads::Images(&images)
+            }
+            Radiosity::Rsm { rsm, .. } => Reads::Rsm(rsm),
         };
         let source = BounceInput {
             table,
-            images: &images,
+            reads,
             lift: texels.epsilon,
         };
         // Up to `FAN_RUNS` runs at a time, each texel's rays of all of them in shared fans.

@@ -1,16 +1,19 @@
 //! One bounce on the GPU (shaders/bounce.wgsl): the CPU half's rays, seeds and lookups, with a
 //! closest-hit traversal of the BVH2 the direct pass uses. Per bake, the lightmap's layout (each
 //! triangle's UVs, page and chart, the page-to-texel map) is uploaded once; per bounce, the
-//! previous bounce's radiosity goes up and the new irradiance comes back once.
+//! previous bounce's radiosity (or, for `rsm-rays`' first, the RSMs' surfels) goes up and the
+//! new irradiance comes back once.
 
 use std::cell::OnceCell;
 
 use glam::Vec3;
 
-use super::{Bouncer, FaceIrradiance, LightmapLookup, TexelIrradiance};
+use super::{Bouncer, FaceIrradiance, LightmapLookup, Radiosity};
 use crate::error::{BakeError, Result};
 use crate::gpu::contract::WORKGROUP;
-use crate::gpu::contract::{BOUNCE_WGSL, BounceUniform, GpuBounceTriangle, vec4};
+use crate::gpu::contract::{
+    BOUNCE_LIGHTMAP, BOUNCE_RSM, BOUNCE_WGSL, BounceUniform, GpuBounceTriangle, GpuSurfelFace, vec4,
+};
 use crate::gpu::scene::GpuScene;
 use crate::gpu::{
     GpuContext, GpuError, GpuResult, GpuTexels, bytes, groups, quantized, read_irradiance, tiles, window,
@@ -29,6 +32,17 @@ pub struct GpuBouncer<'a> {
     /// Texel samples per dispatch; `None`: sized by the rays.
     pub tile: Option<usize>,
     lightmap: OnceCell<DeviceLightmap>,
+}
+
+/// What a bounce's hits read, on the device: the previous bounce's radiosity per texel, or the
+/// RSMs' surfels; the other source's bindings hold a zero.
+struct Reads {
+    front: wgpu::Buffer,
+    back: wgpu::Buffer,
+    faces: wgpu::Buffer,
+    surfels: wgpu::Buffer,
+    source: u32,
+    face_count: u32,
 }
 
 /// The lightmap on the device: the bounce pipeline and the tables its hits read.
@@ -86,33 +100,61 @@ impl<'a> GpuBouncer<'a> {
         Ok(self.lightmap.get_or_init(|| lightmap))
     }
 
-    /// Every run of `runs` over one upload of `previous`'s radiosity.
-    fn run(&self, previous: TexelIrradiance, runs: &[(u32, u64)], bounce: u32) -> GpuResult<Vec<FaceIrradiance>> {
-        let (gpu, texels) = (self.gpu, previous.texels);
-        let front: Vec<[f32; 4]> = (0..texels.texel_count())
-            .map(|t| vec4(previous.face(t, false), 0.0))
-            .collect();
-        let back: Vec<[f32; 4]> = (0..texels.texel_count())
-            .map(|t| vec4(previous.face(t, true), 0.0))
-            .collect();
-        let front = gpu.storage("radiosity, front faces", bytes(&front))?;
-        let back = gpu.storage("radiosity, back faces", bytes(&back))?;
+    /// Every run of `runs` over one upload of what `previous`'s hits read.
+    fn run(&self, previous: Radiosity, runs: &[(u32, u64)], bounce: u32) -> GpuResult<Vec<FaceIrradiance>> {
+        let (gpu, texels) = (self.gpu, previous.texels());
+        // The bindings the other source would take hold one zero each.
+        let none = [[0.0f32; 4]; 3];
+        let reads = match previous {
+            Radiosity::Lightmap(previous) => {
+                let face = |back: bool| -> Vec<[f32; 4]> {
+                    (0..texels.texel_count())
+                        .map(|t| vec4(previous.face(t, back), 0.0))
+                        .collect()
+                };
+                Reads {
+                    front: gpu.storage("radiosity, front faces", bytes(&face(false)))?,
+                    back: gpu.storage("radiosity, back faces", bytes(&face(true)))?,
+                    faces: gpu.storage("no surfel faces", bytes(&none))?,
+                    surfels: gpu.storage("no surfels", bytes(&none))?,
+                    source: BOUNCE_LIGHTMAP,
+                    face_count: 0,
+                }
+            }
+            Radiosity::Rsm { rsm, .. } => {
+                let faces: Vec<GpuSurfelFace> = rsm.faces.iter().map(GpuSurfelFace::from).collect();
+                Reads {
+                    front: gpu.storage("no radiosity", bytes(&none))?,
+                    back: gpu.storage("no radiosity, back faces", bytes(&none))?,
+                    faces: match faces.is_empty() {
+                        true => gpu.storage("no surfel faces", bytes(&none))?,
+                        false => gpu.storage("surfel faces", bytes(&faces))?,
+                    },
+                    surfels: match rsm.surfels.is_empty() {
+                        true => gpu.storage("no surfels", bytes(&none))?,
+                        false => gpu.storage("surfels", bytes(&rsm.surfels))?,
+                    },
+                    source: BOUNCE_RSM,
+                    face_count: faces.len() as u32,
+                }
+            }
+        };
         runs.iter()
-            .map(|&(rays, seed)| self.trace(previous, [&front, &back], rays, bounce, seed))
+            .map(|&(rays, seed)| self.trace(previous, &reads, rays, bounce, seed))
             .collect()
     }
 
-    /// One run's dispatches over the uploaded radiosity of both faces.
+    /// One run's dispatches over the uploaded `reads`.
     fn trace(
         &self,
-        previous: TexelIrradiance,
-        [front, back]: [&wgpu::Buffer; 2],
+        previous: Radiosity,
+        reads: &Reads,
         rays: u32,
         bounce: u32,
         seed: u64,
     ) -> GpuResult<FaceIrradiance> {
-        let (gpu, texels) = (self.gpu, previous.texels);
-        let lightmap = self.lightmap(previous.atlas, texels)?;
+        let (gpu, texels) = (self.gpu, previous.texels());
+        let lightmap = self.lightmap(previous.atlas(), texels)?;
         let pattern: Vec<[f32; 2]> = (0..rays).map(|i| r2(i).into()).collect();
         let pattern = gpu.storage("bounce pattern", bytes(&pattern))?;
         let n = texels.sample_count();
@@ -133,6 +175,9 @@ impl<'a> GpuBouncer<'a> {
                 seed: seed32(seed),
                 width: texels.width,
                 height: texels.height,
+                source: reads.source,
+                face_count: reads.face_count,
+                _pad: [0; 2],
             };
             let uniform = gpu.uniform("bounce params", bytes(&[params]));
             let bind = gpu.bind_resources(
@@ -146,11 +191,13 @@ impl<'a> GpuBouncer<'a> {
                     lightmap.triangles.as_entire_binding(),
                     lightmap.texel_of.as_entire_binding(),
                     lightmap.texel_chart.as_entire_binding(),
-                    front.as_entire_binding(),
-                    back.as_entire_binding(),
+                    reads.front.as_entire_binding(),
+                    reads.back.as_entire_binding(),
                     pattern.as_entire_binding(),
                     window::<[f32; 4]>(&out, first, count),
                     window::<[f32; 4]>(&out_back, first, count),
+                    reads.faces.as_entire_binding(),
+                    reads.surfels.as_entire_binding(),
                 ],
             );
             gpu.submit("bounce", |enc| {
@@ -172,7 +219,7 @@ impl Bouncer for GpuBouncer<'_> {
         Hardware::Gpu
     }
 
-    fn bounce_runs(&self, previous: TexelIrradiance, runs: &[(u32, u64)], bounce: u32) -> Result<Vec<FaceIrradiance>> {
+    fn bounce_runs(&self, previous: Radiosity, runs: &[(u32, u64)], bounce: u32) -> Result<Vec<FaceIrradiance>> {
         self.run(previous, runs, bounce).map_err(|e| BakeError::Gpu(e.0))
     }
 }

@@ -38,6 +38,7 @@
 pub mod cpu;
 pub mod gpu;
 pub mod lookup;
+pub mod rsm;
 
 use glam::Vec3;
 use rayon::prelude::*;
@@ -49,6 +50,7 @@ use crate::settings::{BakeSettings, Bounces, Hardware};
 use crate::stats::luminance;
 pub use crate::texels::lookup::{LightmapLookup, texel_areas};
 pub use lookup::TexelIrradiance;
+pub use rsm::RsmRadiosity;
 
 /// Irradiance per texel sample, both faces together and the back face's part.
 pub struct FaceIrradiance {
@@ -61,11 +63,11 @@ pub struct FaceIrradiance {
 pub enum First<'a> {
     /// The first bounce, gathered from the RSMs: bounces 2..N follow.
     Gathered(&'a FaceIrradiance),
-    /// The direct light (`--method lightmap`): bounces 1..N follow, the first read from it,
-    /// but where `kept` marks a sample whose first bounce `gathered` holds already (emissive
-    /// surfaces' own texels, `gather::emitter`).
-    Direct {
-        light: &'a FaceIrradiance,
+    /// Traced here (`--method lightmap` and `rsm-rays`): bounces 1..N follow, the first's rays
+    /// reading `reads`, but where `kept` marks a sample whose first bounce `gathered` holds
+    /// already (emissive surfaces' own texels, `gather::emitter`).
+    Traced {
+        reads: FirstReads<'a>,
         /// Rays a texel sample face.
         rays: u32,
         gathered: &'a FaceIrradiance,
@@ -73,18 +75,61 @@ pub enum First<'a> {
     },
 }
 
+/// What the first bounce's rays read where they land.
+#[derive(Clone, Copy)]
+pub enum FirstReads<'a> {
+    /// `lightmap`: the direct light per texel sample, with its back faces' part.
+    Lightmap(&'a FaceIrradiance),
+    /// `rsm-rays`: the RSMs' pixels (`rsm`).
+    Rsm(&'a RsmRadiosity),
+}
+
+/// What a bounce's rays read where they land: a lightmap's radiosity ρ·E per texel, or the
+/// RSMs' pixels.
+#[derive(Clone, Copy)]
+pub enum Radiosity<'a> {
+    Lightmap(TexelIrradiance<'a>),
+    Rsm {
+        rsm: &'a RsmRadiosity,
+        atlas: &'a crate::unwrap::Atlas,
+        texels: &'a crate::texels::Texels,
+    },
+}
+
+impl<'a> Radiosity<'a> {
+    pub fn atlas(&self) -> &'a crate::unwrap::Atlas {
+        match self {
+            Radiosity::Lightmap(l) => l.atlas,
+            Radiosity::Rsm { atlas, .. } => atlas,
+        }
+    }
+
+    pub fn texels(&self) -> &'a crate::texels::Texels {
+        match self {
+            Radiosity::Lightmap(l) => l.texels,
+            Radiosity::Rsm { texels, .. } => texels,
+        }
+    }
+}
+
+impl<'a> From<TexelIrradiance<'a>> for Radiosity<'a> {
+    fn from(l: TexelIrradiance<'a>) -> Self {
+        Radiosity::Lightmap(l)
+    }
+}
+
 /// A backend that computes one bounce from the previous one.
 pub trait Bouncer {
     fn hardware(&self) -> Hardware;
-    /// E_{k+1} per texel sample from `previous` (the radiosity ρ·E_k per texel), with `rays`
-    /// rays per face, seeded by `bounce` (= k + 1).
-    fn bounce(&self, previous: TexelIrradiance, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance> {
+    /// E_{k+1} per texel sample from `previous` (the radiosity ρ·E_k per texel, or the RSMs'
+    /// for bounce 1), with `rays` rays per face, seeded by `bounce` (= k + 1).
+    fn bounce(&self, previous: Radiosity, rays: u32, bounce: u32, seed: u64) -> Result<FaceIrradiance> {
         let mut runs = self.bounce_runs(previous, &[(rays, seed)], bounce)?;
         Ok(runs.remove(0))
     }
     /// `bounce` once per (rays, seed) of `runs`, all reading `previous` (the denoiser's two
     /// halves): a backend lays `previous` out once for them all.
-    fn bounce_runs(&self, previous: TexelIrradiance, runs: &[(u32, u64)], bounce: u32) -> Result<Vec<FaceIrradiance>>;
+    fn bounce_runs(&self, previous: Radiosity, runs: &[(u32, u64)], bounce: u32) -> Result<Vec<FaceIrradiance>>;
 }
 
 /// What bake.json records of the bounces.
@@ -185,14 +230,19 @@ pub fn bounces(
     let traced;
     let (first, first_rays) = match first {
         First::Gathered(first) => (first, None),
-        First::Direct {
-            light,
+        First::Traced {
+            reads,
             rays,
             gathered,
             kept,
         } => {
-            let faces = (&texels.resolve(&light.irradiance)[..], &texels.resolve(&light.back)[..]);
-            let mut e = pass.bounce(faces, rays, 1, &mut variance)?;
+            let mut e = match reads {
+                FirstReads::Lightmap(light) => {
+                    let faces = (&texels.resolve(&light.irradiance)[..], &texels.resolve(&light.back)[..]);
+                    pass.bounce(faces, rays, 1, &mut variance)?
+                }
+                FirstReads::Rsm(rsm) => pass.trace(Radiosity::Rsm { rsm, atlas, texels }, rays, 1, &mut variance)?,
+            };
             for s in (0..texels.sample_count()).filter(|&s| kept[s]) {
                 e.irradiance[s] = gathered.irradiance[s];
                 e.back[s] = gathered.back[s];
@@ -350,11 +400,10 @@ impl<'a, 'r> Pass<'a, 'r> {
         variance: &mut [f32],
     ) -> Result<FaceIrradiance> {
         let Pass {
-            bouncer,
             reach,
             ref albedo,
             ref hidden,
-            settings,
+            ..
         } = *self;
         // What a hit reads: each texel's radiosity ρ·E_(k−1), per face.
         let times_albedo = |e: &[Vec3]| -> Vec<Vec3> {
@@ -371,6 +420,13 @@ impl<'a, 'r> Pass<'a, 'r> {
             irradiance: &radiosity,
             back: Some(&radiosity_back),
         };
+        self.trace(lit.into(), rays, k, variance)
+    }
+
+    /// Bounce `k`'s rays reading `lit`: with the denoiser, as two independent halves whose mean
+    /// is the bounce and whose difference adds to `variance`.
+    fn trace(&self, lit: Radiosity, rays: u32, k: u32, variance: &mut [f32]) -> Result<FaceIrradiance> {
+        let (bouncer, settings) = (self.bouncer, self.settings);
         Ok(if settings.denoise && rays >= 2 {
             // Two independent halves: their mean is the bounce, their difference its variance.
             let halves = bouncer.bounce_runs(lit, &crate::stats::halves(rays, settings.seed), k)?;

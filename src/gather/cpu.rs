@@ -31,7 +31,9 @@ impl CpuGatherer<'_> {
             }
             Method::Vpl => Prepared::Vpl(rsms.iter().map(vpl::VplSet::new).collect()),
             Method::Reference => Prepared::Reference(crate::direct::budget::Budget::every_term(self.world.scene)),
-            Method::Lightmap => unreachable!("the bounce pass traces `lightmap`'s first bounce; no gather runs it"),
+            Method::Lightmap | Method::RsmRays => {
+                unreachable!("the bounce pass traces `lightmap`'s and `rsm-rays`' first bounce; no gather runs them")
+            }
         }
     }
 

@@ -69,9 +69,9 @@ pub fn method_code(method: Method) -> Result<u32> {
         Method::RsmFull => Ok(METHOD_RSM_FULL),
         Method::Vpl => Ok(METHOD_VPL),
         Method::Reference => Err(BakeError::Gpu("the reference estimator runs on the CPU only".into())),
-        Method::Lightmap => Err(BakeError::Gpu(
-            "`lightmap` is traced by the bounce pass, not gathered".into(),
-        )),
+        Method::Lightmap | Method::RsmRays => Err(BakeError::Gpu(format!(
+            "`{method}` is traced by the bounce pass, not gathered"
+        ))),
     }
 }
 
@@ -286,6 +286,46 @@ pub struct BounceUniform {
     /// The atlas page size.
     pub width: u32,
     pub height: u32,
+    /// What a hit reads: `BOUNCE_LIGHTMAP` or `BOUNCE_RSM`.
+    pub source: u32,
+    /// `SurfelFace`s bound under `BOUNCE_RSM`.
+    pub face_count: u32,
+    pub _pad: [u32; 2],
+}
+
+/// `Params.source` of bounce.wgsl: hits read the lightmap's radiosity.
+pub const BOUNCE_LIGHTMAP: u32 = 0;
+/// Hits read the RSMs' surfels (`rsm-rays`' first bounce).
+pub const BOUNCE_RSM: u32 = 1;
+
+/// `SurfelFace` (bounce.wgsl): one RSM face, its surfels (`bounce::rsm::Surfel`) from `first`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct GpuSurfelFace {
+    pub origin: [f32; 3],
+    pub projection: u32,
+    pub forward: [f32; 3],
+    pub scale: f32,
+    pub right: [f32; 3],
+    pub size: u32,
+    pub up: [f32; 3],
+    pub first: u32,
+}
+
+impl From<&crate::bounce::rsm::SurfelFace> for GpuSurfelFace {
+    fn from(f: &crate::bounce::rsm::SurfelFace) -> Self {
+        let (projection, scale) = projection_code(f.face.projection);
+        GpuSurfelFace {
+            origin: f.face.origin.to_array(),
+            projection,
+            forward: f.face.forward.to_array(),
+            scale,
+            right: f.face.right.to_array(),
+            size: f.face.size,
+            up: f.face.up.to_array(),
+            first: f.first,
+        }
+    }
 }
 
 /// `Params` of shaders/denoise.wgsl: one level of the filter.
@@ -469,7 +509,21 @@ pub fn layouts() -> Vec<StructLayout> {
             BounceUniform,
             BOUNCE_WGSL,
             "Params",
-            [first, count, epsilon, rays, bounce, seed, width, height]
+            [
+                first, count, epsilon, rays, bounce, seed, width, height, source, face_count
+            ]
+        ),
+        layout!(
+            GpuSurfelFace,
+            BOUNCE_WGSL,
+            "SurfelFace",
+            [origin, projection, forward, scale, right, size, up, first]
+        ),
+        layout!(
+            crate::bounce::rsm::Surfel,
+            BOUNCE_WGSL,
+            "Surfel",
+            [position, tolerance, normal, radiosity]
         ),
         layout!(
             GpuBounceTriangle,

@@ -115,17 +115,17 @@ pub fn gather_groups(settings: &BakeSettings, planned: &Planned) -> Vec<(GatherP
     groups
 }
 
-/// Whether the first bounce is traced from the direct light's lightmap (`--method lightmap`,
-/// or auto's choice of it) rather than gathered.
+/// Whether the bounce pass traces the first bounce (`--method lightmap` or `rsm-rays`, or
+/// auto's choice of `lightmap`) rather than a gather.
 pub fn traces_first_bounce(settings: &BakeSettings, scene_plan: Option<&ScenePlan>) -> bool {
     match scene_plan {
         Some(plan) => plan.chosen == Choice::Lightmap,
-        None => settings.method == Method::Lightmap,
+        None => matches!(settings.method, Method::Lightmap | Method::RsmRays),
     }
 }
 
-/// The first bounce's rays a texel sample face where the lightmap traces it: auto's plan, or
-/// the preset's.
+/// The first bounce's rays a texel sample face where the bounce pass traces it: auto's plan,
+/// or the preset's.
 pub fn first_bounce_rays(settings: &BakeSettings, scene_plan: Option<&ScenePlan>) -> u32 {
     match scene_plan.and_then(|p| p.lightmap.as_ref()) {
         Some(plan) if settings.bounce_rays.is_none() => plan.samples,
