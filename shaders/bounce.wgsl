@@ -19,8 +19,9 @@ struct Params {
     // 0: the lightmap's radiosity; 1: the RSMs' surfels
     source: u32,
     face_count: u32,
+    // points of each sample's footprint the rays leave from; 0: the sample's own position
+    footprint_points: u32,
     _pad0: u32,
-    _pad1: u32,
 }
 
 // One scene triangle's place in the lightmap.
@@ -74,6 +75,8 @@ struct Surfel {
 @group(0) @binding(12) var<storage, read_write> irradiance_back: array<vec4f>;
 @group(0) @binding(13) var<storage, read> surfel_faces: array<SurfelFace>;
 @group(0) @binding(14) var<storage, read> surfels: array<Surfel>;
+// per sample, its footprint's points (src/texels/mod.rs `Texels::footprint`)
+@group(0) @binding(15) var<storage, read> footprint: array<Footprint>;
 
 const TAU: f32 = 6.28318530717958647692;
 const NO_TEXEL: u32 = 0xffffffffu;
@@ -189,7 +192,16 @@ fn rsm_radiosity(y: vec3f, dir: vec3f, facing: vec3f) -> vec3f {
     return b;
 }
 
-fn receiver(key: u32, x: vec3f, n: vec3f, ng: vec3f) -> vec3f {
+// Ray i of N leaves from footprint point ⌊i·M/N⌋ of M, `offset` along `ng` from it (src/bounce/cpu.rs
+// `origins`); else from `x`.
+fn origin(index: u32, i: u32, x: vec3f, ng: vec3f, offset: f32) -> vec3f {
+    if params.footprint_points == 0u {
+        return x;
+    }
+    return footprint[index].points[i * params.footprint_points / max(params.rays, 1u)].xyz + offset * ng;
+}
+
+fn receiver(key: u32, index: u32, x: vec3f, n: vec3f, ng: vec3f, offset: f32) -> vec3f {
     let stream = stream_key(params.seed, BOUNCE_ROTATION, params.bounce, key);
     let shift = vec2f(stream_get(stream, 0u, 0u), stream_get(stream, 0u, 1u));
     var sum = vec3f(0.0);
@@ -201,7 +213,8 @@ fn receiver(key: u32, x: vec3f, n: vec3f, ng: vec3f) -> vec3f {
             continue;
         }
         // Hits nearer than the texel lift are a touching surface's (src/bounce/cpu.rs).
-        let hit = trace(x, dir, params.epsilon, 3.4e38, false);
+        let o = origin(index, i, x, ng, offset);
+        let hit = trace(o, dir, params.epsilon, 3.4e38, false);
         if hit.t < 0.0 {
             continue;
         }
@@ -214,10 +227,10 @@ fn receiver(key: u32, x: vec3f, n: vec3f, ng: vec3f) -> vec3f {
         }
         if params.source == 1u {
             let facing = normalize(select(gn, -gn, back_face));
-            sum += rsm_radiosity(x + hit.t * dir, dir, facing);
+            sum += rsm_radiosity(o + hit.t * dir, dir, facing);
             continue;
         }
-        let w = barycentric(x + hit.t * dir, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz);
+        let w = barycentric(o + hit.t * dir, tri.v0.xyz, tri.v1.xyz, tri.v2.xyz);
         let uv = w.x * info.uv0 + w.y * info.uv1 + w.z * info.uv2;
         sum += bilinear(info.page, uv, info.chart, back_face);
     }
@@ -236,12 +249,12 @@ fn main(@builtin(global_invocation_id) id: vec3u) {
     var back = vec3f(0.0);
     var k = 0u;
     if (smp.faces & FACE_FRONT) != 0u {
-        e += receiver(2u * s + k, smp.position, smp.normal.xyz, smp.geometric_normal.xyz);
+        e += receiver(2u * s + k, id.x, smp.position, smp.normal.xyz, smp.geometric_normal.xyz, 0.0);
         k += 1u;
     }
     if (smp.faces & FACE_BACK) != 0u {
         let x = smp.position - 2.0 * params.epsilon * smp.geometric_normal.xyz;
-        back = receiver(2u * s + k, x, -smp.normal.xyz, -smp.geometric_normal.xyz);
+        back = receiver(2u * s + k, id.x, x, -smp.normal.xyz, -smp.geometric_normal.xyz, 2.0 * params.epsilon);
         e += back;
     }
     irradiance[id.x] = vec4f(e, f32(iterations));

@@ -28,6 +28,11 @@ const BOUNCE_ROTATION: u32 = 10u;
 const FACE_FRONT: u32 = 1u;
 const FACE_BACK: u32 = 2u;
 
+// src/texels/mod.rs `Texels::footprint`: a sample's 2×2 strata on the surface.
+struct Footprint {
+    points: array<vec4f, 4>,
+}
+
 struct Sample {
     // lifted off the surface
     position: vec3f,

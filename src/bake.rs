@@ -619,7 +619,7 @@ fn lay_out(world: World, settings: &BakeSettings, options: &RunOptions, timer: &
     crate::memory::check_memory(scene, &atlas, settings, (options.max_memory, options.backend))?;
     timer.lap(Timed::Unwrap);
 
-    let mut texels = texels::rasterize(scene, &atlas, settings.supersample);
+    let mut texels = texels::rasterize_with(scene, &atlas, settings.supersample, settings.footprint);
     let floor = match settings.budgets_lights() {
         true => direct::seal::floor_before_light(scene, settings.target_error),
         false => 0.0,

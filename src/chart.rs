@@ -133,7 +133,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
     }
     let bvh = SceneBvh::build(scene);
     let atlas = unwrap::unwrap(scene, &opts.base)?;
-    let mut texels = texels::rasterize(scene, &atlas, opts.base.supersample);
+    let mut texels = texels::rasterize_with(scene, &atlas, opts.base.supersample, opts.base.footprint);
     let world = World { scene, bvh: &bvh };
     direct::seal::seal_closed_faces(world, &mut texels, opts.base.seed, 0.0);
     let lighter = CpuDirect { world };

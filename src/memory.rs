@@ -40,6 +40,9 @@ pub const SAMPLE_BYTES: u64 = 470;
 /// Bytes per texel sample and direct source (`SAMPLE_BYTES`).
 pub const SOURCE_BYTES: u64 = 36;
 
+/// Bytes per texel sample of its footprint's points (`--footprint on`).
+pub const FOOTPRINT_BYTES: u64 = (crate::texels::FOOTPRINT * 12) as u64;
+
 /// Bytes per page pixel: seven f32 channels, held twice (the pages and their dilated copy).
 pub const PAGE_PIXEL_BYTES: u64 = 7 * 4 * 2;
 
@@ -73,13 +76,16 @@ pub fn estimate_memory(scene: &Scene, atlas: &Atlas, settings: &BakeSettings, ba
             })
             .sum::<u64>()
             / 8;
-    // `lightmap` under a fixed preset and the reference draw no RSM.
+    // `lightmap` under a fixed preset and the reference draw no RSM (`rsm-rays` draws them).
     let draws_rsms = !(settings.method == Method::Reference
         || (settings.method == Method::Lightmap && settings.quality != Quality::Auto));
     Estimate {
         process: 6 << 20,
         scene: scene_bytes(scene),
-        texels: samples * (SAMPLE_BYTES + SOURCE_BYTES * (scene.lights.len() + scene.emitters.len()) as u64),
+        texels: samples
+            * (SAMPLE_BYTES
+                + SOURCE_BYTES * (scene.lights.len() + scene.emitters.len()) as u64
+                + if settings.footprint { FOOTPRINT_BYTES } else { 0 }),
         pages: atlas.page_count as u64 * page * PAGE_PIXEL_BYTES,
         rsms: if draws_rsms {
             faces * (settings.rsm_size as u64).pow(2) * rsm_pixel

@@ -282,6 +282,10 @@ pub struct BakeSettings {
     pub uv: UvMode,
     /// k for k×k samples per texel.
     pub supersample: u32,
+    /// Direct light and the first bounce over each sample's footprint (its 2×2 strata) rather
+    /// than at its centre; absent from older manifests, whose bakes read the centre.
+    #[serde(default)]
+    pub footprint: bool,
     /// Gather samples per texel, per RSM face.
     pub samples: u32,
     /// RSM size in pixels per side (per cube face for point lights).
@@ -365,6 +369,7 @@ impl Default for BakeSettings {
             min_chart_texels: default_min_chart_texels(),
             uv: UvMode::Generate,
             supersample: 1,
+            footprint: true,
             samples: 400,
             rsm_size: 256,
             sample_radius: SampleRadius::COVER,

@@ -249,9 +249,9 @@ fn chart_writes_four_consistent_files_with_a_zero_error_reference() {
     }
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("chart.json")).unwrap()).unwrap();
     let points = json["points"].as_array().unwrap();
-    // Ladder: per RSM size 2 rsm + 1 rsm-full + 2 vpl, then 2 reference and 2 lightmap, each
-    // sampled one also denoised; plus the reference.
-    assert_eq!(points.len(), 1 + 2 * (2 * 2 + 1 + 2 * 2) + 2 * 2 + 2 * 2);
+    // Ladder: per RSM size 2 rsm + 1 rsm-full + 2 vpl + 2 rsm-rays, then 2 reference and 2
+    // lightmap, each sampled one also denoised; plus the reference.
+    assert_eq!(points.len(), 1 + 2 * (2 * 2 + 1 + 2 * 2 + 2 * 2) + 2 * 2 + 2 * 2);
     // Through the denoiser, the visibility-correct sampled methods come nearer the reference,
     // over their ladder as a whole. (On 32² pages a texel is a third of a room, farther than
     // the surfaces around it, and the filter rightly leaves most texels alone,

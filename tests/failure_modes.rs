@@ -237,10 +237,11 @@ fn lights_inside_geometry_black_lights_short_range_and_parallel_sun() {
         range: Some(1.0),
     });
     let baked = check("short range", &b);
-    for (p, e) in baked.texels.position.iter().zip(&baked.direct) {
-        let d = (*p - Vec3::new(0.0, 0.5, 0.0)).length();
-        if d > 1.0 {
-            assert_eq!(*e, Vec3::ZERO, "light beyond the range at {p}");
+    for (s, e) in baked.direct.iter().enumerate() {
+        // A texel holds the mean over its footprint: beyond the range where all of it is.
+        let beyond = |p: &Vec3| (*p - Vec3::new(0.0, 0.5, 0.0)).length() > 1.0;
+        if baked.texels.footprint_of(s).iter().all(beyond) {
+            assert_eq!(*e, Vec3::ZERO, "light beyond the range at {}", baked.texels.position[s]);
         }
     }
     assert!(baked.direct.iter().any(|e| e.x > 0.0));

@@ -13,8 +13,8 @@ use crate::error::Result;
 use crate::lanes::{self, Lanes, WithLanes};
 use crate::sampling::{CosinePattern, LanePoints, Rotation, Stream, Streams, cosine_directions, purpose};
 use crate::settings::Hardware;
-use crate::texels::Receiver;
 use crate::texels::lookup::{PageImage, Taps};
+use crate::texels::{FOOTPRINT, Receiver};
 use crate::unwrap::Atlas;
 
 pub struct CpuBouncer<'a> {
@@ -109,24 +109,36 @@ struct FaceEstimate<'a, 'w> {
     bouncer: &'a CpuBouncer<'w>,
     source: &'a BounceInput<'a>,
     r: &'a Receiver,
+    /// Where the rays leave from: the receiver, or its footprint's points (`Origins`).
+    origins: &'a [Vec3],
     runs: &'a [Run],
+}
+
+/// The first bounce's ray origins on a receiver's face: its footprint's points, ray i of N
+/// from point ⌊i·M/N⌋ of M (consecutive runs of the pattern, each a low-discrepancy set of
+/// its own); later bounces read smooth light and leave from the receiver alone.
+fn origins(texels: &crate::texels::Texels, s: usize, r: &Receiver, first: bool) -> ([Vec3; FOOTPRINT], usize) {
+    if !first {
+        return ([r.position; FOOTPRINT], 1);
+    }
+    texels.footprint_positions(s, r)
 }
 
 impl WithLanes for FaceEstimate<'_, '_> {
     type Output = [Vec3; FAN_RUNS];
     #[inline(always)]
     fn run<L: Lanes>(self) -> [Vec3; FAN_RUNS] {
-        self.bouncer.at::<L>(self.source, self.r, self.runs)
+        self.bouncer.at::<L>(self.source, self.r, self.origins, self.runs)
     }
 }
 
 impl CpuBouncer<'_> {
     /// (1/N)·Σ B(y_i) at one receiver face for each of `runs`, B = ρ·E the radiosity of
-    /// the previous bounce on the source's page images. The runs' rays leave from the same
-    /// point, so they are traced in fans of eight, run after run and in pattern order; each
-    /// run's sum keeps that order.
+    /// the previous bounce on the source's page images. Rays that leave from the same point
+    /// (of `origins`) are traced in fans of up to eight, run after run and in pattern order;
+    /// each run's sum keeps that order.
     #[inline(always)]
-    fn at<L: Lanes>(&self, source: &BounceInput, r: &Receiver, runs: &[Run]) -> [Vec3; FAN_RUNS] {
+    fn at<L: Lanes>(&self, source: &BounceInput, r: &Receiver, origins: &[Vec3], runs: &[Run]) -> [Vec3; FAN_RUNS] {
         let BounceInput { table, reads, lift } = *source;
         let bvh = self.world.bvh;
         let (t, b) = r.normal.any_orthonormal_pair();
@@ -145,10 +157,17 @@ impl CpuBouncer<'_> {
             let mut points = LanePoints::default();
             let mut run_of = [0usize; 8];
             let mut lanes = 0;
+            let mut from = None;
             while lanes < 8 && k < runs.len() {
-                if i >= runs[k].pattern.len() {
+                let n = runs[k].pattern.len();
+                if i >= n {
                     (k, i) = (k + 1, 0);
                     continue;
+                }
+                let o = i * origins.len() / n;
+                match from {
+                    Some(f) if f != o => break,
+                    _ => from = Some(o),
                 }
                 points.set(lanes, &runs[k].pattern, i, rotations[k]);
                 run_of[lanes] = k;
@@ -160,8 +179,9 @@ impl CpuBouncer<'_> {
             let d = cosine_directions::<L>(frame, &points);
             // Rays below the geometric face would start inside the surface.
             let above = (d[0] * L::splat(g.x) + d[1] * L::splat(g.y) + d[2] * L::splat(g.z)).gt(L::splat(0.0));
+            let origin = origins[from.unwrap_or(0)];
             let fan = Fan {
-                origin: r.position,
+                origin,
                 dirs: [d[0].to_array(), d[1].to_array(), d[2].to_array()],
                 active: above.bits() & ((1 << lanes) - 1),
                 // Hits nearer than the texel lift are a touching surface's, found or missed by
@@ -183,7 +203,7 @@ impl CpuBouncer<'_> {
                     Reads::Rsm(rsm) => {
                         let dir = fan.dir(l);
                         let facing = if back_face { -tri.normal } else { tri.normal };
-                        sum[run_of[l]] += rsm.at(r.position + hit.t * dir, dir, facing);
+                        sum[run_of[l]] += rsm.at(origin + hit.t * dir, dir, facing);
                         continue;
                     }
                 };
@@ -247,10 +267,12 @@ impl Bouncer for CpuBouncer<'_> {
                 .with_min_len(64)
                 .map(|s| {
                     let [a, b] = texels.sum_faces_each(s, |r| {
+                        let (origins, m) = origins(texels, s, r, bounce == 1);
                         lanes::dispatch(FaceEstimate {
                             bouncer: self,
                             source: &source,
                             r,
+                            origins: &origins[..m],
                             runs,
                         })
                     });

@@ -177,7 +177,8 @@ impl<'a> GpuBouncer<'a> {
                 height: texels.height,
                 source: reads.source,
                 face_count: reads.face_count,
-                _pad: [0; 2],
+                footprint_points: if bounce == 1 { self.samples.footprint_points } else { 0 },
+                _pad: 0,
             };
             let uniform = gpu.uniform("bounce params", bytes(&[params]));
             let bind = gpu.bind_resources(
@@ -198,6 +199,7 @@ impl<'a> GpuBouncer<'a> {
                     window::<[f32; 4]>(&out_back, first, count),
                     reads.faces.as_entire_binding(),
                     reads.surfels.as_entire_binding(),
+                    self.samples.footprint_window(first, count),
                 ],
             );
             gpu.submit("bounce", |enc| {

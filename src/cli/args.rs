@@ -80,6 +80,11 @@ pub struct QualityArgs {
     /// k×k surface samples per texel.
     #[arg(long, default_value_t = 1)]
     pub supersample: u32,
+    /// Direct light and the first bounce over each sample's footprint, its 2×2 strata on the
+    /// surface, as path-traced bakers average a texel (`off`: at its centre). Shadow rays cost
+    /// 4×; the first bounce's rays are spread over the strata at no extra cost.
+    #[arg(long, value_enum, default_value = "on")]
+    pub footprint: crate::settings::Switch,
     /// Preset for the estimator and its rays or samples (the explicit flags win); `auto` picks
     /// the cheapest estimator predicted to meet --target-error and records its choices in
     /// bake.json.
@@ -386,6 +391,7 @@ impl QualityArgs {
             min_chart_texels: self.min_chart_texels,
             uv: self.uv,
             supersample: self.supersample,
+            footprint: self.footprint == crate::settings::Switch::On,
             samples: self.samples.unwrap_or(samples),
             rsm_size: self.rsm_size.unwrap_or(rsm_size),
             sample_radius: self.sample_radius,

@@ -177,13 +177,14 @@ fn clip_to_front(t: [Vec3; 3], x: Vec3, n: Vec3) -> Vec<Vec3> {
     out
 }
 
-/// The k×k jittered samples at receiver `r`, row by row: `each(parity, L, g, visible)` with
-/// the cell's parity (i + j) mod 2.
+/// The k×k jittered samples at a receiver, row by row: `each(parity, L, g, visible)` with
+/// the cell's parity (i + j) mod 2. Cell c is seen from `from[c mod M]`: the receiver, or the
+/// points of its footprint (`Texels::footprint_receivers`), so the samples average it.
 /// Rays are traced only under `View::Traced`.
 fn grid(
     world: World,
     em: &Emitter,
-    r: &Receiver,
+    from: &[Receiver],
     stream: Stream,
     (k, view): (u32, View),
     mut each: impl FnMut(usize, Vec3, f32, bool),
@@ -196,17 +197,23 @@ fn grid(
                 (i as f32 + stream.get(c, 0)) / k as f32,
                 (j as f32 + stream.get(c, 1)) / k as f32,
             );
-            let (radiance, g, visible) = sample(world, em, u, r, trace);
+            let (radiance, g, visible) = sample(world, em, u, &from[c as usize % from.len()], trace);
             each(((i + j) % 2) as usize, radiance, g, visible);
         }
     }
 }
 
-/// The k×k jittered samples at receiver `r`: (Σ L·g over visible samples, Σ L·g over all,
-/// Σ g over visible, Σ g over all), each times the area per sample.
-fn sums(world: World, em: &Emitter, r: &Receiver, stream: Stream, (k, view): (u32, View)) -> (Vec3, Vec3, f32, f32) {
+/// The k×k jittered samples seen from `from` (`grid`): (Σ L·g over visible samples, Σ L·g
+/// over all, Σ g over visible, Σ g over all), each times the area per sample.
+fn sums(
+    world: World,
+    em: &Emitter,
+    from: &[Receiver],
+    stream: Stream,
+    (k, view): (u32, View),
+) -> (Vec3, Vec3, f32, f32) {
     let (mut lit, mut all, mut g_lit, mut g_all) = (Vec3::ZERO, Vec3::ZERO, 0.0, 0.0);
-    grid(world, em, r, stream, (k, view), |_, radiance, g, visible| {
+    grid(world, em, from, stream, (k, view), |_, radiance, g, visible| {
         all += radiance * g;
         g_all += g;
         if visible {
@@ -224,14 +231,23 @@ fn sums(world: World, em: &Emitter, r: &Receiver, stream: Stream, (k, view): (u3
 /// al. 2018), exact where every sample is visible or every one shadowed, so a receiver a
 /// millimetre from a panel gets E_u instead of a few heavy-tailed 1/r² samples; consistent,
 /// with a bias of order 1/k² in penumbrae. Otherwise plain area sampling, Σ V·L·g·A/k².
-pub fn irradiance_one_side(world: World, em: &Emitter, r: &Receiver, stream: Stream, grid: Option<u32>) -> Vec3 {
+/// The samples are seen from `footprint` (the points of r's footprint, or r alone), so the
+/// visible fraction is the footprint's; E_u is r's.
+pub fn irradiance_one_side(
+    world: World,
+    em: &Emitter,
+    r: &Receiver,
+    footprint: &[Receiver],
+    stream: Stream,
+    grid: Option<u32>,
+) -> Vec3 {
     let k = grid.unwrap_or_else(|| grid_size(em.area, (em.centroid - r.position).length_squared()));
     let view = view(world, em, r, k);
     let eu = unshadowed(world.scene, em, r.position, r.normal);
     if let (View::Full, Some(eu)) = (view, eu) {
         return eu;
     }
-    let (lit, _, g_lit, g_all) = sums(world, em, r, stream, (k, view));
+    let (lit, _, g_lit, g_all) = sums(world, em, footprint, stream, (k, view));
     match eu {
         Some(eu) if g_all > 0.0 => eu * (g_lit / g_all),
         _ => lit,
@@ -241,28 +257,47 @@ pub fn irradiance_one_side(world: World, em: &Emitter, r: &Receiver, stream: Str
 /// `irradiance_one_side` as two estimates from the two halves of its k×k grid (cells with i + j
 /// even and odd), for the denoiser's variance at the cost of one: each half is the same
 /// estimator with half the samples, and their mean stands for the whole.
-pub fn irradiance_halves(world: World, em: &Emitter, r: &Receiver, stream: Stream) -> (Vec3, Vec3) {
+pub fn irradiance_halves(
+    world: World,
+    em: &Emitter,
+    r: &Receiver,
+    footprint: &[Receiver],
+    stream: Stream,
+) -> (Vec3, Vec3) {
     let k = grid_size(em.area, (em.centroid - r.position).length_squared());
-    halves(world, em, r, stream, (k, view(world, em, r, k)))
+    halves(world, em, (r, footprint), stream, (k, view(world, em, r, k)))
 }
 
-/// `irradiance_halves` with a k×k grid under `view`.
-fn halves(world: World, em: &Emitter, r: &Receiver, stream: Stream, (k, view): (u32, View)) -> (Vec3, Vec3) {
+/// `irradiance_halves` with a k×k grid under `view`, its samples seen from `footprint`.
+fn halves(
+    world: World,
+    em: &Emitter,
+    (r, footprint): (&Receiver, &[Receiver]),
+    stream: Stream,
+    (k, view): (u32, View),
+) -> (Vec3, Vec3) {
     let eu = unshadowed(world.scene, em, r.position, r.normal);
     if let (View::Full, Some(eu)) = (view, eu) {
         return (eu, eu);
     }
     // (Σ L·g visible, Σ g visible, Σ g, samples) per half.
     let mut half = [(Vec3::ZERO, 0.0f32, 0.0f32, 0u32); 2];
-    grid(world, em, r, stream, (k, view), |parity, radiance, g, visible| {
-        let h = &mut half[parity];
-        h.2 += g;
-        h.3 += 1;
-        if visible {
-            h.0 += radiance * g;
-            h.1 += g;
-        }
-    });
+    grid(
+        world,
+        em,
+        footprint,
+        stream,
+        (k, view),
+        |parity, radiance, g, visible| {
+            let h = &mut half[parity];
+            h.2 += g;
+            h.3 += 1;
+            if visible {
+                h.0 += radiance * g;
+                h.1 += g;
+            }
+        },
+    );
     let estimate = |(lit, g_lit, g_all, n): (Vec3, f32, f32, u32)| match eu {
         Some(eu) if g_all > 0.0 => eu * (g_lit / g_all),
         _ => lit * (em.area / n.max(1) as f32),
@@ -281,7 +316,7 @@ pub fn irradiance_unbiased(world: World, em: &Emitter, r: &Receiver, stream: Str
     if let (View::Unoccluded | View::Full, Some(eu)) = (view, eu) {
         return eu;
     }
-    let (lit, all, _, _) = sums(world, em, r, stream, (k, view));
+    let (lit, all, _, _) = sums(world, em, std::slice::from_ref(r), stream, (k, view));
     match eu {
         Some(eu) => eu - (all - lit),
         None => lit,
@@ -347,8 +382,9 @@ mod tests {
                             // The traced grid's halves are E_u, bit for bit.
                             let k = grid_size(em.area, (em.centroid - r.position).length_squared());
                             let stream = Stream::new(1, purpose::AREA_DIRECT, 0, t as u32);
-                            let traced = halves(world, em, &r, stream, (k, View::Traced));
-                            assert_eq!(traced, halves(world, em, &r, stream, (k, View::Full)));
+                            let at = (&r, std::slice::from_ref(&r));
+                            let traced = halves(world, em, at, stream, (k, View::Traced));
+                            assert_eq!(traced, halves(world, em, at, stream, (k, View::Full)));
                             full += 1;
                         }
                         let (mut any_lit, mut any_shadowed) = (false, false);

@@ -12,7 +12,7 @@ use crate::light::Light;
 use crate::sampling::{Stream, purpose};
 use crate::settings::Hardware;
 use crate::source::{Numbering, SourceId};
-use crate::texels::Texels;
+use crate::texels::{Receiver, Texels};
 
 pub struct CpuDirect<'a> {
     pub world: World<'a>,
@@ -43,21 +43,22 @@ impl CpuDirect<'_> {
     /// Per emissive surface and texel sample, two half-grid estimates of its direct irradiance
     /// (`area::irradiance_halves`), for the denoiser's variance.
     pub fn emitter_halves(&self, texels: &Texels, budget: &Floor, progress: &dyn Fn(u64)) -> Vec<Emitted<2>> {
-        self.per_emitter(texels, budget, progress, |em, r, stream| {
-            let (a, b) = area::irradiance_halves(self.world, em, r, stream);
+        self.per_emitter(texels, budget, progress, |em, r, footprint, stream| {
+            let (a, b) = area::irradiance_halves(self.world, em, r, footprint, stream);
             [a, b]
         })
     }
 
     /// Per emissive surface, the direct irradiance of every texel sample.
     pub fn emitters(&self, texels: &Texels, budget: &Floor, progress: &dyn Fn(u64)) -> Vec<Emitted<1>> {
-        self.per_emitter(texels, budget, progress, |em, r, stream| {
-            [area::irradiance_one_side(self.world, em, r, stream, None)]
+        self.per_emitter(texels, budget, progress, |em, r, footprint, stream| {
+            [area::irradiance_one_side(self.world, em, r, footprint, stream, None)]
         })
     }
 
     /// `estimate` of every emissive surface at every texel sample, summed over its receiving
-    /// faces, each seeded by (seed, emitter, face) and picked by the budget (`budget`). The
+    /// faces (each with the points of its footprint), each seeded by (seed, emitter, face) and
+    /// picked by the budget (`budget`). The
     /// emitters run brightest first (flux bound L_max·A), each under the noise floor of the
     /// light computed before it: the punctual lights' and the brighter emitters'.
     fn per_emitter<const N: usize>(
@@ -65,7 +66,7 @@ impl CpuDirect<'_> {
         texels: &Texels,
         floor: &Floor,
         progress: &dyn Fn(u64),
-        estimate: impl Fn(&crate::scene::emitter::Emitter, &crate::texels::Receiver, Stream) -> [Vec3; N] + Sync,
+        estimate: impl Fn(&crate::scene::emitter::Emitter, &Receiver, &[Receiver], Stream) -> [Vec3; N] + Sync,
     ) -> Vec<Emitted<N>> {
         let scene = self.world.scene;
         let numbering = Numbering::of(scene);
@@ -94,7 +95,8 @@ impl CpuDirect<'_> {
                             return face;
                         };
                         let stream = Stream::new(floor.seed, purpose::AREA_DIRECT, key, r.key);
-                        for (k, v) in estimate(em, &r, stream).into_iter().enumerate() {
+                        let (footprint, m) = texels.footprint_array(s, &r);
+                        for (k, v) in estimate(em, &r, &footprint[..m], stream).into_iter().enumerate() {
                             face.sum[k] += v * weight;
                             if r.back {
                                 face.back[k] = v * weight;

@@ -42,6 +42,8 @@ impl GpuDirect<'_> {
                     count: count as u32,
                     epsilon: texels.epsilon,
                     accumulate: 0,
+                    footprint_points: self.samples.footprint_points,
+                    _pad: [0; 3],
                 };
                 let uniform = gpu.uniform("direct params", bytes(&[params]));
                 let bind = gpu.bind_resources(
@@ -52,6 +54,7 @@ impl GpuDirect<'_> {
                         self.scene.bvh_nodes.as_entire_binding(),
                         self.scene.bvh_triangles.as_entire_binding(),
                         window::<[f32; 4]>(&out, first, count),
+                        self.samples.footprint_window(first, count),
                     ],
                 );
                 gpu.submit("direct", |enc| {

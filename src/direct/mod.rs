@@ -72,7 +72,21 @@ pub fn irradiance_one_side(light: &Light, bvh: &SceneBvh, r: &Receiver) -> Vec3 
 
 /// Irradiance a texel sample stores from `light`: the sum over its receiving faces.
 pub fn irradiance(light: &Light, bvh: &SceneBvh, texels: &Texels, s: usize) -> Vec3 {
-    texels.receivers(s).map(|r| irradiance_one_side(light, bvh, &r)).sum()
+    texels
+        .receivers(s)
+        .map(|r| irradiance_face(light, bvh, texels, s, &r))
+        .sum()
+}
+
+/// Irradiance from `light` on face `r` of sample `s`: the mean over the sample's footprint
+/// points (`Texels::footprint_of`), one shadow ray each.
+pub fn irradiance_face(light: &Light, bvh: &SceneBvh, texels: &Texels, s: usize, r: &Receiver) -> Vec3 {
+    let points = texels.footprint_of(s).len() as f32;
+    texels
+        .footprint_receivers(s, r)
+        .map(|p| irradiance_one_side(light, bvh, &p))
+        .sum::<Vec3>()
+        / points
 }
 
 /// The back faces' part of every texel sample's direct light (zero where a sample has no back
@@ -93,7 +107,7 @@ pub fn back_faces(world: World, texels: &Texels, emitter_back: &[Vec3]) -> Vec<V
             let mut e = emitter_back.get(s).copied().unwrap_or(Vec3::ZERO);
             for r in texels.receivers(s).filter(|r| r.back) {
                 for light in &scene.lights {
-                    e += irradiance_one_side(light, world.bvh, &r);
+                    e += irradiance_face(light, world.bvh, texels, s, &r);
                 }
             }
             e

@@ -49,6 +49,24 @@ impl Sources<'_> {
     }
 }
 
+/// A footprint's stratum that a surface separates from its sample (the floor's strata under a
+/// box resting on it: the segment between them crosses the box's side) lies where no light
+/// the texel shows arrives, so it is replaced by the sample itself, as bakers drop a texel's
+/// points that see back faces.
+fn seal_footprints(world: World, texels: &mut Texels) {
+    let position = &texels.position;
+    texels.footprint.par_iter_mut().enumerate().for_each(|(s, points)| {
+        let x = position[s];
+        for p in points.iter_mut() {
+            let d = *p - x;
+            let len = d.length();
+            if len > 0.0 && world.bvh.occluded(x, d / len, len) {
+                *p = x;
+            }
+        }
+    });
+}
+
 /// The noise floor the seal can know before any light is computed: that of the directional
 /// lights' illuminance E⊥, the largest direct light they give (0 without one).
 pub fn floor_before_light(scene: &crate::scene::Scene, target_error: f32) -> f32 {
@@ -101,6 +119,7 @@ fn open(sources: &Sources, r: &Receiver, eps: f32, seed: u64) -> bool {
 /// (half of them open, or too few left to make half): the same faces as probing every sample,
 /// for about half the rays.
 pub fn seal_closed_faces(world: World, texels: &mut Texels, seed: u64, floor: f32) {
+    seal_footprints(world, texels);
     let sources = Sources {
         world,
         bounds: world.scene.emitters.iter().map(|e| Bound::of(world.scene, e)).collect(),

@@ -37,8 +37,15 @@ impl CpuGatherer<'_> {
         }
     }
 
-    /// Indirect irradiance at one receiver.
-    fn receiver(&self, prep: &Prepared, params: &GatherParams, r: &Receiver, evaluated: &mut u64) -> Vec3 {
+    /// Indirect irradiance at one receiver; the reference's paths leave from `from` (the
+    /// points of its footprint, or the receiver).
+    fn receiver(
+        &self,
+        prep: &Prepared,
+        params: &GatherParams,
+        (r, from): (&Receiver, &[Vec3]),
+        evaluated: &mut u64,
+    ) -> Vec3 {
         let eps = self.world.scene.surface_epsilon();
         match prep {
             Prepared::Rsm(rsms) => rsms.iter().map(|p| rsm::irradiance_at(p, params, r, evaluated)).sum(),
@@ -48,7 +55,7 @@ impl CpuGatherer<'_> {
                 .sum(),
             Prepared::Reference(budget) => {
                 let mut lights = reference::Lights::new(budget, self.world.scene);
-                reference::irradiance_at(self.world, params, &mut lights, r, evaluated)
+                reference::irradiance_at(self.world, params, &mut lights, (r, from), evaluated)
             }
         }
     }
@@ -116,7 +123,7 @@ impl CpuGatherer<'_> {
                     key: i as u32,
                     back: false,
                 };
-                self.receiver(prep, params, &r, &mut 0)
+                self.receiver(prep, params, (&r, &[r.position]), &mut 0)
             })
             .collect()
     }
@@ -144,7 +151,12 @@ impl Gatherer for CpuGatherer<'_> {
                     Prepared::Rsm(rsms) => Self::rsm_block(rsms, params, texels, idx, &mut evaluated),
                     _ => idx
                         .iter()
-                        .map(|&s| texels.sum_faces(s, |r| self.receiver(&prep, params, r, &mut evaluated)))
+                        .map(|&s| {
+                            texels.sum_faces(s, |r| {
+                                let (from, m) = texels.footprint_positions(s, r);
+                                self.receiver(&prep, params, (r, &from[..m]), &mut evaluated)
+                            })
+                        })
                         .collect(),
                 };
                 progress(idx.len() as u64);

@@ -114,7 +114,8 @@ pub fn plan_texels(
         .map(|&s| {
             let mut lights = reference::Lights::new(budget, scene);
             let pilot = texels.sum_faces(s, |r| {
-                reference::irradiance_sum(world, &params, &mut lights, r, 0..EMITTER_TEXEL_PILOT)
+                let (from, m) = texels.footprint_positions(s, r);
+                reference::irradiance_sum(world, &params, &mut lights, (r, &from[..m]), 0..EMITTER_TEXEL_PILOT)
             });
             let e = direct[s] + pilot.0 / EMITTER_TEXEL_PILOT as f32;
             let t = texels.sample_texel[s] as usize;
@@ -168,7 +169,8 @@ pub fn emitter_texels(
             let mut lights = reference::Lights::new(budget, scene);
             lights.floor = p.vertex_floor;
             let (v, b) = texels.sum_faces(s, |r| {
-                reference::irradiance_sum(world, &params, &mut lights, r, 0..p.paths)
+                let (from, m) = texels.footprint_positions(s, r);
+                reference::irradiance_sum(world, &params, &mut lights, (r, &from[..m]), 0..p.paths)
             });
             ((v / p.paths as f32, b / p.paths as f32), lights.terms)
         })

@@ -97,16 +97,17 @@ impl<'a> Lights<'a> {
 }
 
 /// Indirect irradiance at receiver `r`, over all lights: one bounce, or `params.bounces` (with
-/// `auto`, until Russian roulette ends the path, at most `Bounces::AUTO_MAX`).
+/// `auto`, until Russian roulette ends the path, at most `Bounces::AUTO_MAX`). Path i leaves
+/// from `from[i mod M]`: the points of r's footprint (`Texels::footprint_positions`), or r.
 pub fn irradiance_at(
     world: World,
     params: &GatherParams,
     lights: &mut Lights,
-    r: &Receiver,
+    (r, from): (&Receiver, &[Vec3]),
     evaluated: &mut u64,
 ) -> Vec3 {
     *evaluated += params.samples as u64;
-    irradiance_sum(world, params, lights, r, 0..params.samples) / params.samples.max(1) as f32
+    irradiance_sum(world, params, lights, (r, from), 0..params.samples) / params.samples.max(1) as f32
 }
 
 /// The sum of paths `paths` of `irradiance_at`'s estimate: path i is the same whatever range
@@ -115,10 +116,10 @@ pub fn irradiance_sum(
     world: World,
     params: &GatherParams,
     lights: &mut Lights,
-    r: &Receiver,
+    (r, from): (&Receiver, &[Vec3]),
     paths: std::ops::Range<u32>,
 ) -> Vec3 {
-    let (x, n, item) = (r.position, r.normal, r.key);
+    let (n, item) = (r.normal, r.key);
     let depth = params.bounces.fixed().unwrap_or(Bounces::AUTO_MAX);
     let roulette = params.bounces.fixed().is_none();
     let stream = Stream::new(params.seed, purpose::REFERENCE_DIRECTION, 0, item);
@@ -126,6 +127,7 @@ pub fn irradiance_sum(
     for i in paths {
         let dir = cosine_direction(n, Vec2::new(stream.get(i, 0), stream.get(i, 1)));
         let key = crate::sampling::hash4(item, i, 0x0a5e, 0);
+        let x = from.get(i as usize % from.len().max(1)).copied().unwrap_or(r.position);
         let Some((mut y, albedo)) = hit_receiver(world, x, dir, key) else {
             continue;
         };

@@ -160,6 +160,9 @@ pub struct DirectUniform {
     pub epsilon: f32,
     /// 1: add to the values already in the output; 0: overwrite them.
     pub accumulate: u32,
+    /// Points of each sample's footprint bound (`GpuTexels::footprint_points`; 0: the sample).
+    pub footprint_points: u32,
+    pub _pad: [u32; 3],
 }
 
 /// `Params` of shaders/gather.wgsl.
@@ -290,7 +293,9 @@ pub struct BounceUniform {
     pub source: u32,
     /// `SurfelFace`s bound under `BOUNCE_RSM`.
     pub face_count: u32,
-    pub _pad: [u32; 2],
+    /// Points of each sample's footprint the first bounce's rays leave from (0: the sample).
+    pub footprint_points: u32,
+    pub _pad: u32,
 }
 
 /// `Params.source` of bounce.wgsl: hits read the lightmap's radiosity.
@@ -428,7 +433,7 @@ pub fn layouts() -> Vec<StructLayout> {
             DirectUniform,
             DIRECT_WGSL,
             "Params",
-            [light, first, count, epsilon, accumulate]
+            [light, first, count, epsilon, accumulate, footprint_points]
         ),
         layout!(
             GatherUniform,
@@ -510,7 +515,17 @@ pub fn layouts() -> Vec<StructLayout> {
             BOUNCE_WGSL,
             "Params",
             [
-                first, count, epsilon, rays, bounce, seed, width, height, source, face_count
+                first,
+                count,
+                epsilon,
+                rays,
+                bounce,
+                seed,
+                width,
+                height,
+                source,
+                face_count,
+                footprint_points
             ]
         ),
         layout!(

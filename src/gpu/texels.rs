@@ -4,6 +4,7 @@ use wgpu::util::DeviceExt;
 
 use super::contract::{GpuSample, vec4};
 use super::{GpuContext, GpuError, GpuResult, bytes};
+use crate::texels::FOOTPRINT;
 
 /// The texel samples, uploaded once per bake and read by every compute pass, tile by tile:
 /// each tile binds its window of the buffer (tiles are whole multiples of `TILE_QUANTUM`
@@ -11,6 +12,11 @@ use super::{GpuContext, GpuError, GpuResult, bytes};
 pub struct GpuTexels {
     pub buffer: wgpu::Buffer,
     pub count: usize,
+    /// Per sample, its footprint's points (`Texels::footprint`, as `[x, y, z, 0]`); one zero
+    /// where the samples have none.
+    footprint: wgpu::Buffer,
+    /// Points per sample in `footprint`: `texels::FOOTPRINT`, or 0 (read the sample itself).
+    pub footprint_points: u32,
 }
 
 /// Samples per tile are a multiple of this: 16 samples are 768 bytes of `GpuSample` and 256 of
@@ -36,19 +42,37 @@ impl GpuTexels {
                 gpu.limits.max_buffer_size >> 20
             )));
         }
-        Ok(GpuTexels {
-            buffer: gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-                label: Some("texel samples"),
-                contents: if samples.is_empty() { &[0; 256] } else { bytes(&samples) },
+        let footprint: Vec<[[f32; 4]; FOOTPRINT]> = texels
+            .footprint
+            .iter()
+            .map(|points| points.map(|p| vec4(p, 0.0)))
+            .collect();
+        let storage = |label: &str, contents: &[u8]| {
+            gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents: if contents.is_empty() { &[0; 256] } else { contents },
                 usage: wgpu::BufferUsages::STORAGE,
-            }),
+            })
+        };
+        Ok(GpuTexels {
+            buffer: storage("texel samples", bytes(&samples)),
             count: samples.len(),
+            footprint: storage("texel footprints", bytes(&footprint)),
+            footprint_points: if footprint.is_empty() { 0 } else { FOOTPRINT as u32 },
         })
     }
 
     /// The samples `first..first + count` as a binding.
     pub fn window(&self, first: usize, count: usize) -> wgpu::BindingResource<'_> {
         window::<GpuSample>(&self.buffer, first, count)
+    }
+
+    /// Their footprints' points as a binding (the one zero where there are none).
+    pub fn footprint_window(&self, first: usize, count: usize) -> wgpu::BindingResource<'_> {
+        match self.footprint_points {
+            0 => self.footprint.as_entire_binding(),
+            _ => window::<[[f32; 4]; FOOTPRINT]>(&self.footprint, first, count),
+        }
     }
 }
 

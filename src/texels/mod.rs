@@ -54,6 +54,11 @@ pub struct Texels {
     pub faces: Vec<u8>,
     #[serde(with = "crate::encoding::pod_vec")]
     pub sample_texel: Vec<u32>,
+    /// Per sample, with `--footprint on`: its cell's 2×2 strata on the surface, lifted as
+    /// `position` is (the sample's own position where a stratum's point misses its chart);
+    /// empty where each sample is read at its centre alone.
+    #[serde(default, with = "crate::encoding::pod_vec")]
+    pub footprint: Vec<[Vec3; FOOTPRINT]>,
     /// Texels touched by more than one chart or instance (should be 0 with generated UVs).
     pub conflicts: u32,
     pub epsilon: f32,
@@ -89,7 +94,43 @@ impl Receiver {
     }
 }
 
+/// Points of a sample's footprint: its cell's 2×2 strata.
+pub const FOOTPRINT: usize = 4;
+
 impl Texels {
+    /// The points of sample `s`'s footprint (`footprint`), or its centre alone.
+    pub fn footprint_of(&self, s: usize) -> &[Vec3] {
+        match self.footprint.get(s) {
+            Some(points) => points,
+            None => std::slice::from_ref(&self.position[s]),
+        }
+    }
+
+    /// Receiver `r` of sample `s` moved to each point of the sample's footprint, on `r`'s face.
+    pub fn footprint_receivers<'a>(&'a self, s: usize, r: &Receiver) -> impl Iterator<Item = Receiver> + 'a {
+        let (r, offset) = (*r, if r.back { 2.0 * self.epsilon } else { 0.0 });
+        // A back face lies `offset` below the front, as `Receiver::flipped` puts it.
+        self.footprint_of(s).iter().map(move |p| Receiver {
+            position: *p + offset * r.geometric_normal,
+            ..r
+        })
+    }
+
+    /// `footprint_receivers` in an array, with how many of its first entries they fill.
+    pub fn footprint_array(&self, s: usize, r: &Receiver) -> ([Receiver; FOOTPRINT], usize) {
+        let (mut out, mut m) = ([*r; FOOTPRINT], 0);
+        for (o, p) in out.iter_mut().zip(self.footprint_receivers(s, r)) {
+            (*o, m) = (p, m + 1);
+        }
+        (out, m)
+    }
+
+    /// The positions of `footprint_array`.
+    pub fn footprint_positions(&self, s: usize, r: &Receiver) -> ([Vec3; FOOTPRINT], usize) {
+        let (points, m) = self.footprint_array(s, r);
+        (points.map(|p| p.position), m)
+    }
+
     /// `f` over the receiving faces of sample `s`, summed in face order, with the back face's
     /// part kept apart (zero for single-sided samples).
     pub fn sum_faces(&self, s: usize, mut f: impl FnMut(&Receiver) -> Vec3) -> (Vec3, Vec3) {
@@ -181,6 +222,7 @@ impl Texels {
                 .iter()
                 .map(|t| t - range.start as u32)
                 .collect(),
+            footprint: self.footprint.get(s0..s1).map_or_else(Vec::new, <[_]>::to_vec),
             conflicts: 0,
             epsilon: self.epsilon,
             sample_base: self.sample_base + s0 as u32,
@@ -209,8 +251,14 @@ struct Claim {
     triangle: u32,
 }
 
-/// Rasterizes every instance's charts into texels, with `k × k` samples per texel.
+/// Rasterizes every instance's charts into texels, with `k × k` samples per texel, each read
+/// at its centre.
 pub fn rasterize(scene: &Scene, atlas: &Atlas, supersample: u32) -> Texels {
+    rasterize_with(scene, atlas, supersample, false)
+}
+
+/// `rasterize`, with each sample's footprint points where `footprint` is set.
+pub fn rasterize_with(scene: &Scene, atlas: &Atlas, supersample: u32, footprint: bool) -> Texels {
     let (w, h) = (atlas.width, atlas.height);
     let page_texels = w as u64 * h as u64;
     let claims = claims(atlas);
@@ -228,6 +276,7 @@ pub fn rasterize(scene: &Scene, atlas: &Atlas, supersample: u32) -> Texels {
         atlas,
         epsilon: scene.surface_epsilon(),
         k: supersample.max(1),
+        footprint,
     };
     // Each block of texels is sampled into a `Texels` of its own; the blocks join in order.
     let blocks: Vec<Texels> = groups
@@ -299,6 +348,8 @@ struct Sampler<'a> {
     epsilon: f32,
     /// k × k samples per texel.
     k: u32,
+    /// Whether each sample gets its footprint's points.
+    footprint: bool,
 }
 
 impl Sampler<'_> {
@@ -329,17 +380,29 @@ impl Sampler<'_> {
         t.conflicts += conflict as u32;
         t.first_sample.push(t.position.len() as u32);
         let first = t.position.len();
+        // The surface point of the chart at page coordinates `p`, if any.
+        let on_chart = |p: Vec2| {
+            own().find_map(|c| {
+                let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
+                raster::barycentric(p, tri)
+                    .filter(|w| raster::inside(*w))
+                    .map(|w| (c, w.max(Vec3::ZERO) / w.max(Vec3::ZERO).element_sum()))
+            })
+        };
+        let cell = 1.0 / k as f32;
         for sy in 0..k {
             for sx in 0..k {
-                let p = Vec2::new(x + (sx as f32 + 0.5) / k as f32, y + (sy as f32 + 0.5) / k as f32);
-                let hit = own().find_map(|c| {
-                    let tri = atlas.texel_triangle(c.instance as usize, c.triangle as usize);
-                    raster::barycentric(p, tri)
-                        .filter(|w| raster::inside(*w))
-                        .map(|w| (c, w.max(Vec3::ZERO) / w.max(Vec3::ZERO).element_sum()))
-                });
-                if let Some((c, w)) = hit {
+                let p = Vec2::new(x + (sx as f32 + 0.5) * cell, y + (sy as f32 + 0.5) * cell);
+                if let Some((c, w)) = on_chart(p) {
                     self.push_sample(c, w, texel, t);
+                    if self.footprint {
+                        let own = *t.position.last().expect("just pushed");
+                        let points = std::array::from_fn(|j| {
+                            let d = Vec2::new((j % 2) as f32 - 0.5, (j / 2) as f32 - 0.5) * (0.5 * cell);
+                            on_chart(p + d).map_or(own, |(c, w)| self.surface_point(c, w))
+                        });
+                        t.footprint.push(points);
+                    }
                 }
             }
         }
@@ -378,6 +441,19 @@ impl Sampler<'_> {
             .map(|(c, w, _)| (c, w))
             .unwrap_or((&owner, Vec3::new(1.0, 0.0, 0.0)));
         self.push_sample(c, w, texel, t);
+        if self.footprint {
+            // The point stands for the part of the square the chart covers: its footprint.
+            t.footprint.push([*t.position.last().expect("just pushed"); FOOTPRINT]);
+        }
+    }
+
+    /// The lifted surface point of claim `c` at barycentrics `bary_gltf`, as `push_sample`
+    /// places a sample.
+    fn surface_point(&self, c: &Claim, bary_gltf: Vec3) -> Vec3 {
+        let inst = &self.scene.instances[c.instance as usize];
+        let w = inst.bary_from_gltf_order(bary_gltf);
+        let (position, _, geometric_normal) = inst.shape(c.triangle as usize, w);
+        position + self.epsilon * geometric_normal
     }
 
     /// The surface sample of claim `c` at barycentrics `bary_gltf` (glTF vertex order), of
@@ -441,6 +517,7 @@ impl Texels {
         self.double_sided.extend_from_slice(&other.double_sided);
         self.faces.extend_from_slice(&other.faces);
         self.sample_texel.extend(other.sample_texel.iter().map(|s| s + texels));
+        self.footprint.extend_from_slice(&other.footprint);
         self.conflicts += other.conflicts;
     }
 }
