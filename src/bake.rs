@@ -485,7 +485,8 @@ fn bounce(
         };
         // Auto sets the first bounce's rays from a pilot of its own.
         let mut rays = quality::schedule::first_bounce_rays(settings, shared.scene_plan.as_ref());
-        let pilot = if from_direct && shared.scene_plan.is_some() && settings.bounce_rays.is_none() {
+        let reads_rsms = quality::schedule::reads_rsms(settings, shared.scene_plan.as_ref());
+        let pilot = if from_direct && !reads_rsms && shared.scene_plan.is_some() && settings.bounce_rays.is_none() {
             let pilot = quality::lightmap_rays(world, reach, &lit, (&kept, &gathered.irradiance), rays, settings)?;
             rays = pilot.chosen_rays;
             timer.lap(Timed::PlanFirstBounce);
@@ -494,8 +495,7 @@ fn bounce(
             None
         };
         // `rsm-rays`' first bounce reads the RSMs where `lightmap`'s reads the direct light.
-        let surfels = (from_direct && shared.scene_plan.is_none() && settings.method == Method::RsmRays)
-            .then(|| crate::bounce::RsmRadiosity::new(&shared.rsms, scene.surface_epsilon()));
+        let surfels = reads_rsms.then(|| crate::bounce::RsmRadiosity::new(&shared.rsms, scene.surface_epsilon()));
         let start_from = || match from_direct {
             true => crate::bounce::First::Traced {
                 reads: match &surfels {

@@ -179,6 +179,18 @@ fn the_cli_records_auto_choices_and_rejects_impossible_targets() {
     assert_eq!(light.method, Method::Vpl);
     assert!((16..=4096).contains(&light.samples));
     assert!(light.reasons.len() >= 3, "{light:?}");
+    // Every scene-wide estimator is weighed: `rsm-rays` takes `lightmap`'s rays (the same
+    // variance) and tests every lit RSM face at each hit besides, so it costs more.
+    let scene = auto.scene.expect("the scene-wide plan");
+    let (lightmap, rsm_rays) = (scene.lightmap.expect("lightmap"), scene.rsm_rays.expect("rsm-rays"));
+    assert!(scene.reference.is_some());
+    assert_eq!(rsm_rays.method, Method::RsmRays);
+    assert_eq!(rsm_rays.samples, lightmap.samples);
+    assert!(
+        rsm_rays.predicted_cost_s > lightmap.predicted_cost_s,
+        "{rsm_rays:?} against {lightmap:?}"
+    );
+    assert_ne!(scene.chosen, lightbake::quality::Choice::RsmRays);
 
     let (code, _, err) = common::run(
         &[

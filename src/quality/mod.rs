@@ -214,6 +214,9 @@ pub struct CostModel {
     /// One ray of the bounce pass: a fan lane and a bilinear read (14 M rays/s on two cores).
     #[serde(default)]
     pub bounce_ray_s: f64,
+    /// One lit RSM face tested at a `rsm-rays` hit: a projection and a surfel read.
+    #[serde(default)]
+    pub face_test_s: f64,
 }
 
 impl CostModel {
@@ -226,6 +229,7 @@ impl CostModel {
             closest_ray_s: 3.0e-7,
             shadow_ray_s: 1.5e-7,
             bounce_ray_s: 1.5e-7,
+            face_test_s: 1.0e-8,
         };
         if gather == Hardware::Gpu {
             // The RSM estimators run on the GPU; the reference runs on the CPU under every
@@ -237,6 +241,7 @@ impl CostModel {
                 full_term_s: cpu.full_term_s / 50.0,
                 vpl_sample_s: cpu.vpl_sample_s / 50.0,
                 bounce_ray_s: cpu.bounce_ray_s / 50.0,
+                face_test_s: cpu.face_test_s / 50.0,
                 ..cpu
             }
         } else {
@@ -257,8 +262,14 @@ impl CostModel {
 
     /// Core-seconds of `rays` bounce rays from every face of every texel sample.
     pub fn rays_s(&self, texels: &Texels, rays: u32) -> f64 {
+        self.rsm_rays_s(texels, rays, 0)
+    }
+
+    /// Core-seconds of `rsm-rays`' `rays` from every face of every texel sample, each hit
+    /// testing `lit_faces` RSM faces.
+    pub fn rsm_rays_s(&self, texels: &Texels, rays: u32, lit_faces: usize) -> f64 {
         let faces: u64 = texels.faces.iter().map(|f| f.count_ones() as u64).sum();
-        faces as f64 * rays as f64 * self.bounce_ray_s
+        faces as f64 * rays as f64 * (self.bounce_ray_s + lit_faces as f64 * self.face_test_s)
     }
 
     /// Seconds per reference path in `scene`.
@@ -291,6 +302,8 @@ pub enum Choice {
     Reference,
     /// Every source's first bounce traced from the direct light's lightmap.
     Lightmap,
+    /// Every source's first bounce traced, its hits read from the RSMs (`rsm-rays`).
+    RsmRays,
 }
 
 /// The scene-wide choice between the per-light RSM plans and the reference path tracer.
@@ -302,6 +315,9 @@ pub struct ScenePlan {
     /// The lightmap's first bounce for every light at once (`samples`: its rays).
     #[serde(default)]
     pub lightmap: Option<Candidate>,
+    /// `rsm-rays`' first bounce for every light at once (`samples`: its rays).
+    #[serde(default)]
+    pub rsm_rays: Option<Candidate>,
     /// Sum of the per-light plans' predicted costs.
     pub per_light_cost_s: f64,
     pub chosen: Choice,
@@ -473,6 +489,16 @@ pub fn plan_methods(
             admissible: true,
         }
     });
+    // `rsm-rays` traces the same rays with the same variance, each hit testing every lit RSM
+    // face; the RSMs are drawn for the per-light plans already. It reads the direct light at
+    // the RSMs' resolution rather than the lightmap's, a bias the pilots do not measure, so on
+    // a tie of cost the lightmap, listed first, wins.
+    let lit_faces = rsms.iter().flat_map(|r| &r.faces).filter(|f| f.has_flux()).count();
+    let rsm_rays = lightmap.as_ref().map(|l| Candidate {
+        method: Method::RsmRays,
+        predicted_cost_s: cost.rsm_rays_s(texels, l.samples, lit_faces),
+        ..l.clone()
+    });
     let options = [
         (Choice::PerLight, Some(per_light_cost)),
         (
@@ -480,6 +506,7 @@ pub fn plan_methods(
             reference.as_ref().filter(|r| r.admissible).map(|r| r.predicted_cost_s),
         ),
         (Choice::Lightmap, lightmap.as_ref().map(|c| c.predicted_cost_s)),
+        (Choice::RsmRays, rsm_rays.as_ref().map(|c| c.predicted_cost_s)),
     ];
     let chosen = options
         .iter()
@@ -490,6 +517,7 @@ pub fn plan_methods(
         cost_model: cost,
         reference,
         lightmap,
+        rsm_rays,
         per_light_cost_s: per_light_cost,
         chosen,
     }

@@ -116,10 +116,10 @@ pub fn gather_groups(settings: &BakeSettings, planned: &Planned) -> Vec<(GatherP
 }
 
 /// Whether the bounce pass traces the first bounce (`--method lightmap` or `rsm-rays`, or
-/// auto's choice of `lightmap`) rather than a gather.
+/// auto's choice of either) rather than a gather.
 pub fn traces_first_bounce(settings: &BakeSettings, scene_plan: Option<&ScenePlan>) -> bool {
     match scene_plan {
-        Some(plan) => plan.chosen == Choice::Lightmap,
+        Some(plan) => matches!(plan.chosen, Choice::Lightmap | Choice::RsmRays),
         None => matches!(settings.method, Method::Lightmap | Method::RsmRays),
     }
 }
@@ -127,9 +127,21 @@ pub fn traces_first_bounce(settings: &BakeSettings, scene_plan: Option<&ScenePla
 /// The first bounce's rays a texel sample face where the bounce pass traces it: auto's plan,
 /// or the preset's.
 pub fn first_bounce_rays(settings: &BakeSettings, scene_plan: Option<&ScenePlan>) -> u32 {
-    match scene_plan.and_then(|p| p.lightmap.as_ref()) {
+    let planned = scene_plan.and_then(|p| match p.chosen {
+        Choice::RsmRays => p.rsm_rays.as_ref(),
+        _ => p.lightmap.as_ref(),
+    });
+    match planned {
         Some(plan) if settings.bounce_rays.is_none() => plan.samples,
         _ => settings.rays_for_bounce(1),
+    }
+}
+
+/// Whether the first bounce's rays read the RSMs (`--method rsm-rays`, or auto's choice of it).
+pub fn reads_rsms(settings: &BakeSettings, scene_plan: Option<&ScenePlan>) -> bool {
+    match scene_plan {
+        Some(plan) => plan.chosen == Choice::RsmRays,
+        None => settings.method == Method::RsmRays,
     }
 }
 
