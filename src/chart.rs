@@ -162,19 +162,19 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
         irradiance: direct_samples.clone(),
         back: direct::back_faces(world, &texels, &emitter_back),
     };
+    // A first bounce the bounce pass traced, `rays` a face, as a gather's output.
+    let traced = |e: crate::bounce::FaceIrradiance, rays: u32| crate::gather::GatherOutput {
+        irradiance: e.irradiance,
+        back: e.back,
+        samples: texels.face_count() * rays as u64,
+    };
     let indirect = |settings: &BakeSettings| -> Result<(crate::gather::GatherOutput, f64)> {
         let start = Instant::now();
         if settings.method == Method::Lightmap {
             // The first bounce traced from the direct light's lightmap, `samples` rays a face.
             let (e, _) =
                 crate::bounce::first_from_direct(&bouncer, &reach, &lit, settings.samples, settings.seed, false)?;
-            let faces: u64 = texels.faces.iter().map(|f| f.count_ones() as u64).sum();
-            let out = crate::gather::GatherOutput {
-                irradiance: e.irradiance,
-                back: e.back,
-                samples: faces * settings.samples as u64,
-            };
-            return Ok((out, start.elapsed().as_secs_f64()));
+            return Ok((traced(e, settings.samples), start.elapsed().as_secs_f64()));
         }
         let rsms = if settings.method == Method::Reference {
             Vec::new()
@@ -191,13 +191,7 @@ pub fn run(scene: &Scene, opts: &ChartOptions, progress: Progress) -> Result<Cha
             };
             use crate::bounce::Bouncer;
             let e = bouncer.bounce(reads, settings.samples, 1, settings.seed)?;
-            let faces: u64 = texels.faces.iter().map(|f| f.count_ones() as u64).sum();
-            let out = crate::gather::GatherOutput {
-                irradiance: e.irradiance,
-                back: e.back,
-                samples: faces * settings.samples as u64,
-            };
-            return Ok((out, start.elapsed().as_secs_f64()));
+            return Ok((traced(e, settings.samples), start.elapsed().as_secs_f64()));
         }
         let out = gatherer.gather(&texels, &rsms, &gather_params(settings), &|_| {})?;
         let seconds = start.elapsed().as_secs_f64();

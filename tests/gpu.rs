@@ -258,11 +258,19 @@ fn gpu_bakes_match_cpu_on_the_built_in_scenes() {
 /// light: the same bake on the GPU as on the CPU, one bounce and every bounce.
 #[test]
 fn gpu_lightmap_bakes_match_cpu() {
-    for (name, file) in [
-        ("default", "cornell_box_bevy/CornellBox.glb"),
-        ("cornell_point", "cornell_point/CornellPoint.glb"),
-        ("two_rooms", "two_rooms/TwoRooms.glb"),
-    ] {
+    compare_traced(
+        Method::Lightmap,
+        &[
+            ("default", "cornell_box_bevy/CornellBox.glb", 64),
+            ("cornell_point", "cornell_point/CornellPoint.glb", 64),
+            ("two_rooms", "two_rooms/TwoRooms.glb", 64),
+        ],
+    );
+}
+
+/// `compare_bakes` of `method` on each (name, file, RSM size), one bounce and every bounce.
+fn compare_traced(method: Method, scenes: &[(&str, &str, u32)]) {
+    for &(name, file, rsm_size) in scenes {
         for bounces in [
             lightbake::settings::Bounces::Fixed(1),
             lightbake::settings::Bounces::AUTO,
@@ -272,7 +280,8 @@ fn gpu_lightmap_bakes_match_cpu() {
                 common::load_file(file),
                 &BakeSettings {
                     bounces,
-                    ..small(Method::Lightmap)
+                    rsm_size,
+                    ..small(method)
                 },
             );
         }
@@ -286,27 +295,15 @@ fn gpu_lightmap_bakes_match_cpu() {
 /// itself matches ray for ray (`the_gpu_rsm_rays_pass_matches_the_cpu`).
 #[test]
 fn gpu_rsm_rays_bakes_match_cpu() {
-    for (name, file, rsm_size) in [
-        ("default", "cornell_box_bevy/CornellBox.glb", 64),
-        ("cornell_point", "cornell_point/CornellPoint.glb", 256),
-        ("two_rooms", "two_rooms/TwoRooms.glb", 64),
-        ("chair", "mixed_lighting_chair_bevy/MixedLightingExample.gltf", 64),
-    ] {
-        for bounces in [
-            lightbake::settings::Bounces::Fixed(1),
-            lightbake::settings::Bounces::AUTO,
-        ] {
-            compare_bakes(
-                name,
-                common::load_file(file),
-                &BakeSettings {
-                    bounces,
-                    rsm_size,
-                    ..small(Method::RsmRays)
-                },
-            );
-        }
-    }
+    compare_traced(
+        Method::RsmRays,
+        &[
+            ("default", "cornell_box_bevy/CornellBox.glb", 64),
+            ("cornell_point", "cornell_point/CornellPoint.glb", 256),
+            ("two_rooms", "two_rooms/TwoRooms.glb", 64),
+            ("chair", "mixed_lighting_chair_bevy/MixedLightingExample.gltf", 64),
+        ],
+    );
 }
 
 /// Receivers at points in space, as a one-sample-per-point `Texels`.
