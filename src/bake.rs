@@ -464,28 +464,24 @@ fn bounce(
             irradiance: light.indirect.clone(),
             back: std::mem::take(&mut light.indirect_back),
         };
-        // Emissive surfaces' own texels keep their gathered first bounce (`gather::emitter`).
-        let (lit, kept) = if from_direct {
-            let lit = crate::bounce::FaceIrradiance {
+        // The first bounce's rays read the RSMs (`rsm-rays`) or the direct light.
+        let reads_rsms = quality::schedule::reads_rsms(settings, shared.scene_plan.as_ref());
+        let lit = match from_direct && !reads_rsms {
+            true => crate::bounce::FaceIrradiance {
                 irradiance: light.direct.clone(),
                 back: direct::back_faces(world, texels, &light.emitter_back),
-            };
-            let kept: Vec<bool> = (0..texels.sample_count())
+            },
+            false => crate::bounce::FaceIrradiance::default(),
+        };
+        // Emissive surfaces' own texels keep their gathered first bounce (`gather::emitter`).
+        let kept: Vec<bool> = match from_direct {
+            true => (0..texels.sample_count())
                 .map(|s| emitter::on_emitter(scene, texels, s))
-                .collect();
-            (lit, kept)
-        } else {
-            (
-                crate::bounce::FaceIrradiance {
-                    irradiance: Vec::new(),
-                    back: Vec::new(),
-                },
-                Vec::new(),
-            )
+                .collect(),
+            false => Vec::new(),
         };
         // Auto sets the first bounce's rays from a pilot of its own.
         let mut rays = quality::schedule::first_bounce_rays(settings, shared.scene_plan.as_ref());
-        let reads_rsms = quality::schedule::reads_rsms(settings, shared.scene_plan.as_ref());
         let pilot = if from_direct && !reads_rsms && shared.scene_plan.is_some() && settings.bounce_rays.is_none() {
             let pilot = quality::lightmap_rays(world, reach, &lit, (&kept, &gathered.irradiance), rays, settings)?;
             rays = pilot.chosen_rays;

@@ -1,6 +1,7 @@
 //! One bounce on the CPU: for every texel sample face, `rays` cosine-distributed BVH rays whose
 //! directions are an R2 low-discrepancy set under a Cranley–Patterson rotation hashed from
 //! (seed, bounce, receiver), so every estimate is unbiased, stratified and thread-independent.
+//! The first bounce's rays leave from the sample's footprint strata in turn (`origins`).
 
 use std::sync::OnceLock;
 

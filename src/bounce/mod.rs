@@ -53,6 +53,7 @@ pub use lookup::TexelIrradiance;
 pub use rsm::RsmRadiosity;
 
 /// Irradiance per texel sample, both faces together and the back face's part.
+#[derive(Default)]
 pub struct FaceIrradiance {
     pub irradiance: Vec<Vec3>,
     pub back: Vec<Vec3>,

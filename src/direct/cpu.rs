@@ -1,5 +1,6 @@
-//! Direct light on the CPU: one shadow ray per receiving face and punctual light, in parallel
-//! over texel samples; and the emissive surfaces' area samples (`area`).
+//! Direct light on the CPU: one shadow ray per receiving face, punctual light and footprint
+//! stratum (`Texels::footprint_of`), in parallel over texel samples; and the emissive surfaces'
+//! area samples (`area`), seen from the strata in turn.
 
 use glam::Vec3;
 use rayon::prelude::*;

@@ -19,8 +19,9 @@ pub struct GpuTexels {
     pub footprint_points: u32,
 }
 
-/// Samples per tile are a multiple of this: 16 samples are 768 bytes of `GpuSample` and 256 of
-/// output, whole multiples of every adapter's storage offset alignment (at most 256).
+/// Samples per tile are a multiple of this: 16 samples are 768 bytes of `GpuSample`, 1024 of
+/// footprints and 256 of output, whole multiples of every adapter's storage offset alignment
+/// (at most 256).
 pub const TILE_QUANTUM: usize = 16;
 
 impl GpuTexels {
@@ -33,7 +34,12 @@ impl GpuTexels {
                 geometric_normal: vec4(texels.geometric_normal[s], 0.0),
             })
             .collect();
-        let size = std::mem::size_of_val(&samples[..]) as u64;
+        let footprint: Vec<[[f32; 4]; FOOTPRINT]> = texels
+            .footprint
+            .iter()
+            .map(|points| points.map(|p| vec4(p, 0.0)))
+            .collect();
+        let size = std::mem::size_of_val(&samples[..]).max(std::mem::size_of_val(&footprint[..])) as u64;
         if size > gpu.limits.max_buffer_size {
             return Err(GpuError(format!(
                 "{} texel samples need {} MiB, more than the adapter's {} MiB buffer limit",
@@ -42,11 +48,6 @@ impl GpuTexels {
                 gpu.limits.max_buffer_size >> 20
             )));
         }
-        let footprint: Vec<[[f32; 4]; FOOTPRINT]> = texels
-            .footprint
-            .iter()
-            .map(|points| points.map(|p| vec4(p, 0.0)))
-            .collect();
         let storage = |label: &str, contents: &[u8]| {
             gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
                 label: Some(label),
@@ -86,9 +87,19 @@ pub fn window<T>(buffer: &wgpu::Buffer, first: usize, count: usize) -> wgpu::Bin
     })
 }
 
-/// The most texel samples one tile may hold: what one binding of samples takes, in whole quanta.
+/// Bytes a sample takes in the larger of its two bindings: its `GpuSample`, or its footprint.
+const SAMPLE_STRIDE: usize = {
+    let (sample, footprint) = (
+        std::mem::size_of::<GpuSample>(),
+        std::mem::size_of::<[[f32; 4]; FOOTPRINT]>(),
+    );
+    if sample > footprint { sample } else { footprint }
+};
+
+/// The most texel samples one tile may hold: what one binding of samples (or of their
+/// footprints) takes, in whole quanta.
 pub fn max_samples_per_binding(gpu: &GpuContext) -> usize {
-    let n = (gpu.max_binding() / std::mem::size_of::<GpuSample>() as u64) as usize;
+    let n = (gpu.max_binding() / SAMPLE_STRIDE as u64) as usize;
     (n / TILE_QUANTUM * TILE_QUANTUM).max(TILE_QUANTUM)
 }
 

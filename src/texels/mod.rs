@@ -1,7 +1,9 @@
 //! `Atlas` + `Scene` → `Texels`: the surface samples the light transport runs on.
 //! Coverage is conservative: every texel a chart's triangles touch is covered, so the texels
 //! bilinear filtering reads at chart borders hold real surface values. A texel whose centre lies
-//! off its triangle is sampled at the closest point of that triangle.
+//! off its triangle is sampled at the closest point of that triangle. With a footprint, each
+//! sample also carries its cell's 2×2 strata on the chart (`footprint`, [physics](crate::physics),
+//! "Texel footprint").
 
 pub mod lookup;
 pub mod raster;
