@@ -110,7 +110,7 @@ struct FaceEstimate<'a, 'w> {
     bouncer: &'a CpuBouncer<'w>,
     source: &'a BounceInput<'a>,
     r: &'a Receiver,
-    /// Where the rays leave from: the receiver, or its footprint's points (`Origins`).
+    /// Where the rays leave from: the receiver, or its footprint's points (`origins`).
     origins: &'a [Vec3],
     runs: &'a [Run],
 }
